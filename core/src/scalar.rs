@@ -1,0 +1,190 @@
+//! The scalar type the core computes in, and the one place its transcendental
+//! functions come from.
+//!
+//! Everything in the core is generic over [`Scalar`], implemented for `f32`
+//! (the microcontroller build: a Cortex-M4F has a single-precision FPU and
+//! emulates `f64` in software) and `f64` (the host).
+//!
+//! Why a trait of our own on top of nalgebra's `RealField`: when `std` is
+//! linked, `f32::sin` and friends resolve to the platform's libm, whereas a
+//! `no_std` build uses the `libm` crate. The two can differ in the last bits,
+//! so host tests would quietly check other numbers than the device computes.
+//! The free functions in this module always call the `libm` crate, on every
+//! target, and the rest of the core calls only them. Square roots and
+//! absolute values are exact in IEEE 754 and come from wherever is handy.
+
+use core::fmt::{Debug, Display};
+use nalgebra::RealField;
+
+/// A real scalar the core computes in: `f32` or `f64`.
+///
+/// Use the free functions of [`crate::scalar`] ([`sqrt`], [`exp`], [`ln`], ...)
+/// for transcendental math, never the inherent `f32`/`f64` methods.
+pub trait Scalar:
+    RealField + Copy + Default + Debug + Display + PartialOrd + Send + Sync + 'static
+{
+    /// Machine epsilon of the type.
+    const EPSILON: Self;
+    /// Largest finite value of the type.
+    const MAX: Self;
+    /// `0`
+    const ZERO: Self;
+    /// `1`
+    const ONE: Self;
+
+    /// Converts from `f64`, rounding to the nearest representable value.
+    fn of(x: f64) -> Self;
+    /// Converts to `f64` (exact for both implementations).
+    fn to_f64(self) -> f64;
+    /// `true` unless the value is NaN or infinite.
+    fn finite(self) -> bool;
+
+    #[doc(hidden)]
+    fn libm_sqrt(self) -> Self;
+    #[doc(hidden)]
+    fn libm_exp(self) -> Self;
+    #[doc(hidden)]
+    fn libm_ln(self) -> Self;
+    #[doc(hidden)]
+    fn libm_ln_1p(self) -> Self;
+    #[doc(hidden)]
+    fn libm_sin(self) -> Self;
+    #[doc(hidden)]
+    fn libm_cos(self) -> Self;
+    #[doc(hidden)]
+    fn libm_atan2(self, x: Self) -> Self;
+    #[doc(hidden)]
+    fn libm_lgamma(self) -> Self;
+    #[doc(hidden)]
+    fn libm_powf(self, e: Self) -> Self;
+}
+
+macro_rules! impl_scalar {
+    ($t:ty, $sqrt:ident, $exp:ident, $ln:ident, $ln1p:ident, $sin:ident, $cos:ident, $atan2:ident, $lgamma:ident, $pow:ident) => {
+        impl Scalar for $t {
+            const EPSILON: Self = <$t>::EPSILON;
+            const MAX: Self = <$t>::MAX;
+            const ZERO: Self = 0.0;
+            const ONE: Self = 1.0;
+            #[inline]
+            fn of(x: f64) -> Self {
+                x as $t
+            }
+            #[inline]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+            #[inline]
+            fn finite(self) -> bool {
+                self.is_finite()
+            }
+            #[inline]
+            fn libm_sqrt(self) -> Self {
+                libm::$sqrt(self)
+            }
+            #[inline]
+            fn libm_exp(self) -> Self {
+                libm::$exp(self)
+            }
+            #[inline]
+            fn libm_ln(self) -> Self {
+                libm::$ln(self)
+            }
+            #[inline]
+            fn libm_ln_1p(self) -> Self {
+                libm::$ln1p(self)
+            }
+            #[inline]
+            fn libm_sin(self) -> Self {
+                libm::$sin(self)
+            }
+            #[inline]
+            fn libm_cos(self) -> Self {
+                libm::$cos(self)
+            }
+            #[inline]
+            fn libm_atan2(self, x: Self) -> Self {
+                libm::$atan2(self, x)
+            }
+            #[inline]
+            fn libm_lgamma(self) -> Self {
+                libm::$lgamma(self)
+            }
+            #[inline]
+            fn libm_powf(self, e: Self) -> Self {
+                libm::$pow(self, e)
+            }
+        }
+    };
+}
+
+impl_scalar!(f32, sqrtf, expf, logf, log1pf, sinf, cosf, atan2f, lgammaf, powf);
+impl_scalar!(f64, sqrt, exp, log, log1p, sin, cos, atan2, lgamma, pow);
+
+/// Square root (`NaN` for negative input).
+#[inline]
+pub fn sqrt<T: Scalar>(x: T) -> T {
+    x.libm_sqrt()
+}
+/// `e^x`.
+#[inline]
+pub fn exp<T: Scalar>(x: T) -> T {
+    x.libm_exp()
+}
+/// Natural logarithm.
+#[inline]
+pub fn ln<T: Scalar>(x: T) -> T {
+    x.libm_ln()
+}
+/// `ln(1 + x)`, accurate for small `x`.
+#[inline]
+pub fn ln_1p<T: Scalar>(x: T) -> T {
+    x.libm_ln_1p()
+}
+/// Sine.
+#[inline]
+pub fn sin<T: Scalar>(x: T) -> T {
+    x.libm_sin()
+}
+/// Cosine.
+#[inline]
+pub fn cos<T: Scalar>(x: T) -> T {
+    x.libm_cos()
+}
+/// Four-quadrant arctangent of `y / x`.
+#[inline]
+pub fn atan2<T: Scalar>(y: T, x: T) -> T {
+    y.libm_atan2(x)
+}
+/// `ln |Γ(x)|`.
+#[inline]
+pub fn lgamma<T: Scalar>(x: T) -> T {
+    x.libm_lgamma()
+}
+/// `x^e`.
+#[inline]
+pub fn powf<T: Scalar>(x: T, e: T) -> T {
+    x.libm_powf(e)
+}
+
+/// Wraps an angle to `(-π, π]`.
+#[inline]
+pub fn wrap_angle<T: Scalar>(a: T) -> T {
+    atan2(sin(a), cos(a))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn f32_and_f64_agree_on_the_routed_functions() {
+        for &x in &[0.1f64, 0.5, 1.0, 2.5, 7.0] {
+            assert!((exp(x as f32) as f64 - exp(x)).abs() <= 1e-6 * exp(x));
+            assert!((ln(x as f32) as f64 - ln(x)).abs() <= 1e-6);
+            assert!((lgamma(x as f32) as f64 - lgamma(x)).abs() <= 1e-5);
+            assert!((atan2(x as f32, 1.0) as f64 - atan2(x, 1.0)).abs() <= 1e-6);
+        }
+        assert!((wrap_angle(3.0 * core::f64::consts::PI) - core::f64::consts::PI).abs() < 1e-12);
+    }
+}

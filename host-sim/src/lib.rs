@@ -1,0 +1,5 @@
+//! Host simulator for infeat: the robot plant, data generation and CSV
+//! import, training, the paper's experiments, benchmarks and plots.
+#![deny(missing_docs)]
+
+pub mod bench;

@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# The one test command: installs what the checks need, then runs every check.
+# In CI (CI=true) a missing tool is an error; elsewhere a step that cannot run
+# is skipped with the reason printed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+ci="${CI:-false}"
+step() { printf '\n== %s\n' "$*"; }
+missing() {
+    if [ "$ci" = "true" ]; then
+        echo "error: $1 (required in CI)" >&2
+        exit 1
+    fi
+    echo "skipped: $1"
+}
+
+step "toolchain"
+if command -v rustup >/dev/null 2>&1; then
+    rustup component add rustfmt clippy >/dev/null 2>&1 || true
+    rustup target add thumbv7em-none-eabihf >/dev/null 2>&1 || missing "rustup could not add thumbv7em-none-eabihf"
+else
+    missing "rustup not found: cannot add thumbv7em-none-eabihf"
+fi
+need_apt=()
+command -v cmake >/dev/null 2>&1 || need_apt+=(cmake)
+command -v qemu-system-arm >/dev/null 2>&1 || need_apt+=(qemu-system-arm)
+if [ ${#need_apt[@]} -gt 0 ]; then
+    if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_apt[@]}" >/dev/null \
+            || missing "apt-get could not install ${need_apt[*]}"
+    else
+        missing "not root or no apt-get: cannot install ${need_apt[*]}"
+    fi
+fi
+command -v cmake >/dev/null 2>&1 || missing "cmake not found (the OSQP peer in the QP tests needs it)"
+
+step "cargo fmt --check"
+cargo fmt --all -- --check
+
+step "cargo clippy (warnings denied)"
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "host tests"
+cargo test --workspace
+
+step "core builds for thumbv7em-none-eabihf without std or alloc"
+if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
+    cargo build -p infeat --no-default-features --target thumbv7em-none-eabihf
+else
+    missing "target thumbv7em-none-eabihf is not installed"
+fi
+
+step "all checks passed"

@@ -1,0 +1,1 @@
+//! Shared helpers for the infeat test suite (the tests live in `tests/`).
