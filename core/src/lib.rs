@@ -14,7 +14,9 @@
 //! | [`input_feature`] | forward and inverse input-feature models, identity and learned |
 //! | [`blr`] | the online model: recursive Bayesian linear regression |
 //! | [`model_selection`] | online model selection among several model pairs (eq. 17) |
+//! | [`path`] | the reference path and contouring errors (paper ref. [36]) |
 //! | [`qp`] | the dense QP solver the SMPC is built on |
+//! | [`state`] | the state `s = [x, y, θ]`, `ξ = [v, ω]` and shared value types |
 //!
 //! Everything is generic over [`Scalar`] (`f32` on the MCU, `f64` on the
 //! host); transcendental math is routed through [`scalar`] so both targets
@@ -27,7 +29,10 @@ pub mod blr;
 pub mod input_feature;
 pub mod mlp;
 pub mod model_selection;
+pub mod path;
 pub mod qp;
 pub mod scalar;
+pub mod state;
 
 pub use scalar::Scalar;
+pub use state::{Channel, Interval, Pose, State, Twist};
