@@ -11,6 +11,8 @@
 //! | module | block |
 //! | --- | --- |
 //! | [`mlp`] | the fixed-size networks behind the forward and inverse input-feature models |
+//! | [`chance`] | chance-constraint tightening by the predictive quantile (eq. 15–16) |
+//! | [`dynamics`] | the unicycle kinematics and the linear-in-feature channel models inside the SMPC (eq. 18–19) |
 //! | [`input_feature`] | forward and inverse input-feature models, identity and learned |
 //! | [`blr`] | the online model: recursive Bayesian linear regression |
 //! | [`model_selection`] | online model selection among several model pairs (eq. 17) |
@@ -26,6 +28,8 @@
 #![deny(missing_docs)]
 
 pub mod blr;
+pub mod chance;
+pub mod dynamics;
 pub mod input_feature;
 pub mod mlp;
 pub mod model_selection;

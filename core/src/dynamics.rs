@@ -1,0 +1,172 @@
+//! The dynamics model inside the SMPC: the unicycle kinematics `h` (paper
+//! eq. 18) and, per channel, the model that is linear in the input feature
+//! (eq. 19), discretised with Euler's method; mean and covariance
+//! propagation by linearisation (Sec. III-A4).
+//!
+//! With the online model's posterior mean weights `w = [w_f, w_ξ]` a channel
+//! steps as `ξ⁺ = ξ + dt·(w_f·a + w_ξ·ξ)`, i.e. `ξ⁺ = α ξ + β a` with
+//! `α = 1 + dt·w_ξ` and `β = dt·w_f`: exactly linear in the input feature
+//! `a`, which is why the SMPC can optimise `a` without ever evaluating a
+//! network. Only the kinematics need linearising.
+//!
+//! The state vector order used by every Jacobian here is
+//! `[x, y, θ, v, ω]`.
+//!
+//! ```
+//! use infeat::dynamics::{ChannelLinear, Unicycle};
+//! use infeat::{Pose, State, Twist};
+//!
+//! let model = Unicycle {
+//!     dt: 0.1,
+//!     channels: [ChannelLinear::new(1.0, -1.0), ChannelLinear::new(1.0, -1.0)],
+//! };
+//! let s = State { pose: Pose::default(), twist: Twist { v: 1.0, omega: 0.0 } };
+//! // A feature equal to the speed keeps the speed constant: v' = a − v = 0.
+//! let next = model.step(&s, [1.0, 0.0]);
+//! assert!((next.twist.v - 1.0).abs() < 1e-12);
+//! assert!((next.pose.x - 0.1).abs() < 1e-12);
+//! ```
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::scalar::{cos, sin};
+use crate::{Pose, Scalar, State, Twist};
+
+/// Length of the state vector `[x, y, θ, v, ω]`.
+pub const STATE_DIM: usize = 5;
+
+/// State covariance in the order `[x, y, θ, v, ω]`.
+pub type StateCovariance<T> = SMatrix<T, STATE_DIM, STATE_DIM>;
+
+/// One channel's continuous-time model `ξ' = w_f·a + w_ξ·ξ` (eq. 19 without
+/// the noise term), with the online model's posterior mean weights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChannelLinear<T> {
+    /// Weight of the input feature, `w_f`.
+    pub w_feature: T,
+    /// Weight of the channel's own state, `w_ξ`.
+    pub w_state: T,
+}
+
+impl<T: Scalar> ChannelLinear<T> {
+    /// `ξ' = w_feature·a + w_state·ξ`.
+    pub fn new(w_feature: T, w_state: T) -> Self {
+        Self { w_feature, w_state }
+    }
+
+    /// The weights as the regressor order of the online model, `[w_f, w_ξ]`.
+    pub fn from_weights(w: &SVector<T, 2>) -> Self {
+        Self::new(w[0], w[1])
+    }
+
+    /// `(α, β)` of the discrete step `ξ⁺ = α ξ + β a` at sample time `dt`.
+    #[inline]
+    pub fn discrete(&self, dt: T) -> (T, T) {
+        (T::ONE + dt * self.w_state, dt * self.w_feature)
+    }
+
+    /// The time derivative `ξ'` for feature `a` at `ξ`.
+    #[inline]
+    pub fn rate(&self, xi: T, a: T) -> T {
+        self.w_feature * a + self.w_state * xi
+    }
+
+    /// The feature that holds `ξ` where it is (`ξ' = 0`), if the feature
+    /// weight is not negligible.
+    pub fn holding_feature(&self, xi: T) -> Option<T> {
+        (self.w_feature.abs() > T::EPSILON).then(|| -self.w_state * xi / self.w_feature)
+    }
+}
+
+/// Euler-discretised unicycle with one linear-in-feature model per channel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Unicycle<T> {
+    /// Sample time, s.
+    pub dt: T,
+    /// Speed and turn-rate channel models, in [`crate::Channel`] order.
+    pub channels: [ChannelLinear<T>; 2],
+}
+
+impl<T: Scalar> Unicycle<T> {
+    /// Mean one-step prediction for input features `a = [a_v, a_ω]`.
+    pub fn step(&self, s: &State<T>, a: [T; 2]) -> State<T> {
+        let dt = self.dt;
+        let Pose { x, y, theta } = s.pose;
+        let Twist { v, omega } = s.twist;
+        State {
+            pose: Pose {
+                x: x + dt * v * cos(theta),
+                y: y + dt * v * sin(theta),
+                theta: theta + dt * omega,
+            },
+            twist: Twist {
+                v: v + dt * self.channels[0].rate(v, a[0]),
+                omega: omega + dt * self.channels[1].rate(omega, a[1]),
+            },
+        }
+    }
+
+    /// Jacobian of [`Unicycle::step`] with respect to the state.
+    pub fn state_jacobian(&self, s: &State<T>) -> StateCovariance<T> {
+        let dt = self.dt;
+        let (c, sn) = (cos(s.pose.theta), sin(s.pose.theta));
+        let v = s.twist.v;
+        let mut j = StateCovariance::<T>::identity();
+        j[(0, 2)] = -dt * v * sn;
+        j[(0, 3)] = dt * c;
+        j[(1, 2)] = dt * v * c;
+        j[(1, 3)] = dt * sn;
+        j[(2, 4)] = dt;
+        j[(3, 3)] = self.channels[0].discrete(dt).0;
+        j[(4, 4)] = self.channels[1].discrete(dt).0;
+        j
+    }
+
+    /// Jacobian of [`Unicycle::step`] with respect to the features
+    /// (constant: the model is linear in them).
+    pub fn feature_jacobian(&self) -> SMatrix<T, STATE_DIM, 2> {
+        let mut j = SMatrix::<T, STATE_DIM, 2>::zeros();
+        j[(3, 0)] = self.channels[0].discrete(self.dt).1;
+        j[(4, 1)] = self.channels[1].discrete(self.dt).1;
+        j
+    }
+
+    /// Covariance after one step, linearised about `s`: `A Σ Aᵀ + Q` where
+    /// `Q` holds the channels' one-step predictive variances of `ξ'`
+    /// (`noise = [var v', var ω']`) scaled by `dt²`.
+    pub fn propagate_covariance(&self, s: &State<T>, cov: &mut StateCovariance<T>, noise: [T; 2]) {
+        let a = self.state_jacobian(s);
+        *cov = a * *cov * a.transpose();
+        let dt2 = self.dt * self.dt;
+        cov[(3, 3)] += dt2 * noise[0];
+        cov[(4, 4)] += dt2 * noise[1];
+        // Rounding makes `A Σ Aᵀ` drift off symmetry over a long horizon.
+        for r in 0..STATE_DIM {
+            for c in 0..r {
+                let m = (cov[(r, c)] + cov[(c, r)]) * T::of(0.5);
+                cov[(r, c)] = m;
+                cov[(c, r)] = m;
+            }
+        }
+    }
+}
+
+/// The state as the vector `[x, y, θ, v, ω]`.
+pub fn state_vector<T: Scalar>(s: &State<T>) -> SVector<T, STATE_DIM> {
+    SVector::<T, STATE_DIM>::from([s.pose.x, s.pose.y, s.pose.theta, s.twist.v, s.twist.omega])
+}
+
+/// The state from the vector `[x, y, θ, v, ω]`.
+pub fn state_from_vector<T: Scalar>(v: &SVector<T, STATE_DIM>) -> State<T> {
+    State {
+        pose: Pose {
+            x: v[0],
+            y: v[1],
+            theta: v[2],
+        },
+        twist: Twist {
+            v: v[3],
+            omega: v[4],
+        },
+    }
+}
