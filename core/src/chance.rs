@@ -40,7 +40,7 @@ fn gaussian_quantile_f64(p: f64) -> f64 {
         -3.969683028665376e+01,
         2.209460984245205e+02,
         -2.759285104469687e+02,
-        1.383577518672690e+02,
+        1.38357751867269e+02,
         -3.066479806614716e+01,
         2.506628277459239e+00,
     ];
@@ -96,7 +96,7 @@ fn gaussian_quantile_f64(p: f64) -> f64 {
 pub fn student_t_quantile<T: Scalar>(p: T, nu: T) -> T {
     let z = gaussian_quantile_f64(p.to_f64());
     let nu = nu.to_f64();
-    if !(nu < 1e12) {
+    if nu.is_nan() || nu >= 1e12 {
         return T::of(z);
     }
     let n = nu.max(1.0);
