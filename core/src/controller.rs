@@ -1,0 +1,393 @@
+//! The per-sample controller: the whole of the paper's Fig. 2 in one call.
+//!
+//! [`Controller::step`] runs, once per sample and in this order:
+//!
+//! 1. **online model update** — the transition observed since the last
+//!    sample, `ξ' ≈ (ξ_k − ξ_{k−1})/dt`, is scored by every candidate's
+//!    predictive density and then learned by every candidate that adapts
+//!    (all candidates adapt, active or not: Sec. III-B);
+//! 2. **model selection** — every `period` samples the posterior over the
+//!    candidates is evaluated (eq. 17) and the active model may switch;
+//! 3. **SMPC** over the active model's input features ([`crate::smpc`]);
+//! 4. **inverse** — the first planned feature of each channel becomes a
+//!    command through the active model's inverse input-feature model;
+//! 5. **command limits** — the command is clamped into the limits.
+//!
+//! The paper's four variants are configurations of it:
+//!
+//! | variant | candidates |
+//! | --- | --- |
+//! | BLR | one: identity pair, adapting |
+//! | DNN | one: learned pair, frozen (`adapt = false`) |
+//! | BLR-DNN | one: learned pair, adapting |
+//! | MM | two: identity and learned pairs, both adapting, selected online |
+//!
+//! It always returns a command within limits: when the measurement is not
+//! finite or the SMPC fails, it follows the shifted previous plan, and when
+//! that runs out it ramps the command down to a controlled stop.
+
+use nalgebra::SVector;
+
+use crate::blr::RecursiveBlr;
+use crate::dynamics::StateCovariance;
+use crate::input_feature::{FeatureModel, InputFeatureModel, Inversion};
+use crate::model_selection::{ModelSelector, SelectorConfig, Switch};
+use crate::path::Path;
+use crate::smpc::{Plan, Smpc, SmpcConfig, SmpcError, SmpcInfo, SmpcInput};
+use crate::{Interval, Scalar, State, Twist};
+
+/// One candidate model: an input-feature model pair per channel with its
+/// own online model per channel.
+#[derive(Debug, Clone)]
+pub struct CandidateModel<T: Scalar> {
+    /// Speed and turn-rate input-feature model pairs.
+    pub features: [FeatureModel<T>; 2],
+    /// Speed and turn-rate online models (regressor `[ξ'^f, ξ]`).
+    pub online: [RecursiveBlr<T, 2>; 2],
+    /// Whether the online models learn (`false`: the paper's DNN variant).
+    pub adapt: bool,
+}
+
+/// Configuration of the controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerConfig<T> {
+    /// The SMPC (its `dt` is the sample time).
+    pub smpc: SmpcConfig<T>,
+    /// Limits of `[v_cmd, ω_cmd]`.
+    pub command_limits: [Interval<T>; 2],
+    /// Online model selection.
+    pub selection: SelectorConfig<T>,
+    /// Standard deviations of the measured `[x, y, θ, v, ω]`.
+    pub measurement_std: [T; 5],
+    /// Rates at which a controlled stop ramps `[v_cmd, ω_cmd]` to zero, per s.
+    pub stop_rate: [T; 2],
+}
+
+/// The command sent to the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command<T> {
+    /// Speed command, m/s.
+    pub v: T,
+    /// Turn-rate command, rad/s.
+    pub omega: T,
+}
+
+/// How the command of a step was made.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StepMode {
+    /// From this sample's SMPC plan.
+    Optimal,
+    /// From the previous plan, `n` samples old (the SMPC failed or the
+    /// measurement was not finite).
+    Fallback(u8),
+    /// Ramping down to a stop: no usable plan left.
+    Stopping,
+    /// The end of the path is reached: stopped there.
+    Finished,
+}
+
+/// Everything a step did, for logs and diagnostics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepReport<T> {
+    /// The command to apply now (always within the limits).
+    pub command: Command<T>,
+    /// How it was made.
+    pub mode: StepMode,
+    /// Index of the active candidate after this step's selection.
+    pub active: usize,
+    /// A model switch made at this step.
+    pub switched: Option<Switch<T>>,
+    /// The SMPC's report, when it ran.
+    pub smpc: Option<SmpcInfo<T>>,
+    /// Why the SMPC did not give a plan, when it failed.
+    pub smpc_error: Option<SmpcError>,
+    /// The planned first features `[a_v, a_ω]` that the command realises.
+    pub features: [T; 2],
+    /// Inverse residuals `f(f⁻¹(a)) − a` per channel.
+    pub inversion_residual: [T; 2],
+    /// Path progress, m.
+    pub progress: T,
+    /// Signed lateral error, m.
+    pub lateral_error: T,
+    /// The active candidate's log predictive density of the last
+    /// transition (0 on the first step).
+    pub log_likelihood: T,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Previous<T> {
+    twist: Twist<T>,
+    command: [T; 2],
+}
+
+/// The per-sample controller with `M` candidate models, a selection window
+/// of `W` samples, an SMPC of horizon `H` (`Z = 2H`, `C = 3H`) and a path of
+/// up to `P` waypoints.
+#[derive(Debug, Clone)]
+pub struct Controller<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, const C: usize, const P: usize> {
+    config: ControllerConfig<T>,
+    candidates: [CandidateModel<T>; M],
+    selector: ModelSelector<T, M, W>,
+    smpc: Smpc<T, H, Z, C>,
+    path: Path<T, P>,
+    previous: Option<Previous<T>>,
+    previous_rate: [T; 2],
+    progress: T,
+    /// Samples since the stored plan was made.
+    plan_age: u8,
+    finished: bool,
+}
+
+/// The paper's sizes: horizon 30, a 2 s selection window at 10 Hz, paths of
+/// up to 256 waypoints.
+pub type PaperController<T, const M: usize> = Controller<T, M, 20, 30, 60, 90, 256>;
+
+/// Why a controller could not be built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ControllerError {
+    /// The SMPC configuration is invalid.
+    Smpc(SmpcError),
+    /// The selection configuration is invalid.
+    Selection,
+    /// A command limit or noise figure is not finite or out of range.
+    InvalidConfig(&'static str),
+}
+
+impl core::fmt::Display for ControllerError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ControllerError::Smpc(e) => write!(f, "{e}"),
+            ControllerError::Selection => f.write_str("invalid model-selection configuration"),
+            ControllerError::InvalidConfig(why) => write!(f, "invalid controller configuration: {why}"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for ControllerError {}
+
+impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, const C: usize, const P: usize> Controller<T, M, W, H, Z, C, P> {
+    /// A controller following `path` with the given candidates.
+    pub fn new(config: ControllerConfig<T>, candidates: [CandidateModel<T>; M], path: Path<T, P>) -> Result<Self, ControllerError> {
+        for l in &config.command_limits {
+            if Interval::new(l.lo, l.hi).is_none() {
+                return Err(ControllerError::InvalidConfig("command limits must be finite intervals"));
+            }
+        }
+        if !config.measurement_std.iter().all(|s| s.finite() && *s >= T::ZERO) {
+            return Err(ControllerError::InvalidConfig("measurement std must be finite and >= 0"));
+        }
+        if !config.stop_rate.iter().all(|s| s.finite() && *s > T::ZERO) {
+            return Err(ControllerError::InvalidConfig("stop rates must be finite and > 0"));
+        }
+        let smpc = Smpc::new(config.smpc).map_err(ControllerError::Smpc)?;
+        let selector = ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
+        Ok(Self {
+            config,
+            candidates,
+            selector,
+            smpc,
+            path,
+            previous: None,
+            previous_rate: [T::ZERO; 2],
+            progress: T::ZERO,
+            plan_age: 0,
+            finished: false,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ControllerConfig<T> {
+        &self.config
+    }
+
+    /// The candidates, with their current online models.
+    pub fn candidates(&self) -> &[CandidateModel<T>; M] {
+        &self.candidates
+    }
+
+    /// Index of the active candidate.
+    pub fn active(&self) -> usize {
+        self.selector.active()
+    }
+
+    /// The model selector (posterior probabilities).
+    pub fn selector(&self) -> &ModelSelector<T, M, W> {
+        &self.selector
+    }
+
+    /// The path being followed.
+    pub fn path(&self) -> &Path<T, P> {
+        &self.path
+    }
+
+    /// The last SMPC plan.
+    pub fn plan(&self) -> Option<&Plan<T, H>> {
+        self.smpc.plan()
+    }
+
+    /// Path progress at the last step, m.
+    pub fn progress(&self) -> T {
+        self.progress
+    }
+
+    /// Runs one sample on the measured state and returns the command.
+    pub fn step(&mut self, measured: &State<T>) -> StepReport<T> {
+        let dt = self.config.smpc.dt;
+        let mut report = StepReport {
+            command: Command::default(),
+            mode: StepMode::Stopping,
+            active: self.selector.active(),
+            switched: None,
+            smpc: None,
+            smpc_error: None,
+            features: [T::ZERO; 2],
+            inversion_residual: [T::ZERO; 2],
+            progress: self.progress,
+            lateral_error: T::ZERO,
+            log_likelihood: T::ZERO,
+        };
+        if !measured.is_finite() {
+            report.smpc_error = Some(SmpcError::InvalidInput);
+            self.fallback(measured, &mut report);
+            return report;
+        }
+
+        // 1–2: learn the last transition, then select.
+        if let Some(prev) = self.previous {
+            let rate = [(measured.twist.v - prev.twist.v) / dt, (measured.twist.omega - prev.twist.omega) / dt];
+            let mut loglik = [T::ZERO; M];
+            for (j, cand) in self.candidates.iter_mut().enumerate() {
+                for c in 0..2 {
+                    let xi_c = if c == 0 { prev.twist.v } else { prev.twist.omega };
+                    let f = cand.features[c].feature(&prev.twist, prev.command[c]);
+                    let phi = SVector::<T, 2>::new(f, xi_c);
+                    let lp = cand.online[c].log_predictive(&phi, rate[c]);
+                    loglik[j] += lp;
+                    if cand.adapt {
+                        // A rejected (non-finite) sample leaves the model as it was.
+                        let _ = cand.online[c].update(&phi, rate[c]);
+                    }
+                }
+            }
+            report.log_likelihood = loglik[self.selector.active()];
+            if let Some(sw) = self.selector.observe(&loglik) {
+                report.switched = Some(sw);
+                // The old plan's features belong to the other model.
+                self.smpc.reset();
+            }
+            self.previous_rate = rate;
+        }
+        report.active = self.selector.active();
+
+        let proj = self.path.project([measured.pose.x, measured.pose.y], self.progress, self.config.smpc.progress_window);
+        self.progress = proj.s;
+        report.progress = proj.s;
+        report.lateral_error = proj.contouring;
+        let at_end = self.path.length() - proj.s < T::of(0.05) || self.finished;
+        if at_end && measured.twist.v.abs() < T::of(0.05) {
+            self.finished = true;
+        }
+        if self.finished {
+            report.mode = StepMode::Finished;
+            self.stop(measured, &mut report);
+            return report;
+        }
+
+        // 3: SMPC over the active model's features.
+        let active = self.selector.active();
+        let limits = self.config.command_limits;
+        let cand = &self.candidates[active];
+        let bounds = [cand.features[0].reachable(&measured.twist, &limits[0]), cand.features[1].reachable(&measured.twist, &limits[1])];
+        let input = SmpcInput {
+            state: *measured,
+            covariance: self.measurement_covariance(),
+            previous_rate: self.previous_rate,
+            channels: [&cand.online[0], &cand.online[1]],
+            feature_bounds: bounds,
+            progress: self.progress,
+        };
+        match self.smpc.solve(&self.path, &input) {
+            Ok(info) => {
+                report.smpc = Some(info);
+                self.plan_age = 0;
+                report.mode = StepMode::Optimal;
+                self.command_from_plan(measured, 0, &mut report);
+            }
+            Err(e) => {
+                report.smpc_error = Some(e);
+                self.fallback(measured, &mut report);
+            }
+        }
+        report
+    }
+
+    fn measurement_covariance(&self) -> StateCovariance<T> {
+        let mut cov = StateCovariance::<T>::zeros();
+        for (i, s) in self.config.measurement_std.iter().enumerate() {
+            cov[(i, i)] = *s * *s;
+        }
+        cov
+    }
+
+    /// Inverts the plan's feature at `index` into the command.
+    fn command_from_plan(&mut self, measured: &State<T>, index: usize, report: &mut StepReport<T>) {
+        let Some(plan) = self.smpc.plan() else {
+            self.stop(measured, report);
+            return;
+        };
+        let cand = &self.candidates[self.selector.active()];
+        let mut cmd = [T::ZERO; 2];
+        for c in 0..2 {
+            let a = plan.features[c][index.min(H - 1)];
+            let inv: Inversion<T> = cand.features[c].command(&measured.twist, a, &self.config.command_limits[c]);
+            cmd[c] = self.config.command_limits[c].clamp(inv.command);
+            report.features[c] = a;
+            report.inversion_residual[c] = inv.residual;
+        }
+        self.apply(measured, cmd, report);
+    }
+
+    /// The shifted previous plan while one is left, then a controlled stop.
+    fn fallback(&mut self, measured: &State<T>, report: &mut StepReport<T>) {
+        self.plan_age = self.plan_age.saturating_add(1);
+        let age = usize::from(self.plan_age);
+        if self.smpc.plan().is_some() && age < H && measured.is_finite() {
+            report.mode = StepMode::Fallback(self.plan_age);
+            self.command_from_plan(measured, age, report);
+        } else {
+            report.mode = StepMode::Stopping;
+            self.stop(measured, report);
+        }
+    }
+
+    /// Ramps the last command towards zero.
+    fn stop(&mut self, measured: &State<T>, report: &mut StepReport<T>) {
+        let dt = self.config.smpc.dt;
+        let last = self.previous.map(|p| p.command).unwrap_or([T::ZERO; 2]);
+        let mut cmd = [T::ZERO; 2];
+        for c in 0..2 {
+            let step = self.config.stop_rate[c] * dt;
+            let x = last[c];
+            cmd[c] = self.config.command_limits[c].clamp(if x > step {
+                x - step
+            } else if x < -step {
+                x + step
+            } else {
+                T::ZERO
+            });
+        }
+        self.apply(measured, cmd, report);
+    }
+
+    fn apply(&mut self, measured: &State<T>, cmd: [T; 2], report: &mut StepReport<T>) {
+        report.command = Command { v: cmd[0], omega: cmd[1] };
+        if measured.is_finite() {
+            self.previous = Some(Previous { twist: measured.twist, command: cmd });
+        } else {
+            // Without a finite measurement the transition to the next one
+            // cannot be learned.
+            self.previous = None;
+        }
+    }
+}

@@ -1,0 +1,832 @@
+//! Stochastic MPC over input features (paper Sec. III-A4, eq. 11–16 and
+//! 24–25).
+//!
+//! The decision variables are the mean input features of both channels over
+//! the horizon, `z = [a_v,0 … a_v,H−1, a_ω,0 … a_ω,H−1]`, never the commands:
+//! the learned networks do not enter the optimisation. Given the online
+//! model's weights, speed and turn rate are exactly linear in `z`
+//! ([`crate::dynamics`]); only the unicycle kinematics are linearised, about
+//! the current guess, and the problem is re-linearised a few times per
+//! sample (default 3), each pass warm-started from the last.
+//!
+//! Each pass condenses a dense QP in the feature *step* `δ = z − z̄` and
+//! solves it with [`DenseQp`]:
+//!
+//! * cost (eq. 24–25): contouring and lag error, heading error, speed and
+//!   turn-rate error against the path's speed reference, acceleration and
+//!   jerk of `ξ` by finite differences, with a terminal weight on the last
+//!   step. No term penalises the feature itself, so every candidate model
+//!   sees the same cost;
+//! * contouring control (the paper's ref. [36]): each horizon step's
+//!   reference point is the projection of the *planned* position onto the
+//!   path, searched forward from the previous step's, so the reference
+//!   advances with the planned progress, not with the clock;
+//! * chance constraints (eq. 15–16) on lateral error, speed and turn rate,
+//!   tightened by `q·σ` with `σ` from covariance propagation through the
+//!   linearised model and `q` from [`crate::chance`]; they are soft with an
+//!   exact `ℓ1` penalty so the QP is always feasible;
+//! * bounds on the features from the command limits at the current state
+//!   (the reachable-feature interval of [`crate::input_feature`]), so the
+//!   commands the inverse produces stay within limits.
+//!
+//! A backtracking line search on the true nonlinear cost (with the soft
+//! constraint penalty as an exact merit function) accepts a pass's step only
+//! if it does not raise the cost, so the plan after the re-linearisations is
+//! never worse than its warm start.
+//!
+//! Condensing exploits the structure: the speed, turn-rate, acceleration,
+//! jerk and heading terms depend on `z` through matrices fixed for the whole
+//! sample (the channels are linear), so their Hessian block is built once
+//! per sample; only the position rows change with the linearisation point.
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::blr::RecursiveBlr;
+use crate::chance::tightening;
+use crate::dynamics::{ChannelLinear, StateCovariance, Unicycle};
+use crate::path::{Path, SpeedProfile};
+use crate::qp::{DenseQp, QpSettings, QpStatus};
+use crate::scalar::{cos, sin, sqrt, wrap_angle};
+use crate::{Interval, Scalar, State};
+
+/// Weights of the SMPC cost (eq. 24–25). All must be finite and `≥ 0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CostWeights<T> {
+    /// Contouring (lateral) error, 1/m².
+    pub contouring: T,
+    /// Lag (along-path) error, 1/m².
+    pub lag: T,
+    /// Heading error against the path tangent, 1/rad².
+    pub heading: T,
+    /// Speed error against the path's speed reference.
+    pub speed: T,
+    /// Turn-rate error against `v_ref·κ`.
+    pub turn_rate: T,
+    /// Acceleration `ξ'` of `[v, ω]` (`R_ξ'`, diagonal).
+    pub accel: [T; 2],
+    /// Jerk `ξ''` of `[v, ω]` (`R_ξ''`, diagonal).
+    pub jerk: [T; 2],
+    /// Multiplier of the state terms at the last horizon step (`ℓ_f`).
+    pub terminal: T,
+}
+
+/// State constraints held with probability `≥ 1 − ε` (eq. 15–16).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateLimits<T> {
+    /// Largest admissible lateral (contouring) error, m.
+    pub lateral: T,
+    /// Admissible speed, m/s.
+    pub speed: Interval<T>,
+    /// Admissible turn rate, rad/s.
+    pub turn_rate: Interval<T>,
+    /// Violation probability per constraint and step.
+    pub epsilon: T,
+    /// Exact-penalty price per unit of violation of a tightened constraint.
+    pub soft_penalty: T,
+}
+
+/// Configuration of the SMPC.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmpcConfig<T> {
+    /// Sample time, s.
+    pub dt: T,
+    /// Linearisation passes per sample (paper: 3).
+    pub relinearisations: u8,
+    /// Cost weights.
+    pub weights: CostWeights<T>,
+    /// Chance constraints.
+    pub limits: StateLimits<T>,
+    /// Speed reference along the path.
+    pub speed_profile: SpeedProfile<T>,
+    /// How far ahead of the previous step's progress the projection of a
+    /// planned position is searched, m.
+    pub progress_window: T,
+    /// Settings of the QP solver.
+    pub qp: QpSettings<T>,
+}
+
+impl<T: Scalar> Default for SmpcConfig<T> {
+    fn default() -> Self {
+        let f = T::of;
+        Self {
+            dt: f(0.1),
+            relinearisations: 3,
+            weights: CostWeights {
+                contouring: f(20.0),
+                lag: f(2.0),
+                heading: f(2.0),
+                speed: f(2.0),
+                turn_rate: f(0.2),
+                accel: [f(0.5), f(0.5)],
+                jerk: [f(0.02), f(0.02)],
+                terminal: f(5.0),
+            },
+            limits: StateLimits {
+                lateral: f(0.75),
+                speed: Interval { lo: f(-0.2), hi: f(1.6) },
+                turn_rate: Interval { lo: f(-1.0), hi: f(1.0) },
+                epsilon: f(0.05),
+                soft_penalty: f(200.0),
+            },
+            speed_profile: SpeedProfile::default(),
+            progress_window: f(1.0),
+            qp: QpSettings::default(),
+        }
+    }
+}
+
+impl<T: Scalar> SmpcConfig<T> {
+    /// Checks every field; `Err` names the first bad one.
+    pub fn validate(&self) -> Result<(), SmpcError> {
+        let w = &self.weights;
+        let nonneg = |x: T| x.finite() && x >= T::ZERO;
+        let ok_w = [w.contouring, w.lag, w.heading, w.speed, w.turn_rate, w.accel[0], w.accel[1], w.jerk[0], w.jerk[1], w.terminal]
+            .iter()
+            .all(|&x| nonneg(x));
+        if !ok_w {
+            return Err(SmpcError::InvalidConfig("weights must be finite and >= 0"));
+        }
+        if !(self.dt.finite() && self.dt > T::ZERO) {
+            return Err(SmpcError::InvalidConfig("dt must be finite and > 0"));
+        }
+        if self.relinearisations == 0 {
+            return Err(SmpcError::InvalidConfig("relinearisations must be >= 1"));
+        }
+        let l = &self.limits;
+        if !(l.lateral.finite() && l.lateral > T::ZERO) {
+            return Err(SmpcError::InvalidConfig("lateral limit must be finite and > 0"));
+        }
+        if Interval::new(l.speed.lo, l.speed.hi).is_none() || Interval::new(l.turn_rate.lo, l.turn_rate.hi).is_none() {
+            return Err(SmpcError::InvalidConfig("speed and turn-rate limits must be finite intervals"));
+        }
+        if !(l.epsilon.finite() && l.epsilon > T::ZERO && l.epsilon < T::of(0.5)) {
+            return Err(SmpcError::InvalidConfig("epsilon must be in (0, 0.5)"));
+        }
+        if !(l.soft_penalty.finite() && l.soft_penalty > T::ZERO) {
+            return Err(SmpcError::InvalidConfig("soft penalty must be finite and > 0"));
+        }
+        if !(self.progress_window.finite() && self.progress_window > T::ZERO) {
+            return Err(SmpcError::InvalidConfig("progress window must be finite and > 0"));
+        }
+        Ok(())
+    }
+}
+
+/// Why the SMPC could not produce a plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SmpcError {
+    /// A configuration field is out of range.
+    InvalidConfig(&'static str),
+    /// The measured state, its covariance or a bound is not finite.
+    InvalidInput,
+    /// The first QP failed; the previous plan is kept.
+    Solver(QpStatus),
+}
+
+impl core::fmt::Display for SmpcError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            SmpcError::InvalidConfig(why) => write!(f, "invalid SMPC configuration: {why}"),
+            SmpcError::InvalidInput => f.write_str("non-finite SMPC input"),
+            SmpcError::Solver(s) => write!(f, "QP solver failed: {s:?}"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for SmpcError {}
+
+/// What the SMPC is given at one sample.
+#[derive(Debug, Clone, Copy)]
+pub struct SmpcInput<'a, T: Scalar> {
+    /// Measured (estimated) state.
+    pub state: State<T>,
+    /// Its covariance, order `[x, y, θ, v, ω]`.
+    pub covariance: StateCovariance<T>,
+    /// `ξ'` over the last sample, `[v', ω']`, for the first jerk term.
+    pub previous_rate: [T; 2],
+    /// The active model's online models, speed then turn rate.
+    pub channels: [&'a RecursiveBlr<T, 2>; 2],
+    /// Features reachable within the command limits at the current state.
+    pub feature_bounds: [Interval<T>; 2],
+    /// Path progress (arc length) at the last sample, m.
+    pub progress: T,
+}
+
+/// The optimal plan and the predictions along it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plan<T, const H: usize> {
+    /// Planned input features, `[speed channel, turn-rate channel]`.
+    pub features: [[T; H]; 2],
+    /// Predicted mean state after each step.
+    pub states: [State<T>; H],
+    /// Predicted variance of `[v, ω]` after each step (for M-RMSZ).
+    pub variance: [[T; H]; 2],
+    /// Predicted standard deviation of the lateral error after each step.
+    pub lateral_std: [T; H],
+    /// Path progress of each planned position.
+    pub progress: [T; H],
+}
+
+impl<T: Scalar, const H: usize> Default for Plan<T, H> {
+    fn default() -> Self {
+        Self {
+            features: [[T::ZERO; H]; 2],
+            states: [State::default(); H],
+            variance: [[T::ZERO; H]; 2],
+            lateral_std: [T::ZERO; H],
+            progress: [T::ZERO; H],
+        }
+    }
+}
+
+/// How one sample's optimisation went.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmpcInfo<T> {
+    /// Status of the last QP solved.
+    pub qp_status: QpStatus,
+    /// QP iterations over all passes.
+    pub qp_iterations: u32,
+    /// Passes whose QP was solved.
+    pub passes: u8,
+    /// Passes whose step the line search accepted.
+    pub accepted: u8,
+    /// True cost (merit) of the warm start.
+    pub merit_initial: T,
+    /// True cost (merit) of the returned plan (`≤ merit_initial`).
+    pub merit_final: T,
+    /// Largest predicted violation of a tightened constraint along the plan.
+    pub max_violation: T,
+}
+
+/// Predicted trajectory with its projection on the path.
+#[derive(Debug, Clone, Copy)]
+struct Rollout<T, const H: usize> {
+    states: [State<T>; H],
+    progress: [T; H],
+    contouring: [T; H],
+    lag: [T; H],
+    path_heading: [T; H],
+    speed_ref: [T; H],
+    turn_ref: [T; H],
+}
+
+impl<T: Scalar, const H: usize> Default for Rollout<T, H> {
+    fn default() -> Self {
+        Self {
+            states: [State::default(); H],
+            progress: [T::ZERO; H],
+            contouring: [T::ZERO; H],
+            lag: [T::ZERO; H],
+            path_heading: [T::ZERO; H],
+            speed_ref: [T::ZERO; H],
+            turn_ref: [T::ZERO; H],
+        }
+    }
+}
+
+/// The SMPC and its workspace for horizon `H` (`Z = 2H` decision variables,
+/// `C = 3H` constraint rows; checked at compile time).
+///
+/// About 300 kB in `f64` and half that in `f32` for `H = 30`; keep it in a
+/// `static` or on the heap of the host, never on a small stack.
+#[derive(Debug, Clone)]
+pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
+    config: SmpcConfig<T>,
+    qp: DenseQp<T, Z, C>,
+    /// `∂v_i/∂a_v` (row `i − 1` ↔ state `i`), fixed per sample.
+    gv: SMatrix<T, H, H>,
+    /// `∂ω_i/∂a_ω`.
+    gw: SMatrix<T, H, H>,
+    /// `∂θ_i/∂a_ω`.
+    gth: SMatrix<T, H, H>,
+    /// Scratch for one residual family's Jacobian.
+    scratch: SMatrix<T, H, H>,
+    /// Hessian of the terms fixed per sample.
+    h_fixed: SMatrix<T, Z, Z>,
+    /// Position Jacobians, then reused for the weighted position rows.
+    px: SMatrix<T, H, Z>,
+    py: SMatrix<T, H, Z>,
+    /// Contouring-error rows (unweighted), the lateral constraint rows.
+    jc: SMatrix<T, H, Z>,
+    z: SVector<T, Z>,
+    trial: SVector<T, Z>,
+    guess: Rollout<T, H>,
+    candidate: Rollout<T, H>,
+    sigma: [[T; H]; 3],
+    variance: [[T; H]; 2],
+    plan: Plan<T, H>,
+    has_plan: bool,
+}
+
+/// The paper's horizon: 30 steps of both channels.
+pub type Smpc30<T> = Smpc<T, 30, 60, 90>;
+
+impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
+    const SIZES_MATCH: () = assert!(H >= 2 && Z == 2 * H && C == 3 * H, "Smpc needs Z = 2H and C = 3H");
+
+    /// A controller with the given configuration (validated) and no plan.
+    pub fn new(config: SmpcConfig<T>) -> Result<Self, SmpcError> {
+        #[allow(clippy::let_unit_value)]
+        let () = Self::SIZES_MATCH;
+        config.validate()?;
+        Ok(Self {
+            config,
+            qp: DenseQp::new(),
+            gv: SMatrix::zeros(),
+            gw: SMatrix::zeros(),
+            gth: SMatrix::zeros(),
+            scratch: SMatrix::zeros(),
+            h_fixed: SMatrix::zeros(),
+            px: SMatrix::zeros(),
+            py: SMatrix::zeros(),
+            jc: SMatrix::zeros(),
+            z: SVector::zeros(),
+            trial: SVector::zeros(),
+            guess: Rollout::default(),
+            candidate: Rollout::default(),
+            sigma: [[T::ZERO; H]; 3],
+            variance: [[T::ZERO; H]; 2],
+            plan: Plan::default(),
+            has_plan: false,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SmpcConfig<T> {
+        &self.config
+    }
+
+    /// The last plan, if one was produced since construction or [`Smpc::reset`].
+    pub fn plan(&self) -> Option<&Plan<T, H>> {
+        self.has_plan.then_some(&self.plan)
+    }
+
+    /// Forgets the plan and the QP's warm start (e.g. after a model switch,
+    /// when the old plan's features mean something else).
+    pub fn reset(&mut self) {
+        self.has_plan = false;
+        self.qp.clear_warm_start();
+    }
+
+    /// Solves one sample: re-linearises `relinearisations` times about the
+    /// shifted previous plan (or a plan holding the current velocities) and
+    /// returns how it went; the plan is then in [`Smpc::plan`].
+    pub fn solve<const P: usize>(&mut self, path: &Path<T, P>, input: &SmpcInput<'_, T>) -> Result<SmpcInfo<T>, SmpcError> {
+        if !input_is_finite(input) {
+            return Err(SmpcError::InvalidInput);
+        }
+        let dt = self.config.dt;
+        let w = [input.channels[0].weights(), input.channels[1].weights()];
+        let model = Unicycle { dt, channels: [ChannelLinear::from_weights(w[0]), ChannelLinear::from_weights(w[1])] };
+        self.build_fixed(&model);
+        self.initial_guess(&model, input);
+
+        let mut info = SmpcInfo {
+            qp_status: QpStatus::Optimal,
+            qp_iterations: 0,
+            passes: 0,
+            accepted: 0,
+            merit_initial: T::ZERO,
+            merit_final: T::ZERO,
+            max_violation: T::ZERO,
+        };
+        let mut merit = T::ZERO;
+        for pass in 0..self.config.relinearisations {
+            // The guess rollout is current: either fresh (pass 0) or the
+            // accepted candidate of the previous pass.
+            if pass == 0 {
+                let z = self.z;
+                let mut r = Rollout::default();
+                self.rollout(&model, path, input, &z, &mut r);
+                self.guess = r;
+                self.propagate_uncertainty(&model, input);
+                merit = self.merit(&self.guess, input);
+                info.merit_initial = merit;
+            }
+            self.build_qp(&model, input);
+            let qi = self.qp.solve(&self.config.qp);
+            info.qp_status = qi.status;
+            info.qp_iterations += u32::from(qi.iterations);
+            let usable = matches!(qi.status, QpStatus::Optimal | QpStatus::IterationLimit) && self.qp.solution().iter().all(|x| x.finite());
+            if !usable {
+                if pass == 0 && !self.has_plan {
+                    return Err(SmpcError::Solver(qi.status));
+                }
+                break;
+            }
+            info.passes += 1;
+            // Backtracking on the true cost: plain Gauss–Newton steps can
+            // overshoot where the kinematics bend.
+            let mut t = T::ONE;
+            let mut accepted = false;
+            for _ in 0..4 {
+                let step = self.qp.solution();
+                for k in 0..Z {
+                    self.trial[k] = self.z[k] + t * step[k];
+                }
+                let trial = self.trial;
+                let mut cand = Rollout::default();
+                self.rollout(&model, path, input, &trial, &mut cand);
+                let m = self.merit(&cand, input);
+                if m <= merit {
+                    self.z = trial;
+                    self.guess = cand;
+                    merit = m;
+                    accepted = true;
+                    break;
+                }
+                t *= T::of(0.5);
+            }
+            if !accepted {
+                break;
+            }
+            info.accepted += 1;
+            self.propagate_uncertainty(&model, input);
+        }
+        info.merit_final = merit;
+        info.max_violation = self.max_violation(&self.guess);
+        self.store_plan();
+        Ok(info)
+    }
+
+    /// `∂v/∂a_v`, `∂ω/∂a_ω`, `∂θ/∂a_ω` and the Hessian of every term that
+    /// does not depend on the linearisation point.
+    fn build_fixed(&mut self, model: &Unicycle<T>) {
+        let dt = self.config.dt;
+        for (c, g) in [(0usize, &mut self.gv), (1, &mut self.gw)] {
+            let (alpha, beta) = model.channels[c].discrete(dt);
+            g.fill(T::ZERO);
+            // Row r is state r+1: ∂ξ_{r+1}/∂a_j = α^{r−j} β for j ≤ r.
+            for j in 0..H {
+                let mut coef = beta;
+                for r in j..H {
+                    g[(r, j)] = coef;
+                    coef *= alpha;
+                }
+            }
+        }
+        // θ_{i} = θ_0 + dt Σ_{l<i} ω_l with ω_0 fixed: row r (state r+1) sums ω rows < r.
+        self.gth.fill(T::ZERO);
+        for r in 1..H {
+            for j in 0..H {
+                self.gth[(r, j)] = self.gth[(r - 1, j)] + dt * self.gw[(r - 1, j)];
+            }
+        }
+
+        self.h_fixed.fill(T::ZERO);
+        let wts = self.config.weights;
+        let term = wts.terminal;
+        for c in 0..2 {
+            let off = c * H;
+            let w_track = if c == 0 { wts.speed } else { wts.turn_rate };
+            // Speed / turn-rate error rows: √w·G.
+            let g = if c == 0 { self.gv } else { self.gw };
+            for r in 0..H {
+                let s = sqrt(w_track * if r + 1 == H { term } else { T::ONE });
+                for j in 0..H {
+                    self.scratch[(r, j)] = s * g[(r, j)];
+                }
+            }
+            self.add_block(off);
+            // Acceleration rows: acc_i = w_f a_i + w_ξ ξ_i (ξ_0 fixed).
+            let ch = model.channels[c];
+            self.accel_jacobian(&g, ch);
+            let acc = self.scratch;
+            let s = sqrt(wts.accel[c]);
+            self.scratch *= s;
+            self.add_block(off);
+            // Jerk rows: (acc_i − acc_{i−1}) / dt with acc_{−1} fixed.
+            let sj = sqrt(wts.jerk[c]) / dt;
+            for r in 0..H {
+                for j in 0..H {
+                    let prev = if r == 0 { T::ZERO } else { acc[(r - 1, j)] };
+                    self.scratch[(r, j)] = sj * (acc[(r, j)] - prev);
+                }
+            }
+            self.add_block(off);
+        }
+        // Heading rows depend only on the turn-rate features.
+        for r in 0..H {
+            let s = sqrt(wts.heading * if r + 1 == H { term } else { T::ONE });
+            for j in 0..H {
+                self.scratch[(r, j)] = s * self.gth[(r, j)];
+            }
+        }
+        self.add_block(H);
+    }
+
+    /// `∂acc_i/∂a` of one channel into the scratch matrix.
+    fn accel_jacobian(&mut self, g: &SMatrix<T, H, H>, ch: ChannelLinear<T>) {
+        self.scratch.fill(T::ZERO);
+        for r in 0..H {
+            self.scratch[(r, r)] = ch.w_feature;
+            if r > 0 {
+                for j in 0..H {
+                    self.scratch[(r, j)] += ch.w_state * g[(r - 1, j)];
+                }
+            }
+        }
+    }
+
+    /// `h_fixed[off.., off..] += scratchᵀ scratch`.
+    fn add_block(&mut self, off: usize) {
+        let mut blk = self.h_fixed.fixed_view_mut::<H, H>(off, off);
+        blk.gemm_tr(T::ONE, &self.scratch, &self.scratch, T::ONE);
+    }
+
+    /// Shifted previous plan, or features that hold the current velocities.
+    fn initial_guess(&mut self, model: &Unicycle<T>, input: &SmpcInput<'_, T>) {
+        for c in 0..2 {
+            let b = input.feature_bounds[c];
+            if self.has_plan {
+                for i in 0..H {
+                    let src = if i + 1 < H { i + 1 } else { H - 1 };
+                    self.z[c * H + i] = b.clamp(self.plan.features[c][src]);
+                }
+            } else {
+                let xi = if c == 0 { input.state.twist.v } else { input.state.twist.omega };
+                let hold = model.channels[c].holding_feature(xi).unwrap_or(T::ZERO);
+                for i in 0..H {
+                    self.z[c * H + i] = b.clamp(hold);
+                }
+            }
+        }
+    }
+
+    /// Mean rollout of features `z` with its projection on the path.
+    fn rollout<const P: usize>(&self, model: &Unicycle<T>, path: &Path<T, P>, input: &SmpcInput<'_, T>, z: &SVector<T, Z>, out: &mut Rollout<T, H>) {
+        let mut s = input.state;
+        let mut hint = input.progress;
+        for i in 0..H {
+            s = model.step(&s, [z[i], z[H + i]]);
+            out.states[i] = s;
+            let p = path.project([s.pose.x, s.pose.y], hint, self.config.progress_window);
+            hint = p.s;
+            out.progress[i] = p.s;
+            out.contouring[i] = p.contouring;
+            out.lag[i] = p.lag;
+            out.path_heading[i] = p.point.heading;
+            let v_ref = self.config.speed_profile.speed_ref(path, p.s);
+            out.speed_ref[i] = v_ref;
+            out.turn_ref[i] = v_ref * p.point.curvature;
+        }
+    }
+
+    /// Covariance along the guess: lateral, speed and turn-rate standard
+    /// deviations after each step.
+    fn propagate_uncertainty(&mut self, model: &Unicycle<T>, input: &SmpcInput<'_, T>) {
+        let mut cov = input.covariance;
+        let mut prev = input.state;
+        for i in 0..H {
+            let mut noise = [T::ZERO; 2];
+            for (c, n) in noise.iter_mut().enumerate() {
+                let xi = if c == 0 { prev.twist.v } else { prev.twist.omega };
+                let phi = SVector::<T, 2>::new(self.z[c * H + i], xi);
+                let var = input.channels[c].predict(&phi).variance;
+                *n = if var.finite() && var > T::ZERO { var } else { T::ZERO };
+            }
+            model.propagate_covariance(&prev, &mut cov, noise);
+            let psi = self.guess.path_heading[i];
+            let (nx, ny) = (-sin(psi), cos(psi));
+            let lat = nx * nx * cov[(0, 0)] + T::of(2.0) * nx * ny * cov[(0, 1)] + ny * ny * cov[(1, 1)];
+            self.sigma[0][i] = sqrt(lat.max(T::ZERO));
+            self.sigma[1][i] = sqrt(cov[(3, 3)].max(T::ZERO));
+            self.sigma[2][i] = sqrt(cov[(4, 4)].max(T::ZERO));
+            self.variance[0][i] = cov[(3, 3)];
+            self.variance[1][i] = cov[(4, 4)];
+            prev = self.guess.states[i];
+        }
+    }
+
+    /// Tightened bounds `[lo, hi]` of constraint family `k` at step `i`.
+    fn tightened(&self, k: usize, i: usize, nu: T) -> (T, T) {
+        let l = &self.config.limits;
+        let q = tightening(l.epsilon, nu);
+        let m = q * self.sigma[k][i];
+        let (lo, hi) = match k {
+            0 => (-l.lateral + m, l.lateral - m),
+            1 => (l.speed.lo + m, l.speed.hi - m),
+            _ => (l.turn_rate.lo + m, l.turn_rate.hi - m),
+        };
+        if lo <= hi {
+            (lo, hi)
+        } else {
+            let mid = (lo + hi) * T::of(0.5);
+            (mid, mid)
+        }
+    }
+
+    /// Degrees of freedom for the tightening quantile: the smaller channel's.
+    fn dof(input: &SmpcInput<'_, T>) -> T {
+        let a = input.channels[0].a().min(input.channels[1].a());
+        T::of(2.0) * a
+    }
+
+    /// Condenses the QP in `δ = z − z̄` about the current guess.
+    fn build_qp(&mut self, model: &Unicycle<T>, input: &SmpcInput<'_, T>) {
+        let dt = self.config.dt;
+        let wts = self.config.weights;
+        let term = wts.terminal;
+        // Position Jacobians by the recursion
+        // ∂p_{i+1} = ∂p_i + dt c_i ∂v_i + dt v_i c⊥_i ∂θ_i, with ∂v_0 = ∂θ_0 = 0.
+        self.px.fill(T::ZERO);
+        self.py.fill(T::ZERO);
+        for r in 0..H - 1 {
+            let st = self.guess.states[r];
+            let (c, s) = (cos(st.pose.theta), sin(st.pose.theta));
+            let v = st.twist.v;
+            for j in 0..H {
+                let dv = self.gv[(r, j)];
+                let dth = self.gth[(r, j)];
+                self.px[(r + 1, j)] = self.px[(r, j)] + dt * c * dv;
+                self.py[(r + 1, j)] = self.py[(r, j)] + dt * s * dv;
+                self.px[(r + 1, H + j)] = self.px[(r, H + j)] - dt * v * s * dth;
+                self.py[(r + 1, H + j)] = self.py[(r, H + j)] + dt * v * c * dth;
+            }
+        }
+        // Contouring rows (n·∂p) and lag rows (t·∂p); px, py become their
+        // weighted copies for the Hessian.
+        for r in 0..H {
+            let psi = self.guess.path_heading[r];
+            let (c, s) = (cos(psi), sin(psi));
+            let wt = if r + 1 == H { term } else { T::ONE };
+            let (sc, sl) = (sqrt(wts.contouring * wt), sqrt(wts.lag * wt));
+            for j in 0..Z {
+                let (x, y) = (self.px[(r, j)], self.py[(r, j)]);
+                let e_c = -s * x + c * y;
+                let e_l = c * x + s * y;
+                self.jc[(r, j)] = e_c;
+                self.px[(r, j)] = sc * e_c;
+                self.py[(r, j)] = sl * e_l;
+            }
+        }
+        self.qp.h.copy_from(&self.h_fixed);
+        self.qp.h.gemm_tr(T::ONE, &self.px, &self.px, T::ONE);
+        self.qp.h.gemm_tr(T::ONE, &self.py, &self.py, T::ONE);
+
+        // Gradient Jᵀ W r̄ over every residual family.
+        let g = &mut self.qp.g;
+        g.fill(T::ZERO);
+        let mut yc = SVector::<T, H>::zeros();
+        let mut yl = SVector::<T, H>::zeros();
+        for r in 0..H {
+            let wt = if r + 1 == H { term } else { T::ONE };
+            yc[r] = sqrt(wts.contouring * wt) * self.guess.contouring[r];
+            yl[r] = sqrt(wts.lag * wt) * self.guess.lag[r];
+        }
+        g.gemv_tr(T::ONE, &self.px, &yc, T::ONE);
+        g.gemv_tr(T::ONE, &self.py, &yl, T::ONE);
+        for c in 0..2 {
+            let ch = model.channels[c];
+            let gm = if c == 0 { &self.gv } else { &self.gw };
+            let w_track = if c == 0 { wts.speed } else { wts.turn_rate };
+            // Tracking residuals and the acceleration / jerk residuals of the guess.
+            let mut y_track = SVector::<T, H>::zeros();
+            let mut y_acc = SVector::<T, H>::zeros();
+            let mut prev_xi = if c == 0 { input.state.twist.v } else { input.state.twist.omega };
+            let mut prev_acc = input.previous_rate[c];
+            let (wa, wj) = (wts.accel[c], wts.jerk[c] / (dt * dt));
+            let mut jerk_w = SVector::<T, H>::zeros();
+            for r in 0..H {
+                let st = self.guess.states[r];
+                let xi = if c == 0 { st.twist.v } else { st.twist.omega };
+                let reference = if c == 0 { self.guess.speed_ref[r] } else { self.guess.turn_ref[r] };
+                let wt = if r + 1 == H { term } else { T::ONE };
+                y_track[r] = w_track * wt * (xi - reference);
+                let acc = (xi - prev_xi) / dt;
+                y_acc[r] = wa * acc;
+                jerk_w[r] = wj * (acc - prev_acc);
+                prev_xi = xi;
+                prev_acc = acc;
+            }
+            // Jerk is D·acc, so its gradient pulls back through Dᵀ.
+            for r in 0..H {
+                let next = if r + 1 < H { jerk_w[r + 1] } else { T::ZERO };
+                y_acc[r] += jerk_w[r] - next;
+            }
+            // acc_r = w_f a_r + w_ξ ξ_r with ∂ξ_r/∂a = row r−1 of G.
+            let mut gb = g.fixed_rows_mut::<H>(c * H);
+            gb.axpy(ch.w_feature, &y_acc, T::ONE);
+            let mut shifted = SVector::<T, H>::zeros();
+            for r in 0..H - 1 {
+                shifted[r] = y_acc[r + 1];
+            }
+            gb.gemv_tr(ch.w_state, gm, &shifted, T::ONE);
+            gb.gemv_tr(T::ONE, gm, &y_track, T::ONE);
+        }
+        let mut yh = SVector::<T, H>::zeros();
+        for r in 0..H {
+            let wt = if r + 1 == H { term } else { T::ONE };
+            let e = wrap_angle(self.guess.states[r].pose.theta - self.guess.path_heading[r]);
+            yh[r] = wts.heading * wt * e;
+        }
+        let mut gw = g.fixed_rows_mut::<H>(H);
+        gw.gemv_tr(T::ONE, &self.gth, &yh, T::ONE);
+
+        // Constraint rows: lateral, speed, turn rate after each step.
+        let nu = Self::dof(input);
+        let rho = self.config.limits.soft_penalty;
+        self.qp.a.fill(T::ZERO);
+        for r in 0..H {
+            for j in 0..Z {
+                self.qp.a[(r, j)] = self.jc[(r, j)];
+            }
+            for j in 0..H {
+                self.qp.a[(H + r, j)] = self.gv[(r, j)];
+                self.qp.a[(2 * H + r, H + j)] = self.gw[(r, j)];
+            }
+            let st = self.guess.states[r];
+            let now = [self.guess.contouring[r], st.twist.v, st.twist.omega];
+            for (k, &value) in now.iter().enumerate() {
+                let (lo, hi) = self.tightened(k, r, nu);
+                self.qp.bl[k * H + r] = lo - value;
+                self.qp.bu[k * H + r] = hi - value;
+                self.qp.soft[k * H + r] = rho;
+            }
+        }
+        for c in 0..2 {
+            let b = input.feature_bounds[c];
+            for i in 0..H {
+                let k = c * H + i;
+                self.qp.lb[k] = b.lo - self.z[k];
+                self.qp.ub[k] = b.hi - self.z[k];
+            }
+        }
+        // The sizes are the const capacities, which cannot fail.
+        let _ = self.qp.set_dims(Z, C);
+    }
+
+    /// True cost of a rollout (eq. 24–25) plus the exact penalty of the
+    /// tightened constraints, with the current uncertainty.
+    fn merit(&self, r: &Rollout<T, H>, input: &SmpcInput<'_, T>) -> T {
+        let dt = self.config.dt;
+        let w = &self.config.weights;
+        let half = T::of(0.5);
+        let mut cost = T::ZERO;
+        let mut prev = input.state.twist;
+        let mut prev_acc = input.previous_rate;
+        for i in 0..H {
+            let s = r.states[i];
+            let wt = if i + 1 == H { w.terminal } else { T::ONE };
+            let e_h = wrap_angle(s.pose.theta - r.path_heading[i]);
+            let e_v = s.twist.v - r.speed_ref[i];
+            let e_w = s.twist.omega - r.turn_ref[i];
+            cost += wt * (w.contouring * r.contouring[i] * r.contouring[i] + w.lag * r.lag[i] * r.lag[i] + w.heading * e_h * e_h + w.speed * e_v * e_v + w.turn_rate * e_w * e_w);
+            let acc = [(s.twist.v - prev.v) / dt, (s.twist.omega - prev.omega) / dt];
+            for c in 0..2 {
+                let jerk = (acc[c] - prev_acc[c]) / dt;
+                cost += w.accel[c] * acc[c] * acc[c] + w.jerk[c] * jerk * jerk;
+            }
+            prev = s.twist;
+            prev_acc = acc;
+        }
+        half * cost + self.config.limits.soft_penalty * self.total_violation(r, input)
+    }
+
+    fn total_violation(&self, r: &Rollout<T, H>, input: &SmpcInput<'_, T>) -> T {
+        let nu = Self::dof(input);
+        let mut v = T::ZERO;
+        for i in 0..H {
+            let s = r.states[i];
+            for (k, value) in [r.contouring[i], s.twist.v, s.twist.omega].into_iter().enumerate() {
+                let (lo, hi) = self.tightened(k, i, nu);
+                v += (value - hi).max(T::ZERO) + (lo - value).max(T::ZERO);
+            }
+        }
+        v
+    }
+
+    fn max_violation(&self, r: &Rollout<T, H>) -> T {
+        let l = &self.config.limits;
+        let mut v = T::ZERO;
+        for i in 0..H {
+            let s = r.states[i];
+            v = v.max(r.contouring[i].abs() - l.lateral);
+            v = v.max(s.twist.v - l.speed.hi).max(l.speed.lo - s.twist.v);
+            v = v.max(s.twist.omega - l.turn_rate.hi).max(l.turn_rate.lo - s.twist.omega);
+        }
+        v
+    }
+
+    fn store_plan(&mut self) {
+        for c in 0..2 {
+            for i in 0..H {
+                self.plan.features[c][i] = self.z[c * H + i];
+                self.plan.variance[c][i] = self.variance[c][i];
+            }
+        }
+        self.plan.states = self.guess.states;
+        self.plan.lateral_std = self.sigma[0];
+        self.plan.progress = self.guess.progress;
+        self.has_plan = true;
+    }
+}
+
+fn input_is_finite<T: Scalar>(input: &SmpcInput<'_, T>) -> bool {
+    input.state.is_finite()
+        && input.covariance.iter().all(|x| x.finite())
+        && input.previous_rate.iter().all(|x| x.finite())
+        && input.progress.finite()
+        && input.feature_bounds.iter().all(|b| b.lo.finite() && b.hi.finite() && b.lo <= b.hi)
+}
