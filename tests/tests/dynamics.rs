@@ -1,0 +1,140 @@
+//! The SMPC's prediction model: Jacobians against finite differences and the
+//! propagated covariance against Monte Carlo on the linearised model.
+
+use infeat::dynamics::{
+    state_from_vector, state_vector, ChannelLinear, StateCovariance, Unicycle, STATE_DIM,
+};
+use infeat::{Pose, State, Twist};
+use infeat_tests::Rng;
+use nalgebra::SVector;
+use proptest::prelude::*;
+
+fn model(wv: [f64; 2], ww: [f64; 2]) -> Unicycle<f64> {
+    Unicycle {
+        dt: 0.1,
+        channels: [
+            ChannelLinear::new(wv[0], wv[1]),
+            ChannelLinear::new(ww[0], ww[1]),
+        ],
+    }
+}
+
+fn state(x: [f64; 5]) -> State<f64> {
+    State {
+        pose: Pose {
+            x: x[0],
+            y: x[1],
+            theta: x[2],
+        },
+        twist: Twist {
+            v: x[3],
+            omega: x[4],
+        },
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn state_jacobian_matches_central_differences(
+        x in prop::array::uniform5(-3.0f64..3.0),
+        a in prop::array::uniform2(-2.0f64..2.0),
+        wf in 0.2f64..4.0, ws in -4.0f64..0.0,
+    ) {
+        let m = model([wf, ws], [wf * 1.5, ws * 1.5]);
+        let s = state(x);
+        let j = m.state_jacobian(&s);
+        let h = 1e-6;
+        for k in 0..STATE_DIM {
+            let mut p = state_vector(&s);
+            let mut q = p;
+            p[k] += h;
+            q[k] -= h;
+            let fp = state_vector(&m.step(&state_from_vector(&p), a));
+            let fq = state_vector(&m.step(&state_from_vector(&q), a));
+            for r in 0..STATE_DIM {
+                let fd = (fp[r] - fq[r]) / (2.0 * h);
+                prop_assert!((fd - j[(r, k)]).abs() < 1e-7, "J[{r},{k}] = {} vs fd {fd}", j[(r, k)]);
+            }
+        }
+        let jf = m.feature_jacobian();
+        for k in 0..2 {
+            let mut ap = a;
+            let mut aq = a;
+            ap[k] += h;
+            aq[k] -= h;
+            let fp = state_vector(&m.step(&s, ap));
+            let fq = state_vector(&m.step(&s, aq));
+            for r in 0..STATE_DIM {
+                let fd = (fp[r] - fq[r]) / (2.0 * h);
+                prop_assert!((fd - jf[(r, k)]).abs() < 1e-7);
+            }
+        }
+    }
+}
+
+/// Σ after 20 steps by the model's propagation equals the sample covariance
+/// of states pushed through the same linearised steps with the same noise.
+#[test]
+fn propagated_covariance_matches_monte_carlo() {
+    let m = model([2.0, -2.0], [3.0, -3.0]);
+    let mut nominal = state([0.0, 0.0, 0.3, 1.0, 0.2]);
+    let noise = [0.04, 0.09];
+    let mut cov =
+        StateCovariance::<f64>::from_diagonal(&SVector::from([0.01, 0.02, 0.005, 0.01, 0.004]));
+    let steps = 20;
+    let mut jacobians = Vec::new();
+    for _ in 0..steps {
+        jacobians.push(m.state_jacobian(&nominal));
+        m.propagate_covariance(&nominal, &mut cov, noise);
+        nominal = m.step(&nominal, [1.0, 0.2]);
+    }
+    let mut rng = Rng::new(11);
+    let n = 40_000;
+    let mut sum = SVector::<f64, 5>::zeros();
+    let mut outer = StateCovariance::<f64>::zeros();
+    let init_std = [
+        0.01f64.sqrt(),
+        0.02f64.sqrt(),
+        0.005f64.sqrt(),
+        0.01f64.sqrt(),
+        0.004f64.sqrt(),
+    ];
+    for _ in 0..n {
+        let mut d = SVector::<f64, 5>::from_fn(|i, _| init_std[i] * rng.normal());
+        for j in &jacobians {
+            d = j * d;
+            d[3] += 0.1 * noise[0].sqrt() * rng.normal();
+            d[4] += 0.1 * noise[1].sqrt() * rng.normal();
+        }
+        sum += d;
+        outer += d * d.transpose();
+    }
+    let mean = sum / n as f64;
+    let sample = outer / n as f64 - mean * mean.transpose();
+    for r in 0..5 {
+        for c in 0..5 {
+            let scale = (cov[(r, r)] * cov[(c, c)]).sqrt();
+            // Sampling error of a covariance entry is about scale·sqrt(2/n) ≈ 0.007·scale.
+            assert!(
+                (sample[(r, c)] - cov[(r, c)]).abs() < 0.03 * scale,
+                "Σ[{r},{c}]: MC {} vs {}",
+                sample[(r, c)],
+                cov[(r, c)]
+            );
+        }
+    }
+}
+
+#[test]
+fn channel_discretisation_and_holding_feature() {
+    let ch = ChannelLinear::<f64>::new(2.0, -2.0);
+    let (alpha, beta) = ch.discrete(0.1);
+    assert!((alpha - 0.8).abs() < 1e-15 && (beta - 0.2).abs() < 1e-15);
+    let hold = ch.holding_feature(1.3).expect("feature weight is not zero");
+    assert!(ch.rate(1.3, hold).abs() < 1e-15);
+    assert!(ChannelLinear::<f64>::new(0.0, -1.0)
+        .holding_feature(1.0)
+        .is_none());
+}
