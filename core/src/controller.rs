@@ -50,13 +50,13 @@ pub struct CandidateModel<T: Scalar> {
 
 /// Configuration of the controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ControllerConfig<T> {
+pub struct ControllerConfig<T, const M: usize> {
     /// The SMPC (its `dt` is the sample time).
     pub smpc: SmpcConfig<T>,
     /// Limits of `[v_cmd, ω_cmd]`.
     pub command_limits: [Interval<T>; 2],
     /// Online model selection.
-    pub selection: SelectorConfig<T>,
+    pub selection: SelectorConfig<T, M>,
     /// Standard deviations of the measured `[x, y, θ, v, ω]`.
     pub measurement_std: [T; 5],
     /// Rates at which a controlled stop ramps `[v_cmd, ω_cmd]` to zero, per s.
@@ -125,7 +125,7 @@ struct Previous<T> {
 /// up to `P` waypoints.
 #[derive(Debug, Clone)]
 pub struct Controller<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, const C: usize, const P: usize> {
-    config: ControllerConfig<T>,
+    config: ControllerConfig<T, M>,
     candidates: [CandidateModel<T>; M],
     selector: ModelSelector<T, M, W>,
     smpc: Smpc<T, H, Z, C>,
@@ -168,7 +168,7 @@ impl std::error::Error for ControllerError {}
 
 impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, const C: usize, const P: usize> Controller<T, M, W, H, Z, C, P> {
     /// A controller following `path` with the given candidates.
-    pub fn new(config: ControllerConfig<T>, candidates: [CandidateModel<T>; M], path: Path<T, P>) -> Result<Self, ControllerError> {
+    pub fn new(config: ControllerConfig<T, M>, candidates: [CandidateModel<T>; M], path: Path<T, P>) -> Result<Self, ControllerError> {
         for l in &config.command_limits {
             if Interval::new(l.lo, l.hi).is_none() {
                 return Err(ControllerError::InvalidConfig("command limits must be finite intervals"));
@@ -197,7 +197,7 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
     }
 
     /// The configuration.
-    pub fn config(&self) -> &ControllerConfig<T> {
+    pub fn config(&self) -> &ControllerConfig<T, M> {
         &self.config
     }
 
