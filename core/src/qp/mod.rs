@@ -1,0 +1,1259 @@
+//! The dense QP solver the SMPC is built on.
+//!
+//! The SMPC of the paper (Sec. III-A4, problem (3)–(8) with the cost (24)–(25))
+//! is condensed into a dense convex QP in the input features over the
+//! horizon, solved three times per sample (once per re-linearisation):
+//!
+//! ```text
+//! minimise    ½ xᵀ H x + gᵀ x + Σ_j ρ_j · dist(a_jᵀ x, [bl_j, bu_j])
+//! subject to  lb ≤ x ≤ ub                (simple bounds, hard)
+//!             bl_j ≤ a_jᵀ x ≤ bu_j       (general rows with ρ_j = 0, hard)
+//! ```
+//!
+//! Rows with `ρ_j > 0` are *soft*: they may be violated at the price `ρ_j`
+//! per unit (an exact ℓ1 penalty: for `ρ_j` above the row's multiplier the
+//! solution is the hard one whenever that is feasible), so the SMPC's state
+//! constraints can never make its QP infeasible.
+//!
+//! # Algorithm: dual active set with recursive `LDLᵀ` updates
+//!
+//! With `H = L Lᵀ` and every active constraint written as `c_kᵀ x ≤ e_k`,
+//! the dual of the problem is the bound-constrained QP
+//!
+//! ```text
+//! minimise ½ λᵀ M Mᵀ λ + dᵀ λ,   M = C L⁻ᵀ,  d = e + M L⁻¹ g,   0 ≤ λ_k (≤ ρ_k if soft)
+//! ```
+//!
+//! and `x = -L⁻ᵀ (L⁻¹ g + Mᵀ λ)`. A primal active-set method on that dual
+//! (the method of DAQP, Arnström, Bemporad and Axehill, IEEE TAC 2022, itself
+//! a form of Goldfarb and Idnani's dual method) is the strongest known choice
+//! for this use:
+//!
+//! * it needs no feasible starting point: `λ = 0` (the unconstrained
+//!   minimiser) is always dual feasible, and infeasibility shows up as an
+//!   unbounded dual ray, which gives a clean `Infeasible` status;
+//! * every iteration is `O(n·(n + m))`: the working-set matrix `M_W M_Wᵀ`
+//!   (at most `n × n`) is kept as `L D Lᵀ` and updated by one appended row
+//!   when a constraint enters and by a rank-one update when one leaves, never
+//!   refactored;
+//! * the ℓ1-soft rows cost nothing extra: their conjugate is the box
+//!   `0 ≤ λ ≤ ρ` on the dual, so a soft row whose multiplier reaches `ρ` leaves
+//!   the working set and only shifts the linear term (`g + ρ c`) — the number
+//!   of variables stays `n`, where slack variables would add up to `m`;
+//! * a working set from the previous solve (the receding horizon and the
+//!   re-linearisations change the problem only a little) is a direct warm
+//!   start: it is rebuilt by appending rows, then typically one or two
+//!   iterations confirm it;
+//! * it terminates in a finite number of exact steps and is deterministic:
+//!   ties are always broken by the lowest constraint index.
+//!
+//! Unlike DAQP we do not form `M = C L⁻ᵀ` for all `m` constraints up front
+//! (`m n² / 2` flops, the largest single cost at these sizes): the rows of
+//! `M` are computed only for constraints that enter the working set, and the
+//! constraint values come from `A x` (`m n` flops) at each stationary point.
+//! Simple bounds are handled natively: their rows of `M` are triangular solves
+//! that start at the bound's index and their values are the entries of `x`.
+//! Hard equality rows (`bl = bu`) and fixed variables (`lb = ub`) stay in the
+//! working set with a free-sign multiplier.
+//!
+//! When adding a constraint would make the working set linearly dependent
+//! (duplicate rows, more than `n` active constraints), the dual step runs
+//! along the null direction of `M_W Mᵀ_W` until a multiplier reaches its
+//! bound and that constraint leaves; if no multiplier blocks the ray, the
+//! primal problem is infeasible.
+//!
+//! Only semidefinite `H`: when the Cholesky factorisation finds a pivot at
+//! or below `pivot_tolerance · max(1, max H_ii)`, the solver runs proximal-point
+//! iterations (as DAQP does): it factors `H + δ I` once and solves
+//! `min ½ xᵀ(H + δI)x + (g − δ x_prev)ᵀ x` repeatedly, warm started, until
+//! `x` stops moving; the fixed point solves the original QP. A problem that
+//! is unbounded below along a direction of zero curvature never settles and
+//! ends at `IterationLimit`. With `regularization = 0` a singular `H` is a
+//! `NumericalFailure`.
+//!
+//! # Data, sizes and memory
+//!
+//! The capacities `N` (variables) and `M` (general rows) are const generics;
+//! [`DenseQp::set_dims`] picks the sizes actually used, `n ≤ N` and
+//! `rows ≤ M`. All data and the whole workspace (Cholesky factor, working-set
+//! rows and their `LDLᵀ`, multipliers) live inside [`DenseQp`], which the
+//! caller owns: on a microcontroller a `static`, on the host a `Box`. Nothing
+//! allocates and nothing big is put on the stack. For `N = 60`, `M = 240` in
+//! `f64` the struct is about 230 kB (`f32`: half).
+//!
+//! The dense kernels (Cholesky, triangular solves, the `LDLᵀ` append and
+//! delete) are hand-written in the private `linalg` module because they must
+//! work on the leading block of fixed-size storage and update factors in
+//! place; nalgebra's decompositions would factor the full capacity.
+//!
+//! `H` must be symmetric; its lower triangle is factored and the whole matrix
+//! is used for the reported objective. Bounds equal to `±T::MAX` or infinite
+//! mean "no bound". The solver never panics: NaN or infinite data gives
+//! [`QpStatus::NumericalFailure`], inconsistent bounds (`lb > ub`,
+//! `bl > bu`) give [`QpStatus::Infeasible`].
+//!
+//! # Example
+//!
+//! ```
+//! use infeat::qp::{DenseQp, QpSettings, QpStatus};
+//! // minimise ½|x|² - x₀ - x₁  subject to  x₀ + x₁ ≤ 1,  0 ≤ x ≤ 10
+//! let mut qp = DenseQp::<f64, 2, 1>::new();
+//! qp.set_dims(2, 1).unwrap();
+//! qp.h = nalgebra::Matrix2::identity();
+//! qp.g = nalgebra::Vector2::new(-1.0, -1.0);
+//! qp.a[(0, 0)] = 1.0;
+//! qp.a[(0, 1)] = 1.0;
+//! qp.bl[0] = f64::NEG_INFINITY;
+//! qp.bu[0] = 1.0;
+//! qp.lb.fill(0.0);
+//! qp.ub.fill(10.0);
+//! let info = qp.solve(&QpSettings::default());
+//! assert_eq!(info.status, QpStatus::Optimal);
+//! assert!((qp.solution()[0] - 0.5).abs() < 1e-12);
+//! assert!((qp.row_multipliers()[0] - 0.5).abs() < 1e-12);
+//! ```
+
+mod linalg;
+
+use core::fmt;
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::scalar::{powf, Scalar};
+
+/// Why [`DenseQp::set_dims`] refused the sizes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpError {
+    /// `n` exceeds the capacity `N`, or `rows` exceeds `M`.
+    DimensionTooLarge,
+    /// `n` is zero.
+    NoVariables,
+}
+
+impl fmt::Display for QpError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            QpError::DimensionTooLarge => f.write_str("QP size exceeds the workspace capacity"),
+            QpError::NoVariables => f.write_str("QP needs at least one variable"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for QpError {}
+
+/// Why [`DenseQp::solve`] stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpStatus {
+    /// The KKT conditions hold within the tolerances.
+    Optimal,
+    /// `max_iterations` was reached; the solution is the last iterate
+    /// (dual feasible, possibly primal infeasible).
+    IterationLimit,
+    /// The hard constraints cannot all be met (a dual ray was found, or
+    /// `lb > ub`, `bl > bu`).
+    Infeasible,
+    /// NaN or infinite data, `H` not positive definite with regularisation
+    /// switched off, a negative soft price, or a breakdown in the arithmetic.
+    NumericalFailure,
+}
+
+impl fmt::Display for QpStatus {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            QpStatus::Optimal => "optimal",
+            QpStatus::IterationLimit => "iteration limit",
+            QpStatus::Infeasible => "infeasible",
+            QpStatus::NumericalFailure => "numerical failure",
+        })
+    }
+}
+
+/// Settings of [`DenseQp::solve`]. The defaults scale with the scalar's
+/// machine epsilon `ε`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpSettings<T> {
+    /// Cap on active-set iterations (each adds or removes one constraint).
+    pub max_iterations: u16,
+    /// Largest accepted constraint violation, relative to
+    /// `max(1, |bound|, ‖row‖)`. Default `ε^(2/3)` (f64 ≈ 4e-11, f32 ≈ 2e-5).
+    pub primal_tolerance: T,
+    /// Largest accepted wrong-sign multiplier. Default `ε^(3/4)`.
+    pub dual_tolerance: T,
+    /// A constraint counts as linearly dependent on the working set when the
+    /// squared sine of its angle to their span is below this; also the
+    /// relative pivot threshold of the Cholesky factorisation.
+    /// Default `ε^(3/4)` (f64 ≈ 2e-12, f32 ≈ 7e-6).
+    pub pivot_tolerance: T,
+    /// Proximal weight `δ` relative to `max(1, max H_ii)` used only when `H`
+    /// is not numerically positive definite; `0` turns that off. Default `√ε`.
+    pub regularization: T,
+    /// Start from the working set of the previous solve (or the one set with
+    /// [`DenseQp::set_working_set`]). Default `true`.
+    pub warm_start: bool,
+}
+
+impl<T: Scalar> Default for QpSettings<T> {
+    fn default() -> Self {
+        QpSettings {
+            max_iterations: 1000,
+            primal_tolerance: powf(T::EPSILON, T::of(2.0 / 3.0)),
+            dual_tolerance: powf(T::EPSILON, T::of(0.75)),
+            pivot_tolerance: powf(T::EPSILON, T::of(0.75)),
+            regularization: powf(T::EPSILON, T::of(0.5)),
+            warm_start: true,
+        }
+    }
+}
+
+/// What [`DenseQp::solve`] reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpInfo<T> {
+    /// Why it stopped.
+    pub status: QpStatus,
+    /// Active-set iterations used (the rebuild of a warm start is not
+    /// counted; it costs one appended factor row per constraint).
+    pub iterations: u16,
+    /// `½ xᵀHx + gᵀx` plus the soft rows' penalties at the returned `x`
+    /// (NaN when no iterate exists).
+    pub objective: T,
+    /// Constraints in the working set at the end (including equalities).
+    pub active: u16,
+    /// Proximal-point rounds (1 when `H` is positive definite).
+    pub proximal_rounds: u16,
+}
+
+/// The state of one constraint in a working set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Activity {
+    /// Not in the working set.
+    #[default]
+    Inactive,
+    /// Held at its lower bound (`lb_i` or `bl_j`).
+    Lower,
+    /// Held at its upper bound (`ub_i` or `bu_j`).
+    Upper,
+    /// Soft row below `bl_j`, paying the full price `ρ_j`.
+    PenalisedLower,
+    /// Soft row above `bu_j`, paying the full price `ρ_j`.
+    PenalisedUpper,
+}
+
+/// A working set: the state of every simple bound and general row. After a
+/// solve it describes the solution; before one (with `warm_start`) it is the
+/// guess to start from. Entries past the current sizes are ignored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WorkingSet<const N: usize, const M: usize> {
+    /// Simple bounds `lb_i ≤ x_i ≤ ub_i`.
+    pub bounds: [Activity; N],
+    /// General rows `bl_j ≤ a_jᵀ x ≤ bu_j`.
+    pub rows: [Activity; M],
+}
+
+impl<const N: usize, const M: usize> WorkingSet<N, M> {
+    /// Everything inactive (a cold start).
+    pub const fn new() -> Self {
+        WorkingSet {
+            bounds: [Activity::Inactive; N],
+            rows: [Activity::Inactive; M],
+        }
+    }
+}
+
+impl<const N: usize, const M: usize> Default for WorkingSet<N, M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Which side of a constraint a working-set member holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    Lower,
+    Upper,
+    /// A hard equality: multiplier of free sign, never removed.
+    Equal,
+}
+
+impl Side {
+    fn sign<T: Scalar>(self) -> T {
+        match self {
+            Side::Lower => -T::ONE,
+            Side::Upper | Side::Equal => T::ONE,
+        }
+    }
+}
+
+/// Where a member leaving the working set goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Exit {
+    /// Multiplier reached zero.
+    Inactive,
+    /// Soft multiplier reached its price.
+    Penalised,
+}
+
+/// A constraint about to enter the working set.
+#[derive(Debug, Clone, Copy)]
+struct Entering<T> {
+    id: usize,
+    side: Side,
+    /// Current multiplier (0 when entering from inactive, ρ from penalised).
+    lam: T,
+    /// `+1`: the multiplier grows from 0; `-1`: it shrinks from ρ.
+    dir: T,
+}
+
+enum Push {
+    Added,
+    /// Linearly dependent on the working set; `tmp2` holds `z` with
+    /// `M_W Mᵀ_W z = M_W m_j`.
+    Dependent,
+}
+
+/// Outcome of the active-set loop.
+enum Stop {
+    Optimal,
+    Limit,
+    Infeasible,
+    Failure,
+}
+
+/// A dense convex QP of at most `N` variables and `M` general rows, with its
+/// solver workspace. See the [module docs](self) for the problem and method.
+///
+/// Fill the public data (only the leading `n × n`, `rows × n` blocks are
+/// read), call [`solve`](Self::solve), read [`solution`](Self::solution).
+/// Constraint ids in the working set: simple bound `i` is `i`, row `j` is
+/// `N + j`.
+#[derive(Debug, Clone)]
+pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
+    /// Hessian `H` (symmetric, positive definite; see the module docs for
+    /// semidefinite ones).
+    pub h: SMatrix<T, N, N>,
+    /// Linear term `g`.
+    pub g: SVector<T, N>,
+    /// General rows `A` (only the first `rows` are used).
+    pub a: SMatrix<T, M, N>,
+    /// Lower row bounds (`-∞` or `-T::MAX`: none).
+    pub bl: SVector<T, M>,
+    /// Upper row bounds (`+∞` or `T::MAX`: none).
+    pub bu: SVector<T, M>,
+    /// Lower simple bounds (hard).
+    pub lb: SVector<T, N>,
+    /// Upper simple bounds (hard).
+    pub ub: SVector<T, N>,
+    /// Per-row price: `0` = hard row, `ρ > 0` = soft row with penalty
+    /// `ρ · violation`.
+    pub soft: SVector<T, M>,
+
+    n: usize,
+    rows: usize,
+    /// Lower Cholesky factor of `H` (or `H + δI`).
+    chol: SMatrix<T, N, N>,
+    /// Column k: `m_k = L⁻¹ c_k` of working-set member k.
+    wm: SMatrix<T, N, N>,
+    /// Unit lower factor of `M_W Mᵀ_W`, transposed (column k = row k of L).
+    lt: SMatrix<T, N, N>,
+    diag: SVector<T, N>,
+    lam: SVector<T, N>,
+    lam_star: SVector<T, N>,
+    /// `d_k = e_k + m_kᵀ v` per member.
+    dw: SVector<T, N>,
+    w_id: [usize; N],
+    w_side: [Side; N],
+    wlen: usize,
+    /// `g` shifted by the penalised soft rows (and the proximal term).
+    geff: SVector<T, N>,
+    /// `L⁻¹ geff`.
+    v: SVector<T, N>,
+    x: SVector<T, N>,
+    x_prev: SVector<T, N>,
+    prox: T,
+    tmp: SVector<T, N>,
+    tmp2: SVector<T, N>,
+    work: SVector<T, N>,
+    work2: SVector<T, N>,
+    ax: SVector<T, M>,
+    inv_norm: SVector<T, M>,
+    scale_row: SVector<T, M>,
+    row_y: SVector<T, M>,
+    bound_z: SVector<T, N>,
+    ws: WorkingSet<N, M>,
+}
+
+impl<T: Scalar, const N: usize, const M: usize> Default for DenseQp<T, N, M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[inline]
+fn is_nan<T: Scalar>(x: T) -> bool {
+    x.partial_cmp(&x).is_none()
+}
+
+/// `true` when `b` stands for "no bound" on that side.
+#[inline]
+fn unbounded<T: Scalar>(b: T) -> bool {
+    b >= T::MAX || b <= -T::MAX
+}
+
+impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
+    /// A problem of full size `N × M` with all data zero, bounds infinite and
+    /// an empty working set.
+    pub fn new() -> Self {
+        let inf = T::MAX;
+        DenseQp {
+            h: SMatrix::zeros(),
+            g: SVector::zeros(),
+            a: SMatrix::zeros(),
+            bl: SVector::repeat(-inf),
+            bu: SVector::repeat(inf),
+            lb: SVector::repeat(-inf),
+            ub: SVector::repeat(inf),
+            soft: SVector::zeros(),
+            n: N,
+            rows: M,
+            chol: SMatrix::zeros(),
+            wm: SMatrix::zeros(),
+            lt: SMatrix::zeros(),
+            diag: SVector::zeros(),
+            lam: SVector::zeros(),
+            lam_star: SVector::zeros(),
+            dw: SVector::zeros(),
+            w_id: [0; N],
+            w_side: [Side::Upper; N],
+            wlen: 0,
+            geff: SVector::zeros(),
+            v: SVector::zeros(),
+            x: SVector::zeros(),
+            x_prev: SVector::zeros(),
+            prox: T::ZERO,
+            tmp: SVector::zeros(),
+            tmp2: SVector::zeros(),
+            work: SVector::zeros(),
+            work2: SVector::zeros(),
+            ax: SVector::zeros(),
+            inv_norm: SVector::zeros(),
+            scale_row: SVector::zeros(),
+            row_y: SVector::zeros(),
+            bound_z: SVector::zeros(),
+            ws: WorkingSet::new(),
+        }
+    }
+
+    /// Uses the leading `n` variables and `rows` general rows. Changing the
+    /// sizes clears the warm start. Sizes beyond the capacity are refused and
+    /// leave the problem unchanged.
+    pub fn set_dims(&mut self, n: usize, rows: usize) -> Result<(), QpError> {
+        if n > N || rows > M {
+            return Err(QpError::DimensionTooLarge);
+        }
+        if n == 0 {
+            return Err(QpError::NoVariables);
+        }
+        if n != self.n || rows != self.rows {
+            self.clear_warm_start();
+        }
+        self.n = n;
+        self.rows = rows;
+        Ok(())
+    }
+
+    /// Number of variables in use.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Number of general rows in use.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// The last solution `x` (entries past `n` are zero).
+    pub fn solution(&self) -> &SVector<T, N> {
+        &self.x
+    }
+
+    /// Multipliers `y` of the general rows, signed so that
+    /// `H x + g + Aᵀ y + z = 0`: `y_j > 0` at the upper bound, `< 0` at the
+    /// lower one, `|y_j| = ρ_j` for a violated soft row.
+    pub fn row_multipliers(&self) -> &SVector<T, M> {
+        &self.row_y
+    }
+
+    /// Multipliers `z` of the simple bounds, with the sign convention of
+    /// [`row_multipliers`](Self::row_multipliers).
+    pub fn bound_multipliers(&self) -> &SVector<T, N> {
+        &self.bound_z
+    }
+
+    /// `A x` at the last solution (entries past `rows` are zero).
+    pub fn row_values(&self) -> &SVector<T, M> {
+        &self.ax
+    }
+
+    /// Forgets the working set: the next solve starts cold.
+    pub fn clear_warm_start(&mut self) {
+        self.ws = WorkingSet::new();
+    }
+
+    /// The working set after the last solve (the next warm start).
+    pub fn working_set(&self) -> &WorkingSet<N, M> {
+        &self.ws
+    }
+
+    /// The working set, for a caller that shifts it along the horizon.
+    pub fn working_set_mut(&mut self) -> &mut WorkingSet<N, M> {
+        &mut self.ws
+    }
+
+    /// Replaces the warm-start guess. Entries that make no sense for the data
+    /// at solve time (a penalised hard row, a side without a bound, dependent
+    /// constraints) are dropped then.
+    pub fn set_working_set(&mut self, ws: &WorkingSet<N, M>) {
+        self.ws = *ws;
+    }
+
+    /// Solves the problem. Never panics; see [`QpStatus`] for the outcomes.
+    pub fn solve(&mut self, settings: &QpSettings<T>) -> QpInfo<T> {
+        let mut info = QpInfo {
+            status: QpStatus::NumericalFailure,
+            iterations: 0,
+            objective: T::of(f64::NAN),
+            active: 0,
+            proximal_rounds: 0,
+        };
+        if !settings.warm_start {
+            self.clear_warm_start();
+        }
+        self.wlen = 0;
+        if let Err(status) = self.check_data() {
+            info.status = status;
+            self.clear_outputs();
+            if status == QpStatus::NumericalFailure {
+                self.clear_warm_start();
+            }
+            return info;
+        }
+        if !self.factor(settings) {
+            self.clear_outputs();
+            self.clear_warm_start();
+            return info;
+        }
+        self.x_prev.fill(T::ZERO);
+        let stop = match self.build_working_set(settings) {
+            Ok(()) => self.proximal_loop(settings, &mut info),
+            Err(stop) => stop,
+        };
+        info.status = match stop {
+            Stop::Optimal => QpStatus::Optimal,
+            Stop::Limit => QpStatus::IterationLimit,
+            Stop::Infeasible => QpStatus::Infeasible,
+            Stop::Failure => QpStatus::NumericalFailure,
+        };
+        self.finish(&mut info);
+        info
+    }
+
+    fn clear_outputs(&mut self) {
+        self.x.fill(T::ZERO);
+        self.ax.fill(T::ZERO);
+        self.row_y.fill(T::ZERO);
+        self.bound_z.fill(T::ZERO);
+    }
+
+    /// Rejects NaN, infinite and inconsistent data before anything is
+    /// touched. `H`, `g` and `A` are checked where they are first read
+    /// (factorisation, row norms, objective).
+    fn check_data(&self) -> Result<(), QpStatus> {
+        let mut infeasible = false;
+        for i in 0..self.n {
+            let (l, u) = (self.lb[i], self.ub[i]);
+            if is_nan(l) || is_nan(u) {
+                return Err(QpStatus::NumericalFailure);
+            }
+            infeasible |= l > u || l >= T::MAX || u <= -T::MAX;
+        }
+        for j in 0..self.rows {
+            let (l, u, r) = (self.bl[j], self.bu[j], self.soft[j]);
+            if is_nan(l) || is_nan(u) || !r.finite() || r < T::ZERO {
+                return Err(QpStatus::NumericalFailure);
+            }
+            infeasible |= l > u || l >= T::MAX || u <= -T::MAX;
+        }
+        if infeasible {
+            Err(QpStatus::Infeasible)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Cholesky factor of `H` (or `H + δI`), row norms. `false` on NaN data
+    /// or a singular `H` without regularisation.
+    fn factor(&mut self, settings: &QpSettings<T>) -> bool {
+        let (n, rows) = (self.n, self.rows);
+        let mut max_diag = T::ZERO;
+        for i in 0..n {
+            let d = self.h[(i, i)];
+            if !d.finite() {
+                return false;
+            }
+            max_diag = max_diag.max(d.abs());
+        }
+        let scale = max_diag.max(T::ONE);
+        let pivot_min = settings.pivot_tolerance * scale;
+        self.prox = T::ZERO;
+        if linalg::cholesky(
+            self.h.as_slice(),
+            self.chol.as_mut_slice(),
+            n,
+            N,
+            T::ZERO,
+            pivot_min,
+        )
+        .is_err()
+        {
+            let delta = settings.regularization * scale;
+            if !(delta > T::ZERO) || !delta.finite() {
+                return false;
+            }
+            // A NaN anywhere in the lower triangle also lands here and fails again.
+            if linalg::cholesky(
+                self.h.as_slice(),
+                self.chol.as_mut_slice(),
+                n,
+                N,
+                delta,
+                pivot_min.min(delta * T::of(0.5)),
+            )
+            .is_err()
+            {
+                return false;
+            }
+            self.prox = delta;
+        }
+        // Row norms, column by column so the loop runs down contiguous memory.
+        let nrm = &mut self.scale_row.as_mut_slice()[..rows];
+        nrm.fill(T::ZERO);
+        for c in 0..n {
+            let col = &self.a.as_slice()[c * M..c * M + rows];
+            for (s, &a) in nrm.iter_mut().zip(col) {
+                *s += a * a;
+            }
+        }
+        let tiny = T::EPSILON * T::EPSILON;
+        for j in 0..rows {
+            let s = crate::scalar::sqrt(self.scale_row[j]);
+            if !s.finite() {
+                return false;
+            }
+            self.inv_norm[j] = T::ONE / s.max(tiny);
+            // Violations are compared with tol · max(1, |bound|, ‖row‖).
+            let mut b = T::ONE.max(s);
+            if !unbounded(self.bl[j]) {
+                b = b.max(self.bl[j].abs());
+            }
+            if !unbounded(self.bu[j]) {
+                b = b.max(self.bu[j].abs());
+            }
+            self.scale_row[j] = b;
+        }
+        true
+    }
+
+    fn is_equality_row(&self, j: usize) -> bool {
+        self.bl[j] == self.bu[j] && self.soft[j] == T::ZERO
+    }
+
+    /// The bound `e` of member (id, side) written as `cᵀx ≤ e`.
+    fn rhs(&self, id: usize, side: Side) -> T {
+        if id < N {
+            match side {
+                Side::Lower => -self.lb[id],
+                Side::Upper | Side::Equal => self.ub[id],
+            }
+        } else {
+            let j = id - N;
+            match side {
+                Side::Lower => -self.bl[j],
+                Side::Upper | Side::Equal => self.bu[j],
+            }
+        }
+    }
+
+    fn price(&self, id: usize) -> T {
+        if id < N {
+            T::ZERO
+        } else {
+            self.soft[id - N]
+        }
+    }
+
+    fn set_activity(&mut self, id: usize, a: Activity) {
+        if id < N {
+            self.ws.bounds[id] = a;
+        } else {
+            self.ws.rows[id - N] = a;
+        }
+    }
+
+    /// `geff = glin + Σ_penalised σ ρ a_j`, `v = L⁻¹ geff`, and the members'
+    /// `d_k`. `glin` is `g`, or `g − δ x_prev` in proximal rounds.
+    fn refresh_linear_term(&mut self) {
+        let (n, rows) = (self.n, self.rows);
+        for i in 0..n {
+            self.geff[i] = self.g[i] - self.prox * self.x_prev[i];
+        }
+        for j in 0..rows {
+            let sigma = match self.ws.rows[j] {
+                Activity::PenalisedUpper => T::ONE,
+                Activity::PenalisedLower => -T::ONE,
+                _ => continue,
+            };
+            let w = sigma * self.soft[j];
+            for c in 0..n {
+                self.geff[c] += w * self.a[(j, c)];
+            }
+        }
+        self.v.copy_from(&self.geff);
+        linalg::forward(self.chol.as_slice(), self.v.as_mut_slice(), n, N, 0);
+        for k in 0..self.wlen {
+            let m = &self.wm.as_slice()[k * N..k * N + n];
+            self.dw[k] =
+                self.rhs(self.w_id[k], self.w_side[k]) + linalg::dot(m, &self.v.as_slice()[..n]);
+        }
+    }
+
+    /// `tmp = L⁻¹ c` for constraint (id, side). Returns the index of the first
+    /// possibly nonzero entry.
+    fn constraint_row(&mut self, id: usize, side: Side) {
+        let n = self.n;
+        let sigma: T = side.sign();
+        let t = self.tmp.as_mut_slice();
+        t.fill(T::ZERO);
+        let start = if id < N {
+            t[id] = sigma;
+            id
+        } else {
+            let j = id - N;
+            for (c, tc) in t.iter_mut().enumerate().take(n) {
+                *tc = sigma * self.a.as_slice()[c * M + j];
+            }
+            0
+        };
+        linalg::forward(self.chol.as_slice(), t, n, N, start);
+    }
+
+    /// Tries to append constraint (id, side) with multiplier `lam0` to the
+    /// working set.
+    fn push(&mut self, id: usize, side: Side, lam0: T, pivot_tol: T) -> Push {
+        let (n, k) = (self.n, self.wlen);
+        self.constraint_row(id, side);
+        let m = &self.tmp.as_slice()[..n];
+        let kjj = linalg::dot(m, m);
+        // tmp2 = M_W m, then the forward solve gives l' = D l.
+        for i in 0..k {
+            self.tmp2[i] = linalg::dot(&self.wm.as_slice()[i * N..i * N + n], m);
+        }
+        linalg::unit_forward_t(self.lt.as_slice(), self.tmp2.as_mut_slice(), k, N);
+        let mut d_new = kjj;
+        for i in 0..k {
+            let lp = self.tmp2[i];
+            let l = lp / self.diag[i];
+            d_new -= l * lp;
+            self.tmp2[i] = l;
+        }
+        let dependent = k >= n || !(d_new > pivot_tol * kjj) || !(kjj > T::ZERO);
+        if dependent {
+            linalg::unit_backward_t(self.lt.as_slice(), self.tmp2.as_mut_slice(), k, N);
+            return Push::Dependent;
+        }
+        let dk = self.rhs(id, side) + linalg::dot(m, &self.v.as_slice()[..n]);
+        self.wm.as_mut_slice()[k * N..k * N + n].copy_from_slice(m);
+        self.lt.as_mut_slice()[k * N..k * N + k].copy_from_slice(&self.tmp2.as_slice()[..k]);
+        self.diag[k] = d_new;
+        self.w_id[k] = id;
+        self.w_side[k] = side;
+        self.lam[k] = lam0;
+        self.dw[k] = dk;
+        self.wlen = k + 1;
+        self.set_activity(
+            id,
+            match side {
+                Side::Lower => Activity::Lower,
+                Side::Upper | Side::Equal => Activity::Upper,
+            },
+        );
+        Push::Added
+    }
+
+    /// Removes member `p`; its multiplier has reached zero (`Exit::Inactive`)
+    /// or its price (`Exit::Penalised`).
+    fn remove(&mut self, p: usize, exit: Exit) {
+        let k = self.wlen;
+        if p >= k {
+            return;
+        }
+        let (id, side) = (self.w_id[p], self.w_side[p]);
+        linalg::ldl_delete(
+            self.lt.as_mut_slice(),
+            self.diag.as_mut_slice(),
+            k,
+            p,
+            N,
+            self.work.as_mut_slice(),
+            self.work2.as_mut_slice(),
+        );
+        let wm = self.wm.as_mut_slice();
+        wm.copy_within((p + 1) * N..k * N, p * N);
+        for i in p..k - 1 {
+            self.w_id[i] = self.w_id[i + 1];
+            self.w_side[i] = self.w_side[i + 1];
+            self.lam[i] = self.lam[i + 1];
+            self.dw[i] = self.dw[i + 1];
+        }
+        self.wlen = k - 1;
+        match exit {
+            Exit::Inactive => self.set_activity(id, Activity::Inactive),
+            Exit::Penalised => {
+                self.set_activity(
+                    id,
+                    if side == Side::Lower {
+                        Activity::PenalisedLower
+                    } else {
+                        Activity::PenalisedUpper
+                    },
+                );
+                self.refresh_linear_term();
+            }
+        }
+    }
+
+    /// Puts equalities, then the warm-start guess, into the working set.
+    fn build_working_set(&mut self, settings: &QpSettings<T>) -> Result<(), Stop> {
+        let (n, rows) = (self.n, self.rows);
+        let tol = settings.pivot_tolerance;
+        // Penalised guesses first: they only shift the linear term.
+        for j in 0..rows {
+            let keep = self.soft[j] > T::ZERO
+                && match self.ws.rows[j] {
+                    Activity::PenalisedLower => !unbounded(self.bl[j]),
+                    Activity::PenalisedUpper => !unbounded(self.bu[j]),
+                    _ => false,
+                };
+            if !keep
+                && matches!(
+                    self.ws.rows[j],
+                    Activity::PenalisedLower | Activity::PenalisedUpper
+                )
+            {
+                self.ws.rows[j] = Activity::Inactive;
+            }
+        }
+        for i in n..N {
+            self.ws.bounds[i] = Activity::Inactive;
+        }
+        for j in rows..M {
+            self.ws.rows[j] = Activity::Inactive;
+        }
+        self.refresh_linear_term();
+        // Equalities, so that none is dropped as dependent on a guessed row.
+        for i in 0..n {
+            if self.lb[i] == self.ub[i] {
+                self.ws.bounds[i] = Activity::Inactive;
+                let _ = self.push(i, Side::Equal, T::ZERO, tol);
+            }
+        }
+        for j in 0..rows {
+            if self.is_equality_row(j) {
+                self.ws.rows[j] = Activity::Inactive;
+                let _ = self.push(N + j, Side::Equal, T::ZERO, tol);
+            }
+        }
+        if !settings.warm_start {
+            return Ok(());
+        }
+        for i in 0..n {
+            if self.lb[i] == self.ub[i] {
+                continue;
+            }
+            let side = match self.ws.bounds[i] {
+                Activity::Lower if !unbounded(self.lb[i]) => Some(Side::Lower),
+                Activity::Upper if !unbounded(self.ub[i]) => Some(Side::Upper),
+                _ => None,
+            };
+            self.ws.bounds[i] = Activity::Inactive;
+            if let Some(side) = side {
+                let _ = self.push(i, side, T::ZERO, tol);
+            }
+        }
+        for j in 0..rows {
+            if self.is_equality_row(j) {
+                continue;
+            }
+            let side = match self.ws.rows[j] {
+                Activity::Lower if !unbounded(self.bl[j]) => Some(Side::Lower),
+                Activity::Upper if !unbounded(self.bu[j]) => Some(Side::Upper),
+                Activity::PenalisedLower | Activity::PenalisedUpper => continue,
+                _ => None,
+            };
+            self.ws.rows[j] = Activity::Inactive;
+            if let Some(side) = side {
+                let _ = self.push(N + j, side, T::ZERO, tol);
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs the active-set loop, repeated as proximal-point rounds when `H`
+    /// needed regularising.
+    fn proximal_loop(&mut self, settings: &QpSettings<T>, info: &mut QpInfo<T>) -> Stop {
+        let n = self.n;
+        loop {
+            info.proximal_rounds = info.proximal_rounds.saturating_add(1);
+            let stop = self.active_set(settings, &mut info.iterations);
+            if self.prox == T::ZERO || !matches!(stop, Stop::Optimal) {
+                return stop;
+            }
+            let mut step = T::ZERO;
+            let mut size = T::ONE;
+            for i in 0..n {
+                step = step.max((self.x[i] - self.x_prev[i]).abs());
+                size = size.max(self.x[i].abs());
+            }
+            // The stationarity residual of the original problem is δ·(x − x_prev).
+            if step <= settings.primal_tolerance * size {
+                return stop;
+            }
+            if info.iterations >= settings.max_iterations {
+                return Stop::Limit;
+            }
+            self.x_prev.copy_from(&self.x);
+            self.refresh_linear_term();
+            // The multipliers stay feasible; the next round restarts from them.
+        }
+    }
+
+    /// `x = -L⁻ᵀ (v + M_Wᵀ λ)` and `A x`.
+    fn primal_from_dual(&mut self) {
+        let (n, rows) = (self.n, self.rows);
+        let t = &mut self.tmp.as_mut_slice()[..n];
+        t.copy_from_slice(&self.v.as_slice()[..n]);
+        for k in 0..self.wlen {
+            linalg::axpy(self.lam[k], &self.wm.as_slice()[k * N..k * N + n], t);
+        }
+        linalg::backward(self.chol.as_slice(), self.tmp.as_mut_slice(), n, N);
+        for i in 0..n {
+            self.x[i] = -self.tmp[i];
+        }
+        let ax = &mut self.ax.as_mut_slice()[..rows];
+        ax.fill(T::ZERO);
+        for c in 0..n {
+            let xc = self.x[c];
+            if xc != T::ZERO {
+                linalg::axpy(xc, &self.a.as_slice()[c * M..c * M + rows], ax);
+            }
+        }
+    }
+
+    /// The most violated constraint outside the working set (or penalised
+    /// soft row paying for nothing), by distance `violation / ‖row‖`.
+    fn most_violated(&self, tol: T) -> Option<Entering<T>> {
+        let mut best: Option<Entering<T>> = None;
+        let mut best_measure = T::ZERO;
+        for i in 0..self.n {
+            if self.ws.bounds[i] != Activity::Inactive {
+                continue;
+            }
+            let xi = self.x[i];
+            let (lo, hi) = (self.lb[i], self.ub[i]);
+            let scale_lo = T::ONE.max(lo.abs());
+            let scale_hi = T::ONE.max(hi.abs());
+            let (viol, side, sc) = if !unbounded(lo) && lo - xi > T::ZERO {
+                (lo - xi, Side::Lower, scale_lo)
+            } else if !unbounded(hi) && xi - hi > T::ZERO {
+                (xi - hi, Side::Upper, scale_hi)
+            } else {
+                continue;
+            };
+            if viol > tol * sc && viol > best_measure {
+                best_measure = viol;
+                best = Some(Entering {
+                    id: i,
+                    side,
+                    lam: T::ZERO,
+                    dir: T::ONE,
+                });
+            }
+        }
+        for j in 0..self.rows {
+            let r = self.ax[j];
+            let (lo, hi) = (self.bl[j], self.bu[j]);
+            let (viol, side, lam, dir) = match self.ws.rows[j] {
+                Activity::Inactive => {
+                    if !unbounded(lo) && lo - r > T::ZERO {
+                        (lo - r, Side::Lower, T::ZERO, T::ONE)
+                    } else if !unbounded(hi) && r - hi > T::ZERO {
+                        (r - hi, Side::Upper, T::ZERO, T::ONE)
+                    } else {
+                        continue;
+                    }
+                }
+                // Paying the full price while strictly satisfied: the
+                // multiplier should come down from ρ.
+                Activity::PenalisedLower => (r - lo, Side::Lower, self.soft[j], -T::ONE),
+                Activity::PenalisedUpper => (hi - r, Side::Upper, self.soft[j], -T::ONE),
+                Activity::Lower | Activity::Upper => continue,
+            };
+            if viol > tol * self.scale_row[j] {
+                let measure = viol * self.inv_norm[j];
+                if measure > best_measure {
+                    best_measure = measure;
+                    best = Some(Entering {
+                        id: N + j,
+                        side,
+                        lam,
+                        dir,
+                    });
+                }
+            }
+        }
+        best
+    }
+
+    /// Dual step along the null direction when `enter` is dependent on the
+    /// working set (`tmp2` holds `z`). Returns `Ok(true)` if `enter` is still
+    /// waiting to enter, `Ok(false)` if it reached a bound itself.
+    fn null_step(&mut self, enter: &mut Entering<T>) -> Result<bool, Stop> {
+        let k = self.wlen;
+        let mut t_best = T::MAX;
+        let mut blocker: Option<(usize, Exit)> = None;
+        let tiny = T::EPSILON;
+        for i in 0..k {
+            if self.w_side[i] == Side::Equal {
+                continue;
+            }
+            let dl = -enter.dir * self.tmp2[i];
+            let rho = self.price(self.w_id[i]);
+            if dl < -tiny {
+                let t = self.lam[i] / -dl;
+                if t < t_best {
+                    t_best = t;
+                    blocker = Some((i, Exit::Inactive));
+                }
+            } else if rho > T::ZERO && dl > tiny {
+                let t = (rho - self.lam[i]) / dl;
+                if t < t_best {
+                    t_best = t;
+                    blocker = Some((i, Exit::Penalised));
+                }
+            }
+        }
+        let rho_j = self.price(enter.id);
+        let own_limit = if enter.dir > T::ZERO {
+            if rho_j > T::ZERO {
+                rho_j - enter.lam
+            } else {
+                T::MAX
+            }
+        } else {
+            enter.lam
+        };
+        let own_blocks = own_limit <= t_best;
+        if own_blocks {
+            t_best = own_limit;
+        }
+        if blocker.is_none() && !own_blocks {
+            return Err(Stop::Infeasible);
+        }
+        let t = t_best.max(T::ZERO);
+        if !t.finite() {
+            return Err(Stop::Failure);
+        }
+        for i in 0..k {
+            let dl = -enter.dir * self.tmp2[i];
+            self.lam[i] += t * dl;
+        }
+        enter.lam += enter.dir * t;
+        if own_blocks {
+            if enter.dir > T::ZERO {
+                // Reached its price: penalised from now on.
+                let a = if enter.side == Side::Lower {
+                    Activity::PenalisedLower
+                } else {
+                    Activity::PenalisedUpper
+                };
+                self.set_activity(enter.id, a);
+                self.refresh_linear_term();
+            } else {
+                self.set_activity(enter.id, Activity::Inactive);
+            }
+            return Ok(false);
+        }
+        if let Some((i, exit)) = blocker {
+            if exit == Exit::Inactive {
+                self.lam[i] = T::ZERO;
+            }
+            self.remove(i, exit);
+        }
+        Ok(true)
+    }
+
+    /// The active-set iterations from the current working set and
+    /// multipliers.
+    fn active_set(&mut self, settings: &QpSettings<T>, iterations: &mut u16) -> Stop {
+        let mut entering: Option<Entering<T>> = None;
+        let dual_tol = settings.dual_tolerance;
+        loop {
+            if *iterations >= settings.max_iterations {
+                // The multipliers are feasible, so x is a meaningful iterate.
+                self.primal_from_dual();
+                return Stop::Limit;
+            }
+            *iterations += 1;
+            if let Some(mut enter) = entering.take() {
+                match self.push(enter.id, enter.side, enter.lam, settings.pivot_tolerance) {
+                    Push::Added => {}
+                    Push::Dependent => match self.null_step(&mut enter) {
+                        Ok(true) => {
+                            entering = Some(enter);
+                            continue;
+                        }
+                        Ok(false) => continue,
+                        Err(stop) => {
+                            self.primal_from_dual();
+                            return stop;
+                        }
+                    },
+                }
+            }
+            // λ* of the equality-constrained dual subproblem on W.
+            let k = self.wlen;
+            for i in 0..k {
+                self.lam_star[i] = -self.dw[i];
+            }
+            linalg::unit_forward_t(self.lt.as_slice(), self.lam_star.as_mut_slice(), k, N);
+            for i in 0..k {
+                self.lam_star[i] /= self.diag[i];
+            }
+            linalg::unit_backward_t(self.lt.as_slice(), self.lam_star.as_mut_slice(), k, N);
+            // Longest step towards λ* that keeps every multiplier in its box.
+            let mut t_best = T::ONE;
+            let mut blocker: Option<(usize, Exit)> = None;
+            for i in 0..k {
+                let ls = self.lam_star[i];
+                if !ls.finite() {
+                    self.primal_from_dual();
+                    return Stop::Failure;
+                }
+                if self.w_side[i] == Side::Equal {
+                    continue;
+                }
+                let l = self.lam[i];
+                let rho = self.price(self.w_id[i]);
+                if ls < -dual_tol {
+                    let t = l / (l - ls);
+                    if t < t_best {
+                        t_best = t;
+                        blocker = Some((i, Exit::Inactive));
+                    }
+                } else if rho > T::ZERO && ls > rho + dual_tol {
+                    let t = (rho - l) / (ls - l);
+                    if t < t_best {
+                        t_best = t;
+                        blocker = Some((i, Exit::Penalised));
+                    }
+                }
+            }
+            match blocker {
+                Some((p, exit)) => {
+                    let t = t_best.max(T::ZERO);
+                    for i in 0..k {
+                        let l = self.lam[i];
+                        self.lam[i] = l + t * (self.lam_star[i] - l);
+                    }
+                    if exit == Exit::Inactive {
+                        self.lam[p] = T::ZERO;
+                    }
+                    self.remove(p, exit);
+                }
+                None => {
+                    self.lam.as_mut_slice()[..k].copy_from_slice(&self.lam_star.as_slice()[..k]);
+                    self.primal_from_dual();
+                    if !self.x.iter().take(self.n).all(|v| v.finite()) {
+                        return Stop::Failure;
+                    }
+                    match self.most_violated(settings.primal_tolerance) {
+                        None => return Stop::Optimal,
+                        Some(enter) => {
+                            if enter.dir < T::ZERO {
+                                // Leaves the penalised set before entering W.
+                                self.set_activity(enter.id, Activity::Inactive);
+                                self.refresh_linear_term();
+                            }
+                            entering = Some(enter);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Multipliers, objective and working-set record of the final iterate.
+    fn finish(&mut self, info: &mut QpInfo<T>) {
+        let (n, rows) = (self.n, self.rows);
+        self.row_y.fill(T::ZERO);
+        self.bound_z.fill(T::ZERO);
+        for k in 0..self.wlen {
+            let (id, side) = (self.w_id[k], self.w_side[k]);
+            let y = side.sign::<T>() * self.lam[k];
+            if id < N {
+                self.bound_z[id] = y;
+            } else {
+                self.row_y[id - N] = y;
+            }
+            if side == Side::Equal && self.lam[k] < T::ZERO {
+                self.set_activity(id, Activity::Lower);
+            }
+        }
+        let mut obj = T::ZERO;
+        for j in 0..rows {
+            match self.ws.rows[j] {
+                Activity::PenalisedUpper => self.row_y[j] = self.soft[j],
+                Activity::PenalisedLower => self.row_y[j] = -self.soft[j],
+                _ => {}
+            }
+            let rho = self.soft[j];
+            if rho > T::ZERO {
+                let r = self.ax[j];
+                let mut viol = T::ZERO;
+                if !unbounded(self.bu[j]) {
+                    viol = viol.max(r - self.bu[j]);
+                }
+                if !unbounded(self.bl[j]) {
+                    viol = viol.max(self.bl[j] - r);
+                }
+                obj += rho * viol;
+            }
+        }
+        // ½ xᵀHx + gᵀx with the full H as given.
+        for c in 0..n {
+            let col = &self.h.as_slice()[c * N..c * N + n];
+            let hx = linalg::dot(col, &self.x.as_slice()[..n]);
+            obj += self.x[c] * (T::of(0.5) * hx + self.g[c]);
+        }
+        info.active = u16::try_from(self.wlen).unwrap_or(u16::MAX);
+        info.objective = obj;
+        if !obj.finite() && info.status != QpStatus::NumericalFailure {
+            info.status = QpStatus::NumericalFailure;
+        }
+        if info.status == QpStatus::NumericalFailure {
+            self.clear_warm_start();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

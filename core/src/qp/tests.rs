@@ -1,0 +1,179 @@
+//! Unit tests of the kernels and small hand-checked QPs (the property tests
+//! against Clarabel are in `tests/tests/qp.rs`).
+
+use super::linalg;
+use super::*;
+
+/// `LDLᵀ` of a symmetric positive definite `k × k` matrix (row-major `a`)
+/// in the transposed storage of the working-set factor.
+fn ldl(a: &[f64], k: usize, ld: usize, lt: &mut [f64], d: &mut [f64]) {
+    for i in 0..k {
+        for j in 0..i {
+            let mut s = a[i * k + j];
+            for t in 0..j {
+                s -= lt[i * ld + t] * lt[j * ld + t] * d[t];
+            }
+            lt[i * ld + j] = s / d[j];
+        }
+        let mut s = a[i * k + i];
+        for t in 0..i {
+            s -= lt[i * ld + t] * lt[i * ld + t] * d[t];
+        }
+        d[i] = s;
+    }
+}
+
+#[test]
+fn ldl_delete_matches_refactoring() {
+    const K: usize = 6;
+    // A = B Bᵀ + I for a fixed B.
+    let mut b = [0.0; K * K];
+    for (i, v) in b.iter_mut().enumerate() {
+        *v = ((i * 37 % 11) as f64 - 5.0) / 3.0;
+    }
+    let mut a = [0.0; K * K];
+    for i in 0..K {
+        for j in 0..K {
+            let mut s = if i == j { 1.0 } else { 0.0 };
+            for t in 0..K {
+                s += b[i * K + t] * b[j * K + t];
+            }
+            a[i * K + j] = s;
+        }
+    }
+    for p in 0..K {
+        let mut lt = [0.0; K * K];
+        let mut d = [0.0; K];
+        ldl(&a, K, K, &mut lt, &mut d);
+        let (mut z, mut beta) = ([0.0; K], [0.0; K]);
+        linalg::ldl_delete(&mut lt, &mut d, K, p, K, &mut z, &mut beta);
+        let keep: [usize; K - 1] = core::array::from_fn(|i| if i < p { i } else { i + 1 });
+        let mut a2 = [0.0; (K - 1) * (K - 1)];
+        for (r, &i) in keep.iter().enumerate() {
+            for (c, &j) in keep.iter().enumerate() {
+                a2[r * (K - 1) + c] = a[i * K + j];
+            }
+        }
+        let mut lt2 = [0.0; K * K];
+        let mut d2 = [0.0; K];
+        ldl(&a2, K - 1, K, &mut lt2, &mut d2);
+        for i in 0..K - 1 {
+            assert!(
+                (d[i] - d2[i]).abs() < 1e-10 * d2[i].abs().max(1.0),
+                "p={p} d[{i}]"
+            );
+            for j in 0..i {
+                assert!(
+                    (lt[i * K + j] - lt2[i * K + j]).abs() < 1e-10,
+                    "p={p} L[{i}][{j}]"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn cholesky_solves_round_trip() {
+    const N: usize = 5;
+    let n = 4;
+    let mut h = [0.0f64; N * N];
+    for i in 0..n {
+        for j in 0..n {
+            h[j * N + i] = if i == j {
+                4.0
+            } else {
+                1.0 / (1.0 + (i + j) as f64)
+            };
+        }
+    }
+    let mut l = [0.0; N * N];
+    linalg::cholesky(&h, &mut l, n, N, 0.0, 1e-12).unwrap();
+    let b = [1.0, -2.0, 0.5, 3.0, 0.0];
+    let mut x = b;
+    linalg::forward(&l, &mut x, n, N, 0);
+    linalg::backward(&l, &mut x, n, N);
+    for i in 0..n {
+        let hx: f64 = (0..n).map(|j| h[j * N + i] * x[j]).sum();
+        assert!((hx - b[i]).abs() < 1e-12);
+    }
+}
+
+fn small_problem() -> DenseQp<f64, 3, 4> {
+    let mut qp = DenseQp::<f64, 3, 4>::new();
+    qp.set_dims(3, 2).unwrap();
+    qp.h = nalgebra::Matrix3::new(2.0, 0.5, 0.0, 0.5, 1.0, 0.2, 0.0, 0.2, 3.0);
+    qp.g = nalgebra::Vector3::new(-4.0, -3.0, 1.0);
+    qp.a[(0, 0)] = 1.0;
+    qp.a[(0, 1)] = 1.0;
+    qp.a[(1, 2)] = 1.0;
+    qp.bl[0] = -1.0;
+    qp.bu[0] = 1.0;
+    qp.bl[1] = 0.0;
+    qp.bu[1] = 0.0;
+    qp.lb.fill(-10.0);
+    qp.ub.fill(0.8);
+    qp
+}
+
+#[test]
+fn small_problem_meets_kkt_and_warm_start_is_one_iteration() {
+    let mut qp = small_problem();
+    let cold = qp.solve(&QpSettings {
+        warm_start: false,
+        ..QpSettings::default()
+    });
+    assert_eq!(cold.status, QpStatus::Optimal);
+    let x = *qp.solution();
+    // Stationarity: H x + g + Aᵀ y + z = 0.
+    let r = qp.h * x + qp.g + qp.a.transpose() * qp.row_multipliers() + qp.bound_multipliers();
+    assert!(r.amax() < 1e-12, "{r}");
+    assert!((x[0] + x[1] - 1.0).abs() < 1e-12);
+    assert!(x[2].abs() < 1e-14);
+    let warm = qp.solve(&QpSettings::default());
+    assert_eq!(warm.status, QpStatus::Optimal);
+    assert_eq!(warm.iterations, 1);
+    assert!(warm.iterations <= cold.iterations);
+    assert!((qp.solution() - x).amax() < 1e-14);
+}
+
+#[test]
+fn nan_and_bad_sizes_never_panic() {
+    let mut qp = small_problem();
+    assert_eq!(qp.set_dims(4, 1), Err(QpError::DimensionTooLarge));
+    assert_eq!(qp.set_dims(0, 1), Err(QpError::NoVariables));
+    assert_eq!(qp.n(), 3);
+    qp.h[(0, 2)] = f64::NAN;
+    assert_eq!(
+        qp.solve(&QpSettings::default()).status,
+        QpStatus::NumericalFailure
+    );
+    let mut qp = small_problem();
+    qp.a[(1, 1)] = f64::INFINITY;
+    assert_eq!(
+        qp.solve(&QpSettings::default()).status,
+        QpStatus::NumericalFailure
+    );
+    let mut qp = small_problem();
+    qp.lb[1] = 1.0;
+    assert_eq!(
+        qp.solve(&QpSettings::default()).status,
+        QpStatus::Infeasible
+    );
+}
+
+#[test]
+fn soft_row_pays_its_price() {
+    // min ½x² s.t. x ≥ 1 soft at ρ = 0.5: the penalty is cheaper than
+    // meeting the row once x's marginal cost exceeds 0.5, so x = 0.5.
+    let mut qp = DenseQp::<f32, 1, 1>::new();
+    qp.h[(0, 0)] = 1.0;
+    qp.a[(0, 0)] = 1.0;
+    qp.bl[0] = 1.0;
+    qp.soft[0] = 0.5;
+    let info = qp.solve(&QpSettings::default());
+    assert_eq!(info.status, QpStatus::Optimal);
+    assert!((qp.solution()[0] - 0.5).abs() < 1e-6);
+    assert!((qp.row_multipliers()[0] + 0.5).abs() < 1e-6);
+    assert!((info.objective - (0.125 + 0.25)).abs() < 1e-6);
+    assert_eq!(qp.working_set().rows[0], Activity::PenalisedLower);
+}
