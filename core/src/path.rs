@@ -1,1 +1,619 @@
-//! (being written)
+//! The reference path and the contouring errors the SMPC follows it with
+//! (paper Sec. III-A4, ref. \[36\]: contouring control).
+//!
+//! The paper leaves the path-reference terms out of its cost (eqs. 24–25) and
+//! refers to contouring control for them. This module supplies them:
+//!
+//! * [`Path`]: a polyline through up to `N` waypoints, parametrised by arc
+//!   length `s`, with a unit tangent per segment and a curvature estimate per
+//!   vertex ([`Path::point_at`]).
+//! * The approximate contouring and lag errors of model predictive
+//!   contouring control (Lam, Manzie & Good; Liniger et al.) and their
+//!   gradients, the linearisation the SMPC needs ([`Path::errors_at`]):
+//!
+//!   `e_c = n(s)ᵀ (p − r(s))`, `e_l = t(s)ᵀ (p − r(s))`,
+//!
+//!   with `r(s)` the path point, `t(s)` the unit tangent and `n(s)` the *left*
+//!   normal (`t` turned by +90°). So `e_c > 0` when the robot is left of the
+//!   path and `e_l > 0` when it is ahead of `r(s)`. (Liniger et al. use the
+//!   opposite signs for both; only the sign convention differs.)
+//! * A projection that stays local to the last progress ([`Path::project`]),
+//!   so that a hairpin or a self-crossing path never makes the progress jump
+//!   to another leg that happens to pass nearer.
+//! * A speed reference ([`SpeedProfile`]) from a speed cap, a lateral
+//!   acceleration limit and a braking deceleration.
+//!
+//! ## Curvature
+//!
+//! At an interior vertex the curvature is the signed turning angle between
+//! the two adjacent segments divided by the mean of their lengths,
+//! `κ_i = Δφ_i / ((ℓ_{i−1} + ℓ_i) / 2)`, positive for left turns. On a
+//! polygon inscribed in a circle of radius `R` this is `1/R` to second order
+//! in the segment length, even for uneven spacing. The two end vertices get
+//! `κ = 0` (the path is straight beyond its ends). Along a segment the
+//! curvature is interpolated linearly in `s` between its vertices; with these
+//! hat functions `∫ κ ds` over the whole path equals the total turning angle
+//! exactly. The heading, by contrast, is the exact tangent of the polyline
+//! and so is constant along a segment: it is the direction the contouring
+//! errors are measured in.
+//!
+//! ## Panic contract
+//!
+//! [`Path::new`] validates its input (count, finiteness, overflow) and is the
+//! only fallible step. After that, no query panics on any input: a progress
+//! `s` outside `[0, length]` (or NaN) is clamped into it (NaN to 0), a NaN or
+//! negative window is an empty one, and a non-finite query point gives
+//! non-finite errors but a valid progress. Every loop runs over at most `N`
+//! segments.
+//!
+//! ```
+//! use infeat::path::{Path, PathError, SpeedProfile};
+//!
+//! // An L-shaped path: 10 m east, then 10 m north.
+//! let path: Path<f64, 8> = Path::new(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])?;
+//! assert!((path.length() - 20.0).abs() < 1e-12);
+//!
+//! // The robot is half a metre left of the first leg; last progress 3.5 m.
+//! let proj = path.project([4.0, 0.5], 3.5, 2.0);
+//! assert!((proj.s - 4.0).abs() < 1e-12);
+//! assert!((proj.contouring - 0.5).abs() < 1e-12);
+//! assert!(proj.lag.abs() < 1e-12);
+//!
+//! // Linearised errors at a progress along the SMPC horizon.
+//! let e = path.errors_at([4.0, 0.5], 3.0);
+//! assert!((e.contouring - 0.5).abs() < 1e-12);
+//! assert!((e.lag - 1.0).abs() < 1e-12); // one metre ahead of r(3)
+//! assert_eq!(e.d_lag_dp, [1.0, 0.0]);
+//!
+//! // 1.5 m/s at most, 0.5 m/s² sideways, brake at 0.5 m/s² to stop at the end.
+//! let speed = SpeedProfile::new(1.5, 0.5, 0.5)?;
+//! assert!((speed.speed_ref(&path, 5.0) - 1.5).abs() < 1e-12);
+//! assert_eq!(speed.speed_ref(&path, path.length()), 0.0);
+//! # Ok::<(), PathError>(())
+//! ```
+
+use crate::scalar::{atan2, cos, sin, sqrt, wrap_angle};
+use crate::Scalar;
+use heapless::Vec;
+
+/// Why a [`Path`] or a [`SpeedProfile`] could not be built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PathError {
+    /// Fewer than two waypoints were given.
+    TooFewPoints,
+    /// More waypoints were given than the path's capacity `N`.
+    TooManyPoints,
+    /// A waypoint is NaN or infinite, or a segment length overflows.
+    NonFinite,
+    /// Fewer than two distinct points remain after dropping duplicates.
+    Degenerate,
+    /// A speed-profile parameter is not finite and positive.
+    InvalidParameter,
+}
+
+impl core::fmt::Display for PathError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            PathError::TooFewPoints => "a path needs at least two waypoints",
+            PathError::TooManyPoints => "more waypoints than the path's capacity",
+            PathError::NonFinite => "a waypoint or segment length is not finite",
+            PathError::Degenerate => "fewer than two distinct waypoints",
+            PathError::InvalidParameter => "speed-profile parameters must be finite and positive",
+        })
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for PathError {}
+
+/// A point of the path at progress `s`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PathPoint<T> {
+    /// East, m.
+    pub x: T,
+    /// North, m.
+    pub y: T,
+    /// Tangent direction from the x axis, counter-clockwise, rad, in `(−π, π]`.
+    pub heading: T,
+    /// Signed curvature, 1/m (positive turning left).
+    pub curvature: T,
+    /// Arc length from the start, m.
+    pub s: T,
+}
+
+impl<T: Scalar> PathPoint<T> {
+    /// Unit tangent `t = [cos heading, sin heading]`.
+    #[inline]
+    pub fn tangent(&self) -> [T; 2] {
+        [cos(self.heading), sin(self.heading)]
+    }
+
+    /// Unit left normal `n = [−sin heading, cos heading]`.
+    #[inline]
+    pub fn normal(&self) -> [T; 2] {
+        [-sin(self.heading), cos(self.heading)]
+    }
+}
+
+/// The contouring and lag errors at a given progress, with their
+/// linearisation.
+///
+/// With `t` the unit tangent, `n` the left normal and `r` the path point at
+/// `s`: `e_c = nᵀ(p − r)`, `e_l = tᵀ(p − r)`. The derivatives with respect to
+/// `s` are those of a smooth curve with the path's interpolated curvature `κ`
+/// (`t' = κ n`, `n' = −κ t`): `∂e_c/∂s = −κ e_l`, `∂e_l/∂s = κ e_c − 1`.
+/// Along one segment of the polyline itself `t` is constant; the smooth-curve
+/// form is what a dense polyline approximates and what keeps the
+/// linearisation informed about the bend ahead.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContouringErrors<T> {
+    /// `e_c`, m: signed lateral error, left of the path positive.
+    pub contouring: T,
+    /// `e_l`, m: along-tangent error, ahead of `r(s)` positive.
+    pub lag: T,
+    /// `∂e_c/∂p = n`.
+    pub d_contouring_dp: [T; 2],
+    /// `∂e_l/∂p = t`.
+    pub d_lag_dp: [T; 2],
+    /// `∂e_c/∂s = −κ e_l` (smooth-curve form).
+    pub d_contouring_ds: T,
+    /// `∂e_l/∂s = κ e_c − 1` (smooth-curve form).
+    pub d_lag_ds: T,
+}
+
+/// The nearest path point to a query point within a progress window
+/// ([`Path::project`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Projection<T> {
+    /// Progress of the nearest point, m.
+    pub s: T,
+    /// The nearest point.
+    pub point: PathPoint<T>,
+    /// Contouring error at `s` (left positive), m.
+    pub contouring: T,
+    /// Lag error at `s`, m: zero unless the nearest point is an end of the
+    /// window or of the path.
+    pub lag: T,
+    /// Euclidean distance from the query point to `point`, m.
+    pub distance: T,
+}
+
+impl<T: Scalar> Projection<T> {
+    /// Heading error of a robot heading `theta` against the path tangent at
+    /// the projection, wrapped to `(−π, π]`.
+    #[inline]
+    pub fn heading_error(&self, theta: T) -> T {
+        heading_error(theta, self.point.heading)
+    }
+}
+
+/// `theta − path_heading` wrapped to `(−π, π]`.
+#[inline]
+pub fn heading_error<T: Scalar>(theta: T, path_heading: T) -> T {
+    wrap_angle(theta - path_heading)
+}
+
+/// One straight piece of the polyline.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Segment<T> {
+    start: [T; 2],
+    /// Unit vector from `start` to the next vertex.
+    tangent: [T; 2],
+    heading: T,
+    /// Arc length at `start`.
+    s0: T,
+    length: T,
+    /// Curvature at `start` and at the next vertex.
+    k0: T,
+    k1: T,
+}
+
+impl<T: Scalar> Segment<T> {
+    fn point(&self, u: T) -> PathPoint<T> {
+        let curvature = if u >= self.length {
+            self.k1
+        } else if u > T::ZERO {
+            self.k0 + (self.k1 - self.k0) * (u / self.length)
+        } else {
+            self.k0
+        };
+        PathPoint {
+            x: self.start[0] + self.tangent[0] * u,
+            y: self.start[1] + self.tangent[1] * u,
+            heading: self.heading,
+            curvature,
+            s: self.s0 + u,
+        }
+    }
+}
+
+/// `√(dx² + dy²)` without overflow for large finite components.
+fn hypot<T: Scalar>(dx: T, dy: T) -> T {
+    let scale = dx.abs().max(dy.abs());
+    if scale > T::ZERO {
+        let (a, b) = (dx / scale, dy / scale);
+        scale * sqrt(a * a + b * b)
+    } else {
+        T::ZERO
+    }
+}
+
+/// An arc-length-parametrised polyline through up to `N` waypoints.
+///
+/// See the [module docs](self) for the curvature scheme and the panic
+/// contract. Stored inline: about `8 N` scalars.
+#[derive(Debug, Clone)]
+pub struct Path<T: Scalar, const N: usize> {
+    /// Never empty once built; `segments.len() + 1` vertices.
+    segments: Vec<Segment<T>, N>,
+    /// The last vertex.
+    end: [T; 2],
+    length: T,
+}
+
+impl<T: Scalar, const N: usize> Path<T, N> {
+    /// Builds the path through `waypoints` in order.
+    ///
+    /// Consecutive waypoints closer together than a few rounding errors of
+    /// their coordinates (`8 ε (1 + max |coordinate|)`) are merged, keeping
+    /// the first, since such a segment has no reliable direction.
+    ///
+    /// # Errors
+    /// [`PathError::TooFewPoints`] for fewer than 2 waypoints,
+    /// [`PathError::TooManyPoints`] for more than `N` (counted before
+    /// merging), [`PathError::NonFinite`] for a NaN or infinite coordinate or
+    /// an overflowing length, [`PathError::Degenerate`] when fewer than 2
+    /// distinct points remain.
+    pub fn new(waypoints: &[[T; 2]]) -> Result<Self, PathError> {
+        if waypoints.len() < 2 {
+            return Err(PathError::TooFewPoints);
+        }
+        if waypoints.len() > N {
+            return Err(PathError::TooManyPoints);
+        }
+        if waypoints.iter().any(|w| !(w[0].finite() && w[1].finite())) {
+            return Err(PathError::NonFinite);
+        }
+
+        let merge_tol = T::of(8.0) * T::EPSILON;
+        let mut segments: Vec<Segment<T>, N> = Vec::new();
+        let mut last = waypoints[0];
+        let mut s = T::ZERO;
+        for &w in &waypoints[1..] {
+            let (dx, dy) = (w[0] - last[0], w[1] - last[1]);
+            let length = hypot(dx, dy);
+            if !length.finite() {
+                return Err(PathError::NonFinite);
+            }
+            let magnitude = last[0]
+                .abs()
+                .max(last[1].abs())
+                .max(w[0].abs())
+                .max(w[1].abs());
+            if length <= merge_tol * (T::ONE + magnitude) {
+                continue;
+            }
+            let segment = Segment {
+                start: last,
+                tangent: [dx / length, dy / length],
+                heading: atan2(dy, dx),
+                s0: s,
+                length,
+                k0: T::ZERO,
+                k1: T::ZERO,
+            };
+            segments
+                .push(segment)
+                .map_err(|_| PathError::TooManyPoints)?;
+            s += length;
+            if !s.finite() {
+                return Err(PathError::NonFinite);
+            }
+            last = w;
+        }
+        if segments.is_empty() {
+            return Err(PathError::Degenerate);
+        }
+
+        // Interior vertex i joins segments i-1 and i.
+        for i in 1..segments.len() {
+            let (a, b) = (segments[i - 1], segments[i]);
+            let cross = a.tangent[0] * b.tangent[1] - a.tangent[1] * b.tangent[0];
+            let dot = a.tangent[0] * b.tangent[0] + a.tangent[1] * b.tangent[1];
+            let turn = atan2(cross, dot);
+            let kappa = turn / ((a.length + b.length) * T::of(0.5));
+            segments[i - 1].k1 = kappa;
+            segments[i].k0 = kappa;
+        }
+
+        Ok(Self {
+            segments,
+            end: last,
+            length: s,
+        })
+    }
+
+    /// Total arc length, m.
+    #[inline]
+    pub fn length(&self) -> T {
+        self.length
+    }
+
+    /// Number of vertices kept after merging duplicates (at least 2).
+    #[inline]
+    pub fn vertex_count(&self) -> usize {
+        self.segments.len() + 1
+    }
+
+    /// The `i`-th kept vertex with its progress and vertex curvature; the
+    /// heading is that of the outgoing segment (the incoming one for the last
+    /// vertex). `None` past the end.
+    pub fn vertex(&self, i: usize) -> Option<PathPoint<T>> {
+        if let Some(seg) = self.segments.get(i) {
+            return Some(seg.point(T::ZERO));
+        }
+        let last = self.segments.last()?;
+        (i == self.segments.len()).then(|| PathPoint {
+            x: self.end[0],
+            y: self.end[1],
+            heading: last.heading,
+            curvature: last.k1,
+            s: self.length,
+        })
+    }
+
+    /// `s` clamped to `[0, length]`; NaN gives 0.
+    #[inline]
+    pub fn clamp_progress(&self, s: T) -> T {
+        if s >= self.length {
+            self.length
+        } else if s > T::ZERO {
+            s
+        } else {
+            T::ZERO
+        }
+    }
+
+    /// Index of the segment holding progress `s` (already clamped); a vertex
+    /// belongs to its outgoing segment, the end to the last segment.
+    fn segment_index(&self, s: T) -> usize {
+        self.segments
+            .partition_point(|seg| seg.s0 <= s)
+            .saturating_sub(1)
+            .min(self.segments.len().saturating_sub(1))
+    }
+
+    fn segment(&self, i: usize) -> Segment<T> {
+        self.segments
+            .get(i)
+            .or(self.segments.last())
+            .copied()
+            .unwrap_or_default()
+    }
+
+    /// The path point at progress `s`, clamped to `[0, length]`.
+    pub fn point_at(&self, s: T) -> PathPoint<T> {
+        let s = self.clamp_progress(s);
+        let seg = self.segment(self.segment_index(s));
+        let u = if s >= self.length {
+            seg.length
+        } else {
+            (s - seg.s0).max(T::ZERO).min(seg.length)
+        };
+        let mut point = seg.point(u);
+        point.s = s;
+        if s >= self.length {
+            // Exactly the last waypoint, not `start + t·length` rounded.
+            [point.x, point.y] = self.end;
+        }
+        point
+    }
+
+    /// Contouring and lag errors of `p` against the path point at `s`
+    /// (clamped to `[0, length]`), with their gradients; see
+    /// [`ContouringErrors`]. Past an end the lag error measures the overshoot.
+    pub fn errors_at(&self, p: [T; 2], s: T) -> ContouringErrors<T> {
+        let s = self.clamp_progress(s);
+        let seg = self.segment(self.segment_index(s));
+        let r = self.point_at(s);
+        let t = seg.tangent;
+        let n = [-t[1], t[0]];
+        let d = [p[0] - r.x, p[1] - r.y];
+        let contouring = n[0] * d[0] + n[1] * d[1];
+        let lag = t[0] * d[0] + t[1] * d[1];
+        ContouringErrors {
+            contouring,
+            lag,
+            d_contouring_dp: n,
+            d_lag_dp: t,
+            d_contouring_ds: -r.curvature * lag,
+            d_lag_ds: r.curvature * contouring - T::ONE,
+        }
+    }
+
+    /// Projects `p` onto the path near the last progress `s_hint`.
+    ///
+    /// Searches only the progress range `[s_hint − window/4, s_hint + window]`
+    /// (clamped to the path) and returns the nearest path point in it. The
+    /// quarter window behind lets the progress step back a little (noise, a
+    /// small overshoot) without ever reaching a leg that is far behind along
+    /// the path. Choose `window` larger than the distance the robot can
+    /// travel between two calls and smaller than the along-path distance
+    /// between two parts of the path that come close to each other (the two
+    /// legs of a hairpin, the two branches at a self-crossing): then the
+    /// progress stays on the leg it was on.
+    ///
+    /// `s_hint` is clamped (NaN to 0); a NaN or negative `window` searches
+    /// only the point at `s_hint`; an infinite one searches the whole path.
+    /// A non-finite `p` gives the path point at `s_hint` with non-finite
+    /// errors.
+    pub fn project(&self, p: [T; 2], s_hint: T, window: T) -> Projection<T> {
+        let hint = self.clamp_progress(s_hint);
+        let ahead = if window > T::ZERO { window } else { T::ZERO };
+        let behind = ahead * T::of(0.25);
+        if !(p[0].finite() && p[1].finite()) {
+            return self.projection_at(p, hint);
+        }
+        self.project_range(p, hint - behind, hint + ahead)
+    }
+
+    /// The nearest path point to `p` with progress in `[s_lo, s_hi]` (each
+    /// clamped to the path; an inverted range is the single point `s_lo`).
+    /// With `s_lo = 0`, `s_hi = length` this is the global nearest point.
+    pub fn project_range(&self, p: [T; 2], s_lo: T, s_hi: T) -> Projection<T> {
+        let lo = self.clamp_progress(s_lo);
+        let hi = self.clamp_progress(s_hi).max(lo);
+        let first = self.segment_index(lo);
+        let last = self.segment_index(hi);
+
+        let mut best_s = lo;
+        let mut best_d2: Option<T> = None;
+        for seg in self.segments.iter().take(last + 1).skip(first) {
+            let u_lo = (lo - seg.s0).max(T::ZERO);
+            let u_hi = (hi - seg.s0).min(seg.length).max(u_lo);
+            let along =
+                seg.tangent[0] * (p[0] - seg.start[0]) + seg.tangent[1] * (p[1] - seg.start[1]);
+            // A NaN `along` falls through to `u_lo`.
+            let u = if along >= u_hi {
+                u_hi
+            } else if along > u_lo {
+                along
+            } else {
+                u_lo
+            };
+            let fx = seg.start[0] + seg.tangent[0] * u - p[0];
+            let fy = seg.start[1] + seg.tangent[1] * u - p[1];
+            let d2 = fx * fx + fy * fy;
+            if best_d2.is_none_or(|b| d2 < b) {
+                best_d2 = Some(d2);
+                best_s = seg.s0 + u;
+            }
+        }
+        self.projection_at(p, best_s.max(lo).min(hi))
+    }
+
+    fn projection_at(&self, p: [T; 2], s: T) -> Projection<T> {
+        let point = self.point_at(s);
+        let e = self.errors_at(p, point.s);
+        Projection {
+            s: point.s,
+            point,
+            contouring: e.contouring,
+            lag: e.lag,
+            distance: hypot(p[0] - point.x, p[1] - point.y),
+        }
+    }
+
+    /// The last vertex of the path.
+    #[inline]
+    pub fn end_point(&self) -> [T; 2] {
+        self.end
+    }
+
+    /// The first vertex of the path.
+    #[inline]
+    pub fn start_point(&self) -> [T; 2] {
+        self.segment(0).start
+    }
+}
+
+/// A speed reference along a [`Path`]: a cap, a lateral-acceleration limit in
+/// bends and braking to a stop at the end.
+///
+/// ```text
+/// v_ref(s)² = min( v_max²,
+///                  a_lat_max / |κ(s)|,                          bend here
+///                  min_{vertices j ahead} a_lat_max/|κ_j| + 2·decel·(s_j − s),  brake for bends ahead
+///                  2·decel·(L − s) )                            stop at the end
+/// ```
+///
+/// The third term, capped at `v_max²`, is the braking look-ahead: the
+/// reference never asks for more speed than lets the robot slow down, at
+/// `decel`, to the bend limit of any vertex ahead. Within one segment the
+/// linearly interpolated curvature can still fall faster than that (the
+/// vertex terms bound the speed exactly at the vertices). The scan ahead
+/// stops once `2·decel·(s_j − s) ≥ v_max²`, and never exceeds `N` vertices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedProfile<T> {
+    v_max: T,
+    a_lat_max: T,
+    decel: T,
+}
+
+impl<T: Scalar> SpeedProfile<T> {
+    /// `v_max` (m/s), `a_lat_max` (m/s²) and braking `decel` (m/s²).
+    ///
+    /// # Errors
+    /// [`PathError::InvalidParameter`] unless all three are finite and
+    /// positive.
+    pub fn new(v_max: T, a_lat_max: T, decel: T) -> Result<Self, PathError> {
+        let ok = |x: T| x.finite() && x > T::ZERO;
+        if ok(v_max) && ok(a_lat_max) && ok(decel) {
+            Ok(Self {
+                v_max,
+                a_lat_max,
+                decel,
+            })
+        } else {
+            Err(PathError::InvalidParameter)
+        }
+    }
+
+    /// Speed cap, m/s.
+    #[inline]
+    pub fn v_max(&self) -> T {
+        self.v_max
+    }
+
+    /// Lateral-acceleration limit, m/s².
+    #[inline]
+    pub fn a_lat_max(&self) -> T {
+        self.a_lat_max
+    }
+
+    /// Braking deceleration, m/s².
+    #[inline]
+    pub fn decel(&self) -> T {
+        self.decel
+    }
+
+    /// `min(v_max, √(a_lat_max / |κ|))`, m/s; `v_max` on a straight.
+    pub fn bend_limit(&self, curvature: T) -> T {
+        sqrt(self.bend_limit_sq(curvature))
+    }
+
+    fn bend_limit_sq(&self, curvature: T) -> T {
+        let v2 = self.v_max * self.v_max;
+        let k = curvature.abs();
+        // Written without a division so that κ = 0 needs no special case.
+        if k * v2 <= self.a_lat_max {
+            v2
+        } else if k.finite() {
+            self.a_lat_max / k
+        } else {
+            T::ZERO
+        }
+    }
+
+    /// The reference speed at progress `s` (clamped to the path), m/s; see
+    /// the type docs. Zero at the end of the path.
+    pub fn speed_ref<const N: usize>(&self, path: &Path<T, N>, s: T) -> T {
+        let s = path.clamp_progress(s);
+        let two_decel = self.decel + self.decel;
+        let v2_max = self.v_max * self.v_max;
+        let mut v2 = self
+            .bend_limit_sq(path.point_at(s).curvature)
+            .min(two_decel * (path.length() - s));
+        for seg in path.segments.iter().skip(path.segment_index(s)) {
+            let s_next = seg.s0 + seg.length;
+            let braking = two_decel * (s_next - s);
+            if braking >= v2_max {
+                break;
+            }
+            if s_next > s {
+                v2 = v2.min(self.bend_limit_sq(seg.k1) + braking);
+            }
+        }
+        sqrt(v2.max(T::ZERO))
+    }
+}
