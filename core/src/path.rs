@@ -443,6 +443,11 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// legs of a hairpin, the two branches at a self-crossing): then the
     /// progress stays on the leg it was on.
     ///
+    /// Being the nearest point of a polyline, the progress of a point `o` off
+    /// the path on the inside of a bend can run up to `|o| sin φ` ahead just
+    /// before a vertex turning by φ and as far behind just after it; the
+    /// quarter window behind absorbs that.
+    ///
     /// `s_hint` is clamped (NaN to 0); a NaN or negative `window` searches
     /// only the point at `s_hint`; an infinite one searches the whole path.
     /// A non-finite `p` gives the path point at `s_hint` with non-finite
