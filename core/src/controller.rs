@@ -312,7 +312,7 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
                 report.smpc = Some(info);
                 self.plan_age = 0;
                 report.mode = StepMode::Optimal;
-                self.command_from_plan(measured, 0, &mut report);
+                self.command_from_plan(measured, &measured.twist, 0, &mut report);
             }
             Err(e) => {
                 report.smpc_error = Some(e);
@@ -330,8 +330,9 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
         cov
     }
 
-    /// Inverts the plan's feature at `index` into the command.
-    fn command_from_plan(&mut self, measured: &State<T>, index: usize, report: &mut StepReport<T>) {
+    /// Inverts the plan's feature at `index` into the command, at the
+    /// velocity `xi` (measured, or predicted when the measurement is bad).
+    fn command_from_plan(&mut self, measured: &State<T>, xi: &Twist<T>, index: usize, report: &mut StepReport<T>) {
         let Some(plan) = self.smpc.plan() else {
             self.stop(measured, report);
             return;
@@ -340,7 +341,7 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
         let mut cmd = [T::ZERO; 2];
         for c in 0..2 {
             let a = plan.features[c][index.min(H - 1)];
-            let inv: Inversion<T> = cand.features[c].command(&measured.twist, a, &self.config.command_limits[c]);
+            let inv: Inversion<T> = cand.features[c].command(xi, a, &self.config.command_limits[c]);
             cmd[c] = self.config.command_limits[c].clamp(inv.command);
             report.features[c] = a;
             report.inversion_residual[c] = inv.residual;
@@ -352,9 +353,16 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
     fn fallback(&mut self, measured: &State<T>, report: &mut StepReport<T>) {
         self.plan_age = self.plan_age.saturating_add(1);
         let age = usize::from(self.plan_age);
-        if self.smpc.plan().is_some() && age < H && measured.is_finite() {
+        let predicted = match self.smpc.plan() {
+            Some(plan) if age < H => Some(plan.states[age - 1].twist),
+            _ => None,
+        };
+        if let Some(predicted) = predicted {
+            // A bad measurement tells nothing of the velocity: invert at the
+            // velocity the plan predicted for now.
+            let xi = if measured.is_finite() { measured.twist } else { predicted };
             report.mode = StepMode::Fallback(self.plan_age);
-            self.command_from_plan(measured, age, report);
+            self.command_from_plan(measured, &xi, age, report);
         } else {
             report.mode = StepMode::Stopping;
             self.stop(measured, report);

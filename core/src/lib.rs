@@ -29,6 +29,7 @@
 
 pub mod blr;
 pub mod chance;
+pub mod controller;
 pub mod dynamics;
 pub mod input_feature;
 pub mod mlp;
@@ -36,6 +37,7 @@ pub mod model_selection;
 pub mod path;
 pub mod qp;
 pub mod scalar;
+pub mod smpc;
 pub mod state;
 
 pub use scalar::Scalar;

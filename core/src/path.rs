@@ -545,6 +545,14 @@ pub struct SpeedProfile<T> {
     decel: T,
 }
 
+impl<T: Scalar> Default for SpeedProfile<T> {
+    /// 1.2 m/s, 0.6 m/s² lateral, 0.5 m/s² braking: a walking-pace ground
+    /// robot of the Grizzly's size.
+    fn default() -> Self {
+        Self { v_max: T::of(1.2), a_lat_max: T::of(0.6), decel: T::of(0.5) }
+    }
+}
+
 impl<T: Scalar> SpeedProfile<T> {
     /// `v_max` (m/s), `a_lat_max` (m/s²) and braking `decel` (m/s²).
     ///

@@ -1,0 +1,140 @@
+//! The per-sample controller: model selection wired to the online models,
+//! the fallback chain on bad measurements, and commands always in limits.
+
+use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
+use infeat::controller::{CandidateModel, Controller, ControllerConfig, StepMode};
+use infeat::dynamics::{ChannelLinear, Unicycle};
+use infeat::input_feature::{FeatureModel, IdentityFeature};
+use infeat::model_selection::SelectorConfig;
+use infeat::path::Path;
+use infeat::smpc::SmpcConfig;
+use infeat::{Interval, Pose, State, Twist};
+use infeat_tests::Rng;
+use nalgebra::{SMatrix, SVector};
+use proptest::prelude::*;
+
+fn frozen(w: [f64; 2], noise_var: f64) -> RecursiveBlr<f64, 2> {
+    let prior = NigPrior { mean: SVector::from(w), covariance: SMatrix::identity() * 1e-6, a: 1e3, b: 1e3 * noise_var };
+    RecursiveBlr::new(prior, Forgetting::none()).expect("valid prior")
+}
+
+fn candidate(wv: [f64; 2], ww: [f64; 2], adapt: bool) -> CandidateModel<f64> {
+    CandidateModel {
+        features: [FeatureModel::Identity(IdentityFeature), FeatureModel::Identity(IdentityFeature)],
+        online: [frozen(wv, 1e-3), frozen(ww, 1e-3)],
+        adapt,
+    }
+}
+
+fn config<const M: usize>() -> ControllerConfig<f64, M> {
+    ControllerConfig {
+        smpc: SmpcConfig::default(),
+        command_limits: [Interval { lo: -0.5, hi: 2.0 }, Interval { lo: -1.2, hi: 1.2 }],
+        selection: SelectorConfig::default(),
+        measurement_std: [0.01, 0.01, 0.005, 0.01, 0.01],
+        stop_rate: [1.0, 2.0],
+    }
+}
+
+fn line() -> Path<f64, 256> {
+    Path::new(&[[0.0, 0.0], [100.0, 0.0]]).expect("path")
+}
+
+const TRUE_V: [f64; 2] = [2.0, -2.0];
+const TRUE_W: [f64; 2] = [3.0, -3.0];
+
+fn plant() -> Unicycle<f64> {
+    Unicycle { dt: 0.1, channels: [ChannelLinear::new(TRUE_V[0], TRUE_V[1]), ChannelLinear::new(TRUE_W[0], TRUE_W[1])] }
+}
+
+/// Candidate 0 has the wrong dynamics (half the gain), candidate 1 the true
+/// ones; the selector, fed by the controller, must switch to 1 at its first
+/// evaluations and stay there.
+#[test]
+fn selects_the_candidate_that_explains_the_measurements() {
+    let cands = [candidate([1.0, -1.0], [1.5, -1.5], false), candidate(TRUE_V, TRUE_W, false)];
+    let mut ctrl = Controller::<f64, 2, 20, 30, 60, 90, 256>::new(config(), cands, line()).expect("controller");
+    let m = plant();
+    let mut rng = Rng::new(5);
+    let mut s = State { pose: Pose { x: 0.0, y: 0.2, theta: 0.0 }, twist: Twist::default() };
+    let mut switches = 0;
+    let mut first_switch = None;
+    for k in 0..120 {
+        let r = ctrl.step(&s);
+        if let Some(sw) = r.switched {
+            switches += 1;
+            assert_eq!((sw.from, sw.to), (0, 1));
+            first_switch.get_or_insert(k);
+        }
+        s = m.step(&s, [r.command.v, r.command.omega]);
+        s.twist.v += 0.003 * rng.normal();
+        s.twist.omega += 0.003 * rng.normal();
+    }
+    assert_eq!(ctrl.active(), 1);
+    assert_eq!(switches, 1, "chattered");
+    assert!(first_switch.is_some_and(|k| k <= 41), "switched late: {first_switch:?}");
+}
+
+/// A non-finite measurement makes the controller follow the shifted
+/// previous plan; a long run of them ends in a controlled stop that ramps
+/// the commands to zero.
+#[test]
+fn falls_back_to_the_plan_then_stops() {
+    let mut ctrl = Controller::<f64, 1, 20, 30, 60, 90, 256>::new(config(), [candidate(TRUE_V, TRUE_W, true)], line()).expect("controller");
+    let m = plant();
+    let mut s = State { pose: Pose::default(), twist: Twist::default() };
+    for _ in 0..40 {
+        let r = ctrl.step(&s);
+        assert_eq!(r.mode, StepMode::Optimal);
+        s = m.step(&s, [r.command.v, r.command.omega]);
+    }
+    let cruising = ctrl.step(&s).command;
+    assert!(cruising.v > 0.5, "not under way: {cruising:?}");
+    let bad = State { pose: Pose { x: f64::NAN, ..s.pose }, twist: s.twist };
+    let r = ctrl.step(&bad);
+    assert_eq!(r.mode, StepMode::Fallback(1));
+    assert!((r.command.v - cruising.v).abs() < 0.3, "fallback command jumped: {:?}", r.command);
+    let mut last = r.command;
+    let mut stopped_at = None;
+    for k in 0..80 {
+        let r = ctrl.step(&bad);
+        match r.mode {
+            StepMode::Fallback(n) => assert!(stopped_at.is_none() && usize::from(n) < 30),
+            StepMode::Stopping => {
+                stopped_at.get_or_insert(k);
+                assert!(r.command.v.abs() <= last.v.abs() + 1e-12, "stop does not ramp down");
+            }
+            other => panic!("unexpected mode {other:?}"),
+        }
+        last = r.command;
+    }
+    assert!(stopped_at.is_some(), "never stopped");
+    assert_eq!((last.v, last.omega), (0.0, 0.0));
+    // A good measurement brings the optimiser back.
+    let r = ctrl.step(&s);
+    assert_eq!(r.mode, StepMode::Optimal);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// Whatever is measured — far off the path, backwards, spinning, huge or
+    /// non-finite — the command is inside the limits.
+    #[test]
+    fn commands_are_always_within_limits(
+        states in prop::collection::vec((
+            prop_oneof![Just(f64::NAN), Just(f64::INFINITY), -1e6f64..1e6, -5.0f64..5.0],
+            -5.0f64..5.0, -10.0f64..10.0,
+            prop_oneof![Just(f64::NAN), -3.0f64..3.0],
+            -3.0f64..3.0,
+        ), 1..6),
+    ) {
+        let cfg = config::<1>();
+        let mut ctrl = Controller::<f64, 1, 20, 30, 60, 90, 256>::new(cfg, [candidate(TRUE_V, TRUE_W, true)], line()).expect("controller");
+        for (x, y, theta, v, omega) in states {
+            let r = ctrl.step(&State { pose: Pose { x, y, theta }, twist: Twist { v, omega } });
+            prop_assert!(cfg.command_limits[0].contains(r.command.v), "v_cmd {}", r.command.v);
+            prop_assert!(cfg.command_limits[1].contains(r.command.omega), "ω_cmd {}", r.command.omega);
+        }
+    }
+}
