@@ -194,7 +194,8 @@ impl<T: Scalar, const D: usize> NigPrior<T, D> {
     }
 
     /// Checks that every entry is finite, `P0` is symmetric (to a few ulps)
-    /// and positive definite, and `a, b > 0`.
+    /// and positive definite with a margin (every `LDLᵀ` pivot above
+    /// `D·ε·P0ⱼⱼ`, i.e. a condition the scalar type can hold), and `a, b > 0`.
     pub fn validate(&self) -> Result<(), BlrError> {
         let all_finite = self.mean.iter().all(|x| x.finite())
             && self.covariance.iter().all(|x| x.finite())
@@ -495,7 +496,8 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
                 covariance[(j, i)] = value;
             }
         }
-        let mut b = b_forgotten + innovation * innovation / (innovation_variance + innovation_variance);
+        let mut b =
+            b_forgotten + innovation * innovation / (innovation_variance + innovation_variance);
         let floored = b < self.guards.min_b;
         if floored {
             b = self.guards.min_b;
@@ -673,7 +675,7 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
             noise: to(self.forgetting.noise),
         };
         let mut min_b = to(self.guards.min_b);
-        if !(min_b > U::ZERO) {
+        if !(min_b.finite() && min_b > U::ZERO) {
             min_b = U::EPSILON * posterior.b;
         }
         let guards = Guards {
@@ -703,7 +705,7 @@ fn is_positive_definite<T: Scalar, const D: usize>(p: &SMatrix<T, D, D>) -> bool
         for k in 0..j {
             pivot -= work[(j, k)] * work[(j, k)] * work[(k, k)];
         }
-        if !(pivot > margin * p[(j, j)]) || !pivot.finite() {
+        if !(pivot.finite() && pivot > margin * p[(j, j)]) {
             return false;
         }
         work[(j, j)] = pivot;
@@ -729,7 +731,7 @@ fn repair_positive_definite<T: Scalar, const D: usize>(
         return Ok(false);
     }
     let trace = covariance.trace();
-    if !(trace > T::ZERO) {
+    if !(trace.finite() && trace > T::ZERO) {
         return Err(BlrError::IllConditioned);
     }
     let mut jitter = trace * T::EPSILON * T::of(D as f64);
@@ -772,7 +774,10 @@ mod tests {
             let direct = scalar::lgamma(a + 0.5) - scalar::lgamma(a);
             // The direct difference itself is only good to a few ulps of lgamma(a).
             let tolerance = 8.0 * f64::EPSILON * scalar::lgamma(a + 0.5);
-            assert!((ln_gamma_ratio_half(a) - direct).abs() < tolerance, "a = {a}");
+            assert!(
+                (ln_gamma_ratio_half(a) - direct).abs() < tolerance,
+                "a = {a}"
+            );
         }
         let just_below = 20.0 * (1.0 - f64::EPSILON);
         let jump = ln_gamma_ratio_half(20.0) - ln_gamma_ratio_half(just_below);

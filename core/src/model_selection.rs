@@ -1,1 +1,360 @@
-//! (being written)
+//! Online model selection among candidate model pairs: paper Sec. III-B,
+//! eq. (17), as used in Sec. V-A3 and Fig. 7.
+//!
+//! Each candidate `j` (an input-feature model pair with its own online model)
+//! scores every new sample by its log-likelihood `ln p(ξ'ᵢ | uᵢ, sᵢ, ξᵢ, c = j)`,
+//! for instance [`crate::blr::RecursiveBlr::log_predictive`]. Every `period`
+//! samples the posterior over candidates is
+//!
+//! ```text
+//! p(c = j | D⁻) ∝ med_i p(ξ'ᵢ | …, c = j) · p(c = j)          (17)
+//! ```
+//!
+//! over a sliding window of the last `W` samples, and the controller switches
+//! to the most likely candidate only when it is at least `(1 + threshold)`
+//! times as likely as the active one: the dead band of Fig. 7 that stops two
+//! similar models from chattering. The paper evaluates every 2 s (20 samples
+//! at 10 Hz) with a 10 % threshold and a uniform prior, which are the
+//! defaults here.
+//!
+//! Everything is in log space: the median of log-likelihoods is the log of the
+//! median likelihood (the logarithm is monotone), the prior adds, and the
+//! normaliser is a log-sum-exp, so a likelihood far below the smallest
+//! representable probability still ranks correctly. For an even window the
+//! median is the mean of the two middle *log*-likelihoods, i.e. the geometric
+//! mean of the two middle likelihoods.
+//!
+//! The selector is independent of how the likelihoods are produced, keeps no
+//! allocation (`M·W` scalars inline) and never panics.
+//!
+//! Samples and evaluations:
+//! * every candidate is scored on every sample, active or not — the inactive
+//!   ones keep adapting elsewhere and must be ready to take over;
+//! * a NaN or infinite log-likelihood (a candidate that failed on a sample, or
+//!   a degenerate density) is recorded as the floor
+//!   `−`[`SelectorConfig::log_likelihood_bound`], a sample the candidate all
+//!   but cannot explain; finite values are clamped into `±bound`. One bad
+//!   sample thus moves a median by at most one rank and can never make the
+//!   posterior NaN;
+//! * before the window has filled, each evaluation uses the samples available
+//!   (at least one, since evaluations happen only after `period ≥ 1` samples).
+//!
+//! # Example
+//!
+//! ```
+//! use infeat::model_selection::{ModelSelector, SelectorConfig};
+//!
+//! // Two candidates, window of 20, the paper's defaults; model 1 explains the data better.
+//! let mut selector = ModelSelector::<f64, 2, 20>::new(SelectorConfig::default())?;
+//! let mut switched = None;
+//! for _ in 0..20 {
+//!     if let Some(s) = selector.observe(&[-3.0, -1.0]) {
+//!         switched = Some(s);
+//!     }
+//! }
+//! let switch = switched.expect("evaluated after 20 samples");
+//! assert_eq!((switch.from, switch.to, selector.active()), (0, 1, 1));
+//! assert!(switch.probability > 0.85);
+//! # Ok::<(), infeat::model_selection::SelectorError>(())
+//! ```
+
+use core::cmp::Ordering;
+use core::fmt;
+
+use crate::scalar::{self, Scalar};
+
+/// Why a selector could not be built. Nothing is constructed on error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SelectorError {
+    /// `M = 0`: there is nothing to select from.
+    NoCandidates,
+    /// `W = 0`: the sliding window must hold at least one sample.
+    EmptyWindow,
+    /// `period = 0`.
+    ZeroPeriod,
+    /// The threshold was negative or not finite.
+    InvalidThreshold,
+    /// A log-prior entry was not finite.
+    InvalidLogPrior,
+    /// The initial candidate index was not below `M`.
+    InvalidInitial,
+    /// The log-likelihood bound was not finite and strictly positive.
+    InvalidBound,
+}
+
+impl fmt::Display for SelectorError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let what = match self {
+            Self::NoCandidates => "no candidate models",
+            Self::EmptyWindow => "window length is zero",
+            Self::ZeroPeriod => "evaluation period is zero",
+            Self::InvalidThreshold => "switching threshold negative or not finite",
+            Self::InvalidLogPrior => "log prior not finite",
+            Self::InvalidInitial => "initial model index out of range",
+            Self::InvalidBound => "log-likelihood bound not finite and positive",
+        };
+        f.write_str(what)
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for SelectorError {}
+
+/// Settings of a [`ModelSelector`] over `M` candidates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SelectorConfig<T, const M: usize> {
+    /// Evaluate the posterior every `period` samples (default 20 = 2 s at 10 Hz).
+    pub period: u16,
+    /// Switch only if `p_best ≥ (1 + threshold)·p_active` (default 0.1, the
+    /// paper's 10 %). `0` switches whenever another model is strictly more likely.
+    pub threshold: T,
+    /// `ln p(c = j)`, up to a common constant (default uniform, `−ln M`).
+    pub log_prior: [T; M],
+    /// The candidate active before the first switch (default 0).
+    pub initial: usize,
+    /// Log-likelihoods are clamped into `[−bound, bound]`, and non-finite ones
+    /// recorded as `−bound` (default `10⁶`: below any genuine log-likelihood,
+    /// yet far from overflow in `f32`).
+    pub log_likelihood_bound: T,
+}
+
+impl<T: Scalar, const M: usize> Default for SelectorConfig<T, M> {
+    fn default() -> Self {
+        let uniform = -scalar::ln(T::of(M.max(1) as f64));
+        Self {
+            period: 20,
+            threshold: T::of(0.1),
+            log_prior: [uniform; M],
+            initial: 0,
+            log_likelihood_bound: T::of(1.0e6),
+        }
+    }
+}
+
+impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
+    /// Checks every field (and `M ≥ 1`).
+    pub fn validate(&self) -> Result<(), SelectorError> {
+        if M == 0 {
+            return Err(SelectorError::NoCandidates);
+        }
+        if self.period == 0 {
+            return Err(SelectorError::ZeroPeriod);
+        }
+        if !(self.threshold.finite() && self.threshold >= T::ZERO) {
+            return Err(SelectorError::InvalidThreshold);
+        }
+        if !self.log_prior.iter().all(|p| p.finite()) {
+            return Err(SelectorError::InvalidLogPrior);
+        }
+        if self.initial >= M {
+            return Err(SelectorError::InvalidInitial);
+        }
+        if !(self.log_likelihood_bound.finite() && self.log_likelihood_bound > T::ZERO) {
+            return Err(SelectorError::InvalidBound);
+        }
+        Ok(())
+    }
+}
+
+/// A change of the active candidate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Switch<T> {
+    /// The candidate active before.
+    pub from: usize,
+    /// The candidate active now.
+    pub to: usize,
+    /// Posterior probability of `to` at the evaluation that switched.
+    pub probability: T,
+}
+
+/// Selects among `M` candidate models from the median likelihood over a
+/// sliding window of the last `W` samples (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelSelector<T: Scalar, const M: usize, const W: usize> {
+    config: SelectorConfig<T, M>,
+    /// `window[j]` is candidate `j`'s ring of recent log-likelihoods.
+    window: [[T; W]; M],
+    /// Next slot to write, `< W`.
+    head: usize,
+    /// Valid samples in each ring, `≤ W`.
+    filled: usize,
+    since_evaluation: u16,
+    samples_seen: u64,
+    active: usize,
+    log_posterior: [T; M],
+    /// `ln(1 + threshold)`, the dead band in log space.
+    log_margin: T,
+}
+
+impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
+    /// A selector with `config` (validated) and an empty window; the posterior
+    /// starts at the normalised prior.
+    pub fn new(config: SelectorConfig<T, M>) -> Result<Self, SelectorError> {
+        config.validate()?;
+        if W == 0 {
+            return Err(SelectorError::EmptyWindow);
+        }
+        Ok(Self {
+            config,
+            window: [[T::ZERO; W]; M],
+            head: 0,
+            filled: 0,
+            since_evaluation: 0,
+            samples_seen: 0,
+            active: config.initial,
+            log_posterior: normalised(&config.log_prior),
+            log_margin: scalar::ln_1p(config.threshold),
+        })
+    }
+
+    /// Records one sample's log-likelihood under every candidate and, every
+    /// `period` samples, re-evaluates the posterior. Returns the switch if the
+    /// evaluation changed the active candidate.
+    pub fn observe(&mut self, log_likelihoods: &[T; M]) -> Option<Switch<T>> {
+        let bound = self.config.log_likelihood_bound;
+        for (ring, &value) in self.window.iter_mut().zip(log_likelihoods.iter()) {
+            if let Some(slot) = ring.get_mut(self.head) {
+                *slot = if value.finite() {
+                    value.max(-bound).min(bound)
+                } else {
+                    -bound
+                };
+            }
+        }
+        self.head = if self.head + 1 >= W { 0 } else { self.head + 1 };
+        self.filled = (self.filled + 1).min(W);
+        self.samples_seen = self.samples_seen.saturating_add(1);
+        self.since_evaluation = self.since_evaluation.saturating_add(1);
+        if self.since_evaluation < self.config.period {
+            return None;
+        }
+        self.since_evaluation = 0;
+        self.evaluate()
+    }
+
+    /// Eq. (17) on the current window, then the dead-band switching rule.
+    fn evaluate(&mut self) -> Option<Switch<T>> {
+        let mut scores = self.config.log_prior;
+        for (score, ring) in scores.iter_mut().zip(self.window.iter()) {
+            *score += median::<T, W>(
+                ring.get(..self.filled).unwrap_or(&[]),
+                -self.config.log_likelihood_bound,
+            );
+        }
+        self.log_posterior = normalised(&scores);
+
+        // Ties go to the active candidate, so equal models never switch.
+        let active_log_p = self.log_posterior.get(self.active).copied()?;
+        let mut best = self.active;
+        let mut best_log_p = active_log_p;
+        for (j, &log_p) in self.log_posterior.iter().enumerate() {
+            if log_p > best_log_p {
+                best = j;
+                best_log_p = log_p;
+            }
+        }
+        if best == self.active || best_log_p - active_log_p < self.log_margin {
+            return None;
+        }
+        let switch = Switch {
+            from: self.active,
+            to: best,
+            probability: scalar::exp(best_log_p),
+        };
+        self.active = best;
+        Some(switch)
+    }
+
+    /// Index of the active candidate.
+    pub fn active(&self) -> usize {
+        self.active
+    }
+
+    /// Posterior probabilities from the last evaluation (the prior before the
+    /// first); they sum to one.
+    pub fn posterior(&self) -> [T; M] {
+        self.log_posterior.map(scalar::exp)
+    }
+
+    /// Natural logarithms of [`posterior`](Self::posterior), normalised by
+    /// log-sum-exp.
+    pub fn log_posterior(&self) -> [T; M] {
+        self.log_posterior
+    }
+
+    /// Samples observed since construction or the last [`reset`](Self::reset).
+    pub fn samples_seen(&self) -> u64 {
+        self.samples_seen
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &SelectorConfig<T, M> {
+        &self.config
+    }
+
+    /// Forgets every sample: empty window, posterior back to the prior, the
+    /// initial candidate active again.
+    pub fn reset(&mut self) {
+        self.head = 0;
+        self.filled = 0;
+        self.since_evaluation = 0;
+        self.samples_seen = 0;
+        self.active = self.config.initial;
+        self.log_posterior = normalised(&self.config.log_prior);
+    }
+}
+
+/// `scores − logsumexp(scores)`.
+fn normalised<T: Scalar, const M: usize>(scores: &[T; M]) -> [T; M] {
+    let max = scores.iter().copied().fold(-T::MAX, |m, s| m.max(s));
+    let sum = scores
+        .iter()
+        .fold(T::ZERO, |acc, &s| acc + scalar::exp(s - max));
+    // `sum ≥ 1` (the maximum contributes exp(0)), so the logarithm is finite.
+    // Subtracting `max` first keeps the result exact for the leaders however
+    // large the scores are (`s − max` is exact when `s` is close to `max`).
+    let log_sum = scalar::ln(sum);
+    scores.map(|s| (s - max) - log_sum)
+}
+
+/// Median of finite values (mean of the two middle ones for an even count);
+/// `empty` if there are none. Selection on a stack copy, `O(W)`.
+fn median<T: Scalar, const W: usize>(values: &[T], empty: T) -> T {
+    let mut buffer = [T::ZERO; W];
+    let Some(work) = buffer.get_mut(..values.len()) else {
+        return empty;
+    };
+    work.copy_from_slice(values);
+    let n = work.len();
+    if n == 0 {
+        return empty;
+    }
+    let order = |x: &T, y: &T| x.partial_cmp(y).unwrap_or(Ordering::Equal);
+    let (lower, &mut upper_middle, _) = work.select_nth_unstable_by(n / 2, order);
+    if n % 2 == 1 {
+        return upper_middle;
+    }
+    let lower_middle = lower.iter().copied().fold(-T::MAX, |m, x| m.max(x));
+    (lower_middle + upper_middle) * T::of(0.5)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_of_odd_even_and_empty() {
+        assert_eq!(median::<f64, 5>(&[3.0, 1.0, 2.0], -9.0), 2.0);
+        assert_eq!(median::<f64, 5>(&[4.0, 1.0, 3.0, 2.0], -9.0), 2.5);
+        assert_eq!(median::<f64, 5>(&[], -9.0), -9.0);
+        assert_eq!(median::<f64, 2>(&[1.0, 2.0, 3.0], -9.0), -9.0);
+    }
+
+    #[test]
+    fn normalised_sums_to_one_even_far_below_underflow() {
+        let log_p = normalised(&[-5000.0f64, -5001.0, -7000.0]);
+        let total: f64 = log_p.iter().map(|&l| scalar::exp(l)).sum();
+        assert!((total - 1.0).abs() < 1e-12);
+        assert!((log_p[0] - log_p[1] - 1.0).abs() < 1e-9);
+    }
+}

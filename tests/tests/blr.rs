@@ -76,7 +76,8 @@ fn weighted_batch(
 /// Independent Student-t log density with `ν` dof, location `mu`, scale² `s2`.
 fn student_t_log_pdf(y: f64, nu: f64, mu: f64, s2: f64) -> f64 {
     let z2 = (y - mu) * (y - mu);
-    lgamma((nu + 1.0) / 2.0) - lgamma(nu / 2.0)
+    lgamma((nu + 1.0) / 2.0)
+        - lgamma(nu / 2.0)
         - 0.5 * (nu * std::f64::consts::PI * s2).ln()
         - (nu + 1.0) / 2.0 * (1.0 + z2 / (nu * s2)).ln()
 }
@@ -290,29 +291,60 @@ fn bad_priors_forgetting_and_guards_are_rejected() {
     let none = Forgetting::none();
     assert!(RecursiveBlr::new(good, none).is_ok());
     let cases: [(NigPrior<f64, 2>, BlrError); 8] = [
-        (NigPrior { mean: Vector2::new(f64::NAN, 0.0), ..good }, BlrError::PriorNotFinite),
         (
-            NigPrior { covariance: Matrix2::new(1.0, f64::INFINITY, f64::INFINITY, 1.0), ..good },
+            NigPrior {
+                mean: Vector2::new(f64::NAN, 0.0),
+                ..good
+            },
             BlrError::PriorNotFinite,
         ),
-        (NigPrior { a: f64::NAN, ..good }, BlrError::PriorNotFinite),
         (
-            NigPrior { covariance: Matrix2::new(1.0, 0.2, 0.3, 0.5), ..good },
+            NigPrior {
+                covariance: Matrix2::new(1.0, f64::INFINITY, f64::INFINITY, 1.0),
+                ..good
+            },
+            BlrError::PriorNotFinite,
+        ),
+        (
+            NigPrior {
+                a: f64::NAN,
+                ..good
+            },
+            BlrError::PriorNotFinite,
+        ),
+        (
+            NigPrior {
+                covariance: Matrix2::new(1.0, 0.2, 0.3, 0.5),
+                ..good
+            },
             BlrError::PriorNotSymmetric,
         ),
         (
-            NigPrior { covariance: Matrix2::new(1.0, 2.0, 2.0, 1.0), ..good },
+            NigPrior {
+                covariance: Matrix2::new(1.0, 2.0, 2.0, 1.0),
+                ..good
+            },
             BlrError::PriorNotPositiveDefinite,
         ),
         (
-            NigPrior { covariance: Matrix2::zeros(), ..good },
+            NigPrior {
+                covariance: Matrix2::zeros(),
+                ..good
+            },
             BlrError::PriorNotPositiveDefinite,
         ),
         (NigPrior { a: 0.0, ..good }, BlrError::PriorShapeNotPositive),
-        (NigPrior { b: -1.0, ..good }, BlrError::PriorShapeNotPositive),
+        (
+            NigPrior { b: -1.0, ..good },
+            BlrError::PriorShapeNotPositive,
+        ),
     ];
     for (prior, error) in cases {
-        assert_eq!(RecursiveBlr::new(prior, none).err(), Some(error), "{prior:?}");
+        assert_eq!(
+            RecursiveBlr::new(prior, none).err(),
+            Some(error),
+            "{prior:?}"
+        );
         let samples = [(Vector2::new(1.0, 0.0), 1.0)];
         assert_eq!(
             RecursiveBlr::from_batch(prior, none, samples).err(),
@@ -327,16 +359,31 @@ fn bad_priors_forgetting_and_guards_are_rejected() {
             Some(BlrError::InvalidForgetting)
         );
         let mut blr = RecursiveBlr::new(good, none).expect("blr");
-        assert_eq!(blr.set_forgetting(forgetting), Err(BlrError::InvalidForgetting));
+        assert_eq!(
+            blr.set_forgetting(forgetting),
+            Err(BlrError::InvalidForgetting)
+        );
         assert_eq!(blr.forgetting(), none);
     }
     let blr = RecursiveBlr::new(good, none).expect("blr");
     for guards in [
-        Guards { max_variance: Vector2::new(1.0, 0.0), min_b: 1e-9 },
-        Guards { max_variance: Vector2::new(1.0, f64::INFINITY), min_b: 1e-9 },
-        Guards { max_variance: Vector2::new(1.0, 1.0), min_b: 0.0 },
+        Guards {
+            max_variance: Vector2::new(1.0, 0.0),
+            min_b: 1e-9,
+        },
+        Guards {
+            max_variance: Vector2::new(1.0, f64::INFINITY),
+            min_b: 1e-9,
+        },
+        Guards {
+            max_variance: Vector2::new(1.0, 1.0),
+            min_b: 0.0,
+        },
     ] {
-        assert_eq!(blr.clone().with_guards(guards).err(), Some(BlrError::InvalidGuards));
+        assert_eq!(
+            blr.clone().with_guards(guards).err(),
+            Some(BlrError::InvalidGuards)
+        );
     }
 }
 
@@ -349,7 +396,10 @@ fn from_batch_rejects_empty_and_non_finite_batches() {
         RecursiveBlr::from_batch(prior, none, empty).err(),
         Some(BlrError::EmptyBatch)
     );
-    let nan_phi = [(Vector2::new(1.0, 0.0), 1.0), (Vector2::new(f64::NAN, 0.0), 1.0)];
+    let nan_phi = [
+        (Vector2::new(1.0, 0.0), 1.0),
+        (Vector2::new(f64::NAN, 0.0), 1.0),
+    ];
     assert_eq!(
         RecursiveBlr::from_batch(prior, none, nan_phi).err(),
         Some(BlrError::NonFiniteSample)
@@ -386,7 +436,9 @@ fn f32_agrees_with_f64() {
     let mut narrow: RecursiveBlr<f32, 2> = wide.cast().expect("cast");
     for (phi, y) in stream(2000) {
         wide.update(&phi, y).expect("f64 update");
-        narrow.update(&phi.cast::<f32>(), y as f32).expect("f32 update");
+        narrow
+            .update(&phi.cast::<f32>(), y as f32)
+            .expect("f32 update");
     }
     for i in 0..2 {
         assert_close(narrow.weights()[i] as f64, wide.weights()[i], 1e-4, "m");
@@ -398,7 +450,10 @@ fn f32_agrees_with_f64() {
     }
     assert_close(narrow.a() as f64, wide.a(), 1e-5, "a");
     assert_close(narrow.b() as f64 / wide.b(), 1.0, 1e-3, "b");
-    for (phi, y) in [(Vector2::new(0.4, 1.0), 0.1), (Vector2::new(-1.5, 0.7), -1.7)] {
+    for (phi, y) in [
+        (Vector2::new(0.4, 1.0), 0.1),
+        (Vector2::new(-1.5, 0.7), -1.7),
+    ] {
         let lp64 = wide.log_predictive(&phi, y);
         let lp32 = narrow.log_predictive(&phi.cast::<f32>(), y as f32) as f64;
         assert_close(lp32, lp64, 1e-3, "log predictive");
@@ -427,9 +482,15 @@ fn log_predictive_stays_accurate_for_large_a() {
         let y = predictive.mean + z * predictive.scale2.sqrt();
         let gaussian = -0.5 * (2.0 * std::f64::consts::PI * predictive.scale2).ln() - 0.5 * z * z;
         let lp64 = wide.log_predictive(&phi, y);
-        assert!((lp64 - gaussian).abs() < 1e-5, "z = {z}: {lp64} vs {gaussian}");
+        assert!(
+            (lp64 - gaussian).abs() < 1e-5,
+            "z = {z}: {lp64} vs {gaussian}"
+        );
         let lp32 = narrow.log_predictive(&phi.cast::<f32>(), y as f32) as f64;
-        assert!((lp32 - lp64).abs() < 1e-4, "z = {z}: f32 {lp32} vs f64 {lp64}");
+        assert!(
+            (lp32 - lp64).abs() < 1e-4,
+            "z = {z}: f32 {lp32} vs f64 {lp64}"
+        );
     }
 }
 
@@ -458,7 +519,11 @@ fn predictive_density_integrates_to_one_with_the_stated_variance() {
         second += weight * density * (y - p.mean).powi(2) * h;
     }
     assert!((mass - 1.0).abs() < 1e-6, "mass {mass}");
-    assert!((second / p.variance - 1.0).abs() < 1e-4, "E[z²] {second} vs {}", p.variance);
+    assert!(
+        (second / p.variance - 1.0).abs() < 1e-4,
+        "E[z²] {second} vs {}",
+        p.variance
+    );
 }
 
 #[test]
@@ -502,12 +567,18 @@ fn cast_round_trips_and_reports_overflow() {
         b: 0.5,
     };
     // Values exact in f32, so the round trip is exact.
-    let forgetting = Forgetting { weights: 0.96875, noise: 0.9921875 };
+    let forgetting = Forgetting {
+        weights: 0.96875,
+        noise: 0.9921875,
+    };
     let blr = RecursiveBlr::new(prior, forgetting).expect("blr");
     let narrow: RecursiveBlr<f32, 2> = blr.cast().expect("cast");
     let back: RecursiveBlr<f64, 2> = narrow.cast().expect("cast back");
     assert_eq!(back, blr);
-    let huge = NigPrior { mean: Vector2::new(1e300, 0.0), ..prior };
+    let huge = NigPrior {
+        mean: Vector2::new(1e300, 0.0),
+        ..prior
+    };
     let blr = RecursiveBlr::new(huge, Forgetting::default()).expect("blr");
     assert_eq!(blr.cast::<f32>().err(), Some(BlrError::Overflow));
 }
@@ -518,13 +589,23 @@ fn cast_round_trips_and_reports_overflow() {
 fn check_invariants<T: infeat::Scalar>(blr: &RecursiveBlr<T, 2>, context: &str) {
     let p: SMatrix<f64, 2, 2> = blr.covariance_factor().map(|x| x.to_f64());
     assert_eq!(p[(0, 1)], p[(1, 0)], "{context}: P not symmetric");
-    assert!(p.cholesky().is_some(), "{context}: P not positive definite: {p}");
+    assert!(
+        p.cholesky().is_some(),
+        "{context}: P not positive definite: {p}"
+    );
     for i in 0..2 {
         let cap = blr.guards().max_variance[i].to_f64();
-        assert!(p[(i, i)] <= cap * 1.001, "{context}: P[{i}{i}] = {} above cap", p[(i, i)]);
+        assert!(
+            p[(i, i)] <= cap * 1.001,
+            "{context}: P[{i}{i}] = {} above cap",
+            p[(i, i)]
+        );
     }
     let (a, b) = (blr.a().to_f64(), blr.b().to_f64());
-    assert!(a.is_finite() && a > 0.0 && b.is_finite() && b > 0.0, "{context}: a {a}, b {b}");
+    assert!(
+        a.is_finite() && a > 0.0 && b.is_finite() && b > 0.0,
+        "{context}: a {a}, b {b}"
+    );
     assert!(b >= blr.guards().min_b.to_f64(), "{context}: b below floor");
     assert!(
         blr.weights().iter().all(|w| w.to_f64().abs() < 1e3),
@@ -570,16 +651,23 @@ fn million_updates<T: infeat::Scalar>() {
             }
         }
     }
-    blr.set_forgetting(Forgetting::default()).expect("forgetting");
+    blr.set_forgetting(Forgetting::default())
+        .expect("forgetting");
     for _ in 0..2_000 {
         let phi = [rng.symmetric(), rng.symmetric()];
         let y = true_weights[0] * phi[0] + true_weights[1] * phi[1] + 0.05 * rng.symmetric();
-        blr.update(&SVector::<T, 2>::new(T::of(phi[0]), T::of(phi[1])), T::of(y))
-            .expect("finite sample accepted");
+        blr.update(
+            &SVector::<T, 2>::new(T::of(phi[0]), T::of(phi[1])),
+            T::of(y),
+        )
+        .expect("finite sample accepted");
     }
     check_invariants(&blr, "recovery");
     for (estimate, truth) in blr.weights().iter().zip(true_weights) {
-        assert!((estimate.to_f64() - truth).abs() < 0.02, "{estimate} vs {truth}");
+        assert!(
+            (estimate.to_f64() - truth).abs() < 0.02,
+            "{estimate} vs {truth}"
+        );
     }
     let activity = blr.guard_activity();
     assert!(activity.inflation_capped > 0, "{activity:?}");
