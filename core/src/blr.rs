@@ -49,7 +49,8 @@
 //!    capᵢ/Pᵢᵢ))`. A congruence with a positive diagonal keeps `P` positive
 //!    definite exactly, and coordinates below their cap keep forgetting at the
 //!    full rate. Downdates never increase the diagonal, so every `Pᵢᵢ` stays at
-//!    most `max(capᵢ, Pᵢᵢ at construction)` forever, and with it every entry.
+//!    most `max(capᵢ, Pᵢᵢ at construction)` forever (up to guard 2's jitter of
+//!    a few ulps of `tr P`), and with it every entry, `|Pᵢⱼ| ≤ √(PᵢᵢPⱼⱼ)`.
 //! 2. **Symmetric downdate and a positive-definiteness check.** Only the upper
 //!    triangle of the downdate is computed and mirrored, so `P` is exactly
 //!    symmetric. The result must then pass an `LDLᵀ` factorisation with every
