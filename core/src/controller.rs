@@ -34,7 +34,7 @@ use crate::input_feature::{FeatureModel, InputFeatureModel, Inversion};
 use crate::model_selection::{ModelSelector, SelectorConfig, Switch};
 use crate::path::Path;
 use crate::smpc::{Plan, Smpc, SmpcConfig, SmpcError, SmpcInfo, SmpcInput};
-use crate::{Interval, Scalar, State, Twist};
+use crate::{Channel, Interval, Scalar, State, Twist};
 
 /// One candidate model: an input-feature model pair per channel with its
 /// own online model per channel.
@@ -124,7 +124,15 @@ struct Previous<T> {
 /// of `W` samples, an SMPC of horizon `H` (`Z = 2H`, `C = 3H`) and a path of
 /// up to `P` waypoints.
 #[derive(Debug, Clone)]
-pub struct Controller<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, const C: usize, const P: usize> {
+pub struct Controller<
+    T: Scalar,
+    const M: usize,
+    const W: usize,
+    const H: usize,
+    const Z: usize,
+    const C: usize,
+    const P: usize,
+> {
     config: ControllerConfig<T, M>,
     candidates: [CandidateModel<T>; M],
     selector: ModelSelector<T, M, W>,
@@ -158,7 +166,9 @@ impl core::fmt::Display for ControllerError {
         match self {
             ControllerError::Smpc(e) => write!(f, "{e}"),
             ControllerError::Selection => f.write_str("invalid model-selection configuration"),
-            ControllerError::InvalidConfig(why) => write!(f, "invalid controller configuration: {why}"),
+            ControllerError::InvalidConfig(why) => {
+                write!(f, "invalid controller configuration: {why}")
+            }
         }
     }
 }
@@ -166,22 +176,46 @@ impl core::fmt::Display for ControllerError {
 #[cfg(feature = "std")]
 impl std::error::Error for ControllerError {}
 
-impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, const C: usize, const P: usize> Controller<T, M, W, H, Z, C, P> {
+impl<
+        T: Scalar,
+        const M: usize,
+        const W: usize,
+        const H: usize,
+        const Z: usize,
+        const C: usize,
+        const P: usize,
+    > Controller<T, M, W, H, Z, C, P>
+{
     /// A controller following `path` with the given candidates.
-    pub fn new(config: ControllerConfig<T, M>, candidates: [CandidateModel<T>; M], path: Path<T, P>) -> Result<Self, ControllerError> {
+    pub fn new(
+        config: ControllerConfig<T, M>,
+        candidates: [CandidateModel<T>; M],
+        path: Path<T, P>,
+    ) -> Result<Self, ControllerError> {
         for l in &config.command_limits {
             if Interval::new(l.lo, l.hi).is_none() {
-                return Err(ControllerError::InvalidConfig("command limits must be finite intervals"));
+                return Err(ControllerError::InvalidConfig(
+                    "command limits must be finite intervals",
+                ));
             }
         }
-        if !config.measurement_std.iter().all(|s| s.finite() && *s >= T::ZERO) {
-            return Err(ControllerError::InvalidConfig("measurement std must be finite and >= 0"));
+        if !config
+            .measurement_std
+            .iter()
+            .all(|s| s.finite() && *s >= T::ZERO)
+        {
+            return Err(ControllerError::InvalidConfig(
+                "measurement std must be finite and >= 0",
+            ));
         }
         if !config.stop_rate.iter().all(|s| s.finite() && *s > T::ZERO) {
-            return Err(ControllerError::InvalidConfig("stop rates must be finite and > 0"));
+            return Err(ControllerError::InvalidConfig(
+                "stop rates must be finite and > 0",
+            ));
         }
         let smpc = Smpc::new(config.smpc).map_err(ControllerError::Smpc)?;
-        let selector = ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
+        let selector =
+            ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
         Ok(Self {
             config,
             candidates,
@@ -255,11 +289,15 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
 
         // 1–2: learn the last transition, then select.
         if let Some(prev) = self.previous {
-            let rate = [(measured.twist.v - prev.twist.v) / dt, (measured.twist.omega - prev.twist.omega) / dt];
+            let rate = [
+                (measured.twist.v - prev.twist.v) / dt,
+                (measured.twist.omega - prev.twist.omega) / dt,
+            ];
             let mut loglik = [T::ZERO; M];
             for (j, cand) in self.candidates.iter_mut().enumerate() {
-                for c in 0..2 {
-                    let xi_c = if c == 0 { prev.twist.v } else { prev.twist.omega };
+                for ch in Channel::ALL {
+                    let c = ch.index();
+                    let xi_c = prev.twist.get(ch);
                     let f = cand.features[c].feature(&prev.twist, prev.command[c]);
                     let phi = SVector::<T, 2>::new(f, xi_c);
                     let lp = cand.online[c].log_predictive(&phi, rate[c]);
@@ -280,7 +318,11 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
         }
         report.active = self.selector.active();
 
-        let proj = self.path.project([measured.pose.x, measured.pose.y], self.progress, self.config.smpc.progress_window);
+        let proj = self.path.project(
+            [measured.pose.x, measured.pose.y],
+            self.progress,
+            self.config.smpc.progress_window,
+        );
         self.progress = proj.s;
         report.progress = proj.s;
         report.lateral_error = proj.contouring;
@@ -298,7 +340,10 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
         let active = self.selector.active();
         let limits = self.config.command_limits;
         let cand = &self.candidates[active];
-        let bounds = [cand.features[0].reachable(&measured.twist, &limits[0]), cand.features[1].reachable(&measured.twist, &limits[1])];
+        let bounds = [
+            cand.features[0].reachable(&measured.twist, &limits[0]),
+            cand.features[1].reachable(&measured.twist, &limits[1]),
+        ];
         let input = SmpcInput {
             state: *measured,
             covariance: self.measurement_covariance(),
@@ -332,14 +377,20 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
 
     /// Inverts the plan's feature at `index` into the command, at the
     /// velocity `xi` (measured, or predicted when the measurement is bad).
-    fn command_from_plan(&mut self, measured: &State<T>, xi: &Twist<T>, index: usize, report: &mut StepReport<T>) {
+    fn command_from_plan(
+        &mut self,
+        measured: &State<T>,
+        xi: &Twist<T>,
+        index: usize,
+        report: &mut StepReport<T>,
+    ) {
         let Some(plan) = self.smpc.plan() else {
             self.stop(measured, report);
             return;
         };
         let cand = &self.candidates[self.selector.active()];
         let mut cmd = [T::ZERO; 2];
-        for c in 0..2 {
+        for c in Channel::ALL.map(Channel::index) {
             let a = plan.features[c][index.min(H - 1)];
             let inv: Inversion<T> = cand.features[c].command(xi, a, &self.config.command_limits[c]);
             cmd[c] = self.config.command_limits[c].clamp(inv.command);
@@ -360,7 +411,11 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
         if let Some(predicted) = predicted {
             // A bad measurement tells nothing of the velocity: invert at the
             // velocity the plan predicted for now.
-            let xi = if measured.is_finite() { measured.twist } else { predicted };
+            let xi = if measured.is_finite() {
+                measured.twist
+            } else {
+                predicted
+            };
             report.mode = StepMode::Fallback(self.plan_age);
             self.command_from_plan(measured, &xi, age, report);
         } else {
@@ -389,9 +444,15 @@ impl<T: Scalar, const M: usize, const W: usize, const H: usize, const Z: usize, 
     }
 
     fn apply(&mut self, measured: &State<T>, cmd: [T; 2], report: &mut StepReport<T>) {
-        report.command = Command { v: cmd[0], omega: cmd[1] };
+        report.command = Command {
+            v: cmd[0],
+            omega: cmd[1],
+        };
         if measured.is_finite() {
-            self.previous = Some(Previous { twist: measured.twist, command: cmd });
+            self.previous = Some(Previous {
+                twist: measured.twist,
+                command: cmd,
+            });
         } else {
             // Without a finite measurement the transition to the next one
             // cannot be learned.

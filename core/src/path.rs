@@ -549,7 +549,11 @@ impl<T: Scalar> Default for SpeedProfile<T> {
     /// 1.2 m/s, 0.6 m/s² lateral, 0.5 m/s² braking: a walking-pace ground
     /// robot of the Grizzly's size.
     fn default() -> Self {
-        Self { v_max: T::of(1.2), a_lat_max: T::of(0.6), decel: T::of(0.5) }
+        Self {
+            v_max: T::of(1.2),
+            a_lat_max: T::of(0.6),
+            decel: T::of(0.5),
+        }
     }
 }
 

@@ -123,8 +123,14 @@ impl<T: Scalar> Default for SmpcConfig<T> {
             },
             limits: StateLimits {
                 lateral: f(0.75),
-                speed: Interval { lo: f(-0.2), hi: f(1.6) },
-                turn_rate: Interval { lo: f(-1.0), hi: f(1.0) },
+                speed: Interval {
+                    lo: f(-0.2),
+                    hi: f(1.6),
+                },
+                turn_rate: Interval {
+                    lo: f(-1.0),
+                    hi: f(1.0),
+                },
                 epsilon: f(0.05),
                 soft_penalty: f(200.0),
             },
@@ -140,9 +146,20 @@ impl<T: Scalar> SmpcConfig<T> {
     pub fn validate(&self) -> Result<(), SmpcError> {
         let w = &self.weights;
         let nonneg = |x: T| x.finite() && x >= T::ZERO;
-        let ok_w = [w.contouring, w.lag, w.heading, w.speed, w.turn_rate, w.accel[0], w.accel[1], w.jerk[0], w.jerk[1], w.terminal]
-            .iter()
-            .all(|&x| nonneg(x));
+        let ok_w = [
+            w.contouring,
+            w.lag,
+            w.heading,
+            w.speed,
+            w.turn_rate,
+            w.accel[0],
+            w.accel[1],
+            w.jerk[0],
+            w.jerk[1],
+            w.terminal,
+        ]
+        .iter()
+        .all(|&x| nonneg(x));
         if !ok_w {
             return Err(SmpcError::InvalidConfig("weights must be finite and >= 0"));
         }
@@ -154,19 +171,29 @@ impl<T: Scalar> SmpcConfig<T> {
         }
         let l = &self.limits;
         if !(l.lateral.finite() && l.lateral > T::ZERO) {
-            return Err(SmpcError::InvalidConfig("lateral limit must be finite and > 0"));
+            return Err(SmpcError::InvalidConfig(
+                "lateral limit must be finite and > 0",
+            ));
         }
-        if Interval::new(l.speed.lo, l.speed.hi).is_none() || Interval::new(l.turn_rate.lo, l.turn_rate.hi).is_none() {
-            return Err(SmpcError::InvalidConfig("speed and turn-rate limits must be finite intervals"));
+        if Interval::new(l.speed.lo, l.speed.hi).is_none()
+            || Interval::new(l.turn_rate.lo, l.turn_rate.hi).is_none()
+        {
+            return Err(SmpcError::InvalidConfig(
+                "speed and turn-rate limits must be finite intervals",
+            ));
         }
         if !(l.epsilon.finite() && l.epsilon > T::ZERO && l.epsilon < T::of(0.5)) {
             return Err(SmpcError::InvalidConfig("epsilon must be in (0, 0.5)"));
         }
         if !(l.soft_penalty.finite() && l.soft_penalty > T::ZERO) {
-            return Err(SmpcError::InvalidConfig("soft penalty must be finite and > 0"));
+            return Err(SmpcError::InvalidConfig(
+                "soft penalty must be finite and > 0",
+            ));
         }
         if !(self.progress_window.finite() && self.progress_window > T::ZERO) {
-            return Err(SmpcError::InvalidConfig("progress window must be finite and > 0"));
+            return Err(SmpcError::InvalidConfig(
+                "progress window must be finite and > 0",
+            ));
         }
         Ok(())
     }
@@ -322,7 +349,10 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
 pub type Smpc30<T> = Smpc<T, 30, 60, 90>;
 
 impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
-    const SIZES_MATCH: () = assert!(H >= 2 && Z == 2 * H && C == 3 * H, "Smpc needs Z = 2H and C = 3H");
+    const SIZES_MATCH: () = assert!(
+        H >= 2 && Z == 2 * H && C == 3 * H,
+        "Smpc needs Z = 2H and C = 3H"
+    );
 
     /// A controller with the given configuration (validated) and no plan.
     pub fn new(config: SmpcConfig<T>) -> Result<Self, SmpcError> {
@@ -370,13 +400,23 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// Solves one sample: re-linearises `relinearisations` times about the
     /// shifted previous plan (or a plan holding the current velocities) and
     /// returns how it went; the plan is then in [`Smpc::plan`].
-    pub fn solve<const P: usize>(&mut self, path: &Path<T, P>, input: &SmpcInput<'_, T>) -> Result<SmpcInfo<T>, SmpcError> {
+    pub fn solve<const P: usize>(
+        &mut self,
+        path: &Path<T, P>,
+        input: &SmpcInput<'_, T>,
+    ) -> Result<SmpcInfo<T>, SmpcError> {
         if !input_is_finite(input) {
             return Err(SmpcError::InvalidInput);
         }
         let dt = self.config.dt;
         let w = [input.channels[0].weights(), input.channels[1].weights()];
-        let model = Unicycle { dt, channels: [ChannelLinear::from_weights(w[0]), ChannelLinear::from_weights(w[1])] };
+        let model = Unicycle {
+            dt,
+            channels: [
+                ChannelLinear::from_weights(w[0]),
+                ChannelLinear::from_weights(w[1]),
+            ],
+        };
         self.build_fixed(&model);
         self.initial_guess(&model, input);
 
@@ -406,7 +446,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let qi = self.qp.solve(&self.config.qp);
             info.qp_status = qi.status;
             info.qp_iterations += u32::from(qi.iterations);
-            let usable = matches!(qi.status, QpStatus::Optimal | QpStatus::IterationLimit) && self.qp.solution().iter().all(|x| x.finite());
+            let usable = matches!(qi.status, QpStatus::Optimal | QpStatus::IterationLimit)
+                && self.qp.solution().iter().all(|x| x.finite());
             if !usable {
                 if pass == 0 && !self.has_plan {
                     return Err(SmpcError::Solver(qi.status));
@@ -527,10 +568,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         }
     }
 
-    /// `h_fixed[off.., off..] += scratchᵀ scratch`.
+    /// Lower triangle of `h_fixed[off.., off..] += scratchᵀ scratch`.
     fn add_block(&mut self, off: usize) {
-        let mut blk = self.h_fixed.fixed_view_mut::<H, H>(off, off);
-        blk.gemm_tr(T::ONE, &self.scratch, &self.scratch, T::ONE);
+        add_causal_gram(&mut self.h_fixed, off, &self.scratch);
     }
 
     /// Shifted previous plan, or features that hold the current velocities.
@@ -543,7 +583,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                     self.z[c * H + i] = b.clamp(self.plan.features[c][src]);
                 }
             } else {
-                let xi = if c == 0 { input.state.twist.v } else { input.state.twist.omega };
+                let xi = if c == 0 {
+                    input.state.twist.v
+                } else {
+                    input.state.twist.omega
+                };
                 let hold = model.channels[c].holding_feature(xi).unwrap_or(T::ZERO);
                 for i in 0..H {
                     self.z[c * H + i] = b.clamp(hold);
@@ -553,7 +597,14 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     }
 
     /// Mean rollout of features `z` with its projection on the path.
-    fn rollout<const P: usize>(&self, model: &Unicycle<T>, path: &Path<T, P>, input: &SmpcInput<'_, T>, z: &SVector<T, Z>, out: &mut Rollout<T, H>) {
+    fn rollout<const P: usize>(
+        &self,
+        model: &Unicycle<T>,
+        path: &Path<T, P>,
+        input: &SmpcInput<'_, T>,
+        z: &SVector<T, Z>,
+        out: &mut Rollout<T, H>,
+    ) {
         let mut s = input.state;
         let mut hint = input.progress;
         for i in 0..H {
@@ -579,15 +630,24 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         for i in 0..H {
             let mut noise = [T::ZERO; 2];
             for (c, n) in noise.iter_mut().enumerate() {
-                let xi = if c == 0 { prev.twist.v } else { prev.twist.omega };
+                let xi = if c == 0 {
+                    prev.twist.v
+                } else {
+                    prev.twist.omega
+                };
                 let phi = SVector::<T, 2>::new(self.z[c * H + i], xi);
                 let var = input.channels[c].predict(&phi).variance;
-                *n = if var.finite() && var > T::ZERO { var } else { T::ZERO };
+                *n = if var.finite() && var > T::ZERO {
+                    var
+                } else {
+                    T::ZERO
+                };
             }
             model.propagate_covariance(&prev, &mut cov, noise);
             let psi = self.guess.path_heading[i];
             let (nx, ny) = (-sin(psi), cos(psi));
-            let lat = nx * nx * cov[(0, 0)] + T::of(2.0) * nx * ny * cov[(0, 1)] + ny * ny * cov[(1, 1)];
+            let lat =
+                nx * nx * cov[(0, 0)] + T::of(2.0) * nx * ny * cov[(0, 1)] + ny * ny * cov[(1, 1)];
             self.sigma[0][i] = sqrt(lat.max(T::ZERO));
             self.sigma[1][i] = sqrt(cov[(3, 3)].max(T::ZERO));
             self.sigma[2][i] = sqrt(cov[(4, 4)].max(T::ZERO));
@@ -660,8 +720,13 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             }
         }
         self.qp.h.copy_from(&self.h_fixed);
-        self.qp.h.gemm_tr(T::ONE, &self.px, &self.px, T::ONE);
-        self.qp.h.gemm_tr(T::ONE, &self.py, &self.py, T::ONE);
+        add_causal_gram(&mut self.qp.h, 0, &self.px);
+        add_causal_gram(&mut self.qp.h, 0, &self.py);
+        for r in 0..Z {
+            for c in 0..r {
+                self.qp.h[(c, r)] = self.qp.h[(r, c)];
+            }
+        }
 
         // Gradient Jᵀ W r̄ over every residual family.
         let g = &mut self.qp.g;
@@ -682,14 +747,22 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             // Tracking residuals and the acceleration / jerk residuals of the guess.
             let mut y_track = SVector::<T, H>::zeros();
             let mut y_acc = SVector::<T, H>::zeros();
-            let mut prev_xi = if c == 0 { input.state.twist.v } else { input.state.twist.omega };
+            let mut prev_xi = if c == 0 {
+                input.state.twist.v
+            } else {
+                input.state.twist.omega
+            };
             let mut prev_acc = input.previous_rate[c];
             let (wa, wj) = (wts.accel[c], wts.jerk[c] / (dt * dt));
             let mut jerk_w = SVector::<T, H>::zeros();
             for r in 0..H {
                 let st = self.guess.states[r];
                 let xi = if c == 0 { st.twist.v } else { st.twist.omega };
-                let reference = if c == 0 { self.guess.speed_ref[r] } else { self.guess.turn_ref[r] };
+                let reference = if c == 0 {
+                    self.guess.speed_ref[r]
+                } else {
+                    self.guess.turn_ref[r]
+                };
                 let wt = if r + 1 == H { term } else { T::ONE };
                 y_track[r] = w_track * wt * (xi - reference);
                 let acc = (xi - prev_xi) / dt;
@@ -770,7 +843,12 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let e_h = wrap_angle(s.pose.theta - r.path_heading[i]);
             let e_v = s.twist.v - r.speed_ref[i];
             let e_w = s.twist.omega - r.turn_ref[i];
-            cost += wt * (w.contouring * r.contouring[i] * r.contouring[i] + w.lag * r.lag[i] * r.lag[i] + w.heading * e_h * e_h + w.speed * e_v * e_v + w.turn_rate * e_w * e_w);
+            cost += wt
+                * (w.contouring * r.contouring[i] * r.contouring[i]
+                    + w.lag * r.lag[i] * r.lag[i]
+                    + w.heading * e_h * e_h
+                    + w.speed * e_v * e_v
+                    + w.turn_rate * e_w * e_w);
             let acc = [(s.twist.v - prev.v) / dt, (s.twist.omega - prev.omega) / dt];
             for c in 0..2 {
                 let jerk = (acc[c] - prev_acc[c]) / dt;
@@ -787,7 +865,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         let mut v = T::ZERO;
         for i in 0..H {
             let s = r.states[i];
-            for (k, value) in [r.contouring[i], s.twist.v, s.twist.omega].into_iter().enumerate() {
+            for (k, value) in [r.contouring[i], s.twist.v, s.twist.omega]
+                .into_iter()
+                .enumerate()
+            {
                 let (lo, hi) = self.tightened(k, i, nu);
                 v += (value - hi).max(T::ZERO) + (lo - value).max(T::ZERO);
             }
@@ -802,7 +883,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let s = r.states[i];
             v = v.max(r.contouring[i].abs() - l.lateral);
             v = v.max(s.twist.v - l.speed.hi).max(l.speed.lo - s.twist.v);
-            v = v.max(s.twist.omega - l.turn_rate.hi).max(l.turn_rate.lo - s.twist.omega);
+            v = v
+                .max(s.twist.omega - l.turn_rate.hi)
+                .max(l.turn_rate.lo - s.twist.omega);
         }
         v
     }
@@ -821,10 +904,71 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     }
 }
 
+/// Adds the lower triangle of `JᵀJ` to `h` at `(off, off)` for a causal
+/// Jacobian `J` (`R` horizon rows, `NC` columns in blocks of `R`): row `r`
+/// is zero in every column whose step within its block exceeds `r`, since a
+/// feature only moves later states.
+///
+/// Accumulated as one rank-one update per row, restricted to the lower
+/// triangle and the causal blocks: the inner loops are axpys on contiguous
+/// columns of `h` with no reduction chain, which the compiler vectorises.
+/// About a sixth of the work of a dense `gemm_tr`, which was a third of the
+/// controller's time.
+fn add_causal_gram<T: Scalar, const R: usize, const NC: usize, const Z: usize>(
+    h: &mut SMatrix<T, Z, Z>,
+    off: usize,
+    j: &SMatrix<T, R, NC>,
+) {
+    let blocks = NC / R;
+    let hs = h.as_mut_slice();
+    let mut row = [T::ZERO; NC];
+    for r in 0..R {
+        for (c, x) in row.iter_mut().enumerate() {
+            *x = j[(r, c)];
+        }
+        for bb in 0..blocks {
+            for b in bb * R..=bb * R + r {
+                let scale = row[b];
+                if scale == T::ZERO {
+                    continue;
+                }
+                let base = (off + b) * Z + off;
+                // Rows a ≥ b that row r reaches: the rest of this block, then
+                // the same causal range of each later block.
+                axpy(
+                    hs.get_mut(base + b..=base + bb * R + r),
+                    scale,
+                    row.get(b..=bb * R + r),
+                );
+                for later in bb + 1..blocks {
+                    axpy(
+                        hs.get_mut(base + later * R..=base + later * R + r),
+                        scale,
+                        row.get(later * R..=later * R + r),
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// `y += a·x` over equal-length slices (nothing when either is missing).
+#[inline]
+fn axpy<T: Scalar>(y: Option<&mut [T]>, a: T, x: Option<&[T]>) {
+    if let (Some(y), Some(x)) = (y, x) {
+        for (yi, xi) in y.iter_mut().zip(x) {
+            *yi += a * *xi;
+        }
+    }
+}
+
 fn input_is_finite<T: Scalar>(input: &SmpcInput<'_, T>) -> bool {
     input.state.is_finite()
         && input.covariance.iter().all(|x| x.finite())
         && input.previous_rate.iter().all(|x| x.finite())
         && input.progress.finite()
-        && input.feature_bounds.iter().all(|b| b.lo.finite() && b.hi.finite() && b.lo <= b.hi)
+        && input
+            .feature_bounds
+            .iter()
+            .all(|b| b.lo.finite() && b.hi.finite() && b.lo <= b.hi)
 }

@@ -14,13 +14,21 @@ use nalgebra::{SMatrix, SVector};
 use proptest::prelude::*;
 
 fn frozen(w: [f64; 2], noise_var: f64) -> RecursiveBlr<f64, 2> {
-    let prior = NigPrior { mean: SVector::from(w), covariance: SMatrix::identity() * 1e-6, a: 1e3, b: 1e3 * noise_var };
+    let prior = NigPrior {
+        mean: SVector::from(w),
+        covariance: SMatrix::identity() * 1e-6,
+        a: 1e3,
+        b: 1e3 * noise_var,
+    };
     RecursiveBlr::new(prior, Forgetting::none()).expect("valid prior")
 }
 
 fn candidate(wv: [f64; 2], ww: [f64; 2], adapt: bool) -> CandidateModel<f64> {
     CandidateModel {
-        features: [FeatureModel::Identity(IdentityFeature), FeatureModel::Identity(IdentityFeature)],
+        features: [
+            FeatureModel::Identity(IdentityFeature),
+            FeatureModel::Identity(IdentityFeature),
+        ],
         online: [frozen(wv, 1e-3), frozen(ww, 1e-3)],
         adapt,
     }
@@ -29,7 +37,10 @@ fn candidate(wv: [f64; 2], ww: [f64; 2], adapt: bool) -> CandidateModel<f64> {
 fn config<const M: usize>() -> ControllerConfig<f64, M> {
     ControllerConfig {
         smpc: SmpcConfig::default(),
-        command_limits: [Interval { lo: -0.5, hi: 2.0 }, Interval { lo: -1.2, hi: 1.2 }],
+        command_limits: [
+            Interval { lo: -0.5, hi: 2.0 },
+            Interval { lo: -1.2, hi: 1.2 },
+        ],
         selection: SelectorConfig::default(),
         measurement_std: [0.01, 0.01, 0.005, 0.01, 0.01],
         stop_rate: [1.0, 2.0],
@@ -44,7 +55,13 @@ const TRUE_V: [f64; 2] = [2.0, -2.0];
 const TRUE_W: [f64; 2] = [3.0, -3.0];
 
 fn plant() -> Unicycle<f64> {
-    Unicycle { dt: 0.1, channels: [ChannelLinear::new(TRUE_V[0], TRUE_V[1]), ChannelLinear::new(TRUE_W[0], TRUE_W[1])] }
+    Unicycle {
+        dt: 0.1,
+        channels: [
+            ChannelLinear::new(TRUE_V[0], TRUE_V[1]),
+            ChannelLinear::new(TRUE_W[0], TRUE_W[1]),
+        ],
+    }
 }
 
 /// Candidate 0 has the wrong dynamics (half the gain), candidate 1 the true
@@ -52,11 +69,22 @@ fn plant() -> Unicycle<f64> {
 /// evaluations and stay there.
 #[test]
 fn selects_the_candidate_that_explains_the_measurements() {
-    let cands = [candidate([1.0, -1.0], [1.5, -1.5], false), candidate(TRUE_V, TRUE_W, false)];
-    let mut ctrl = Controller::<f64, 2, 20, 30, 60, 90, 256>::new(config(), cands, line()).expect("controller");
+    let cands = [
+        candidate([1.0, -1.0], [1.5, -1.5], false),
+        candidate(TRUE_V, TRUE_W, false),
+    ];
+    let mut ctrl = Controller::<f64, 2, 20, 30, 60, 90, 256>::new(config(), cands, line())
+        .expect("controller");
     let m = plant();
     let mut rng = Rng::new(5);
-    let mut s = State { pose: Pose { x: 0.0, y: 0.2, theta: 0.0 }, twist: Twist::default() };
+    let mut s = State {
+        pose: Pose {
+            x: 0.0,
+            y: 0.2,
+            theta: 0.0,
+        },
+        twist: Twist::default(),
+    };
     let mut switches = 0;
     let mut first_switch = None;
     for k in 0..120 {
@@ -72,7 +100,10 @@ fn selects_the_candidate_that_explains_the_measurements() {
     }
     assert_eq!(ctrl.active(), 1);
     assert_eq!(switches, 1, "chattered");
-    assert!(first_switch.is_some_and(|k| k <= 41), "switched late: {first_switch:?}");
+    assert!(
+        first_switch.is_some_and(|k| k <= 41),
+        "switched late: {first_switch:?}"
+    );
 }
 
 /// A non-finite measurement makes the controller follow the shifted
@@ -80,9 +111,17 @@ fn selects_the_candidate_that_explains_the_measurements() {
 /// the commands to zero.
 #[test]
 fn falls_back_to_the_plan_then_stops() {
-    let mut ctrl = Controller::<f64, 1, 20, 30, 60, 90, 256>::new(config(), [candidate(TRUE_V, TRUE_W, true)], line()).expect("controller");
+    let mut ctrl = Controller::<f64, 1, 20, 30, 60, 90, 256>::new(
+        config(),
+        [candidate(TRUE_V, TRUE_W, true)],
+        line(),
+    )
+    .expect("controller");
     let m = plant();
-    let mut s = State { pose: Pose::default(), twist: Twist::default() };
+    let mut s = State {
+        pose: Pose::default(),
+        twist: Twist::default(),
+    };
     for _ in 0..40 {
         let r = ctrl.step(&s);
         assert_eq!(r.mode, StepMode::Optimal);
@@ -90,10 +129,20 @@ fn falls_back_to_the_plan_then_stops() {
     }
     let cruising = ctrl.step(&s).command;
     assert!(cruising.v > 0.5, "not under way: {cruising:?}");
-    let bad = State { pose: Pose { x: f64::NAN, ..s.pose }, twist: s.twist };
+    let bad = State {
+        pose: Pose {
+            x: f64::NAN,
+            ..s.pose
+        },
+        twist: s.twist,
+    };
     let r = ctrl.step(&bad);
     assert_eq!(r.mode, StepMode::Fallback(1));
-    assert!((r.command.v - cruising.v).abs() < 0.3, "fallback command jumped: {:?}", r.command);
+    assert!(
+        (r.command.v - cruising.v).abs() < 0.3,
+        "fallback command jumped: {:?}",
+        r.command
+    );
     let mut last = r.command;
     let mut stopped_at = None;
     for k in 0..80 {
@@ -102,7 +151,10 @@ fn falls_back_to_the_plan_then_stops() {
             StepMode::Fallback(n) => assert!(stopped_at.is_none() && usize::from(n) < 30),
             StepMode::Stopping => {
                 stopped_at.get_or_insert(k);
-                assert!(r.command.v.abs() <= last.v.abs() + 1e-12, "stop does not ramp down");
+                assert!(
+                    r.command.v.abs() <= last.v.abs() + 1e-12,
+                    "stop does not ramp down"
+                );
             }
             other => panic!("unexpected mode {other:?}"),
         }

@@ -31,7 +31,10 @@ fn known_model<T: Scalar>(w: [f64; 2], noise_var: f64) -> RecursiveBlr<T, 2> {
 
 fn exact_candidate<T: Scalar>() -> CandidateModel<T> {
     CandidateModel {
-        features: [FeatureModel::Identity(IdentityFeature), FeatureModel::Identity(IdentityFeature)],
+        features: [
+            FeatureModel::Identity(IdentityFeature),
+            FeatureModel::Identity(IdentityFeature),
+        ],
         online: [known_model(W_V, 1e-6), known_model(W_W, 1e-6)],
         adapt: false,
     }
@@ -40,9 +43,24 @@ fn exact_candidate<T: Scalar>() -> CandidateModel<T> {
 fn controller_config<T: Scalar>() -> ControllerConfig<T, 1> {
     ControllerConfig {
         smpc: SmpcConfig::default(),
-        command_limits: [Interval { lo: T::of(-0.5), hi: T::of(2.0) }, Interval { lo: T::of(-1.2), hi: T::of(1.2) }],
+        command_limits: [
+            Interval {
+                lo: T::of(-0.5),
+                hi: T::of(2.0),
+            },
+            Interval {
+                lo: T::of(-1.2),
+                hi: T::of(1.2),
+            },
+        ],
         selection: SelectorConfig::default(),
-        measurement_std: [T::of(0.01), T::of(0.01), T::of(0.005), T::of(0.01), T::of(0.01)],
+        measurement_std: [
+            T::of(0.01),
+            T::of(0.01),
+            T::of(0.005),
+            T::of(0.01),
+            T::of(0.01),
+        ],
         stop_rate: [T::of(1.0), T::of(2.0)],
     }
 }
@@ -50,7 +68,10 @@ fn controller_config<T: Scalar>() -> ControllerConfig<T, 1> {
 fn plant<T: Scalar>() -> Unicycle<T> {
     Unicycle {
         dt: T::of(0.1),
-        channels: [ChannelLinear::new(T::of(W_V[0]), T::of(W_V[1])), ChannelLinear::new(T::of(W_W[0]), T::of(W_W[1]))],
+        channels: [
+            ChannelLinear::new(T::of(W_V[0]), T::of(W_V[1])),
+            ChannelLinear::new(T::of(W_W[0]), T::of(W_W[1])),
+        ],
     }
 }
 
@@ -64,13 +85,21 @@ fn closed_loop(waypoints: &[[f64; 2]], start: State<f64>, steps: usize) -> Run {
     let path = Path::<f64, 256>::new(waypoints).expect("valid path");
     let cfg = controller_config::<f64>();
     let limits = cfg.smpc.limits;
-    let mut ctrl = Controller::<f64, 1, 20, 30, 60, 90, 256>::new(cfg, [exact_candidate()], path).expect("valid controller");
+    let mut ctrl = Controller::<f64, 1, 20, 30, 60, 90, 256>::new(cfg, [exact_candidate()], path)
+        .expect("valid controller");
     let model = plant::<f64>();
     let mut s = start;
-    let mut run = Run { lateral: Vec::new(), speed: Vec::new(), finished: false };
+    let mut run = Run {
+        lateral: Vec::new(),
+        speed: Vec::new(),
+        finished: false,
+    };
     for _ in 0..steps {
         let r = ctrl.step(&s);
-        assert!(cfg.command_limits[0].contains(r.command.v) && cfg.command_limits[1].contains(r.command.omega));
+        assert!(
+            cfg.command_limits[0].contains(r.command.v)
+                && cfg.command_limits[1].contains(r.command.omega)
+        );
         run.lateral.push(r.lateral_error);
         run.speed.push(s.twist.v);
         if r.mode == StepMode::Finished {
@@ -80,30 +109,45 @@ fn closed_loop(waypoints: &[[f64; 2]], start: State<f64>, steps: usize) -> Run {
         assert_eq!(r.mode, StepMode::Optimal, "SMPC failed: {:?}", r.smpc_error);
         s = model.step(&s, [r.command.v, r.command.omega]);
     }
-    assert!(run.speed.iter().all(|&v| v <= limits.speed.hi + 1e-6), "speed limit violated");
-    assert!(run.lateral.iter().all(|&e| e.abs() <= limits.lateral), "lateral limit violated");
+    assert!(
+        run.speed.iter().all(|&v| v <= limits.speed.hi + 1e-6),
+        "speed limit violated"
+    );
+    assert!(
+        run.lateral.iter().all(|&e| e.abs() <= limits.lateral),
+        "lateral limit violated"
+    );
     run
 }
 
 fn start_at(x: f64, y: f64, theta: f64) -> State<f64> {
-    State { pose: Pose { x, y, theta }, twist: Twist::default() }
+    State {
+        pose: Pose { x, y, theta },
+        twist: Twist::default(),
+    }
 }
 
 #[test]
 fn follows_a_straight_line_from_an_offset() {
     let run = closed_loop(&[[0.0, 0.0], [40.0, 0.0]], start_at(0.0, 0.4, 0.0), 400);
     let settled = &run.lateral[60..];
-    assert!(settled.iter().all(|e| e.abs() < 0.03), "lateral error after 6 s: max {}", settled.iter().fold(0.0f64, |a, e| a.max(e.abs())));
+    assert!(
+        settled.iter().all(|e| e.abs() < 0.03),
+        "lateral error after 6 s: max {}",
+        settled.iter().fold(0.0f64, |a, e| a.max(e.abs()))
+    );
     assert!(run.finished, "did not reach the end of the path");
 }
 
 #[test]
 fn follows_a_circle() {
     let r = 6.0;
-    let pts: Vec<[f64; 2]> = (0..=150).map(|i| {
-        let a = -std::f64::consts::FRAC_PI_2 + 1.5 * std::f64::consts::PI * i as f64 / 150.0;
-        [r * a.cos(), r + r * a.sin()]
-    }).collect();
+    let pts: Vec<[f64; 2]> = (0..=150)
+        .map(|i| {
+            let a = -std::f64::consts::FRAC_PI_2 + 1.5 * std::f64::consts::PI * i as f64 / 150.0;
+            [r * a.cos(), r + r * a.sin()]
+        })
+        .collect();
     let run = closed_loop(&pts, start_at(0.0, 0.0, 0.0), 600);
     let settled = &run.lateral[50..run.lateral.len().saturating_sub(20)];
     let max = settled.iter().fold(0.0f64, |a, e| a.max(e.abs()));
@@ -113,10 +157,12 @@ fn follows_a_circle() {
 
 #[test]
 fn follows_an_s_curve() {
-    let pts: Vec<[f64; 2]> = (0..=200).map(|i| {
-        let x = 40.0 * i as f64 / 200.0;
-        [x, 2.0 * (x / 5.0).sin()]
-    }).collect();
+    let pts: Vec<[f64; 2]> = (0..=200)
+        .map(|i| {
+            let x = 40.0 * i as f64 / 200.0;
+            [x, 2.0 * (x / 5.0).sin()]
+        })
+        .collect();
     let run = closed_loop(&pts, start_at(0.0, 0.0, 0.38), 700);
     let settled = &run.lateral[30..run.lateral.len().saturating_sub(20)];
     let max = settled.iter().fold(0.0f64, |a, e| a.max(e.abs()));
@@ -124,13 +170,36 @@ fn follows_an_s_curve() {
     assert!(run.finished);
 }
 
-fn straight_input<'a, T: Scalar>(channels: [&'a RecursiveBlr<T, 2>; 2], v0: f64, y0: f64) -> SmpcInput<'a, T> {
+fn straight_input<'a, T: Scalar>(
+    channels: [&'a RecursiveBlr<T, 2>; 2],
+    v0: f64,
+    y0: f64,
+) -> SmpcInput<'a, T> {
     SmpcInput {
-        state: State { pose: Pose { x: T::ZERO, y: T::of(y0), theta: T::ZERO }, twist: Twist { v: T::of(v0), omega: T::ZERO } },
+        state: State {
+            pose: Pose {
+                x: T::ZERO,
+                y: T::of(y0),
+                theta: T::ZERO,
+            },
+            twist: Twist {
+                v: T::of(v0),
+                omega: T::ZERO,
+            },
+        },
         covariance: StateCovariance::<T>::zeros(),
         previous_rate: [T::ZERO; 2],
         channels,
-        feature_bounds: [Interval { lo: T::of(-10.0), hi: T::of(10.0) }, Interval { lo: T::of(-10.0), hi: T::of(10.0) }],
+        feature_bounds: [
+            Interval {
+                lo: T::of(-10.0),
+                hi: T::of(10.0),
+            },
+            Interval {
+                lo: T::of(-10.0),
+                hi: T::of(10.0),
+            },
+        ],
         progress: T::ZERO,
     }
 }
@@ -166,10 +235,16 @@ fn tightened_speed_constraint_holds_with_probability_one_minus_epsilon() {
         }
     }
     let tol = 4.0 * (eps * (1.0 - eps) / n as f64).sqrt();
-    let worst = violations.iter().map(|&c| c as f64 / n as f64).fold(0.0, f64::max);
+    let worst = violations
+        .iter()
+        .map(|&c| c as f64 / n as f64)
+        .fold(0.0, f64::max);
     assert!(worst <= eps + tol, "violation rate {worst} > ε = {eps}");
     // The constraint is really active somewhere: the plan is not trivially safe.
-    assert!(worst > eps / 2.0, "the speed constraint never came close to binding ({worst})");
+    assert!(
+        worst > eps / 2.0,
+        "the speed constraint never came close to binding ({worst})"
+    );
 }
 
 proptest! {
@@ -195,7 +270,12 @@ proptest! {
 
 #[test]
 fn f32_and_f64_plans_agree() {
-    let pts: Vec<[f64; 2]> = (0..=100).map(|i| { let x = 0.3 * i as f64; [x, (x / 4.0).sin()] }).collect();
+    let pts: Vec<[f64; 2]> = (0..=100)
+        .map(|i| {
+            let x = 0.3 * i as f64;
+            [x, (x / 4.0).sin()]
+        })
+        .collect();
     let pts32: Vec<[f32; 2]> = pts.iter().map(|p| [p[0] as f32, p[1] as f32]).collect();
     let blr64 = [known_model::<f64>(W_V, 0.01), known_model::<f64>(W_W, 0.01)];
     let blr32 = [known_model::<f32>(W_V, 0.01), known_model::<f32>(W_W, 0.01)];
@@ -211,7 +291,10 @@ fn f32_and_f64_plans_agree() {
     for c in 0..2 {
         for i in 0..30 {
             let (x, y) = (a.features[c][i], f64::from(b.features[c][i]));
-            assert!((x - y).abs() <= 2e-3 * (1.0 + x.abs()), "channel {c} step {i}: f64 {x} vs f32 {y}");
+            assert!(
+                (x - y).abs() <= 2e-3 * (1.0 + x.abs()),
+                "channel {c} step {i}: f64 {x} vs f32 {y}"
+            );
         }
     }
 }
