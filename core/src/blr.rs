@@ -162,8 +162,7 @@ impl fmt::Display for BlrError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for BlrError {}
+impl core::error::Error for BlrError {}
 
 /// Normal-Inverse-Gamma distribution of `(w, σ²)`: `w | σ² ~ N(mean, σ²·covariance)`,
 /// `σ² ~ IG(a, b)`. Used as the prior, and equally to hand a posterior over

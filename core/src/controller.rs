@@ -173,8 +173,7 @@ impl core::fmt::Display for ControllerError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for ControllerError {}
+impl core::error::Error for ControllerError {}
 
 impl<
         T: Scalar,

@@ -17,7 +17,7 @@
 //! use infeat::{Pose, State, Twist};
 //!
 //! let model = Unicycle {
-//!     dt: 0.1,
+//!     dt: 0.1f64,
 //!     channels: [ChannelLinear::new(1.0, -1.0), ChannelLinear::new(1.0, -1.0)],
 //! };
 //! let s = State { pose: Pose::default(), twist: Twist { v: 1.0, omega: 0.0 } };

@@ -126,8 +126,7 @@ impl fmt::Display for MlpError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for MlpError {}
+impl core::error::Error for MlpError {}
 
 /// Per-input standardisation and output de-standardisation baked into an
 /// [`Mlp`]: the network sees `(x − in_mean) / in_std` and its raw output `y`

@@ -97,8 +97,7 @@ impl fmt::Display for SelectorError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for SelectorError {}
+impl core::error::Error for SelectorError {}
 
 /// Settings of a [`ModelSelector`] over `M` candidates.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -103,8 +103,7 @@ impl core::fmt::Display for PathError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for PathError {}
+impl core::error::Error for PathError {}
 
 /// A point of the path at progress `s`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -220,8 +220,7 @@ impl core::fmt::Display for SmpcError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for SmpcError {}
+impl core::error::Error for SmpcError {}
 
 /// What the SMPC is given at one sample.
 #[derive(Debug, Clone, Copy)]
@@ -340,6 +339,8 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     trial: SVector<T, Z>,
     guess: Rollout<T, H>,
     sigma: [[T; H]; 3],
+    /// Tightening quantile `q` of this sample.
+    quantile: T,
     variance: [[T; H]; 2],
     plan: Plan<T, H>,
     has_plan: bool,
@@ -374,6 +375,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             trial: SVector::zeros(),
             guess: Rollout::default(),
             sigma: [[T::ZERO; H]; 3],
+            quantile: T::ZERO,
             variance: [[T::ZERO; H]; 2],
             plan: Plan::default(),
             has_plan: false,
@@ -417,6 +419,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 ChannelLinear::from_weights(w[1]),
             ],
         };
+        self.quantile = self.quantile_for(input);
         self.build_fixed(&model);
         self.initial_guess(&model, input);
 
@@ -513,6 +516,14 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             }
         }
 
+        // Speed and turn-rate constraint rows are as fixed as the channels.
+        self.qp.a.fill(T::ZERO);
+        for r in 0..H {
+            for j in 0..H {
+                self.qp.a[(H + r, j)] = self.gv[(r, j)];
+                self.qp.a[(2 * H + r, H + j)] = self.gw[(r, j)];
+            }
+        }
         self.h_fixed.fill(T::ZERO);
         let wts = self.config.weights;
         let term = wts.terminal;
@@ -658,10 +669,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     }
 
     /// Tightened bounds `[lo, hi]` of constraint family `k` at step `i`.
-    fn tightened(&self, k: usize, i: usize, nu: T) -> (T, T) {
+    fn tightened(&self, k: usize, i: usize) -> (T, T) {
         let l = &self.config.limits;
-        let q = tightening(l.epsilon, nu);
-        let m = q * self.sigma[k][i];
+        let m = self.quantile * self.sigma[k][i];
         let (lo, hi) = match k {
             0 => (-l.lateral + m, l.lateral - m),
             1 => (l.speed.lo + m, l.speed.hi - m),
@@ -675,10 +685,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         }
     }
 
-    /// Degrees of freedom for the tightening quantile: the smaller channel's.
-    fn dof(input: &SmpcInput<'_, T>) -> T {
+    /// The tightening quantile for this sample, with the degrees of freedom
+    /// of the less certain channel (`ν = 2a`).
+    fn quantile_for(&self, input: &SmpcInput<'_, T>) -> T {
         let a = input.channels[0].a().min(input.channels[1].a());
-        T::of(2.0) * a
+        tightening(self.config.limits.epsilon, T::of(2.0) * a)
     }
 
     /// Condenses the QP in `δ = z − z̄` about the current guess.
@@ -688,8 +699,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         let term = wts.terminal;
         // Position Jacobians by the recursion
         // ∂p_{i+1} = ∂p_i + dt c_i ∂v_i + dt v_i c⊥_i ∂θ_i, with ∂v_0 = ∂θ_0 = 0.
-        self.px.fill(T::ZERO);
-        self.py.fill(T::ZERO);
+        // Row 0 (state 1) does not depend on the features; the recursion
+        // overwrites every other row.
+        self.px.row_mut(0).fill(T::ZERO);
+        self.py.row_mut(0).fill(T::ZERO);
         for r in 0..H - 1 {
             let st = self.guess.states[r];
             let (c, s) = (cos(st.pose.theta), sin(st.pose.theta));
@@ -796,21 +809,16 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         gw.gemv_tr(T::ONE, &self.gth, &yh, T::ONE);
 
         // Constraint rows: lateral, speed, turn rate after each step.
-        let nu = Self::dof(input);
         let rho = self.config.limits.soft_penalty;
-        self.qp.a.fill(T::ZERO);
+        // The speed and turn-rate rows were written by `build_fixed`.
         for r in 0..H {
             for j in 0..Z {
                 self.qp.a[(r, j)] = self.jc[(r, j)];
             }
-            for j in 0..H {
-                self.qp.a[(H + r, j)] = self.gv[(r, j)];
-                self.qp.a[(2 * H + r, H + j)] = self.gw[(r, j)];
-            }
             let st = self.guess.states[r];
             let now = [self.guess.contouring[r], st.twist.v, st.twist.omega];
             for (k, &value) in now.iter().enumerate() {
-                let (lo, hi) = self.tightened(k, r, nu);
+                let (lo, hi) = self.tightened(k, r);
                 self.qp.bl[k * H + r] = lo - value;
                 self.qp.bu[k * H + r] = hi - value;
                 self.qp.soft[k * H + r] = rho;
@@ -861,7 +869,6 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     }
 
     fn total_violation(&self, r: &Rollout<T, H>, input: &SmpcInput<'_, T>) -> T {
-        let nu = Self::dof(input);
         let mut v = T::ZERO;
         for i in 0..H {
             let s = r.states[i];
@@ -869,7 +876,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 .into_iter()
                 .enumerate()
             {
-                let (lo, hi) = self.tightened(k, i, nu);
+                let (lo, hi) = self.tightened(k, i);
                 v += (value - hi).max(T::ZERO) + (lo - value).max(T::ZERO);
             }
         }

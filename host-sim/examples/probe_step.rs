@@ -72,7 +72,17 @@ fn main() {
     {
         let t = std::time::Instant::now();
         let r = c.step(&s);
-        times.push(t.elapsed().as_secs_f64() * 1e6);
+        let us = t.elapsed().as_secs_f64() * 1e6;
+        times.push(us);
+        if us > 1000.0 {
+            eprintln!(
+                "slow step {} us={us:.0} mode={:?} info={:?} s={:.2}",
+                times.len(),
+                r.mode,
+                r.smpc,
+                r.progress
+            );
+        }
         if let Some(i) = r.smpc {
             iters.push(i.qp_iterations);
         }
