@@ -341,6 +341,13 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     sigma: [[T; H]; 3],
     /// Tightening quantile `q` of this sample.
     quantile: T,
+    /// Discrete channel gains `ξ⁺ = α ξ + β a` of this sample.
+    alpha: [T; 2],
+    beta: [T; 2],
+    /// Position Hessian blocks in the speed / heading steps.
+    xvv: SMatrix<T, H, H>,
+    xvt: SMatrix<T, H, H>,
+    xtt: SMatrix<T, H, H>,
     variance: [[T; H]; 2],
     plan: Plan<T, H>,
     has_plan: bool,
@@ -376,6 +383,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             guess: Rollout::default(),
             sigma: [[T::ZERO; H]; 3],
             quantile: T::ZERO,
+            alpha: [T::ZERO; 2],
+            beta: [T::ZERO; 2],
+            xvv: SMatrix::zeros(),
+            xvt: SMatrix::zeros(),
+            xtt: SMatrix::zeros(),
             variance: [[T::ZERO; H]; 2],
             plan: Plan::default(),
             has_plan: false,
@@ -498,6 +510,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         let dt = self.config.dt;
         for (c, g) in [(0usize, &mut self.gv), (1, &mut self.gw)] {
             let (alpha, beta) = model.channels[c].discrete(dt);
+            self.alpha[c] = alpha;
+            self.beta[c] = beta;
             g.fill(T::ZERO);
             // Row r is state r+1: ∂ξ_{r+1}/∂a_j = α^{r−j} β for j ≤ r.
             for j in 0..H {
@@ -564,6 +578,12 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             }
         }
         self.add_block(H);
+        // The Gram updates fill the lower triangle; every pass starts from a copy.
+        for r in 0..Z {
+            for c in 0..r {
+                self.h_fixed[(c, r)] = self.h_fixed[(r, c)];
+            }
+        }
     }
 
     /// `∂acc_i/∂a` of one channel into the scratch matrix.
@@ -716,43 +736,18 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 self.py[(r + 1, H + j)] = self.py[(r, H + j)] + dt * v * c * dth;
             }
         }
-        // Contouring rows (n·∂p) and lag rows (t·∂p); px, py become their
-        // weighted copies for the Hessian.
+        // Contouring rows n·∂p: the lateral constraint rows.
         for r in 0..H {
             let psi = self.guess.path_heading[r];
             let (c, s) = (cos(psi), sin(psi));
-            let wt = if r + 1 == H { term } else { T::ONE };
-            let (sc, sl) = (sqrt(wts.contouring * wt), sqrt(wts.lag * wt));
             for j in 0..Z {
-                let (x, y) = (self.px[(r, j)], self.py[(r, j)]);
-                let e_c = -s * x + c * y;
-                let e_l = c * x + s * y;
-                self.jc[(r, j)] = e_c;
-                self.px[(r, j)] = sc * e_c;
-                self.py[(r, j)] = sl * e_l;
+                self.jc[(r, j)] = -s * self.px[(r, j)] + c * self.py[(r, j)];
             }
         }
         self.qp.h.copy_from(&self.h_fixed);
-        add_causal_gram(&mut self.qp.h, 0, &self.px);
-        add_causal_gram(&mut self.qp.h, 0, &self.py);
-        for r in 0..Z {
-            for c in 0..r {
-                self.qp.h[(c, r)] = self.qp.h[(r, c)];
-            }
-        }
-
-        // Gradient Jᵀ W r̄ over every residual family.
+        self.qp.g.fill(T::ZERO);
+        self.add_position_terms();
         let g = &mut self.qp.g;
-        g.fill(T::ZERO);
-        let mut yc = SVector::<T, H>::zeros();
-        let mut yl = SVector::<T, H>::zeros();
-        for r in 0..H {
-            let wt = if r + 1 == H { term } else { T::ONE };
-            yc[r] = sqrt(wts.contouring * wt) * self.guess.contouring[r];
-            yl[r] = sqrt(wts.lag * wt) * self.guess.lag[r];
-        }
-        g.gemv_tr(T::ONE, &self.px, &yc, T::ONE);
-        g.gemv_tr(T::ONE, &self.py, &yl, T::ONE);
         for c in 0..2 {
             let ch = model.channels[c];
             let gm = if c == 0 { &self.gv } else { &self.gw };
@@ -836,6 +831,126 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         let _ = self.qp.set_dims(Z, C);
     }
 
+    /// Adds the contouring and lag terms to the QP's Hessian and gradient.
+    ///
+    /// Written out, `δp_s = Σ_{l<s} B_l u_l` with `u_l = (δv_l, δθ_l)` and
+    /// `B_l = dt·[c_l, v̄_l c⊥_l]` (eq. 18 linearised), and the position cost
+    /// is `½ Σ_s δp_sᵀ Q_s δp_s` with `Q_s = w_c n nᵀ + w_l t tᵀ`. So the
+    /// Hessian in `u` has blocks `B_lᵀ S_{max(l,m)+1} B_m`, `S_k = Σ_{s≥k} Q_s`
+    /// — one 2-vector dot per entry after a suffix sum — and the map from
+    /// the features to `u` is a geometric filter (`∂v/∂a_v`) and a running
+    /// sum of one (`∂θ/∂a_ω`), applied by recursions in `O(H²)`. Forming
+    /// `JᵀJ` from the position rows instead costs `O(H³)` and was a third of
+    /// the controller's time.
+    fn add_position_terms(&mut self) {
+        let dt = self.config.dt;
+        let w = self.config.weights;
+        let zero2 = [T::ZERO; 2];
+        // B_l's columns for states l = 1..H−1 at index l−1.
+        let mut bv = [zero2; H];
+        let mut bt = [zero2; H];
+        for k in 0..H - 1 {
+            let st = self.guess.states[k];
+            let (c, s, v) = (cos(st.pose.theta), sin(st.pose.theta), st.twist.v);
+            bv[k] = [dt * c, dt * s];
+            bt[k] = [-dt * v * s, dt * v * c];
+        }
+        // Suffix sums of Q (symmetric 2×2 as [xx, xy, yy]) and of the
+        // position gradients q_s = w_c ē_c n + w_l ē_l t, by state index − 1.
+        let mut suffix = [[T::ZERO; 3]; H];
+        let mut q_suffix = [zero2; H];
+        let mut acc = [T::ZERO; 3];
+        let mut q_acc = zero2;
+        for r in (0..H).rev() {
+            let psi = self.guess.path_heading[r];
+            let (c, s) = (cos(psi), sin(psi));
+            let wt = if r + 1 == H { w.terminal } else { T::ONE };
+            let (wc, wl) = (w.contouring * wt, w.lag * wt);
+            // n = (−s, c), t = (c, s).
+            acc[0] += wc * s * s + wl * c * c;
+            acc[1] += -wc * s * c + wl * c * s;
+            acc[2] += wc * c * c + wl * s * s;
+            let (ec, el) = (wc * self.guess.contouring[r], wl * self.guess.lag[r]);
+            q_acc[0] += -ec * s + el * c;
+            q_acc[1] += ec * c + el * s;
+            suffix[r] = acc;
+            q_suffix[r] = q_acc;
+        }
+        // T_k = S_{k+2} b_k (state k+1's successors), and the gradient in u.
+        let mut tv = [zero2; H];
+        let mut tt = [zero2; H];
+        let mut gu_v = SVector::<T, H>::zeros();
+        let mut gu_t = SVector::<T, H>::zeros();
+        for k in 0..H - 1 {
+            tv[k] = sym2_apply(&suffix[k + 1], &bv[k]);
+            tt[k] = sym2_apply(&suffix[k + 1], &bt[k]);
+            gu_v[k] = dot2(&bv[k], &q_suffix[k + 1]);
+            gu_t[k] = dot2(&bt[k], &q_suffix[k + 1]);
+        }
+        // Hessian in u: X_ab[k][k'] = b^a_k · T^b_k' (k ≤ k') or T^a_k · b^b_k'.
+        let (xvv, xvt, xtt) = (&mut self.xvv, &mut self.xvt, &mut self.xtt);
+        xvv.fill(T::ZERO);
+        xvt.fill(T::ZERO);
+        xtt.fill(T::ZERO);
+        for k in 0..H - 1 {
+            for kk in 0..H - 1 {
+                let (vv, vt, t2) = if k <= kk {
+                    (
+                        dot2(&bv[k], &tv[kk]),
+                        dot2(&bv[k], &tt[kk]),
+                        dot2(&bt[k], &tt[kk]),
+                    )
+                } else {
+                    (
+                        dot2(&tv[k], &bv[kk]),
+                        dot2(&tv[k], &bt[kk]),
+                        dot2(&tt[k], &bt[kk]),
+                    )
+                };
+                xvv[(k, kk)] = vv;
+                xvt[(k, kk)] = vt;
+                xtt[(k, kk)] = t2;
+            }
+        }
+        // From u to the features: Gᵀ X G by the filters' recursions.
+        let (av, bv_gain) = (self.alpha[0], self.beta[0]);
+        let (aw, bw_gain) = (self.alpha[1], self.beta[1]);
+        let to_v = |x: &mut SMatrix<T, H, H>| right_geometric(x, av, bv_gain);
+        // θ_k = θ_0 + dt Σ_{q<k} ω_q: a strict running sum, then ω's filter.
+        let to_w = |x: &mut SMatrix<T, H, H>| {
+            right_strict_suffix(x);
+            right_geometric(x, aw, dt * bw_gain);
+        };
+        // vv block: Gvᵀ X Gv.
+        to_v(xvv);
+        let mut t = xvv.transpose();
+        to_v(&mut t);
+        // vω block: Gvᵀ X Gθ, i.e. (Gθᵀ Xᵀ Gv)ᵀ.
+        to_w(xvt);
+        let mut u = xvt.transpose();
+        to_v(&mut u);
+        // ωω block: Gθᵀ X Gθ.
+        to_w(xtt);
+        let mut ww = xtt.transpose();
+        to_w(&mut ww);
+        let h = &mut self.qp.h;
+        for r in 0..H {
+            for c in 0..H {
+                let half = T::of(0.5);
+                h[(r, c)] += half * (t[(r, c)] + t[(c, r)]);
+                h[(H + r, H + c)] += half * (ww[(r, c)] + ww[(c, r)]);
+                // u = (Gvᵀ X Gθ)ᵀ: rows ω, columns v.
+                h[(H + r, c)] += u[(r, c)];
+                h[(c, H + r)] += u[(r, c)];
+            }
+        }
+        // Gradient: Gᵀ g_u.
+        let mut gv_blk = self.qp.g.fixed_rows_mut::<H>(0);
+        gv_blk.gemv_tr(T::ONE, &self.gv, &gu_v, T::ONE);
+        let mut gw_blk = self.qp.g.fixed_rows_mut::<H>(H);
+        gw_blk.gemv_tr(T::ONE, &self.gth, &gu_t, T::ONE);
+    }
+
     /// True cost of a rollout (eq. 24–25) plus the exact penalty of the
     /// tightened constraints, with the current uncertainty.
     fn merit(&self, r: &Rollout<T, H>, input: &SmpcInput<'_, T>) -> T {
@@ -865,10 +980,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             prev = s.twist;
             prev_acc = acc;
         }
-        half * cost + self.config.limits.soft_penalty * self.total_violation(r, input)
+        half * cost + self.config.limits.soft_penalty * self.total_violation(r)
     }
 
-    fn total_violation(&self, r: &Rollout<T, H>, input: &SmpcInput<'_, T>) -> T {
+    fn total_violation(&self, r: &Rollout<T, H>) -> T {
         let mut v = T::ZERO;
         for i in 0..H {
             let s = r.states[i];
@@ -908,6 +1023,43 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         self.plan.lateral_std = self.sigma[0];
         self.plan.progress = self.guess.progress;
         self.has_plan = true;
+    }
+}
+
+/// `M b` for a symmetric 2×2 `M` stored as `[xx, xy, yy]`.
+#[inline(always)]
+fn sym2_apply<T: Scalar>(m: &[T; 3], b: &[T; 2]) -> [T; 2] {
+    [m[0] * b[0] + m[1] * b[1], m[1] * b[0] + m[2] * b[1]]
+}
+
+#[inline(always)]
+fn dot2<T: Scalar>(a: &[T; 2], b: &[T; 2]) -> T {
+    a[0] * b[0] + a[1] * b[1]
+}
+
+/// `x ← x·G` for the geometric filter `G[k][j] = α^{k−j} β` (`j ≤ k`),
+/// the map from one channel's features to its states: a backward
+/// recursion over columns instead of a matrix product.
+fn right_geometric<T: Scalar, const H: usize>(x: &mut SMatrix<T, H, H>, alpha: T, beta: T) {
+    let mut acc = [T::ZERO; H];
+    for col in x.as_mut_slice().chunks_exact_mut(H).rev() {
+        for (a, c) in acc.iter_mut().zip(col.iter_mut()) {
+            *a = *a * alpha + *c;
+            *c = beta * *a;
+        }
+    }
+}
+
+/// `x ← x·L` for the strict running sum `L[k][q] = 1` (`q < k`): column `q`
+/// becomes the sum of the columns after it.
+fn right_strict_suffix<T: Scalar, const H: usize>(x: &mut SMatrix<T, H, H>) {
+    let mut acc = [T::ZERO; H];
+    for col in x.as_mut_slice().chunks_exact_mut(H).rev() {
+        for (a, c) in acc.iter_mut().zip(col.iter_mut()) {
+            let old = *c;
+            *c = *a;
+            *a += old;
+        }
     }
 }
 
@@ -978,4 +1130,85 @@ fn input_is_finite<T: Scalar>(input: &SmpcInput<'_, T>) -> bool {
             .feature_bounds
             .iter()
             .all(|b| b.lo.finite() && b.hi.finite() && b.lo <= b.hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::blr::{Forgetting, NigPrior};
+    use nalgebra::Matrix2;
+
+    /// The structured position Hessian and gradient equal the dense
+    /// `Σ w·JᵀJ` and `Σ w·ē·J` formed from the position Jacobian rows.
+    #[test]
+    fn structured_position_terms_equal_the_dense_gram() {
+        let blr = |w0: f64, w1: f64| {
+            let prior = NigPrior {
+                mean: SVector::<f64, 2>::new(w0, w1),
+                covariance: Matrix2::identity() * 1e-4,
+                a: 50.0,
+                b: 0.5,
+            };
+            RecursiveBlr::new(prior, Forgetting::none()).expect("prior")
+        };
+        let (bv, bw) = (blr(1.7, -1.3), blr(2.6, -2.9));
+        let pts: [[f64; 2]; 5] = [[0.0, 0.0], [3.0, 1.0], [5.0, 4.0], [4.0, 8.0], [0.0, 10.0]];
+        let path = Path::<f64, 8>::new(&pts).expect("path");
+        let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
+        let input = SmpcInput {
+            state: State {
+                pose: crate::Pose {
+                    x: 0.2,
+                    y: -0.3,
+                    theta: 0.4,
+                },
+                twist: crate::Twist { v: 0.9, omega: 0.2 },
+            },
+            covariance: StateCovariance::zeros(),
+            previous_rate: [0.1, -0.2],
+            channels: [&bv, &bw],
+            feature_bounds: [
+                Interval { lo: -3.0, hi: 3.0 },
+                Interval { lo: -3.0, hi: 3.0 },
+            ],
+            progress: 0.0,
+        };
+        smpc.solve(&path, &input).expect("solved");
+        let model = Unicycle {
+            dt: 0.1,
+            channels: [
+                ChannelLinear::from_weights(bv.weights()),
+                ChannelLinear::from_weights(bw.weights()),
+            ],
+        };
+        smpc.build_qp(&model, &input);
+        let w = smpc.config.weights;
+        let mut h = smpc.h_fixed;
+        let mut g = SVector::<f64, 60>::zeros();
+        for r in 0..30 {
+            let psi = smpc.guess.path_heading[r];
+            let (c, s) = (psi.cos(), psi.sin());
+            let wt = if r == 29 { w.terminal } else { 1.0 };
+            let jc: SVector<f64, 60> = (smpc.px.row(r) * -s + smpc.py.row(r) * c).transpose();
+            let jl: SVector<f64, 60> = (smpc.px.row(r) * c + smpc.py.row(r) * s).transpose();
+            h += jc * jc.transpose() * (w.contouring * wt) + jl * jl.transpose() * (w.lag * wt);
+            g += jc * (w.contouring * wt * smpc.guess.contouring[r])
+                + jl * (w.lag * wt * smpc.guess.lag[r]);
+        }
+        let scale = h.amax();
+        let dh = (h - smpc.qp.h).amax();
+        assert!(
+            dh <= 1e-12 * scale,
+            "Hessian differs by {dh} (scale {scale})"
+        );
+        // The QP gradient also holds the channel terms; compare the position part alone.
+        let mut g_struct = SVector::<f64, 60>::zeros();
+        core::mem::swap(&mut g_struct, &mut smpc.qp.g);
+        smpc.qp.g.fill(0.0);
+        let h_keep = smpc.qp.h;
+        smpc.add_position_terms();
+        let dg = (smpc.qp.g - g).amax();
+        assert!(dg <= 1e-12 * g.amax().max(1.0), "gradient differs by {dg}");
+        assert!(g_struct.iter().all(|x| x.is_finite()) && h_keep.iter().all(|x| x.is_finite()));
+    }
 }
