@@ -219,6 +219,10 @@ impl<T: Scalar> InputFeatureModel<T> for IdentityFeature {
     }
 }
 
+/// Plain Newton steps tried from the inverse network's guess before the
+/// safeguarded search.
+const FAST_NEWTON_STEPS: u8 = 2;
+
 /// Settings of the Newton refinement in [`LearnedFeature::command`].
 ///
 /// Always valid: the tolerance is finite and positive.
@@ -382,8 +386,7 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
 
     #[inline]
     fn feature_and_slope(&self, xi: &Twist<T>, u: T) -> (T, T) {
-        let (y, grad) = self.forward.forward_with_gradient(&[xi.v, xi.omega, u]);
-        (y, grad[2])
+        self.forward.forward_with_partial(&[xi.v, xi.omega, u], 2)
     }
 
     fn command(&self, xi: &Twist<T>, feature: T, limits: &Interval<T>) -> Inversion<T> {
@@ -391,6 +394,37 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
             return self.failed(xi, feature, limits, InversionStatus::InvalidInput);
         }
         let tol = self.refinement.tolerance_at(feature);
+        // Fast path: a trained inverse lands near the answer, and a ReLU
+        // network is piecewise linear in u, so a plain Newton step or two
+        // usually finish the job. A point inside the limits whose residual
+        // meets the tolerance is a verified answer; anything else falls
+        // through to the safeguarded search below.
+        let guess = self.raw_inverse(xi, feature);
+        if guess.finite() && limits.contains(guess) {
+            let mut u = guess;
+            let steps = self.refinement.max_iterations.min(FAST_NEWTON_STEPS);
+            for iterations in 0..=steps {
+                let (f_u, slope) = self.feature_and_slope(xi, u);
+                let g = f_u - feature;
+                if !g.finite() {
+                    break;
+                }
+                if g.abs() <= tol {
+                    return Inversion {
+                        command: u,
+                        residual: g,
+                        iterations,
+                        saturated: false,
+                        status: InversionStatus::Converged,
+                    };
+                }
+                let next = u - g / slope;
+                if iterations == steps || !next.finite() || !limits.contains(next) {
+                    break;
+                }
+                u = next;
+            }
+        }
         let at_lo = self.probe(xi, limits.lo, feature);
         let at_hi = self.probe(xi, limits.hi, feature);
         if !at_lo.g.finite() || !at_hi.g.finite() {
@@ -425,7 +459,6 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
             (limits.hi, limits.lo)
         };
 
-        let guess = self.raw_inverse(xi, feature);
         let mut u = if guess.finite() {
             limits.clamp(guess)
         } else {
