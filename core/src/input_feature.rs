@@ -386,7 +386,8 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
 
     #[inline]
     fn feature_and_slope(&self, xi: &Twist<T>, u: T) -> (T, T) {
-        self.forward.forward_with_partial(&[xi.v, xi.omega, u], 2)
+        let (y, grad) = self.forward.forward_with_gradient(&[xi.v, xi.omega, u]);
+        (y, grad[2])
     }
 
     fn command(&self, xi: &Twist<T>, feature: T, limits: &Interval<T>) -> Inversion<T> {

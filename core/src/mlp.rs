@@ -393,39 +393,6 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
         (y, grad)
     }
 
-    /// The output and its partial derivative with respect to the raw input
-    /// `input` (forward-mode: one tangent carried through the layers, about
-    /// twice the cost of [`Self::forward`] where the full gradient's reverse
-    /// pass costs three times). Same value and same kink convention as
-    /// [`Self::forward_with_gradient`]; an `input` out of range gives a zero
-    /// derivative.
-    pub fn forward_with_partial(&self, x: &[T; IN], input: usize) -> (T, T) {
-        let Some(&std_in) = self.scaling.in_std.get(input) else {
-            return (self.forward(x), T::ZERO);
-        };
-        let z = self.scaling.standardise(x);
-        let mut h = self.b_first;
-        h.gemv(T::ONE, &self.w_first, &z, T::ONE);
-        let mut t: SVector<T, WIDTH> = self.w_first.column(input) / std_in;
-        relu_with_tangent(&mut h, &mut t);
-        let mut next = SVector::<T, WIDTH>::zeros();
-        let mut t_next = SVector::<T, WIDTH>::zeros();
-        for (w, b) in self.w_inner.iter().zip(self.b_inner.iter()) {
-            next.copy_from(b);
-            next.gemv(T::ONE, w, &h, T::ONE);
-            t_next.gemv(T::ONE, w, &t, T::ZERO);
-            relu_with_tangent(&mut next, &mut t_next);
-            core::mem::swap(&mut h, &mut next);
-            core::mem::swap(&mut t, &mut t_next);
-        }
-        let y = self.w_out.dot(&h) + self.b_out;
-        let dy = self.w_out.dot(&t);
-        (
-            self.scaling.out_mean + self.scaling.out_std * y,
-            self.scaling.out_std * dy,
-        )
-    }
-
     /// The forward pass; `on_layer(k, h)` sees the post-activation of hidden
     /// layer `k` (0 = first). Shared by both passes so they compute the same
     /// value bit for bit.
@@ -509,20 +476,6 @@ fn visit_layer_mut<T: Scalar, const O: usize, const I: usize>(
 #[inline(always)]
 fn relu<T: Scalar, const N: usize>(h: &mut SVector<T, N>) {
     for v in h.iter_mut() {
-        if *v < T::ZERO {
-            *v = T::ZERO;
-        }
-    }
-}
-
-/// ReLU on `h` and its tangent `t`: the tangent passes where the
-/// pre-activation is strictly positive (derivative 0 at exactly 0).
-#[inline(always)]
-fn relu_with_tangent<T: Scalar, const N: usize>(h: &mut SVector<T, N>, t: &mut SVector<T, N>) {
-    for (v, d) in h.iter_mut().zip(t.iter_mut()) {
-        if *v <= T::ZERO {
-            *d = T::ZERO;
-        }
         if *v < T::ZERO {
             *v = T::ZERO;
         }

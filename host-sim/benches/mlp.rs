@@ -153,12 +153,6 @@ fn bench_scalar<T: Scalar>(c: &mut Criterion, name: &str) {
             black_box(&net).forward_with_gradient(black_box(&inputs[i]))
         })
     });
-    group.bench_function("FeatureMlp::forward_with_partial", |b| {
-        b.iter(|| {
-            i = (i + 1) % inputs.len();
-            black_box(&net).forward_with_partial(black_box(&inputs[i]), 2)
-        })
-    });
     let mut iterations = 0u64;
     let mut calls = 0u64;
     group.bench_function("LearnedFeature::command", |b| {

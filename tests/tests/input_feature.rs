@@ -402,10 +402,7 @@ proptest! {
         let m = learned(seed, true, Refinement::default());
         let (f, slope) = m.feature_and_slope(&xi, u);
         let (y, grad) = m.forward().forward_with_gradient(&[xi.v, xi.omega, u]);
-        // Forward mode (the slope) and reverse mode (the gradient) sum the
-        // same products in another order: equal to rounding.
-        prop_assert_eq!(f, y);
-        prop_assert!((slope - grad[2]).abs() <= 1e-12 * grad[2].abs().max(1.0), "{} vs {}", slope, grad[2]);
+        prop_assert_eq!((f, slope), (y, grad[2]));
         prop_assert_eq!(f, m.feature(&xi, u));
         // Unit 0's pass-through path makes the map strictly increasing.
         prop_assert!(slope > 0.0);

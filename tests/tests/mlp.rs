@@ -200,13 +200,6 @@ fn relu_derivative_at_exactly_zero_is_zero() {
     assert_eq!(net.forward_with_gradient(&[0.5]), (0.5, [0.0]));
     assert_eq!(net.forward_with_gradient(&[0.75]), (2.0, [6.0]));
     assert_eq!(net.forward_with_gradient(&[0.25]), (0.5, [0.0]));
-    assert_eq!(net.forward_with_partial(&[0.5], 0), (0.5, 0.0));
-    assert_eq!(net.forward_with_partial(&[0.75], 0), (2.0, 6.0));
-    assert_eq!(
-        net.forward_with_partial(&[0.75], 1),
-        (2.0, 0.0),
-        "out-of-range input"
-    );
 }
 
 #[test]
@@ -280,14 +273,6 @@ proptest! {
         let y = net.forward(&x);
         prop_assert!(rel_close(y, expected, 1e-12, 1.0), "{} vs {}", y, expected);
         prop_assert_eq!(net.forward_with_gradient(&x).0.to_bits(), y.to_bits());
-        // Forward-mode partials: the same value, and the reverse-mode
-        // gradient's entries to rounding.
-        let (_, grad) = net.forward_with_gradient(&x);
-        for (i, g) in grad.iter().enumerate() {
-            let (yi, di) = net.forward_with_partial(&x, i);
-            prop_assert_eq!(yi.to_bits(), y.to_bits());
-            prop_assert!(rel_close(di, *g, 1e-12, 1.0), "∂{}: {} vs {}", i, di, g);
-        }
     }
 
     #[test]
