@@ -3,3 +3,7 @@
 #![deny(missing_docs)]
 
 pub mod bench;
+pub mod dataset;
+pub mod model_file;
+pub mod plant;
+pub mod training;

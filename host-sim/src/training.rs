@@ -1,0 +1,1143 @@
+//! Offline training of the learned input-feature pairs (paper Sec. III-A1,
+//! III-A2 and IV-A) and their accuracy figures (Sec. IV-B).
+//!
+//! Per channel (speed, turn rate):
+//!
+//! 1. **Forward model** `f`: inputs `(v, ω, u)`, target the measured rate
+//!    `ξ'` (finite differences, [`crate::dataset`]); L1 loss; a random 20 %
+//!    of the samples held out for validation; the parameters of the epoch
+//!    with the lowest validation loss are kept.
+//! 2. **Inverse model** `f⁻¹`: trained on the noise-free data set `D^f` that
+//!    `f` generates on the same samples, inputs `(v, ω, ξ'^f = f(v, ω, u))`,
+//!    target `u`, same split and loss.
+//!
+//! Both are the paper's network, 3 inputs → 3 × 20 ReLU → 1 output. The
+//! standardisation (means and standard deviations of the training split's
+//! inputs and target) is part of the model, so the exported
+//! [`FeatureMlp`] takes raw SI values; its parameters are written in exactly
+//! the core's order (PyTorch `nn.Linear` order, see [`infeat::mlp`]).
+//!
+//! # Why a hand-written trainer
+//!
+//! The network has 941 parameters. candle (candle-core + candle-nn 0.11,
+//! CPU) took 25 minutes of wall time (11 minutes of CPU) to compile in the
+//! dev profile on this shared two-core machine, and it pays a tensor
+//! allocation per operation, which for batches of 64 × 20 values costs more
+//! than the arithmetic. A direct `f64` forward/backward pass over
+//! fixed-size layers with Adam is a few hundred lines without dependencies,
+//! trains all four networks in seconds, and computes in the very parameter
+//! layout the core uses, so the exported model reproduces the trainer's
+//! predictions to rounding (≤ 1e-12).
+//!
+//! # Accuracy (Sec. IV-B)
+//!
+//! [`ChannelAccuracy`] holds the 50th/75th/95th percentiles of
+//! `|f(v, ω, u) − ξ'|` (forward, against the measured rate),
+//! `|f⁻¹(v, ω, ξ'^f) − u|` (inverse, against the true command; the raw
+//! network, without the core's Newton refinement) and
+//! `|f(v, ω, f⁻¹(v, ω, ξ'^f)) − ξ'^f|` (round trip), computed with the
+//! exported core networks, the ones the robot runs.
+//!
+//! # Initial online models
+//!
+//! The online model's initial values are the batch Bayesian linear
+//! regression of `ξ'` on `φ = [ξ'^f, ξ]` over the training data (eq. 10 and
+//! 19): [`TrainedChannel::blr_samples`] gives those `(φ, ξ')` pairs for the
+//! learned pair and for the identity pair (`φ = [u, ξ]`, the "BLR"
+//! baseline), and [`TrainedChannel::initial_blr`] feeds them to
+//! [`RecursiveBlr::from_batch`].
+//!
+//! # Example
+//!
+//! ```
+//! use infeat::Channel;
+//! use infeat_sim::dataset::{generate, GenerateConfig};
+//! use infeat_sim::plant::Terrain;
+//! use infeat_sim::training::{train, TrainConfig};
+//!
+//! let log = generate(&Terrain::training(), &GenerateConfig { samples: 400, ..Default::default() })?;
+//! let config = TrainConfig { epochs: 3, inverse_epochs: 3, ..TrainConfig::default() };
+//! let models = train(&log, &config, &|_report| {})?;
+//!
+//! let accuracy = models.accuracy();
+//! assert!(accuracy.speed.forward.p50 > 0.0);
+//! let pair = models.channel(Channel::Speed).learned_feature();
+//! # let _ = pair;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use std::fmt;
+
+use infeat::blr::{BlrError, Forgetting, NigPrior, RecursiveBlr};
+use infeat::input_feature::{LearnedFeature, Refinement};
+use infeat::mlp::{FeatureMlp, MlpError, Standardisation};
+use infeat::Channel;
+use nalgebra::SVector;
+use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::{ChannelData, ChannelSample, Log};
+
+/// Inputs of every network.
+const IN: usize = 3;
+/// Units per hidden layer.
+const H: usize = 20;
+/// Parameters of one network (941).
+pub const PARAMS: usize = FeatureMlp::<f64>::PARAMS;
+
+// Offsets of the blocks in the core's flat parameter order.
+const W1: usize = 0;
+const B1: usize = W1 + H * IN;
+const W2: usize = B1 + H;
+const B2: usize = W2 + H * H;
+const W3: usize = B2 + H;
+const B3: usize = W3 + H * H;
+const W4: usize = B3 + H;
+const B4: usize = W4 + H;
+const _: () = assert!(B4 + 1 == PARAMS);
+
+/// Settings of [`train`] and [`train_channel`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Passes over the training split for each forward model.
+    pub epochs: usize,
+    /// Passes for each inverse model. More than the forward model gets: its
+    /// targets are noise-free, so it keeps improving long after the forward
+    /// model has reached the noise floor, and the round trip
+    /// `f(f⁻¹(ξ'^f))` is only as good as this fit.
+    pub inverse_epochs: usize,
+    /// Samples per Adam step.
+    pub batch_size: usize,
+    /// Initial Adam step size.
+    pub learning_rate: f64,
+    /// Step size reached at the last step (cosine decay in between).
+    pub final_learning_rate: f64,
+    /// Share of the samples held out for validation, in `(0, 0.9]`.
+    pub validation_fraction: f64,
+    /// Weight of the forward model's monotonicity penalty (0 disables it):
+    /// per sample, `weight · max(0, margin − ∂f/∂u)` in standardised units
+    /// at the sample's state and a random command from the training range.
+    pub monotone_weight: f64,
+    /// Smallest slope `∂f/∂u` (standardised units) the penalty accepts.
+    pub monotone_margin: f64,
+    /// Seed of the split, the initialisation and the batch order.
+    pub seed: u64,
+    /// Train the two channels on two threads (results are the same).
+    pub parallel: bool,
+}
+
+impl Default for TrainConfig {
+    /// Trains both channels' pairs on the default 25 042 samples in about
+    /// 5 to 10 s (release build, two cores).
+    fn default() -> Self {
+        Self {
+            epochs: 60,
+            inverse_epochs: 200,
+            batch_size: 32,
+            learning_rate: 3e-3,
+            final_learning_rate: 3e-5,
+            validation_fraction: 0.2,
+            monotone_weight: 1.0,
+            monotone_margin: 0.01,
+            seed: 1,
+            parallel: true,
+        }
+    }
+}
+
+impl TrainConfig {
+    fn check(&self) -> Result<(), TrainError> {
+        if self.epochs == 0 || self.inverse_epochs == 0 {
+            return Err(TrainError::InvalidConfig("epochs must be at least 1"));
+        }
+        if self.batch_size == 0 {
+            return Err(TrainError::InvalidConfig("batch_size must be at least 1"));
+        }
+        let lr_ok = |x: f64| x.is_finite() && x > 0.0;
+        if !(lr_ok(self.learning_rate) && lr_ok(self.final_learning_rate)) {
+            return Err(TrainError::InvalidConfig(
+                "learning rates must be finite and positive",
+            ));
+        }
+        if !(self.monotone_weight.is_finite()
+            && self.monotone_weight >= 0.0
+            && self.monotone_margin.is_finite())
+        {
+            return Err(TrainError::InvalidConfig(
+                "monotone_weight must be finite and non-negative, monotone_margin finite",
+            ));
+        }
+        if !(self.validation_fraction > 0.0 && self.validation_fraction <= 0.9) {
+            return Err(TrainError::InvalidConfig(
+                "validation_fraction must be in (0, 0.9]",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Why training failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrainError {
+    /// A setting is out of range.
+    InvalidConfig(&'static str),
+    /// Fewer samples than a training and a validation split need.
+    TooFewSamples {
+        /// Samples given.
+        got: usize,
+        /// Samples needed.
+        needed: usize,
+    },
+    /// A sample's input or target is not finite (index into the channel's
+    /// samples).
+    NonFiniteSample(usize),
+    /// The loss became non-finite.
+    Diverged {
+        /// Which channel.
+        channel: Channel,
+        /// Which network.
+        role: NetworkRole,
+    },
+    /// The trained parameters did not make a core model.
+    Export(MlpError),
+    /// A training thread panicked.
+    WorkerPanicked,
+}
+
+impl fmt::Display for TrainError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidConfig(what) => write!(f, "invalid training setting: {what}"),
+            Self::TooFewSamples { got, needed } => {
+                write!(
+                    f,
+                    "too few training samples: {got} (need at least {needed})"
+                )
+            }
+            Self::NonFiniteSample(i) => write!(f, "training sample {i} is not finite"),
+            Self::Diverged { channel, role } => {
+                write!(f, "training diverged ({channel:?} channel, {role} model)")
+            }
+            Self::Export(e) => write!(f, "exporting the trained network failed: {e}"),
+            Self::WorkerPanicked => write!(f, "a training thread panicked"),
+        }
+    }
+}
+
+impl std::error::Error for TrainError {}
+
+impl From<MlpError> for TrainError {
+    fn from(e: MlpError) -> Self {
+        Self::Export(e)
+    }
+}
+
+/// Which network of a pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum NetworkRole {
+    /// `f(v, ω, u) → ξ'^f`.
+    Forward,
+    /// `f⁻¹(v, ω, ξ'^f) → u`.
+    Inverse,
+}
+
+impl fmt::Display for NetworkRole {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Forward => "forward",
+            Self::Inverse => "inverse",
+        })
+    }
+}
+
+/// Progress after one epoch, for a progress display; losses are mean
+/// absolute errors in the target's units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochReport {
+    /// Which channel.
+    pub channel: Channel,
+    /// Which network.
+    pub role: NetworkRole,
+    /// Epoch just finished, from 1.
+    pub epoch: usize,
+    /// Epochs in total.
+    pub epochs: usize,
+    /// Mean training loss over the epoch (while the weights moved).
+    pub train_loss: f64,
+    /// Validation loss after the epoch.
+    pub validation_loss: f64,
+}
+
+/// The progress callback: called once per epoch, possibly from two threads.
+pub type Progress<'a> = &'a (dyn Fn(&EpochReport) + Sync);
+
+/// One network as the trainer holds it: the flat parameters in the core's
+/// order and the standardisation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Network {
+    params: Box<[f64; PARAMS]>,
+    scaling: Standardisation<f64, IN>,
+}
+
+/// Post-activations of the three hidden layers of one forward pass.
+#[derive(Debug, Clone, Copy)]
+struct Activations {
+    a1: [f64; H],
+    a2: [f64; H],
+    a3: [f64; H],
+}
+
+impl Activations {
+    const ZERO: Self = Self {
+        a1: [0.0; H],
+        a2: [0.0; H],
+        a3: [0.0; H],
+    };
+}
+
+/// `out = relu(W x + b)` (or without ReLU), `W` row-major `[O][I]`.
+#[inline(always)]
+fn dense<const I: usize, const O: usize>(
+    w: &[f64],
+    b: &[f64],
+    x: &[f64; I],
+    out: &mut [f64; O],
+    relu: bool,
+) {
+    for ((o, row), &bias) in out.iter_mut().zip(w.chunks_exact(I)).zip(b) {
+        let mut s = bias;
+        for (wi, xi) in row.iter().zip(x) {
+            s += wi * xi;
+        }
+        *o = if relu && s < 0.0 { 0.0 } else { s };
+    }
+}
+
+/// Adds the layer's parameter gradient for output adjoint `delta` and
+/// input `x`.
+#[inline(always)]
+fn accumulate<const I: usize, const O: usize>(
+    gw: &mut [f64],
+    gb: &mut [f64],
+    delta: &[f64; O],
+    x: &[f64; I],
+) {
+    for ((row, g), &d) in gw.chunks_exact_mut(I).zip(gb.iter_mut()).zip(delta) {
+        *g += d;
+        for (gwi, xi) in row.iter_mut().zip(x) {
+            *gwi += d * xi;
+        }
+    }
+}
+
+/// The adjoint of the layer's input, `Wᵀ delta`, masked by the ReLU of the
+/// layer below (its post-activation `below`, zero where inactive).
+#[inline(always)]
+fn pull_back<const I: usize, const O: usize>(
+    w: &[f64],
+    delta: &[f64; O],
+    below: &[f64; I],
+) -> [f64; I] {
+    let mut adj = [0.0; I];
+    for (row, &d) in w.chunks_exact(I).zip(delta) {
+        for (a, wi) in adj.iter_mut().zip(row) {
+            *a += wi * d;
+        }
+    }
+    for (a, &h) in adj.iter_mut().zip(below) {
+        if h <= 0.0 {
+            *a = 0.0;
+        }
+    }
+    adj
+}
+
+impl Network {
+    /// He-uniform weights, zero biases.
+    fn initial(scaling: Standardisation<f64, IN>, rng: &mut ChaCha8Rng) -> Self {
+        let mut params = Box::new([0.0; PARAMS]);
+        for (start, end, fan_in) in [(W1, B1, IN), (W2, B2, H), (W3, B3, H), (W4, B4, H)] {
+            let bound = (6.0 / fan_in as f64).sqrt();
+            for p in params.get_mut(start..end).into_iter().flatten() {
+                *p = rng.random_range(-bound..bound);
+            }
+        }
+        Self { params, scaling }
+    }
+
+    /// A network from parameters in the core's order.
+    pub fn from_params(
+        params: &[f64],
+        scaling: Standardisation<f64, IN>,
+    ) -> Result<Self, MlpError> {
+        let params: Box<[f64; PARAMS]> =
+            params
+                .to_vec()
+                .into_boxed_slice()
+                .try_into()
+                .map_err(|p: Box<[f64]>| MlpError::WrongLength {
+                    expected: PARAMS,
+                    got: p.len(),
+                })?;
+        if let Some(index) = params.iter().position(|p| !p.is_finite()) {
+            return Err(MlpError::NonFinite { index });
+        }
+        Ok(Self { params, scaling })
+    }
+
+    /// The parameters in the core's order (see [`infeat::mlp`]).
+    pub fn params(&self) -> &[f64] {
+        &self.params[..]
+    }
+
+    /// The standardisation.
+    pub fn scaling(&self) -> &Standardisation<f64, IN> {
+        &self.scaling
+    }
+
+    fn standardise(&self, x: &[f64; IN]) -> [f64; IN] {
+        let (m, s) = (self.scaling.in_mean(), self.scaling.in_std());
+        std::array::from_fn(|i| (x[i] - m[i]) / s[i])
+    }
+
+    /// Output in standardised units, keeping the activations.
+    #[inline(always)]
+    fn pass(&self, z: &[f64; IN], act: &mut Activations) -> f64 {
+        let p = &self.params[..];
+        dense(&p[W1..B1], &p[B1..W2], z, &mut act.a1, true);
+        dense(&p[W2..B2], &p[B2..W3], &act.a1, &mut act.a2, true);
+        dense(&p[W3..B3], &p[B3..W4], &act.a2, &mut act.a3, true);
+        let mut y = [0.0; 1];
+        dense(&p[W4..B4], &p[B4..], &act.a3, &mut y, false);
+        y[0]
+    }
+
+    /// The trainer's own prediction at the raw input `x`.
+    pub fn predict(&self, x: &[f64; IN]) -> f64 {
+        let mut act = Activations::ZERO;
+        let y = self.pass(&self.standardise(x), &mut act);
+        self.scaling.out_mean() + self.scaling.out_std() * y
+    }
+
+    /// The core model with these parameters and this standardisation.
+    pub fn to_feature_mlp(&self) -> Result<FeatureMlp<f64>, MlpError> {
+        FeatureMlp::from_params(self.params(), self.scaling)
+    }
+
+    /// Adds the gradient of `|y − target| · weight` (standardised units) at
+    /// `z` to `grad` and returns `|y − target|`.
+    fn backprop(&self, z: &[f64; IN], target: f64, weight: f64, grad: &mut [f64]) -> f64 {
+        let mut act = Activations::ZERO;
+        let err = self.pass(z, &mut act) - target;
+        let dy = if err > 0.0 {
+            weight
+        } else if err < 0.0 {
+            -weight
+        } else {
+            0.0
+        };
+        let p = &self.params[..];
+        let (g123, g4) = grad.split_at_mut(W4);
+        let (gw4, gb4) = g4.split_at_mut(H);
+        accumulate(gw4, gb4, &[dy], &act.a3);
+        let d3 = pull_back(&p[W4..B4], &[dy], &act.a3);
+        let (g12, g3) = g123.split_at_mut(W3);
+        let (gw3, gb3) = g3.split_at_mut(H * H);
+        accumulate(gw3, gb3, &d3, &act.a2);
+        let d2 = pull_back(&p[W3..B3], &d3, &act.a2);
+        let (g1, g2) = g12.split_at_mut(W2);
+        let (gw2, gb2) = g2.split_at_mut(H * H);
+        accumulate(gw2, gb2, &d2, &act.a1);
+        let d1 = pull_back(&p[W2..B2], &d2, &act.a1);
+        let (gw1, gb1) = g1.split_at_mut(H * IN);
+        accumulate(gw1, gb1, &d1, z);
+        err.abs()
+    }
+}
+
+impl Network {
+    /// The slope `s = ∂y/∂z_u` (standardised units) at `z` and, when
+    /// `s < margin`, adds the gradient of `weight · (margin − s)` to `grad`.
+    ///
+    /// With the ReLU masks of the pass fixed, `s = w4ᵀ D3 W3 D2 W2 D1 W1[:, u]`
+    /// is multilinear in the weights and independent of the biases, so its
+    /// parameter gradient is one more reverse pass over the forward
+    /// tangents `t_k` (the activations' derivatives along `z_u`).
+    fn backprop_slope_penalty(
+        &self,
+        z: &[f64; IN],
+        margin: f64,
+        weight: f64,
+        grad: &mut [f64],
+    ) -> f64 {
+        let mut act = Activations::ZERO;
+        self.pass(z, &mut act);
+        let p = &self.params[..];
+        let mask = |t: &mut [f64; H], a: &[f64; H]| {
+            for (ti, &ai) in t.iter_mut().zip(a) {
+                if ai <= 0.0 {
+                    *ti = 0.0;
+                }
+            }
+        };
+        let mut t1: [f64; H] =
+            std::array::from_fn(|j| p.get(W1 + j * IN + 2).copied().unwrap_or(0.0));
+        mask(&mut t1, &act.a1);
+        let mut t2 = [0.0; H];
+        dense(&p[W2..B2], &[0.0; H], &t1, &mut t2, false);
+        mask(&mut t2, &act.a2);
+        let mut t3 = [0.0; H];
+        dense(&p[W3..B3], &[0.0; H], &t2, &mut t3, false);
+        mask(&mut t3, &act.a3);
+        let slope: f64 = p[W4..B4].iter().zip(&t3).map(|(w, t)| w * t).sum();
+        if slope >= margin {
+            return slope;
+        }
+        let ds = -weight;
+        let mut no_bias = [0.0; H];
+        for (g, t) in grad[W4..B4].iter_mut().zip(&t3) {
+            *g += ds * t;
+        }
+        let l3 = pull_back(&p[W4..B4], &[ds], &act.a3);
+        accumulate(&mut grad[W3..B3], &mut no_bias, &l3, &t2);
+        let l2 = pull_back(&p[W3..B3], &l3, &act.a2);
+        accumulate(&mut grad[W2..B2], &mut no_bias, &l2, &t1);
+        let l1 = pull_back(&p[W2..B2], &l2, &act.a1);
+        for (row, l) in grad[W1..B1].chunks_exact_mut(IN).zip(&l1) {
+            if let Some(g) = row.get_mut(2) {
+                *g += l;
+            }
+        }
+        slope
+    }
+}
+
+/// The standardisation of a set of inputs and targets: means and standard
+/// deviations, a degenerate (constant) column scaled by 1.
+fn standardisation_of(
+    inputs: &[[f64; IN]],
+    targets: &[f64],
+) -> Result<Standardisation<f64, IN>, MlpError> {
+    let stats = |values: &mut dyn Iterator<Item = f64>| {
+        let (mut n, mut sum, mut sum2) = (0.0, 0.0, 0.0);
+        for v in values {
+            n += 1.0;
+            sum += v;
+            sum2 += v * v;
+        }
+        let mean = if n > 0.0 { sum / n } else { 0.0 };
+        let var = if n > 0.0 {
+            (sum2 / n - mean * mean).max(0.0)
+        } else {
+            0.0
+        };
+        let std = var.sqrt();
+        let std = if std > 1e-9 * mean.abs().max(1.0) {
+            std
+        } else {
+            1.0
+        };
+        (mean, std)
+    };
+    let cols: [(f64, f64); IN] = std::array::from_fn(|i| stats(&mut inputs.iter().map(|x| x[i])));
+    let (out_mean, out_std) = stats(&mut targets.iter().copied());
+    Standardisation::new(cols.map(|c| c.0), cols.map(|c| c.1), out_mean, out_std)
+}
+
+/// Adam state over the flat parameters.
+#[derive(Debug)]
+struct Adam {
+    m: Vec<f64>,
+    v: Vec<f64>,
+    t: i32,
+}
+
+impl Adam {
+    const BETA1: f64 = 0.9;
+    const BETA2: f64 = 0.999;
+    const EPS: f64 = 1e-8;
+
+    fn new() -> Self {
+        Self {
+            m: vec![0.0; PARAMS],
+            v: vec![0.0; PARAMS],
+            t: 0,
+        }
+    }
+
+    fn step(&mut self, params: &mut [f64], grad: &[f64], lr: f64) {
+        self.t = self.t.saturating_add(1);
+        let c1 = 1.0 - Self::BETA1.powi(self.t);
+        let c2 = 1.0 - Self::BETA2.powi(self.t);
+        for (((p, g), m), v) in params
+            .iter_mut()
+            .zip(grad)
+            .zip(self.m.iter_mut())
+            .zip(self.v.iter_mut())
+        {
+            *m = Self::BETA1 * *m + (1.0 - Self::BETA1) * g;
+            *v = Self::BETA2 * *v + (1.0 - Self::BETA2) * g * g;
+            *p -= lr * (*m / c1) / ((*v / c2).sqrt() + Self::EPS);
+        }
+    }
+}
+
+/// Inputs and targets of one regression, split into training and
+/// validation.
+#[derive(Debug, Clone)]
+struct Split {
+    train_x: Vec<[f64; IN]>,
+    train_y: Vec<f64>,
+    val_x: Vec<[f64; IN]>,
+    val_y: Vec<f64>,
+}
+
+impl Split {
+    fn new(x: &[[f64; IN]], y: &[f64], is_validation: &[bool]) -> Self {
+        let mut s = Self {
+            train_x: Vec::new(),
+            train_y: Vec::new(),
+            val_x: Vec::new(),
+            val_y: Vec::new(),
+        };
+        for ((xi, &yi), &val) in x.iter().zip(y).zip(is_validation) {
+            if val {
+                s.val_x.push(*xi);
+                s.val_y.push(yi);
+            } else {
+                s.train_x.push(*xi);
+                s.train_y.push(yi);
+            }
+        }
+        s
+    }
+}
+
+/// Mean absolute error of `net` on `(x, y)` in raw units.
+fn mean_abs_error(net: &Network, x: &[[f64; IN]], y: &[f64]) -> f64 {
+    if x.is_empty() {
+        return 0.0;
+    }
+    let sum: f64 = x
+        .iter()
+        .zip(y)
+        .map(|(xi, yi)| (net.predict(xi) - yi).abs())
+        .sum();
+    sum / x.len() as f64
+}
+
+/// Trains one network by Adam on the L1 loss with cosine step decay and
+/// keeps the parameters of the best validation epoch.
+fn fit(
+    split: &Split,
+    epochs: usize,
+    config: &TrainConfig,
+    monotone: bool,
+    rng: &mut ChaCha8Rng,
+    mut on_epoch: impl FnMut(usize, f64, f64),
+) -> Result<Network, f64> {
+    let scaling = standardisation_of(&split.train_x, &split.train_y).map_err(|_| f64::NAN)?;
+    let mut net = Network::initial(scaling, rng);
+    let z: Vec<[f64; IN]> = split.train_x.iter().map(|x| net.standardise(x)).collect();
+    let (out_mean, out_std) = (scaling.out_mean(), scaling.out_std());
+    let t: Vec<f64> = split
+        .train_y
+        .iter()
+        .map(|y| (y - out_mean) / out_std)
+        .collect();
+
+    let n = z.len();
+    let batch = config.batch_size.min(n).max(1);
+    let steps_per_epoch = n.div_ceil(batch);
+    let total_steps = (steps_per_epoch * epochs).max(1) as f64;
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut grad = vec![0.0; PARAMS];
+    let mut adam = Adam::new();
+    let mut best = (f64::INFINITY, net.clone());
+    let mut step = 0usize;
+    // The monotonicity penalty probes the whole command range seen in
+    // training, not only the commands logged at each state.
+    let (u_lo, u_hi) = z
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), zi| {
+            (lo.min(zi[2]), hi.max(zi[2]))
+        });
+    let monotone = monotone && config.monotone_weight > 0.0 && u_lo < u_hi;
+    for epoch in 1..=epochs {
+        order.shuffle(rng);
+        let mut loss_sum = 0.0;
+        for chunk in order.chunks(batch) {
+            grad.fill(0.0);
+            let weight = 1.0 / chunk.len() as f64;
+            for &i in chunk {
+                if let (Some(zi), Some(&ti)) = (z.get(i), t.get(i)) {
+                    loss_sum += net.backprop(zi, ti, weight, &mut grad);
+                    if monotone {
+                        let probe = [zi[0], zi[1], rng.random_range(u_lo..=u_hi)];
+                        net.backprop_slope_penalty(
+                            &probe,
+                            config.monotone_margin,
+                            weight * config.monotone_weight,
+                            &mut grad,
+                        );
+                    }
+                }
+            }
+            let progress = step as f64 / total_steps;
+            let lr = config.final_learning_rate
+                + 0.5
+                    * (config.learning_rate - config.final_learning_rate)
+                    * (1.0 + (std::f64::consts::PI * progress).cos());
+            adam.step(&mut net.params[..], &grad, lr);
+            step += 1;
+        }
+        let train_loss = out_std * loss_sum / n as f64;
+        let validation_loss = mean_abs_error(&net, &split.val_x, &split.val_y);
+        if !(train_loss.is_finite() && validation_loss.is_finite()) {
+            return Err(train_loss);
+        }
+        on_epoch(epoch, train_loss, validation_loss);
+        if validation_loss < best.0 {
+            best = (validation_loss, net.clone());
+        }
+    }
+    Ok(best.1)
+}
+
+/// The 50th, 75th and 95th percentiles of a set of absolute errors.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: f64,
+    /// 75th percentile.
+    pub p75: f64,
+    /// 95th percentile.
+    pub p95: f64,
+}
+
+impl Percentiles {
+    /// Percentiles of `|e|` over `errors` (linear interpolation between
+    /// order statistics, as numpy's default); all zero for no errors, NaN
+    /// errors sort last.
+    pub fn of_abs(errors: impl IntoIterator<Item = f64>) -> Self {
+        let mut e: Vec<f64> = errors.into_iter().map(f64::abs).collect();
+        e.sort_by(f64::total_cmp);
+        let at = |q: f64| -> f64 {
+            if e.is_empty() {
+                return 0.0;
+            }
+            let pos = q * (e.len() - 1) as f64;
+            let lo = pos.floor() as usize;
+            let hi = pos.ceil() as usize;
+            match (e.get(lo), e.get(hi)) {
+                (Some(&a), Some(&b)) => a + (pos - lo as f64) * (b - a),
+                _ => 0.0,
+            }
+        };
+        Self {
+            p50: at(0.5),
+            p75: at(0.75),
+            p95: at(0.95),
+        }
+    }
+}
+
+/// The paper's Sec. IV-B accuracy figures of one channel's pair, in the
+/// channel's units (m/s² and m/s for speed, rad/s² and rad/s for turn rate).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ChannelAccuracy {
+    /// Samples evaluated.
+    pub samples: usize,
+    /// `|f(v, ω, u) − ξ'|` against the measured rate.
+    pub forward: Percentiles,
+    /// `|f⁻¹(v, ω, ξ'^f) − u|` against the true command.
+    pub inverse: Percentiles,
+    /// `|f(v, ω, f⁻¹(v, ω, ξ'^f)) − ξ'^f|`.
+    pub round_trip: Percentiles,
+    /// `|ξ' − median(ξ')|`: the best constant predictor, for scale.
+    pub constant_predictor: Percentiles,
+}
+
+/// Both channels' accuracy (the `model_accuracy` of `summary.json`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ModelAccuracy {
+    /// Speed channel.
+    pub speed: ChannelAccuracy,
+    /// Turn-rate channel.
+    pub turn_rate: ChannelAccuracy,
+}
+
+/// The median (0 for no values).
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let mid = values.len() / 2;
+    match (values.get(mid.wrapping_sub(1)), values.get(mid)) {
+        (Some(&a), Some(&b)) if values.len() % 2 == 0 => 0.5 * (a + b),
+        (_, Some(&b)) => b,
+        _ => 0.0,
+    }
+}
+
+/// The accuracy of a forward/inverse pair on `samples`.
+pub fn evaluate_pair(
+    forward: &FeatureMlp<f64>,
+    inverse: &FeatureMlp<f64>,
+    samples: &[ChannelSample],
+) -> ChannelAccuracy {
+    let mut fwd = Vec::with_capacity(samples.len());
+    let mut inv = Vec::with_capacity(samples.len());
+    let mut round = Vec::with_capacity(samples.len());
+    for s in samples {
+        let feature = forward.forward(&s.inputs());
+        let command = inverse.forward(&[s.v, s.omega, feature]);
+        fwd.push(feature - s.rate);
+        inv.push(command - s.command);
+        round.push(forward.forward(&[s.v, s.omega, command]) - feature);
+    }
+    let centre = median(samples.iter().map(|s| s.rate).collect());
+    ChannelAccuracy {
+        samples: samples.len(),
+        forward: Percentiles::of_abs(fwd),
+        inverse: Percentiles::of_abs(inv),
+        round_trip: Percentiles::of_abs(round),
+        constant_predictor: Percentiles::of_abs(samples.iter().map(|s| s.rate - centre)),
+    }
+}
+
+/// Which input-feature pair a regression refers to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum PairKind {
+    /// Feature = command (the "BLR" baseline).
+    Identity,
+    /// The learned forward network.
+    Learned,
+}
+
+/// The `(φ, ξ')` pairs with `φ = [u, ξ]` of the identity pair (eq. 19 with
+/// `ξ'^f = u`).
+pub fn identity_blr_samples(data: &ChannelData) -> Vec<([f64; 2], f64)> {
+    data.samples
+        .iter()
+        .map(|s| ([s.command, s.own(data.channel)], s.rate))
+        .collect()
+}
+
+/// One channel's trained pair.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainedChannel {
+    /// Which channel.
+    pub channel: Channel,
+    /// The forward network as trained.
+    pub forward: Network,
+    /// The inverse network as trained.
+    pub inverse: Network,
+    /// The forward network as the core runs it.
+    pub forward_mlp: FeatureMlp<f64>,
+    /// The inverse network as the core runs it.
+    pub inverse_mlp: FeatureMlp<f64>,
+    /// Accuracy on the validation split.
+    pub accuracy: ChannelAccuracy,
+    /// One report per epoch, forward then inverse.
+    pub history: Vec<EpochReport>,
+}
+
+impl TrainedChannel {
+    /// The pair as the core's input-feature model (default refinement).
+    pub fn learned_feature(&self) -> LearnedFeature<f64> {
+        LearnedFeature::new(
+            self.forward_mlp.clone(),
+            self.inverse_mlp.clone(),
+            Refinement::default(),
+        )
+    }
+
+    /// The pair's accuracy on other data of this channel.
+    pub fn evaluate(&self, data: &ChannelData) -> ChannelAccuracy {
+        evaluate_pair(&self.forward_mlp, &self.inverse_mlp, &data.samples)
+    }
+
+    /// The `(φ, ξ')` pairs of the batch regression that gives the online
+    /// model's initial values: `φ = [f(v, ω, u), ξ]` for
+    /// [`PairKind::Learned`], `φ = [u, ξ]` for [`PairKind::Identity`].
+    pub fn blr_samples(&self, data: &ChannelData, kind: PairKind) -> Vec<([f64; 2], f64)> {
+        match kind {
+            PairKind::Identity => identity_blr_samples(data),
+            PairKind::Learned => data
+                .samples
+                .iter()
+                .map(|s| {
+                    (
+                        [self.forward_mlp.forward(&s.inputs()), s.own(data.channel)],
+                        s.rate,
+                    )
+                })
+                .collect(),
+        }
+    }
+
+    /// The online model fitted to `data` by batch Bayesian linear
+    /// regression from `prior` (paper Sec. III-A3: the initial values come
+    /// from the training data); `forgetting` applies to later updates.
+    pub fn initial_blr(
+        &self,
+        data: &ChannelData,
+        kind: PairKind,
+        prior: NigPrior<f64, 2>,
+        forgetting: Forgetting<f64>,
+    ) -> Result<RecursiveBlr<f64, 2>, BlrError> {
+        let samples = self.blr_samples(data, kind);
+        RecursiveBlr::from_batch(
+            prior,
+            forgetting,
+            samples
+                .into_iter()
+                .map(|([a, b], y)| (SVector::<f64, 2>::new(a, b), y)),
+        )
+    }
+}
+
+/// Smallest number of samples [`train_channel`] accepts.
+pub const MIN_SAMPLES: usize = 20;
+
+/// Trains one channel's forward model and then its inverse on the data set
+/// the forward model generates (see the [module docs](self)).
+pub fn train_channel(
+    data: &ChannelData,
+    config: &TrainConfig,
+    progress: Progress<'_>,
+) -> Result<TrainedChannel, TrainError> {
+    config.check()?;
+    let n = data.samples.len();
+    if n < MIN_SAMPLES {
+        return Err(TrainError::TooFewSamples {
+            got: n,
+            needed: MIN_SAMPLES,
+        });
+    }
+    if let Some(i) = data
+        .samples
+        .iter()
+        .position(|s| !(s.inputs().iter().all(|x| x.is_finite()) && s.rate.is_finite()))
+    {
+        return Err(TrainError::NonFiniteSample(i));
+    }
+    let channel = data.channel;
+    let mut rng = ChaCha8Rng::seed_from_u64(
+        config
+            .seed
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(channel.index() as u64 + 1),
+    );
+
+    let n_val = ((n as f64 * config.validation_fraction).round() as usize).clamp(1, n - 1);
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(&mut rng);
+    let mut is_validation = vec![false; n];
+    for &i in order.iter().take(n_val) {
+        if let Some(v) = is_validation.get_mut(i) {
+            *v = true;
+        }
+    }
+
+    let mut history = Vec::with_capacity(config.epochs + config.inverse_epochs);
+    let mut report = |role, epochs, epoch, train_loss, validation_loss| {
+        let r = EpochReport {
+            channel,
+            role,
+            epoch,
+            epochs,
+            train_loss,
+            validation_loss,
+        };
+        progress(&r);
+        history.push(r);
+    };
+
+    let x: Vec<[f64; IN]> = data.samples.iter().map(ChannelSample::inputs).collect();
+    let y: Vec<f64> = data.samples.iter().map(|s| s.rate).collect();
+    let forward = fit(
+        &Split::new(&x, &y, &is_validation),
+        config.epochs,
+        config,
+        true,
+        &mut rng,
+        |e, tl, vl| report(NetworkRole::Forward, config.epochs, e, tl, vl),
+    )
+    .map_err(|_| TrainError::Diverged {
+        channel,
+        role: NetworkRole::Forward,
+    })?;
+    let forward_mlp = forward.to_feature_mlp()?;
+
+    // D^f: the forward model's noise-free features on the same samples.
+    let xf: Vec<[f64; IN]> = data
+        .samples
+        .iter()
+        .map(|s| [s.v, s.omega, forward_mlp.forward(&s.inputs())])
+        .collect();
+    let u: Vec<f64> = data.samples.iter().map(|s| s.command).collect();
+    let inverse = fit(
+        &Split::new(&xf, &u, &is_validation),
+        config.inverse_epochs,
+        config,
+        false,
+        &mut rng,
+        |e, tl, vl| report(NetworkRole::Inverse, config.inverse_epochs, e, tl, vl),
+    )
+    .map_err(|_| TrainError::Diverged {
+        channel,
+        role: NetworkRole::Inverse,
+    })?;
+    let inverse_mlp = inverse.to_feature_mlp()?;
+
+    let validation: Vec<ChannelSample> = data
+        .samples
+        .iter()
+        .zip(&is_validation)
+        .filter_map(|(s, &v)| v.then_some(*s))
+        .collect();
+    let accuracy = evaluate_pair(&forward_mlp, &inverse_mlp, &validation);
+    Ok(TrainedChannel {
+        channel,
+        forward,
+        inverse,
+        forward_mlp,
+        inverse_mlp,
+        accuracy,
+        history,
+    })
+}
+
+/// Both channels' trained pairs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainedModels {
+    /// Speed channel.
+    pub speed: TrainedChannel,
+    /// Turn-rate channel.
+    pub turn_rate: TrainedChannel,
+}
+
+impl TrainedModels {
+    /// One channel's pair.
+    pub fn channel(&self, channel: Channel) -> &TrainedChannel {
+        match channel {
+            Channel::Speed => &self.speed,
+            Channel::TurnRate => &self.turn_rate,
+        }
+    }
+
+    /// Accuracy on the validation splits.
+    pub fn accuracy(&self) -> ModelAccuracy {
+        ModelAccuracy {
+            speed: self.speed.accuracy,
+            turn_rate: self.turn_rate.accuracy,
+        }
+    }
+
+    /// Accuracy on every transition of another log (e.g. held-out runs).
+    pub fn evaluate(&self, log: &Log) -> ModelAccuracy {
+        let transitions = log.transitions();
+        let on = |c: Channel| {
+            self.channel(c)
+                .evaluate(&ChannelData::from_transitions(&transitions, c))
+        };
+        ModelAccuracy {
+            speed: on(Channel::Speed),
+            turn_rate: on(Channel::TurnRate),
+        }
+    }
+}
+
+/// Trains both channels' pairs on every transition of `log` (on two threads
+/// when `config.parallel`; the result does not depend on it).
+pub fn train(
+    log: &Log,
+    config: &TrainConfig,
+    progress: Progress<'_>,
+) -> Result<TrainedModels, TrainError> {
+    config.check()?;
+    let transitions = log.transitions();
+    let speed = ChannelData::from_transitions(&transitions, Channel::Speed);
+    let turn = ChannelData::from_transitions(&transitions, Channel::TurnRate);
+    let (speed, turn_rate) = if config.parallel {
+        std::thread::scope(|s| {
+            let worker = s.spawn(|| train_channel(&turn, config, progress));
+            let speed = train_channel(&speed, config, progress);
+            let turn = worker.join().map_err(|_| TrainError::WorkerPanicked);
+            (speed, turn.and_then(|t| t))
+        })
+    } else {
+        (
+            train_channel(&speed, config, progress),
+            train_channel(&turn, config, progress),
+        )
+    };
+    Ok(TrainedModels {
+        speed: speed?,
+        turn_rate: turn_rate?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn test_network(seed: u64) -> Network {
+        let scaling = Standardisation::new([0.3, -0.1, 0.5], [0.7, 0.4, 0.6], 0.2, 1.5)
+            .expect("valid scaling");
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut net = Network::initial(scaling, &mut rng);
+        for b in [B1..W2, B2..W3, B3..W4, B4..PARAMS] {
+            for p in net.params.get_mut(b).into_iter().flatten() {
+                *p = rng.random_range(-0.3..0.3);
+            }
+        }
+        net
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let net = test_network(5);
+        let z = [0.4, -1.1, 0.8];
+        let target = -3.0; // far below, so the sign of the error is stable
+        let mut grad = vec![0.0; PARAMS];
+        net.backprop(&z, target, 1.0, &mut grad);
+        let h = 1e-6;
+        for i in [0, 7, B1 + 3, W2 + 45, B2 + 1, W3 + 399, B3 + 19, W4 + 5, B4] {
+            let mut plus = net.clone();
+            plus.params[i] += h;
+            let mut minus = net.clone();
+            minus.params[i] -= h;
+            let mut act = Activations::ZERO;
+            let numeric = (plus.pass(&z, &mut act) - minus.pass(&z, &mut act)) / (2.0 * h);
+            assert!(
+                (numeric - grad[i]).abs() < 1e-6,
+                "param {i}: numeric {numeric}, analytic {}",
+                grad[i]
+            );
+        }
+    }
+
+    #[test]
+    fn export_reproduces_the_trainers_predictions() {
+        let net = test_network(9);
+        let mlp = net.to_feature_mlp().expect("exports");
+        for k in 0..50 {
+            let x = [
+                k as f64 * 0.07 - 1.0,
+                (k as f64 * 0.3).sin(),
+                1.6 - k as f64 * 0.04,
+            ];
+            assert!((net.predict(&x) - mlp.forward(&x)).abs() <= 1e-12);
+        }
+    }
+
+    #[test]
+    fn percentiles_interpolate() {
+        let p = Percentiles::of_abs((0..=100).map(|i| -(i as f64)));
+        assert_eq!((p.p50, p.p75, p.p95), (50.0, 75.0, 95.0));
+        assert_eq!(Percentiles::of_abs([]), Percentiles::default());
+    }
+}
