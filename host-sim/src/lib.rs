@@ -3,6 +3,7 @@
 #![deny(missing_docs)]
 
 pub mod bench;
+pub mod closed_loop;
 pub mod dataset;
 pub mod model_file;
 pub mod plant;

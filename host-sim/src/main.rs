@@ -27,6 +27,8 @@ enum Command {
 enum BenchKind {
     /// The dense QP solver against Clarabel and OSQP on the same problems.
     Qp,
+    /// The whole controller per sample, closed loop, MM with two models.
+    Controller,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -34,6 +36,7 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Bench { which, out } => match which {
             BenchKind::Qp => infeat_sim::bench::qp::run(&out),
+            BenchKind::Controller => infeat_sim::bench::controller::run_bench(&out),
         },
     }
 }

@@ -1,0 +1,132 @@
+//! `infeat-sim bench controller`: the per-sample cost of the whole
+//! controller (BLR update, model selection, SMPC with 3 re-linearisations,
+//! inverse) in a closed-loop run of the paper's MM variant with two
+//! candidate models, in `f64` and `f32`, over at least 10 000 steps.
+//!
+//! The learned share (`learned_us`) replays each step's network work — the
+//! learned candidate's feature of the last command, the active pair's
+//! reachable interval and refined inverse — alone and timed, to set beside
+//! the paper's 4.1–6.5 ms for the same part.
+
+use std::path::Path;
+
+use infeat::blr::Forgetting;
+use infeat::Scalar;
+use serde_json::json;
+
+use super::{percentile, write_section};
+use crate::closed_loop::{run, test_course, ModelSet, RunConfig, SimController};
+use crate::dataset::{generate, GenerateConfig};
+use crate::plant::{MeasurementNoise, Terrain};
+use crate::training::{train, EpochReport, TrainConfig};
+
+/// Steps measured per scalar type.
+pub const MIN_STEPS: usize = 10_000;
+
+/// Trains the models, runs the closed loop in both scalars and writes the
+/// `controller` (f64) and `controller_f32` sections of `DIR/bench.json`.
+pub fn run_bench(out: &Path) -> anyhow::Result<()> {
+    let gen = GenerateConfig::default();
+    eprintln!(
+        "bench controller: generating {} training samples on the training terrain",
+        gen.samples
+    );
+    let log = generate(&Terrain::training(), &gen)?;
+    let tc = TrainConfig::default();
+    eprintln!(
+        "bench controller: training the input-feature pairs ({} + {} epochs per channel)",
+        tc.epochs, tc.inverse_epochs
+    );
+    let progress = |r: &EpochReport| {
+        if r.epoch % 50 == 0 || r.epoch == r.epochs {
+            eprintln!(
+                "  {:?} {} epoch {}/{}: train L1 {:.4}, validation L1 {:.4}",
+                r.channel, r.role, r.epoch, r.epochs, r.train_loss, r.validation_loss
+            );
+        }
+    };
+    let trained = train(&log, &tc, &progress)?;
+    let models = ModelSet::new(trained, &log, gen.limits, Forgetting::default())?;
+    let limits = models.command_limits::<f64>()?;
+    let candidates = [models.identity_candidate(), models.learned_candidate(true)];
+    let cfg = RunConfig {
+        terrain: Terrain::test(),
+        noise: MeasurementNoise::default(),
+        course: test_course(),
+        max_steps: 3000,
+        seed: 7,
+    };
+
+    let f64_section = measure::<f64>(&candidates, limits, &cfg, "f64")?;
+    let f32_section = measure::<f32>(&candidates, limits, &cfg, "f32")?;
+    println!(
+        "{:<8} {:>10} {:>10} {:>10} {:>14} {:>12}",
+        "scalar", "p50 µs", "p99 µs", "max µs", "learned p50", "state bytes"
+    );
+    for s in [&f64_section, &f32_section] {
+        println!(
+            "{:<8} {:>10.1} {:>10.1} {:>10.1} {:>14.2} {:>12}",
+            s["scalar"].as_str().unwrap_or("?"),
+            s["step_us_p50"].as_f64().unwrap_or(f64::NAN),
+            s["step_us_p99"].as_f64().unwrap_or(f64::NAN),
+            s["step_us_max"].as_f64().unwrap_or(f64::NAN),
+            s["learned_us_p50"].as_f64().unwrap_or(f64::NAN),
+            s["state_bytes"].as_u64().unwrap_or(0)
+        );
+    }
+    write_section(out, "controller", f64_section)?;
+    write_section(out, "controller_f32", f32_section)?;
+    eprintln!(
+        "bench controller: wrote {}",
+        out.join("bench.json").display()
+    );
+    Ok(())
+}
+
+fn measure<T: Scalar>(
+    candidates: &[infeat::controller::CandidateModel<f64>; 2],
+    limits: [infeat::Interval<f64>; 2],
+    cfg: &RunConfig,
+    scalar: &str,
+) -> anyhow::Result<serde_json::Value> {
+    let mut cands = candidates.clone();
+    let mut step_us = Vec::new();
+    let mut learned_us = Vec::new();
+    let (mut laps, mut optimal, mut switches, mut qp_iterations) = (0usize, 0usize, 0usize, 0u64);
+    while step_us.len() < MIN_STEPS {
+        let lap_cfg = RunConfig {
+            seed: cfg.seed + laps as u64,
+            ..cfg.clone()
+        };
+        let (log, adapted) = run::<T, 2>(&cands, limits, &lap_cfg)?;
+        cands = adapted;
+        laps += 1;
+        for r in &log {
+            step_us.push(r.step_us);
+            learned_us.push(r.learned_us);
+            optimal += usize::from(r.report.mode == infeat::controller::StepMode::Optimal);
+            switches += usize::from(r.report.switched.is_some());
+            qp_iterations += r.report.smpc.map_or(0, |i| u64::from(i.qp_iterations));
+        }
+        eprintln!(
+            "bench controller ({scalar}): lap {laps}, {} steps so far",
+            step_us.len()
+        );
+    }
+    let n = step_us.len();
+    Ok(json!({
+        "horizon": crate::closed_loop::HORIZON,
+        "relinearisations": infeat::smpc::SmpcConfig::<T>::default().relinearisations,
+        "steps": n,
+        "laps": laps,
+        "optimal_steps": optimal,
+        "model_switches": switches,
+        "qp_iterations_mean": qp_iterations as f64 / n as f64,
+        "step_us_p50": percentile(&mut step_us, 0.50),
+        "step_us_p99": percentile(&mut step_us, 0.99),
+        "step_us_max": percentile(&mut step_us, 1.0),
+        "learned_us_p50": percentile(&mut learned_us, 0.50),
+        "state_bytes": core::mem::size_of::<SimController<T, 2>>(),
+        "scalar": scalar,
+    }))
+}
