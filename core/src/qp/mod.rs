@@ -185,9 +185,21 @@ pub struct QpSettings<T> {
     /// relative pivot threshold of the Cholesky factorisation.
     /// Default `ε^(3/4)` (f64 ≈ 2e-12, f32 ≈ 7e-6).
     pub pivot_tolerance: T,
+    /// A dual ray proves infeasibility only if the constraint it adds is
+    /// violated by more than this (relative, like `primal_tolerance`);
+    /// shallower rays are rounding noise at degenerate vertices.
+    /// Default `√ε` (f64 ≈ 1.5e-8, f32 ≈ 3.5e-4).
+    pub infeasibility_tolerance: T,
     /// Proximal weight `δ` relative to `max(1, max H_ii)` used only when `H`
-    /// is not numerically positive definite; `0` turns that off. Default `√ε`.
+    /// is not numerically positive definite; `0` turns that off. Default `ε^(1/3)`
+    /// (f64 ≈ 6e-6, f32 ≈ 5e-3): large enough to keep `H + δI` well
+    /// conditioned, small enough that a few rounds converge.
     pub regularization: T,
+    /// Iterative-refinement steps on each working-set solve. They cost
+    /// `2 n |W|` flops each and matter where `M_W M_Wᵀ`, whose condition
+    /// number is the square of the constraints', is solved in `f32`.
+    /// Default 1 in `f32`, 0 in `f64`.
+    pub refinement_steps: u8,
     /// Start from the working set of the previous solve (or the one set with
     /// [`DenseQp::set_working_set`]). Default `true`.
     pub warm_start: bool,
@@ -200,7 +212,9 @@ impl<T: Scalar> Default for QpSettings<T> {
             primal_tolerance: powf(T::EPSILON, T::of(2.0 / 3.0)),
             dual_tolerance: powf(T::EPSILON, T::of(0.75)),
             pivot_tolerance: powf(T::EPSILON, T::of(0.75)),
-            regularization: powf(T::EPSILON, T::of(0.5)),
+            infeasibility_tolerance: powf(T::EPSILON, T::of(0.5)),
+            regularization: powf(T::EPSILON, T::of(1.0 / 3.0)),
+            refinement_steps: if T::EPSILON > T::of(1e-10) { 1 } else { 0 },
             warm_start: true,
         }
     }
@@ -302,6 +316,8 @@ struct Entering<T> {
     lam: T,
     /// `+1`: the multiplier grows from 0; `-1`: it shrinks from ρ.
     dir: T,
+    /// Its violation relative to the constraint's scale.
+    viol: T,
 }
 
 enum Push {
@@ -380,6 +396,9 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     row_y: SVector<T, M>,
     bound_z: SVector<T, N>,
     ws: WorkingSet<N, M>,
+    /// Constraints whose only infeasibility proof was below the noise floor.
+    skip_bounds: [bool; N],
+    skip_rows: [bool; M],
 }
 
 impl<T: Scalar, const N: usize, const M: usize> Default for DenseQp<T, N, M> {
@@ -440,6 +459,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             row_y: SVector::zeros(),
             bound_z: SVector::zeros(),
             ws: WorkingSet::new(),
+            skip_bounds: [false; N],
+            skip_rows: [false; M],
         }
     }
 
@@ -529,6 +550,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             self.clear_warm_start();
         }
         self.wlen = 0;
+        self.skip_bounds = [false; N];
+        self.skip_rows = [false; M];
         if let Err(status) = self.check_data() {
             info.status = status;
             self.clear_outputs();
@@ -680,6 +703,20 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 Side::Lower => -self.bl[j],
                 Side::Upper | Side::Equal => self.bu[j],
             }
+        }
+    }
+
+    /// The scale violations of constraint (id, side) are measured against.
+    fn scale_of(&self, id: usize, side: Side) -> T {
+        if id < N {
+            let b = if side == Side::Lower {
+                self.lb[id]
+            } else {
+                self.ub[id]
+            };
+            T::ONE.max(b.abs())
+        } else {
+            self.scale_row[id - N]
         }
     }
 
@@ -921,10 +958,10 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             let mut size = T::ONE;
             for i in 0..n {
                 step = step.max((self.x[i] - self.x_prev[i]).abs());
-                size = size.max(self.x[i].abs());
+                size = size.max(self.g[i].abs());
             }
             // The stationarity residual of the original problem is δ·(x − x_prev).
-            if step <= settings.primal_tolerance * size {
+            if self.prox * step <= settings.primal_tolerance * size {
                 return stop;
             }
             if info.iterations >= settings.max_iterations {
@@ -933,6 +970,31 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             self.x_prev.copy_from(&self.x);
             self.refresh_linear_term();
             // The multipliers stay feasible; the next round restarts from them.
+        }
+    }
+
+    /// One step of iterative refinement of `λ*`: the residual
+    /// `-d - M_W (M_Wᵀ λ*)` is formed from the rows of `M_W` themselves, so
+    /// it does not inherit the squared conditioning of `M_W M_Wᵀ`; it is
+    /// also the violation of the working-set constraints at the resulting `x`.
+    fn refine_lam_star(&mut self) {
+        let (n, k) = (self.n, self.wlen);
+        let u = &mut self.work.as_mut_slice()[..n];
+        u.fill(T::ZERO);
+        for i in 0..k {
+            linalg::axpy(self.lam_star[i], &self.wm.as_slice()[i * N..i * N + n], u);
+        }
+        for i in 0..k {
+            let m = &self.wm.as_slice()[i * N..i * N + n];
+            self.work2[i] = -self.dw[i] - linalg::dot(m, &self.work.as_slice()[..n]);
+        }
+        linalg::unit_forward_t(self.lt.as_slice(), self.work2.as_mut_slice(), k, N);
+        for i in 0..k {
+            self.work2[i] /= self.diag[i];
+        }
+        linalg::unit_backward_t(self.lt.as_slice(), self.work2.as_mut_slice(), k, N);
+        for i in 0..k {
+            self.lam_star[i] += self.work2[i];
         }
     }
 
@@ -964,7 +1026,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         let mut best: Option<Entering<T>> = None;
         let mut best_measure = T::ZERO;
         for i in 0..self.n {
-            if self.ws.bounds[i] != Activity::Inactive {
+            if self.ws.bounds[i] != Activity::Inactive || self.skip_bounds[i] {
                 continue;
             }
             let xi = self.x[i];
@@ -985,10 +1047,14 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                     side,
                     lam: T::ZERO,
                     dir: T::ONE,
+                    viol: viol / sc,
                 });
             }
         }
         for j in 0..self.rows {
+            if self.skip_rows[j] {
+                continue;
+            }
             let r = self.ax[j];
             let (lo, hi) = (self.bl[j], self.bu[j]);
             let (viol, side, lam, dir) = match self.ws.rows[j] {
@@ -1016,6 +1082,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                         side,
                         lam,
                         dir,
+                        viol: viol / self.scale_row[j],
                     });
                 }
             }
@@ -1023,50 +1090,131 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         best
     }
 
+    /// `Optimal` unless a constraint left out as noise ended up violated by
+    /// more than the infeasibility tolerance.
+    fn check_skipped(&self, tol: T) -> Stop {
+        for i in 0..self.n {
+            if self.skip_bounds[i] {
+                let (lo, hi, x) = (self.lb[i], self.ub[i], self.x[i]);
+                let viol = (lo - x).max(x - hi);
+                if viol > tol * T::ONE.max(lo.abs()).max(hi.abs()) {
+                    return Stop::Failure;
+                }
+            }
+        }
+        for j in 0..self.rows {
+            if self.skip_rows[j] && self.soft[j] == T::ZERO {
+                let r = self.ax[j];
+                let mut viol = T::ZERO;
+                if !unbounded(self.bl[j]) {
+                    viol = viol.max(self.bl[j] - r);
+                }
+                if !unbounded(self.bu[j]) {
+                    viol = viol.max(r - self.bu[j]);
+                }
+                if viol > tol * self.scale_row[j] {
+                    return Stop::Failure;
+                }
+            }
+        }
+        Stop::Optimal
+    }
+
     /// Dual step along the null direction when `enter` is dependent on the
     /// working set (`tmp2` holds `z`). Returns `Ok(true)` if `enter` is still
     /// waiting to enter, `Ok(false)` if it reached a bound itself.
-    fn null_step(&mut self, enter: &mut Entering<T>) -> Result<bool, Stop> {
+    fn null_step(
+        &mut self,
+        enter: &mut Entering<T>,
+        infeasibility_tolerance: T,
+        dual_tolerance: T,
+    ) -> Result<bool, Stop> {
         let k = self.wlen;
-        let mut t_best = T::MAX;
-        let mut blocker: Option<(usize, Exit)> = None;
-        let tiny = T::EPSILON;
+        // Ratio test in two passes (Harris): the longest step that keeps
+        // every multiplier within its box relaxed by the dual tolerance,
+        // then, among the members that block within it, the one with the
+        // steepest change, which keeps degenerate steps well conditioned.
+        let mut t_relaxed = T::MAX;
         for i in 0..k {
             if self.w_side[i] == Side::Equal {
                 continue;
             }
             let dl = -enter.dir * self.tmp2[i];
             let rho = self.price(self.w_id[i]);
-            if dl < -tiny {
-                let t = self.lam[i] / -dl;
-                if t < t_best {
-                    t_best = t;
-                    blocker = Some((i, Exit::Inactive));
-                }
-            } else if rho > T::ZERO && dl > tiny {
-                let t = (rho - self.lam[i]) / dl;
-                if t < t_best {
-                    t_best = t;
-                    blocker = Some((i, Exit::Penalised));
-                }
+            if dl < -T::EPSILON {
+                t_relaxed = t_relaxed.min((self.lam[i] + dual_tolerance) / -dl);
+            } else if rho > T::ZERO && dl > T::EPSILON {
+                t_relaxed = t_relaxed.min((rho - self.lam[i] + dual_tolerance) / dl);
+            }
+        }
+        let mut t_best = T::MAX;
+        let mut steepest = T::ZERO;
+        let mut blocker: Option<(usize, Exit)> = None;
+        for i in 0..k {
+            if self.w_side[i] == Side::Equal {
+                continue;
+            }
+            let dl = -enter.dir * self.tmp2[i];
+            let rho = self.price(self.w_id[i]);
+            let (t, exit) = if dl < -T::EPSILON {
+                (self.lam[i] / -dl, Exit::Inactive)
+            } else if rho > T::ZERO && dl > T::EPSILON {
+                ((rho - self.lam[i]) / dl, Exit::Penalised)
+            } else {
+                continue;
+            };
+            if t <= t_relaxed && dl.abs() > steepest {
+                steepest = dl.abs();
+                t_best = t;
+                blocker = Some((i, exit));
             }
         }
         let rho_j = self.price(enter.id);
-        let own_limit = if enter.dir > T::ZERO {
-            if rho_j > T::ZERO {
-                rho_j - enter.lam
-            } else {
-                T::MAX
-            }
+        // A hard constraint entering from zero has no limit of its own.
+        let own_limit = if enter.dir < T::ZERO {
+            Some(enter.lam)
+        } else if rho_j > T::ZERO {
+            Some(rho_j - enter.lam)
         } else {
-            enter.lam
+            None
         };
-        let own_blocks = own_limit <= t_best;
-        if own_blocks {
-            t_best = own_limit;
+        let own_blocks = matches!(own_limit, Some(l) if l <= t_best);
+        if let (true, Some(l)) = (own_blocks, own_limit) {
+            t_best = l;
         }
-        if blocker.is_none() && !own_blocks {
-            return Err(Stop::Infeasible);
+        // A violation that does not stand out from the rounding noise on the
+        // terms the ray sums (about ε Σ |z_k| scale_k) proves nothing, and
+        // a zero-length step on it is how degenerate vertices cycle, above
+        // all in f32: such a constraint is left out for the rest of the
+        // solve (`check_skipped` looks at it again at the end).
+        let unblocked = blocker.is_none() && !own_blocks;
+        if unblocked || t_best <= T::EPSILON {
+            let own_scale = self.scale_of(enter.id, enter.side);
+            let mut terms = own_scale;
+            for i in 0..k {
+                terms += self.tmp2[i].abs() * self.scale_of(self.w_id[i], self.w_side[i]);
+            }
+            if enter.viol * own_scale <= infeasibility_tolerance * terms {
+                if enter.id < N {
+                    self.skip_bounds[enter.id] = true;
+                } else {
+                    self.skip_rows[enter.id - N] = true;
+                }
+                if enter.dir < T::ZERO {
+                    // Back to paying the price it paid before.
+                    let a = if enter.side == Side::Lower {
+                        Activity::PenalisedLower
+                    } else {
+                        Activity::PenalisedUpper
+                    };
+                    self.set_activity(enter.id, a);
+                    self.refresh_linear_term();
+                }
+                return Ok(false);
+            }
+            if unblocked {
+                return Err(Stop::Infeasible);
+            }
         }
         let t = t_best.max(T::ZERO);
         if !t.finite() {
@@ -1116,7 +1264,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             if let Some(mut enter) = entering.take() {
                 match self.push(enter.id, enter.side, enter.lam, settings.pivot_tolerance) {
                     Push::Added => {}
-                    Push::Dependent => match self.null_step(&mut enter) {
+                    Push::Dependent => match self.null_step(
+                        &mut enter,
+                        settings.infeasibility_tolerance,
+                        settings.dual_tolerance,
+                    ) {
                         Ok(true) => {
                             entering = Some(enter);
                             continue;
@@ -1139,6 +1291,15 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 self.lam_star[i] /= self.diag[i];
             }
             linalg::unit_backward_t(self.lt.as_slice(), self.lam_star.as_mut_slice(), k, N);
+            // H + δI with a small δ is ill-conditioned, hence M_W too.
+            let steps = if self.prox > T::ZERO {
+                settings.refinement_steps.max(1)
+            } else {
+                settings.refinement_steps
+            };
+            for _ in 0..steps {
+                self.refine_lam_star();
+            }
             // Longest step towards λ* that keeps every multiplier in its box.
             let mut t_best = T::ONE;
             let mut blocker: Option<(usize, Exit)> = None;
@@ -1186,7 +1347,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                         return Stop::Failure;
                     }
                     match self.most_violated(settings.primal_tolerance) {
-                        None => return Stop::Optimal,
+                        None => return self.check_skipped(settings.infeasibility_tolerance),
                         Some(enter) => {
                             if enter.dir < T::ZERO {
                                 // Leaves the penalised set before entering W.

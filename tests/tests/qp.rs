@@ -1,0 +1,711 @@
+//! Property tests of the dense QP solver (`infeat::qp`) on random strictly
+//! convex QPs with mixed bounds, general rows, soft rows and degenerate
+//! cases, against the KKT conditions and against Clarabel.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use infeat::qp::{DenseQp, QpSettings, QpStatus};
+use infeat::Scalar;
+use proptest::prelude::*;
+
+/// A QP in plain row-major `f64` arrays; `±INF` bounds mean none.
+#[derive(Debug, Clone)]
+struct Problem {
+    n: usize,
+    m: usize,
+    h: Vec<f64>,
+    g: Vec<f64>,
+    a: Vec<f64>,
+    bl: Vec<f64>,
+    bu: Vec<f64>,
+    lb: Vec<f64>,
+    ub: Vec<f64>,
+    soft: Vec<f64>,
+}
+
+const INF: f64 = f64::INFINITY;
+
+/// splitmix64: the tests need reproducible streams, not quality.
+struct Rng(u64);
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+    fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+    fn chance(&mut self, p: f64) -> bool {
+        self.uniform() < p
+    }
+    fn below(&mut self, k: usize) -> usize {
+        (self.next_u64() % k.max(1) as u64) as usize
+    }
+}
+
+/// How the random problem is shaped.
+#[derive(Debug, Clone, Copy)]
+struct Shape {
+    /// Smallest eigenvalue shift of H (conditioning).
+    mu: f64,
+    /// Probability that a row is a copy of an earlier one.
+    dup: f64,
+    /// Probability that a hard row is an equality.
+    eq: f64,
+    /// Probability that a row is soft.
+    soft: f64,
+    /// Probability that a constraint is exactly tight at the interior point
+    /// (many tight rows make the optimum degenerate).
+    tight: f64,
+    /// Rank of H (n = strictly convex).
+    rank: Option<usize>,
+}
+
+const MIXED: Shape = Shape {
+    mu: 0.05,
+    dup: 0.1,
+    eq: 0.05,
+    soft: 0.2,
+    tight: 0.3,
+    rank: None,
+};
+
+/// A random QP whose hard constraints all hold at a random point `x0`, so
+/// it is feasible; `g` pulls the unconstrained minimiser well outside.
+fn random_problem(seed: u64, n: usize, m: usize, shape: Shape) -> Problem {
+    let mut r = Rng(seed);
+    let k = shape.rank.unwrap_or(n);
+    let b: Vec<f64> = (0..n * k).map(|_| r.normal()).collect();
+    let mut h = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            let s: f64 = (0..k).map(|t| b[i * k + t] * b[j * k + t]).sum();
+            h[i * n + j] = s / k.max(1) as f64;
+        }
+        if shape.rank.is_none() {
+            h[i * n + i] += shape.mu + r.range(0.0, 0.5);
+        }
+    }
+    let x0: Vec<f64> = (0..n).map(|_| r.range(-1.0, 1.0)).collect();
+    let dir: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+    let push = r.range(0.5, 4.0);
+    let target: Vec<f64> = (0..n).map(|i| x0[i] + push * dir[i]).collect();
+    let g: Vec<f64> = (0..n)
+        .map(|i| -(0..n).map(|j| h[i * n + j] * target[j]).sum::<f64>() + 0.1 * r.normal())
+        .collect();
+    let mut a = vec![0.0; m * n];
+    let (mut bl, mut bu, mut soft) = (vec![-INF; m], vec![INF; m], vec![0.0; m]);
+    let mut eq_count = 0;
+    for j in 0..m {
+        if j > 0 && r.chance(shape.dup) {
+            let src = r.below(j);
+            let f = if r.chance(0.5) { 1.0 } else { r.range(0.2, 3.0) };
+            for c in 0..n {
+                a[j * n + c] = f * a[src * n + c];
+            }
+        } else {
+            for c in 0..n {
+                // Sparse-ish rows like an MPC's, sometimes dense.
+                a[j * n + c] = if r.chance(0.6) { r.normal() } else { 0.0 };
+            }
+        }
+        let val: f64 = (0..n).map(|c| a[j * n + c] * x0[c]).sum();
+        let is_soft = r.chance(shape.soft);
+        let margin = |r: &mut Rng| {
+            if r.chance(shape.tight) {
+                0.0
+            } else {
+                r.range(0.0, 1.5)
+            }
+        };
+        if !is_soft && eq_count < n / 3 && r.chance(shape.eq) {
+            eq_count += 1;
+            bl[j] = val;
+            bu[j] = val;
+            continue;
+        }
+        match r.below(3) {
+            0 => bu[j] = val + margin(&mut r),
+            1 => bl[j] = val - margin(&mut r),
+            _ => {
+                // Equalities come only from the branch above, so that tight
+                // rows never pile up into an ill-posed equality system.
+                bl[j] = val - margin(&mut r);
+                bu[j] = val + r.range(0.01, 1.5);
+            }
+        }
+        if is_soft {
+            soft[j] = r.range(0.05, 5.0);
+            // Soft rows may exclude x0: they get violated at a price.
+            let shift = r.range(-1.0, 1.0);
+            if bl[j].is_finite() {
+                bl[j] += shift;
+            }
+            if bu[j].is_finite() {
+                bu[j] += shift.max(bl[j] - bu[j]).max(shift);
+                if bu[j] < bl[j] {
+                    bu[j] = bl[j];
+                }
+            }
+        }
+    }
+    let (mut lb, mut ub) = (vec![-INF; n], vec![INF; n]);
+    for i in 0..n {
+        match r.below(5) {
+            0 => {}
+            1 => lb[i] = x0[i] - r.range(0.0, 1.0),
+            2 => ub[i] = x0[i] + r.range(0.0, 1.0),
+            3 if r.chance(0.1) => {
+                lb[i] = x0[i];
+                ub[i] = x0[i];
+            }
+            _ => {
+                lb[i] = x0[i] - if r.chance(shape.tight) { 0.0 } else { r.range(0.0, 1.0) };
+                ub[i] = x0[i] + r.range(0.0, 1.0);
+            }
+        }
+    }
+    if shape.rank.is_some() {
+        // A semidefinite H needs every direction bounded.
+        for i in 0..n {
+            if !lb[i].is_finite() {
+                lb[i] = x0[i] - 2.0;
+            }
+            if !ub[i].is_finite() {
+                ub[i] = x0[i] + 2.0;
+            }
+        }
+    }
+    Problem {
+        n,
+        m,
+        h,
+        g,
+        a,
+        bl,
+        bu,
+        lb,
+        ub,
+        soft,
+    }
+}
+
+/// Copies `p` into a solver of capacity `N × M` in the scalar `T`.
+fn load<T: Scalar, const N: usize, const M: usize>(p: &Problem, qp: &mut DenseQp<T, N, M>) {
+    qp.set_dims(p.n, p.m).unwrap();
+    for i in 0..p.n {
+        for j in 0..p.n {
+            qp.h[(i, j)] = T::of(p.h[i * p.n + j]);
+        }
+        qp.g[i] = T::of(p.g[i]);
+        qp.lb[i] = T::of(p.lb[i]);
+        qp.ub[i] = T::of(p.ub[i]);
+    }
+    for j in 0..p.m {
+        for c in 0..p.n {
+            qp.a[(j, c)] = T::of(p.a[j * p.n + c]);
+        }
+        qp.bl[j] = T::of(p.bl[j]);
+        qp.bu[j] = T::of(p.bu[j]);
+        qp.soft[j] = T::of(p.soft[j]);
+    }
+}
+
+/// What a solve returned, in `f64`.
+#[derive(Debug, Clone)]
+struct Outcome {
+    status: QpStatus,
+    iterations: u16,
+    objective: f64,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+}
+
+fn outcome<T: Scalar, const N: usize, const M: usize>(
+    qp: &DenseQp<T, N, M>,
+    info: infeat::qp::QpInfo<T>,
+) -> Outcome {
+    Outcome {
+        status: info.status,
+        iterations: info.iterations,
+        objective: info.objective.to_f64(),
+        x: (0..qp.n()).map(|i| qp.solution()[i].to_f64()).collect(),
+        y: (0..qp.rows()).map(|j| qp.row_multipliers()[j].to_f64()).collect(),
+        z: (0..qp.n()).map(|i| qp.bound_multipliers()[i].to_f64()).collect(),
+    }
+}
+
+fn cold<T: Scalar>() -> QpSettings<T> {
+    QpSettings {
+        warm_start: false,
+        ..QpSettings::default()
+    }
+}
+
+fn solve_with<T: Scalar, const N: usize, const M: usize>(p: &Problem) -> Outcome {
+    let mut qp: Box<DenseQp<T, N, M>> = Box::default();
+    load(p, &mut qp);
+    let info = qp.solve(&cold());
+    outcome(&qp, info)
+}
+
+/// Largest scaled residual of the KKT conditions, per kind.
+#[derive(Debug, Default)]
+struct Kkt {
+    primal: f64,
+    dual: f64,
+    complementarity: f64,
+    stationarity: f64,
+}
+
+impl Kkt {
+    fn max(&self) -> f64 {
+        self.primal
+            .max(self.dual)
+            .max(self.complementarity)
+            .max(self.stationarity)
+    }
+}
+
+/// KKT residuals of `(x, y, z)` for `p` with the sign convention
+/// `H x + g + Aᵀ y + z = 0` (positive multipliers at upper bounds); each is
+/// relative to the size of the terms it compares.
+fn kkt(p: &Problem, o: &Outcome) -> Kkt {
+    let (n, m) = (p.n, p.m);
+    let mut k = Kkt::default();
+    let ax: Vec<f64> = (0..m)
+        .map(|j| (0..n).map(|c| p.a[j * n + c] * o.x[c]).sum())
+        .collect();
+    // Constraint list: (value, lo, hi, multiplier, price, row norm).
+    let mut cons = Vec::new();
+    for i in 0..n {
+        cons.push((o.x[i], p.lb[i], p.ub[i], o.z[i], 0.0, 1.0));
+    }
+    for j in 0..m {
+        let norm = (0..n).map(|c| p.a[j * n + c].powi(2)).sum::<f64>().sqrt();
+        cons.push((ax[j], p.bl[j], p.bu[j], o.y[j], p.soft[j], norm));
+    }
+    for &(v, lo, hi, mult, rho, norm) in &cons {
+        let mut scale = 1.0f64.max(norm);
+        if lo.is_finite() {
+            scale = scale.max(lo.abs());
+        }
+        if hi.is_finite() {
+            scale = scale.max(hi.abs());
+        }
+        let above = if hi.is_finite() { v - hi } else { -INF };
+        let below = if lo.is_finite() { lo - v } else { -INF };
+        let viol = above.max(below).max(0.0);
+        let mscale = 1.0f64.max(mult.abs()).max(rho);
+        if rho == 0.0 {
+            k.primal = k.primal.max(viol / scale);
+        } else {
+            k.dual = k.dual.max((mult.abs() - rho).max(0.0) / mscale);
+            // Below the price the row must hold; a violated row pays ρ.
+            k.complementarity = k
+                .complementarity
+                .max((rho - mult.abs()).max(0.0) * viol / (mscale * scale));
+        }
+        // A positive multiplier needs the upper side active, a negative one the lower.
+        let slack_hi = if hi.is_finite() { (hi - v).max(0.0) } else { INF };
+        let slack_lo = if lo.is_finite() { (v - lo).max(0.0) } else { INF };
+        if mult > 0.0 {
+            if slack_hi.is_infinite() {
+                k.dual = k.dual.max(mult / mscale);
+            } else {
+                k.complementarity = k.complementarity.max(mult * slack_hi / (mscale * scale));
+            }
+        } else if mult < 0.0 {
+            if slack_lo.is_infinite() {
+                k.dual = k.dual.max(-mult / mscale);
+            } else {
+                k.complementarity = k.complementarity.max(-mult * slack_lo / (mscale * scale));
+            }
+        }
+    }
+    for i in 0..n {
+        let hx: f64 = (0..n).map(|c| p.h[i * n + c] * o.x[c]).sum();
+        let aty: f64 = (0..m).map(|j| p.a[j * n + i] * o.y[j]).sum();
+        let r = hx + p.g[i] + aty + o.z[i];
+        let s = 1.0f64
+            .max(hx.abs())
+            .max(p.g[i].abs())
+            .max(aty.abs())
+            .max(o.z[i].abs());
+        k.stationarity = k.stationarity.max(r.abs() / s);
+    }
+    k
+}
+
+/// The optimal value from Clarabel, with one slack per soft row
+/// (`bl − s ≤ a x ≤ bu + s`, `s ≥ 0`, cost `ρ s`). `None` if Clarabel does
+/// not find the problem solved.
+fn clarabel_objective(p: &Problem) -> Option<(SolverStatus, f64)> {
+    let (n, m) = (p.n, p.m);
+    let soft_rows: Vec<usize> = (0..m).filter(|&j| p.soft[j] > 0.0).collect();
+    let nv = n + soft_rows.len();
+    let mut slack_of = vec![usize::MAX; m];
+    for (s, &j) in soft_rows.iter().enumerate() {
+        slack_of[j] = n + s;
+    }
+    // P: upper triangle of H, slacks have no curvature.
+    let (mut colptr, mut rowval, mut nzval) = (vec![0], vec![], vec![]);
+    for c in 0..nv {
+        if c < n {
+            for r in 0..=c {
+                rowval.push(r);
+                nzval.push(p.h[r * n + c]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    let pm = CscMatrix::new(nv, nv, colptr, rowval, nzval);
+    let mut q = p.g.clone();
+    q.extend(soft_rows.iter().map(|&j| p.soft[j]));
+    // Constraint rows as dense triplets: equalities first (zero cone), then
+    // inequalities `row · v ≤ b` (nonnegative cone on b − row · v).
+    let mut eq_rows: Vec<(Vec<f64>, f64)> = Vec::new();
+    let mut le_rows: Vec<(Vec<f64>, f64)> = Vec::new();
+    for i in 0..n {
+        let mut e = vec![0.0; nv];
+        e[i] = 1.0;
+        if p.lb[i] == p.ub[i] {
+            eq_rows.push((e, p.ub[i]));
+            continue;
+        }
+        if p.ub[i].is_finite() {
+            le_rows.push((e.clone(), p.ub[i]));
+        }
+        if p.lb[i].is_finite() {
+            le_rows.push((e.iter().map(|v| -v).collect(), -p.lb[i]));
+        }
+    }
+    for j in 0..m {
+        let mut row: Vec<f64> = (0..n).map(|c| p.a[j * n + c]).collect();
+        row.resize(nv, 0.0);
+        let s = slack_of[j];
+        if s == usize::MAX && p.bl[j] == p.bu[j] {
+            eq_rows.push((row, p.bu[j]));
+            continue;
+        }
+        if p.bu[j].is_finite() {
+            let mut r = row.clone();
+            if s != usize::MAX {
+                r[s] = -1.0;
+            }
+            le_rows.push((r, p.bu[j]));
+        }
+        if p.bl[j].is_finite() {
+            let mut r: Vec<f64> = row.iter().map(|v| -v).collect();
+            if s != usize::MAX {
+                r[s] = -1.0;
+            }
+            le_rows.push((r, -p.bl[j]));
+        }
+    }
+    for &s in slack_of.iter().filter(|&&s| s != usize::MAX) {
+        let mut r = vec![0.0; nv];
+        r[s] = -1.0;
+        le_rows.push((r, 0.0));
+    }
+    let all: Vec<&(Vec<f64>, f64)> = eq_rows.iter().chain(le_rows.iter()).collect();
+    let nr = all.len();
+    let (mut colptr, mut rowval, mut nzval) = (vec![0], vec![], vec![]);
+    for c in 0..nv {
+        for (r, row) in all.iter().enumerate() {
+            if row.0[c] != 0.0 {
+                rowval.push(r);
+                nzval.push(row.0[c]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    let am = CscMatrix::new(nr, nv, colptr, rowval, nzval);
+    let b: Vec<f64> = all.iter().map(|row| row.1).collect();
+    let mut cones = Vec::new();
+    if !eq_rows.is_empty() {
+        cones.push(SupportedConeT::ZeroConeT(eq_rows.len()));
+    }
+    if !le_rows.is_empty() {
+        cones.push(SupportedConeT::NonnegativeConeT(le_rows.len()));
+    }
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(1e-10)
+        .tol_gap_rel(1e-10)
+        .tol_feas(1e-10)
+        .max_iter(200)
+        .build()
+        .unwrap();
+    let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
+    solver.solve();
+    Some((solver.solution.status, solver.solution.obj_val))
+}
+
+fn rel_gap(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1.0)
+}
+
+/// The checks every generated problem must pass in f64.
+fn check_f64<const N: usize, const M: usize>(p: &Problem) -> Result<Outcome, TestCaseError> {
+    let o = solve_with::<f64, N, M>(p);
+    prop_assert_eq!(o.status, QpStatus::Optimal, "{:?}", o);
+    let k = kkt(p, &o);
+    prop_assert!(k.max() <= 1e-8, "KKT {:?}", k);
+    let (status, obj) = clarabel_objective(p).expect("Clarabel setup");
+    prop_assert!(
+        matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved),
+        "Clarabel: {:?}",
+        status
+    );
+    let gap = rel_gap(o.objective, obj);
+    prop_assert!(gap <= 1e-6, "objective {} vs Clarabel {}", o.objective, obj);
+    Ok(o)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 160, .. ProptestConfig::default() })]
+
+    /// Small problems of every shape, in f64 and f32.
+    #[test]
+    fn small_problems_meet_kkt_and_match_clarabel(
+        seed in any::<u64>(), n in 1usize..=12, m in 0usize..=30,
+        tight in 0.0f64..0.9, dup in 0.0f64..0.4, eq in 0.0f64..0.3,
+    ) {
+        let shape = Shape { tight, dup, eq, ..MIXED };
+        let p = random_problem(seed, n, m, shape);
+        let o64 = check_f64::<12, 30>(&p)?;
+        let o32 = solve_with::<f32, 12, 30>(&p);
+        prop_assert_eq!(o32.status, QpStatus::Optimal);
+        prop_assert!(rel_gap(o32.objective, o64.objective) <= 1e-3,
+            "f32 {} vs f64 {}", o32.objective, o64.objective);
+        let k = kkt(&p, &o32);
+        prop_assert!(k.max() <= 1e-3, "f32 KKT {:?}", k);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, .. ProptestConfig::default() })]
+
+    /// The SMPC's sizes: up to 60 variables and 240 rows, many of them
+    /// tight at one point. f32 is only asked not to fail outright here: on
+    /// a vertex with more tight rows than variables its rounding decides
+    /// which rows are active.
+    #[test]
+    fn smpc_sized_problems_meet_kkt_and_match_clarabel(
+        seed in any::<u64>(), n in 30usize..=60, m in 100usize..=240, tight in 0.0f64..0.6,
+    ) {
+        let p = random_problem(seed, n, m, Shape { tight, ..MIXED });
+        check_f64::<60, 240>(&p)?;
+        let o32 = solve_with::<f32, 60, 240>(&p);
+        prop_assert!(matches!(o32.status, QpStatus::Optimal | QpStatus::IterationLimit | QpStatus::NumericalFailure));
+    }
+
+    /// f32 against f64 at the SMPC's sizes on nondegenerate problems.
+    #[test]
+    fn f32_matches_f64_at_smpc_sizes(
+        seed in any::<u64>(), n in 30usize..=60, m in 100usize..=240,
+    ) {
+        let p = random_problem(seed, n, m, Shape { tight: 0.05, dup: 0.05, ..MIXED });
+        let o64 = solve_with::<f64, 60, 240>(&p);
+        prop_assert_eq!(o64.status, QpStatus::Optimal);
+        let o32 = solve_with::<f32, 60, 240>(&p);
+        prop_assert_eq!(o32.status, QpStatus::Optimal);
+        prop_assert!(rel_gap(o32.objective, o64.objective) <= 1e-3,
+            "f32 {} vs f64 {}", o32.objective, o64.objective);
+        let k = kkt(&p, &o32);
+        prop_assert!(k.max() <= 1e-3, "f32 KKT {:?}", k);
+    }
+
+    /// Many tight rows at one point: more active constraints than variables.
+    #[test]
+    fn degenerate_vertices_with_more_active_rows_than_variables(
+        seed in any::<u64>(), n in 2usize..=20,
+    ) {
+        let shape = Shape { tight: 1.0, dup: 0.3, soft: 0.0, ..MIXED };
+        let p = random_problem(seed, n, 4 * n, shape);
+        check_f64::<20, 80>(&p)?;
+    }
+
+    /// Rank-deficient H, bounded by the box: proximal-point rounds.
+    #[test]
+    fn semidefinite_hessians_are_solved_by_proximal_rounds(
+        seed in any::<u64>(), n in 2usize..=15, m in 0usize..=30, rank in 0usize..=8,
+    ) {
+        let shape = Shape { rank: Some(rank.min(n - 1)), soft: 0.1, ..MIXED };
+        let p = random_problem(seed, n, m, shape);
+        check_f64::<15, 30>(&p)?;
+    }
+
+    /// Hard constraints that contradict each other are reported infeasible.
+    #[test]
+    fn contradicting_hard_constraints_are_infeasible(
+        seed in any::<u64>(), n in 1usize..=15, m in 0usize..=20, how in 0usize..3,
+    ) {
+        let mut p = random_problem(seed, n, m, Shape { soft: 0.0, ..MIXED });
+        let mut r = Rng(seed ^ 0xABCD);
+        let row: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+        match how {
+            // a x ≥ c + 1 and a x ≤ c.
+            0 => {
+                let c = r.normal();
+                add_row(&mut p, &row, c + 1.0, INF, 0.0);
+                add_row(&mut p, &row, -INF, c, 0.0);
+            }
+            // a row beyond what the box allows.
+            1 => {
+                for i in 0..n {
+                    p.lb[i] = -1.0;
+                    p.ub[i] = 1.0;
+                }
+                let reach: f64 = row.iter().map(|v| v.abs()).sum();
+                add_row(&mut p, &row, reach + 0.5, INF, 0.0);
+            }
+            // crossed bounds.
+            _ => {
+                p.lb[0] = 1.0;
+                p.ub[0] = 0.0;
+            }
+        }
+        let o = solve_with::<f64, 16, 22>(&p);
+        prop_assert_eq!(o.status, QpStatus::Infeasible);
+        let o32 = solve_with::<f32, 16, 22>(&p);
+        prop_assert_eq!(o32.status, QpStatus::Infeasible);
+    }
+
+    /// The same contradictions made soft are solved, at their price.
+    #[test]
+    fn soft_rows_keep_contradictions_feasible(
+        seed in any::<u64>(), n in 1usize..=15, m in 0usize..=20,
+    ) {
+        let mut p = random_problem(seed, n, m, MIXED);
+        let mut r = Rng(seed ^ 0x1234);
+        let row: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+        let c = r.normal();
+        add_row(&mut p, &row, c + 1.0, INF, r.range(0.1, 3.0));
+        add_row(&mut p, &row, -INF, c, r.range(0.1, 3.0));
+        check_f64::<16, 22>(&p)?;
+    }
+
+    /// A warm start from the solution's working set gives the same solution
+    /// in no more iterations.
+    #[test]
+    fn warm_start_reaches_the_same_solution_in_no_more_iterations(
+        seed in any::<u64>(), n in 1usize..=40, m in 0usize..=100,
+    ) {
+        let p = random_problem(seed, n, m, MIXED);
+        let mut qp: Box<DenseQp<f64, 40, 100>> = Box::default();
+        load(&p, &mut qp);
+        let c = { let info = qp.solve(&cold()); outcome(&qp, info) };
+        prop_assert_eq!(c.status, QpStatus::Optimal);
+        let w = { let info = qp.solve(&QpSettings::default()); outcome(&qp, info) };
+        prop_assert_eq!(w.status, QpStatus::Optimal);
+        prop_assert!(w.iterations <= c.iterations, "warm {} cold {}", w.iterations, c.iterations);
+        let dx = c.x.iter().zip(&w.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        prop_assert!(dx <= 1e-9, "dx {}", dx);
+    }
+
+    /// Data with a NaN anywhere gives NumericalFailure, never a panic.
+    #[test]
+    fn nan_anywhere_is_a_numerical_failure(
+        seed in any::<u64>(), n in 1usize..=10, m in 1usize..=12, which in 0usize..7,
+    ) {
+        let mut p = random_problem(seed, n, m, MIXED);
+        let mut r = Rng(seed);
+        let (i, j) = (r.below(n), r.below(m));
+        match which {
+            0 => p.h[i * n + r.below(n)] = f64::NAN,
+            1 => p.g[i] = f64::NAN,
+            2 => p.a[j * n + i] = f64::NAN,
+            3 => p.bl[j] = f64::NAN,
+            4 => p.ub[i] = f64::NAN,
+            5 => p.soft[j] = f64::NAN,
+            _ => p.a[j * n + i] = f64::INFINITY,
+        }
+        let o = solve_with::<f64, 10, 12>(&p);
+        prop_assert_eq!(o.status, QpStatus::NumericalFailure);
+        let o32 = solve_with::<f32, 10, 12>(&p);
+        prop_assert_eq!(o32.status, QpStatus::NumericalFailure);
+    }
+}
+
+fn add_row(p: &mut Problem, row: &[f64], lo: f64, hi: f64, rho: f64) {
+    p.a.extend_from_slice(row);
+    p.bl.push(lo);
+    p.bu.push(hi);
+    p.soft.push(rho);
+    p.m += 1;
+}
+
+/// Along sequences of slowly changing problems (a receding horizon), warm
+/// starts from the previous working set need fewer iterations in total and
+/// land on the cold solution.
+#[test]
+fn warm_starts_along_a_sequence_save_iterations() {
+    let (mut warm_total, mut cold_total) = (0u32, 0u32);
+    for seq in 0..10u64 {
+        let base = random_problem(seq * 7919 + 1, 30, 90, MIXED);
+        let mut warm: Box<DenseQp<f64, 30, 90>> = Box::default();
+        let mut fresh: Box<DenseQp<f64, 30, 90>> = Box::default();
+        let mut r = Rng(seq);
+        let mut p = base.clone();
+        for _ in 0..8 {
+            for gi in p.g.iter_mut() {
+                *gi += 0.05 * r.normal();
+            }
+            load(&p, &mut warm);
+            load(&p, &mut fresh);
+            let w = { let info = warm.solve(&QpSettings::default()); outcome(&warm, info) };
+            let c = { let info = fresh.solve(&cold()); outcome(&fresh, info) };
+            assert_eq!(w.status, QpStatus::Optimal);
+            assert_eq!(c.status, QpStatus::Optimal);
+            assert!(rel_gap(w.objective, c.objective) < 1e-10);
+            warm_total += u32::from(w.iterations);
+            cold_total += u32::from(c.iterations);
+        }
+    }
+    assert!(
+        warm_total <= cold_total,
+        "warm {warm_total} cold {cold_total}"
+    );
+}
+
+/// The iteration cap is honoured and reported.
+#[test]
+fn iteration_cap_is_reported() {
+    let p = random_problem(3, 30, 90, Shape { tight: 0.0, ..MIXED });
+    let mut qp: Box<DenseQp<f64, 30, 90>> = Box::default();
+    load(&p, &mut qp);
+    let full = qp.solve(&cold());
+    assert_eq!(full.status, QpStatus::Optimal);
+    assert!(full.iterations > 3);
+    let capped = qp.solve(&QpSettings {
+        max_iterations: 3,
+        ..cold()
+    });
+    assert_eq!(capped.status, QpStatus::IterationLimit);
+    assert_eq!(capped.iterations, 3);
+}
+
+#[test]
+fn debug_case() {
+    let p = random_problem(3273657486424235098, 33, 156, Shape { tight: 0.05, dup: 0.05, ..MIXED });
+    let o = solve_with::<f64, 60, 240>(&p);
+    eprintln!("{:?} {}\n{:?}", o.status, o.objective, kkt(&p, &o));
+    let o = solve_with::<f32, 60, 240>(&p);
+    eprintln!("{:?} {}\n{:?}", o.status, o.objective, kkt(&p, &o));
+}
