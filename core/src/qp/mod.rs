@@ -1090,6 +1090,26 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         best
     }
 
+    /// Leaves `enter` out for the rest of the solve (`check_skipped` looks at
+    /// it again at the end).
+    fn skip(&mut self, enter: &Entering<T>) {
+        if enter.id < N {
+            self.skip_bounds[enter.id] = true;
+        } else {
+            self.skip_rows[enter.id - N] = true;
+        }
+        if enter.dir < T::ZERO {
+            // Back to paying the price it paid before.
+            let a = if enter.side == Side::Lower {
+                Activity::PenalisedLower
+            } else {
+                Activity::PenalisedUpper
+            };
+            self.set_activity(enter.id, a);
+            self.refresh_linear_term();
+        }
+    }
+
     /// `Optimal` unless a constraint left out as noise ended up violated by
     /// more than the infeasibility tolerance.
     fn check_skipped(&self, tol: T) -> Stop {
@@ -1128,6 +1148,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         enter: &mut Entering<T>,
         infeasibility_tolerance: T,
         dual_tolerance: T,
+        last_swap: &mut Option<((usize, Side), (usize, Side))>,
     ) -> Result<bool, Stop> {
         let k = self.wlen;
         // Ratio test in two passes (Harris): the longest step that keeps
@@ -1188,6 +1209,21 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         // all in f32: such a constraint is left out for the rest of the
         // solve (`check_skipped` looks at it again at the end).
         let unblocked = blocker.is_none() && !own_blocks;
+        // Swapping straight back what the previous null step swapped is a
+        // pair of (nearly) parallel rows trading places on rounding noise.
+        let swap_back = match (blocker, *last_swap) {
+            (Some((i, _)), Some((entered, removed))) => {
+                !own_blocks
+                    && removed == (enter.id, enter.side)
+                    && (self.w_id[i], self.w_side[i]) == entered
+            }
+            _ => false,
+        };
+        if swap_back {
+            self.skip(enter);
+            *last_swap = None;
+            return Ok(false);
+        }
         if unblocked || t_best <= T::EPSILON {
             let own_scale = self.scale_of(enter.id, enter.side);
             let mut terms = own_scale;
@@ -1195,21 +1231,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 terms += self.tmp2[i].abs() * self.scale_of(self.w_id[i], self.w_side[i]);
             }
             if enter.viol * own_scale <= infeasibility_tolerance * terms {
-                if enter.id < N {
-                    self.skip_bounds[enter.id] = true;
-                } else {
-                    self.skip_rows[enter.id - N] = true;
-                }
-                if enter.dir < T::ZERO {
-                    // Back to paying the price it paid before.
-                    let a = if enter.side == Side::Lower {
-                        Activity::PenalisedLower
-                    } else {
-                        Activity::PenalisedUpper
-                    };
-                    self.set_activity(enter.id, a);
-                    self.refresh_linear_term();
-                }
+                self.skip(enter);
                 return Ok(false);
             }
             if unblocked {
@@ -1226,6 +1248,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
         enter.lam += enter.dir * t;
         if own_blocks {
+            *last_swap = None;
             if enter.dir > T::ZERO {
                 // Reached its price: penalised from now on.
                 let a = if enter.side == Side::Lower {
@@ -1244,6 +1267,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             if exit == Exit::Inactive {
                 self.lam[i] = T::ZERO;
             }
+            *last_swap = Some(((enter.id, enter.side), (self.w_id[i], self.w_side[i])));
             self.remove(i, exit);
         }
         Ok(true)
@@ -1253,6 +1277,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// multipliers.
     fn active_set(&mut self, settings: &QpSettings<T>, iterations: &mut u16) -> Stop {
         let mut entering: Option<Entering<T>> = None;
+        let mut last_swap: Option<((usize, Side), (usize, Side))> = None;
+        let mut fresh = true;
         let dual_tol = settings.dual_tolerance;
         loop {
             if *iterations >= settings.max_iterations {
@@ -1263,14 +1289,19 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             *iterations += 1;
             if let Some(mut enter) = entering.take() {
                 match self.push(enter.id, enter.side, enter.lam, settings.pivot_tolerance) {
+                    // Only a swap straight back counts as one; anything else
+                    // in between clears the memory.
+                    Push::Added if fresh => last_swap = None,
                     Push::Added => {}
                     Push::Dependent => match self.null_step(
                         &mut enter,
                         settings.infeasibility_tolerance,
                         settings.dual_tolerance,
+                        &mut last_swap,
                     ) {
                         Ok(true) => {
                             entering = Some(enter);
+                            fresh = false;
                             continue;
                         }
                         Ok(false) => continue,
@@ -1339,6 +1370,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                         self.lam[p] = T::ZERO;
                     }
                     self.remove(p, exit);
+                    last_swap = None;
                 }
                 None => {
                     self.lam.as_mut_slice()[..k].copy_from_slice(&self.lam_star.as_slice()[..k]);
@@ -1355,6 +1387,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                                 self.refresh_linear_term();
                             }
                             entering = Some(enter);
+                            fresh = true;
                         }
                     }
                 }
