@@ -11,7 +11,21 @@
 //!    `f` generates on the same samples, inputs `(v, ω, ξ'^f = f(v, ω, u))`,
 //!    target `u`, same split and loss.
 //!
-//! Both are the paper's network, 3 inputs → 3 × 20 ReLU → 1 output. The
+//! Both are the paper's network, 3 inputs → 3 × 20 ReLU → 1 output.
+//!
+//! The forward model carries one addition to the paper's recipe, a
+//! **monotonicity penalty**: per training sample, `max(0, m − ∂f/∂u)` at the
+//! sample's state and a random command from the training range (weight and
+//! margin `m` in [`TrainConfig`]). The paper assumes `f` invertible in `u`,
+//! and the core's inversion ([`infeat::input_feature`]) brackets the command
+//! between the limits, which is exact only for a monotone `f`. Without the
+//! penalty an L1 fit wobbles where the actuator saturates and `f` is nearly
+//! flat: on the default data nearly every held-out state had a dip somewhere
+//! in the command range, and 1–2 % of the logged features could not be
+//! inverted (the command saturated at a limit, residual up to 0.24 m/s²);
+//! with it 26 of 5000 states had a dip and all but one of the 10 000 logged
+//! features inverted (that one to 4e-5 rad/s²), with the forward and
+//! round-trip errors essentially unchanged. The
 //! standardisation (means and standard deviations of the training split's
 //! inputs and target) is part of the model, so the exported
 //! [`FeatureMlp`] takes raw SI values; its parameters are written in exactly
@@ -129,8 +143,8 @@ pub struct TrainConfig {
 }
 
 impl Default for TrainConfig {
-    /// Trains both channels' pairs on the default 25 042 samples in about
-    /// 5 to 10 s (release build, two cores).
+    /// Trains both channels' pairs on the default 25 042 samples with about
+    /// 12 s of CPU time in a release build: 6 s on two free cores.
     fn default() -> Self {
         Self {
             epochs: 60,

@@ -352,7 +352,7 @@ fn batch_regression_pairs_have_the_papers_regressors() {
     // [ξ'^f, ξ] gives w ≈ [1, 0] and σ near the process noise (Sec. IV-B).
     let prior = NigPrior::isotropic(Vector2::zeros(), 100.0, 1.0, 0.01).expect("valid prior");
     let blr = trained
-        .initial_blr(&data, PairKind::Learned, prior.clone(), Forgetting::none())
+        .initial_blr(&data, PairKind::Learned, prior, Forgetting::none())
         .expect("fits");
     let w = blr.weights();
     assert!((w[0] - 1.0).abs() < 0.1 && w[1].abs() < 0.1, "w = {w:?}");
