@@ -112,7 +112,11 @@ fn random_problem(seed: u64, n: usize, m: usize, shape: Shape) -> Problem {
     for j in 0..m {
         if j > 0 && r.chance(shape.dup) {
             let src = r.below(j);
-            let f = if r.chance(0.5) { 1.0 } else { r.range(0.2, 3.0) };
+            let f = if r.chance(0.5) {
+                1.0
+            } else {
+                r.range(0.2, 3.0)
+            };
             for c in 0..n {
                 a[j * n + c] = f * a[src * n + c];
             }
@@ -173,7 +177,12 @@ fn random_problem(seed: u64, n: usize, m: usize, shape: Shape) -> Problem {
                 ub[i] = x0[i];
             }
             _ => {
-                lb[i] = x0[i] - if r.chance(shape.tight) { 0.0 } else { r.range(0.0, 1.0) };
+                lb[i] = x0[i]
+                    - if r.chance(shape.tight) {
+                        0.0
+                    } else {
+                        r.range(0.0, 1.0)
+                    };
                 ub[i] = x0[i] + r.range(0.0, 1.0);
             }
         }
@@ -244,8 +253,12 @@ fn outcome<T: Scalar, const N: usize, const M: usize>(
         iterations: info.iterations,
         objective: info.objective.to_f64(),
         x: (0..qp.n()).map(|i| qp.solution()[i].to_f64()).collect(),
-        y: (0..qp.rows()).map(|j| qp.row_multipliers()[j].to_f64()).collect(),
-        z: (0..qp.n()).map(|i| qp.bound_multipliers()[i].to_f64()).collect(),
+        y: (0..qp.rows())
+            .map(|j| qp.row_multipliers()[j].to_f64())
+            .collect(),
+        z: (0..qp.n())
+            .map(|i| qp.bound_multipliers()[i].to_f64())
+            .collect(),
     }
 }
 
@@ -321,8 +334,16 @@ fn kkt(p: &Problem, o: &Outcome) -> Kkt {
                 .max((rho - mult.abs()).max(0.0) * viol / (mscale * scale));
         }
         // A positive multiplier needs the upper side active, a negative one the lower.
-        let slack_hi = if hi.is_finite() { (hi - v).max(0.0) } else { INF };
-        let slack_lo = if lo.is_finite() { (v - lo).max(0.0) } else { INF };
+        let slack_hi = if hi.is_finite() {
+            (hi - v).max(0.0)
+        } else {
+            INF
+        };
+        let slack_lo = if lo.is_finite() {
+            (v - lo).max(0.0)
+        } else {
+            INF
+        };
         if mult > 0.0 {
             if slack_hi.is_infinite() {
                 k.dual = k.dual.max(mult / mscale);
@@ -684,8 +705,14 @@ fn warm_starts_along_a_sequence_save_iterations() {
             }
             load(&p, &mut warm);
             load(&p, &mut fresh);
-            let w = { let info = warm.solve(&QpSettings::default()); outcome(&warm, info) };
-            let c = { let info = fresh.solve(&cold()); outcome(&fresh, info) };
+            let w = {
+                let info = warm.solve(&QpSettings::default());
+                outcome(&warm, info)
+            };
+            let c = {
+                let info = fresh.solve(&cold());
+                outcome(&fresh, info)
+            };
             assert_eq!(w.status, QpStatus::Optimal);
             assert_eq!(c.status, QpStatus::Optimal);
             assert!(rel_gap(w.objective, c.objective) < 1e-10);
@@ -702,7 +729,15 @@ fn warm_starts_along_a_sequence_save_iterations() {
 /// The iteration cap is honoured and reported.
 #[test]
 fn iteration_cap_is_reported() {
-    let p = random_problem(3, 30, 90, Shape { tight: 0.0, ..MIXED });
+    let p = random_problem(
+        3,
+        30,
+        90,
+        Shape {
+            tight: 0.0,
+            ..MIXED
+        },
+    );
     let mut qp: Box<DenseQp<f64, 30, 90>> = Box::default();
     load(&p, &mut qp);
     let full = qp.solve(&cold());

@@ -212,8 +212,10 @@ fn tightened_speed_constraint_holds_with_probability_one_minus_epsilon() {
     let noise_var = 0.5;
     let blr_v = known_model::<f64>(W_V, noise_var);
     let blr_w = known_model::<f64>(W_W, 1e-4);
-    let mut cfg = SmpcConfig::<f64>::default();
-    cfg.speed_profile = infeat::path::SpeedProfile::new(3.0, 10.0, 1.0).expect("valid profile");
+    let cfg = SmpcConfig::<f64> {
+        speed_profile: infeat::path::SpeedProfile::new(3.0, 10.0, 1.0).expect("valid profile"),
+        ..SmpcConfig::default()
+    };
     let eps = cfg.limits.epsilon;
     let v_max = cfg.limits.speed.hi;
     let path = Path::<f64, 8>::new(&[[0.0, 0.0], [200.0, 0.0]]).expect("path");
