@@ -2,6 +2,9 @@
 //! convex QPs with mixed bounds, general rows, soft rows and degenerate
 //! cases, against the KKT conditions and against Clarabel.
 
+// Dense reference algebra indexes several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -112,7 +115,11 @@ fn random_problem(seed: u64, n: usize, m: usize, shape: Shape) -> Problem {
     for j in 0..m {
         if j > 0 && r.chance(shape.dup) {
             let src = r.below(j);
-            let f = if r.chance(0.5) { 1.0 } else { r.range(0.2, 3.0) };
+            let f = if r.chance(0.5) {
+                1.0
+            } else {
+                r.range(0.2, 3.0)
+            };
             for c in 0..n {
                 a[j * n + c] = f * a[src * n + c];
             }
@@ -173,7 +180,12 @@ fn random_problem(seed: u64, n: usize, m: usize, shape: Shape) -> Problem {
                 ub[i] = x0[i];
             }
             _ => {
-                lb[i] = x0[i] - if r.chance(shape.tight) { 0.0 } else { r.range(0.0, 1.0) };
+                lb[i] = x0[i]
+                    - if r.chance(shape.tight) {
+                        0.0
+                    } else {
+                        r.range(0.0, 1.0)
+                    };
                 ub[i] = x0[i] + r.range(0.0, 1.0);
             }
         }
@@ -205,7 +217,7 @@ fn random_problem(seed: u64, n: usize, m: usize, shape: Shape) -> Problem {
 
 /// Copies `p` into a solver of capacity `N × M` in the scalar `T`.
 fn load<T: Scalar, const N: usize, const M: usize>(p: &Problem, qp: &mut DenseQp<T, N, M>) {
-    qp.set_dims(p.n, p.m).unwrap();
+    qp.set_dims(p.n, p.m).expect("within capacity");
     for i in 0..p.n {
         for j in 0..p.n {
             qp.h[(i, j)] = T::of(p.h[i * p.n + j]);
@@ -244,8 +256,12 @@ fn outcome<T: Scalar, const N: usize, const M: usize>(
         iterations: info.iterations,
         objective: info.objective.to_f64(),
         x: (0..qp.n()).map(|i| qp.solution()[i].to_f64()).collect(),
-        y: (0..qp.rows()).map(|j| qp.row_multipliers()[j].to_f64()).collect(),
-        z: (0..qp.n()).map(|i| qp.bound_multipliers()[i].to_f64()).collect(),
+        y: (0..qp.rows())
+            .map(|j| qp.row_multipliers()[j].to_f64())
+            .collect(),
+        z: (0..qp.n())
+            .map(|i| qp.bound_multipliers()[i].to_f64())
+            .collect(),
     }
 }
 
@@ -321,8 +337,16 @@ fn kkt(p: &Problem, o: &Outcome) -> Kkt {
                 .max((rho - mult.abs()).max(0.0) * viol / (mscale * scale));
         }
         // A positive multiplier needs the upper side active, a negative one the lower.
-        let slack_hi = if hi.is_finite() { (hi - v).max(0.0) } else { INF };
-        let slack_lo = if lo.is_finite() { (v - lo).max(0.0) } else { INF };
+        let slack_hi = if hi.is_finite() {
+            (hi - v).max(0.0)
+        } else {
+            INF
+        };
+        let slack_lo = if lo.is_finite() {
+            (v - lo).max(0.0)
+        } else {
+            INF
+        };
         if mult > 0.0 {
             if slack_hi.is_infinite() {
                 k.dual = k.dual.max(mult / mscale);
@@ -450,7 +474,7 @@ fn clarabel_objective(p: &Problem) -> Option<(SolverStatus, f64)> {
         .tol_feas(1e-10)
         .max_iter(200)
         .build()
-        .unwrap();
+        .expect("valid Clarabel settings");
     let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
     solver.solve();
     Some((solver.solution.status, solver.solution.obj_val))
@@ -488,7 +512,7 @@ fn check_f64<const N: usize, const M: usize>(p: &Problem) -> Result<Outcome, Tes
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 160, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 400, .. ProptestConfig::default() })]
 
     /// Small problems of every shape, in f64 and f32.
     #[test]
@@ -513,7 +537,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 12, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
 
     /// The SMPC's sizes: up to 60 variables and 240 rows, many of them
     /// tight at one point. f32 is only asked to return here (no panic, a
@@ -684,8 +708,14 @@ fn warm_starts_along_a_sequence_save_iterations() {
             }
             load(&p, &mut warm);
             load(&p, &mut fresh);
-            let w = { let info = warm.solve(&QpSettings::default()); outcome(&warm, info) };
-            let c = { let info = fresh.solve(&cold()); outcome(&fresh, info) };
+            let w = {
+                let info = warm.solve(&QpSettings::default());
+                outcome(&warm, info)
+            };
+            let c = {
+                let info = fresh.solve(&cold());
+                outcome(&fresh, info)
+            };
             assert_eq!(w.status, QpStatus::Optimal);
             assert_eq!(c.status, QpStatus::Optimal);
             assert!(rel_gap(w.objective, c.objective) < 1e-10);
@@ -702,7 +732,15 @@ fn warm_starts_along_a_sequence_save_iterations() {
 /// The iteration cap is honoured and reported.
 #[test]
 fn iteration_cap_is_reported() {
-    let p = random_problem(3, 30, 90, Shape { tight: 0.0, ..MIXED });
+    let p = random_problem(
+        3,
+        30,
+        90,
+        Shape {
+            tight: 0.0,
+            ..MIXED
+        },
+    );
     let mut qp: Box<DenseQp<f64, 30, 90>> = Box::default();
     load(&p, &mut qp);
     let full = qp.solve(&cold());

@@ -19,6 +19,12 @@
 
 use crate::scalar::{sqrt, Scalar};
 
+/// `a > b`, and `false` when either is NaN.
+#[inline]
+pub(crate) fn above<T: PartialOrd>(a: T, b: T) -> bool {
+    matches!(a.partial_cmp(&b), Some(core::cmp::Ordering::Greater))
+}
+
 /// `Σ a_i b_i` over the common length.
 #[inline]
 pub(crate) fn dot<T: Scalar>(a: &[T], b: &[T]) -> T {
@@ -68,8 +74,7 @@ pub(crate) fn cholesky<T: Scalar>(
     for k in 0..n {
         let ck = k * ld;
         let d = l[ck + k];
-        // `!(d > min)` also rejects NaN.
-        if !(d > pivot_min) {
+        if !above(d, pivot_min) {
             return Err(());
         }
         let s = sqrt(d);

@@ -298,6 +298,9 @@ impl Side {
     }
 }
 
+/// The last null-step swap: (entered, removed) as (id, side).
+type SwapMemory = Option<((usize, Side), (usize, Side))>;
+
 /// Where a member leaving the working set goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Exit {
@@ -639,7 +642,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         .is_err()
         {
             let delta = settings.regularization * scale;
-            if !(delta > T::ZERO) || !delta.finite() {
+            if !linalg::above(delta, T::ZERO) || !delta.finite() {
                 return false;
             }
             // A NaN anywhere in the lower triangle also lands here and fails again.
@@ -802,7 +805,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             d_new -= l * lp;
             self.tmp2[i] = l;
         }
-        let dependent = k >= n || !(d_new > pivot_tol * kjj) || !(kjj > T::ZERO);
+        let dependent =
+            k >= n || !linalg::above(d_new, pivot_tol * kjj) || !linalg::above(kjj, T::ZERO);
         if dependent {
             linalg::unit_backward_t(self.lt.as_slice(), self.tmp2.as_mut_slice(), k, N);
             return Push::Dependent;
@@ -1148,7 +1152,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         enter: &mut Entering<T>,
         infeasibility_tolerance: T,
         dual_tolerance: T,
-        last_swap: &mut Option<((usize, Side), (usize, Side))>,
+        last_swap: &mut SwapMemory,
     ) -> Result<bool, Stop> {
         let k = self.wlen;
         // Ratio test in two passes (Harris): the longest step that keeps
@@ -1277,7 +1281,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// multipliers.
     fn active_set(&mut self, settings: &QpSettings<T>, iterations: &mut u16) -> Stop {
         let mut entering: Option<Entering<T>> = None;
-        let mut last_swap: Option<((usize, Side), (usize, Side))> = None;
+        let mut last_swap: SwapMemory = None;
         let mut fresh = true;
         let dual_tol = settings.dual_tolerance;
         loop {

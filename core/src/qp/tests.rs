@@ -87,7 +87,7 @@ fn cholesky_solves_round_trip() {
         }
     }
     let mut l = [0.0; N * N];
-    linalg::cholesky(&h, &mut l, n, N, 0.0, 1e-12).unwrap();
+    linalg::cholesky(&h, &mut l, n, N, 0.0, 1e-12).expect("positive definite");
     let b = [1.0, -2.0, 0.5, 3.0, 0.0];
     let mut x = b;
     linalg::forward(&l, &mut x, n, N, 0);
@@ -100,7 +100,7 @@ fn cholesky_solves_round_trip() {
 
 fn small_problem() -> DenseQp<f64, 3, 4> {
     let mut qp = DenseQp::<f64, 3, 4>::new();
-    qp.set_dims(3, 2).unwrap();
+    qp.set_dims(3, 2).expect("within capacity");
     qp.h = nalgebra::Matrix3::new(2.0, 0.5, 0.0, 0.5, 1.0, 0.2, 0.0, 0.2, 3.0);
     qp.g = nalgebra::Vector3::new(-4.0, -3.0, 1.0);
     qp.a[(0, 0)] = 1.0;
