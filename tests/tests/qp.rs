@@ -2,6 +2,9 @@
 //! convex QPs with mixed bounds, general rows, soft rows and degenerate
 //! cases, against the KKT conditions and against Clarabel.
 
+// Dense reference algebra indexes several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -214,7 +217,7 @@ fn random_problem(seed: u64, n: usize, m: usize, shape: Shape) -> Problem {
 
 /// Copies `p` into a solver of capacity `N × M` in the scalar `T`.
 fn load<T: Scalar, const N: usize, const M: usize>(p: &Problem, qp: &mut DenseQp<T, N, M>) {
-    qp.set_dims(p.n, p.m).unwrap();
+    qp.set_dims(p.n, p.m).expect("within capacity");
     for i in 0..p.n {
         for j in 0..p.n {
             qp.h[(i, j)] = T::of(p.h[i * p.n + j]);
@@ -471,7 +474,7 @@ fn clarabel_objective(p: &Problem) -> Option<(SolverStatus, f64)> {
         .tol_feas(1e-10)
         .max_iter(200)
         .build()
-        .unwrap();
+        .expect("valid Clarabel settings");
     let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
     solver.solve();
     Some((solver.solution.status, solver.solution.obj_val))
@@ -509,7 +512,7 @@ fn check_f64<const N: usize, const M: usize>(p: &Problem) -> Result<Outcome, Tes
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 160, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 400, .. ProptestConfig::default() })]
 
     /// Small problems of every shape, in f64 and f32.
     #[test]
@@ -534,7 +537,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 12, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
 
     /// The SMPC's sizes: up to 60 variables and 240 rows, many of them
     /// tight at one point. f32 is only asked to return here (no panic, a
