@@ -150,6 +150,17 @@ pub struct Controller<
 /// up to 256 waypoints.
 pub type PaperController<T, const M: usize> = Controller<T, M, 20, 30, 60, 90, 256>;
 
+/// Bytes of a [`PaperController`] with two candidates (the MM variant) in
+/// `f32`, the microcontroller build: every byte of its state and
+/// workspace — SMPC matrices, QP factors, both candidates' networks and
+/// online models, the selector's window, the path. Nothing else is needed
+/// at run time; keep it in one `static`. (Checked against a budget by the
+/// test suite.)
+pub const PAPER_CONTROLLER_F32_BYTES: usize = core::mem::size_of::<PaperController<f32, 2>>();
+
+/// [`PAPER_CONTROLLER_F32_BYTES`] for the `f64` host build.
+pub const PAPER_CONTROLLER_F64_BYTES: usize = core::mem::size_of::<PaperController<f64, 2>>();
+
 /// Why a controller could not be built.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ControllerError {
