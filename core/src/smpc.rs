@@ -538,70 +538,66 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 self.qp.a[(2 * H + r, H + j)] = self.gw[(r, j)];
             }
         }
+        // Every fixed term is a quadratic in one channel's states ξ_1..ξ_H
+        // (or the headings θ_1..θ_H): tracking is diagonal, acceleration
+        // and jerk are finite differences, so `X` is pentadiagonal in state
+        // space and the Hessian block is `Gᵀ X G`, applied with the filter
+        // recursions in O(H²).
         self.h_fixed.fill(T::ZERO);
         let wts = self.config.weights;
         let term = wts.terminal;
+        let weight_at = |w: T, r: usize| if r + 1 == H { w * term } else { w };
         for c in 0..2 {
-            let off = c * H;
             let w_track = if c == 0 { wts.speed } else { wts.turn_rate };
-            // Speed / turn-rate error rows: √w·G.
-            let g = if c == 0 { self.gv } else { self.gw };
+            let x = &mut self.scratch;
+            x.fill(T::ZERO);
             for r in 0..H {
-                let s = sqrt(w_track * if r + 1 == H { term } else { T::ONE });
-                for j in 0..H {
-                    self.scratch[(r, j)] = s * g[(r, j)];
-                }
+                x[(r, r)] += weight_at(w_track, r);
             }
-            self.add_block(off);
-            // Acceleration rows: acc_i = w_f a_i + w_ξ ξ_i (ξ_0 fixed).
-            let ch = model.channels[c];
-            self.accel_jacobian(&g, ch);
-            let acc = self.scratch;
-            let s = sqrt(wts.accel[c]);
-            self.scratch *= s;
-            self.add_block(off);
-            // Jerk rows: (acc_i − acc_{i−1}) / dt with acc_{−1} fixed.
-            let sj = sqrt(wts.jerk[c]) / dt;
+            // acc_r = (ξ_{r+1} − ξ_r)/dt: row r of D is e_r/dt − e_{r−1}/dt
+            // (ξ_0 is measured). jerk_r = (acc_r − acc_{r−1})/dt.
+            let inv = T::ONE / dt;
             for r in 0..H {
-                for j in 0..H {
-                    let prev = if r == 0 { T::ZERO } else { acc[(r - 1, j)] };
-                    self.scratch[(r, j)] = sj * (acc[(r, j)] - prev);
-                }
+                let d_row = [(r, inv), (r.wrapping_sub(1), -inv)];
+                add_sparse_outer(x, wts.accel[c], &d_row);
+                let j_row = [
+                    (r, inv * inv),
+                    (r.wrapping_sub(1), -T::of(2.0) * inv * inv),
+                    (r.wrapping_sub(2), inv * inv),
+                ];
+                add_sparse_outer(x, wts.jerk[c], &j_row);
             }
-            self.add_block(off);
+            // Entries on the measured ξ_0 and acc_{−1} fall outside `x`:
+            // constants of the residuals, they only enter the gradient.
+            let (alpha, beta) = (self.alpha[c], self.beta[c]);
+            right_geometric(x, alpha, beta);
+            let mut t = x.transpose();
+            right_geometric(&mut t, alpha, beta);
+            let mut blk = self.h_fixed.fixed_view_mut::<H, H>(c * H, c * H);
+            blk += t;
         }
-        // Heading rows depend only on the turn-rate features.
+        // Heading rows: θ = θ̄ + G_θ δa_ω with G_θ = dt·L·G_ω.
+        let x = &mut self.scratch;
+        x.fill(T::ZERO);
         for r in 0..H {
-            let s = sqrt(wts.heading * if r + 1 == H { term } else { T::ONE });
-            for j in 0..H {
-                self.scratch[(r, j)] = s * self.gth[(r, j)];
-            }
+            x[(r, r)] = weight_at(wts.heading, r);
         }
-        self.add_block(H);
-        // The Gram updates fill the lower triangle; every pass starts from a copy.
+        let (aw, bw) = (self.alpha[1], dt * self.beta[1]);
+        right_strict_suffix(x);
+        right_geometric(x, aw, bw);
+        let mut t = x.transpose();
+        right_strict_suffix(&mut t);
+        right_geometric(&mut t, aw, bw);
+        let mut blk = self.h_fixed.fixed_view_mut::<H, H>(H, H);
+        blk += t;
+        // Rounding leaves the blocks a hair off symmetric; the QP wants exact.
         for r in 0..Z {
             for c in 0..r {
-                self.h_fixed[(c, r)] = self.h_fixed[(r, c)];
+                let m = (self.h_fixed[(r, c)] + self.h_fixed[(c, r)]) * T::of(0.5);
+                self.h_fixed[(r, c)] = m;
+                self.h_fixed[(c, r)] = m;
             }
         }
-    }
-
-    /// `∂acc_i/∂a` of one channel into the scratch matrix.
-    fn accel_jacobian(&mut self, g: &SMatrix<T, H, H>, ch: ChannelLinear<T>) {
-        self.scratch.fill(T::ZERO);
-        for r in 0..H {
-            self.scratch[(r, r)] = ch.w_feature;
-            if r > 0 {
-                for j in 0..H {
-                    self.scratch[(r, j)] += ch.w_state * g[(r - 1, j)];
-                }
-            }
-        }
-    }
-
-    /// Lower triangle of `h_fixed[off.., off..] += scratchᵀ scratch`.
-    fn add_block(&mut self, off: usize) {
-        add_causal_gram(&mut self.h_fixed, off, &self.scratch);
     }
 
     /// Shifted previous plan, or features that hold the current velocities.
@@ -1063,60 +1059,14 @@ fn right_strict_suffix<T: Scalar, const H: usize>(x: &mut SMatrix<T, H, H>) {
     }
 }
 
-/// Adds the lower triangle of `JᵀJ` to `h` at `(off, off)` for a causal
-/// Jacobian `J` (`R` horizon rows, `NC` columns in blocks of `R`): row `r`
-/// is zero in every column whose step within its block exceeds `r`, since a
-/// feature only moves later states.
-///
-/// Accumulated as one rank-one update per row, restricted to the lower
-/// triangle and the causal blocks: the inner loops are axpys on contiguous
-/// columns of `h` with no reduction chain, which the compiler vectorises.
-/// About a sixth of the work of a dense `gemm_tr`, which was a third of the
-/// controller's time.
-fn add_causal_gram<T: Scalar, const R: usize, const NC: usize, const Z: usize>(
-    h: &mut SMatrix<T, Z, Z>,
-    off: usize,
-    j: &SMatrix<T, R, NC>,
-) {
-    let blocks = NC / R;
-    let hs = h.as_mut_slice();
-    let mut row = [T::ZERO; NC];
-    for r in 0..R {
-        for (c, x) in row.iter_mut().enumerate() {
-            *x = j[(r, c)];
-        }
-        for bb in 0..blocks {
-            for b in bb * R..=bb * R + r {
-                let scale = row[b];
-                if scale == T::ZERO {
-                    continue;
-                }
-                let base = (off + b) * Z + off;
-                // Rows a ≥ b that row r reaches: the rest of this block, then
-                // the same causal range of each later block.
-                axpy(
-                    hs.get_mut(base + b..=base + bb * R + r),
-                    scale,
-                    row.get(b..=bb * R + r),
-                );
-                for later in bb + 1..blocks {
-                    axpy(
-                        hs.get_mut(base + later * R..=base + later * R + r),
-                        scale,
-                        row.get(later * R..=later * R + r),
-                    );
-                }
+/// `x += w·d dᵀ` for a sparse row `d` given as `(index, value)` pairs;
+/// indices outside `x` (the measured state before the horizon) are dropped.
+fn add_sparse_outer<T: Scalar, const H: usize>(x: &mut SMatrix<T, H, H>, w: T, d: &[(usize, T)]) {
+    for &(i, di) in d {
+        for &(j, dj) in d {
+            if let Some(e) = x.get_mut((i, j)) {
+                *e += w * di * dj;
             }
-        }
-    }
-}
-
-/// `y += a·x` over equal-length slices (nothing when either is missing).
-#[inline]
-fn axpy<T: Scalar>(y: Option<&mut [T]>, a: T, x: Option<&[T]>) {
-    if let (Some(y), Some(x)) = (y, x) {
-        for (yi, xi) in y.iter_mut().zip(x) {
-            *yi += a * *xi;
         }
     }
 }
@@ -1210,5 +1160,47 @@ mod tests {
         let dg = (smpc.qp.g - g).amax();
         assert!(dg <= 1e-12 * g.amax().max(1.0), "gradient differs by {dg}");
         assert!(g_struct.iter().all(|x| x.is_finite()) && h_keep.iter().all(|x| x.is_finite()));
+
+        // The fixed block against the residual Jacobians written out: speed
+        // and turn-rate tracking √w·G, acceleration w_f·e_r + w_ξ·G_{r−1},
+        // jerk as its difference over dt, and heading √w·G_θ.
+        let mut dense = SMatrix::<f64, 60, 60>::zeros();
+        let ch = [model.channels[0], model.channels[1]];
+        for c in 0..2 {
+            let g = if c == 0 { smpc.gv } else { smpc.gw };
+            let w_track = if c == 0 { w.speed } else { w.turn_rate };
+            let mut acc_prev = SVector::<f64, 60>::zeros();
+            for r in 0..30 {
+                let wt = if r == 29 { w.terminal } else { 1.0 };
+                let mut track = SVector::<f64, 60>::zeros();
+                let mut acc = SVector::<f64, 60>::zeros();
+                acc[c * 30 + r] = ch[c].w_feature;
+                for j in 0..30 {
+                    track[c * 30 + j] = g[(r, j)];
+                    if r > 0 {
+                        acc[c * 30 + j] += ch[c].w_state * g[(r - 1, j)];
+                    }
+                }
+                let jerk = (acc - acc_prev) / 0.1;
+                dense += track * track.transpose() * (w_track * wt)
+                    + acc * acc.transpose() * w.accel[c]
+                    + jerk * jerk.transpose() * w.jerk[c];
+                acc_prev = acc;
+            }
+        }
+        for r in 0..30 {
+            let wt = if r == 29 { w.terminal } else { 1.0 };
+            let mut head = SVector::<f64, 60>::zeros();
+            for j in 0..30 {
+                head[30 + j] = smpc.gth[(r, j)];
+            }
+            dense += head * head.transpose() * (w.heading * wt);
+        }
+        let dfix = (dense - smpc.h_fixed).amax();
+        assert!(
+            dfix <= 1e-11 * dense.amax(),
+            "fixed Hessian differs by {dfix} (scale {})",
+            dense.amax()
+        );
     }
 }
