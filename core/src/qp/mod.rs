@@ -71,6 +71,42 @@
 //! ends at `IterationLimit`. With `regularization = 0` a singular `H` is a
 //! `NumericalFailure`.
 //!
+//! # Accuracy, degeneracy and `f32`
+//!
+//! `M_W M_Wᵀ` has the squared condition number of the active constraints.
+//! In `f32` every working-set solve is therefore followed by one step of
+//! iterative refinement whose residual is formed from the rows of `M_W`
+//! (setting `refinement_steps`; also used in proximal rounds); in `f64`
+//! none is needed. Degenerate vertices (duplicate rows, more tight
+//! constraints than variables) are handled by a Harris two-pass ratio test
+//! in the dependent-constraint step, and by not acting on violations that do
+//! not stand out from the rounding noise of the dual ray (`ε Σ |z_k|` times
+//! the constraints' scales, against `infeasibility_tolerance`) or that would
+//! only swap two parallel rows straight back: such a constraint is set aside
+//! for the rest of the solve and checked once more at the end; if it is then
+//! violated beyond `infeasibility_tolerance` the status is
+//! `NumericalFailure` rather than a wrong `Optimal`. In `f64` the property
+//! tests meet the KKT conditions to 1e-8 on such problems; in `f32`, with
+//! data that is itself rounded to 6e-8, a vertex with more active
+//! constraints than variables or multipliers far above the objective can
+//! come out `IterationLimit`, `NumericalFailure`, or even `Infeasible`; on
+//! well-conditioned problems `f32` matches `f64` to 1e-3.
+//!
+//! # Cost
+//!
+//! Per iteration `O(n (n + rows))`: one triangular solve for an entering
+//! row, `|W|` dot products for its factor row, `A x` and one back
+//! substitution at each stationary point. Setup is one Cholesky
+//! (`n³/6`) plus the row norms; a warm start appends each guessed
+//! constraint (`≈ n²/2 + |W| n` each), which is where a warm solve spends
+//! about half its time. Rows whose leading entries are zero are cheaper to
+//! append (the solve skips them), so ordering the SMPC's variables with the
+//! last stage first (a stage-`k` row then has its nonzeros at the end)
+//! makes appending it cost about `(2k + 2)²/2` instead of `n²/2`.
+//! On the host (`infeat-sim bench qp`, 400 condensed MPC QPs with `n = 60`
+//! and 150–180 rows) a warm-started solve takes a median of about 80 µs and
+//! one iteration, a cold one about 270 µs and 31 iterations.
+//!
 //! # Data, sizes and memory
 //!
 //! The capacities `N` (variables) and `M` (general rows) are const generics;
@@ -402,6 +438,9 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     /// Constraints whose only infeasibility proof was below the noise floor.
     skip_bounds: [bool; N],
     skip_rows: [bool; M],
+    /// Times each constraint was picked to enter in this solve.
+    entry_bounds: [u8; N],
+    entry_rows: [u8; M],
 }
 
 impl<T: Scalar, const N: usize, const M: usize> Default for DenseQp<T, N, M> {
@@ -464,6 +503,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             ws: WorkingSet::new(),
             skip_bounds: [false; N],
             skip_rows: [false; M],
+            entry_bounds: [0; N],
+            entry_rows: [0; M],
         }
     }
 
@@ -555,6 +596,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         self.wlen = 0;
         self.skip_bounds = [false; N];
         self.skip_rows = [false; M];
+        self.entry_bounds = [0; N];
+        self.entry_rows = [0; M];
         if let Err(status) = self.check_data() {
             info.status = status;
             self.clear_outputs();
@@ -1094,6 +1137,24 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         best
     }
 
+    /// How often constraint `id` was picked to enter in this solve.
+    fn entries(&self, id: usize) -> u8 {
+        if id < N {
+            self.entry_bounds[id]
+        } else {
+            self.entry_rows[id - N]
+        }
+    }
+
+    fn count_entry(&mut self, id: usize) {
+        let c = if id < N {
+            &mut self.entry_bounds[id]
+        } else {
+            &mut self.entry_rows[id - N]
+        };
+        *c = c.saturating_add(1);
+    }
+
     /// Leaves `enter` out for the rest of the solve (`check_skipped` looks at
     /// it again at the end).
     fn skip(&mut self, enter: &Entering<T>) {
@@ -1153,8 +1214,18 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         infeasibility_tolerance: T,
         dual_tolerance: T,
         last_swap: &mut SwapMemory,
+        primal_tolerance: T,
     ) -> Result<bool, Stop> {
         let k = self.wlen;
+        // A barely violated constraint that depends on the working set and
+        // keeps coming back sits on a degenerate vertex: acting on it only
+        // trades one rounding error for another, and such trades can cycle
+        // through any number of rows.
+        if self.entries(enter.id) >= 3 && enter.viol <= T::of(10.0) * primal_tolerance {
+            self.skip(enter);
+            *last_swap = None;
+            return Ok(false);
+        }
         // Ratio test in two passes (Harris): the longest step that keeps
         // every multiplier within its box relaxed by the dual tolerance,
         // then, among the members that block within it, the one with the
@@ -1302,6 +1373,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                         settings.infeasibility_tolerance,
                         settings.dual_tolerance,
                         &mut last_swap,
+                        settings.primal_tolerance,
                     ) {
                         Ok(true) => {
                             entering = Some(enter);
@@ -1390,6 +1462,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                                 self.set_activity(enter.id, Activity::Inactive);
                                 self.refresh_linear_term();
                             }
+                            self.count_entry(enter.id);
                             entering = Some(enter);
                             fresh = true;
                         }

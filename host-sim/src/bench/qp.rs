@@ -1027,6 +1027,17 @@ fn active_counts(set: &[QpData]) -> anyhow::Result<Vec<usize>> {
     Ok(out)
 }
 
+/// 95th percentile and maximum.
+fn tail(v: &[f64]) -> (f64, f64) {
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    let k = ((s.len() as f64 * 0.95).ceil() as usize).clamp(1, s.len().max(1)) - 1;
+    (
+        s.get(k).copied().unwrap_or(f64::NAN),
+        s.last().copied().unwrap_or(f64::NAN),
+    )
+}
+
 fn rel_gap(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-9)
 }
@@ -1065,6 +1076,12 @@ pub struct Summary {
     pub osqp_max_rel_objective_gap: f64,
     /// Iterations (median, mean, max): ours cold, ours warm, Clarabel, OSQP warm, OSQP cold.
     pub iterations: BTreeMap<String, (f64, f64, u32)>,
+    /// Ours warm, 95th percentile and maximum µs.
+    pub infeat_warm_us_p95_max: (f64, f64),
+    /// Ours cold, 95th percentile and maximum µs.
+    pub infeat_us_p95_max: (f64, f64),
+    /// QPs where the warm start took more iterations than the cold one.
+    pub warm_more_iterations_than_cold: usize,
     /// Active constraints at the solutions (median, max).
     pub active_constraints: (f64, usize),
     /// Problems a solver did not report solved.
@@ -1144,6 +1161,14 @@ pub fn run_with(out: &Path, steps: usize) -> anyhow::Result<()> {
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
         .collect(),
+        infeat_warm_us_p95_max: tail(&ours_warm.us),
+        infeat_us_p95_max: tail(&ours_cold.us),
+        warm_more_iterations_than_cold: ours_warm
+            .iterations
+            .iter()
+            .zip(&ours_cold.iterations)
+            .filter(|(w, c)| w > c)
+            .count(),
         active_constraints: (
             median(&mut active_f),
             active.iter().copied().max().unwrap_or(0),
@@ -1191,6 +1216,15 @@ pub fn run_with(out: &Path, steps: usize) -> anyhow::Result<()> {
         summary.ratio_cold_vs_best_peer,
         summary.active_constraints.0,
         summary.active_constraints.1
+    );
+    println!(
+        "infeat warm p95 {:.1} µs, max {:.1} µs; cold p95 {:.1} µs, max {:.1} µs; warm needed more iterations than cold on {} of {}",
+        summary.infeat_warm_us_p95_max.0,
+        summary.infeat_warm_us_p95_max.1,
+        summary.infeat_us_p95_max.0,
+        summary.infeat_us_p95_max.1,
+        summary.warm_more_iterations_than_cold,
+        summary.problems
     );
     println!("failures: {:?}", summary.failures);
 
