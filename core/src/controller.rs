@@ -33,6 +33,7 @@ use crate::dynamics::StateCovariance;
 use crate::input_feature::{FeatureModel, InputFeatureModel, Inversion};
 use crate::model_selection::{ModelSelector, SelectorConfig, Switch};
 use crate::path::Path;
+use crate::qp::DenseQp;
 use crate::smpc::{Plan, Smpc, SmpcConfig, SmpcError, SmpcInfo, SmpcInput};
 use crate::{Channel, Interval, Scalar, State, Twist};
 
@@ -277,6 +278,16 @@ impl<
 
     /// Runs one sample on the measured state and returns the command.
     pub fn step(&mut self, measured: &State<T>) -> StepReport<T> {
+        self.step_observed(measured, |_| {})
+    }
+
+    /// [`Controller::step`], showing each of the SMPC's QPs to `on_qp`
+    /// before it is solved (see [`Smpc::solve_observed`]).
+    pub fn step_observed(
+        &mut self,
+        measured: &State<T>,
+        on_qp: impl FnMut(&DenseQp<T, Z, C>),
+    ) -> StepReport<T> {
         let dt = self.config.smpc.dt;
         let mut report = StepReport {
             command: Command::default(),
@@ -362,7 +373,7 @@ impl<
             feature_bounds: bounds,
             progress: self.progress,
         };
-        match self.smpc.solve(&self.path, &input) {
+        match self.smpc.solve_observed(&self.path, &input, on_qp) {
             Ok(info) => {
                 report.smpc = Some(info);
                 self.plan_age = 0;

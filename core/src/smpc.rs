@@ -419,6 +419,18 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         path: &Path<T, P>,
         input: &SmpcInput<'_, T>,
     ) -> Result<SmpcInfo<T>, SmpcError> {
+        self.solve_observed(path, input, |_| {})
+    }
+
+    /// [`Smpc::solve`], showing each pass's QP to `on_qp` just before it is
+    /// solved (data and warm start loaded): how the benchmark records the
+    /// SMPC's own QPs. Costs nothing when the closure does nothing.
+    pub fn solve_observed<const P: usize>(
+        &mut self,
+        path: &Path<T, P>,
+        input: &SmpcInput<'_, T>,
+        mut on_qp: impl FnMut(&DenseQp<T, Z, C>),
+    ) -> Result<SmpcInfo<T>, SmpcError> {
         if !input_is_finite(input) {
             return Err(SmpcError::InvalidInput);
         }
@@ -458,6 +470,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 info.merit_initial = merit;
             }
             self.build_qp(&model, input);
+            on_qp(&self.qp);
             let qi = self.qp.solve(&self.config.qp);
             info.qp_status = qi.status;
             info.qp_iterations += u32::from(qi.iterations);
@@ -601,7 +614,19 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     }
 
     /// Shifted previous plan, or features that hold the current velocities.
+    /// The QP's working set moves along with the plan: constraint `k` of
+    /// step `i + 1` last sample is constraint `k` of step `i` now.
     fn initial_guess(&mut self, model: &Unicycle<T>, input: &SmpcInput<'_, T>) {
+        if self.has_plan {
+            let ws = self.qp.working_set_mut();
+            for block in ws
+                .bounds
+                .chunks_exact_mut(H)
+                .chain(ws.rows.chunks_exact_mut(H))
+            {
+                block.copy_within(1.., 0);
+            }
+        }
         for c in 0..2 {
             let b = input.feature_bounds[c];
             if self.has_plan {

@@ -1,16 +1,21 @@
 //! `infeat-sim bench qp`: the core's dense QP solver against Clarabel and
 //! OSQP on the same MPC-like QPs, in one process.
 //!
-//! The QP set (until the SMPC exists) is recorded from two closed-loop runs
-//! with horizon 30 and two inputs per stage (60 variables), both solved by
-//! [`infeat::qp::DenseQp`] as they go:
+//! The QP set is recorded from two closed-loop runs with horizon 30 and two
+//! inputs per stage (60 variables):
 //!
-//! * a planar double integrator tracking a circle: input bounds, hard input
-//!   rate rows, soft speed and position-corridor rows (180 rows);
-//! * a unicycle with first-order speed and turn-rate lags driven by the two
-//!   input features (the SMPC's model shape), re-linearised three times per
-//!   sample about the latest guess, tracking a sinusoidal path: soft lateral
-//!   error rows, hard speed, turn-rate and acceleration rows (150 rows).
+//! * **the SMPC's own QPs**: the core's [`infeat::controller::Controller`]
+//!   (the paper's BLR variant: identity features, online model fitted to a
+//!   training log) driving the simulated robot on the test terrain around
+//!   the 82 m test course; every one of its three passes per sample is
+//!   recorded just before it is solved (90 rows: lateral, speed and
+//!   turn-rate chance constraints, all soft; feature bounds);
+//! * a planar double integrator tracking a circle, kept because its optimum
+//!   has many more active constraints than the SMPC's: input bounds, hard
+//!   input-rate rows, soft speed and position-corridor rows (180 rows).
+//!
+//! (Before the SMPC existed, a synthetic condensed unicycle stood in for the
+//! first family; it is still here, unused by `run`, as [`unicycle`].)
 //!
 //! Every solver gets every QP in the same form; the soft rows (exact ℓ1
 //! penalty) become one slack variable per row for Clarabel and OSQP, which
@@ -453,7 +458,8 @@ fn unicycle_jacobians(s: &[f64], dt: f64) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
 
 /// Closed loop of the unicycle on `y = 1.5 sin(x / 3)`, three
 /// re-linearisations per sample like the paper's SMPC.
-fn unicycle(steps: usize, qp: &mut Solver, out: &mut Vec<QpData>) -> anyhow::Result<()> {
+/// The synthetic stand-in for the SMPC's QPs used before the SMPC existed.
+pub fn unicycle(steps: usize, qp: &mut Solver, out: &mut Vec<QpData>) -> anyhow::Result<()> {
     let dt = 0.1;
     let v_ref = 1.2;
     // The path point, unit tangent and heading at arc-length-ish parameter p (x coordinate).
@@ -554,14 +560,135 @@ fn unicycle(steps: usize, qp: &mut Solver, out: &mut Vec<QpData>) -> anyhow::Res
     Ok(())
 }
 
-/// The QP set: `steps` samples of each closed loop.
+/// The QP set: `steps` samples of each closed loop (the SMPC's three
+/// passes per sample all recorded).
 pub fn problem_set(steps: usize) -> anyhow::Result<Vec<QpData>> {
     let mut qp: Box<Solver> = Box::default();
     let mut out = Vec::new();
+    smpc_closed_loop(steps, &mut out)?;
     double_integrator(steps, &mut qp, &mut out)?;
-    qp.clear_warm_start();
-    unicycle(steps, &mut qp, &mut out)?;
     Ok(out)
+}
+
+/// The SMPC's own QPs from `steps` samples of the BLR variant on the test
+/// course. The controller warm-starts each pass from the previous one
+/// (shifting the working set with the horizon between samples); the set
+/// is marked unshifted, so the benchmark's warm runs — ours and OSQP's —
+/// start every QP from the previous QP's solution as it is.
+fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
+    use crate::closed_loop::{controller_config, test_course, SimController};
+    use crate::dataset::{generate, ChannelData, GenerateConfig};
+    use crate::plant::{MeasurementNoise, Plant, Terrain};
+    use crate::training::identity_blr_samples;
+    use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
+    use infeat::controller::CandidateModel;
+    use infeat::input_feature::{FeatureModel, IdentityFeature};
+    use infeat::path::Path as Course;
+    use infeat::{Channel, Pose, State, Twist};
+    use nalgebra::{Matrix2, Vector2};
+
+    let gen = GenerateConfig {
+        samples: 5000,
+        ..GenerateConfig::default()
+    };
+    let log = generate(&Terrain::training(), &gen)?;
+    let prior = NigPrior {
+        mean: Vector2::new(1.0, 0.0),
+        covariance: Matrix2::identity() * 10.0,
+        a: 2.0,
+        b: 0.1,
+    };
+    let mut online = Vec::new();
+    for ch in Channel::ALL {
+        let samples = identity_blr_samples(&ChannelData::from_log(&log, ch));
+        online.push(RecursiveBlr::from_batch(
+            prior,
+            Forgetting::default(),
+            samples
+                .into_iter()
+                .map(|([a, b], y)| (Vector2::new(a, b), y)),
+        )?);
+    }
+    let id = FeatureModel::Identity(IdentityFeature);
+    let candidate = CandidateModel {
+        features: [id.clone(), id],
+        online: [online[0].clone(), online[1].clone()],
+        adapt: true,
+    };
+    let limits = [
+        gen.limits
+            .interval(Channel::Speed)
+            .context("speed limits")?,
+        gen.limits
+            .interval(Channel::TurnRate)
+            .context("turn-rate limits")?,
+    ];
+    let noise = MeasurementNoise::default();
+    let course = test_course();
+    let path = Course::new(&course).map_err(|e| anyhow::anyhow!("course: {e}"))?;
+    let config = controller_config::<f64, 1>(limits, &noise);
+    let dt = config.smpc.dt;
+    let mut ctrl = Box::new(
+        SimController::<f64, 1>::new(config, [candidate], path)
+            .map_err(|e| anyhow::anyhow!("{e}"))?,
+    );
+    let start = State {
+        pose: Pose {
+            x: course[0][0],
+            y: course[0][1],
+            theta: 0.0,
+        },
+        twist: Twist::default(),
+    };
+    let mut plant = Plant::checked(Terrain::test(), start, noise, 11)?;
+    for step in 0..steps {
+        let measured = plant.measure();
+        let mut pass = 0;
+        let report = ctrl.step_observed(&measured, |qp| {
+            out.push(record(qp, format!("smpc/{step:03}.{pass}")));
+            pass += 1;
+        });
+        plant.step(
+            Twist {
+                v: report.command.v,
+                omega: report.command.omega,
+            },
+            dt,
+        );
+    }
+    Ok(())
+}
+
+/// One of the SMPC's QPs as it stands before its solve, solved again here
+/// for the reference solution.
+fn record(qp: &DenseQp<f64, 60, 90>, name: String) -> QpData {
+    let (n, m) = (qp.n(), qp.rows());
+    let mut copy: Box<DenseQp<f64, 60, 90>> = Box::new(qp.clone());
+    let info = copy.solve(&QpSettings::default());
+    QpData {
+        name,
+        n,
+        m,
+        h: (0..n)
+            .map(|i| (0..n).map(|j| qp.h[(i, j)]).collect())
+            .collect(),
+        g: (0..n).map(|i| qp.g[i]).collect(),
+        c0: 0.0,
+        a: (0..m)
+            .map(|r| (0..n).map(|c| qp.a[(r, c)]).collect())
+            .collect(),
+        bl: (0..m).map(|r| qp.bl[r]).collect(),
+        bu: (0..m).map(|r| qp.bu[r]).collect(),
+        lb: (0..n).map(|i| qp.lb[i]).collect(),
+        ub: (0..n).map(|i| qp.ub[i]).collect(),
+        soft: (0..m).map(|r| qp.soft[r]).collect(),
+        // Rows are family-major (lateral, speed, turn rate), not stage-major;
+        // the set is marked unshifted, so this only labels the data.
+        rows_per_stage: 3,
+        shift: false,
+        x: copy.solution().iter().take(n).copied().collect(),
+        objective: info.objective,
+    }
 }
 
 // ---------------------------------------------------------------------------
