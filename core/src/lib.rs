@@ -61,7 +61,7 @@
 //! host); transcendental math is routed through [`scalar`] so both targets
 //! compute with the same `libm`. Nothing allocates and nothing panics on any
 //! input: fallible steps return a `Result` or a status.
-#![cfg_attr(not(any(test, feature = "std")), no_std)]
+#![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 

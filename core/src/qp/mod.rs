@@ -175,8 +175,7 @@ impl fmt::Display for QpError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for QpError {}
+impl core::error::Error for QpError {}
 
 /// Why [`DenseQp::solve`] stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
