@@ -20,7 +20,9 @@ use std::time::Instant;
 
 use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
 use infeat::controller::{CandidateModel, Controller, ControllerConfig, StepMode, StepReport};
-use infeat::input_feature::{FeatureModel, IdentityFeature, InputFeatureModel, Refinement};
+use infeat::input_feature::{
+    FeatureModel, IdentityFeature, InputFeatureModel, LearnedFeature, Refinement,
+};
 use infeat::model_selection::SelectorConfig;
 use infeat::path::Path;
 use infeat::smpc::SmpcConfig;
@@ -28,8 +30,9 @@ use infeat::{Channel, Interval, Pose, Scalar, State, Twist};
 use nalgebra::{Matrix2, Vector2};
 
 use crate::dataset::{ChannelData, CommandLimits, Log};
+use crate::model_file::ModelFile;
 use crate::plant::{MeasurementNoise, Plant, Terrain};
-use crate::training::{PairKind, TrainedModels};
+use crate::training::{identity_blr_samples, TrainedModels};
 
 /// Horizon, selection window and path capacity of the simulated controller
 /// (the paper's sizes).
@@ -68,11 +71,11 @@ impl Variant {
     }
 }
 
-/// The trained pairs and both pair kinds' initial online models.
+/// The learned pairs and both pair kinds' initial online models.
 #[derive(Debug, Clone)]
 pub struct ModelSet {
-    /// Learned forward and inverse networks, per channel.
-    pub trained: TrainedModels,
+    /// Learned forward and inverse networks, speed then turn rate.
+    pub learned: [LearnedFeature<f64>; 2],
     /// Online models of the identity pair fitted to the training data.
     pub identity_online: [RecursiveBlr<f64, 2>; 2],
     /// Online models of the learned pair fitted to the training data.
@@ -82,10 +85,64 @@ pub struct ModelSet {
 }
 
 impl ModelSet {
-    /// Fits both pair kinds' online models to the training `log` by batch
-    /// Bayesian linear regression from a weak prior.
+    /// The trained pairs with both pair kinds' online models fitted to the
+    /// training `log` ([`ModelSet::from_features`]).
     pub fn new(
         trained: TrainedModels,
+        log: &Log,
+        limits: CommandLimits,
+        forgetting: Forgetting<f64>,
+    ) -> anyhow::Result<Self> {
+        Self::from_features(
+            [
+                trained.speed.learned_feature(),
+                trained.turn_rate.learned_feature(),
+            ],
+            log,
+            limits,
+            forgetting,
+        )
+    }
+
+    /// The pairs and command limits of a model file, with both pair kinds'
+    /// online models fitted to `log` (the data the pairs were trained on, or
+    /// data from the same terrain).
+    pub fn from_model_file(
+        file: &ModelFile,
+        log: &Log,
+        forgetting: Forgetting<f64>,
+    ) -> anyhow::Result<Self> {
+        let pair = |ch| {
+            file.channel(ch)
+                .learned_feature::<f64>(Refinement::default())
+                .map_err(|e| anyhow::anyhow!("model file, {ch:?} channel: {e}"))
+        };
+        let (speed, turn) = (
+            file.channel(Channel::Speed).limits,
+            file.channel(Channel::TurnRate).limits,
+        );
+        let limits = CommandLimits {
+            v_min: speed.lo,
+            v_max: speed.hi,
+            omega_min: turn.lo,
+            omega_max: turn.hi,
+        };
+        Self::from_features(
+            [pair(Channel::Speed)?, pair(Channel::TurnRate)?],
+            log,
+            limits,
+            forgetting,
+        )
+    }
+
+    /// Both pair kinds' online models for the learned pairs `learned`
+    /// (speed, turn rate), fitted to `log` by batch Bayesian linear
+    /// regression from a weak prior (Sec. V: "initial values for the linear
+    /// model parameters are calculated using the dataset used to train the
+    /// input-feature model pairs"), then [`temper`]ed to the memory of
+    /// `forgetting`.
+    pub fn from_features(
+        learned: [LearnedFeature<f64>; 2],
         log: &Log,
         limits: CommandLimits,
         forgetting: Forgetting<f64>,
@@ -98,22 +155,39 @@ impl ModelSet {
             a: 2.0,
             b: 0.1,
         };
+        let fit = |samples: Vec<([f64; 2], f64)>| {
+            let n = samples.len();
+            let batch = RecursiveBlr::from_batch(
+                prior,
+                forgetting,
+                samples
+                    .into_iter()
+                    .map(|([a, b], y)| (Vector2::new(a, b), y)),
+            )
+            .map_err(|e| anyhow::anyhow!("initial online model: {e}"))?;
+            temper(&batch, n, forgetting)
+        };
+        let transitions = log.transitions();
         let mut identity = Vec::new();
-        let mut learned = Vec::new();
-        for ch in Channel::ALL {
-            let data = ChannelData::from_log(log, ch);
-            let t = trained.channel(ch);
-            identity.push(t.initial_blr(&data, PairKind::Identity, prior, forgetting)?);
-            learned.push(t.initial_blr(&data, PairKind::Learned, prior, forgetting)?);
+        let mut fitted = Vec::new();
+        for (ch, pair) in Channel::ALL.into_iter().zip(&learned) {
+            let data = ChannelData::from_transitions(&transitions, ch);
+            identity.push(fit(identity_blr_samples(&data))?);
+            let samples = data
+                .samples
+                .iter()
+                .map(|s| ([pair.forward().forward(&s.inputs()), s.own(ch)], s.rate))
+                .collect();
+            fitted.push(fit(samples)?);
         }
         let pair = |v: Vec<RecursiveBlr<f64, 2>>| -> anyhow::Result<[RecursiveBlr<f64, 2>; 2]> {
             v.try_into()
                 .map_err(|_| anyhow::anyhow!("two channels expected"))
         };
         Ok(Self {
-            trained,
+            learned,
             identity_online: pair(identity)?,
-            learned_online: pair(learned)?,
+            learned_online: pair(fitted)?,
             limits,
         })
     }
@@ -130,9 +204,9 @@ impl ModelSet {
 
     /// The learned candidate, adapting (BLR-DNN) or frozen (DNN).
     pub fn learned_candidate(&self, adapt: bool) -> CandidateModel<f64> {
-        let f = |ch| FeatureModel::Learned(self.trained.channel(ch).learned_feature());
+        let [speed, turn] = self.learned.clone();
         CandidateModel {
-            features: [f(Channel::Speed), f(Channel::TurnRate)],
+            features: [FeatureModel::Learned(speed), FeatureModel::Learned(turn)],
             online: self.learned_online.clone(),
             adapt,
         }
@@ -151,6 +225,43 @@ impl ModelSet {
         };
         Ok([i(Channel::Speed)?, i(Channel::TurnRate)?])
     }
+}
+
+/// The batch posterior `batch` of `n` training samples, with its
+/// confidence cut to the memory of the online model's `forgetting`.
+///
+/// The batch fit of 25 000 samples is as certain as 25 000 samples make it:
+/// its covariance factor is about `1/n` of what the recursive update holds
+/// in steady state, `(1 − λ_w)·(Σφφᵀ/n)⁻¹`. Forgetting inflates it by only
+/// `1/λ_w` per sample, so the online model would need `ln(n (1 − λ_w))/(1 −
+/// λ_w)` ≈ 550 samples (55 s at 10 Hz, most of a lap of the test course)
+/// before new data moved it; measured on the test terrain, the identity
+/// pair's predicted acceleration at full speed was still 0.35 m/s² off after
+/// 200 samples. So the mean is the batch mean, but the covariance factor is
+/// scaled by `n (1 − λ_w)` and the noise shape `a` capped at its steady
+/// state `1/(2(1 − λ_σ))` (with `b` scaled alike, so the noise estimate
+/// `b/a` is kept): the state a recursive model with this forgetting reaches
+/// on the training data stream, but with the information of every sample.
+/// Without forgetting (`λ = 1`) the batch posterior is returned as it is.
+pub fn temper(
+    batch: &RecursiveBlr<f64, 2>,
+    n: usize,
+    forgetting: Forgetting<f64>,
+) -> anyhow::Result<RecursiveBlr<f64, 2>> {
+    let post = batch.posterior();
+    let memory_w = 1.0 / (1.0 - forgetting.weights);
+    let settled_a = 0.5 / (1.0 - forgetting.noise);
+    let scale = (n as f64 / memory_w).max(1.0);
+    let a = post.a.min(settled_a);
+    let tempered = NigPrior {
+        mean: post.mean,
+        covariance: post.covariance * scale,
+        a,
+        b: post.b * a / post.a,
+    };
+    RecursiveBlr::new(tempered, forgetting)
+        .and_then(|b| b.with_guards(*batch.guards()))
+        .map_err(|e| anyhow::anyhow!("tempering the initial online model: {e}"))
 }
 
 /// The controller configuration the simulator uses for `M` candidates.
@@ -195,21 +306,38 @@ pub fn test_course() -> Vec<[f64; 2]> {
     pts
 }
 
+/// The plan's predictions of one channel along the horizon: entry `i` is
+/// the predicted mean and variance `i + 1` samples ahead (for the paper's
+/// M-RMSE and M-RMSZ, eq. 26).
+pub type ChannelPrediction = ([f64; HORIZON], [f64; HORIZON]);
+
 /// One logged step of a closed-loop run.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct StepRecord {
     /// Time since the run started, s.
     pub t: f64,
     /// True state before the command.
     pub state: State<f64>,
+    /// The noisy measurement the controller was given.
+    pub measured: State<f64>,
     /// The controller's report.
     pub report: StepReport<f64>,
     /// Wall time of `Controller::step`, µs.
     pub step_us: f64,
     /// Wall time of the same step's network evaluations, replayed alone, µs.
     pub learned_us: f64,
-    /// Predicted speed means and variances along the horizon (M-RMSE/Z).
-    pub predicted_v: Option<([f64; HORIZON], [f64; HORIZON])>,
+    /// Predicted speed means and variances along the horizon, when this
+    /// step's SMPC made a plan ([`StepMode::Optimal`]).
+    pub predicted_v: Option<ChannelPrediction>,
+    /// Predicted turn-rate means and variances, likewise.
+    pub predicted_omega: Option<ChannelPrediction>,
+    /// Posterior probability of each candidate after this step (eq. 17; it
+    /// changes every selection period).
+    pub posterior: Vec<f64>,
+    /// The active candidate's online model after this step's update, per
+    /// channel (speed, turn rate): weights `[w_feature, w_state]` of eq. 19
+    /// and the noise variance estimate `σ²`.
+    pub online: [[f64; 3]; 2],
 }
 
 /// Settings of one run.
@@ -309,22 +437,47 @@ pub fn run<T: Scalar, const M: usize>(
         let learned_us = replay_learned(&ctrl, previous, &measured, &report);
         let cmd = [report.command.v, report.command.omega];
         previous = Some((measured.twist, cmd));
-        let predicted_v = ctrl.plan().map(|p| {
-            let mut mean = [0.0; HORIZON];
-            let mut var = [0.0; HORIZON];
-            for i in 0..HORIZON {
-                mean[i] = p.states[i].twist.v.to_f64();
-                var[i] = p.variance[0][i].to_f64();
-            }
-            (mean, var)
-        });
+        // Only a plan made at this step predicts from this measurement.
+        let plan = ctrl.plan().filter(|_| report.mode == StepMode::Optimal);
+        let prediction = |c: usize| {
+            plan.map(|p| {
+                let mut mean = [0.0; HORIZON];
+                let mut var = [0.0; HORIZON];
+                for i in 0..HORIZON {
+                    mean[i] = p.states[i].twist.get(Channel::ALL[c]).to_f64();
+                    var[i] = p.variance[c][i].to_f64();
+                }
+                (mean, var)
+            })
+        };
         log.push(StepRecord {
             t: k as f64 * dt,
             state: truth,
+            measured: m,
             report: report_f64(&report),
             step_us,
             learned_us,
-            predicted_v,
+            predicted_v: prediction(0),
+            predicted_omega: prediction(1),
+            posterior: ctrl
+                .selector()
+                .posterior()
+                .iter()
+                .map(|p| p.to_f64())
+                .collect(),
+            online: ctrl
+                .candidates()
+                .get(report.active)
+                .map_or([[f64::NAN; 3]; 2], |c| {
+                    let row = |b: &RecursiveBlr<T, 2>| {
+                        [
+                            b.weights()[0].to_f64(),
+                            b.weights()[1].to_f64(),
+                            b.noise_variance().to_f64(),
+                        ]
+                    };
+                    [row(&c.online[0]), row(&c.online[1])]
+                }),
         });
         if report.mode == StepMode::Finished {
             break;
@@ -363,21 +516,22 @@ fn replay_learned<T: Scalar, const M: usize>(
     let mut sink = T::ZERO;
     if let Some((xi, cmd)) = previous {
         for cand in ctrl.candidates() {
-            for c in 0..2 {
-                if let FeatureModel::Learned(l) = &cand.features[c] {
-                    sink += l.feature(&xi, cmd[c]);
+            for (feature, u) in cand.features.iter().zip(cmd) {
+                if let FeatureModel::Learned(l) = feature {
+                    sink += l.feature(&xi, u);
                 }
             }
         }
     }
-    if report.mode == StepMode::Optimal {
-        let active = &ctrl.candidates()[report.active];
-        for c in 0..2 {
-            if let FeatureModel::Learned(l) = &active.features[c] {
-                sink += l.reachable(&measured.twist, &limits[c]).lo;
-                sink += l
-                    .command(&measured.twist, report.features[c], &limits[c])
-                    .command;
+    if let Some(active) = ctrl
+        .candidates()
+        .get(report.active)
+        .filter(|_| report.mode == StepMode::Optimal)
+    {
+        for ((feature, limit), a) in active.features.iter().zip(&limits).zip(report.features) {
+            if let FeatureModel::Learned(l) = feature {
+                sink += l.reachable(&measured.twist, limit).lo;
+                sink += l.command(&measured.twist, a, limit).command;
             }
         }
     }

@@ -5,6 +5,8 @@
 pub mod bench;
 pub mod closed_loop;
 pub mod dataset;
+pub mod demo;
 pub mod model_file;
 pub mod plant;
+pub mod report;
 pub mod training;

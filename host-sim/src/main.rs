@@ -3,6 +3,8 @@
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand, ValueEnum};
+use infeat_sim::demo::{generate_job, run_demo, train_job, DemoConfig, TrainJob};
+use infeat_sim::model_file::ScalarKind;
 
 #[derive(Debug, Parser)]
 #[command(name = "infeat-sim", version, about = "Host simulator for infeat")]
@@ -13,6 +15,67 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The main job: generate training data, train the four networks, report
+    /// their accuracy, run BLR, DNN, BLR-DNN and MM on the test course and
+    /// write report.md, SVG plots, per-run CSV logs and summary.json.
+    Demo {
+        /// Output directory.
+        #[arg(long, default_value = "out/demo")]
+        out: PathBuf,
+        /// Training samples (the paper's 25 042).
+        #[arg(long, default_value_t = 25_042)]
+        samples: usize,
+        /// Seed of the data, the training and the closed-loop runs.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Forward-model epochs (the inverse models get 10/3 as many);
+        /// default 60.
+        #[arg(long)]
+        epochs: Option<usize>,
+        /// Use this model file (IFM1) instead of training.
+        #[arg(long)]
+        models: Option<PathBuf>,
+        /// Step limit of each closed-loop run (10 Hz).
+        #[arg(long, default_value_t = 3000)]
+        max_steps: usize,
+    },
+    /// Train the four networks on a log (CSV with the header
+    /// t,x,y,theta,v,omega,v_cmd,omega_cmd; extra columns are ignored),
+    /// print their accuracy and write the versioned model file.
+    Train {
+        /// The log.
+        #[arg(long)]
+        data: PathBuf,
+        /// The model file to write.
+        #[arg(long, default_value = "models.ifm")]
+        out: PathBuf,
+        /// Precision of the model file (f32 is what a microcontroller runs).
+        #[arg(long, value_enum, default_value_t = Scalar::F64)]
+        scalar: Scalar,
+        /// Forward-model epochs (the inverse models get 10/3 as many);
+        /// default 60.
+        #[arg(long)]
+        epochs: Option<usize>,
+        /// Seed of the split, initialisation and batch order.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Generate a log on the simulated robot and write it as CSV (the format
+    /// `train` reads).
+    Generate {
+        /// Terrain preset.
+        #[arg(long, value_enum, default_value_t = TerrainName::Training)]
+        terrain: TerrainName,
+        /// Transitions to generate (the file has one row more).
+        #[arg(long, default_value_t = 25_042)]
+        samples: usize,
+        /// Seed of the excitation and the plant's noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// The CSV file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Run a benchmark and write its figures to `DIR/bench.json`.
     Bench {
         /// Which benchmark to run.
@@ -31,9 +94,76 @@ enum BenchKind {
     Controller,
 }
 
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Scalar {
+    F32,
+    F64,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum TerrainName {
+    /// Sand and gravel (where the training data come from).
+    Training,
+    /// Paved parking lot (the closed-loop test).
+    Test,
+    /// Packed snow.
+    Snow,
+}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Demo {
+            out,
+            samples,
+            seed,
+            epochs,
+            models,
+            max_steps,
+        } => {
+            run_demo(&DemoConfig {
+                out,
+                samples,
+                seed,
+                epochs,
+                models,
+                max_steps,
+            })?;
+            Ok(())
+        }
+        Command::Train {
+            data,
+            out,
+            scalar,
+            epochs,
+            seed,
+        } => {
+            train_job(&TrainJob {
+                data,
+                out,
+                scalar: match scalar {
+                    Scalar::F32 => ScalarKind::F32,
+                    Scalar::F64 => ScalarKind::F64,
+                },
+                epochs,
+                seed,
+            })?;
+            Ok(())
+        }
+        Command::Generate {
+            terrain,
+            samples,
+            seed,
+            out,
+        } => {
+            let name = match terrain {
+                TerrainName::Training => "training",
+                TerrainName::Test => "test",
+                TerrainName::Snow => "snow",
+            };
+            generate_job(name, samples, seed, &out)?;
+            Ok(())
+        }
         Command::Bench { which, out } => match which {
             BenchKind::Qp => infeat_sim::bench::qp::run(&out),
             BenchKind::Controller => infeat_sim::bench::controller::run_bench(&out),
