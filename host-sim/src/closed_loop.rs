@@ -71,6 +71,16 @@ impl Variant {
     }
 }
 
+/// How certain the initial online models are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InitialConfidence {
+    /// The batch posterior of all training samples as it is.
+    Batch,
+    /// The batch posterior [`temper`]ed to the forgetting's memory (the
+    /// default).
+    ForgettingMemory,
+}
+
 /// The learned pairs and both pair kinds' initial online models.
 #[derive(Debug, Clone)]
 pub struct ModelSet {
@@ -112,6 +122,12 @@ impl ModelSet {
         log: &Log,
         forgetting: Forgetting<f64>,
     ) -> anyhow::Result<Self> {
+        let (learned, limits) = Self::pairs_of(file)?;
+        Self::from_features(learned, log, limits, forgetting)
+    }
+
+    /// A model file's learned pairs (speed, turn rate) and command limits.
+    pub fn pairs_of(file: &ModelFile) -> anyhow::Result<([LearnedFeature<f64>; 2], CommandLimits)> {
         let pair = |ch| {
             file.channel(ch)
                 .learned_feature::<f64>(Refinement::default())
@@ -127,12 +143,7 @@ impl ModelSet {
             omega_min: turn.lo,
             omega_max: turn.hi,
         };
-        Self::from_features(
-            [pair(Channel::Speed)?, pair(Channel::TurnRate)?],
-            log,
-            limits,
-            forgetting,
-        )
+        Ok(([pair(Channel::Speed)?, pair(Channel::TurnRate)?], limits))
     }
 
     /// Both pair kinds' online models for the learned pairs `learned`
@@ -146,6 +157,24 @@ impl ModelSet {
         log: &Log,
         limits: CommandLimits,
         forgetting: Forgetting<f64>,
+    ) -> anyhow::Result<Self> {
+        Self::with_confidence(
+            learned,
+            log,
+            limits,
+            forgetting,
+            InitialConfidence::ForgettingMemory,
+        )
+    }
+
+    /// As [`ModelSet::from_features`], with the initial online models'
+    /// confidence chosen by `confidence`.
+    pub fn with_confidence(
+        learned: [LearnedFeature<f64>; 2],
+        log: &Log,
+        limits: CommandLimits,
+        forgetting: Forgetting<f64>,
+        confidence: InitialConfidence,
     ) -> anyhow::Result<Self> {
         // Weak prior: w ≈ (1, 0) (feature = acceleration), wide, with a
         // noise scale of order (0.3 m/s²)²; the data dominate it at once.
@@ -165,7 +194,10 @@ impl ModelSet {
                     .map(|([a, b], y)| (Vector2::new(a, b), y)),
             )
             .map_err(|e| anyhow::anyhow!("initial online model: {e}"))?;
-            temper(&batch, n, forgetting)
+            match confidence {
+                InitialConfidence::Batch => Ok(batch),
+                InitialConfidence::ForgettingMemory => temper(&batch, n, forgetting),
+            }
         };
         let transitions = log.transitions();
         let mut identity = Vec::new();

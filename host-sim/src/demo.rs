@@ -24,7 +24,9 @@ use infeat::model_selection::SelectorConfig;
 use infeat::smpc::SmpcConfig;
 use infeat::{Channel, Interval};
 
-use crate::closed_loop::{run, test_course, ModelSet, RunConfig, StepRecord, Variant};
+use crate::closed_loop::{
+    run, test_course, InitialConfidence, ModelSet, RunConfig, StepRecord, Variant,
+};
 use crate::dataset::{generate, ChannelData, CommandLimits, GenerateConfig, Log};
 use crate::model_file::{ModelFile, ScalarKind};
 use crate::plant::{MeasurementNoise, Terrain};
@@ -52,6 +54,13 @@ pub struct DemoConfig {
     pub models: Option<PathBuf>,
     /// Step limit of each closed-loop run (10 Hz).
     pub max_steps: usize,
+    /// Plant seeds each variant is run with (at least 1): the first run is
+    /// the one logged, plotted and in `summary.json`; `report.md` sums up
+    /// all of them.
+    pub repeats: usize,
+    /// Also run BLR, BLR-DNN and MM from the untempered batch posterior
+    /// (see [`crate::closed_loop::temper`]) and report the difference.
+    pub ablation: bool,
 }
 
 impl Default for DemoConfig {
@@ -63,6 +72,8 @@ impl Default for DemoConfig {
             epochs: None,
             models: None,
             max_steps: 3000,
+            repeats: 5,
+            ablation: true,
         }
     }
 }
@@ -157,6 +168,17 @@ fn candidates_of(models: &ModelSet, v: Variant) -> (Vec<CandidateModel<f64>>, Ve
             vec!["BLR", "BLR-DNN"],
         ),
     }
+}
+
+/// One variant's headline run.
+#[derive(Debug, Clone)]
+struct VariantRun {
+    variant: Variant,
+    /// Every step, up to the finish (the runner stops there).
+    records: Vec<StepRecord>,
+    /// Names of its candidate models.
+    candidates: Vec<&'static str>,
+    analysis: RunAnalysis,
 }
 
 fn run_variant(
@@ -264,7 +286,8 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     files.push(models_path);
 
     // 3. Closed loop on the test terrain.
-    let models = ModelSet::from_model_file(&file, &log, Forgetting::default())?;
+    let (pairs, file_limits) = ModelSet::pairs_of(&file)?;
+    let models = ModelSet::from_features(pairs.clone(), &log, file_limits, Forgetting::default())?;
     let limits = models.command_limits::<f64>()?;
     let course = test_course();
     let run_cfg = RunConfig {
@@ -275,7 +298,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         seed: config.seed.wrapping_add(7),
     };
     let smpc = SmpcConfig::<f64>::default();
-    let mut runs: Vec<(Variant, Vec<StepRecord>, Vec<&'static str>, RunAnalysis)> = Vec::new();
+    let mut runs: Vec<VariantRun> = Vec::new();
     let t_loop = Instant::now();
     for v in Variant::ALL {
         let t0 = Instant::now();
@@ -292,26 +315,86 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             s.lateral_rms_m,
             s.step_cost_mean
         );
-        runs.push((v, records, names, analysis));
+        runs.push(VariantRun {
+            variant: v,
+            records,
+            candidates: names,
+            analysis,
+        });
+    }
+    let mut per_seed = vec![runs
+        .iter()
+        .map(|r| r.analysis.summary.clone())
+        .collect::<Vec<_>>()];
+    for r in 1..config.repeats.max(1) {
+        let cfg = RunConfig {
+            seed: run_cfg.seed.wrapping_add(r as u64),
+            ..run_cfg.clone()
+        };
+        let mut row = Vec::new();
+        for v in Variant::ALL {
+            let (records, _) = run_variant(&models, v, limits, &cfg)?;
+            row.push(analyse(v.name(), &records, &course, &smpc)?.summary);
+        }
+        eprintln!(
+            "demo: plant seed {}: cumulative cost {}",
+            cfg.seed,
+            row.iter()
+                .map(|s| format!("{} {:.1}", s.variant, s.cumulative_cost))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        per_seed.push(row);
+    }
+    // Ablation: the untempered batch posterior as the initial online models.
+    let batch_models = ModelSet::with_confidence(
+        pairs,
+        &log,
+        file_limits,
+        Forgetting::default(),
+        InitialConfidence::Batch,
+    )?;
+    let mut ablation = Vec::new();
+    let ablated: &[Variant] = if config.ablation {
+        &[Variant::Blr, Variant::BlrDnn, Variant::Mm]
+    } else {
+        &[]
+    };
+    for &v in ablated {
+        let (records, _) = run_variant(&batch_models, v, limits, &run_cfg)?;
+        ablation.push(analyse(v.name(), &records, &course, &smpc)?.summary);
     }
     let loop_s = t_loop.elapsed().as_secs_f64();
 
     // 4. Files.
-    for (v, records, names, analysis) in &runs {
+    for VariantRun {
+        variant: v,
+        records,
+        candidates: names,
+        analysis,
+    } in &runs
+    {
         let p = out.join(format!("run_{}.csv", v.name()));
         write_run_csv(&p, records, analysis, names)?;
         files.push(p);
     }
     let plot_runs: Vec<PlotRun<'_>> = runs
         .iter()
-        .map(|(v, records, names, analysis)| PlotRun {
-            variant: v.name(),
-            records: &records[..analysis.samples.len()],
-            analysis,
-            candidates: names,
-        })
+        .map(
+            |VariantRun {
+                 variant: v,
+                 records,
+                 candidates: names,
+                 analysis,
+             }| PlotRun {
+                variant: v.name(),
+                records,
+                analysis,
+                candidates: names,
+            },
+        )
         .collect();
-    let summaries: Vec<_> = runs.iter().map(|r| r.3.summary.clone()).collect();
+    let summaries: Vec<_> = runs.iter().map(|r| r.analysis.summary.clone()).collect();
     let threshold = SelectorConfig::<f64, 2>::default().threshold;
     let mut svgs: Vec<(&str, String, &str)> = vec![
         (
@@ -361,7 +444,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         files.push(p);
         file_notes.push(((*name).to_owned(), (*what).to_owned()));
     }
-    for (v, ..) in &runs {
+    for VariantRun { variant: v, .. } in &runs {
         file_notes.push((
             format!("run_{}.csv", v.name()),
             format!("per-step log of {} (true and measured state, command, features, errors, active model, mode, step time)", v.name()),
@@ -384,29 +467,26 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     summary.write(&summary_path)?;
     files.push(summary_path);
 
-    let mm_share = runs
-        .iter()
-        .find(|r| r.0 == Variant::Mm)
-        .map(|(_, rec, _, a)| {
-            let n = a.samples.len().max(1);
-            rec.iter().take(n).filter(|r| r.report.active == 1).count() as f64 / n as f64
-        });
-    let mm_switches = runs
-        .iter()
-        .find(|r| r.0 == Variant::Mm)
-        .map_or(0, |(_, rec, ..)| {
-            rec.iter().filter(|r| r.report.switched.is_some()).count()
-        });
+    let mm = runs.iter().find(|r| r.variant == Variant::Mm);
+    let mm_share = mm.map(|r| {
+        let n = r.records.len().max(1);
+        r.records.iter().filter(|x| x.report.active == 1).count() as f64 / n as f64
+    });
+    let mm_switches = mm.map_or(0, |r| {
+        r.records
+            .iter()
+            .filter(|x| x.report.switched.is_some())
+            .count()
+    });
     let non_optimal: Vec<String> = runs
         .iter()
-        .map(|(v, rec, _, a)| {
-            let n = a.samples.len();
-            let bad = rec
+        .map(|r| {
+            let bad = r
+                .records
                 .iter()
-                .take(n)
-                .filter(|r| !matches!(r.report.mode, StepMode::Optimal | StepMode::Finished))
+                .filter(|x| !matches!(x.report.mode, StepMode::Optimal | StepMode::Finished))
                 .count();
-            format!("{} {bad}/{n}", v.name())
+            format!("{} {bad}/{}", r.variant.name(), r.records.len())
         })
         .collect();
     let total_s = started.elapsed().as_secs_f64();
@@ -422,10 +502,14 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         format!(
             "Networks (3 → 3×20 ReLU → 1, 941 parameters each, L1 loss): {model_source} ({train_s:.1} s)."
         ),
-        "Online models: batch Bayesian linear regression on the training data for both pairs (identity and learned), default forgetting.".into(),
+        "Online models: batch Bayesian linear regression on the training data for both pairs (identity and learned), its confidence tempered to the memory of the default forgetting (λ_w = 0.99, λ_σ = 0.995; see the note below).".into(),
         format!(
-            "Closed loop: the test course (an 82 m loop: two 28.7 m straights and two 4 m-radius half circles, counter-clockwise, starting at rest) on the `test` terrain, default sensor noise, plant seed {}, at most {} steps (10 Hz); same seed for every variant.",
-            run_cfg.seed, run_cfg.max_steps
+            "Closed loop: the test course (an 82 m loop: two 28.7 m straights and two 4 m-radius half circles, counter-clockwise, starting at rest) on the `test` terrain, default sensor noise, plant seed {} for the headline run ({} seeds in all, {}…{}), at most {} steps (10 Hz); the same seeds for every variant.",
+            run_cfg.seed,
+            config.repeats.max(1),
+            run_cfg.seed,
+            run_cfg.seed.wrapping_add(config.repeats.max(1) as u64 - 1),
+            run_cfg.max_steps
         ),
         format!(
             "Controller: horizon {}, {} re-linearisations, the default SMPC weights and limits (lateral ±{} m, v ∈ [{}, {}] m/s, ω ∈ [{}, {}] rad/s, ε = {}), speed reference ≤ {} m/s; MM selects every {} samples with a {} % dead band and a uniform prior; f64.",
@@ -445,23 +529,28 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             "Wall time: {total_s:.1} s in all ({train_s:.1} s networks, {loop_s:.1} s closed loop), this host."
         ),
     ];
-    let notes = vec![
-        format!(
-            "Samples whose command did not come from a fresh SMPC plan (fallback or stopping): {}. MM switched model {mm_switches} times.",
-            non_optimal.join(", ")
-        ),
-        "Caveats: one run per variant on one plant seed (the paper shows three real runs each); \
-         the simulated test terrain differs from the training terrain by construction (more grip, \
-         stiffer skid resistance), which is what the online adaptation has to absorb; the controller \
-         weights are the defaults of `SmpcConfig`, not tuned per variant."
-            .to_owned(),
-    ];
+    let mut notes = vec![format!(
+        "Samples whose command did not come from a fresh SMPC plan (fallback or stopping): {}. MM switched model {mm_switches} times.",
+        non_optimal.join(", ")
+    )];
+    notes.push(speed_note(&runs, &models, &smpc));
+    if !ablation.is_empty() {
+        notes.push(ablation_note(&summaries, &ablation));
+    }
+    notes.push(format!(
+        "Caveats: a simulated plant, one course, {} plant seed(s); the simulated test terrain differs \
+         from the training terrain by construction (more grip, less rolling resistance, stiffer skid \
+         resistance), which is what the online adaptation has to absorb; the controller weights are \
+         the defaults of `SmpcConfig`, the same for every variant and not tuned.",
+        per_seed.len()
+    ));
     let report = report_markdown(&ReportInput {
         setup,
         held_out: &accuracy,
         validation: validation.as_ref(),
         runs: &summaries,
         mm_learned_share: mm_share,
+        per_seed: &per_seed,
         notes,
         files: file_notes,
     });
@@ -484,6 +573,96 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         files,
         wall_s: total_s,
     })
+}
+
+/// Mean true speed of each headline run where the course's speed reference
+/// is at its cap (the straights), and what the learned forward model and
+/// the two terrains say about full command at the DNN run's speed.
+fn speed_note(runs: &[VariantRun], models: &ModelSet, smpc: &SmpcConfig<f64>) -> String {
+    let cap = smpc.speed_profile.v_max();
+    let straight_speed = |rec: &[StepRecord], a: &RunAnalysis| {
+        let v: Vec<f64> = rec
+            .iter()
+            .zip(&a.samples)
+            .filter(|(_, s)| s.speed_ref >= cap - 1e-9)
+            .map(|(r, _)| r.state.twist.v)
+            .collect();
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    let speeds: Vec<(Variant, f64)> = runs
+        .iter()
+        .map(|r| (r.variant, straight_speed(&r.records, &r.analysis)))
+        .collect();
+    let list = speeds
+        .iter()
+        .map(|(v, x)| format!("{} {x:.2}", v.name()))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let v_dnn = speeds
+        .iter()
+        .find(|(v, _)| *v == Variant::Dnn)
+        .map_or(cap, |x| x.1);
+    let u_max = models.limits.v_max;
+    let feature = models.learned[0].forward().forward(&[v_dnn, 0.0, u_max]);
+    let rate = |t: Terrain| {
+        t.mean_rates(
+            &infeat::Twist {
+                v: v_dnn,
+                omega: 0.0,
+            },
+            &infeat::Twist {
+                v: u_max,
+                omega: 0.0,
+            },
+        )
+        .v
+    };
+    let w = models.learned_online[0].weights();
+    let predicted = w[0] * feature + w[1] * v_dnn;
+    format!(
+        "Speed on the straights (reference {cap} m/s), mean of the true speed: {list} m/s. \
+         At the DNN run's {v_dnn:.2} m/s with full command ({u_max} m/s) the learned forward model \
+         gives the feature {feature:.2} m/s² and DNN's frozen online model predicts {predicted:+.2} m/s²; \
+         the training terrain's true mean acceleration there is {:+.2} m/s², the test terrain's \
+         {:+.2} m/s². So the frozen model expects a deceleration that the paved terrain never \
+         gives, keeps the command at its limit and overspeeds (hence its large M-RMSE v); the \
+         online adaptation of BLR and BLR-DNN learns the difference (see `multi_step.svg`).",
+        rate(Terrain::training()),
+        rate(Terrain::test()),
+    )
+}
+
+/// The headline runs beside the same variants started from the untempered
+/// batch posterior.
+fn ablation_note(
+    tempered: &[crate::report::RunSummary],
+    batch: &[crate::report::RunSummary],
+) -> String {
+    let mut s = String::from(
+        "Initial online models: the batch fit to all training samples is as certain as 25 000 \
+         samples make it, and with the default forgetting (λ_w = 0.99) it takes some 550 samples \
+         (55 s) before new data move it (`closed_loop::temper`). The demo therefore starts every \
+         online model from the batch mean with its confidence cut to the forgetting's memory \
+         (about 100 samples for the weights, 200 for the noise). The same headline seed with the \
+         untempered batch posterior:\n\n\
+         | variant | initial model | lateral RMS (m) | step cost mean | cumulative cost | M-RMSE v (m/s) | M-RMSZ v |\n|---|---|---|---|---|---|---|\n",
+    );
+    for b in batch {
+        if let Some(t) = tempered.iter().find(|t| t.variant == b.variant) {
+            for (label, r) in [("tempered (used)", t), ("batch", b)] {
+                s.push_str(&format!(
+                    "| {} | {label} | {:.3} | {:.3} | {:.1} | {:.4} | {:.2} |\n",
+                    r.variant,
+                    r.lateral_rms_m,
+                    r.step_cost_mean,
+                    r.cumulative_cost,
+                    r.m_rmse_v,
+                    r.m_rmsz_v
+                ));
+            }
+        }
+    }
+    s
 }
 
 fn print_comparison(runs: &[crate::report::RunSummary]) {
@@ -558,7 +737,8 @@ pub fn observed_limits(log: &Log) -> anyhow::Result<CommandLimits> {
     let (v_min, v_max) = range(|r| r.v_cmd);
     let (omega_min, omega_max) = range(|r| r.omega_cmd);
     for (name, lo, hi) in [("v_cmd", v_min, v_max), ("omega_cmd", omega_min, omega_max)] {
-        if !(hi > lo) {
+        // Log values are finite (checked on reading).
+        if hi <= lo {
             anyhow::bail!(
                 "the log's {name} does not vary (range [{lo}, {hi}]): nothing to learn the command's effect from"
             );

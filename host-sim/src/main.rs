@@ -38,6 +38,13 @@ enum Command {
         /// Step limit of each closed-loop run (10 Hz).
         #[arg(long, default_value_t = 3000)]
         max_steps: usize,
+        /// Plant seeds per variant (the first is logged and plotted; the
+        /// report sums up all).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Skip the ablation runs from the untempered batch posterior.
+        #[arg(long)]
+        no_ablation: bool,
     },
     /// Train the four networks on a log (CSV with the header
     /// t,x,y,theta,v,omega,v_cmd,omega_cmd; extra columns are ignored),
@@ -120,6 +127,8 @@ fn main() -> anyhow::Result<()> {
             epochs,
             models,
             max_steps,
+            repeats,
+            no_ablation,
         } => {
             run_demo(&DemoConfig {
                 out,
@@ -128,6 +137,8 @@ fn main() -> anyhow::Result<()> {
                 epochs,
                 models,
                 max_steps,
+                repeats,
+                ablation: !no_ablation,
             })?;
             Ok(())
         }

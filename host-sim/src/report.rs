@@ -449,6 +449,20 @@ pub struct Chart {
     pub y_range: Option<(f64, f64)>,
     /// Same scale on both axes (trajectories).
     pub equal_aspect: bool,
+    /// Where the legend sits inside the plot.
+    pub legend: LegendPosition,
+}
+
+/// Where a chart's legend sits inside the plot area.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LegendPosition {
+    /// Top right corner.
+    #[default]
+    TopRight,
+    /// Middle of the plot (the empty inside of a loop).
+    Centre,
+    /// Bottom middle.
+    BottomCentre,
 }
 
 const PANEL_W: f64 = 640.0;
@@ -695,12 +709,17 @@ impl Chart {
                         .max()
                         .unwrap_or(0) as f64
                 + 28.0;
-            let lx = MARGIN_L + pw - lw - 6.0;
-            let ly = MARGIN_T + 6.0;
+            let lh = 8.0 + 16.0 * entries.len() as f64;
+            let (lx, ly) = match self.legend {
+                LegendPosition::TopRight => (MARGIN_L + pw - lw - 6.0, MARGIN_T + 6.0),
+                LegendPosition::Centre => (MARGIN_L + (pw - lw) / 2.0, MARGIN_T + (ph - lh) / 2.0),
+                LegendPosition::BottomCentre => {
+                    (MARGIN_L + (pw - lw) / 2.0, MARGIN_T + ph - lh - 6.0)
+                }
+            };
             let _ = writeln!(
                 s,
-                r##"<rect x="{lx:.1}" y="{ly:.1}" width="{lw:.1}" height="{:.1}" fill="white" opacity="0.85" stroke="#999"/>"##,
-                8.0 + 16.0 * entries.len() as f64
+                r##"<rect x="{lx:.1}" y="{ly:.1}" width="{lw:.1}" height="{lh:.1}" fill="white" opacity="0.85" stroke="#999"/>"##
             );
             for (i, (label, colour, band)) in entries.iter().enumerate() {
                 let y = ly + 14.0 + 16.0 * i as f64;
@@ -893,16 +912,15 @@ pub fn trajectories_svg(runs: &[PlotRun<'_>], course: &[[f64; 2]]) -> String {
                 .collect(),
         ));
     }
-    let mut chart = Chart {
+    let chart = Chart {
         title: "Trajectories on the test course (test terrain)".into(),
         x_label: "x (m)".into(),
         y_label: "y (m)".into(),
         series,
         equal_aspect: true,
+        legend: LegendPosition::Centre,
         ..Chart::default()
     };
-    // The legend sits inside the plot: leave it the loop's empty middle.
-    chart.y_range = None;
     chart_grid(&[chart], 1)
 }
 
@@ -936,6 +954,7 @@ pub fn lateral_svg(runs: &[PlotRun<'_>], limit: f64) -> String {
             (limit, "#555555".into(), format!("limit ±{limit} m")),
             (-limit, "#555555".into(), String::new()),
         ],
+        legend: LegendPosition::BottomCentre,
         ..Chart::default()
     };
     chart_grid(&[chart], 1)
@@ -964,6 +983,7 @@ pub fn speed_svg(runs: &[PlotRun<'_>]) -> String {
         x_label: "time (s)".into(),
         y_label: "ω (rad/s)".into(),
         series: time_series(runs, |x, _| x.state.twist.omega),
+        legend: LegendPosition::Centre,
         ..Chart::default()
     };
     let speed = Chart {
@@ -971,6 +991,7 @@ pub fn speed_svg(runs: &[PlotRun<'_>]) -> String {
         x_label: "time (s)".into(),
         y_label: "v (m/s)".into(),
         series,
+        legend: LegendPosition::BottomCentre,
         ..Chart::default()
     };
     chart_grid(&[speed, turn], 1)
@@ -991,11 +1012,12 @@ pub fn posterior_svg(run: &PlotRun<'_>, threshold: f64) -> String {
                 .collect(),
         ));
     }
+    let active_label = format!("active model (0 = {})", run.candidates.join(", 1 = "));
     series.push(Series {
         dashed: true,
         width: 1.0,
         ..Series::new(
-            "active model (0 = first, 1 = second)",
+            active_label,
             "#000000",
             run.records
                 .iter()
@@ -1017,7 +1039,8 @@ pub fn posterior_svg(run: &PlotRun<'_>, threshold: f64) -> String {
         y_label: "probability".into(),
         series,
         bands,
-        y_range: Some((-0.05, 1.05)),
+        // Headroom above 1 for the legend.
+        y_range: Some((-0.05, 1.45)),
         ..Chart::default()
     };
     chart_grid(&[chart], 1)
@@ -1108,8 +1131,12 @@ pub fn training_svg(history: &[EpochReport]) -> String {
                 (NetworkRole::Inverse, infeat::Channel::Speed) => "m/s",
                 (NetworkRole::Inverse, infeat::Channel::TurnRate) => "rad/s",
             };
+            let channel = match ch {
+                infeat::Channel::Speed => "speed",
+                infeat::Channel::TurnRate => "turn rate",
+            };
             charts.push(Chart {
-                title: format!("{role} model, {ch:?} channel"),
+                title: format!("{role} model, {channel} channel"),
                 x_label: "epoch".into(),
                 y_label: format!("mean |error| ({unit})"),
                 series: vec![
@@ -1167,9 +1194,12 @@ pub fn accuracy_table(accuracy: &ModelAccuracy) -> String {
     .enumerate()
     {
         let rows = [
-            ("forward `|f(v,ω,u) − ξ'|`", &ch.forward),
-            ("inverse `|f⁻¹(v,ω,ξ'^f) − u|`", &ch.inverse),
-            ("round trip `|f(f⁻¹(ξ'^f)) − ξ'^f|`", &ch.round_trip),
+            ("forward: f(v, ω, u) against ξ'", &ch.forward),
+            ("inverse: f⁻¹(v, ω, ξ'^f) against u", &ch.inverse),
+            (
+                "round trip: f(v, ω, f⁻¹(v, ω, ξ'^f)) against ξ'^f",
+                &ch.round_trip,
+            ),
         ];
         for (k, (label, p)) in rows.into_iter().enumerate() {
             let _ = writeln!(
@@ -1182,7 +1212,7 @@ pub fn accuracy_table(accuracy: &ModelAccuracy) -> String {
         }
         let _ = writeln!(
             s,
-            "| {name} | best constant predictor `|ξ' − median ξ'|` (scale) | {} | – | {} |",
+            "| {name} | for scale: the best constant, median(ξ') against ξ' | {} | – | {} |",
             pct(&ch.constant_predictor),
             units[0]
         );
@@ -1228,12 +1258,15 @@ pub fn comparison_table(runs: &[RunSummary]) -> String {
     s
 }
 
+/// A named figure of a run.
+type Metric = (&'static str, fn(&RunSummary) -> f64);
+
 /// The paper's qualitative findings checked on `runs`, one Markdown bullet
 /// per finding with the numbers behind it.
 pub fn findings(runs: &[RunSummary], mm_learned_share: Option<f64>) -> String {
     let get = |name: &str| runs.iter().find(|r| r.variant == name);
     let mut s = String::new();
-    let metrics: [(&str, fn(&RunSummary) -> f64); 3] = [
+    let metrics: [Metric; 3] = [
         ("lateral RMS", |r| r.lateral_rms_m),
         ("mean step cost", |r| r.step_cost_mean),
         ("cumulative cost", |r| r.cumulative_cost),
@@ -1313,6 +1346,97 @@ pub fn findings(runs: &[RunSummary], mm_learned_share: Option<f64>) -> String {
     s
 }
 
+/// Mean and range of one figure over seeds, as `mean (min–max)`.
+fn spread(values: &[f64], digits: usize) -> String {
+    let finite: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if finite.is_empty() {
+        return "n/a".into();
+    }
+    let mean = finite.iter().sum::<f64>() / finite.len() as f64;
+    let lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    format!("{mean:.digits$} ({lo:.digits$}–{hi:.digits$})")
+}
+
+/// The comparison over several plant seeds: `per_seed[s]` holds every
+/// variant's summary of seed `s`. A table of means and ranges, and in how
+/// many seeds each of the paper's comparisons holds.
+pub fn seeds_section(per_seed: &[Vec<RunSummary>]) -> String {
+    let n = per_seed.len();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| variant | completed | time (s) | lateral RMS (m) | lateral max (m) | step cost mean | cumulative cost | violations | M-RMSE v (m/s) | M-RMSZ v |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
+    let variants: Vec<String> = per_seed
+        .first()
+        .map(|r| r.iter().map(|x| x.variant.clone()).collect())
+        .unwrap_or_default();
+    for v in &variants {
+        let of: Vec<&RunSummary> = per_seed
+            .iter()
+            .filter_map(|runs| runs.iter().find(|r| &r.variant == v))
+            .collect();
+        let col = |f: fn(&RunSummary) -> f64, d: usize| {
+            spread(&of.iter().map(|r| f(r)).collect::<Vec<_>>(), d)
+        };
+        let _ = writeln!(
+            s,
+            "| {v} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            of.iter().filter(|r| r.completed).count(),
+            of.len(),
+            col(|r| r.time_s, 1),
+            col(|r| r.lateral_rms_m, 3),
+            col(|r| r.lateral_max_m, 3),
+            col(|r| r.step_cost_mean, 3),
+            col(|r| r.cumulative_cost, 1),
+            col(|r| r.constraint_violations as f64, 1),
+            col(|r| r.m_rmse_v, 4),
+            col(|r| r.m_rmsz_v, 2),
+        );
+    }
+    let count = |pred: &dyn Fn(&[RunSummary]) -> Option<bool>| {
+        per_seed
+            .iter()
+            .filter(|runs| pred(runs) == Some(true))
+            .count()
+    };
+    let get = |runs: &[RunSummary], name: &str| runs.iter().find(|r| r.variant == name).cloned();
+    let better = |a: &str, b: &str| {
+        let (a, b) = (a.to_owned(), b.to_owned());
+        move |runs: &[RunSummary]| {
+            let (x, y) = (get(runs, &a)?, get(runs, &b)?);
+            Some(
+                x.lateral_rms_m < y.lateral_rms_m
+                    && x.step_cost_mean < y.step_cost_mean
+                    && x.cumulative_cost < y.cumulative_cost,
+            )
+        }
+    };
+    let _ = writeln!(
+        s,
+        "\nIn how many of the {n} seeds each comparison holds (\"beats\" = lower lateral RMS, mean step cost and cumulative cost, all three):\n"
+    );
+    for (a, b) in [
+        ("DNN", "BLR"),
+        ("BLR-DNN", "BLR"),
+        ("MM", "BLR"),
+        ("BLR-DNN", "DNN"),
+    ] {
+        let _ = writeln!(s, "* {a} beats {b}: {}/{n}", count(&better(a, b)));
+    }
+    let close = |runs: &[RunSummary]| {
+        let (m, b) = (get(runs, "MM")?, get(runs, "BLR-DNN")?);
+        Some(((m.cumulative_cost - b.cumulative_cost) / b.cumulative_cost).abs() <= 0.15)
+    };
+    let _ = writeln!(
+        s,
+        "* MM's cumulative cost within ±15 % of BLR-DNN's: {}/{n}",
+        count(&close)
+    );
+    s
+}
+
 /// Everything `report.md` says.
 #[derive(Debug, Clone)]
 pub struct ReportInput<'a> {
@@ -1326,6 +1450,9 @@ pub struct ReportInput<'a> {
     pub runs: &'a [RunSummary],
     /// Share of MM's samples with the learned candidate active.
     pub mm_learned_share: Option<f64>,
+    /// Every variant's summary per plant seed (the first is the headline
+    /// run); shown when there is more than one seed.
+    pub per_seed: &'a [Vec<RunSummary>],
     /// Further observations, as Markdown paragraphs.
     pub notes: Vec<String>,
     /// Files written, relative to the report.
@@ -1388,7 +1515,17 @@ pub fn report_markdown(input: &ReportInput<'_>) -> String {
          * **step time**: wall time of one `Controller::step` (BLR update, selection, SMPC with \
          3 re-linearisations, inverse) in `f64` on this host, nearest-rank percentiles.\n\n",
     );
-    s.push_str("## Does it reproduce the paper's findings?\n\n");
+    if input.per_seed.len() > 1 {
+        let _ = write!(
+            s,
+            "### Over {} plant seeds\n\nThe same comparison with the plant's process and sensor noise drawn from {} seeds (the first is the run above; the paper shows three runs per variant): mean (min–max).\n\n",
+            input.per_seed.len(),
+            input.per_seed.len()
+        );
+        s.push_str(&seeds_section(input.per_seed));
+        s.push('\n');
+    }
+    s.push_str("## Does it reproduce the paper's findings?\n\nOn the headline run:\n\n");
     s.push_str(&findings(input.runs, input.mm_learned_share));
     for n in &input.notes {
         let _ = write!(s, "\n{n}\n");
