@@ -14,7 +14,14 @@
 //! Every candidate's online model starts from the batch fit to the training
 //! data (Sec. V: "initial values for the linear model parameters are
 //! calculated using the dataset used to train the input-feature model
-//! pairs").
+//! pairs"), its confidence cut to the memory of the online model's
+//! forgetting ([`temper`]): the raw posterior of 25 000 samples would take
+//! about 55 s of driving before new data moved it.
+//!
+//! [`run`] logs per step the true and measured state, the controller's
+//! report, its wall time, the plan's predicted means and variances of both
+//! channels (for the paper's M-RMSE/M-RMSZ, eq. 26), the model posterior and
+//! the active candidate's online weights ([`StepRecord`]).
 
 use std::time::Instant;
 
