@@ -191,15 +191,11 @@ proptest! {
     }
 }
 
-/// The MCU build's controller fits its memory budget: 256 kB, a size
-/// budget in the spirit of `cargo size` checks, so growth is noticed.
-#[test]
-fn paper_controller_fits_its_memory_budget() {
-    use infeat::controller::{PAPER_CONTROLLER_F32_BYTES, PAPER_CONTROLLER_F64_BYTES};
-    println!("PaperController<_, 2>: f32 {PAPER_CONTROLLER_F32_BYTES} B, f64 {PAPER_CONTROLLER_F64_BYTES} B");
-    assert!(
-        PAPER_CONTROLLER_F32_BYTES <= 256 * 1024,
-        "f32 controller is {PAPER_CONTROLLER_F32_BYTES} B"
-    );
-    assert!(PAPER_CONTROLLER_F64_BYTES <= 2 * PAPER_CONTROLLER_F32_BYTES + 4096);
-}
+// The MCU build's controller fits its memory budget: 256 kB, a size budget
+// in the spirit of `cargo size` checks, so growth is noticed. Checked when
+// this file compiles.
+const _: () = assert!(infeat::controller::PAPER_CONTROLLER_F32_BYTES <= 256 * 1024);
+const _: () = assert!(
+    infeat::controller::PAPER_CONTROLLER_F64_BYTES
+        <= 2 * infeat::controller::PAPER_CONTROLLER_F32_BYTES + 4096
+);
