@@ -135,9 +135,36 @@ impl<T: Scalar> Unicycle<T> {
     /// `Q` holds the channels' one-step predictive variances of `ξ'`
     /// (`noise = [var v', var ω']`) scaled by `dt²`.
     pub fn propagate_covariance(&self, s: &State<T>, cov: &mut StateCovariance<T>, noise: [T; 2]) {
-        let a = self.state_jacobian(s);
-        *cov = a * *cov * a.transpose();
-        let dt2 = self.dt * self.dt;
+        // `A` is the identity but for seven entries (see `state_jacobian`),
+        // so `A Σ Aᵀ` is written out: a sixth of the flops of two dense
+        // 5×5 products, and this runs 3·H times per sample.
+        let dt = self.dt;
+        let (c, sn) = (cos(s.pose.theta), sin(s.pose.theta));
+        let v = s.twist.v;
+        let (a02, a03, a12, a13) = (-dt * v * sn, dt * c, dt * v * c, dt * sn);
+        let (av, aw) = (
+            self.channels[0].discrete(dt).0,
+            self.channels[1].discrete(dt).0,
+        );
+        // B = A Σ, row by row.
+        let mut b = [[T::ZERO; STATE_DIM]; STATE_DIM];
+        for j in 0..STATE_DIM {
+            let col = |i: usize| cov[(i, j)];
+            b[0][j] = col(0) + a02 * col(2) + a03 * col(3);
+            b[1][j] = col(1) + a12 * col(2) + a13 * col(3);
+            b[2][j] = col(2) + dt * col(4);
+            b[3][j] = av * col(3);
+            b[4][j] = aw * col(4);
+        }
+        // Σ' = B Aᵀ, column by column.
+        for (i, row) in b.iter().enumerate() {
+            cov[(i, 0)] = row[0] + a02 * row[2] + a03 * row[3];
+            cov[(i, 1)] = row[1] + a12 * row[2] + a13 * row[3];
+            cov[(i, 2)] = row[2] + dt * row[4];
+            cov[(i, 3)] = av * row[3];
+            cov[(i, 4)] = aw * row[4];
+        }
+        let dt2 = dt * dt;
         cov[(3, 3)] += dt2 * noise[0];
         cov[(4, 4)] += dt2 * noise[1];
         // Rounding makes `A Σ Aᵀ` drift off symmetry over a long horizon.
@@ -168,5 +195,43 @@ pub fn state_from_vector<T: Scalar>(v: &SVector<T, STATE_DIM>) -> State<T> {
             v: v[3],
             omega: v[4],
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn written_out_propagation_equals_the_dense_products() {
+        let m = Unicycle {
+            dt: 0.1,
+            channels: [ChannelLinear::new(1.7, -1.2), ChannelLinear::new(2.5, -3.1)],
+        };
+        let s = State {
+            pose: Pose {
+                x: 1.0,
+                y: -2.0,
+                theta: 0.7,
+            },
+            twist: Twist {
+                v: 1.3,
+                omega: -0.4,
+            },
+        };
+        let l = SMatrix::<f64, 5, 5>::from_fn(|r, c| {
+            if c <= r {
+                0.1 * (1 + r + 2 * c) as f64
+            } else {
+                0.0
+            }
+        });
+        let mut cov = l * l.transpose();
+        let a = m.state_jacobian(&s);
+        let mut dense = a * cov * a.transpose();
+        dense[(3, 3)] += 0.01 * 0.3;
+        dense[(4, 4)] += 0.01 * 0.2;
+        m.propagate_covariance(&s, &mut cov, [0.3, 0.2]);
+        assert!((dense - cov).amax() < 1e-14, "{}", (dense - cov).amax());
     }
 }

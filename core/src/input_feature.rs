@@ -405,8 +405,10 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
             let mut u = guess;
             let steps = self.refinement.max_iterations.min(FAST_NEWTON_STEPS);
             for iterations in 0..=steps {
-                let (f_u, slope) = self.feature_and_slope(xi, u);
-                let g = f_u - feature;
+                // A Newton iterate usually lands exactly (one linear piece),
+                // so check it with a plain forward pass and pay for the
+                // slope only when another step is needed.
+                let g = self.feature(xi, u) - feature;
                 if !g.finite() {
                     break;
                 }
@@ -419,8 +421,18 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
                         status: InversionStatus::Converged,
                     };
                 }
+                if iterations == steps {
+                    break;
+                }
+                // The slope from a difference quotient over 1e-4 of the
+                // command range: exact within one linear piece of a ReLU
+                // network and a third of the reverse-mode gradient's cost. A
+                // kink inside the step only costs another iteration.
+                let h = T::of(1e-4) * (limits.hi - limits.lo);
+                let u2 = if u + h <= limits.hi { u + h } else { u - h };
+                let slope = (self.feature(xi, u2) - feature - g) / (u2 - u);
                 let next = u - g / slope;
-                if iterations == steps || !next.finite() || !limits.contains(next) {
+                if !next.finite() || !limits.contains(next) {
                     break;
                 }
                 u = next;

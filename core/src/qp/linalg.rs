@@ -71,26 +71,57 @@ pub(crate) fn cholesky<T: Scalar>(
         l[col + j..col + n].copy_from_slice(&h[col + j..col + n]);
         l[col + j] += shift;
     }
-    for k in 0..n {
-        let ck = k * ld;
-        let d = l[ck + k];
-        if !above(d, pivot_min) {
-            return Err(());
+    // Right-looking, two columns at a time: the trailing update then reads
+    // and writes each target column once per pair instead of once per
+    // column, which is what bounds this loop (memory traffic, not flops).
+    let mut k = 0;
+    while k < n {
+        pivot_column(l, k, n, ld, pivot_min)?;
+        if k + 1 == n {
+            break;
         }
-        let s = sqrt(d);
-        l[ck + k] = s;
-        let inv = T::ONE / s;
-        for v in &mut l[ck + k + 1..ck + n] {
-            *v *= inv;
+        // Column k+1 first takes column k's update alone, then pivots.
+        let (ck, ck1) = (k * ld, (k + 1) * ld);
+        {
+            let (left, right) = l.split_at_mut(ck1);
+            let f = left[ck + k + 1];
+            axpy(-f, &left[ck + k + 1..ck + n], &mut right[k + 1..n]);
         }
-        for j in k + 1..n {
+        pivot_column(l, k + 1, n, ld, pivot_min)?;
+        for j in k + 2..n {
             let cj = j * ld;
             let (left, right) = l.split_at_mut(cj);
-            let f = left[ck + j];
-            if f != T::ZERO {
-                axpy(-f, &left[ck + j..ck + n], &mut right[j..n]);
+            let (f0, f1) = (left[ck + j], left[ck1 + j]);
+            let (c0, c1) = (&left[ck + j..ck + n], &left[ck1 + j..ck1 + n]);
+            for ((y, &a), &b) in right[j..n].iter_mut().zip(c0).zip(c1) {
+                *y -= f0 * a + f1 * b;
             }
         }
+        k += 2;
+    }
+    Ok(())
+}
+
+/// Takes the square root of pivot `k` (already updated by every earlier
+/// column) and scales the rest of column `k` by it.
+#[inline(always)]
+fn pivot_column<T: Scalar>(
+    l: &mut [T],
+    k: usize,
+    n: usize,
+    ld: usize,
+    pivot_min: T,
+) -> Result<(), ()> {
+    let ck = k * ld;
+    let d = l[ck + k];
+    if !above(d, pivot_min) {
+        return Err(());
+    }
+    let s = sqrt(d);
+    l[ck + k] = s;
+    let inv = T::ONE / s;
+    for v in &mut l[ck + k + 1..ck + n] {
+        *v *= inv;
     }
     Ok(())
 }
