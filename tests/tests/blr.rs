@@ -4,6 +4,7 @@
 
 use infeat::blr::{BlrError, Forgetting, GuardActivity, Guards, NigPrior, RecursiveBlr};
 use infeat::scalar::lgamma;
+use infeat_tests::Rng;
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 use proptest::prelude::*;
 
@@ -14,23 +15,6 @@ fn close(x: f64, y: f64, tol: f64) -> bool {
 
 fn assert_close(x: f64, y: f64, tol: f64, what: &str) {
     assert!(close(x, y, tol), "{what}: {x} vs {y} (tol {tol})");
-}
-
-/// SplitMix64: a deterministic stream for the long runs (no proptest there).
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `[-1, 1)`.
-    fn symmetric(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
 }
 
 /// Exponentially weighted batch posterior, computed here from its definition:
@@ -421,7 +405,7 @@ fn from_batch_rejects_empty_and_non_finite_batches() {
 #[test]
 fn f32_agrees_with_f64() {
     let prior = NigPrior::isotropic(Vector2::new(0.5, 0.0), 4.0, 2.0, 0.05).expect("prior");
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     let mut stream = |n: usize| -> Vec<(Vector2<f64>, f64)> {
         (0..n)
             .map(|_| {
@@ -627,7 +611,7 @@ fn million_updates<T: infeat::Scalar>() {
     )
     .expect("prior");
     let mut blr = RecursiveBlr::new(prior, Forgetting::default()).expect("blr");
-    let mut rng = Rng(42);
+    let mut rng = Rng::new(42);
     let phase_length = 250_000;
     let phases: [(&str, Forgetting<T>); 4] = [
         ("random excitation", Forgetting::default()),

@@ -8,28 +8,8 @@ use infeat::input_feature::{
 };
 use infeat::mlp::{FeatureMlp, Standardisation};
 use infeat::{Interval, Twist};
+use infeat_tests::Rng;
 use proptest::prelude::*;
-
-/// splitmix64.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `[-1, 1)`.
-    fn sym(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-    /// Uniform in `[0, 1)`.
-    fn unit(&mut self) -> f64 {
-        0.5 * (self.sym() + 1.0)
-    }
-}
 
 const WIDTH: usize = 20;
 
@@ -39,42 +19,50 @@ const WIDTH: usize = 20;
 /// carries `u` straight through, so the map is strictly monotone. The other
 /// units switch on and off, so `f` has kinks in `u`, `v` and `ω`.
 fn monotone_forward(seed: u64, increasing: bool) -> FeatureMlp<f64> {
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut p = Vec::with_capacity(941);
     for r in 0..WIDTH {
         if r == 0 {
             p.extend([0.0, 0.0, 1.0]);
         } else {
-            p.extend([rng.sym(), rng.sym(), 1.5 * rng.unit()]);
+            p.extend([rng.symmetric(), rng.symmetric(), 1.5 * rng.uniform()]);
         }
     }
-    p.extend((0..WIDTH).map(|r| if r == 0 { 20.0 } else { rng.sym() }));
+    p.extend((0..WIDTH).map(|r| if r == 0 { 20.0 } else { rng.symmetric() }));
     for _ in 0..2 {
         for r in 0..WIDTH {
             for c in 0..WIDTH {
                 p.push(if r == 0 {
                     f64::from(u8::from(c == 0))
                 } else {
-                    0.4 * rng.unit()
+                    0.4 * rng.uniform()
                 });
             }
         }
-        p.extend((0..WIDTH).map(|r| if r == 0 { 0.0 } else { 2.0 * rng.sym() }));
+        p.extend((0..WIDTH).map(|r| if r == 0 { 0.0 } else { 2.0 * rng.symmetric() }));
     }
     let sign = if increasing { 1.0 } else { -1.0 };
     p.extend((0..WIDTH).map(|c| {
         sign * if c == 0 {
-            0.05 + 0.3 * rng.unit()
+            0.05 + 0.3 * rng.uniform()
         } else {
-            0.3 * rng.unit()
+            0.3 * rng.uniform()
         }
     }));
-    p.push(rng.sym());
+    p.push(rng.symmetric());
     let scaling = Standardisation::new(
-        [0.3 * rng.sym(), 0.2 * rng.sym(), 0.3 * rng.sym()],
-        [0.5 + rng.unit(), 0.3 + rng.unit(), 0.5 + 1.5 * rng.unit()],
-        rng.sym(),
-        0.3 + 1.5 * rng.unit(),
+        [
+            0.3 * rng.symmetric(),
+            0.2 * rng.symmetric(),
+            0.3 * rng.symmetric(),
+        ],
+        [
+            0.5 + rng.uniform(),
+            0.3 + rng.uniform(),
+            0.5 + 1.5 * rng.uniform(),
+        ],
+        rng.symmetric(),
+        0.3 + 1.5 * rng.uniform(),
     )
     .expect("valid scaling");
     FeatureMlp::from_params(&p, scaling).expect("finite params")
@@ -82,8 +70,8 @@ fn monotone_forward(seed: u64, increasing: bool) -> FeatureMlp<f64> {
 
 /// An unrelated random network: a poor initial guess for the inverse.
 fn random_inverse(seed: u64) -> FeatureMlp<f64> {
-    let mut rng = Rng(seed ^ 0xA5A5_A5A5);
-    let p: Vec<f64> = (0..941).map(|_| 0.4 * rng.sym()).collect();
+    let mut rng = Rng::new(seed ^ 0xA5A5_A5A5);
+    let p: Vec<f64> = (0..941).map(|_| 0.4 * rng.symmetric()).collect();
     FeatureMlp::from_params(&p, Standardisation::identity()).expect("finite params")
 }
 
@@ -299,18 +287,19 @@ fn default_refinement_converges_from_a_secant_guess() {
     let mut converged = 0;
     let mut iterations = 0u32;
     let cases = 300u64;
-    let mut rng = Rng(99);
+    let mut rng = Rng::new(99);
     for seed in 0..cases {
         let forward = monotone_forward(seed, seed % 2 == 0);
-        let lim = Interval::new(-0.2 - 2.0 * rng.unit(), 0.2 + 2.0 * rng.unit()).expect("ordered");
+        let lim =
+            Interval::new(-0.2 - 2.0 * rng.uniform(), 0.2 + 2.0 * rng.uniform()).expect("ordered");
         let inverse = secant_inverse(&forward, &lim);
         let m = LearnedFeature::new(forward, inverse, Refinement::default());
         let xi = Twist {
-            v: 0.5 * rng.sym(),
-            omega: 0.3 * rng.sym(),
+            v: 0.5 * rng.symmetric(),
+            omega: 0.3 * rng.symmetric(),
         };
         let r = m.reachable(&xi, &lim);
-        let a = r.lo + rng.unit() * (r.hi - r.lo);
+        let a = r.lo + rng.uniform() * (r.hi - r.lo);
         let inv = m.command(&xi, a, &lim);
         assert!(lim.contains(inv.command));
         assert!(inv.iterations <= 8);

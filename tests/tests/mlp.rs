@@ -2,24 +2,8 @@
 //! with plain loops over the documented parameter order.
 
 use infeat::mlp::{FeatureMlp, Mlp, MlpError, Standardisation};
+use infeat_tests::Rng;
 use proptest::prelude::*;
-
-/// splitmix64: a deterministic parameter stream from a proptest seed.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `[-1, 1)`.
-    fn sym(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-}
 
 /// Layer sizes `(out, in)` in order, as the module docs list them.
 fn layer_shapes(inputs: usize, width: usize, inner: usize) -> Vec<(usize, usize)> {
@@ -31,12 +15,12 @@ fn layer_shapes(inputs: usize, width: usize, inner: usize) -> Vec<(usize, usize)
 
 /// Random parameters with moderate weights: uniform `±gain / sqrt(fan_in)`.
 fn random_params(seed: u64, inputs: usize, width: usize, inner: usize, gain: f64) -> Vec<f64> {
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut p = Vec::new();
     for (out, fan_in) in layer_shapes(inputs, width, inner) {
         let scale = gain / (fan_in as f64).sqrt();
-        p.extend((0..out * fan_in).map(|_| scale * rng.sym()));
-        p.extend((0..out).map(|_| 0.5 * rng.sym()));
+        p.extend((0..out * fan_in).map(|_| scale * rng.symmetric()));
+        p.extend((0..out).map(|_| 0.5 * rng.symmetric()));
     }
     p
 }
@@ -49,12 +33,14 @@ struct Scaling {
 }
 
 fn random_scaling(seed: u64, inputs: usize) -> Scaling {
-    let mut rng = Rng(seed ^ 0x5555);
+    let mut rng = Rng::new(seed ^ 0x5555);
     Scaling {
-        in_mean: (0..inputs).map(|_| rng.sym()).collect(),
-        in_std: (0..inputs).map(|_| 0.2 + 1.8 * rng.sym().abs()).collect(),
-        out_mean: 2.0 * rng.sym(),
-        out_std: 0.2 + 2.0 * rng.sym().abs(),
+        in_mean: (0..inputs).map(|_| rng.symmetric()).collect(),
+        in_std: (0..inputs)
+            .map(|_| 0.2 + 1.8 * rng.symmetric().abs())
+            .collect(),
+        out_mean: 2.0 * rng.symmetric(),
+        out_std: 0.2 + 2.0 * rng.symmetric().abs(),
     }
 }
 
