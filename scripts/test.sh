@@ -43,6 +43,9 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "host tests"
 cargo test --workspace
 
+step "docs build without broken links"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
+
 step "core builds for thumbv7em-none-eabihf without std or alloc"
 if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
     cargo build -p infeat --no-default-features --target thumbv7em-none-eabihf

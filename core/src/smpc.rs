@@ -17,7 +17,7 @@
 //!   jerk of `ξ` by finite differences, with a terminal weight on the last
 //!   step. No term penalises the feature itself, so every candidate model
 //!   sees the same cost;
-//! * contouring control (the paper's ref. [36]): each horizon step's
+//! * contouring control (the paper's ref. \[36\]): each horizon step's
 //!   reference point is the projection of the *planned* position onto the
 //!   path, searched forward from the previous step's, so the reference
 //!   advances with the planned progress, not with the clock;
