@@ -52,9 +52,9 @@
 //!         switched = Some(s);
 //!     }
 //! }
-//! let switch = switched.expect("evaluated after 20 samples");
-//! assert_eq!((switch.from, switch.to, selector.active()), (0, 1, 1));
-//! assert!(switch.probability > 0.85);
+//! // Evaluated after 20 samples: model 1 explains the data far better.
+//! assert!(switched.is_some_and(|s| s.from == 0 && s.to == 1 && s.probability > 0.85));
+//! assert_eq!(selector.active(), 1);
 //! # Ok::<(), infeat::model_selection::SelectorError>(())
 //! ```
 
