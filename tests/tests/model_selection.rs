@@ -3,28 +3,8 @@
 //! between equally good models, honours the dead band, survives NaN.
 
 use infeat::model_selection::{ModelSelector, SelectorConfig, SelectorError, Switch};
+use infeat_tests::Rng;
 use proptest::prelude::*;
-
-/// SplitMix64 with a Box-Muller normal, deterministic.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `(0, 1]`.
-    fn unit(&mut self) -> f64 {
-        ((self.next_u64() >> 11) + 1) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u, v) = (self.unit(), self.unit());
-        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
-    }
-}
 
 fn gaussian_log_pdf(y: f64, mean: f64, sd: f64) -> f64 {
     let z = (y - mean) / sd;
@@ -66,7 +46,7 @@ proptest! {
         let means = [0.0, 3.0, -3.0];
         let sds = [1.0, 1.0, 1.0];
         let mut selector = ModelSelector::<f64, 3, 20>::new(config(20, 0.1, initial)).expect("valid config");
-        let mut rng = Rng(seed);
+        let mut rng = Rng::new(seed);
         let mut switches = Vec::new();
         for _ in 0..20 {
             if let Some(s) = selector.observe(&sample(&mut rng, truth, &means, &sds)) {
@@ -118,7 +98,7 @@ proptest! {
 /// must not chatter between them.
 #[test]
 fn equally_good_models_do_not_chatter() {
-    let mut rng = Rng(3);
+    let mut rng = Rng::new(3);
     let mut selector = ModelSelector::<f64, 2, 20>::new(config(20, 0.1, 0)).expect("valid config");
     let mut switches = 0;
     for _ in 0..20_000 {
@@ -279,7 +259,7 @@ fn non_finite_log_likelihoods_count_as_very_unlikely() {
 
     // The better model still wins with NaN in under half of its window.
     let mut selector = ModelSelector::<f64, 2, 9>::new(config(9, 0.1, 0)).expect("valid config");
-    let mut rng = Rng(11);
+    let mut rng = Rng::new(11);
     let mut last = None;
     for n in 0..9 {
         let good = if n % 3 == 0 {
