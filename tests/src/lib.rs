@@ -1,6 +1,73 @@
 //! Shared helpers for the infeat test suite (the tests live in `tests/`).
 #![deny(missing_docs)]
 
+use proptest::test_runner::{Config as ProptestConfig, RngSeed};
+
+/// The seed every property test starts from in the gate, so that the test
+/// command draws the same cases on every machine and every run.
+pub const GATE_SEED: u64 = 0x1F3A_7C0D_E5B2_9641;
+
+/// The configuration of every property test: `cases` cases (the gate's
+/// size, chosen for speed) drawn from [`GATE_SEED`].
+///
+/// Two environment variables turn the gate into a bug hunt:
+///
+/// * `INFEAT_PROPTEST_SEED=random` draws a fresh seed per test, and
+///   `INFEAT_PROPTEST_SEED=N` (a `u64`) starts from `N`;
+/// * `INFEAT_PROPTEST_CASES=N` runs `N` cases per test instead, and
+///   `INFEAT_PROPTEST_CASES=xK` runs `K` times the gate's number.
+///
+/// The seed in use is printed to stderr, which the test harness shows for a
+/// failing test only, next to proptest's minimal failing input: rerun with
+/// `INFEAT_PROPTEST_SEED=<that seed>` to reproduce the failure.
+///
+/// # Panics
+///
+/// On an environment value that does not parse, so that a typo never
+/// silently runs the gate instead of the hunt.
+pub fn proptest_config(cases: u32) -> ProptestConfig {
+    let seed = match std::env::var("INFEAT_PROPTEST_SEED") {
+        Err(_) => GATE_SEED,
+        Ok(v) if v.eq_ignore_ascii_case("random") => random_seed(),
+        Ok(v) => v
+            .trim()
+            .parse()
+            .unwrap_or_else(|_| panic!("INFEAT_PROPTEST_SEED={v:?}: expected `random` or a u64")),
+    };
+    let cases = match std::env::var("INFEAT_PROPTEST_CASES") {
+        Err(_) => cases,
+        Ok(v) => parse_cases(&v, cases).unwrap_or_else(|| {
+            panic!("INFEAT_PROPTEST_CASES={v:?}: expected a count N or a multiplier xK")
+        }),
+    };
+    eprintln!(
+        "proptest: {cases} cases from seed {seed} (reproduce with INFEAT_PROPTEST_SEED={seed})"
+    );
+    ProptestConfig {
+        cases,
+        rng_seed: RngSeed::Fixed(seed),
+        ..ProptestConfig::default()
+    }
+}
+
+fn parse_cases(v: &str, gate: u32) -> Option<u32> {
+    let v = v.trim();
+    match v.strip_prefix(['x', 'X']) {
+        Some(k) => k.parse::<u32>().ok()?.checked_mul(gate),
+        None => v.parse().ok(),
+    }
+    .filter(|&n| n > 0)
+}
+
+/// A seed that differs between runs and between the tests of one run.
+fn random_seed() -> u64 {
+    use std::hash::{BuildHasher, RandomState};
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    RandomState::new().hash_one(nanos)
+}
+
 /// A small deterministic random source for Monte Carlo checks: SplitMix64
 /// with Box–Muller normals. Reproducible across platforms and runs, so a
 /// statistical test's outcome never depends on the machine.
@@ -59,7 +126,17 @@ impl Rng {
 
 #[cfg(test)]
 mod tests {
-    use super::Rng;
+    use super::{parse_cases, Rng};
+
+    #[test]
+    fn case_counts_parse_as_numbers_or_multipliers() {
+        assert_eq!(parse_cases("1000", 48), Some(1000));
+        assert_eq!(parse_cases("x10", 48), Some(480));
+        assert_eq!(parse_cases(" X2 ", 48), Some(96));
+        assert_eq!(parse_cases("0", 48), None);
+        assert_eq!(parse_cases("ten", 48), None);
+        assert_eq!(parse_cases("x", 48), None);
+    }
 
     #[test]
     fn normals_have_unit_variance() {

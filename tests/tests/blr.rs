@@ -129,7 +129,7 @@ fn assert_state_close(blr: &RecursiveBlr<f64, 3>, reference: &WeightedBatch, tol
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(96))]
+    #![proptest_config(infeat_tests::proptest_config(96))]
 
     #[test]
     fn recursive_equals_batch_without_forgetting(

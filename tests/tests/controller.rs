@@ -168,7 +168,7 @@ fn falls_back_to_the_plan_then_stops() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    #![proptest_config(infeat_tests::proptest_config(48))]
 
     /// Whatever is measured — far off the path, backwards, spinning, huge or
     /// non-finite — the command is inside the limits.

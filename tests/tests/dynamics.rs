@@ -34,7 +34,7 @@ fn state(x: [f64; 5]) -> State<f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(200))]
+    #![proptest_config(infeat_tests::proptest_config(200))]
 
     #[test]
     fn state_jacobian_matches_central_differences(

@@ -321,7 +321,7 @@ fn default_refinement_converges_from_a_secant_guess() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(infeat_tests::proptest_config(256))]
 
     #[test]
     fn round_trip_inside_the_reachable_set(

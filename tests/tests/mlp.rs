@@ -230,7 +230,7 @@ fn errors_display_and_are_std_errors() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(infeat_tests::proptest_config(256))]
 
     #[test]
     fn non_finite_parameters_are_rejected(index in 0usize..941, kind in 0u8..3, seed in any::<u64>()) {

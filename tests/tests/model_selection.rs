@@ -33,7 +33,7 @@ fn config<const M: usize>(period: u16, threshold: f64, initial: usize) -> Select
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(infeat_tests::proptest_config(64))]
 
     /// Whatever model is active, the one that generated the data takes over
     /// at the first evaluation (one period = one window here).

@@ -276,7 +276,7 @@ fn figure_eight_crossing_keeps_the_branch() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(infeat_tests::proptest_config(256))]
 
     #[test]
     fn figure_eight_local_projection_stays_in_window(
@@ -523,7 +523,7 @@ fn speed_brakes_ahead_of_a_corner() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(infeat_tests::proptest_config(256))]
 
     #[test]
     fn speed_reference_respects_every_bound(

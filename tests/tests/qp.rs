@@ -512,7 +512,7 @@ fn check_f64<const N: usize, const M: usize>(p: &Problem) -> Result<Outcome, Tes
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 400, .. ProptestConfig::default() })]
+    #![proptest_config(infeat_tests::proptest_config(400))]
 
     /// Small problems of every shape, in f64 and f32.
     #[test]
@@ -539,7 +539,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, .. ProptestConfig::default() })]
+    #![proptest_config(infeat_tests::proptest_config(48))]
 
     /// The SMPC's sizes: up to 60 variables and 240 rows, many of them
     /// tight at one point. f32 is only asked to return here (no panic, a
@@ -648,16 +648,7 @@ proptest! {
     fn warm_start_reaches_the_same_solution_in_no_more_iterations(
         seed in any::<u64>(), n in 1usize..=40, m in 0usize..=100,
     ) {
-        let p = random_problem(seed, n, m, MIXED);
-        let mut qp: Box<DenseQp<f64, 40, 100>> = Box::default();
-        load(&p, &mut qp);
-        let c = { let info = qp.solve(&cold()); outcome(&qp, info) };
-        prop_assert_eq!(c.status, QpStatus::Optimal);
-        let w = { let info = qp.solve(&QpSettings::default()); outcome(&qp, info) };
-        prop_assert_eq!(w.status, QpStatus::Optimal);
-        prop_assert!(w.iterations <= c.iterations, "warm {} cold {}", w.iterations, c.iterations);
-        let dx = c.x.iter().zip(&w.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        prop_assert!(dx <= 1e-9, "dx {}", dx);
+        warm_start_matches_cold(seed, n, m)?;
     }
 
     /// Data with a NaN anywhere gives NumericalFailure, never a panic.
@@ -682,6 +673,42 @@ proptest! {
         let o32 = solve_with::<f32, 10, 12>(&p);
         prop_assert_eq!(o32.status, QpStatus::NumericalFailure);
     }
+}
+
+/// The body of `warm_start_reaches_the_same_solution_in_no_more_iterations`.
+fn warm_start_matches_cold(seed: u64, n: usize, m: usize) -> Result<(), TestCaseError> {
+    let p = random_problem(seed, n, m, MIXED);
+    let mut qp: Box<DenseQp<f64, 40, 100>> = Box::default();
+    load(&p, &mut qp);
+    let c = {
+        let info = qp.solve(&cold());
+        outcome(&qp, info)
+    };
+    prop_assert_eq!(c.status, QpStatus::Optimal);
+    let w = {
+        let info = qp.solve(&QpSettings::default());
+        outcome(&qp, info)
+    };
+    prop_assert_eq!(w.status, QpStatus::Optimal);
+    prop_assert!(
+        w.iterations <= c.iterations,
+        "warm {} cold {}",
+        w.iterations,
+        c.iterations
+    );
+    let dx =
+        c.x.iter()
+            .zip(&w.x)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+    prop_assert!(dx <= 1e-9, "dx {}", dx);
+    Ok(())
+}
+
+/// The counterexample that failed CI once (`dx 1.69e-8` against `1e-9`).
+#[test]
+fn warm_start_regression_seed_6572697040831511955() {
+    warm_start_matches_cold(6572697040831511955, 14, 82).expect("warm start matches cold");
 }
 
 fn add_row(p: &mut Problem, row: &[f64], lo: f64, hi: f64, rho: f64) {

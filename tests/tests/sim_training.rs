@@ -558,7 +558,7 @@ fn sample_file_bytes() -> &'static [u8] {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(infeat_tests::proptest_config(64))]
 
     #[test]
     fn any_single_bit_flip_is_rejected(pos in 0usize..15_224, bit in 0u8..8) {

@@ -250,7 +250,7 @@ fn tightened_speed_constraint_holds_with_probability_one_minus_epsilon() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(24))]
+    #![proptest_config(infeat_tests::proptest_config(24))]
 
     /// The plan after the re-linearisations never costs more (true
     /// nonlinear cost, exact penalty included) than its warm start.
