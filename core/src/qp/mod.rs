@@ -76,8 +76,12 @@
 //! `M_W M_Wᵀ` has the squared condition number of the active constraints.
 //! In `f32` every working-set solve is therefore followed by one step of
 //! iterative refinement whose residual is formed from the rows of `M_W`
-//! (setting `refinement_steps`; also used in proximal rounds); in `f64`
-//! none is needed. Degenerate vertices (duplicate rows, more tight
+//! (setting `refinement_steps`; also used in proximal rounds). In `f64`
+//! the step is taken only where the working set's `L D Lᵀ` pivots spread
+//! by more than `ε^(-1/4)` (nearly dependent active constraints, multipliers
+//! far above the objective): there an unrefined solve lost up to 1e-8 in
+//! `x`, and a cold and a warm solve on the same working set disagreed by
+//! that much. Degenerate vertices (duplicate rows, more tight
 //! constraints than variables) are handled by a Harris two-pass ratio test
 //! in the dependent-constraint step, and by not acting on violations that do
 //! not stand out from the rounding noise of the dual ray (`ε Σ |z_k|` times
@@ -155,7 +159,7 @@ use core::fmt;
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::scalar::{powf, Scalar};
+use crate::scalar::{powf, sqrt, Scalar};
 
 /// Why [`DenseQp::set_dims`] refused the sizes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -233,7 +237,9 @@ pub struct QpSettings<T> {
     /// Iterative-refinement steps on each working-set solve. They cost
     /// `2 n |W|` flops each and matter where `M_W M_Wᵀ`, whose condition
     /// number is the square of the constraints', is solved in `f32`.
-    /// Default 1 in `f32`, 0 in `f64`.
+    /// Default 1 in `f32`, 0 in `f64`; whatever the setting, at least one
+    /// step is taken on a working set whose pivots spread by more than
+    /// `ε^(-1/4)` and in proximal rounds.
     pub refinement_steps: u8,
     /// Start from the working set of the previous solve (or the one set with
     /// [`DenseQp::set_working_set`]). Default `true`.
@@ -1019,6 +1025,25 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
     }
 
+    /// Whether the pivots `D` of the working set's `L D Lᵀ` spread by more
+    /// than `ε^(-1/4)`. The spread is a lower estimate of the condition of
+    /// `M_W M_Wᵀ`, and an unrefined `λ*` (hence `x`) carries an error of about
+    /// that condition times `ε`: beyond this spread that error passes
+    /// `ε^(3/4)` (f64 ≈ 2e-12), the accuracy the tolerances assume. Measured
+    /// on the counterexample of the warm-start property test
+    /// (`warm_start_regression_seed_6572697040831511955`): unrefined, cold and
+    /// warm solves on the same working set differed by 1.7e-8 in `x` and
+    /// 6e-8 relative in the objective; refined, by 4e-12.
+    fn pivots_spread(&self, k: usize) -> bool {
+        let (mut lo, mut hi) = (T::MAX, T::ZERO);
+        for d in &self.diag.as_slice()[..k] {
+            let d = d.abs();
+            lo = lo.min(d);
+            hi = hi.max(d);
+        }
+        k > 0 && lo < hi * sqrt(sqrt(T::EPSILON))
+    }
+
     /// One step of iterative refinement of `λ*`: the residual
     /// `-d - M_W (M_Wᵀ λ*)` is formed from the rows of `M_W` themselves, so
     /// it does not inherit the squared conditioning of `M_W M_Wᵀ`; it is
@@ -1397,8 +1422,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 self.lam_star[i] /= self.diag[i];
             }
             linalg::unit_backward_t(self.lt.as_slice(), self.lam_star.as_mut_slice(), k, N);
-            // H + δI with a small δ is ill-conditioned, hence M_W too.
-            let steps = if self.prox > T::ZERO {
+            // H + δI with a small δ is ill-conditioned, hence M_W too; and a
+            // working set whose pivots spread widely has lost the digits that
+            // `x` needs (the error of λ* grows with the pivot spread, which
+            // estimates the condition of M_W M_Wᵀ), so it is refined even in
+            // f64. The check is O(|W|); well-conditioned sets skip the step.
+            let steps = if self.prox > T::ZERO || self.pivots_spread(k) {
                 settings.refinement_steps.max(1)
             } else {
                 settings.refinement_steps
