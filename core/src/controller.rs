@@ -11,7 +11,8 @@
 //! 3. **SMPC** over the active model's input features ([`crate::smpc`]);
 //! 4. **inverse** — the first planned feature of each channel becomes a
 //!    command through the active model's inverse input-feature model;
-//! 5. **command limits** — the command is clamped into the limits.
+//! 5. **command limits** — the command is clamped into the limits and
+//!    into the per-sample step limit `command_step` around the last command.
 //!
 //! The paper's four variants are configurations of it:
 //!
@@ -22,9 +23,25 @@
 //! | BLR-DNN | one: learned pair, adapting |
 //! | MM | two: identity and learned pairs, both adapting, selected online |
 //!
-//! It always returns a command within limits: when the measurement is not
-//! finite or the SMPC fails, it follows the shifted previous plan, and when
-//! that runs out it ramps the command down to a controlled stop.
+//! It always returns a command within the limits that differs from the last
+//! one by at most `command_step` per channel. The SMPC knows that window:
+//! the feature bounds of stage `i` are the features reachable with commands
+//! within `(i + 1)·command_step` of the last command (and the limits),
+//! evaluated at the stage's linearisation point — the shifted previous
+//! plan's predicted velocity — since a learned feature's reachable interval
+//! moves with the speed.
+//!
+//! # Fallback chain
+//!
+//! A measurement is *missing* when it is not finite, or when it repeats the
+//! previous one exactly for `stale_after` samples in a row (a frozen sensor
+//! or estimator: real measurements are never identical to the bit). When
+//! the measurement is missing or the SMPC fails, the plan ages by one sample
+//! and the command comes from the step of the previous plan that belongs to
+//! now ([`StepMode::Fallback`] with the plan's age); once the plan no longer
+//! reaches the present (age `H`), the command ramps from the last command to
+//! zero at `stop_rate` ([`StepMode::Stopping`]). A missing measurement is
+//! never learned from, and the first transition after it is skipped.
 
 use nalgebra::SVector;
 
@@ -61,7 +78,16 @@ pub struct ControllerConfig<T, const M: usize> {
     /// Standard deviations of the measured `[x, y, θ, v, ω]`.
     pub measurement_std: [T; 5],
     /// Rates at which a controlled stop ramps `[v_cmd, ω_cmd]` to zero, per s.
+    /// `stop_rate · dt` must not exceed `command_step`.
     pub stop_rate: [T; 2],
+    /// Largest change of `[v_cmd, ω_cmd]` from one sample to the next: the
+    /// documented per-sample limit every command meets (`> 0`). Before the
+    /// first command, the measured `[v, ω]` (clamped into the limits) stands
+    /// for the last command.
+    pub command_step: [T; 2],
+    /// A finite measurement equal to the previous one for this many samples
+    /// in a row counts as missing (`≥ 1`).
+    pub stale_after: u8,
 }
 
 /// The command sent to the vehicle.
@@ -73,18 +99,32 @@ pub struct Command<T> {
     pub omega: T,
 }
 
-/// How the command of a step was made.
+/// How the command of a step was made: which plan it came from, and how
+/// old that plan is.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StepMode {
-    /// From this sample's SMPC plan.
+    /// From this sample's SMPC plan (age 0).
     Optimal,
-    /// From the previous plan, `n` samples old (the SMPC failed or the
-    /// measurement was not finite).
+    /// From step `n` of the plan made `n` samples ago (the SMPC failed or
+    /// the measurement was missing; see [`StepReport::measurement`] and
+    /// [`StepReport::smpc_error`]).
     Fallback(u8),
     /// Ramping down to a stop: no usable plan left.
     Stopping,
     /// The end of the path is reached: stopped there.
     Finished,
+}
+
+/// What the controller made of a sample's measurement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MeasurementStatus {
+    /// Finite and fresh: used.
+    Valid,
+    /// Not finite: treated as missing.
+    NotFinite,
+    /// Equal to the previous measurement for this many samples in a row
+    /// (at least [`ControllerConfig::stale_after`]): treated as missing.
+    Stale(u8),
 }
 
 /// Everything a step did, for logs and diagnostics.
@@ -94,6 +134,8 @@ pub struct StepReport<T> {
     pub command: Command<T>,
     /// How it was made.
     pub mode: StepMode,
+    /// Whether the measurement was used.
+    pub measurement: MeasurementStatus,
     /// Index of the active candidate after this step's selection.
     pub active: usize,
     /// A model switch made at this step.
@@ -139,11 +181,18 @@ pub struct Controller<
     selector: ModelSelector<T, M, W>,
     smpc: Smpc<T, H, Z, C>,
     path: Path<T, P>,
+    /// The last usable measurement and the command applied after it: the
+    /// start of the transition the online models learn next.
     previous: Option<Previous<T>>,
+    /// The last command sent, whatever the measurement was.
+    last_command: Option<[T; 2]>,
+    /// The last finite measurement and how many samples in a row repeated it.
+    last_measured: Option<State<T>>,
+    repeats: u8,
     previous_rate: [T; 2],
     progress: T,
-    /// Samples since the stored plan was made.
-    plan_age: u8,
+    /// Feature bounds per stage, `[speed, turn rate]`.
+    stage_bounds: [[Interval<T>; 2]; H],
     finished: bool,
 }
 
@@ -224,6 +273,24 @@ impl<
                 "stop rates must be finite and > 0",
             ));
         }
+        if !config
+            .command_step
+            .iter()
+            .all(|s| s.finite() && *s > T::ZERO)
+        {
+            return Err(ControllerError::InvalidConfig(
+                "command steps must be finite and > 0",
+            ));
+        }
+        let dt = config.smpc.dt;
+        if (0..2).any(|c| config.stop_rate[c] * dt > config.command_step[c]) {
+            return Err(ControllerError::InvalidConfig(
+                "the stop ramp (stop_rate * dt) must not exceed command_step",
+            ));
+        }
+        if config.stale_after == 0 {
+            return Err(ControllerError::InvalidConfig("stale_after must be >= 1"));
+        }
         let smpc = Smpc::new(config.smpc).map_err(ControllerError::Smpc)?;
         let selector =
             ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
@@ -234,9 +301,12 @@ impl<
             smpc,
             path,
             previous: None,
+            last_command: None,
+            last_measured: None,
+            repeats: 0,
             previous_rate: [T::ZERO; 2],
             progress: T::ZERO,
-            plan_age: 0,
+            stage_bounds: [[Interval::default(); 2]; H],
             finished: false,
         })
     }
@@ -292,6 +362,7 @@ impl<
         let mut report = StepReport {
             command: Command::default(),
             mode: StepMode::Stopping,
+            measurement: self.freshness(measured),
             active: self.selector.active(),
             switched: None,
             smpc: None,
@@ -302,9 +373,12 @@ impl<
             lateral_error: T::ZERO,
             log_likelihood: T::ZERO,
         };
-        if !measured.is_finite() {
+        if report.measurement != MeasurementStatus::Valid {
             report.smpc_error = Some(SmpcError::InvalidInput);
-            self.fallback(measured, &mut report);
+            // Nothing is learned across the gap.
+            self.previous = None;
+            self.smpc.skip_sample();
+            self.fallback(None, &mut report);
             return report;
         }
 
@@ -353,39 +427,98 @@ impl<
         }
         if self.finished {
             report.mode = StepMode::Finished;
-            self.stop(measured, &mut report);
+            self.stop(Some(measured), &mut report);
             return report;
         }
 
         // 3: SMPC over the active model's features.
-        let active = self.selector.active();
-        let limits = self.config.command_limits;
-        let cand = &self.candidates[active];
-        let bounds = [
-            cand.features[0].reachable(&measured.twist, &limits[0]),
-            cand.features[1].reachable(&measured.twist, &limits[1]),
-        ];
+        self.fill_stage_bounds(measured);
+        let cand = &self.candidates[self.selector.active()];
         let input = SmpcInput {
             state: *measured,
             covariance: self.measurement_covariance(),
             previous_rate: self.previous_rate,
             channels: [&cand.online[0], &cand.online[1]],
-            feature_bounds: bounds,
+            feature_bounds: self.stage_bounds[0],
+            stage_bounds: Some(&self.stage_bounds),
             progress: self.progress,
         };
         match self.smpc.solve_observed(&self.path, &input, on_qp) {
             Ok(info) => {
                 report.smpc = Some(info);
-                self.plan_age = 0;
                 report.mode = StepMode::Optimal;
-                self.command_from_plan(measured, &measured.twist, 0, &mut report);
+                self.command_from_plan(Some(measured), &measured.twist, 0, &mut report);
             }
             Err(e) => {
                 report.smpc_error = Some(e);
-                self.fallback(measured, &mut report);
+                self.fallback(Some(measured), &mut report);
             }
         }
         report
+    }
+
+    /// Whether `measured` is usable: finite, and not the same as the last
+    /// finite measurement for `stale_after` samples in a row.
+    fn freshness(&mut self, measured: &State<T>) -> MeasurementStatus {
+        if !measured.is_finite() {
+            return MeasurementStatus::NotFinite;
+        }
+        if self.last_measured == Some(*measured) {
+            self.repeats = self.repeats.saturating_add(1);
+        } else {
+            self.repeats = 0;
+            self.last_measured = Some(*measured);
+        }
+        if self.repeats >= self.config.stale_after {
+            MeasurementStatus::Stale(self.repeats)
+        } else {
+            MeasurementStatus::Valid
+        }
+    }
+
+    /// The last command, or before the first one the measured velocity
+    /// standing in for it (`None` without either).
+    fn last_command_or(&self, measured: Option<&State<T>>) -> Option<[T; 2]> {
+        let limits = &self.config.command_limits;
+        self.last_command.or_else(|| {
+            measured.map(|m| [limits[0].clamp(m.twist.v), limits[1].clamp(m.twist.omega)])
+        })
+    }
+
+    /// The commands allowed `samples` samples from now: the limits, within
+    /// `samples · command_step` of the last command.
+    fn command_window(&self, c: usize, last: Option<[T; 2]>, samples: usize) -> Interval<T> {
+        let limits = self.config.command_limits[c];
+        let Some(last) = last else {
+            return limits;
+        };
+        let reach = self.config.command_step[c] * T::of(samples as f64);
+        // `last` lies within the limits, so the window is never empty.
+        Interval {
+            lo: limits.lo.max(last[c] - reach),
+            hi: limits.hi.min(last[c] + reach),
+        }
+    }
+
+    /// The active candidate's reachable features at each stage: within the
+    /// stage's command window, at the velocity the shifted previous plan
+    /// predicts for the stage (the SMPC's linearisation point), or the
+    /// measured one where there is no plan.
+    fn fill_stage_bounds(&mut self, measured: &State<T>) {
+        let last = self.last_command_or(Some(measured));
+        let shift = usize::from(self.smpc.plan_age()) + 1;
+        let plan = self.smpc.plan().filter(|_| shift < H);
+        let cand = &self.candidates[self.selector.active()];
+        for i in 0..H {
+            let xi = match plan {
+                Some(p) if i > 0 => p.states[(shift + i - 1).min(H - 1)].twist,
+                _ => measured.twist,
+            };
+            for c in 0..2 {
+                let window = self.command_window(c, last, i + 1);
+                self.stage_bounds[i][c] = cand.features[c].reachable(&xi, &window);
+            }
+        }
     }
 
     fn measurement_covariance(&self) -> StateCovariance<T> {
@@ -397,10 +530,10 @@ impl<
     }
 
     /// Inverts the plan's feature at `index` into the command, at the
-    /// velocity `xi` (measured, or predicted when the measurement is bad).
+    /// velocity `xi` (measured, or predicted when the measurement is missing).
     fn command_from_plan(
         &mut self,
-        measured: &State<T>,
+        measured: Option<&State<T>>,
         xi: &Twist<T>,
         index: usize,
         report: &mut StepReport<T>,
@@ -421,63 +554,73 @@ impl<
         self.apply(measured, cmd, report);
     }
 
-    /// The shifted previous plan while one is left, then a controlled stop.
-    fn fallback(&mut self, measured: &State<T>, report: &mut StepReport<T>) {
-        self.plan_age = self.plan_age.saturating_add(1);
-        let age = usize::from(self.plan_age);
+    /// The step of the previous plan that belongs to now, while the plan
+    /// reaches the present (the SMPC has aged it already), then a controlled
+    /// stop. `measured` is `None` when the measurement is missing.
+    fn fallback(&mut self, measured: Option<&State<T>>, report: &mut StepReport<T>) {
+        let age = self.smpc.plan_age();
         let predicted = match self.smpc.plan() {
-            Some(plan) if age < H => Some(plan.states[age - 1].twist),
+            Some(plan) if age >= 1 => Some(plan.states[usize::from(age) - 1].twist),
             _ => None,
         };
         if let Some(predicted) = predicted {
-            // A bad measurement tells nothing of the velocity: invert at the
-            // velocity the plan predicted for now.
-            let xi = if measured.is_finite() {
-                measured.twist
-            } else {
-                predicted
-            };
-            report.mode = StepMode::Fallback(self.plan_age);
-            self.command_from_plan(measured, &xi, age, report);
+            // A missing measurement tells nothing of the velocity: invert at
+            // the velocity the plan predicted for now.
+            let xi = measured.map_or(predicted, |m| m.twist);
+            report.mode = StepMode::Fallback(age);
+            self.command_from_plan(measured, &xi, usize::from(age), report);
         } else {
             report.mode = StepMode::Stopping;
             self.stop(measured, report);
         }
     }
 
-    /// Ramps the last command towards zero.
-    fn stop(&mut self, measured: &State<T>, report: &mut StepReport<T>) {
+    /// Ramps the last command towards zero at `stop_rate`.
+    fn stop(&mut self, measured: Option<&State<T>>, report: &mut StepReport<T>) {
         let dt = self.config.smpc.dt;
-        let last = self.previous.map(|p| p.command).unwrap_or([T::ZERO; 2]);
+        let last = self.last_command.unwrap_or([T::ZERO; 2]);
         let mut cmd = [T::ZERO; 2];
         for c in 0..2 {
             let step = self.config.stop_rate[c] * dt;
             let x = last[c];
-            cmd[c] = self.config.command_limits[c].clamp(if x > step {
+            cmd[c] = if x > step {
                 x - step
             } else if x < -step {
                 x + step
             } else {
                 T::ZERO
-            });
+            };
         }
         self.apply(measured, cmd, report);
     }
 
-    fn apply(&mut self, measured: &State<T>, cmd: [T; 2], report: &mut StepReport<T>) {
-        report.command = Command {
-            v: cmd[0],
-            omega: cmd[1],
-        };
-        if measured.is_finite() {
-            self.previous = Some(Previous {
-                twist: measured.twist,
-                command: cmd,
-            });
-        } else {
-            // Without a finite measurement the transition to the next one
-            // cannot be learned.
-            self.previous = None;
+    /// Sends `cmd`: a NaN component becomes the stop ramp's value, then each
+    /// is clamped into the limits and within `command_step` of the last
+    /// command. The transition from a usable measurement is remembered for
+    /// learning.
+    fn apply(&mut self, measured: Option<&State<T>>, cmd: [T; 2], report: &mut StepReport<T>) {
+        let last = self.last_command_or(measured);
+        let dt = self.config.smpc.dt;
+        let mut out = [T::ZERO; 2];
+        for c in 0..2 {
+            let x = if cmd[c].finite() {
+                cmd[c]
+            } else {
+                // Towards zero at the stop rate: the safe value.
+                let l = last.map_or(T::ZERO, |l| l[c]);
+                let step = self.config.stop_rate[c] * dt;
+                l - l.max(-step).min(step)
+            };
+            out[c] = self.command_window(c, last, 1).clamp(x);
         }
+        report.command = Command {
+            v: out[0],
+            omega: out[1],
+        };
+        self.last_command = Some(out);
+        self.previous = measured.map(|m| Previous {
+            twist: m.twist,
+            command: out,
+        });
     }
 }

@@ -28,6 +28,8 @@
 //!     selection: SelectorConfig::default(),
 //!     measurement_std: [0.02, 0.02, 0.01, 0.02, 0.02],
 //!     stop_rate: [1.0, 2.0],
+//!     command_step: [0.2, 0.4],
+//!     stale_after: 3,
 //! };
 //! let path = Path::<f64, 16>::new(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])?;
 //! // ~360 kB in f64: keep it on the heap of a host (a static on an MCU).

@@ -31,8 +31,9 @@
 //!
 //! A backtracking line search on the true nonlinear cost (with the soft
 //! constraint penalty as an exact merit function) accepts a pass's step only
-//! if it does not raise the cost, so the plan after the re-linearisations is
-//! never worse than its warm start.
+//! if it does not raise the cost under that pass's uncertainty; the cost is
+//! then re-evaluated under the uncertainty propagated along the accepted
+//! plan, so each pass compares its trials with a cost of the same kind.
 //!
 //! Condensing exploits the structure: the speed, turn-rate, acceleration,
 //! jerk and heading terms depend on `z` through matrices fixed for the whole
@@ -233,8 +234,15 @@ pub struct SmpcInput<'a, T: Scalar> {
     pub previous_rate: [T; 2],
     /// The active model's online models, speed then turn rate.
     pub channels: [&'a RecursiveBlr<T, 2>; 2],
-    /// Features reachable within the command limits at the current state.
+    /// Features reachable within the command limits at the current state:
+    /// the bounds of every stage unless `stage_bounds` is given.
     pub feature_bounds: [Interval<T>; 2],
+    /// Bounds per stage, `[speed, turn rate]` for stage `i` at index `i`
+    /// (stages past the slice's end use its last entry). A learned
+    /// feature's reachable interval moves with the speed, so a caller that
+    /// knows the stages' linearisation points (the shifted previous plan)
+    /// passes the interval at each; `None` applies `feature_bounds` to all.
+    pub stage_bounds: Option<&'a [[Interval<T>; 2]]>,
     /// Path progress (arc length) at the last sample, m.
     pub progress: T,
 }
@@ -279,7 +287,10 @@ pub struct SmpcInfo<T> {
     pub accepted: u8,
     /// True cost (merit) of the warm start.
     pub merit_initial: T,
-    /// True cost (merit) of the returned plan (`≤ merit_initial`).
+    /// True cost (merit) of the returned plan, under the uncertainty
+    /// propagated along it. Each accepted step lowered the cost under the
+    /// uncertainty of its pass; since the tightening then moves with the
+    /// plan, this may differ from `merit_initial` either way.
     pub merit_final: T,
     /// Largest predicted violation of a tightened constraint along the plan.
     pub max_violation: T,
@@ -351,6 +362,8 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     variance: [[T; H]; 2],
     plan: Plan<T, H>,
     has_plan: bool,
+    /// Samples since the plan was made (0: made at the last solve).
+    plan_age: u8,
 }
 
 /// The paper's horizon: 30 steps of both channels.
@@ -391,6 +404,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             variance: [[T::ZERO; H]; 2],
             plan: Plan::default(),
             has_plan: false,
+            plan_age: 0,
         })
     }
 
@@ -399,21 +413,46 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         &self.config
     }
 
-    /// The last plan, if one was produced since construction or [`Smpc::reset`].
+    /// The last plan, if one was produced since construction or
+    /// [`Smpc::reset`] and it still reaches the present (its age is below
+    /// `H`).
     pub fn plan(&self) -> Option<&Plan<T, H>> {
-        self.has_plan.then_some(&self.plan)
+        (self.has_plan && usize::from(self.plan_age) < H).then_some(&self.plan)
+    }
+
+    /// Samples since [`Smpc::plan`] was made: 0 right after a successful
+    /// solve, one more for every failed solve and every
+    /// [`Smpc::skip_sample`]. Step `i` of the plan belongs to the sample
+    /// `i` samples after it was made.
+    pub fn plan_age(&self) -> u8 {
+        self.plan_age
+    }
+
+    /// Ages the plan by one sample without solving (the caller had no
+    /// usable measurement), so that the next solve's warm start and the
+    /// caller's fallback take the right step of it.
+    pub fn skip_sample(&mut self) {
+        self.plan_age = self.plan_age.saturating_add(1);
     }
 
     /// Forgets the plan and the QP's warm start (e.g. after a model switch,
     /// when the old plan's features mean something else).
     pub fn reset(&mut self) {
         self.has_plan = false;
+        self.plan_age = 0;
         self.qp.clear_warm_start();
     }
 
     /// Solves one sample: re-linearises `relinearisations` times about the
     /// shifted previous plan (or a plan holding the current velocities) and
     /// returns how it went; the plan is then in [`Smpc::plan`].
+    ///
+    /// A pass counts only if its QP is solved: `Optimal`, or stopped at the
+    /// iteration cap with an iterate that meets every hard constraint (the
+    /// feature bounds) within the QP's primal tolerance. If the first pass
+    /// fails, the sample fails ([`SmpcError::Solver`]) and the previous
+    /// plan is kept, one sample older; a later pass's failure keeps the
+    /// plan of the passes before it.
     pub fn solve<const P: usize>(
         &mut self,
         path: &Path<T, P>,
@@ -432,6 +471,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         mut on_qp: impl FnMut(&DenseQp<T, Z, C>),
     ) -> Result<SmpcInfo<T>, SmpcError> {
         if !input_is_finite(input) {
+            self.skip_sample();
             return Err(SmpcError::InvalidInput);
         }
         let dt = self.config.dt;
@@ -474,10 +514,19 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let qi = self.qp.solve(&self.config.qp);
             info.qp_status = qi.status;
             info.qp_iterations += u32::from(qi.iterations);
-            let usable = matches!(qi.status, QpStatus::Optimal | QpStatus::IterationLimit)
-                && self.qp.solution().iter().all(|x| x.finite());
+            let usable = match qi.status {
+                QpStatus::Optimal => self.qp.solution().iter().all(|x| x.finite()),
+                // The dual iterate is primal feasible only by chance.
+                QpStatus::IterationLimit => {
+                    self.qp.hard_violation() <= self.config.qp.primal_tolerance
+                }
+                QpStatus::Infeasible | QpStatus::NumericalFailure => false,
+            };
             if !usable {
-                if pass == 0 && !self.has_plan {
+                if pass == 0 {
+                    // Nothing of this sample is usable: keep the old plan,
+                    // aged, and let the caller fall back on it.
+                    self.skip_sample();
                     return Err(SmpcError::Solver(qi.status));
                 }
                 break;
@@ -510,6 +559,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             }
             info.accepted += 1;
             self.propagate_uncertainty(&model, input);
+            // The tightening moved with the plan: the next pass's trials are
+            // compared with the accepted plan's cost under the same
+            // uncertainty, not the one it was accepted under.
+            merit = self.merit(&self.guess, input);
         }
         info.merit_final = merit;
         info.max_violation = self.max_violation(&self.guess);
@@ -617,22 +670,27 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// The QP's working set moves along with the plan: constraint `k` of
     /// step `i + 1` last sample is constraint `k` of step `i` now.
     fn initial_guess(&mut self, model: &Unicycle<T>, input: &SmpcInput<'_, T>) {
-        if self.has_plan {
+        // The plan's step for now is `age + 1` samples after the one it
+        // was made at; a plan that no longer reaches now is no guess.
+        let shift = usize::from(self.plan_age) + 1;
+        let from_plan = self.has_plan && shift < H;
+        if from_plan {
             let ws = self.qp.working_set_mut();
             for block in ws
                 .bounds
                 .chunks_exact_mut(H)
                 .chain(ws.rows.chunks_exact_mut(H))
             {
-                block.copy_within(1.., 0);
+                block.copy_within(shift.., 0);
             }
+        } else {
+            self.qp.clear_warm_start();
         }
         for c in 0..2 {
-            let b = input.feature_bounds[c];
-            if self.has_plan {
+            if from_plan {
                 for i in 0..H {
-                    let src = if i + 1 < H { i + 1 } else { H - 1 };
-                    self.z[c * H + i] = b.clamp(self.plan.features[c][src]);
+                    let src = (i + shift).min(H - 1);
+                    self.z[c * H + i] = stage_bound(input, c, i).clamp(self.plan.features[c][src]);
                 }
             } else {
                 let xi = if c == 0 {
@@ -642,7 +700,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 };
                 let hold = model.channels[c].holding_feature(xi).unwrap_or(T::ZERO);
                 for i in 0..H {
-                    self.z[c * H + i] = b.clamp(hold);
+                    self.z[c * H + i] = stage_bound(input, c, i).clamp(hold);
                 }
             }
         }
@@ -841,8 +899,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             }
         }
         for c in 0..2 {
-            let b = input.feature_bounds[c];
             for i in 0..H {
+                let b = stage_bound(input, c, i);
                 let k = c * H + i;
                 self.qp.lb[k] = b.lo - self.z[k];
                 self.qp.ub[k] = b.hi - self.z[k];
@@ -1044,6 +1102,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         self.plan.lateral_std = self.sigma[0];
         self.plan.progress = self.guess.progress;
         self.has_plan = true;
+        self.plan_age = 0;
     }
 }
 
@@ -1097,14 +1156,24 @@ fn add_sparse_outer<T: Scalar, const H: usize>(x: &mut SMatrix<T, H, H>, w: T, d
 }
 
 fn input_is_finite<T: Scalar>(input: &SmpcInput<'_, T>) -> bool {
+    let valid = |b: &Interval<T>| b.lo.finite() && b.hi.finite() && b.lo <= b.hi;
     input.state.is_finite()
         && input.covariance.iter().all(|x| x.finite())
         && input.previous_rate.iter().all(|x| x.finite())
         && input.progress.finite()
+        && input.feature_bounds.iter().all(valid)
         && input
-            .feature_bounds
-            .iter()
-            .all(|b| b.lo.finite() && b.hi.finite() && b.lo <= b.hi)
+            .stage_bounds
+            .is_none_or(|s| !s.is_empty() && s.iter().flatten().all(valid))
+}
+
+/// The bounds on channel `c`'s feature at stage `i`.
+#[inline]
+fn stage_bound<T: Scalar>(input: &SmpcInput<'_, T>, c: usize, i: usize) -> Interval<T> {
+    match input.stage_bounds {
+        Some(s) if !s.is_empty() => s[i.min(s.len() - 1)][c],
+        _ => input.feature_bounds[c],
+    }
 }
 
 #[cfg(test)]
@@ -1146,6 +1215,7 @@ mod tests {
                 Interval { lo: -3.0, hi: 3.0 },
                 Interval { lo: -3.0, hi: 3.0 },
             ],
+            stage_bounds: None,
             progress: 0.0,
         };
         smpc.solve(&path, &input).expect("solved");

@@ -100,9 +100,16 @@ impl<T: Scalar> Interval<T> {
         (lo.finite() && hi.finite() && lo <= hi).then_some(Self { lo, hi })
     }
 
-    /// The point of the interval nearest to `x` (`lo` for NaN).
+    /// The point of the interval nearest to `x`. NaN has no nearest point:
+    /// it maps to the point nearest to zero, the safe value of a command
+    /// (an end would mean full reverse or a full turn).
     #[inline]
     pub fn clamp(&self, x: T) -> T {
+        let x = if x.partial_cmp(&x).is_none() {
+            T::ZERO
+        } else {
+            x
+        };
         if x >= self.hi {
             self.hi
         } else if x > self.lo {

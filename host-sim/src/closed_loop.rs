@@ -323,6 +323,8 @@ pub fn controller_config<T: Scalar, const M: usize>(
             std(noise.turn_rate),
         ],
         stop_rate: [f(1.0), f(2.0)],
+        command_step: [f(0.2), f(0.4)],
+        stale_after: 3,
     }
 }
 
@@ -586,6 +588,7 @@ fn report_f64<T: Scalar>(r: &StepReport<T>) -> StepReport<f64> {
             omega: f(r.command.omega),
         },
         mode: r.mode,
+        measurement: r.measurement,
         active: r.active,
         switched: r.switched.map(|s| infeat::model_selection::Switch {
             from: s.from,

@@ -44,6 +44,8 @@ fn config<const M: usize>() -> ControllerConfig<f64, M> {
         selection: SelectorConfig::default(),
         measurement_std: [0.01, 0.01, 0.005, 0.01, 0.01],
         stop_rate: [1.0, 2.0],
+        command_step: [0.2, 0.4],
+        stale_after: 3,
     }
 }
 

@@ -782,3 +782,58 @@ fn iteration_cap_is_reported() {
     assert_eq!(capped.status, QpStatus::IterationLimit);
     assert_eq!(capped.iterations, 3);
 }
+
+/// `hard_violation` is the largest violation of a hard bound or row,
+/// relative to `max(1, |bound|)`: checked against the same measure computed
+/// here from the data and `x`, on solves cut off by the iteration cap (whose
+/// dual iterates are primal infeasible) and on optimal ones (within the
+/// primal tolerance).
+#[test]
+fn hard_violation_matches_an_independent_residual() {
+    let mut capped_infeasible = 0;
+    for seed in 0..30u64 {
+        let p = random_problem(seed, 20, 60, Shape { soft: 0.3, ..MIXED });
+        let mut qp: Box<DenseQp<f64, 20, 60>> = Box::default();
+        load(&p, &mut qp);
+        for cap in [2u16, 5, 1000] {
+            let info = qp.solve(&QpSettings {
+                max_iterations: cap,
+                ..cold()
+            });
+            let o = outcome(&qp, info);
+            let rel = |v: f64, lo: f64, hi: f64| {
+                let above = if hi.is_finite() {
+                    (v - hi) / hi.abs().max(1.0)
+                } else {
+                    0.0
+                };
+                let below = if lo.is_finite() {
+                    (lo - v) / lo.abs().max(1.0)
+                } else {
+                    0.0
+                };
+                above.max(below).max(0.0)
+            };
+            let mut own = 0.0f64;
+            for i in 0..p.n {
+                own = own.max(rel(o.x[i], p.lb[i], p.ub[i]));
+            }
+            for j in (0..p.m).filter(|&j| p.soft[j] == 0.0) {
+                let ax: f64 = (0..p.n).map(|c| p.a[j * p.n + c] * o.x[c]).sum();
+                own = own.max(rel(ax, p.bl[j], p.bu[j]));
+            }
+            let reported = qp.hard_violation();
+            assert!(
+                (reported - own).abs() <= 1e-9 * own.max(1.0),
+                "seed {seed} cap {cap}: reported {reported}, computed {own}"
+            );
+            if o.status == QpStatus::Optimal {
+                assert!(reported <= QpSettings::<f64>::default().primal_tolerance);
+            } else if reported > 1e-6 {
+                capped_infeasible += 1;
+            }
+        }
+    }
+    // The check has teeth: capped iterates do violate hard constraints.
+    assert!(capped_infeasible > 10, "{capped_infeasible}");
+}

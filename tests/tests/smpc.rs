@@ -62,6 +62,8 @@ fn controller_config<T: Scalar>() -> ControllerConfig<T, 1> {
             T::of(0.01),
         ],
         stop_rate: [T::of(1.0), T::of(2.0)],
+        command_step: [T::of(0.2), T::of(0.4)],
+        stale_after: 3,
     }
 }
 
@@ -200,6 +202,7 @@ fn straight_input<'a, T: Scalar>(
                 hi: T::of(10.0),
             },
         ],
+        stage_bounds: None,
         progress: T::ZERO,
     }
 }

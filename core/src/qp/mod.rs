@@ -564,6 +564,39 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         &self.ax
     }
 
+    /// The largest violation of a hard constraint (simple bound, or row with
+    /// `soft = 0`) by the last solution, each relative to `max(1, |bound|)`
+    /// like `primal_tolerance`; NaN data or solution gives `T::MAX`. A solve
+    /// that ends at [`QpStatus::IterationLimit`] leaves the dual iterate's
+    /// `x`, which is primal feasible only by chance: check it with this
+    /// before using it.
+    pub fn hard_violation(&self) -> T {
+        let mut worst = T::ZERO;
+        let mut note = |v: T, lo: T, hi: T| {
+            let above = if unbounded(hi) {
+                T::ZERO
+            } else {
+                (v - hi) / T::ONE.max(hi.abs())
+            };
+            let below = if unbounded(lo) {
+                T::ZERO
+            } else {
+                (lo - v) / T::ONE.max(lo.abs())
+            };
+            let e = above.max(below);
+            worst = if is_nan(e) { T::MAX } else { worst.max(e) };
+        };
+        for i in 0..self.n {
+            note(self.x[i], self.lb[i], self.ub[i]);
+        }
+        for j in 0..self.rows {
+            if self.soft[j] == T::ZERO {
+                note(self.ax[j], self.bl[j], self.bu[j]);
+            }
+        }
+        worst
+    }
+
     /// Forgets the working set: the next solve starts cold.
     pub fn clear_warm_start(&mut self) {
         self.ws = WorkingSet::new();
