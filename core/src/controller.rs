@@ -27,9 +27,10 @@
 //! one by at most `command_step` per channel. The SMPC knows that window:
 //! the feature bounds of stage `i` are the features reachable with commands
 //! within `(i + 1)·command_step` of the last command (and the limits),
-//! evaluated at the stage's linearisation point — the shifted previous
-//! plan's predicted velocity — since a learned feature's reachable interval
-//! moves with the speed.
+//! evaluated at each SMPC pass's linearisation point — the velocity the
+//! guess predicts for the stage — since a learned feature's reachable
+//! interval moves with the speed (two forward passes per stage, channel and
+//! pass for a learned pair; nothing for the identity pair).
 //!
 //! # Fallback chain
 //!
@@ -51,7 +52,7 @@ use crate::input_feature::{FeatureModel, InputFeatureModel, Inversion};
 use crate::model_selection::{ModelSelector, SelectorConfig, Switch};
 use crate::path::Path;
 use crate::qp::DenseQp;
-use crate::smpc::{Plan, Smpc, SmpcConfig, SmpcError, SmpcInfo, SmpcInput};
+use crate::smpc::{Plan, Smpc, SmpcConfig, SmpcError, SmpcInfo, SmpcInput, StageBounds};
 use crate::{Channel, Interval, Scalar, State, Twist};
 
 /// One candidate model: an input-feature model pair per channel with its
@@ -157,6 +158,51 @@ pub struct StepReport<T> {
     pub log_likelihood: T,
 }
 
+/// The commands allowed `samples` samples from now: the limits, within
+/// `samples · step` of the last command (none known: the limits).
+fn command_window<T: Scalar>(
+    limits: &Interval<T>,
+    step: T,
+    last: Option<T>,
+    samples: usize,
+) -> Interval<T> {
+    let Some(last) = last else {
+        return *limits;
+    };
+    let reach = step * T::of(samples as f64);
+    // `last` lies within the limits, so the window is never empty.
+    Interval {
+        lo: limits.lo.max(last - reach),
+        hi: limits.hi.min(last + reach),
+    }
+}
+
+/// The SMPC's feature bounds: at stage `i`, the features the active
+/// candidate reaches with commands in the stage's window (`(i + 1)` command
+/// steps around the last command, within the limits) at the velocity the
+/// stage starts from.
+#[derive(Debug)]
+struct CommandWindows<'a, T: Scalar> {
+    features: &'a [FeatureModel<T>; 2],
+    limits: [Interval<T>; 2],
+    step: [T; 2],
+    last: Option<[T; 2]>,
+}
+
+impl<T: Scalar> StageBounds<T> for CommandWindows<'_, T> {
+    fn bounds(&self, stage: usize, xi: &Twist<T>) -> [Interval<T>; 2] {
+        core::array::from_fn(|c| {
+            let window = command_window(
+                &self.limits[c],
+                self.step[c],
+                self.last.map(|l| l[c]),
+                stage + 1,
+            );
+            self.features[c].reachable(xi, &window)
+        })
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Previous<T> {
     twist: Twist<T>,
@@ -191,8 +237,6 @@ pub struct Controller<
     repeats: u8,
     previous_rate: [T; 2],
     progress: T,
-    /// Feature bounds per stage, `[speed, turn rate]`.
-    stage_bounds: [[Interval<T>; 2]; H],
     finished: bool,
 }
 
@@ -306,7 +350,6 @@ impl<
             repeats: 0,
             previous_rate: [T::ZERO; 2],
             progress: T::ZERO,
-            stage_bounds: [[Interval::default(); 2]; H],
             finished: false,
         })
     }
@@ -432,15 +475,20 @@ impl<
         }
 
         // 3: SMPC over the active model's features.
-        self.fill_stage_bounds(measured);
         let cand = &self.candidates[self.selector.active()];
+        let windows = CommandWindows {
+            features: &cand.features,
+            limits: self.config.command_limits,
+            step: self.config.command_step,
+            last: self.last_command_or(Some(measured)),
+        };
         let input = SmpcInput {
             state: *measured,
             covariance: self.measurement_covariance(),
             previous_rate: self.previous_rate,
             channels: [&cand.online[0], &cand.online[1]],
-            feature_bounds: self.stage_bounds[0],
-            stage_bounds: Some(&self.stage_bounds),
+            feature_bounds: windows.bounds(0, &measured.twist),
+            stage_bounds: Some(&windows),
             progress: self.progress,
         };
         match self.smpc.solve_observed(&self.path, &input, on_qp) {
@@ -483,42 +531,6 @@ impl<
         self.last_command.or_else(|| {
             measured.map(|m| [limits[0].clamp(m.twist.v), limits[1].clamp(m.twist.omega)])
         })
-    }
-
-    /// The commands allowed `samples` samples from now: the limits, within
-    /// `samples · command_step` of the last command.
-    fn command_window(&self, c: usize, last: Option<[T; 2]>, samples: usize) -> Interval<T> {
-        let limits = self.config.command_limits[c];
-        let Some(last) = last else {
-            return limits;
-        };
-        let reach = self.config.command_step[c] * T::of(samples as f64);
-        // `last` lies within the limits, so the window is never empty.
-        Interval {
-            lo: limits.lo.max(last[c] - reach),
-            hi: limits.hi.min(last[c] + reach),
-        }
-    }
-
-    /// The active candidate's reachable features at each stage: within the
-    /// stage's command window, at the velocity the shifted previous plan
-    /// predicts for the stage (the SMPC's linearisation point), or the
-    /// measured one where there is no plan.
-    fn fill_stage_bounds(&mut self, measured: &State<T>) {
-        let last = self.last_command_or(Some(measured));
-        let shift = usize::from(self.smpc.plan_age()) + 1;
-        let plan = self.smpc.plan().filter(|_| shift < H);
-        let cand = &self.candidates[self.selector.active()];
-        for i in 0..H {
-            let xi = match plan {
-                Some(p) if i > 0 => p.states[(shift + i - 1).min(H - 1)].twist,
-                _ => measured.twist,
-            };
-            for c in 0..2 {
-                let window = self.command_window(c, last, i + 1);
-                self.stage_bounds[i][c] = cand.features[c].reachable(&xi, &window);
-            }
-        }
     }
 
     fn measurement_covariance(&self) -> StateCovariance<T> {
@@ -611,7 +623,13 @@ impl<
                 let step = self.config.stop_rate[c] * dt;
                 l - l.max(-step).min(step)
             };
-            out[c] = self.command_window(c, last, 1).clamp(x);
+            out[c] = command_window(
+                &self.config.command_limits[c],
+                self.config.command_step[c],
+                last.map(|l| l[c]),
+                1,
+            )
+            .clamp(x);
         }
         report.command = Command {
             v: out[0],

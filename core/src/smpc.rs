@@ -48,7 +48,7 @@ use crate::dynamics::{ChannelLinear, StateCovariance, Unicycle};
 use crate::path::{Path, SpeedProfile};
 use crate::qp::{DenseQp, QpSettings, QpStatus};
 use crate::scalar::{cos, sin, sqrt, wrap_angle};
-use crate::{Interval, Scalar, State};
+use crate::{Interval, Scalar, State, Twist};
 
 /// Weights of the SMPC cost (eq. 24–25). All must be finite and `≥ 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -237,14 +237,23 @@ pub struct SmpcInput<'a, T: Scalar> {
     /// Features reachable within the command limits at the current state:
     /// the bounds of every stage unless `stage_bounds` is given.
     pub feature_bounds: [Interval<T>; 2],
-    /// Bounds per stage, `[speed, turn rate]` for stage `i` at index `i`
-    /// (stages past the slice's end use its last entry). A learned
-    /// feature's reachable interval moves with the speed, so a caller that
-    /// knows the stages' linearisation points (the shifted previous plan)
-    /// passes the interval at each; `None` applies `feature_bounds` to all.
-    pub stage_bounds: Option<&'a [[Interval<T>; 2]]>,
+    /// The bounds of each stage at the velocity it starts from. A learned
+    /// feature's reachable interval moves with the speed, so the SMPC asks
+    /// for every stage's bounds at each pass's linearisation point (stage
+    /// `i > 0` starts from the guess's state after step `i − 1`); `None`
+    /// applies `feature_bounds` to all stages.
+    pub stage_bounds: Option<&'a dyn StageBounds<T>>,
     /// Path progress (arc length) at the last sample, m.
     pub progress: T,
+}
+
+/// Bounds on the input features of one stage, given the velocity the stage
+/// starts from: what a caller with command limits and feature models
+/// supplies (see [`SmpcInput::stage_bounds`]). An interval that is not
+/// finite or is empty is replaced by [`SmpcInput::feature_bounds`].
+pub trait StageBounds<T: Scalar>: core::fmt::Debug {
+    /// `[speed, turn rate]` feature bounds of stage `stage` starting at `xi`.
+    fn bounds(&self, stage: usize, xi: &Twist<T>) -> [Interval<T>; 2];
 }
 
 /// The optimal plan and the predictions along it.
@@ -360,6 +369,8 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     xvt: SMatrix<T, H, H>,
     xtt: SMatrix<T, H, H>,
     variance: [[T; H]; 2],
+    /// Feature bounds of each stage at the current linearisation point.
+    bounds: [[Interval<T>; 2]; H],
     plan: Plan<T, H>,
     has_plan: bool,
     /// Samples since the plan was made (0: made at the last solve).
@@ -402,6 +413,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             xvt: SMatrix::zeros(),
             xtt: SMatrix::zeros(),
             variance: [[T::ZERO; H]; 2],
+            bounds: [[Interval::default(); 2]; H],
             plan: Plan::default(),
             has_plan: false,
             plan_age: 0,
@@ -505,6 +517,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 let mut r = Rollout::default();
                 self.rollout(&model, path, input, &z, &mut r);
                 self.guess = r;
+                self.update_bounds(&model, path, input);
                 self.propagate_uncertainty(&model, input);
                 merit = self.merit(&self.guess, input);
                 info.merit_initial = merit;
@@ -558,6 +571,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 break;
             }
             info.accepted += 1;
+            self.update_bounds(&model, path, input);
             self.propagate_uncertainty(&model, input);
             // The tightening moved with the plan: the next pass's trials are
             // compared with the accepted plan's cost under the same
@@ -690,7 +704,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             if from_plan {
                 for i in 0..H {
                     let src = (i + shift).min(H - 1);
-                    self.z[c * H + i] = stage_bound(input, c, i).clamp(self.plan.features[c][src]);
+                    self.z[c * H + i] = warm_bound(input, c, i).clamp(self.plan.features[c][src]);
                 }
             } else {
                 let xi = if c == 0 {
@@ -700,9 +714,56 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 };
                 let hold = model.channels[c].holding_feature(xi).unwrap_or(T::ZERO);
                 for i in 0..H {
-                    self.z[c * H + i] = stage_bound(input, c, i).clamp(hold);
+                    self.z[c * H + i] = warm_bound(input, c, i).clamp(hold);
                 }
             }
+        }
+    }
+
+    /// The feature bounds of every stage at the guess (stage 0 at the
+    /// measured velocity); a guess outside them is moved into them and
+    /// rolled out again, so that the line search runs between two points
+    /// within the bounds (its merit does not price them).
+    fn update_bounds<const P: usize>(
+        &mut self,
+        model: &Unicycle<T>,
+        path: &Path<T, P>,
+        input: &SmpcInput<'_, T>,
+    ) {
+        let valid = |b: &Interval<T>| b.lo.finite() && b.hi.finite() && b.lo <= b.hi;
+        for i in 0..H {
+            self.bounds[i] = match input.stage_bounds {
+                Some(sb) => {
+                    let xi = if i == 0 {
+                        input.state.twist
+                    } else {
+                        self.guess.states[i - 1].twist
+                    };
+                    let mut b = sb.bounds(i, &xi);
+                    for (bc, fallback) in b.iter_mut().zip(&input.feature_bounds) {
+                        if !valid(bc) {
+                            *bc = *fallback;
+                        }
+                    }
+                    b
+                }
+                None => input.feature_bounds,
+            };
+        }
+        let mut moved = false;
+        for c in 0..2 {
+            for i in 0..H {
+                let k = c * H + i;
+                let inside = self.bounds[i][c].clamp(self.z[k]);
+                moved |= inside != self.z[k];
+                self.z[k] = inside;
+            }
+        }
+        if moved {
+            let z = self.z;
+            let mut r = Rollout::default();
+            self.rollout(model, path, input, &z, &mut r);
+            self.guess = r;
         }
     }
 
@@ -900,7 +961,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         }
         for c in 0..2 {
             for i in 0..H {
-                let b = stage_bound(input, c, i);
+                let b = self.bounds[i][c];
                 let k = c * H + i;
                 self.qp.lb[k] = b.lo - self.z[k];
                 self.qp.ub[k] = b.hi - self.z[k];
@@ -1162,17 +1223,21 @@ fn input_is_finite<T: Scalar>(input: &SmpcInput<'_, T>) -> bool {
         && input.previous_rate.iter().all(|x| x.finite())
         && input.progress.finite()
         && input.feature_bounds.iter().all(valid)
-        && input
-            .stage_bounds
-            .is_none_or(|s| !s.is_empty() && s.iter().flatten().all(valid))
 }
 
-/// The bounds on channel `c`'s feature at stage `i`.
+/// The bounds the warm start is clamped into: `feature_bounds` at the
+/// first stage, or at every stage when there are no per-stage bounds (the
+/// later stages' bounds are known only once the guess is rolled out; the
+/// QP then moves the guess into them).
 #[inline]
-fn stage_bound<T: Scalar>(input: &SmpcInput<'_, T>, c: usize, i: usize) -> Interval<T> {
-    match input.stage_bounds {
-        Some(s) if !s.is_empty() => s[i.min(s.len() - 1)][c],
-        _ => input.feature_bounds[c],
+fn warm_bound<T: Scalar>(input: &SmpcInput<'_, T>, c: usize, i: usize) -> Interval<T> {
+    if i == 0 || input.stage_bounds.is_none() {
+        input.feature_bounds[c]
+    } else {
+        Interval {
+            lo: -T::MAX,
+            hi: T::MAX,
+        }
     }
 }
 

@@ -306,7 +306,9 @@ fn affine_net(inverse: bool) -> FeatureMlp<f64> {
 /// itself predicts for its stage: inverting it there needs no command
 /// beyond the limits (the inversion residual is that of an unsaturated
 /// solve). With the interval taken at the measured speed for all stages,
-/// the plan's later stages asked for features up to 2·Δv beyond reach.
+/// the plan's later stages asked for features up to 2·Δv beyond reach; with
+/// it taken at the previous plan's predictions only, successive plans
+/// alternated between too loose and too tight bounds (0.4 beyond reach).
 #[test]
 fn stage_bounds_follow_the_learned_features_reachable_set() {
     let learned = LearnedFeature::new(affine_net(false), affine_net(true), Refinement::default());
@@ -318,8 +320,11 @@ fn stage_bounds_follow_the_learned_features_reachable_set() {
         adapt: false,
     };
     let mut cfg = config();
-    cfg.command_limits[0] = Interval { lo: -0.5, hi: 3.0 };
-    cfg.command_step = [0.6, 0.4];
+    // Holding the course's 1.2 m/s would take u = 2.4, beyond the limit:
+    // the plan presses against the top of the reachable set, which at
+    // 1 m/s is 2 below where it is at rest.
+    cfg.command_limits[0] = Interval { lo: -0.5, hi: 2.0 };
+    cfg.command_step = [1.0, 0.4];
     let mut ctrl = Box::new(Ctrl::new(cfg, [cand], line()).expect("ctrl"));
     let plant = |s: &State<f64>, u: [f64; 2]| {
         let mut n = *s;
@@ -332,25 +337,24 @@ fn stage_bounds_follow_the_learned_features_reachable_set() {
     };
     let mut s = State::default();
     let mut worst: f64 = 0.0;
-    for k in 0..25 {
+    for _ in 0..25 {
         let r = ctrl.step(&s);
         assert_eq!(r.mode, StepMode::Optimal, "{:?}", r.smpc_error);
         let plan = ctrl.plan().expect("plan");
-        if k >= 1 {
-            // Stage i is applied from the state after stage i − 1.
-            for i in 1..30 {
-                let xi = plan.states[i - 1].twist;
-                let a = plan.features[0][i];
-                let inv = learned.command(&xi, a, &cfg.command_limits[0]);
-                worst = worst.max(inv.residual.abs());
-            }
+        // Stage i is applied from the state after stage i − 1.
+        for i in 1..30 {
+            let xi = plan.states[i - 1].twist;
+            let a = plan.features[0][i];
+            let inv = learned.command(&xi, a, &cfg.command_limits[0]);
+            worst = worst.max(inv.residual.abs());
         }
         s = plant(&s, [r.command.v, r.command.omega]);
     }
-    // The linearisation points are the previous plan's predictions, which
-    // the new plan moves by a few cm/s: a residual of 2·(that) is allowed.
+    // The SMPC re-evaluates the bounds at each pass's guess and keeps the
+    // plan within them: the residual is rounding (measured 6e-14; with the
+    // bounds taken at the measured speed for all stages it was 0.40).
     assert!(
-        worst <= 0.1,
+        worst <= 1e-9,
         "planned features beyond reach by up to {worst}"
     );
 }
