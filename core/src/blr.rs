@@ -17,21 +17,42 @@
 //! and updates it one sample at a time in `O(D²)` with no allocation, which is
 //! what lets the robot adapt `w` and `σ²` to new terrain from its live stream.
 //!
-//! # Update (exact Bayes, eq. 10)
+//! # Update (Bayes, eq. 10)
 //!
 //! For a sample `(φ, y)`: `e = y − φᵀm`, `s = 1 + φᵀPφ`, `k = Pφ/s`, then
 //! `m ← m + k e`, `P ← P − s k kᵀ`, `a ← a + ½`, `b ← b + e²/(2s)`.
 //! `s` is the predictive variance in units of `σ²`, so `e²/s` is the
-//! standardised innovation. This is the exact posterior: with [`Forgetting::none`]
-//! it reproduces [`RecursiveBlr::from_batch`] on the same samples.
+//! standardised innovation. Without forgetting ([`Forgetting::none`]) this is
+//! the exact posterior: it reproduces [`RecursiveBlr::from_batch`] on the
+//! same samples.
 //!
 //! # Exponential forgetting
 //!
 //! Before each update `P ← P/λ_w` and `(a, b) ← (λ_σ a, λ_σ b)`
-//! ([`Forgetting`]). Sample `i` of `n` then carries weight `λ^(n−i)`, i.e. an
-//! effective memory of `1/(1−λ)` samples. The factors are separate because
-//! `σ²` drifts more slowly than `w`; the defaults (`λ_w = 0.99`,
-//! `λ_σ = 0.995`) remember about 10 s and 20 s of data at 10 Hz.
+//! ([`Forgetting`]). The factors are separate because `σ²` drifts more
+//! slowly than `w`; the defaults (`λ_w = 0.99`, `λ_σ = 0.995`) remember about
+//! 10 s and 20 s of data at 10 Hz. What the state is after `n` samples
+//! (guards inactive), from the recursions `P⁻¹ ← λ_w P⁻¹ + φφᵀ`,
+//! `P⁻¹m ← λ_w P⁻¹m + φy`, `a ← λ_σ a + ½`, `b ← λ_σ b + e²/(2s)`:
+//!
+//! * `(m, P)` is exactly the Gaussian part of the posterior with sample `i`
+//!   weighted by `λ_w^(n−i)` and the prior precision by `λ_w^n`:
+//!   `P⁻¹ = λ_wⁿ P0⁻¹ + Σ λ_w^(n−i) φᵢφᵢᵀ`, `m` the minimiser of
+//!   `Σ λ_w^(n−i) (yᵢ − φᵢᵀw)² + λ_wⁿ (w − m0)ᵀP0⁻¹(w − m0)`.
+//! * `a = λ_σⁿ a0 + ½ Σ λ_σ^(n−i)` and
+//!   `b = λ_σⁿ b0 + ½ Σ λ_σ^(n−i) eᵢ²/sᵢ`, where `eᵢ = yᵢ − φᵢᵀmᵢ₋₁` and
+//!   `sᵢ = 1 + φᵢᵀ(Pᵢ₋₁/λ_w)φᵢ` are the one-step-ahead prediction errors of
+//!   that `λ_w`-weighted fit: `σ²` is estimated from the `λ_σ`-discounted
+//!   standardised innovations.
+//!
+//! When `λ_w = λ_σ = λ` the innovation sum equals the weighted residual sum
+//! `Σ λ^(n−i)(yᵢ − φᵢᵀm)² + λⁿ(m − m0)ᵀP0⁻¹(m − m0)` (the usual
+//! prediction-error decomposition), and the state is the exact posterior
+//! under the weights `λ^(n−i)` (an effective memory of `1/(1 − λ)`
+//! samples). When `λ_w ≠ λ_σ` the two parts weight the data differently:
+//! the result is not the posterior of any one weighting of the samples, but
+//! a `λ_w`-weighted conditional Gaussian for `w` combined with a
+//! `λ_σ`-discounted inverse-gamma for `σ²`.
 //!
 //! # Guards (why and when they act)
 //!
@@ -63,8 +84,9 @@
 //!    perfect data cannot drive `σ²` to zero or `b` to underflow.
 //!
 //! With the guards inactive — every `Pᵢᵢ/λ_w` within its cap, no repair
-//! needed, `b` above its floor — the update is the exact (exponentially
-//! weighted) Bayesian posterior; [`RecursiveBlr::guard_activity`] counts how
+//! needed, `b` above its floor — the state is the one described under
+//! "Exponential forgetting" (the exact weighted posterior when
+//! `λ_w = λ_σ`); [`RecursiveBlr::guard_activity`] counts how
 //! often each guard acted. A sample whose update would be non-finite is
 //! rejected ([`BlrError::Overflow`]) without changing the state.
 //!
@@ -126,7 +148,12 @@ pub enum BlrError {
     PriorNotPositiveDefinite,
     /// The prior's `a` or `b` was not strictly positive.
     PriorShapeNotPositive,
-    /// A forgetting factor was outside `(0, 1]` or not finite.
+    /// The prior's `a` was positive but not above 1: the predictive
+    /// Student-t (`ν = 2a ≤ 2`) would have no finite variance, which the
+    /// chance constraints need (see [`NigPrior::validate`]).
+    PriorShapeAtMostOne,
+    /// A forgetting factor was not finite, `λ_w` outside `(0, 1]` or `λ_σ`
+    /// outside `(½, 1]` (see [`Forgetting::validate`]).
     InvalidForgetting,
     /// A guard bound was not finite and strictly positive.
     InvalidGuards,
@@ -151,7 +178,8 @@ impl fmt::Display for BlrError {
             Self::PriorNotSymmetric => "prior covariance factor not symmetric",
             Self::PriorNotPositiveDefinite => "prior covariance factor not positive definite",
             Self::PriorShapeNotPositive => "prior a or b not strictly positive",
-            Self::InvalidForgetting => "forgetting factor outside (0, 1]",
+            Self::PriorShapeAtMostOne => "prior a not above 1 (no finite predictive variance)",
+            Self::InvalidForgetting => "forgetting factor outside (0, 1] (noise: (1/2, 1])",
             Self::InvalidGuards => "guard bounds not finite and positive",
             Self::EmptyBatch => "batch has no samples",
             Self::DegenerateBatch => "batch precision matrix not positive definite",
@@ -174,7 +202,8 @@ pub struct NigPrior<T: Scalar, const D: usize> {
     /// Covariance factor `P0` of the weights (in units of `σ²`); symmetric
     /// positive definite.
     pub covariance: SMatrix<T, D, D>,
-    /// Inverse-gamma shape `a0 > 0`.
+    /// Inverse-gamma shape `a0 > 1` (so that `ν = 2a > 2`, see
+    /// [`validate`](Self::validate)).
     pub a: T,
     /// Inverse-gamma scale `b0 > 0`.
     pub b: T,
@@ -195,7 +224,17 @@ impl<T: Scalar, const D: usize> NigPrior<T, D> {
 
     /// Checks that every entry is finite, `P0` is symmetric (to a few ulps)
     /// and positive definite with a margin (every `LDLᵀ` pivot above
-    /// `D·ε·P0ⱼⱼ`, i.e. a condition the scalar type can hold), and `a, b > 0`.
+    /// `D·ε·P0ⱼⱼ`, i.e. a condition the scalar type can hold), `b > 0` and
+    /// `a > 1`.
+    ///
+    /// Why `a > 1` and not just `a > 0`: the predictive distribution is a
+    /// Student-t with `ν = 2a`, whose variance `scale²·ν/(ν − 2)` is finite
+    /// only for `a > 1`. The SMPC propagates these variances to tighten its
+    /// chance constraints; with `a ≤ 1` there is no variance to propagate
+    /// and every tightened constraint would collapse. A model is therefore
+    /// never built with `a ≤ 1` ([`BlrError::PriorShapeAtMostOne`]; `a ≤ 0`
+    /// stays [`BlrError::PriorShapeNotPositive`]), and the update keeps
+    /// `a > 1` ([`Forgetting::validate`]).
     pub fn validate(&self) -> Result<(), BlrError> {
         let all_finite = self.mean.iter().all(|x| x.finite())
             && self.covariance.iter().all(|x| x.finite())
@@ -206,6 +245,9 @@ impl<T: Scalar, const D: usize> NigPrior<T, D> {
         }
         if !(self.a > T::ZERO && self.b > T::ZERO) {
             return Err(BlrError::PriorShapeNotPositive);
+        }
+        if !(self.a > T::ONE) {
+            return Err(BlrError::PriorShapeAtMostOne);
         }
         let tol = T::EPSILON * T::of(8.0);
         for i in 0..D {
@@ -224,13 +266,14 @@ impl<T: Scalar, const D: usize> NigPrior<T, D> {
     }
 }
 
-/// Exponential forgetting factors, each in `(0, 1]` (`1` = no forgetting).
+/// Exponential forgetting factors (`1` = no forgetting): `λ_w` in `(0, 1]`,
+/// `λ_σ` in `(½, 1]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Forgetting<T> {
     /// `λ_w`: before each update `P ← P/λ_w` (bounded by [`Guards`]).
     pub weights: T,
-    /// `λ_σ`: before each update `(a, b) ← (λ_σ a, λ_σ b)`; `a` then settles
-    /// at `1/(2(1 − λ_σ))`.
+    /// `λ_σ`: before each update `(a, b) ← (λ_σ a, λ_σ b)`; with the update's
+    /// `a ← a + ½`, `a` then settles at `1/(2(1 − λ_σ))` (`∞` for `λ_σ = 1`).
     pub noise: T,
 }
 
@@ -243,10 +286,22 @@ impl<T: Scalar> Forgetting<T> {
         }
     }
 
-    /// Checks that both factors are finite and in `(0, 1]`.
+    /// Checks that both factors are finite, `λ_w` in `(0, 1]` and `λ_σ` in
+    /// `(½, 1]`.
+    ///
+    /// Why `λ_σ > ½`: each update maps `a ↦ λ_σ·a + ½`, whose fixed point
+    /// `1/(2(1 − λ_σ))` is above 1 exactly when `λ_σ > ½`. Then `a > 1`
+    /// implies `λ_σ·a + ½ > λ_σ + ½ > 1`, so a model that starts with
+    /// `a > 1` ([`NigPrior::validate`]) keeps `a > 1` after any sequence of
+    /// updates, and its predictive variance stays finite. This survives
+    /// rounding too: with `a ≥ 1 + u` and `λ_σ ≥ ½ + u/2` (`u` the spacing
+    /// of the scalar type just above 1, so these are the closest
+    /// representable values), the exact product is `λ_σ·a ≥ ½ + u`, a
+    /// representable number, so the correctly rounded product is at least
+    /// `½ + u` and the rounded sum at least `1 + u`.
     pub fn validate(&self) -> Result<(), BlrError> {
-        let ok = |l: T| l.finite() && l > T::ZERO && l <= T::ONE;
-        if ok(self.weights) && ok(self.noise) {
+        let ok = |l: T, lo: T| l.finite() && l > lo && l <= T::ONE;
+        if ok(self.weights, T::ZERO) && ok(self.noise, T::of(0.5)) {
             Ok(())
         } else {
             Err(BlrError::InvalidForgetting)
@@ -305,7 +360,8 @@ impl<T: Scalar, const D: usize> Guards<T, D> {
 }
 
 /// How often each guard has acted since construction (saturating counts).
-/// All zero means every update so far was the exact posterior.
+/// All zero means every update so far was the plain recursion of the module
+/// docs (the exact weighted posterior when `λ_w = λ_σ`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct GuardActivity {
     /// Updates where some `Pᵢᵢ` was held at its cap instead of inflated by `1/λ_w`.
@@ -323,8 +379,9 @@ pub struct Predictive<T> {
     /// Predictive mean (and location) `φᵀm`.
     pub mean: T,
     /// Predictive variance `b/(a − 1)·(1 + φᵀPφ) = scale2·ν/(ν − 2)`.
-    /// For `a ≤ 1` (`ν ≤ 2`) the Student-t has no finite variance and this
-    /// saturates at `T::MAX`; use `scale2` if a finite spread is needed then.
+    /// A [`RecursiveBlr`] keeps `a > 1` (`ν > 2`, see [`NigPrior::validate`]
+    /// and [`Forgetting::validate`]), so the Student-t always has this finite
+    /// variance; it saturates at `T::MAX` only where `b/(a − 1)` overflows.
     pub variance: T,
     /// Squared scale of the Student-t, `(b/a)(1 + φᵀPφ)`.
     pub scale2: T,
@@ -468,8 +525,9 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
         })
     }
 
-    /// Absorbs one sample `(φ, y)`: forgetting, then the exact rank-one
-    /// posterior update (module docs), then the guards.
+    /// Absorbs one sample `(φ, y)`: forgetting, then the rank-one posterior
+    /// update (module docs), then the guards. `a` stays above 1
+    /// ([`Forgetting::validate`]).
     ///
     /// A non-finite `φ` or `y` is rejected with [`BlrError::NonFiniteSample`];
     /// an update that would overflow or could not keep `P` positive definite is
@@ -561,14 +619,9 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
     pub fn predict(&self, phi: &SVector<T, D>) -> Predictive<T> {
         let quadratic = phi.dot(&(self.covariance * phi));
         let spread = T::ONE + quadratic;
-        let variance = if self.a > T::ONE {
-            self.b / (self.a - T::ONE) * spread
-        } else {
-            T::MAX
-        };
         Predictive {
             mean: phi.dot(&self.mean),
-            variance,
+            variance: (self.noise_variance() * spread).min(T::MAX),
             scale2: self.b / self.a * spread,
             dof: self.a + self.a,
         }
@@ -586,14 +639,11 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
         &self.mean
     }
 
-    /// Posterior mean of `σ²`, `b/(a − 1)`; saturates at `T::MAX` for `a ≤ 1`
-    /// where the inverse-gamma has no finite mean.
+    /// Posterior mean of `σ²`, `b/(a − 1)`, which exists because `a > 1`
+    /// always holds (see [`NigPrior::validate`]); saturates at `T::MAX` where
+    /// it overflows.
     pub fn noise_variance(&self) -> T {
-        if self.a > T::ONE {
-            self.b / (self.a - T::ONE)
-        } else {
-            T::MAX
-        }
+        (self.b / (self.a - T::ONE)).min(T::MAX)
     }
 
     /// Covariance factor `P` (the weights' covariance in units of `σ²`).
@@ -601,8 +651,8 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
         &self.covariance
     }
 
-    /// Marginal posterior covariance of the weights, `E[σ²]·P = b/(a − 1)·P`.
-    /// For `a ≤ 1` it does not exist and every entry saturates at `±T::MAX`.
+    /// Marginal posterior covariance of the weights, `E[σ²]·P = b/(a − 1)·P`
+    /// (entries saturate at `±T::MAX` where they overflow).
     pub fn weight_covariance(&self) -> SMatrix<T, D, D> {
         let sigma2 = self.noise_variance();
         self.covariance
@@ -657,7 +707,9 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
     /// The same model in another scalar type (typically fitted in `f64` on
     /// the host, run in `f32` on the device). The result is re-validated in
     /// `U`: [`BlrError::Overflow`] if a value does not fit, an invalid-prior
-    /// error if `P` is no longer positive definite after rounding. A `min_b`
+    /// error if `P` is no longer positive definite after rounding (or `a`
+    /// rounds to 1, [`BlrError::PriorShapeAtMostOne`]; likewise
+    /// [`BlrError::InvalidForgetting`] for a `λ_σ` that rounds to ½). A `min_b`
     /// that underflows in `U` becomes `U::EPSILON·b`.
     pub fn cast<U: Scalar>(&self) -> Result<RecursiveBlr<U, D>, BlrError> {
         let to = |x: T| U::of(x.to_f64());
@@ -750,7 +802,7 @@ fn repair_positive_definite<T: Scalar, const D: usize>(
 /// `ln Γ(a + ½) − ln Γ(a)` for `a > 0`, by its asymptotic series
 /// `½ ln a − 1/(8a) + 1/(192a³) − 1/(640a⁵) + 17/(14336a⁷) − 31/(18432a⁹)`
 /// for large `a`, where the direct difference cancels.
-fn ln_gamma_ratio_half<T: Scalar>(a: T) -> T {
+pub(crate) fn ln_gamma_ratio_half<T: Scalar>(a: T) -> T {
     let half = T::of(0.5);
     if a < T::of(LGAMMA_SERIES_FROM) {
         return scalar::lgamma(a + half) - scalar::lgamma(a);

@@ -1,27 +1,89 @@
-//! Chance-constraint tightening (paper eq. 15–16): a constraint on a
-//! Gaussian-propagated quantity with standard deviation `σ` holds with
-//! probability at least `1 − ε` when its mean keeps a margin `q·σ` from the
-//! bound, `q` the `1 − ε` quantile.
+//! Chance-constraint tightening (paper eq. 15–16): a constraint `x ≤ x̄` on
+//! a predicted quantity with mean `μ` holds with probability at least
+//! `1 − ε` when `μ ≤ x̄ − q`, `q` the `1 − ε` quantile of `x − μ`.
 //!
-//! Which distribution: the online model's predictive distribution is a
-//! Student-t with `ν = 2a` degrees of freedom, so right after start-up (few
-//! samples, small `ν`) its tails are heavier than a Gaussian's and a
-//! Gaussian quantile would be overconfident. We therefore tighten with the
-//! Student-t quantile for the smallest `ν` of the two channels, which tends
-//! to the Gaussian one as data accumulate (with forgetting `λ`, `ν` settles
-//! near `1/(1 − λ)`, e.g. 200). The multi-step prediction is a sum of such
-//! terms pushed through the linearised kinematics; approximating it by a
-//! Student-t with the one-step `ν` is conservative, since summing
-//! independent t terms only thins the tails.
+//! # Which distribution, and a quantile of what
+//!
+//! The online model's predictive distribution is a Student-t with `ν = 2a`
+//! degrees of freedom and squared *scale* `(b/a)(1 + φᵀPφ)`; its variance
+//! is `scale²·ν/(ν − 2)` ([`crate::blr::Predictive`]). Right after start-up
+//! (few samples, small `ν`) its tails are heavier than a Gaussian's and a
+//! Gaussian quantile would be overconfident, so the tightening uses the
+//! Student-t quantile `t_{1−ε,ν}` ([`tightening`]).
+//!
+//! That quantile is in units of the t's **scale**, not of its standard
+//! deviation: `x − μ = scale·T` with `T` standard Student-t, so the margin
+//! is `t_{1−ε,ν}·scale`. The SMPC propagates *variances* (covariance
+//! propagation needs second moments), so what it holds is a standard
+//! deviation `σ = scale·√(ν/(ν − 2))`, and the margin in units of `σ` is
+//!
+//! ```text
+//! k(ε, ν) = t_{1−ε,ν}·√((ν − 2)/ν)        (ν > 2)
+//! ```
+//!
+//! ([`std_tightening`]). Multiplying `σ` by `t_{1−ε,ν}` itself would
+//! overstate the margin by `√(ν/(ν − 2))` (29 % at `ν = 5`). For `ν ≤ 2` the
+//! t has no standard deviation, which is why the online model keeps `a > 1`
+//! ([`crate::blr::NigPrior::validate`]).
+//!
+//! Within one channel the noise of every future step shares the same
+//! unknown `σ²`, so a linear combination of them is again Student-t with
+//! the same `ν` and `k(ε, ν)` is exact for it. Where quantities of different
+//! tails add up (the two channels with their own `ν`, a Gaussian initial
+//! state covariance), the SMPC takes the largest of the components' `k`,
+//! the Gaussian `z_{1−ε}` included (see `Smpc::quantile_for`). Note that
+//! `k` is not monotone in `ν`: at `ε = 0.05` it is below the Gaussian
+//! `1.645` for every `ν` (heavy tails put the mass far out but inflate the
+//! variance more), at `ε = 0.01` it is above `2.326` for small `ν`.
+//!
+//! # Accuracy
 //!
 //! The Gaussian quantile uses Acklam's rational approximation refined by one
-//! Halley step (relative error below 1e-12 in f64); the Student-t quantile
-//! uses the Cornish–Fisher expansion of Hill (1970, Algorithm 396), with
-//! its terms to `ν⁻⁴`, accurate to about 1e-4 for `ν ≥ 3` and conservative
-//! below (the function is clamped to `ν ≥ 1`).
+//! Halley step (relative error below 1e-12 in `f64`).
+//!
+//! The Student-t quantile ([`student_t_quantile_status`]) is computed in
+//! `f64` and only then rounded to `T`:
+//!
+//! * `ν = 1` and `ν = 2` in closed form, `cot(π(1 − p))` and
+//!   `(2p − 1)/√(2p(1 − p))`;
+//! * `ν > 10⁴` by the Cornish–Fisher expansion to `ν⁻⁴`
+//!   (Abramowitz–Stegun 26.7.5), whose first omitted term is below `1e-14`
+//!   relative there for `p ≤ 1 − 10⁻¹⁵`;
+//! * any other `ν` from the starting value of Hill (1970, Algorithm 396),
+//!   refined by safeguarded Halley iterations on the upper tail
+//!   `Q(t) = ½ I_{ν/(ν+t²)}(ν/2, ½)`, the regularised incomplete beta
+//!   function evaluated by its continued fraction (modified Lentz, at most
+//!   [`MAX_BETA_TERMS`] terms). The iterate is kept inside a bracket that
+//!   starts as `[z_p, cot(π(1 − p))]` (the Gaussian and the Cauchy quantile,
+//!   between which every `t_{p,ν}` with `ν ≥ 1` lies) and is bisected
+//!   whenever a Halley step leaves it; at most [`MAX_QUANTILE_ITERATIONS`]
+//!   iterations. Should the continued fraction or the iteration not
+//!   converge, the upper end of the bracket is returned, which is never
+//!   below the true quantile, and the status says so.
+//!
+//! Measured against 30-digit `mpmath` references (`nu` in `[1, 10⁵]`,
+//! integer and not, `p` in `[0.5, 1 − 10⁻⁹]`): the largest relative error
+//! is below `1e-13` (see `tests/tests/chance.rs` for the tabulated and the
+//! round-trip checks that guard it).
+//!
+//! Non-integer `ν < 1` is clamped to `1` (conservative: the quantile falls
+//! with `ν`); a NaN `ν` gives the Cauchy quantile for the same reason.
 
+use crate::blr::ln_gamma_ratio_half;
 use crate::scalar::{exp, ln, sqrt};
 use crate::Scalar;
+
+/// Terms of the incomplete-beta continued fraction before it counts as not
+/// converged. It needs `O(√ν)` terms where it converges slowest (about 300
+/// at `ν = 10⁴`, the largest `ν` it is used for).
+pub const MAX_BETA_TERMS: u32 = 2000;
+
+/// Safeguarded Halley iterations of the Student-t quantile before it gives
+/// up (from Hill's start it needs 2 or 3).
+pub const MAX_QUANTILE_ITERATIONS: u32 = 60;
+
+/// Above this `ν` the Student-t quantile is the Cornish–Fisher expansion.
+const NU_EXPANSION: f64 = 1e4;
 
 /// The standard normal CDF `Φ(x)`, via `erfc` from libm-equivalent series.
 fn normal_cdf(x: f64) -> f64 {
@@ -85,39 +147,278 @@ fn gaussian_quantile_f64(p: f64) -> f64 {
         -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
             / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
     };
-    // One Halley step on Φ(x) − p brings the 1e-9 approximation to full precision.
-    let e = normal_cdf(x) - p;
+    // One Halley step on Φ(x) − p brings the 1e-9 approximation to full
+    // precision; near the median as `½·erf(x/√2) − (p − ½)` (`p − ½` exact
+    // there), since `Φ(x) − p` would cancel to an absolute 1e-16.
+    let e = if (0.25..=0.75).contains(&p) {
+        0.5 * libm::erf(x / core::f64::consts::SQRT_2) - (p - 0.5)
+    } else {
+        normal_cdf(x) - p
+    };
     let u = e * sqrt(2.0 * core::f64::consts::PI) * exp(x * x / 2.0);
     x - u / (1.0 + x * u / 2.0)
 }
 
+/// How [`student_t_quantile_status`] obtained its value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QuantileStatus {
+    /// Closed form (`ν = 1`, `ν = 2`, `p = ½`) or the Gaussian limit.
+    Exact,
+    /// The Cornish–Fisher expansion, for `ν` above `10⁴`.
+    Expansion,
+    /// The Halley iteration converged (to a relative step of `1e-15`).
+    Converged,
+    /// The continued fraction or the iteration did not converge; the value
+    /// is the upper end of the bracket, at least the true quantile.
+    Conservative,
+}
+
 /// The `p` quantile of a Student-t distribution with `nu` degrees of freedom
-/// (`nu` clamped to at least 1; `nu = ∞` gives the Gaussian quantile).
+/// (module docs: `nu` clamped to at least 1, `nu = ∞` gives the Gaussian
+/// quantile, `p` clamped to `[1e-15, 1 − 1e-15]`).
 pub fn student_t_quantile<T: Scalar>(p: T, nu: T) -> T {
-    let z = gaussian_quantile_f64(p.to_f64());
-    let nu = nu.to_f64();
-    if nu.is_nan() || nu >= 1e12 {
-        return T::of(z);
+    student_t_quantile_status(p, nu).0
+}
+
+/// [`student_t_quantile`] with the way it was computed.
+pub fn student_t_quantile_status<T: Scalar>(p: T, nu: T) -> (T, QuantileStatus) {
+    let (q, status) = student_t_quantile_f64(p.to_f64(), nu.to_f64());
+    (T::of(q), status)
+}
+
+fn student_t_quantile_f64(p: f64, nu: f64) -> (f64, QuantileStatus) {
+    let p = if p.is_nan() {
+        0.5
+    } else {
+        p.clamp(1e-15, 1.0 - 1e-15)
+    };
+    // Work with the smaller tail `alpha`, exact for p ≥ ½ (Sterbenz), and
+    // restore the sign at the end: the t is symmetric.
+    let (alpha, sign) = if p >= 0.5 { (1.0 - p, 1.0) } else { (p, -1.0) };
+    if alpha == 0.5 {
+        return (0.0, QuantileStatus::Exact);
     }
-    let n = nu.max(1.0);
+    let nu = if nu.is_nan() { 1.0 } else { nu.max(1.0) };
+    let (q, status) = if nu >= 1e12 {
+        (-gaussian_quantile_f64(alpha), QuantileStatus::Exact)
+    } else if nu == 1.0 {
+        (cauchy_upper_quantile(alpha), QuantileStatus::Exact)
+    } else if nu == 2.0 {
+        let q = (1.0 - 2.0 * alpha) / sqrt(2.0 * alpha * (1.0 - alpha));
+        (q, QuantileStatus::Exact)
+    } else if nu > NU_EXPANSION {
+        (cornish_fisher(-gaussian_quantile_f64(alpha), nu), QuantileStatus::Expansion)
+    } else {
+        refined_quantile(alpha, nu)
+    };
+    (sign * q, status)
+}
+
+/// `t` with `P(T > t) = alpha` for the Cauchy distribution (`ν = 1`),
+/// `tan(π(½ − alpha)) = cot(π·alpha)`: the tangent near the median (where
+/// `½ − alpha` is exact), the cotangent in the tail (where `tan` near `½π`
+/// would lose digits).
+fn cauchy_upper_quantile(alpha: f64) -> f64 {
+    if alpha >= 0.25 {
+        libm::tan(core::f64::consts::PI * (0.5 - alpha))
+    } else {
+        1.0 / libm::tan(core::f64::consts::PI * alpha)
+    }
+}
+
+/// Cornish–Fisher expansion `t = z + g1/ν + g2/ν² + g3/ν³ + g4/ν⁴`
+/// (Abramowitz–Stegun 26.7.5).
+fn cornish_fisher(z: f64, n: f64) -> f64 {
     let z2 = z * z;
-    // Hill's expansion t = z + g1/ν + g2/ν² + g3/ν³ + g4/ν⁴.
     let g1 = (z2 + 1.0) * z / 4.0;
     let g2 = ((5.0 * z2 + 16.0) * z2 + 3.0) * z / 96.0;
     let g3 = (((3.0 * z2 + 19.0) * z2 + 17.0) * z2 - 15.0) * z / 384.0;
     let g4 = ((((79.0 * z2 + 776.0) * z2 + 1482.0) * z2 - 1920.0) * z2 - 945.0) * z / 92160.0;
-    T::of(z + g1 / n + g2 / (n * n) + g3 / (n * n * n) + g4 / (n * n * n * n))
+    z + (g1 + (g2 + (g3 + g4 / n) / n) / n) / n
+}
+
+/// Hill (1970), Algorithm 396: an approximation of `t` with `P(T > t) =
+/// alpha` for `ν ≥ 1`, good to a few digits, as the iteration's start.
+fn hill_start(alpha: f64, n: f64) -> f64 {
+    // Hill works with the two-sided probability.
+    let p2 = 2.0 * alpha;
+    let a = 1.0 / (n - 0.5);
+    let b = 48.0 / (a * a);
+    let mut c = ((20700.0 * a / b - 98.0) * a - 16.0) * a + 96.36;
+    let d = ((94.5 / (b + c) - 3.0) / b + 1.0) * sqrt(a * core::f64::consts::FRAC_PI_2) * n;
+    let y = libm::pow(d * p2, 2.0 / n);
+    let y = if y > 0.05 + a {
+        // Expansion about the normal.
+        let x = gaussian_quantile_f64(alpha);
+        let x2 = x * x;
+        if n < 5.0 {
+            c += 0.3 * (n - 4.5) * (x + 0.6);
+        }
+        c = (((0.05 * d * x - 5.0) * x - 7.0) * x - 2.0) * x + b + c;
+        let y = (((((0.4 * x2 + 6.3) * x2 + 36.0) * x2 + 94.5) / c - x2 - 3.0) / b + 1.0) * x;
+        libm::expm1(a * y * y)
+    } else {
+        // Far tail.
+        ((1.0 / (((n + 6.0) / (n * y) - 0.089 * d - 0.822) * (n + 2.0) * 3.0) + 0.5 / (n + 4.0))
+            * y
+            - 1.0)
+            * (n + 1.0)
+            / (n + 2.0)
+            + 1.0 / y
+    };
+    sqrt(n * y)
+}
+
+/// Continued fraction of the regularised incomplete beta function
+/// (Numerical Recipes' `betacf`, modified Lentz); `None` if it has not
+/// converged after [`MAX_BETA_TERMS`] terms.
+fn beta_continued_fraction(a: f64, b: f64, x: f64) -> Option<f64> {
+    const TINY: f64 = 1e-300;
+    let guard = |v: f64| if v.abs() < TINY { TINY } else { v };
+    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
+    let mut c = 1.0;
+    let mut d = 1.0 / guard(1.0 - qab * x / qap);
+    let mut h = d;
+    for m in 1..=MAX_BETA_TERMS {
+        let m = f64::from(m);
+        let m2 = 2.0 * m;
+        let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
+        d = 1.0 / guard(1.0 + aa * d);
+        c = guard(1.0 + aa / c);
+        h *= d * c;
+        let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
+        d = 1.0 / guard(1.0 + aa * d);
+        c = guard(1.0 + aa / c);
+        let delta = d * c;
+        h *= delta;
+        if (delta - 1.0).abs() <= 1e-16 {
+            return Some(h);
+        }
+    }
+    None
+}
+
+/// The two halves of `P(T > 0)` at `t ≥ 0`: `(P(T > t), P(0 < T ≤ t))`,
+/// both to about 1e-15 relative (the smaller one is computed directly, the
+/// other as its complement to ½). `P(T > t) = ½ I_x(ν/2, ½)` with
+/// `x = ν/(ν + t²)`, and `P(0 < T ≤ t) = ½ I_{1−x}(½, ν/2)`. `None` if the
+/// continued fraction did not converge.
+fn tail_split(t: f64, n: f64) -> Option<(f64, f64)> {
+    let (a, b) = (0.5 * n, 0.5);
+    // ln x and ln(1 − x), each without cancellation (`a·ln x` is large
+    // for large ν, so ln x needs full relative precision).
+    let ln_x = -libm::log1p(t * t / n);
+    let ln_1mx = 2.0 * ln(t) - ln(n + t * t);
+    let front = exp(a * ln_x + b * ln_1mx - ln_beta_half(a));
+    let x = exp(ln_x);
+    if x < (a + 1.0) / (a + b + 2.0) {
+        let upper = 0.5 * front * beta_continued_fraction(a, b, x)? / a;
+        Some((upper, 0.5 - upper))
+    } else {
+        let central = 0.5 * front * beta_continued_fraction(b, a, exp(ln_1mx))? / b;
+        Some((0.5 - central, central))
+    }
+}
+
+/// `ln B(a, ½) = ln Γ(½) − (ln Γ(a + ½) − ln Γ(a))`, the difference by the
+/// series that avoids its cancellation for large `a`.
+fn ln_beta_half(a: f64) -> f64 {
+    0.5 * ln(core::f64::consts::PI) - ln_gamma_ratio_half(a)
+}
+
+/// The Student-t density at `t`.
+fn density(t: f64, n: f64) -> f64 {
+    let ln_norm = ln_gamma_ratio_half(0.5 * n) - 0.5 * ln(n * core::f64::consts::PI);
+    exp(ln_norm - 0.5 * (n + 1.0) * libm::log1p(t * t / n))
+}
+
+/// `t > 0` with `P(T > t) = alpha` (`alpha < ½`, `1 < ν ≤ 10⁴`): Hill's
+/// start, then safeguarded Halley steps (module docs).
+fn refined_quantile(alpha: f64, n: f64) -> (f64, QuantileStatus) {
+    // Every t quantile with ν ≥ 1 lies between the Gaussian and the Cauchy one.
+    let mut lo = -gaussian_quantile_f64(alpha);
+    let mut hi = cauchy_upper_quantile(alpha);
+    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
+        return (hi.max(lo), QuantileStatus::Conservative);
+    }
+    let start = hill_start(alpha, n);
+    let mut t = if start.is_finite() && start > lo && start < hi {
+        start
+    } else {
+        0.5 * (lo + hi)
+    };
+    // Near the median the target is `P(0 < T ≤ t) = ½ − alpha` (exact for
+    // alpha ≥ ¼), which keeps the relative accuracy `P(T > t) − alpha` loses
+    // to cancellation there.
+    let central_target = 0.5 - alpha;
+    for _ in 0..MAX_QUANTILE_ITERATIONS {
+        let Some((upper, central)) = tail_split(t, n) else {
+            break;
+        };
+        // Positive while t is below the quantile.
+        let excess = if alpha < 0.25 {
+            upper - alpha
+        } else {
+            central_target - central
+        };
+        if excess == 0.0 {
+            return (t, QuantileStatus::Converged);
+        }
+        if excess > 0.0 {
+            lo = t;
+        } else {
+            hi = t;
+        }
+        // Halley on Q(t) − α, written as Newton's step times its correction.
+        let step = excess / density(t, n);
+        let mut next = t + step * (1.0 + step * t * (n + 1.0) / (2.0 * (t * t + n)));
+        if !(next.is_finite() && next > lo && next < hi) {
+            // Bisect, geometrically while the bracket spans decades.
+            next = if hi > 4.0 * lo {
+                sqrt(lo * hi)
+            } else {
+                0.5 * (lo + hi)
+            };
+        }
+        if (next - t).abs() <= 1e-15 * t {
+            return (next, QuantileStatus::Converged);
+        }
+        t = next;
+    }
+    (hi, QuantileStatus::Conservative)
 }
 
 /// The margin `q` for a one-sided constraint violated with probability at
-/// most `epsilon` (clamped to `[1e-9, 0.5]`), for `nu` degrees of freedom.
+/// most `epsilon` (clamped to `[1e-9, 0.5]`), for `nu` degrees of freedom:
+/// `t_{1−ε,ν}`, in units of the Student-t's **scale** (module docs).
 pub fn tightening<T: Scalar>(epsilon: T, nu: T) -> T {
-    let e = if epsilon.finite() {
+    student_t_quantile(T::of(1.0 - clamp_epsilon(epsilon)), nu)
+}
+
+/// The margin in units of the **standard deviation** of a Student-t with
+/// `nu` degrees of freedom, violated with probability at most `epsilon`
+/// (clamped as in [`tightening`]): `t_{1−ε,ν}·√((ν − 2)/ν)`, the Gaussian
+/// quantile for `ν = ∞`.
+///
+/// `None` for `ν ≤ 2` or NaN, where the t has no finite standard deviation
+/// and no multiple of one is a quantile.
+pub fn std_tightening<T: Scalar>(epsilon: T, nu: T) -> Option<T> {
+    let n = nu.to_f64();
+    if !(n > 2.0) {
+        return None;
+    }
+    let e = clamp_epsilon(epsilon);
+    let (t, _) = student_t_quantile_f64(1.0 - e, n);
+    let scale_per_std = if n >= 1e12 { 1.0 } else { sqrt((n - 2.0) / n) };
+    Some(T::of(t * scale_per_std))
+}
+
+fn clamp_epsilon<T: Scalar>(epsilon: T) -> f64 {
+    if epsilon.finite() {
         epsilon.to_f64().clamp(1e-9, 0.5)
     } else {
         0.5
-    };
-    student_t_quantile(T::of(1.0 - e), nu)
+    }
 }
 
 #[cfg(test)]

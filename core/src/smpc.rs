@@ -709,7 +709,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         }
     }
 
-    /// Tightened bounds `[lo, hi]` of constraint family `k` at step `i`.
+    /// Tightened bounds `[lo, hi]` of constraint family `k` at step `i`: the
+    /// margin is the standard deviation `σ` times the multiplier of
+    /// [`quantile_for`](Self::quantile_for), which is per standard deviation
+    /// (not the Student-t quantile itself, which is per scale).
     fn tightened(&self, k: usize, i: usize) -> (T, T) {
         let l = &self.config.limits;
         let m = self.quantile * self.sigma[k][i];
@@ -726,11 +729,30 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         }
     }
 
-    /// The tightening quantile for this sample, with the degrees of freedom
-    /// of the less certain channel (`ν = 2a`).
+    /// The tightening margin of this sample per standard deviation `σ`.
+    ///
+    /// `σ` comes from covariance propagation with the predictive
+    /// *variances*, while the Student-t quantile `t_{1−ε,ν}` is in units of
+    /// the t's *scale*; per standard deviation the margin is
+    /// `k(ε, ν) = t_{1−ε,ν}·√((ν − 2)/ν)` ([`crate::chance::std_tightening`]),
+    /// exact for the noise of one channel (`ν = 2a`, all steps sharing its
+    /// `σ²`). `σ` also sums the other channel and the Gaussian initial state
+    /// covariance, and `k` is not monotone in `ν` (at `ε = 0.05` heavier tails
+    /// give a *smaller* `k`), so the largest of both channels' `k` and the
+    /// Gaussian `z_{1−ε}` is used: exact when one source dominates,
+    /// conservative in between.
     fn quantile_for(&self, input: &SmpcInput<'_, T>) -> T {
-        let a = input.channels[0].a().min(input.channels[1].a());
-        tightening(self.config.limits.epsilon, T::of(2.0) * a)
+        use crate::chance::std_tightening;
+        let epsilon = self.config.limits.epsilon;
+        let mut k = std_tightening(epsilon, T::MAX).unwrap_or(T::ZERO);
+        for channel in input.channels {
+            let nu = channel.a() + channel.a();
+            // A `RecursiveBlr` keeps a > 1 (ν > 2), so the multiplier
+            // exists; the per-scale quantile (larger) only stands in for form.
+            let kc = std_tightening(epsilon, nu).unwrap_or_else(|| tightening(epsilon, nu));
+            k = k.max(kc);
+        }
+        k
     }
 
     /// Condenses the QP in `δ = z − z̄` about the current guess.

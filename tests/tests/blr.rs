@@ -70,7 +70,7 @@ prop_compose! {
     fn prior3()(
         mean in prop::array::uniform3(-2.0..2.0f64),
         root in prop::array::uniform9(-1.0..1.0f64),
-        a in 0.5..5.0f64,
+        a in 1.000001..5.0f64,
         b in 0.1..5.0f64,
     ) -> NigPrior<f64, 3> {
         let l = Matrix3::from_row_slice(&root);
@@ -200,13 +200,10 @@ proptest! {
         assert_close(predictive.mean, mu, 1e-12, "mean");
         assert_close(predictive.scale2, s2, 1e-12, "scale2");
         assert_close(predictive.dof, nu, 1e-12, "dof");
-        if a > 1.0 {
-            assert_close(predictive.variance, b / (a - 1.0) * spread, 1e-12, "variance");
-            assert_close(predictive.variance, s2 * nu / (nu - 2.0), 1e-12, "t variance");
-            assert_close(blr.noise_variance(), b / (a - 1.0), 1e-12, "noise variance");
-        } else {
-            prop_assert_eq!(predictive.variance, f64::MAX);
-        }
+        prop_assert!(a > 1.0);
+        assert_close(predictive.variance, b / (a - 1.0) * spread, 1e-12, "variance");
+        assert_close(predictive.variance, s2 * nu / (nu - 2.0), 1e-12, "t variance");
+        assert_close(blr.noise_variance(), b / (a - 1.0), 1e-12, "noise variance");
     }
 
     #[test]
@@ -274,7 +271,7 @@ fn bad_priors_forgetting_and_guards_are_rejected() {
     };
     let none = Forgetting::none();
     assert!(RecursiveBlr::new(good, none).is_ok());
-    let cases: [(NigPrior<f64, 2>, BlrError); 8] = [
+    let cases: [(NigPrior<f64, 2>, BlrError); 11] = [
         (
             NigPrior {
                 mean: Vector2::new(f64::NAN, 0.0),
@@ -318,6 +315,15 @@ fn bad_priors_forgetting_and_guards_are_rejected() {
             BlrError::PriorNotPositiveDefinite,
         ),
         (NigPrior { a: 0.0, ..good }, BlrError::PriorShapeNotPositive),
+        (NigPrior { a: 1.0, ..good }, BlrError::PriorShapeAtMostOne),
+        (NigPrior { a: 0.5, ..good }, BlrError::PriorShapeAtMostOne),
+        (
+            NigPrior {
+                a: 1.0 - f64::EPSILON,
+                ..good
+            },
+            BlrError::PriorShapeAtMostOne,
+        ),
         (
             NigPrior { b: -1.0, ..good },
             BlrError::PriorShapeNotPositive,
@@ -336,7 +342,14 @@ fn bad_priors_forgetting_and_guards_are_rejected() {
             "{prior:?}"
         );
     }
-    for (weights, noise) in [(0.0, 1.0), (1.0, 1.5), (f64::NAN, 1.0), (0.9, -0.1)] {
+    for (weights, noise) in [
+        (0.0, 1.0),
+        (1.0, 1.5),
+        (f64::NAN, 1.0),
+        (0.9, -0.1),
+        (0.9, 0.5),
+        (0.9, 0.3),
+    ] {
         let forgetting = Forgetting { weights, noise };
         assert_eq!(
             RecursiveBlr::new(good, forgetting).err(),
@@ -510,16 +523,156 @@ fn predictive_density_integrates_to_one_with_the_stated_variance() {
     );
 }
 
+/// A model without a finite predictive variance (`a ≤ 1`, `ν ≤ 2`) is never
+/// built: not from a prior, not as a batch fit, not by a cast whose rounding
+/// brings `a` to 1; and a `λ_σ ≤ ½`, whose fixed point `1/(2(1 − λ_σ)) ≤ 1`
+/// would take `a` there, is refused too.
 #[test]
-fn variance_without_a_finite_second_moment_saturates() {
-    let prior = NigPrior::isotropic(Vector2::zeros(), 1.0, 0.8, 0.5).expect("prior");
+fn models_without_a_finite_predictive_variance_are_never_built() {
+    assert_eq!(
+        NigPrior::isotropic(Vector2::<f64>::zeros(), 1.0, 0.8, 0.5).err(),
+        Some(BlrError::PriorShapeAtMostOne)
+    );
+    assert_eq!(
+        NigPrior::isotropic(Vector2::<f64>::zeros(), 1.0, 1.0, 0.5).err(),
+        Some(BlrError::PriorShapeAtMostOne)
+    );
+    let prior = NigPrior::isotropic(Vector2::<f64>::zeros(), 1.0, 1.0 + 1e-12, 0.5).expect("a > 1");
     let blr = RecursiveBlr::new(prior, Forgetting::none()).expect("blr");
     let p = blr.predict(&Vector2::new(1.0, 1.0));
-    assert_eq!(p.variance, f64::MAX);
-    assert_eq!(blr.noise_variance(), f64::MAX);
-    assert!((p.scale2 - 0.5 / 0.8 * 3.0).abs() < 1e-12);
-    assert!(blr.weight_covariance().iter().all(|x| x.is_finite()));
-    assert!(blr.log_predictive(&Vector2::new(1.0, 1.0), 0.3).is_finite());
+    assert!(p.variance.is_finite() && p.variance > 0.0);
+    // 1 + 1e-12 is 1 in f32.
+    assert_eq!(
+        blr.cast::<f32>().err(),
+        Some(BlrError::PriorShapeAtMostOne)
+    );
+    let one = NigPrior { a: 1.0, ..prior };
+    let samples = [(Vector2::new(1.0, 0.0), 1.0)];
+    assert_eq!(
+        RecursiveBlr::from_batch(one, Forgetting::none(), samples).err(),
+        Some(BlrError::PriorShapeAtMostOne)
+    );
+    let half = Forgetting {
+        weights: 0.99,
+        noise: 0.5,
+    };
+    assert_eq!(
+        RecursiveBlr::new(prior, half).err(),
+        Some(BlrError::InvalidForgetting)
+    );
+    let mut blr = blr;
+    assert_eq!(blr.set_forgetting(half), Err(BlrError::InvalidForgetting));
+}
+
+/// The rounding argument of `Forgetting::validate` at its edge: the
+/// smallest admissible `λ_σ` and the smallest `a > 1`, then many updates
+/// that bring no information about σ² (e = 0), in f64 and f32.
+fn shape_stays_above_one_at_the_edge<T: infeat::Scalar>() {
+    let just_above_half = T::of(0.5) + T::EPSILON * T::of(0.5);
+    let prior = NigPrior::isotropic(
+        SVector::<T, 2>::zeros(),
+        T::ONE,
+        T::ONE + T::EPSILON,
+        T::of(0.1),
+    )
+    .expect("a > 1");
+    let forgetting = Forgetting {
+        weights: T::ONE,
+        noise: just_above_half,
+    };
+    let mut blr = RecursiveBlr::new(prior, forgetting).expect("λ_σ > ½");
+    for _ in 0..1000 {
+        blr.update(&SVector::<T, 2>::zeros(), T::ZERO)
+            .expect("update");
+        assert!(blr.a() > T::ONE, "a = {}", blr.a().to_f64());
+        assert!(blr.noise_variance().finite());
+    }
+}
+
+#[test]
+fn shape_stays_above_one_at_the_edge_f64() {
+    shape_stays_above_one_at_the_edge::<f64>();
+}
+
+#[test]
+fn shape_stays_above_one_at_the_edge_f32() {
+    shape_stays_above_one_at_the_edge::<f32>();
+}
+
+proptest! {
+    #![proptest_config(infeat_tests::proptest_config(64))]
+
+    /// Whatever model is accepted (any `a` above 1, any forgetting that
+    /// validates) stays at `a > 1` with a finite predictive variance through
+    /// any sequence of samples, rejected ones included, in f64 and f32.
+    #[test]
+    fn no_sequence_of_updates_brings_a_to_one(
+        a_excess in prop::sample::select(vec![1e-15, 1e-7, 1e-3, 0.2, 3.0]),
+        weights in 0.3..=1.0f64,
+        noise in 0.0..=1.0f64,
+        rows in prop::collection::vec(
+            (prop::array::uniform2(-1e3..1e3f64), prop::sample::select(vec![0.0, 1e-3, 1.0, 1e6])), 1..300),
+    ) {
+        let prior = NigPrior {
+            mean: Vector2::zeros(),
+            covariance: Matrix2::identity(),
+            a: 1.0 + a_excess,
+            b: 0.1,
+        };
+        let forgetting = Forgetting { weights, noise };
+        let Ok(mut blr) = RecursiveBlr::new(prior, forgetting) else {
+            // Only a λ_σ at or below ½ may be refused here.
+            prop_assert!(noise <= 0.5);
+            return Ok(());
+        };
+        let mut small: Option<RecursiveBlr<f32, 2>> = blr.cast().ok();
+        for (phi, y) in rows {
+            let phi = Vector2::from(phi);
+            let _ = blr.update(&phi, y);
+            prop_assert!(blr.a() > 1.0, "a = {}", blr.a());
+            let v = blr.predict(&phi).variance;
+            prop_assert!(v.is_finite() && v > 0.0, "variance {}", v);
+            if let Some(small) = small.as_mut() {
+                let phi32 = phi.map(|x| x as f32);
+                let _ = small.update(&phi32, y as f32);
+                prop_assert!(small.a() > 1.0, "f32 a = {}", small.a());
+                prop_assert!(small.predict(&phi32).variance > 0.0);
+            }
+        }
+    }
+
+    /// With separate factors the state is what the module docs say: `(m, P)`
+    /// the `λ_w`-weighted Gaussian posterior, `a = λ_σⁿa0 + ½Σλ_σ^(n−i)` and
+    /// `b = λ_σⁿb0 + ½Σλ_σ^(n−i)eᵢ²/sᵢ` with the one-step prediction errors
+    /// of that weighted fit (computed here from weighted batches).
+    #[test]
+    fn separate_forgetting_factors_give_the_documented_state(
+        prior in prior3(),
+        samples in data3(30),
+        lambda_w in 0.8..1.0f64,
+        lambda_s in 0.8..1.0f64,
+    ) {
+        let forgetting = Forgetting { weights: lambda_w, noise: lambda_s };
+        let inactive = Guards { max_variance: SVector::repeat(1e300), min_b: 1e-300 };
+        let recursive = run_recursive(prior, forgetting, Some(inactive), &samples);
+        prop_assert_eq!(recursive.guard_activity(), GuardActivity::default());
+        let n = samples.len();
+        let mut a = prior.a * lambda_s.powi(n as i32);
+        let mut b = prior.b * lambda_s.powi(n as i32);
+        for (i, (phi, y)) in samples.iter().enumerate() {
+            // The λ_w-weighted fit of the first i samples (its m and P do
+            // not depend on the noise factor).
+            let before = weighted_batch(&prior, &samples[..i], lambda_w);
+            let e = y - phi.dot(&before.mean);
+            let s = 1.0 + phi.dot(&(before.covariance * phi)) / lambda_w;
+            let weight = lambda_s.powi((n - 1 - i) as i32);
+            a += 0.5 * weight;
+            b += 0.5 * weight * e * e / s;
+        }
+        let fit = weighted_batch(&prior, &samples, lambda_w);
+        let reference = WeightedBatch { a, b, ..fit };
+        assert_state_close(&recursive, &reference, 1e-8);
+    }
 }
 
 #[test]

@@ -350,7 +350,7 @@ fn batch_regression_pairs_have_the_papers_regressors() {
 
     // On the training terrain ξ' ≈ ξ'^f, so the batch regression of ξ' on
     // [ξ'^f, ξ] gives w ≈ [1, 0] and σ near the process noise (Sec. IV-B).
-    let prior = NigPrior::isotropic(Vector2::zeros(), 100.0, 1.0, 0.01).expect("valid prior");
+    let prior = NigPrior::isotropic(Vector2::zeros(), 100.0, 2.0, 0.01).expect("valid prior");
     let blr = trained
         .initial_blr(&data, PairKind::Learned, prior, Forgetting::none())
         .expect("fits");
