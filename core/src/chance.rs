@@ -192,6 +192,9 @@ fn student_t_quantile_f64(p: f64, nu: f64) -> (f64, QuantileStatus) {
     } else {
         p.clamp(1e-15, 1.0 - 1e-15)
     };
+    if nu >= 1e12 {
+        return (gaussian_quantile_f64(p), QuantileStatus::Exact);
+    }
     // Work with the smaller tail `alpha`, exact for p ≥ ½ (Sterbenz), and
     // restore the sign at the end: the t is symmetric.
     let (alpha, sign) = if p >= 0.5 { (1.0 - p, 1.0) } else { (p, -1.0) };
@@ -199,9 +202,7 @@ fn student_t_quantile_f64(p: f64, nu: f64) -> (f64, QuantileStatus) {
         return (0.0, QuantileStatus::Exact);
     }
     let nu = if nu.is_nan() { 1.0 } else { nu.max(1.0) };
-    let (q, status) = if nu >= 1e12 {
-        (-gaussian_quantile_f64(alpha), QuantileStatus::Exact)
-    } else if nu == 1.0 {
+    let (q, status) = if nu == 1.0 {
         (cauchy_upper_quantile(alpha), QuantileStatus::Exact)
     } else if nu == 2.0 {
         let q = (1.0 - 2.0 * alpha) / sqrt(2.0 * alpha * (1.0 - alpha));
@@ -456,5 +457,34 @@ mod tests {
         let q: f64 = student_t_quantile(0.99, 10.0);
         assert!((q - 2.764).abs() < 2e-3, "{q}");
         assert!(student_t_quantile(0.95f64, 1e20) == gaussian_quantile(0.95));
+    }
+
+    #[test]
+    fn tails_split_the_half_and_match_closed_forms() {
+        for t in [1e-3, 0.5, 2.0, 40.0, 1e5] {
+            // ν = 1: P(T > t) = atan(1/t)/π; ν = 2: ½(1 − t/√(2 + t²)) =
+            // 1/(r(r + t)), r = √(2 + t²).
+            let (upper, central) = tail_split(t, 1.0).expect("converges");
+            let cauchy = libm::atan(1.0 / t) / core::f64::consts::PI;
+            assert!(((upper - cauchy) / cauchy).abs() < 1e-13, "t = {t}");
+            assert!((upper + central - 0.5).abs() < 1e-16);
+            let (upper, _) = tail_split(t, 2.0).expect("converges");
+            let r = sqrt(2.0 + t * t);
+            let two = 1.0 / (r * (r + t));
+            assert!(((upper - two) / two).abs() < 1e-13, "t = {t}");
+        }
+        // The density integrates what the tail loses: Q(t) − Q(t + h) ≈ h f(t + h/2).
+        let (t, h, n) = (1.7, 1e-5, 6.5);
+        let q0 = tail_split(t, n).expect("converges").0;
+        let q1 = tail_split(t + h, n).expect("converges").0;
+        assert!(((q0 - q1) / (h * density(t + 0.5 * h, n)) - 1.0).abs() < 1e-8);
+    }
+
+    #[test]
+    fn hill_start_is_within_its_few_digits() {
+        for (nu, p, t) in [(3.0, 0.95, 2.353363), (3.0, 0.99, 4.540703), (5.0, 0.95, 2.015048)] {
+            let q = hill_start(1.0 - p, nu);
+            assert!(((q - t) / t).abs() < 1e-3, "ν = {nu}, p = {p}: {q}");
+        }
     }
 }

@@ -182,7 +182,8 @@ fn simpson_reference_reproduces_known_tails() {
         assert!(relative_error(upper, (1.0 / t).atan() / std::f64::consts::PI) < 1e-12);
         assert!((upper + central - 0.5).abs() < 1e-12);
         let (upper2, _) = simpson_tails(t, 2.0);
-        let exact2 = 0.5 * (1.0 - t / (2.0 + t * t).sqrt());
+        let r = (2.0 + t * t).sqrt();
+        let exact2 = 1.0 / (r * (r + t)); // ½(1 − t/r) without cancellation
         assert!(relative_error(upper2, exact2) < 1e-9, "t = {t}");
     }
 }
