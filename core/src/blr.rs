@@ -246,7 +246,8 @@ impl<T: Scalar, const D: usize> NigPrior<T, D> {
         if !(self.a > T::ZERO && self.b > T::ZERO) {
             return Err(BlrError::PriorShapeNotPositive);
         }
-        if !(self.a > T::ONE) {
+        // `a` is finite here, so this comparison is total.
+        if self.a <= T::ONE {
             return Err(BlrError::PriorShapeAtMostOne);
         }
         let tol = T::EPSILON * T::of(8.0);

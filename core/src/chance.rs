@@ -208,7 +208,10 @@ fn student_t_quantile_f64(p: f64, nu: f64) -> (f64, QuantileStatus) {
         let q = (1.0 - 2.0 * alpha) / sqrt(2.0 * alpha * (1.0 - alpha));
         (q, QuantileStatus::Exact)
     } else if nu > NU_EXPANSION {
-        (cornish_fisher(-gaussian_quantile_f64(alpha), nu), QuantileStatus::Expansion)
+        (
+            cornish_fisher(-gaussian_quantile_f64(alpha), nu),
+            QuantileStatus::Expansion,
+        )
     } else {
         refined_quantile(alpha, nu)
     };
@@ -255,7 +258,7 @@ fn hill_start(alpha: f64, n: f64) -> f64 {
         if n < 5.0 {
             c += 0.3 * (n - 4.5) * (x + 0.6);
         }
-        c = (((0.05 * d * x - 5.0) * x - 7.0) * x - 2.0) * x + b + c;
+        c += (((0.05 * d * x - 5.0) * x - 7.0) * x - 2.0) * x + b;
         let y = (((((0.4 * x2 + 6.3) * x2 + 36.0) * x2 + 94.5) / c - x2 - 3.0) / b + 1.0) * x;
         libm::expm1(a * y * y)
     } else {
@@ -405,7 +408,7 @@ pub fn tightening<T: Scalar>(epsilon: T, nu: T) -> T {
 /// and no multiple of one is a quantile.
 pub fn std_tightening<T: Scalar>(epsilon: T, nu: T) -> Option<T> {
     let n = nu.to_f64();
-    if !(n > 2.0) {
+    if n.is_nan() || n <= 2.0 {
         return None;
     }
     let e = clamp_epsilon(epsilon);
@@ -482,7 +485,11 @@ mod tests {
 
     #[test]
     fn hill_start_is_within_its_few_digits() {
-        for (nu, p, t) in [(3.0, 0.95, 2.353363), (3.0, 0.99, 4.540703), (5.0, 0.95, 2.015048)] {
+        for (nu, p, t) in [
+            (3.0, 0.95, 2.353363),
+            (3.0, 0.99, 4.540703),
+            (5.0, 0.95, 2.015048),
+        ] {
             let q = hill_start(1.0 - p, nu);
             assert!(((q - t) / t).abs() < 1e-3, "ν = {nu}, p = {p}: {q}");
         }

@@ -542,10 +542,7 @@ fn models_without_a_finite_predictive_variance_are_never_built() {
     let p = blr.predict(&Vector2::new(1.0, 1.0));
     assert!(p.variance.is_finite() && p.variance > 0.0);
     // 1 + 1e-12 is 1 in f32.
-    assert_eq!(
-        blr.cast::<f32>().err(),
-        Some(BlrError::PriorShapeAtMostOne)
-    );
+    assert_eq!(blr.cast::<f32>().err(), Some(BlrError::PriorShapeAtMostOne));
     let one = NigPrior { a: 1.0, ..prior };
     let samples = [(Vector2::new(1.0, 0.0), 1.0)];
     assert_eq!(

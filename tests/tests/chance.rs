@@ -34,7 +34,9 @@ const TABLE: [(f64, f64, f64); 9] = [
 /// `t_{p,ν}` to 22 digits, computed offline with `mpmath` (40-digit
 /// arithmetic, root of the regularised incomplete beta function) for the
 /// `f64` values of `p`: non-integer `ν`, far tails, and `ν` on both sides of
-/// the switch to the Cornish–Fisher expansion at `10⁴`.
+/// the switch to the Cornish–Fisher expansion at `10⁴`. The digits are kept
+/// as mpmath printed them (more than an `f64` holds).
+#[allow(clippy::excessive_precision)]
 const MPMATH: [(f64, f64, f64); 24] = [
     (1.0, 0.99999, 31830.98860805195530506),
     (1.0, 0.999999999, 318309895.186209310277),
@@ -384,6 +386,7 @@ fn smpc_speed_margin_is_the_student_t_quantile_times_the_scale() {
         .map(|&c| c as f64 / n as f64)
         .fold(0.0, f64::max);
     let band = 4.0 * (eps * (1.0 - eps) / n as f64).sqrt();
+    eprintln!("margin {k_min:.4}·σ (expected {expected:.4}), worst-step violation rate {worst}");
     assert!(
         (worst - eps).abs() < band + 0.1 * eps,
         "worst-step violation rate {worst}, ε = {eps}"
