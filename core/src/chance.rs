@@ -31,7 +31,10 @@
 //! the same `ν` and `k(ε, ν)` is exact for it. Where quantities of different
 //! tails add up (the two channels with their own `ν`, a Gaussian initial
 //! state covariance), the SMPC takes the largest of the components' `k`,
-//! the Gaussian `z_{1−ε}` included (see `Smpc::quantile_for`). Note that
+//! the Gaussian `z_{1−ε}` included (see `Smpc::quantile_for`): conservative
+//! as long as the multiplier of a sum lies between its components' (a
+//! heuristic, not a theorem; `tests/tests/chance.rs` checks it by Monte
+//! Carlo for a Gaussian plus a `t₅` of equal variance). Note that
 //! `k` is not monotone in `ν`: at `ε = 0.05` it is below the Gaussian
 //! `1.645` for every `ν` (heavy tails put the mass far out but inflate the
 //! variance more), at `ε = 0.01` it is above `2.326` for small `ν`.
@@ -47,8 +50,8 @@
 //! * `ν = 1` and `ν = 2` in closed form, `cot(π(1 − p))` and
 //!   `(2p − 1)/√(2p(1 − p))`;
 //! * `ν > 10⁴` by the Cornish–Fisher expansion to `ν⁻⁴`
-//!   (Abramowitz–Stegun 26.7.5), whose first omitted term is below `1e-14`
-//!   relative there for `p ≤ 1 − 10⁻¹⁵`;
+//!   (Abramowitz–Stegun 26.7.5), whose error falls like `ν⁻⁵` (measured
+//!   below `1e-13` relative there, see below);
 //! * any other `ν` from the starting value of Hill (1970, Algorithm 396),
 //!   refined by safeguarded Halley iterations on the upper tail
 //!   `Q(t) = ½ I_{ν/(ν+t²)}(ν/2, ½)`, the regularised incomplete beta
@@ -61,10 +64,19 @@
 //!   converge, the upper end of the bracket is returned, which is never
 //!   below the true quantile, and the status says so.
 //!
-//! Measured against 30-digit `mpmath` references (`nu` in `[1, 10⁵]`,
-//! integer and not, `p` in `[0.5, 1 − 10⁻⁹]`): the largest relative error
-//! is below `1e-13` (see `tests/tests/chance.rs` for the tabulated and the
-//! round-trip checks that guard it).
+//! Measured in `f64` against `mpmath` references (40-digit arithmetic, the
+//! root of the regularised incomplete beta function): on 642 points, a grid
+//! of 22 `ν` from 1 to 10⁵ (integer and not) times 11 `p` from `0.5 + 10⁻⁶`
+//! to `1 − 10⁻⁹` plus 400 random `(ν, p)` with `ν` log-uniform in
+//! `[1, 10⁵]` and `1 − p` log-uniform in `[10⁻⁹, ½]`, and at the mirrored
+//! `1 − p`, the largest relative error is `8.4e-14` and the fallback never
+//! acted. In `f32` the result is the `f64` one rounded (within `6e-8`
+//! relative). `tests/tests/chance.rs` guards this with tabulated values,
+//! 24 of these references (to `1e-12`) and a round trip through a CDF the
+//! test integrates itself. A call costs about 2–5 µs on a desktop CPU; it
+//! is all `f64`, which a Cortex-M4F emulates in software, so it is much
+//! slower there (not measured); the SMPC calls it once per channel and
+//! sample.
 //!
 //! Non-integer `ν < 1` is clamped to `1` (conservative: the quantile falls
 //! with `ν`); a NaN `ν` gives the Cauchy quantile for the same reason.

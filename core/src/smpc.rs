@@ -739,16 +739,18 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// `σ²`). `σ` also sums the other channel and the Gaussian initial state
     /// covariance, and `k` is not monotone in `ν` (at `ε = 0.05` heavier tails
     /// give a *smaller* `k`), so the largest of both channels' `k` and the
-    /// Gaussian `z_{1−ε}` is used: exact when one source dominates,
-    /// conservative in between.
+    /// Gaussian `z_{1−ε}` is used: exact when the source with the largest
+    /// `k` dominates `σ`, conservative otherwise (at `ε = 0.05` the Gaussian
+    /// `1.645` always wins, above every channel's `k`).
     fn quantile_for(&self, input: &SmpcInput<'_, T>) -> T {
         use crate::chance::std_tightening;
         let epsilon = self.config.limits.epsilon;
         let mut k = std_tightening(epsilon, T::MAX).unwrap_or(T::ZERO);
         for channel in input.channels {
             let nu = channel.a() + channel.a();
-            // A `RecursiveBlr` keeps a > 1 (ν > 2), so the multiplier
-            // exists; the per-scale quantile (larger) only stands in for form.
+            // A `RecursiveBlr` keeps a > 1 (ν > 2), so the multiplier always
+            // exists; the fallback (the per-scale quantile, an overestimate
+            // per standard deviation) is unreachable.
             let kc = std_tightening(epsilon, nu).unwrap_or_else(|| tightening(epsilon, nu));
             k = k.max(kc);
         }
