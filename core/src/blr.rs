@@ -194,7 +194,8 @@ impl core::error::Error for BlrError {}
 
 /// Normal-Inverse-Gamma distribution of `(w, σ²)`: `w | σ² ~ N(mean, σ²·covariance)`,
 /// `σ² ~ IG(a, b)`. Used as the prior, and equally to hand a posterior over
-/// ([`RecursiveBlr::posterior`]).
+/// ([`RecursiveBlr::posterior`]). A valid one has `a > 1`, so that its
+/// predictive Student-t has a finite variance ([`validate`](Self::validate)).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NigPrior<T: Scalar, const D: usize> {
     /// Mean `m0` of the weights.
@@ -410,6 +411,13 @@ impl<T: Scalar> Predictive<T> {
 
 /// Recursive Bayesian linear regression with a Normal-Inverse-Gamma posterior
 /// over `D` weights and the noise variance (see the module docs).
+///
+/// Invariant: `a > 1` from construction on and after every update, so the
+/// predictive distribution always has a finite variance, which the SMPC's
+/// chance constraints propagate. Construction refuses `a ≤ 1`
+/// ([`NigPrior::validate`]) and a noise forgetting `λ_σ ≤ ½`, the factors
+/// under which the update could drive `a` to 1 or below
+/// ([`Forgetting::validate`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecursiveBlr<T: Scalar, const D: usize> {
     mean: SVector<T, D>,

@@ -86,12 +86,15 @@ use crate::scalar::{exp, ln, sqrt};
 use crate::Scalar;
 
 /// Terms of the incomplete-beta continued fraction before it counts as not
-/// converged. It needs `O(√ν)` terms where it converges slowest (about 300
-/// at `ν = 10⁴`, the largest `ν` it is used for).
+/// converged. It needs `O(√ν)` terms where it converges slowest, at the
+/// largest `ν` it is used for (`10⁴`); the cap was never reached on the
+/// measurement points of the module docs.
 pub const MAX_BETA_TERMS: u32 = 2000;
 
 /// Safeguarded Halley iterations of the Student-t quantile before it gives
-/// up (from Hill's start it needs 2 or 3).
+/// up. Hill's start is good to about three digits and Halley's method
+/// converges cubically, so a handful suffice; the rest is room for
+/// bisection steps should a Halley step leave the bracket.
 pub const MAX_QUANTILE_ITERATIONS: u32 = 60;
 
 /// Above this `ν` the Student-t quantile is the Cornish–Fisher expansion.
