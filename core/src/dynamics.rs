@@ -38,6 +38,55 @@ pub const STATE_DIM: usize = 5;
 /// State covariance in the order `[x, y, θ, v, ω]`.
 pub type StateCovariance<T> = SMatrix<T, STATE_DIM, STATE_DIM>;
 
+/// Length of the weight vector of both channels,
+/// `[w_f,v, w_ξ,v, w_f,ω, w_ξ,ω]` (each channel in its online model's
+/// regressor order `φ = [a, ξ]`).
+pub const WEIGHT_DIM: usize = 4;
+
+/// Joint covariance of the state and the channel weights, in blocks: the
+/// augmented vector is `[x, y, θ, v, ω, w_f,v, w_ξ,v, w_f,ω, w_ξ,ω]`.
+///
+/// The weights are uncertain but constant over the horizon, so an error in
+/// them is the same error at every step: it must be carried along with the
+/// state ([`Unicycle::propagate_joint`]) rather than added afresh at each
+/// step as independent noise, which would let it average out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointCovariance<T: Scalar> {
+    /// Covariance of the state.
+    pub state: StateCovariance<T>,
+    /// Cross covariance of the state (rows) and the weights (columns).
+    pub state_weights: SMatrix<T, STATE_DIM, WEIGHT_DIM>,
+    /// Covariance of the weights (block diagonal for independent channels);
+    /// unchanged by the propagation.
+    pub weights: SMatrix<T, WEIGHT_DIM, WEIGHT_DIM>,
+}
+
+impl<T: Scalar> JointCovariance<T> {
+    /// State covariance `state`, weights uncorrelated with it, with
+    /// covariance `wv` (speed channel) and `ww` (turn-rate channel), e.g.
+    /// [`crate::blr::RecursiveBlr::weight_covariance`] of each.
+    pub fn new(state: StateCovariance<T>, wv: &SMatrix<T, 2, 2>, ww: &SMatrix<T, 2, 2>) -> Self {
+        let mut weights = SMatrix::<T, WEIGHT_DIM, WEIGHT_DIM>::zeros();
+        weights.fixed_view_mut::<2, 2>(0, 0).copy_from(wv);
+        weights.fixed_view_mut::<2, 2>(2, 2).copy_from(ww);
+        Self {
+            state,
+            state_weights: SMatrix::zeros(),
+            weights,
+        }
+    }
+}
+
+impl<T: Scalar> Default for JointCovariance<T> {
+    fn default() -> Self {
+        Self {
+            state: StateCovariance::zeros(),
+            state_weights: SMatrix::zeros(),
+            weights: SMatrix::zeros(),
+        }
+    }
+}
+
 /// One channel's continuous-time model `ξ' = w_f·a + w_ξ·ξ` (eq. 19 without
 /// the noise term), with the online model's posterior mean weights.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -174,6 +223,94 @@ impl<T: Scalar> Unicycle<T> {
                 cov[(r, c)] = m;
                 cov[(c, r)] = m;
             }
+        }
+    }
+}
+
+impl<T: Scalar> Unicycle<T> {
+    /// Jacobian of [`Unicycle::step`] from `s` with features `a` with
+    /// respect to the weights `[w_f,v, w_ξ,v, w_f,ω, w_ξ,ω]`: row `v` is
+    /// `dt·[a_v, v]`, row `ω` is `dt·[a_ω, ω]` (`dt·φᵀ` of each channel).
+    pub fn weight_jacobian(&self, s: &State<T>, a: [T; 2]) -> SMatrix<T, STATE_DIM, WEIGHT_DIM> {
+        let dt = self.dt;
+        let mut j = SMatrix::<T, STATE_DIM, WEIGHT_DIM>::zeros();
+        j[(3, 0)] = dt * a[0];
+        j[(3, 1)] = dt * s.twist.v;
+        j[(4, 2)] = dt * a[1];
+        j[(4, 3)] = dt * s.twist.omega;
+        j
+    }
+
+    /// Joint covariance of state and weights after one step from `s` with
+    /// features `a`, linearised about `s` and the mean weights: with
+    /// `A` = [`Unicycle::state_jacobian`], `B` = [`Unicycle::weight_jacobian`]
+    /// and `W` the (constant) weight covariance,
+    ///
+    /// ```text
+    /// Σ_ss ← A Σ_ss Aᵀ + A Σ_sw Bᵀ + B Σ_swᵀ Aᵀ + B W Bᵀ + Q,
+    /// Σ_sw ← A Σ_sw + B W,
+    /// ```
+    ///
+    /// the blocks of `Ā Σ Āᵀ + Q` for the augmented `Ā = [[A, B], [0, I]]`.
+    /// `Q` is `dt²·noise` on `v` and `ω`, where `noise` is the variance of
+    /// the channels' additive noise alone (the NIG posterior's `b/(a − 1)`),
+    /// without the weight part `φᵀPφ` of the one-step predictive variance:
+    /// that part is `B W Bᵀ` here.
+    pub fn propagate_joint(
+        &self,
+        s: &State<T>,
+        a: [T; 2],
+        cov: &mut JointCovariance<T>,
+        noise: [T; 2],
+    ) {
+        let dt = self.dt;
+        let (c, sn) = (cos(s.pose.theta), sin(s.pose.theta));
+        let v = s.twist.v;
+        let (a02, a03, a12, a13) = (-dt * v * sn, dt * c, dt * v * c, dt * sn);
+        let (av, aw) = (
+            self.channels[0].discrete(dt).0,
+            self.channels[1].discrete(dt).0,
+        );
+        // A Σ_sw with the old cross block (A is the identity but for seven entries).
+        let x = &mut cov.state_weights;
+        for j in 0..WEIGHT_DIM {
+            let (c0, c1, c2, c3, c4) = (x[(0, j)], x[(1, j)], x[(2, j)], x[(3, j)], x[(4, j)]);
+            x[(0, j)] = c0 + a02 * c2 + a03 * c3;
+            x[(1, j)] = c1 + a12 * c2 + a13 * c3;
+            x[(2, j)] = c2 + dt * c4;
+            x[(3, j)] = av * c3;
+            x[(4, j)] = aw * c4;
+        }
+        self.propagate_covariance(s, &mut cov.state, noise);
+        // B's two non-zero rows, one channel's 2-block each.
+        let bv = [dt * a[0], dt * v];
+        let bw = [dt * a[1], dt * s.twist.omega];
+        // A Σ_sw Bᵀ has columns v and ω only; add it and its transpose.
+        for i in 0..STATE_DIM {
+            let mv = x[(i, 0)] * bv[0] + x[(i, 1)] * bv[1];
+            let mw = x[(i, 2)] * bw[0] + x[(i, 3)] * bw[1];
+            cov.state[(i, 3)] += mv;
+            cov.state[(3, i)] += mv;
+            cov.state[(i, 4)] += mw;
+            cov.state[(4, i)] += mw;
+        }
+        // B W Bᵀ, and B W into the cross block.
+        let w = &cov.weights;
+        let mut bw_rows = [[T::ZERO; WEIGHT_DIM]; 2];
+        for j in 0..WEIGHT_DIM {
+            bw_rows[0][j] = bv[0] * w[(0, j)] + bv[1] * w[(1, j)];
+            bw_rows[1][j] = bw[0] * w[(2, j)] + bw[1] * w[(3, j)];
+        }
+        let vv = bw_rows[0][0] * bv[0] + bw_rows[0][1] * bv[1];
+        let vw = bw_rows[0][2] * bw[0] + bw_rows[0][3] * bw[1];
+        let ww = bw_rows[1][2] * bw[0] + bw_rows[1][3] * bw[1];
+        cov.state[(3, 3)] += vv;
+        cov.state[(4, 4)] += ww;
+        cov.state[(3, 4)] += vw;
+        cov.state[(4, 3)] += vw;
+        for j in 0..WEIGHT_DIM {
+            x[(3, j)] += bw_rows[0][j];
+            x[(4, j)] += bw_rows[1][j];
         }
     }
 }

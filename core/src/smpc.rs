@@ -43,7 +43,7 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::blr::RecursiveBlr;
 use crate::chance::tightening;
-use crate::dynamics::{ChannelLinear, StateCovariance, Unicycle};
+use crate::dynamics::{ChannelLinear, JointCovariance, StateCovariance, Unicycle};
 use crate::path::{Path, SpeedProfile};
 use crate::qp::{DenseQp, QpSettings, QpStatus};
 use crate::scalar::{cos, sin, sqrt, wrap_angle};
@@ -285,6 +285,27 @@ pub struct SmpcInfo<T> {
     pub max_violation: T,
 }
 
+/// The nonlinear cost of a feature plan, as the line search sees it
+/// ([`Smpc::true_cost`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrueCost<T> {
+    /// The smooth part, eq. 24–25: `½ Σ` of the weighted squared tracking,
+    /// heading, acceleration and jerk residuals of the mean rollout. The
+    /// QP of each pass is its Gauss–Newton model.
+    pub cost: T,
+    /// The exact `ℓ1` penalty of the tightened constraints,
+    /// `soft_penalty · Σ violation` (non-smooth where a constraint is at
+    /// its bound).
+    pub penalty: T,
+}
+
+impl<T: Scalar> TrueCost<T> {
+    /// The merit the line search compares, `cost + penalty`.
+    pub fn merit(&self) -> T {
+        self.cost + self.penalty
+    }
+}
+
 /// Predicted trajectory with its projection on the path.
 #[derive(Debug, Clone, Copy)]
 struct Rollout<T, const H: usize> {
@@ -349,6 +370,8 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     xvt: SMatrix<T, H, H>,
     xtt: SMatrix<T, H, H>,
     variance: [[T; H]; 2],
+    /// Joint covariance of state and weights along the guess.
+    joint: JointCovariance<T>,
     plan: Plan<T, H>,
     has_plan: bool,
 }
@@ -389,6 +412,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             xvt: SMatrix::zeros(),
             xtt: SMatrix::zeros(),
             variance: [[T::ZERO; H]; 2],
+            joint: JointCovariance::default(),
             plan: Plan::default(),
             has_plan: false,
         })
@@ -409,6 +433,37 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     pub fn reset(&mut self) {
         self.has_plan = false;
         self.qp.clear_warm_start();
+    }
+
+    /// The true (nonlinear) cost of the feature plan `z` (layout as the
+    /// decision vector: the `H` speed-channel features, then the `H`
+    /// turn-rate ones) from `input`: the mean rollout through the
+    /// unicycle and the channel models, projected on `path`, and priced as
+    /// the line search of [`Smpc::solve`] prices its candidates.
+    ///
+    /// The constraint tightening is that of the current plan's uncertainty
+    /// (the last solve's; none before the first), as in the line search,
+    /// which holds it fixed within a sample.
+    pub fn true_cost<const P: usize>(
+        &self,
+        path: &Path<T, P>,
+        input: &SmpcInput<'_, T>,
+        z: &SVector<T, Z>,
+    ) -> TrueCost<T> {
+        let model = Unicycle {
+            dt: self.config.dt,
+            channels: [
+                ChannelLinear::from_weights(input.channels[0].weights()),
+                ChannelLinear::from_weights(input.channels[1].weights()),
+            ],
+        };
+        let mut r = Rollout::default();
+        self.rollout(&model, path, input, z, &mut r);
+        let penalty = self.config.limits.soft_penalty * self.total_violation(&r);
+        TrueCost {
+            cost: self.merit(&r, input) - penalty,
+            penalty,
+        }
     }
 
     /// Solves one sample: re-linearises `relinearisations` times about the
@@ -676,26 +731,34 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
 
     /// Covariance along the guess: lateral, speed and turn-rate standard
     /// deviations after each step.
+    ///
+    /// The state is propagated jointly with both channels' weights
+    /// ([`Unicycle::propagate_joint`]): an error in `w` persists over the
+    /// horizon, so its effect accumulates coherently instead of entering
+    /// each step as fresh noise. The weights start uncorrelated with the
+    /// measured state, with the NIG posterior's marginal covariance
+    /// `b/(a − 1)·P`; the per-step noise is `b/(a − 1)` alone.
     fn propagate_uncertainty(&mut self, model: &Unicycle<T>, input: &SmpcInput<'_, T>) {
-        let mut cov = input.covariance;
+        let [cv, cw] = input.channels;
+        self.joint = JointCovariance::new(
+            input.covariance,
+            &cv.weight_covariance(),
+            &cw.weight_covariance(),
+        );
+        let mut noise = [T::ZERO; 2];
+        for (n, ch) in noise.iter_mut().zip(input.channels) {
+            let var = ch.noise_variance();
+            *n = if var.finite() && var > T::ZERO {
+                var
+            } else {
+                T::ZERO
+            };
+        }
         let mut prev = input.state;
         for i in 0..H {
-            let mut noise = [T::ZERO; 2];
-            for (c, n) in noise.iter_mut().enumerate() {
-                let xi = if c == 0 {
-                    prev.twist.v
-                } else {
-                    prev.twist.omega
-                };
-                let phi = SVector::<T, 2>::new(self.z[c * H + i], xi);
-                let var = input.channels[c].predict(&phi).variance;
-                *n = if var.finite() && var > T::ZERO {
-                    var
-                } else {
-                    T::ZERO
-                };
-            }
-            model.propagate_covariance(&prev, &mut cov, noise);
+            let a = [self.z[i], self.z[H + i]];
+            model.propagate_joint(&prev, a, &mut self.joint, noise);
+            let cov = &self.joint.state;
             let psi = self.guess.path_heading[i];
             let (nx, ny) = (-sin(psi), cos(psi));
             let lat =

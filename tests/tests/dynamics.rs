@@ -1,12 +1,14 @@
-//! The SMPC's prediction model: Jacobians against finite differences and the
-//! propagated covariance against Monte Carlo on the linearised model.
+//! The SMPC's prediction model: Jacobians against finite differences, the
+//! joint state–weight propagation against the augmented dense product, and
+//! the propagated covariance against Monte Carlo on the linearised model.
 
 use infeat::dynamics::{
-    state_from_vector, state_vector, ChannelLinear, StateCovariance, Unicycle, STATE_DIM,
+    state_from_vector, state_vector, ChannelLinear, JointCovariance, StateCovariance, Unicycle,
+    STATE_DIM, WEIGHT_DIM,
 };
 use infeat::{Pose, State, Twist};
 use infeat_tests::Rng;
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 use proptest::prelude::*;
 
 fn model(wv: [f64; 2], ww: [f64; 2]) -> Unicycle<f64> {
@@ -71,6 +73,102 @@ proptest! {
                 prop_assert!((fd - jf[(r, k)]).abs() < 1e-7);
             }
         }
+    }
+}
+
+/// A random symmetric positive definite 9×9 joint covariance and its blocks.
+fn joint_from(l: &[f64]) -> (SMatrix<f64, 9, 9>, JointCovariance<f64>) {
+    let f = SMatrix::<f64, 9, 9>::from_fn(|r, c| if c <= r { l[r * 9 + c] } else { 0.0 });
+    let full = f * f.transpose() + SMatrix::<f64, 9, 9>::identity() * 0.01;
+    let joint = JointCovariance {
+        state: full.fixed_view::<5, 5>(0, 0).into_owned(),
+        state_weights: full.fixed_view::<5, 4>(0, 5).into_owned(),
+        weights: full.fixed_view::<4, 4>(5, 5).into_owned(),
+    };
+    (full, joint)
+}
+
+proptest! {
+    #![proptest_config(infeat_tests::proptest_config(200))]
+
+    /// `dt·φᵀ` per channel against central differences of the step in the
+    /// weights.
+    #[test]
+    fn weight_jacobian_matches_central_differences(
+        x in prop::array::uniform5(-3.0f64..3.0),
+        a in prop::array::uniform2(-2.0f64..2.0),
+        w in prop::array::uniform4(-4.0f64..4.0),
+    ) {
+        let s = state(x);
+        let m = model([w[0], w[1]], [w[2], w[3]]);
+        let j = m.weight_jacobian(&s, a);
+        let h = 1e-6;
+        for k in 0..WEIGHT_DIM {
+            let (mut wp, mut wq) = (w, w);
+            wp[k] += h;
+            wq[k] -= h;
+            let fp = state_vector(&model([wp[0], wp[1]], [wp[2], wp[3]]).step(&s, a));
+            let fq = state_vector(&model([wq[0], wq[1]], [wq[2], wq[3]]).step(&s, a));
+            for r in 0..STATE_DIM {
+                let fd = (fp[r] - fq[r]) / (2.0 * h);
+                prop_assert!((fd - j[(r, k)]).abs() < 1e-8, "B[{r},{k}] = {} vs fd {fd}", j[(r, k)]);
+            }
+        }
+    }
+
+    /// The blocked joint propagation equals `Ā Σ Āᵀ + Q` for the augmented
+    /// `Ā = [[A, B], [0, I]]`, formed densely.
+    #[test]
+    fn joint_propagation_equals_the_augmented_dense_product(
+        x in prop::array::uniform5(-3.0f64..3.0),
+        a in prop::array::uniform2(-2.0f64..2.0),
+        wf in 0.2f64..4.0, ws in -4.0f64..0.0,
+        l in prop::collection::vec(-1.0f64..1.0, 81),
+        noise in prop::array::uniform2(0.0f64..0.5),
+    ) {
+        let m = model([wf, ws], [wf * 1.5, ws * 1.5]);
+        let s = state(x);
+        let (full, mut joint) = joint_from(&l);
+        let mut abar = SMatrix::<f64, 9, 9>::identity();
+        abar.fixed_view_mut::<5, 5>(0, 0).copy_from(&m.state_jacobian(&s));
+        abar.fixed_view_mut::<5, 4>(0, 5).copy_from(&m.weight_jacobian(&s, a));
+        let mut dense = abar * full * abar.transpose();
+        dense[(3, 3)] += 0.01 * noise[0];
+        dense[(4, 4)] += 0.01 * noise[1];
+        m.propagate_joint(&s, a, &mut joint, noise);
+        let scale = dense.amax();
+        let blocks = [
+            (joint.state - dense.fixed_view::<5, 5>(0, 0)).amax(),
+            (joint.state_weights - dense.fixed_view::<5, 4>(0, 5)).amax(),
+            (joint.weights - dense.fixed_view::<4, 4>(5, 5)).amax(),
+        ];
+        for (name, d) in ["state", "cross", "weights"].iter().zip(blocks) {
+            prop_assert!(d <= 1e-13 * scale, "{name} block differs by {d} (scale {scale})");
+        }
+        prop_assert!((joint.state - joint.state.transpose()).amax() == 0.0, "state block not symmetric");
+    }
+
+    /// With no weight uncertainty (and so no cross covariance) the joint
+    /// propagation is the state-only one, `A Σ Aᵀ + Q`.
+    #[test]
+    fn joint_propagation_without_weight_uncertainty_is_the_state_propagation(
+        x in prop::array::uniform5(-3.0f64..3.0),
+        a in prop::array::uniform2(-2.0f64..2.0),
+        l in prop::collection::vec(-1.0f64..1.0, 81),
+        noise in prop::array::uniform2(0.0f64..0.5),
+    ) {
+        let m = model([2.0, -2.0], [3.0, -3.0]);
+        let s = state(x);
+        let (_, j0) = joint_from(&l);
+        let zero = SMatrix::<f64, 2, 2>::zeros();
+        let mut joint = JointCovariance::new(j0.state, &zero, &zero);
+        let mut cov = j0.state;
+        for _ in 0..30 {
+            m.propagate_joint(&s, a, &mut joint, noise);
+            m.propagate_covariance(&s, &mut cov, noise);
+        }
+        prop_assert!((joint.state - cov).amax() <= 1e-13 * cov.amax());
+        prop_assert!(joint.state_weights.amax() == 0.0);
     }
 }
 

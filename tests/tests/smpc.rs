@@ -300,3 +300,129 @@ fn f32_and_f64_plans_agree() {
         }
     }
 }
+
+/// A draw from `Gamma(shape, 1)` (Marsaglia & Tsang; `shape ≥ 1`).
+fn gamma(rng: &mut Rng, shape: f64) -> f64 {
+    let d = shape - 1.0 / 3.0;
+    let c = 1.0 / (9.0 * d).sqrt();
+    loop {
+        let x = rng.normal();
+        let v = (1.0 + c * x).powi(3);
+        if v > 0.0 && rng.uniform().max(1e-300).ln() < 0.5 * x * x + d - d * v + d * v.ln() {
+            return d * v;
+        }
+    }
+}
+
+/// A speed channel whose weights are uncertain (`b/(a−1)·P` = 0.2² on
+/// each), as after a model change, and a well-known turn-rate channel.
+fn uncertain_speed_model(p_scale: f64) -> RecursiveBlr<f64, 2> {
+    let (a, sigma2) = (50.0, 0.01);
+    let prior = NigPrior {
+        mean: SVector::<f64, 2>::new(W_V[0], W_V[1]),
+        covariance: SMatrix::<f64, 2, 2>::new(1.0, -0.3, -0.3, 1.0) * p_scale,
+        a,
+        b: sigma2 * (a - 1.0),
+    };
+    RecursiveBlr::new(prior, Forgetting::none()).expect("valid prior")
+}
+
+/// The speed variance the old propagation predicted: the one-step
+/// predictive variance `b/(a−1)·(1 + φᵀPφ)` as fresh noise at every step.
+fn independent_noise_variance(
+    blr: &RecursiveBlr<f64, 2>,
+    v0: f64,
+    plan: &infeat::smpc::Plan<f64, 30>,
+) -> [f64; 30] {
+    let (alpha, _) = ChannelLinear::from_weights(blr.weights()).discrete(0.1);
+    let mut out = [0.0; 30];
+    let (mut var, mut v) = (0.0, v0);
+    for i in 0..30 {
+        let phi = SVector::<f64, 2>::new(plan.features[0][i], v);
+        var = alpha * alpha * var + 0.01 * blr.predict(&phi).variance;
+        out[i] = var;
+        v = plan.states[i].twist.v;
+    }
+    out
+}
+
+/// The weights of a channel are uncertain but fixed over the horizon: the
+/// planned speed variance must match Monte Carlo draws of the NIG posterior
+/// `(σ², w)` and of the noise, simulated along the plan's features, at
+/// short and long horizons. Weight errors persist, so the spread at step 30
+/// is several times what independent per-step noise predicts.
+#[test]
+fn predicted_speed_variance_matches_monte_carlo_of_the_weight_posterior() {
+    let blr_v = uncertain_speed_model(0.04 / 0.01);
+    let blr_w = known_model::<f64>(W_W, 1e-4);
+    let path = Path::<f64, 8>::new(&[[0.0, 0.0], [200.0, 0.0]]).expect("path");
+    let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
+    let v0 = 0.5;
+    let input = straight_input([&blr_v, &blr_w], v0, 0.0);
+    smpc.solve(&path, &input).expect("solved");
+    let plan = *smpc.plan().expect("plan");
+
+    let post = blr_v.posterior();
+    let chol = post.covariance.cholesky().expect("P is positive definite");
+    let n = 20_000;
+    let mut rng = Rng::new(17);
+    let (mut sum, mut sum2) = ([0.0f64; 30], [0.0f64; 30]);
+    for _ in 0..n {
+        let sigma2 = post.b / gamma(&mut rng, post.a);
+        let w = post.mean
+            + chol.l() * SVector::<f64, 2>::new(rng.normal(), rng.normal()) * sigma2.sqrt();
+        let mut v = v0;
+        for i in 0..30 {
+            let rate = w[0] * plan.features[0][i] + w[1] * v + sigma2.sqrt() * rng.normal();
+            v += 0.1 * rate;
+            sum[i] += v;
+            sum2[i] += v * v;
+        }
+    }
+    let old = independent_noise_variance(&blr_v, v0, &plan);
+    for stage in [1usize, 10, 30] {
+        let i = stage - 1;
+        let mean = sum[i] / n as f64;
+        let mc = (sum2[i] / n as f64 - mean * mean) * n as f64 / (n - 1) as f64;
+        let predicted = plan.variance[0][i];
+        // Sampling error of a variance is about sqrt(2/n) ≈ 1 % (4σ: 4 %);
+        // linearising in w (relative spread 0.1) adds a few per cent at most.
+        let rel = (predicted - mc).abs() / mc;
+        assert!(
+            rel < 0.08,
+            "stage {stage}: predicted var v {predicted:.3e}, Monte Carlo {mc:.3e} (old model {:.3e})",
+            old[i]
+        );
+        if stage == 30 {
+            // The test tells the models apart: fresh noise per step is far off.
+            assert!(
+                old[i] < 0.5 * mc,
+                "stage 30: independent-noise {:.3e} vs MC {mc:.3e}",
+                old[i]
+            );
+        }
+    }
+}
+
+/// With a vanishing weight covariance the joint propagation is the old
+/// independent-noise one (the `φᵀPφ` part of the noise vanishes with it).
+#[test]
+fn predicted_speed_variance_without_weight_uncertainty_is_the_noise_only_one() {
+    let blr_v = uncertain_speed_model(1e-9);
+    let blr_w = known_model::<f64>(W_W, 1e-4);
+    let path = Path::<f64, 8>::new(&[[0.0, 0.0], [200.0, 0.0]]).expect("path");
+    let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
+    let input = straight_input([&blr_v, &blr_w], 0.5, 0.0);
+    smpc.solve(&path, &input).expect("solved");
+    let plan = *smpc.plan().expect("plan");
+    let old = independent_noise_variance(&blr_v, 0.5, &plan);
+    for i in 0..30 {
+        let new = plan.variance[0][i];
+        assert!(
+            (new - old[i]).abs() <= 1e-6 * old[i],
+            "step {}: {new:e} vs {:e}",
+            i + 1,
+            old[i]
+        );
+    }
+}
