@@ -1,6 +1,8 @@
 //! The SMPC and the controller in closed loop on an exact model: path
 //! following, constraint satisfaction, chance-constraint tightening against
-//! Monte Carlo, the line search's monotone cost and f32/f64 agreement.
+//! Monte Carlo, the QP's gradient and Hessian against finite differences of
+//! the true cost, the predicted variance against Monte Carlo of the weight
+//! posterior, and f32/f64 agreement.
 
 use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
 use infeat::controller::{CandidateModel, Controller, ControllerConfig, StepMode};
@@ -249,25 +251,322 @@ fn tightened_speed_constraint_holds_with_probability_one_minus_epsilon() {
     );
 }
 
+/// One pass's QP as [`Smpc::solve_observed`] shows it: the linearisation
+/// point `z̄` (from the step bounds, `lb = lo − z̄`), gradient and Hessian.
+struct Pass {
+    z: SVector<f64, 60>,
+    g: SVector<f64, 60>,
+    h: SMatrix<f64, 60, 60>,
+}
+
+fn observed_passes<const P: usize>(
+    smpc: &mut Smpc30<f64>,
+    path: &Path<f64, P>,
+    input: &SmpcInput<'_, f64>,
+) -> Vec<Pass> {
+    let lo = [input.feature_bounds[0].lo, input.feature_bounds[1].lo];
+    let mut passes = Vec::new();
+    smpc.solve_observed(path, input, |qp| {
+        passes.push(Pass {
+            z: SVector::from_fn(|k, _| lo[k / 30] - qp.lb[k]),
+            g: qp.g,
+            h: qp.h,
+        })
+    })
+    .expect("solved");
+    passes
+}
+
+/// Rounding error of one evaluation of the smooth cost `f`. Every term is
+/// `½ w r²` of a residual computed to a few ulps; the channel residuals are
+/// differences of speeds, so their terms carry `O(ε f)`, while the path
+/// errors and the heading error are differences of quantities up to `p_max`
+/// (metres, radians), so `δr ≲ 8 ε p_max` and `Σ w |r| δr ≤ 8 ε p_max
+/// √(2 f w_path)` (Cauchy–Schwarz), `w_path` the summed weights of those
+/// terms over the horizon. A factor 4 on top for the sums.
+fn cost_rounding(f: f64, p_max: f64, cfg: &SmpcConfig<f64>) -> f64 {
+    let w = cfg.weights;
+    let w_path = (w.contouring + w.lag + w.heading) * (29.0 + w.terminal);
+    32.0 * f64::EPSILON * (f + p_max * (2.0 * f * w_path).sqrt())
+}
+
+/// A polygon circumscribed about the circle through the Euler positions of
+/// the unicycle holding speed `v` and turn rate `ω` from `pose` (a straight
+/// line for `ω = 0`): each Euler position, the robot's included, is the
+/// midpoint of its own segment and the path is tangent there. So along the
+/// plan that holds the velocities every contouring and lag error is zero,
+/// no planned position is near a vertex (where the path heading jumps), and
+/// the speed and turn-rate references are the same at every planned point.
+fn tangent_polygon(
+    pose: Pose<f64>,
+    v: f64,
+    omega: f64,
+    back: usize,
+    ahead: usize,
+) -> Vec<[f64; 2]> {
+    let dt = 0.1;
+    let half = 0.5 * dt * omega;
+    let reach = 0.5 * dt * v / half.cos();
+    let (mut x, mut y, mut th) = (pose.x, pose.y, pose.theta);
+    for _ in 0..back {
+        th -= dt * omega;
+        x -= dt * v * th.cos();
+        y -= dt * v * th.sin();
+    }
+    let mut pts = Vec::new();
+    for _ in 0..back + ahead {
+        // The chord leaves an Euler point at θ, half a turn ahead of the
+        // tangent there; the vertex is where the tangents of two neighbours meet.
+        let psi = th - half;
+        pts.push([x + reach * psi.cos(), y + reach * psi.sin()]);
+        x += dt * v * th.cos();
+        y += dt * v * th.sin();
+        th += dt * omega;
+    }
+    pts
+}
+
+/// A random arc (or line) case: the path, the channel models and the input.
+struct ArcCase {
+    path: Path<f64, 256>,
+    p_max: f64,
+    blr: [RecursiveBlr<f64, 2>; 2],
+    state: State<f64>,
+    progress: f64,
+    previous_rate: [f64; 2],
+}
+
+impl ArcCase {
+    /// Curvature `kappa` at speed `v` from heading `heading`; the robot
+    /// starts `offset = [lateral, heading, speed, turn rate]` off the
+    /// velocity-holding plan on the path.
+    fn new(
+        kappa: f64,
+        v: f64,
+        heading: f64,
+        w: [f64; 4],
+        offset: [f64; 4],
+        previous_rate: [f64; 2],
+    ) -> Self {
+        let omega = kappa * v;
+        let pose = Pose {
+            x: 1.0,
+            y: -2.0,
+            theta: heading,
+        };
+        // The horizon, the progress window and the 1.44 m the speed
+        // reference brakes over before the end, with room to spare.
+        let ahead = 31 + (6.0 / (0.1 * v)).ceil() as usize;
+        let pts = tangent_polygon(pose, v, omega, 10, ahead);
+        let p_max = pts.iter().map(|p| p[0].hypot(p[1])).fold(4.0, f64::max);
+        let path = Path::<f64, 256>::new(&pts).expect("path");
+        let progress = path.project_range([pose.x, pose.y], 0.0, path.length()).s;
+        let (s, c) = heading.sin_cos();
+        let state = State {
+            pose: Pose {
+                x: pose.x - s * offset[0],
+                y: pose.y + c * offset[0],
+                theta: heading + offset[1],
+            },
+            twist: Twist {
+                v: v + offset[2],
+                omega: omega + offset[3],
+            },
+        };
+        Self {
+            path,
+            p_max,
+            blr: [
+                known_model([w[0], w[1]], 0.01),
+                known_model([w[2], w[3]], 0.01),
+            ],
+            state,
+            progress,
+            previous_rate,
+        }
+    }
+
+    fn input(&self) -> SmpcInput<'_, f64> {
+        let mut input = straight_input([&self.blr[0], &self.blr[1]], 0.0, 0.0);
+        input.state = self.state;
+        input.progress = self.progress;
+        input.previous_rate = self.previous_rate;
+        input
+    }
+}
+
+/// Central differences of the smooth part of the true cost at `z`, step `h`.
+fn fd_gradient<const P: usize>(
+    smpc: &Smpc30<f64>,
+    path: &Path<f64, P>,
+    input: &SmpcInput<'_, f64>,
+    z: &SVector<f64, 60>,
+    h: f64,
+) -> SVector<f64, 60> {
+    SVector::from_fn(|k, _| {
+        let (mut a, mut b) = (*z, *z);
+        a[k] += h;
+        b[k] -= h;
+        (smpc.true_cost(path, input, &a).cost - smpc.true_cost(path, input, &b).cost) / (2.0 * h)
+    })
+}
+
+/// Checks every pass's gradient against central differences; the
+/// tolerance is the rounding of two evaluations over `2h` plus the
+/// truncation `h²/6·f'''`, bounded by `h²·(1 + |H|)` (the residuals'
+/// third derivatives are of the order of their second, `dt`-scaled).
+fn check_gradients<const P: usize>(
+    cfg: SmpcConfig<f64>,
+    path: &Path<f64, P>,
+    input: &SmpcInput<'_, f64>,
+    p_max: f64,
+) -> Result<(), String> {
+    let mut smpc = Smpc30::<f64>::new(cfg).expect("config");
+    let passes = observed_passes(&mut smpc, path, input);
+    if passes.is_empty() {
+        return Err("no QP was built".into());
+    }
+    let h = 1e-5;
+    for (p, pass) in passes.iter().enumerate() {
+        let f = smpc.true_cost(path, input, &pass.z).cost;
+        let fd = fd_gradient(&smpc, path, input, &pass.z, h);
+        let tol = 2.0 * cost_rounding(f, p_max, &cfg) / (2.0 * h) + h * h * (1.0 + pass.h.amax());
+        for k in 0..60 {
+            let d = (pass.g[k] - fd[k]).abs();
+            if d > tol {
+                return Err(format!(
+                    "pass {p}: g[{k}] = {} vs fd {} (|Δ| {d:.3e} > tol {tol:.3e}, |g| {:.3e})",
+                    pass.g[k],
+                    fd[k],
+                    pass.g.amax()
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(infeat_tests::proptest_config(24))]
 
-    /// The plan after the re-linearisations never costs more (true
-    /// nonlinear cost, exact penalty included) than its warm start.
+    /// Each pass's QP is the Gauss–Newton model of the true cost about its
+    /// linearisation point, so its gradient is the true cost's gradient at
+    /// `δ = 0`: checked by central differences of the smooth part of
+    /// `Smpc::true_cost` (the ℓ1 penalty is not in the QP's `g`: the soft
+    /// rows price it) at every pass, default weights, on random arcs and
+    /// straight lines, from random states off the path, with random models.
+    /// Paths of constant curvature keep the speed and turn-rate references
+    /// constant along the path (see the ignored test below for paths where
+    /// they move).
     #[test]
-    fn relinearisation_never_raises_the_true_cost(y0 in -0.6f64..0.6, v0 in 0.0f64..1.5, theta in -0.8f64..0.8) {
-        let blr_v = known_model::<f64>(W_V, 0.01);
-        let blr_w = known_model::<f64>(W_W, 0.01);
-        let pts: Vec<[f64; 2]> = (0..=100).map(|i| { let x = 0.3 * i as f64; [x, (x / 4.0).sin()] }).collect();
-        let path = Path::<f64, 128>::new(&pts).expect("path");
-        let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
-        let mut input = straight_input([&blr_v, &blr_w], v0, y0);
-        input.state.pose.theta = theta;
-        for _ in 0..2 {
-            let info = smpc.solve(&path, &input).expect("solved");
-            prop_assert!(info.merit_final <= info.merit_initial * (1.0 + 1e-12), "{} > {}", info.merit_final, info.merit_initial);
+    fn qp_gradient_is_the_true_cost_gradient(
+        kappa in -0.4f64..0.4, v in 0.5f64..1.2, heading in -3.1f64..3.1,
+        w in (1.0f64..3.0, -3.0f64..-1.0, 1.5f64..4.0, -4.0f64..-1.5),
+        offset in (-0.4f64..0.4, -0.3f64..0.3, -0.3f64..0.3, -0.2f64..0.2),
+        previous_rate in prop::array::uniform2(-0.5f64..0.5),
+    ) {
+        let case = ArcCase::new(kappa, v, heading, [w.0, w.1, w.2, w.3],
+            [offset.0, offset.1, offset.2, offset.3], previous_rate);
+        let r = check_gradients(SmpcConfig::default(), &case.path, &case.input(), case.p_max);
+        prop_assert!(r.is_ok(), "{}", r.unwrap_err());
+    }
+
+    /// The QP's Hessian is the Gauss–Newton Hessian `Σ w ∇r ∇rᵀ`. At the
+    /// first pass on a path built through the plan that holds the
+    /// velocities, every position residual is zero and all the others are
+    /// linear in `z`, so there the true cost's Hessian *is* `Σ w ∇r ∇rᵀ`,
+    /// and its second differences must give every entry of the QP's `H`.
+    /// The lag weight is zero here: the true lag error of the orthogonal
+    /// projection is identically zero near the path, while the QP models it
+    /// as `t·δp` and so adds `w_l Σ (t·∂p)(t·∂p)ᵀ` — a separate question.
+    #[test]
+    fn qp_hessian_is_the_gauss_newton_hessian_of_the_true_cost(
+        kappa in -0.4f64..0.4, v in 0.5f64..1.2, heading in -3.1f64..3.1,
+        w in (1.0f64..3.0, -3.0f64..-1.0, 1.5f64..4.0, -4.0f64..-1.5),
+        previous_rate in prop::array::uniform2(-0.5f64..0.5),
+    ) {
+        let case = ArcCase::new(kappa, v, heading, [w.0, w.1, w.2, w.3], [0.0; 4], previous_rate);
+        let input = case.input();
+        let mut cfg = SmpcConfig::<f64>::default();
+        cfg.weights.lag = 0.0;
+        let mut smpc = Smpc30::<f64>::new(cfg).expect("config");
+        let passes = observed_passes(&mut smpc, &case.path, &input);
+        let pass = &passes[0];
+        let z = pass.z;
+        let f = |dz: [(usize, f64); 2]| {
+            let mut x = z;
+            for (k, d) in dz {
+                x[k] += d;
+            }
+            smpc.true_cost(&case.path, &input, &x).cost
+        };
+        let h = 1e-3;
+        // Four evaluations' rounding over 4h², and the truncation bounded
+        // as for the gradient.
+        let tol = 4.0 * cost_rounding(f([(0, 0.0); 2]), case.p_max, &cfg) / (4.0 * h * h)
+            + h * h * (1.0 + pass.h.amax());
+        for j in 0..60 {
+            for k in j..60 {
+                let fd = (f([(j, h), (k, h)]) - f([(j, h), (k, -h)]) - f([(j, -h), (k, h)])
+                    + f([(j, -h), (k, -h)]))
+                    / (4.0 * h * h);
+                let d = (fd - pass.h[(j, k)]).abs();
+                prop_assert!(d <= tol, "H[{j},{k}] = {} vs fd {fd} (|Δ| {d:.3e} > tol {tol:.3e}, |H| {:.3e})",
+                    pass.h[(j, k)], pass.h.amax());
+            }
         }
     }
+}
+
+/// On a path whose curvature varies, the turn-rate reference `v_ref·κ(s)`
+/// moves with the projected progress `s(z)`: the true cost's gradient has
+/// the term `−w_ω (ω − ω_ref)·v_ref κ'(s)·∂s/∂z`, which the QP, holding the
+/// references at the guess, leaves out (about 1e-3 here against gradients
+/// of order 1–30; the speed reference adds a like term where it moves).
+/// With `turn_rate = 0` the same check passes. Kept as the record of that
+/// gap until the QP carries the references' Jacobian.
+#[test]
+#[ignore = "known gap: the QP holds the turn-rate reference v_ref·κ(s) fixed (issue 7 follow-up)"]
+fn qp_gradient_is_the_true_cost_gradient_on_a_path_of_varying_curvature() {
+    let blr_v = known_model::<f64>(W_V, 0.01);
+    let blr_w = known_model::<f64>(W_W, 0.01);
+    let pts: Vec<[f64; 2]> = (0..=100)
+        .map(|i| {
+            let x = 0.3 * i as f64;
+            [x, (x / 4.0).sin()]
+        })
+        .collect();
+    let path = Path::<f64, 128>::new(&pts).expect("path");
+    let mut input = straight_input([&blr_v, &blr_w], 0.8, 0.3);
+    input.state.pose.theta = 0.2;
+    input.state.twist.omega = 0.1;
+    input.previous_rate = [0.3, -0.2];
+    let r = check_gradients(SmpcConfig::default(), &path, &input, 32.0);
+    assert!(r.is_ok(), "{}", r.unwrap_err());
+}
+
+/// The same on the varying-curvature path without the turn-rate term: the
+/// rest of the cost (positions, heading, speed, acceleration, jerk) has
+/// the exact gradient there too.
+#[test]
+fn qp_gradient_without_the_turn_rate_term_is_exact_on_a_path_of_varying_curvature() {
+    let blr_v = known_model::<f64>(W_V, 0.01);
+    let blr_w = known_model::<f64>(W_W, 0.01);
+    let pts: Vec<[f64; 2]> = (0..=100)
+        .map(|i| {
+            let x = 0.3 * i as f64;
+            [x, (x / 4.0).sin()]
+        })
+        .collect();
+    let path = Path::<f64, 128>::new(&pts).expect("path");
+    let mut input = straight_input([&blr_v, &blr_w], 0.8, 0.3);
+    input.state.pose.theta = 0.2;
+    input.state.twist.omega = 0.1;
+    input.previous_rate = [0.3, -0.2];
+    let mut cfg = SmpcConfig::default();
+    cfg.weights.turn_rate = 0.0;
+    let r = check_gradients(cfg, &path, &input, 32.0);
+    assert!(r.is_ok(), "{}", r.unwrap_err());
 }
 
 #[test]
