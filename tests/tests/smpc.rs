@@ -468,7 +468,7 @@ proptest! {
         let case = ArcCase::new(kappa, v, heading, [w.0, w.1, w.2, w.3],
             [offset.0, offset.1, offset.2, offset.3], previous_rate);
         let r = check_gradients(SmpcConfig::default(), &case.path, &case.input(), case.p_max);
-        prop_assert!(r.is_ok(), "{}", r.unwrap_err());
+        prop_assert!(r.is_ok(), "{}", r.err().unwrap_or_default());
     }
 
     /// The QP's Hessian is the Gauss–Newton Hessian `Σ w ∇r ∇rᵀ`. At the
@@ -542,7 +542,7 @@ fn qp_gradient_is_the_true_cost_gradient_on_a_path_of_varying_curvature() {
     input.state.twist.omega = 0.1;
     input.previous_rate = [0.3, -0.2];
     let r = check_gradients(SmpcConfig::default(), &path, &input, 32.0);
-    assert!(r.is_ok(), "{}", r.unwrap_err());
+    assert!(r.is_ok(), "{}", r.err().unwrap_or_default());
 }
 
 /// The same on the varying-curvature path without the turn-rate term: the
@@ -566,7 +566,7 @@ fn qp_gradient_without_the_turn_rate_term_is_exact_on_a_path_of_varying_curvatur
     let mut cfg = SmpcConfig::default();
     cfg.weights.turn_rate = 0.0;
     let r = check_gradients(cfg, &path, &input, 32.0);
-    assert!(r.is_ok(), "{}", r.unwrap_err());
+    assert!(r.is_ok(), "{}", r.err().unwrap_or_default());
 }
 
 #[test]
@@ -636,10 +636,10 @@ fn independent_noise_variance(
     let (alpha, _) = ChannelLinear::from_weights(blr.weights()).discrete(0.1);
     let mut out = [0.0; 30];
     let (mut var, mut v) = (0.0, v0);
-    for i in 0..30 {
+    for (i, out) in out.iter_mut().enumerate() {
         let phi = SVector::<f64, 2>::new(plan.features[0][i], v);
         var = alpha * alpha * var + 0.01 * blr.predict(&phi).variance;
-        out[i] = var;
+        *out = var;
         v = plan.states[i].twist.v;
     }
     out
@@ -715,13 +715,43 @@ fn predicted_speed_variance_without_weight_uncertainty_is_the_noise_only_one() {
     smpc.solve(&path, &input).expect("solved");
     let plan = *smpc.plan().expect("plan");
     let old = independent_noise_variance(&blr_v, 0.5, &plan);
-    for i in 0..30 {
-        let new = plan.variance[0][i];
+    for (i, (&new, &old)) in plan.variance[0].iter().zip(&old).enumerate() {
         assert!(
-            (new - old[i]).abs() <= 1e-6 * old[i],
-            "step {}: {new:e} vs {:e}",
-            i + 1,
-            old[i]
+            (new - old).abs() <= 1e-6 * old,
+            "step {}: {new:e} vs {old:e}",
+            i + 1
         );
+    }
+}
+
+/// The joint propagation in `f32` (the MCU build) gives the `f64` variances
+/// to single precision when the weights are uncertain.
+#[test]
+fn predicted_variance_agrees_in_f32_and_f64() {
+    let blr64 = [
+        uncertain_speed_model(0.04 / 0.01),
+        known_model::<f64>(W_W, 1e-4),
+    ];
+    let blr32 = [
+        blr64[0].cast::<f32>().expect("cast"),
+        blr64[1].cast::<f32>().expect("cast"),
+    ];
+    let p64 = Path::<f64, 8>::new(&[[0.0, 0.0], [200.0, 0.0]]).expect("path");
+    let p32 = Path::<f32, 8>::new(&[[0.0, 0.0], [200.0, 0.0]]).expect("path");
+    let mut s64 = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
+    let mut s32 = Smpc30::<f32>::new(SmpcConfig::default()).expect("config");
+    s64.solve(&p64, &straight_input([&blr64[0], &blr64[1]], 0.5, 0.0))
+        .expect("f64 solved");
+    s32.solve(&p32, &straight_input([&blr32[0], &blr32[1]], 0.5, 0.0))
+        .expect("f32 solved");
+    let (a, b) = (s64.plan().expect("plan"), s32.plan().expect("plan"));
+    for c in 0..2 {
+        for i in 0..30 {
+            let (x, y) = (a.variance[c][i], f64::from(b.variance[c][i]));
+            assert!(
+                (x - y).abs() <= 1e-3 * x,
+                "channel {c} step {i}: f64 {x:e} vs f32 {y:e}"
+            );
+        }
     }
 }
