@@ -5,16 +5,16 @@
 //! refers to contouring control for them. This module supplies them:
 //!
 //! * [`Path`]: a polyline through up to `N` waypoints, parametrised by arc
-//!   length `s`, with a unit tangent per segment and a curvature estimate per
-//!   vertex ([`Path::point_at`]).
+//!   length `s`, with a unit tangent per segment, a curvature estimate per
+//!   vertex and a continuous reference heading ([`Path::point_at`]).
 //! * The approximate contouring and lag errors of model predictive
 //!   contouring control (Lam, Manzie & Good; Liniger et al.) and their
 //!   gradients, the linearisation the SMPC needs ([`Path::errors_at`]):
 //!
 //!   `e_c = n(s)ᵀ (p − r(s))`, `e_l = t(s)ᵀ (p − r(s))`,
 //!
-//!   with `r(s)` the path point, `t(s)` the unit tangent and `n(s)` the *left*
-//!   normal (`t` turned by +90°). So `e_c > 0` when the robot is left of the
+//!   with `r(s)` the path point, `t(s)` the unit tangent of the segment
+//!   holding `s` and `n(s)` the *left* normal (`t` turned by +90°). So `e_c > 0` when the robot is left of the
 //!   path and `e_l > 0` when it is ahead of `r(s)`. (Liniger et al. use the
 //!   opposite signs for both; only the sign convention differs.)
 //! * A projection that stays local to the last progress ([`Path::project`]),
@@ -23,19 +23,43 @@
 //! * A speed reference ([`SpeedProfile`]) from a speed cap, a lateral
 //!   acceleration limit and a braking deceleration.
 //!
-//! ## Curvature
+//! ## Curvature and reference heading
 //!
-//! At an interior vertex the curvature is the signed turning angle between
-//! the two adjacent segments divided by the mean of their lengths,
-//! `κ_i = Δφ_i / ((ℓ_{i−1} + ℓ_i) / 2)`, positive for left turns. On a
-//! polygon inscribed in a circle of radius `R` this is `1/R` to second order
-//! in the segment length, even for uneven spacing. The two end vertices get
-//! `κ = 0` (the path is straight beyond its ends). Along a segment the
-//! curvature is interpolated linearly in `s` between its vertices; with these
-//! hat functions `∫ κ ds` over the whole path equals the total turning angle
-//! exactly. The heading, by contrast, is the exact tangent of the polyline
-//! and so is constant along a segment: it is the direction the contouring
-//! errors are measured in.
+//! Each interior vertex `i` spreads its signed turning angle `Δφ_i` (positive
+//! for left turns) over a hat function: zero at `s_i − b_i`, peak `κ_i` at
+//! the vertex, zero again at `s_i + a_i`, with the reaches `b_i`, `a_i` the
+//! lengths `ℓ_{i−1}`, `ℓ_i` of the two adjacent segments, each capped at
+//! four times the other one, and the peak `κ_i = Δφ_i / ((b_i + a_i) / 2)`
+//! so that the hat integrates to `Δφ_i`. The curvature `κ(s)` is the sum of
+//! the hats (the two end vertices have none: the path is straight beyond its
+//! ends), and the **reference heading** is its integral,
+//!
+//! `ψ(s) = ψ_0 + ∫_0^s κ ds`,
+//!
+//! with `ψ_0` the first segment's direction. So the reference heading is
+//! continuous along the whole path, `dψ/ds = κ` holds exactly, and
+//! `ψ` equals each segment's direction where no hat reaches (beyond four
+//! neighbour lengths along a straight next to short chords) and returns to
+//! it past every vertex. Uncapped (neighbouring lengths within a factor 4,
+//! any even sampling of a curve) the hats of the two vertices of a segment
+//! cover it and `κ` is linear between the vertex values
+//! `κ_i = Δφ_i / ((ℓ_{i−1} + ℓ_i) / 2)`: on a polygon inscribed in a circle
+//! of radius `R` this is `1/R` to second order in the segment length, even
+//! for uneven spacing; the reference heading at a vertex is the
+//! length-weighted mean of the two segment directions, the circle's tangent
+//! there to the same order, and with even spacing it is the chord direction
+//! at each segment's midpoint. `∫ κ ds` over the path equals the total
+//! turning angle exactly.
+//!
+//! The reference heading is what the SMPC's heading error and turn-rate
+//! reference `v_ref·κ` (its time derivative along the path) are taken
+//! against. The contouring and lag errors, by contrast, are measured against
+//! the polyline itself, along the direction of the segment holding `s`
+//! ([`Projection::normal`]). Before, the heading was that segment direction
+//! too: constant along a segment and jumping by the full turning angle at
+//! each vertex (11.25° at the vertices of the demo course's 16-chord half
+//! circles), a jump every plan that crossed a vertex saw in its heading cost
+//! while its turn-rate reference `v_ref·κ` was smooth.
 //!
 //! ## Panic contract
 //!
@@ -112,7 +136,10 @@ pub struct PathPoint<T> {
     pub x: T,
     /// North, m.
     pub y: T,
-    /// Tangent direction from the x axis, counter-clockwise, rad, in `(−π, π]`.
+    /// Reference heading, rad, in `(−π, π]`, from the x axis
+    /// counter-clockwise: continuous along the path with derivative
+    /// `curvature` (see the [module docs](self)); near a vertex it differs
+    /// from the direction of the segment holding the point.
     pub heading: T,
     /// Signed curvature, 1/m (positive turning left).
     pub curvature: T,
@@ -121,13 +148,13 @@ pub struct PathPoint<T> {
 }
 
 impl<T: Scalar> PathPoint<T> {
-    /// Unit tangent `t = [cos heading, sin heading]`.
+    /// Unit tangent of the reference heading, `[cos heading, sin heading]`.
     #[inline]
     pub fn tangent(&self) -> [T; 2] {
         [cos(self.heading), sin(self.heading)]
     }
 
-    /// Unit left normal `n = [−sin heading, cos heading]`.
+    /// Unit left normal of the reference heading, `[−sin heading, cos heading]`.
     #[inline]
     pub fn normal(&self) -> [T; 2] {
         [-sin(self.heading), cos(self.heading)]
@@ -173,13 +200,24 @@ pub struct Projection<T> {
     /// Lag error at `s`, m: zero unless the nearest point is an end of the
     /// window or of the path.
     pub lag: T,
+    /// `∂e_c/∂p`: the left normal of the segment the contouring error is
+    /// measured against. Within a vertex's reach it differs a little from
+    /// the normal of `point.heading`, the smoothed reference heading.
+    pub normal: [T; 2],
+    /// `∂e_l/∂p` with the progress `s` following `p` as the projection
+    /// does: zero where the nearest point lies inside a segment (moving
+    /// `p` moves `s` along and `e_l` stays zero), the segment's tangent
+    /// where it is pinned to a vertex (outside a bend), to an end of the
+    /// path or to an end of the search window (`s` stays put and `e_l`
+    /// measures the overshoot).
+    pub d_lag_dp: [T; 2],
     /// Euclidean distance from the query point to `point`, m.
     pub distance: T,
 }
 
 impl<T: Scalar> Projection<T> {
-    /// Heading error of a robot heading `theta` against the path tangent at
-    /// the projection, wrapped to `(−π, π]`.
+    /// Heading error of a robot heading `theta` against the reference
+    /// heading at the projection, wrapped to `(−π, π]`.
     #[inline]
     pub fn heading_error(&self, theta: T) -> T {
         heading_error(theta, self.point.heading)
@@ -198,6 +236,7 @@ struct Segment<T> {
     start: [T; 2],
     /// Unit vector from `start` to the next vertex.
     tangent: [T; 2],
+    /// Direction of `tangent`, rad.
     heading: T,
     /// Arc length at `start`.
     s0: T,
@@ -205,21 +244,47 @@ struct Segment<T> {
     /// Curvature at `start` and at the next vertex.
     k0: T,
     k1: T,
+    /// How far the start vertex's curvature reaches into this segment, and
+    /// how far back from its end the next vertex's does (both in
+    /// `(0, length]`; see [`REACH_RATIO`]).
+    r0: T,
+    r1: T,
 }
+
+/// How far a vertex's curvature reaches into an adjacent segment, in
+/// lengths of the segment on the vertex's other side: at most the whole
+/// adjacent segment, and at most this many times the other one. Even
+/// samplings of a curve (neighbouring lengths within a factor 4) are not
+/// affected; a straight next to a short chord keeps its own direction
+/// beyond four chord lengths from the corner.
+const REACH_RATIO: f64 = 4.0;
 
 impl<T: Scalar> Segment<T> {
     fn point(&self, u: T) -> PathPoint<T> {
-        let curvature = if u >= self.length {
-            self.k1
+        let u = if u >= self.length {
+            self.length
         } else if u > T::ZERO {
-            self.k0 + (self.k1 - self.k0) * (u / self.length)
+            u
         } else {
-            self.k0
+            T::ZERO
         };
+        // The hats of the two vertices: the start vertex's falls from k0 to
+        // zero over r0, the next vertex's rises from zero to k1 over the
+        // last r1. The heading integrates them: the chord direction minus
+        // what is left of the start vertex's turn, plus what has begun of
+        // the next vertex's.
+        let before = (self.r0 - u).max(T::ZERO);
+        let after = (u - (self.length - self.r1)).max(T::ZERO);
+        let curvature = self.k0 * (before / self.r0) + self.k1 * (after / self.r1);
+        let half = T::of(0.5);
+        let heading = wrap_angle(
+            self.heading - self.k0 * (before * before / self.r0) * half
+                + self.k1 * (after * after / self.r1) * half,
+        );
         PathPoint {
             x: self.start[0] + self.tangent[0] * u,
             y: self.start[1] + self.tangent[1] * u,
-            heading: self.heading,
+            heading,
             curvature,
             s: self.s0 + u,
         }
@@ -300,6 +365,8 @@ impl<T: Scalar, const N: usize> Path<T, N> {
                 length,
                 k0: T::ZERO,
                 k1: T::ZERO,
+                r0: length,
+                r1: length,
             };
             segments
                 .push(segment)
@@ -314,15 +381,22 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             return Err(PathError::Degenerate);
         }
 
-        // Interior vertex i joins segments i-1 and i.
+        // Interior vertex i joins segments i-1 and i. Its hat reaches
+        // `back` into segment i-1 and `ahead` into segment i and integrates
+        // to the turning angle.
+        let ratio = T::of(REACH_RATIO);
         for i in 1..segments.len() {
             let (a, b) = (segments[i - 1], segments[i]);
             let cross = a.tangent[0] * b.tangent[1] - a.tangent[1] * b.tangent[0];
             let dot = a.tangent[0] * b.tangent[0] + a.tangent[1] * b.tangent[1];
             let turn = atan2(cross, dot);
-            let kappa = turn / ((a.length + b.length) * T::of(0.5));
+            let back = a.length.min(ratio * b.length);
+            let ahead = b.length.min(ratio * a.length);
+            let kappa = turn / ((back + ahead) * T::of(0.5));
             segments[i - 1].k1 = kappa;
+            segments[i - 1].r1 = back;
             segments[i].k0 = kappa;
+            segments[i].r0 = ahead;
         }
 
         Ok(Self {
@@ -344,20 +418,19 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         self.segments.len() + 1
     }
 
-    /// The `i`-th kept vertex with its progress and vertex curvature; the
-    /// heading is that of the outgoing segment (the incoming one for the last
-    /// vertex). `None` past the end.
+    /// The `i`-th kept vertex with its progress, vertex curvature and the
+    /// reference heading there (between the two segments' directions; the
+    /// segment's own at the two ends). `None` past the end.
     pub fn vertex(&self, i: usize) -> Option<PathPoint<T>> {
         if let Some(seg) = self.segments.get(i) {
             return Some(seg.point(T::ZERO));
         }
         let last = self.segments.last()?;
-        (i == self.segments.len()).then(|| PathPoint {
-            x: self.end[0],
-            y: self.end[1],
-            heading: last.heading,
-            curvature: last.k1,
-            s: self.length,
+        (i == self.segments.len()).then(|| {
+            let mut point = last.point(last.length);
+            [point.x, point.y] = self.end;
+            point.s = self.length;
+            point
         })
     }
 
@@ -456,7 +529,7 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         let ahead = if window > T::ZERO { window } else { T::ZERO };
         let behind = ahead * T::of(0.25);
         if !(p[0].finite() && p[1].finite()) {
-            return self.projection_at(p, hint);
+            return self.projection_at(p, hint, true);
         }
         self.project_range(p, hint - behind, hint + ahead)
     }
@@ -471,6 +544,7 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         let last = self.segment_index(hi);
 
         let mut best_s = lo;
+        let mut best_pinned = true;
         let mut best_d2: Option<T> = None;
         for seg in self.segments.iter().take(last + 1).skip(first) {
             let u_lo = (lo - seg.s0).max(T::ZERO);
@@ -478,12 +552,12 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             let along =
                 seg.tangent[0] * (p[0] - seg.start[0]) + seg.tangent[1] * (p[1] - seg.start[1]);
             // A NaN `along` falls through to `u_lo`.
-            let u = if along >= u_hi {
-                u_hi
+            let (u, pinned) = if along >= u_hi {
+                (u_hi, true)
             } else if along > u_lo {
-                along
+                (along, false)
             } else {
-                u_lo
+                (u_lo, true)
             };
             let fx = seg.start[0] + seg.tangent[0] * u - p[0];
             let fy = seg.start[1] + seg.tangent[1] * u - p[1];
@@ -491,12 +565,13 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             if best_d2.is_none_or(|b| d2 < b) {
                 best_d2 = Some(d2);
                 best_s = seg.s0 + u;
+                best_pinned = pinned;
             }
         }
-        self.projection_at(p, best_s.max(lo).min(hi))
+        self.projection_at(p, best_s.max(lo).min(hi), best_pinned)
     }
 
-    fn projection_at(&self, p: [T; 2], s: T) -> Projection<T> {
+    fn projection_at(&self, p: [T; 2], s: T, pinned: bool) -> Projection<T> {
         let point = self.point_at(s);
         let e = self.errors_at(p, point.s);
         Projection {
@@ -504,6 +579,8 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             point,
             contouring: e.contouring,
             lag: e.lag,
+            normal: e.d_contouring_dp,
+            d_lag_dp: if pinned { e.d_lag_dp } else { [T::ZERO; 2] },
             distance: hypot(p[0] - point.x, p[1] - point.y),
         }
     }
@@ -533,9 +610,10 @@ impl<T: Scalar, const N: usize> Path<T, N> {
 ///
 /// The third term, capped at `v_max²`, is the braking look-ahead: the
 /// reference never asks for more speed than lets the robot slow down, at
-/// `decel`, to the bend limit of any vertex ahead. Within one segment the
-/// linearly interpolated curvature can still fall faster than that (the
-/// vertex terms bound the speed exactly at the vertices). The scan ahead
+/// `decel`, to the bend limit of any vertex ahead. Between two vertices
+/// `|κ|` never exceeds the larger of theirs, but it can still rise faster
+/// than braking at `decel` follows (the vertex terms bound the speed
+/// exactly at the vertices). The scan ahead
 /// stops once `2·decel·(s_j − s) ≥ v_max²`, and never exceeds `N` vertices.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpeedProfile<T> {

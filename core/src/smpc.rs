@@ -20,7 +20,11 @@
 //! * contouring control (the paper's ref. \[36\]): each horizon step's
 //!   reference point is the projection of the *planned* position onto the
 //!   path, searched forward from the previous step's, so the reference
-//!   advances with the planned progress, not with the clock;
+//!   advances with the planned progress, not with the clock. The heading
+//!   error and the turn-rate reference `v_ref·κ` are taken against the
+//!   path's continuous reference heading at that point
+//!   ([`crate::path`]); the lag error is zero there except where the
+//!   projection is pinned (see *The lag term* below);
 //! * chance constraints (eq. 15–16) on lateral error, speed and turn rate,
 //!   tightened by `q·σ` with `σ` from covariance propagation through the
 //!   linearised model and `q` from [`crate::chance`]; they are soft with an
@@ -33,6 +37,50 @@
 //! constraint penalty as an exact merit function) accepts a pass's step only
 //! if it does not raise the cost, so the plan after the re-linearisations is
 //! never worse than its warm start.
+//!
+//! ## The lag term
+//!
+//! Because every planned position is projected onto the path, its lag error
+//! `e_l = tᵀ(p − r(s))` is zero wherever the nearest point lies inside a
+//! segment, and stays zero as the position moves: its gradient there is
+//! zero. It is non-zero only where the projection is *pinned*: past the end
+//! of the path (the overshoot), at an end of the search window, or at a
+//! vertex outside a bend; there `s` stays put and `∂e_l/∂p = t`
+//! ([`crate::path::Projection::d_lag_dp`]). The QP's Gauss–Newton model
+//! uses exactly that gradient, so its position terms `w_c n nᵀ + w_l g gᵀ`
+//! are those of the true cost. Before, the QP carried `w_l t tᵀ` at every
+//! step: a stiffness against along-path changes of the plan that the true
+//! cost (and so the line search) never saw.
+//!
+//! Model predictive contouring control (progress as a decision variable
+//! with a reward for progress) was not adopted; the options measured, on
+//! `infeat-sim demo` (five seeds, mean cumulative cost and time; lateral
+//! RMS and maximum within a millimetre of each other, but for the DNN run
+//! without a lag term, whose RMS is diluted by four minutes past the end):
+//!
+//! | variant | `w_l t tᵀ` everywhere (before) | no lag term | lag only where pinned |
+//! |---|---|---|---|
+//! | BLR | 42.8, 70.1 s | 45.9, 70.0 s | 46.0, 70.1 s |
+//! | DNN | 76.4, 58.7 s | 221, **0/5 completed** | 76.5, 58.7 s |
+//! | BLR-DNN | 26.4, 70.2 s | 29.0, 80.4 s | 26.1, 70.2 s |
+//! | MM | 27.9, 70.5 s | 30.3, 72.7 s | 29.1, 70.5 s |
+//!
+//! Removing the lag term removes the only position feedback at the end of
+//! the path: the DNN variant, whose frozen model mispredicts its speed,
+//! then drove on past the end at about 0.2 m/s believing it was stopping,
+//! and never finished; BLR-DNN took 10 s longer to settle. Keeping the
+//! term where it exists keeps the stop and drops the hidden stiffness.
+//! That stiffness had damped BLR's along-path corrections: BLR's cumulative
+//! cost rises by about 7 % without it (MM's by 4 %, BLR-DNN's falls by 1 %),
+//! the price of a QP that models the cost it is judged by.
+//!
+//! The continuous reference heading ([`crate::path`]; before, each
+//! segment's own direction, jumping 11.25° at the vertices of the course's
+//! bends), measured on top of the pinned lag term: cumulative cost BLR
+//! 45.4, DNN 75.9, BLR-DNN 25.5, MM 28.6 (−1 to −2 % each; the report's
+//! cost is taken against the same reference, so part of that is the
+//! metric), times unchanged, lateral RMS up by a fraction of a millimetre
+//! (BLR's maximum 68 → 70 mm).
 //!
 //! Condensing exploits the structure: the speed, turn-rate, acceleration,
 //! jerk and heading terms depend on `z` through matrices fixed for the whole
@@ -54,7 +102,9 @@ use crate::{Interval, Scalar, State};
 pub struct CostWeights<T> {
     /// Contouring (lateral) error, 1/m².
     pub contouring: T,
-    /// Lag (along-path) error, 1/m².
+    /// Lag (along-path) error, 1/m²: non-zero only where the projection of
+    /// a planned position is pinned, above all past the end of the path
+    /// (see the [module docs](self)).
     pub lag: T,
     /// Heading error against the path tangent, 1/rad².
     pub heading: T,
@@ -291,7 +341,12 @@ struct Rollout<T, const H: usize> {
     states: [State<T>; H],
     progress: [T; H],
     contouring: [T; H],
+    /// `∂e_c/∂p`: the normal of the segment the contouring error is
+    /// measured against (not that of `path_heading`, the smoothed reference).
+    normal: [[T; 2]; H],
     lag: [T; H],
+    /// `∂e_l/∂p`: zero unless the projection is pinned.
+    lag_gradient: [[T; 2]; H],
     path_heading: [T; H],
     speed_ref: [T; H],
     turn_ref: [T; H],
@@ -303,7 +358,9 @@ impl<T: Scalar, const H: usize> Default for Rollout<T, H> {
             states: [State::default(); H],
             progress: [T::ZERO; H],
             contouring: [T::ZERO; H],
+            normal: [[T::ZERO; 2]; H],
             lag: [T::ZERO; H],
+            lag_gradient: [[T::ZERO; 2]; H],
             path_heading: [T::ZERO; H],
             speed_ref: [T::ZERO; H],
             turn_ref: [T::ZERO; H],
@@ -666,7 +723,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             hint = p.s;
             out.progress[i] = p.s;
             out.contouring[i] = p.contouring;
+            out.normal[i] = p.normal;
             out.lag[i] = p.lag;
+            out.lag_gradient[i] = p.d_lag_dp;
             out.path_heading[i] = p.point.heading;
             let v_ref = self.config.speed_profile.speed_ref(path, p.s);
             out.speed_ref[i] = v_ref;
@@ -759,10 +818,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         }
         // Contouring rows n·∂p: the lateral constraint rows.
         for r in 0..H {
-            let psi = self.guess.path_heading[r];
-            let (c, s) = (cos(psi), sin(psi));
+            let [nx, ny] = self.guess.normal[r];
             for j in 0..Z {
-                self.jc[(r, j)] = -s * self.px[(r, j)] + c * self.py[(r, j)];
+                self.jc[(r, j)] = nx * self.px[(r, j)] + ny * self.py[(r, j)];
             }
         }
         self.qp.h.copy_from(&self.h_fixed);
@@ -856,7 +914,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     ///
     /// Written out, `δp_s = Σ_{l<s} B_l u_l` with `u_l = (δv_l, δθ_l)` and
     /// `B_l = dt·[c_l, v̄_l c⊥_l]` (eq. 18 linearised), and the position cost
-    /// is `½ Σ_s δp_sᵀ Q_s δp_s` with `Q_s = w_c n nᵀ + w_l t tᵀ`. So the
+    /// is `½ Σ_s δp_sᵀ Q_s δp_s` with `Q_s = w_c n nᵀ + w_l g gᵀ`, `g` the
+    /// lag error's gradient: zero unless the projection is pinned (see the
+    /// [module docs](self)). So the
     /// Hessian in `u` has blocks `B_lᵀ S_{max(l,m)+1} B_m`, `S_k = Σ_{s≥k} Q_s`
     /// — one 2-vector dot per entry after a suffix sum — and the map from
     /// the features to `u` is a geometric filter (`∂v/∂a_v`) and a running
@@ -877,23 +937,22 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             bt[k] = [-dt * v * s, dt * v * c];
         }
         // Suffix sums of Q (symmetric 2×2 as [xx, xy, yy]) and of the
-        // position gradients q_s = w_c ē_c n + w_l ē_l t, by state index − 1.
+        // position gradients q_s = w_c ē_c n + w_l ē_l g, by state index − 1.
         let mut suffix = [[T::ZERO; 3]; H];
         let mut q_suffix = [zero2; H];
         let mut acc = [T::ZERO; 3];
         let mut q_acc = zero2;
         for r in (0..H).rev() {
-            let psi = self.guess.path_heading[r];
-            let (c, s) = (cos(psi), sin(psi));
+            let [nx, ny] = self.guess.normal[r];
             let wt = if r + 1 == H { w.terminal } else { T::ONE };
+            let [gx, gy] = self.guess.lag_gradient[r];
             let (wc, wl) = (w.contouring * wt, w.lag * wt);
-            // n = (−s, c), t = (c, s).
-            acc[0] += wc * s * s + wl * c * c;
-            acc[1] += -wc * s * c + wl * c * s;
-            acc[2] += wc * c * c + wl * s * s;
+            acc[0] += wc * nx * nx + wl * gx * gx;
+            acc[1] += wc * nx * ny + wl * gx * gy;
+            acc[2] += wc * ny * ny + wl * gy * gy;
             let (ec, el) = (wc * self.guess.contouring[r], wl * self.guess.lag[r]);
-            q_acc[0] += -ec * s + el * c;
-            q_acc[1] += ec * c + el * s;
+            q_acc[0] += ec * nx + el * gx;
+            q_acc[1] += ec * ny + el * gy;
             suffix[r] = acc;
             q_suffix[r] = q_acc;
         }
@@ -1113,20 +1172,172 @@ mod tests {
     use crate::blr::{Forgetting, NigPrior};
     use nalgebra::Matrix2;
 
+    /// A channel model with a tight prior at weights `(w0, w1)`.
+    fn channel(w0: f64, w1: f64) -> RecursiveBlr<f64, 2> {
+        let prior = NigPrior {
+            mean: SVector::<f64, 2>::new(w0, w1),
+            covariance: Matrix2::identity() * 1e-4,
+            a: 50.0,
+            b: 0.5,
+        };
+        RecursiveBlr::new(prior, Forgetting::none()).expect("prior")
+    }
+
+    /// The condensed QP's position terms are the Gauss–Newton model of the
+    /// true cost's position terms and nothing else: with every other weight
+    /// zero (and limits too wide to matter), the QP gradient equals the
+    /// finite-difference gradient of the merit, and where the Gauss–Newton
+    /// model is exact the QP Hessian equals the merit's finite-difference
+    /// Hessian entry by entry: everywhere on a zero-residual guess (driving
+    /// straight along a straight path), and in the speed block when the
+    /// plan overshoots the end of the path (the lag error there is linear in
+    /// the speed features). A QP term without a counterpart in the true cost
+    /// (a lag stiffness `w_l t tᵀ` where the planned positions are projected,
+    /// so that the lag error stays zero) shows up in the speed block of the
+    /// first case; a true term missing from the QP (no lag term where the
+    /// projection is pinned to the end) in the third.
+    #[test]
+    fn qp_position_terms_are_the_true_position_cost() {
+        let (bv, bw) = (channel(1.7, -1.3), channel(2.6, -2.9));
+        let mut config = SmpcConfig::<f64>::default();
+        config.weights = CostWeights {
+            heading: 0.0,
+            speed: 0.0,
+            turn_rate: 0.0,
+            accel: [0.0; 2],
+            jerk: [0.0; 2],
+            ..config.weights
+        };
+        config.limits.lateral = 100.0;
+        config.limits.speed = Interval {
+            lo: -50.0,
+            hi: 50.0,
+        };
+        config.limits.turn_rate = Interval {
+            lo: -50.0,
+            hi: 50.0,
+        };
+        let model = Unicycle {
+            dt: config.dt,
+            channels: [
+                ChannelLinear::from_weights(bv.weights()),
+                ChannelLinear::from_weights(bw.weights()),
+            ],
+        };
+        let state = |x: f64, y: f64, theta: f64, omega: f64| State {
+            pose: crate::Pose { x, y, theta },
+            twist: crate::Twist { v: 0.8, omega },
+        };
+        let input = |state: State<f64>, progress: f64| SmpcInput {
+            state,
+            covariance: StateCovariance::zeros(),
+            previous_rate: [0.0; 2],
+            channels: [&bv, &bw],
+            feature_bounds: [
+                Interval { lo: -3.0, hi: 3.0 },
+                Interval { lo: -3.0, hi: 3.0 },
+            ],
+            progress,
+        };
+        // Case 1: on a straight path, on it and aligned, no turning.
+        let straight = Path::<f64, 64>::new(&[[0.0, 0.0], [60.0, 0.0]]).expect("path");
+        // Case 2: a straight into a 16-chord half circle of radius 4 (the
+        // demo course's bends), starting 0.25 m inside and turning.
+        let mut pts = vec![[-3.0, 0.0], [0.0, 0.0]];
+        for k in 1..=16 {
+            let a = -core::f64::consts::FRAC_PI_2 + core::f64::consts::PI * k as f64 / 16.0;
+            pts.push([4.0 * a.cos(), 4.0 + 4.0 * a.sin()]);
+        }
+        let bend = Path::<f64, 64>::new(&pts).expect("path");
+        // Case 3: a straight path that ends 1.2 m ahead, well inside the
+        // horizon.
+        let short = Path::<f64, 64>::new(&[[0.0, 0.0], [2.2, 0.0]]).expect("path");
+        let cases = [
+            (&straight, input(state(1.0, 0.0, 0.0, 0.0), 1.0), 0.0, 60),
+            (&bend, input(state(0.5, 0.25, 0.15, 0.15), 3.5), 0.12, 0),
+            (&short, input(state(1.0, 0.0, 0.0, 0.0), 1.0), 0.0, 30),
+        ];
+        for (case, (path, input, turn, hessian_block)) in cases.into_iter().enumerate() {
+            let mut smpc = Smpc30::<f64>::new(config).expect("config");
+            smpc.build_fixed(&model);
+            for i in 0..30 {
+                smpc.z[i] = 0.5 + 0.2 * (0.7 * i as f64).sin();
+                smpc.z[30 + i] = turn * (1.0 + 0.5 * (0.3 * i as f64).cos());
+            }
+            let z0 = smpc.z;
+            let mut guess = Rollout::default();
+            smpc.rollout(&model, path, &input, &z0, &mut guess);
+            smpc.guess = guess;
+            smpc.build_qp(&model, &input);
+            let merit = |z: &SVector<f64, 60>| {
+                let mut r = Rollout::default();
+                smpc.rollout(&model, path, &input, z, &mut r);
+                smpc.merit(&r, &input)
+            };
+            let at = |dz: &[(usize, f64)]| {
+                let mut z = z0;
+                for &(k, d) in dz {
+                    z[k] += d;
+                }
+                merit(&z)
+            };
+            // Gradient by central differences.
+            let h = 1e-6;
+            let g = smpc.qp.g;
+            let scale = g.amax();
+            for k in 0..60 {
+                let fd = (at(&[(k, h)]) - at(&[(k, -h)])) / (2.0 * h);
+                assert!(
+                    (fd - g[k]).abs() <= 1e-6 * scale + 1e-9,
+                    "case {case}: gradient {k}: QP {} vs true {fd}",
+                    g[k]
+                );
+            }
+            assert!(
+                scale > 0.0 || case == 0,
+                "case {case}: no gradient to compare"
+            );
+            if case == 2 {
+                // The plan does run past the end, not just up to it.
+                let end = smpc.guess.states[29].pose.x;
+                assert!(end > 2.7, "case {case}: the plan ends at x = {end}");
+                assert!(smpc.guess.lag[29] > 0.5);
+            }
+            let h = 1e-3;
+            let qh = smpc.qp.h;
+            let scale = qh.amax();
+            assert!(
+                hessian_block == 0 || scale > 0.0,
+                "case {case}: empty Hessian"
+            );
+            let mut worst = (0.0, 0, 0);
+            for j in 0..hessian_block {
+                for k in 0..=j {
+                    let fd =
+                        (at(&[(j, h), (k, h)]) - at(&[(j, h), (k, -h)]) - at(&[(j, -h), (k, h)])
+                            + at(&[(j, -h), (k, -h)]))
+                            / (4.0 * h * h);
+                    let d = (fd - qh[(j, k)]).abs();
+                    if d > worst.0 {
+                        worst = (d, j, k);
+                    }
+                }
+            }
+            let (d, j, k) = worst;
+            assert!(
+                d <= 1e-6 * scale,
+                "case {case}: Hessian ({j}, {k}): QP {} vs true {} (scale {scale})",
+                qh[(j, k)],
+                qh[(j, k)] - d
+            );
+        }
+    }
+
     /// The structured position Hessian and gradient equal the dense
     /// `Σ w·JᵀJ` and `Σ w·ē·J` formed from the position Jacobian rows.
     #[test]
     fn structured_position_terms_equal_the_dense_gram() {
-        let blr = |w0: f64, w1: f64| {
-            let prior = NigPrior {
-                mean: SVector::<f64, 2>::new(w0, w1),
-                covariance: Matrix2::identity() * 1e-4,
-                a: 50.0,
-                b: 0.5,
-            };
-            RecursiveBlr::new(prior, Forgetting::none()).expect("prior")
-        };
-        let (bv, bw) = (blr(1.7, -1.3), blr(2.6, -2.9));
+        let (bv, bw) = (channel(1.7, -1.3), channel(2.6, -2.9));
         let pts: [[f64; 2]; 5] = [[0.0, 0.0], [3.0, 1.0], [5.0, 4.0], [4.0, 8.0], [0.0, 10.0]];
         let path = Path::<f64, 8>::new(&pts).expect("path");
         let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
@@ -1161,11 +1372,11 @@ mod tests {
         let mut h = smpc.h_fixed;
         let mut g = SVector::<f64, 60>::zeros();
         for r in 0..30 {
-            let psi = smpc.guess.path_heading[r];
-            let (c, s) = (psi.cos(), psi.sin());
+            let [nx, ny] = smpc.guess.normal[r];
             let wt = if r == 29 { w.terminal } else { 1.0 };
-            let jc: SVector<f64, 60> = (smpc.px.row(r) * -s + smpc.py.row(r) * c).transpose();
-            let jl: SVector<f64, 60> = (smpc.px.row(r) * c + smpc.py.row(r) * s).transpose();
+            let [gx, gy] = smpc.guess.lag_gradient[r];
+            let jc: SVector<f64, 60> = (smpc.px.row(r) * nx + smpc.py.row(r) * ny).transpose();
+            let jl: SVector<f64, 60> = (smpc.px.row(r) * gx + smpc.py.row(r) * gy).transpose();
             h += jc * jc.transpose() * (w.contouring * wt) + jl * jl.transpose() * (w.lag * wt);
             g += jc * (w.contouring * wt * smpc.guess.contouring[r])
                 + jl * (w.lag * wt * smpc.guess.lag[r]);

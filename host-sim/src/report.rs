@@ -15,12 +15,13 @@
 //!   of [`SmpcConfig::default`], evaluated on the true state against the
 //!   course reference, `½ (w_c e_c² + w_θ e_θ² + w_v (v − v_ref)² +
 //!   w_ω (ω − v_ref κ)² + Σ_{v,ω} (r_a ξ'² + r_j ξ''²))` with the heading
-//!   error `e_θ` against the course tangent, the course's speed reference
+//!   error `e_θ` against the course's continuous reference heading, the course's speed reference
 //!   `v_ref` and curvature `κ` at the projection, and acceleration `ξ'` and
 //!   jerk `ξ''` by backward finite differences of the true `v, ω` (zero
 //!   before the start). The lag term of the SMPC vanishes for the nearest
-//!   point and the terminal weight has no meaning per sample, so neither
-//!   appears. `step_cost_mean` is its mean, `cumulative_cost` its sum, so a
+//!   point (it is non-zero only where the projection is pinned, past the
+//!   end of the course) and the terminal weight has no meaning per sample,
+//!   so neither appears. `step_cost_mean` is its mean, `cumulative_cost` its sum, so a
 //!   slower run pays for its extra samples;
 //! * **constraint violations**: samples at which `|e_c|` exceeds the SMPC's
 //!   lateral limit or `v`, `ω` leave its speed or turn-rate limits
@@ -1500,10 +1501,10 @@ pub fn report_markdown(input: &ReportInput<'_>) -> String {
          * **step cost**: the SMPC's stage cost of eq. 24–25 with the weights of \
          `SmpcConfig::default().weights`, on the true state against the course reference: \
          `½ (w_c e_c² + w_θ e_θ² + w_v (v − v_ref)² + w_ω (ω − v_ref κ)² + Σ (r_a ξ'² + r_j ξ''²))`, \
-         with the heading error against the course tangent, the course's speed reference and \
+         with the heading error against the course's continuous reference heading, the course's speed reference and \
          curvature at the projection, and acceleration and jerk of `v` and `ω` by backward \
-         finite differences. The lag term is zero for the nearest point and the terminal weight \
-         does not apply per sample. **cumulative cost** is the sum over the run, so a slower \
+         finite differences. The lag term is zero for the nearest point (but past the end of the \
+         course) and the terminal weight does not apply per sample. **cumulative cost** is the sum over the run, so a slower \
          run pays for its extra samples.\n\
          * **violations**: samples at which `|e_c|` exceeds the SMPC's lateral limit or `v`, `ω` \
          leave its speed or turn-rate limits.\n\

@@ -551,3 +551,151 @@ proptest! {
         }
     }
 }
+
+// ------------------------------------------------------ reference heading
+
+/// The demo course's shape: straights of 14.35 m, 28.7 m and 14.35 m joined
+/// by two half circles of radius 4, each of 16 chords.
+fn stadium() -> Vec<[f64; 2]> {
+    let (half, r) = (14.35, 4.0);
+    let mut pts = vec![[0.0, 0.0]];
+    pts.extend(arc(half, r, r, -PI / 2.0, PI / 2.0, 16));
+    pts.extend(arc(-half, r, r, PI / 2.0, 1.5 * PI, 16));
+    pts.push([0.0, 0.0]);
+    pts
+}
+
+/// Along polyline circles the reference heading at the projection is
+/// continuous in arc length: between neighbouring samples `Δs` apart it
+/// moves by at most `max|κ|·Δs`, so its jump across a vertex vanishes with
+/// the step, where the segment direction jumps by the whole turning angle.
+#[test]
+fn reference_heading_is_continuous_across_vertices() {
+    for (r, n) in [(4.0, 16), (4.0, 32), (1.0, 100)] {
+        let path = P::new(&arc(0.0, 0.0, r, 0.0, 1.5 * PI, n)).unwrap();
+        let kmax = (0..path.vertex_count())
+            .map(|i| path.vertex(i).unwrap().curvature.abs())
+            .fold(0.0, f64::max);
+        assert!(close(kmax * r, 1.0, 1e-2), "κ_max·R = {}", kmax * r);
+        for i in 1..path.vertex_count() - 1 {
+            let sv = path.vertex(i).unwrap().s;
+            for delta in [1e-2, 1e-4, 1e-6] {
+                let (a, b) = (sv - delta, sv + delta);
+                let (pa, pb) = (path.point_at(a), path.point_at(b));
+                // On the path the projection is the point itself.
+                let qa = path.project([pa.x, pa.y], a - 0.05, 0.5);
+                let qb = path.project([pb.x, pb.y], b - 0.05, 0.5);
+                assert!(close(qa.s, a, 1e-9) && close(qb.s, b, 1e-9));
+                let jump = heading_error(qb.point.heading, qa.point.heading).abs();
+                assert!(
+                    jump <= kmax * 2.0 * delta * (1.0 + 1e-9) + 1e-12,
+                    "R {r}, n {n}, vertex {i}, δ {delta}: heading jumps {jump}"
+                );
+                assert!(heading_error(qa.point.heading, pa.heading).abs() < 1e-8);
+            }
+        }
+        // And everywhere along the path, not only at the vertices.
+        let steps = 20 * n;
+        let ds = path.length() / steps as f64;
+        for k in 0..steps {
+            let (a, b) = (
+                path.point_at(k as f64 * ds),
+                path.point_at((k + 1) as f64 * ds),
+            );
+            let step = heading_error(b.heading, a.heading).abs();
+            assert!(step <= kmax * ds * (1.0 + 1e-9) + 1e-12, "step {k}: {step}");
+        }
+    }
+}
+
+/// On the course, the reference heading equals the straights' own
+/// direction (and the curvature is zero) beyond four chord lengths from the
+/// bends; in the bends it is the circle's tangent at each vertex and the
+/// chord's own direction at each chord's midpoint, away from the ends of
+/// the half circles.
+#[test]
+fn reference_heading_is_the_segment_direction_on_long_straights() {
+    let path = P::new(&stadium()).unwrap();
+    let chord = 8.0 * (PI / 32.0).sin();
+    let bend = 16.0 * chord;
+    assert!(close(path.length(), 57.4 + 2.0 * bend, 1e-9));
+    // (start, length, direction, whether a bend follows)
+    let straights = [
+        (0.0, 14.35, 0.0, true),
+        (14.35 + bend, 28.7, PI, true),
+        (2.0 * bend + 43.05, 14.35, 0.0, false),
+    ];
+    for (s0, len, dir, bend_follows) in straights {
+        let (lo, hi) = (s0 + 4.0 * chord, s0 + len - 4.0 * chord);
+        for k in 0..=200 {
+            let s = lo + (hi - lo) * k as f64 / 200.0;
+            let p = path.point_at(s);
+            assert!(
+                heading_error(p.heading, dir).abs() < 1e-12,
+                "s {s}: {}",
+                p.heading
+            );
+            assert!(p.curvature.abs() < 1e-12, "s {s}: κ {}", p.curvature);
+        }
+        // Closer to the bend the reference already turns, continuously.
+        if bend_follows {
+            let near = path.point_at(s0 + len - 0.5 * chord);
+            assert!(heading_error(near.heading, dir) > 1e-3);
+        }
+    }
+    // The first half circle: vertices 1..=17, centre (14.35, 4), counter-clockwise.
+    for i in 3..=15 {
+        let v = path.vertex(i).unwrap();
+        let polar = (v.y - 4.0).atan2(v.x - 14.35);
+        assert!(
+            heading_error(v.heading, polar + PI / 2.0).abs() < 1e-12,
+            "vertex {i}"
+        );
+        assert!(close(v.curvature * 4.0, 1.0, 1e-2));
+        let next = path.vertex(i + 1).unwrap();
+        let mid = path.point_at(0.5 * (v.s + next.s));
+        let chord_dir = (next.y - v.y).atan2(next.x - v.x);
+        assert!(
+            heading_error(mid.heading, chord_dir).abs() < 1e-12,
+            "chord {i}"
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(infeat_tests::proptest_config(128))]
+
+    /// The reported curvature is the derivative of the reference heading on
+    /// any polyline, unevenly spaced or not: between neighbouring samples
+    /// the heading moves by the trapezoid integral of the curvature (exact
+    /// where κ is linear, within `Δs²·max|κ'|` across a kink of it).
+    #[test]
+    fn curvature_is_the_derivative_of_the_reference_heading(
+        pts in prop::collection::vec((0.2f64..3.0, -2.0f64..2.0), 2..25),
+    ) {
+        let mut x = 0.0;
+        let pts: Vec<[f64; 2]> = pts.iter().map(|&(gap, y)| { x += gap; [x, y] }).collect();
+        let path = P::new(&pts).unwrap();
+        let kmax = (0..path.vertex_count())
+            .map(|i| path.vertex(i).unwrap().curvature.abs())
+            .fold(0.0, f64::max);
+        let steps = 20_000;
+        let ds = path.length() / steps as f64;
+        let tol = 1e-10 + ds * ds * kmax / 0.2;
+        let mut prev = path.point_at(0.0);
+        let mut total = 0.0;
+        for k in 1..=steps {
+            let p = path.point_at(k as f64 * ds);
+            let turned = heading_error(p.heading, prev.heading);
+            let integral = 0.5 * (p.curvature + prev.curvature) * (p.s - prev.s);
+            prop_assert!((turned - integral).abs() <= tol, "s {}: turned {turned}, ∫κ {integral}", p.s);
+            total += turned;
+            prev = p;
+        }
+        // From the first segment's direction to the last one's.
+        let (first, last) = (path.vertex(0).unwrap(), path.vertex(path.vertex_count() - 1).unwrap());
+        let (a, b) = (pts[0], pts[1]);
+        prop_assert!(heading_error(first.heading, (b[1] - a[1]).atan2(b[0] - a[0])).abs() < 1e-12);
+        prop_assert!(heading_error(last.heading, first.heading + total).abs() < 1e-9);
+    }
+}
