@@ -211,6 +211,10 @@ pub struct Projection<T> {
     /// path or to an end of the search window (`s` stays put and `e_l`
     /// measures the overshoot).
     pub d_lag_dp: [T; 2],
+    /// `∂s/∂p` likewise: the segment's tangent where the nearest point lies
+    /// inside a segment, zero where it is pinned. With it the reference
+    /// heading at the projection moves as `∂ψ/∂p = κ ∂s/∂p`.
+    pub d_progress_dp: [T; 2],
     /// Euclidean distance from the query point to `point`, m.
     pub distance: T,
 }
@@ -581,6 +585,7 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             lag: e.lag,
             normal: e.d_contouring_dp,
             d_lag_dp: if pinned { e.d_lag_dp } else { [T::ZERO; 2] },
+            d_progress_dp: if pinned { [T::ZERO; 2] } else { e.d_lag_dp },
             distance: hypot(p[0] - point.x, p[1] - point.y),
         }
     }

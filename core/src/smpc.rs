@@ -76,11 +76,14 @@
 //!
 //! The continuous reference heading ([`crate::path`]; before, each
 //! segment's own direction, jumping 11.25° at the vertices of the course's
-//! bends), measured on top of the pinned lag term: cumulative cost BLR
-//! 45.4, DNN 75.9, BLR-DNN 25.5, MM 28.6 (−1 to −2 % each; the report's
-//! cost is taken against the same reference, so part of that is the
-//! metric), times unchanged, lateral RMS up by a fraction of a millimetre
-//! (BLR's maximum 68 → 70 mm).
+//! bends) moves with the projection, so the heading error depends on the
+//! planned position through the progress, `∂ψ/∂p = κ ∂s/∂p`; the QP
+//! models that too, in its position terms. Measured on top of
+//! the pinned lag term, five seeds: cumulative cost BLR 46.0 → 45.3, DNN
+//! 76.5 → 75.7, BLR-DNN 26.1 → 25.5, MM 29.1 → 28.5 (the report's cost is
+//! taken against the same reference, so part of that is the metric),
+//! times unchanged, lateral RMS up by under a millimetre (BLR 22 → 23 mm,
+//! BLR-DNN 14 → 15 mm; maxima within 2 mm).
 //!
 //! Condensing exploits the structure: the speed, turn-rate, acceleration,
 //! jerk and heading terms depend on `z` through matrices fixed for the whole
@@ -348,6 +351,8 @@ struct Rollout<T, const H: usize> {
     /// `∂e_l/∂p`: zero unless the projection is pinned.
     lag_gradient: [[T; 2]; H],
     path_heading: [T; H],
+    /// `∂ψ/∂p = κ ∂s/∂p` of the reference heading at the projection.
+    heading_gradient: [[T; 2]; H],
     speed_ref: [T; H],
     turn_ref: [T; H],
 }
@@ -362,6 +367,7 @@ impl<T: Scalar, const H: usize> Default for Rollout<T, H> {
             lag: [T::ZERO; H],
             lag_gradient: [[T::ZERO; 2]; H],
             path_heading: [T::ZERO; H],
+            heading_gradient: [[T::ZERO; 2]; H],
             speed_ref: [T::ZERO; H],
             turn_ref: [T::ZERO; H],
         }
@@ -727,6 +733,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             out.lag[i] = p.lag;
             out.lag_gradient[i] = p.d_lag_dp;
             out.path_heading[i] = p.point.heading;
+            let k = p.point.curvature;
+            out.heading_gradient[i] = [k * p.d_progress_dp[0], k * p.d_progress_dp[1]];
             let v_ref = self.config.speed_profile.speed_ref(path, p.s);
             out.speed_ref[i] = v_ref;
             out.turn_ref[i] = v_ref * p.point.curvature;
@@ -914,9 +922,13 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     ///
     /// Written out, `δp_s = Σ_{l<s} B_l u_l` with `u_l = (δv_l, δθ_l)` and
     /// `B_l = dt·[c_l, v̄_l c⊥_l]` (eq. 18 linearised), and the position cost
-    /// is `½ Σ_s δp_sᵀ Q_s δp_s` with `Q_s = w_c n nᵀ + w_l g gᵀ`, `g` the
-    /// lag error's gradient: zero unless the projection is pinned (see the
-    /// [module docs](self)). So the
+    /// is `½ Σ_s δp_sᵀ Q_s δp_s` with `Q_s = w_c n nᵀ + w_l g gᵀ + w_θ h hᵀ`,
+    /// `g` the lag error's gradient, zero unless the projection is pinned
+    /// (see the [module docs](self)), and `h = κ ∂s/∂p` the reference
+    /// heading's, through which the heading error depends on the position
+    /// (its dependence on the heading itself is in the fixed block; the
+    /// cross terms between the two are left out, which keeps the Hessian
+    /// positive semi-definite and the gradient exact). So the
     /// Hessian in `u` has blocks `B_lᵀ S_{max(l,m)+1} B_m`, `S_k = Σ_{s≥k} Q_s`
     /// — one 2-vector dot per entry after a suffix sum — and the map from
     /// the features to `u` is a geometric filter (`∂v/∂a_v`) and a running
@@ -937,7 +949,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             bt[k] = [-dt * v * s, dt * v * c];
         }
         // Suffix sums of Q (symmetric 2×2 as [xx, xy, yy]) and of the
-        // position gradients q_s = w_c ē_c n + w_l ē_l g, by state index − 1.
+        // position gradients q_s = w_c ē_c n + w_l ē_l g − w_θ ē_θ h, by
+        // state index − 1.
         let mut suffix = [[T::ZERO; 3]; H];
         let mut q_suffix = [zero2; H];
         let mut acc = [T::ZERO; 3];
@@ -946,13 +959,15 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let [nx, ny] = self.guess.normal[r];
             let wt = if r + 1 == H { w.terminal } else { T::ONE };
             let [gx, gy] = self.guess.lag_gradient[r];
-            let (wc, wl) = (w.contouring * wt, w.lag * wt);
-            acc[0] += wc * nx * nx + wl * gx * gx;
-            acc[1] += wc * nx * ny + wl * gx * gy;
-            acc[2] += wc * ny * ny + wl * gy * gy;
+            let [hx, hy] = self.guess.heading_gradient[r];
+            let (wc, wl, wh) = (w.contouring * wt, w.lag * wt, w.heading * wt);
+            acc[0] += wc * nx * nx + wl * gx * gx + wh * hx * hx;
+            acc[1] += wc * nx * ny + wl * gx * gy + wh * hx * hy;
+            acc[2] += wc * ny * ny + wl * gy * gy + wh * hy * hy;
             let (ec, el) = (wc * self.guess.contouring[r], wl * self.guess.lag[r]);
-            q_acc[0] += ec * nx + el * gx;
-            q_acc[1] += ec * ny + el * gy;
+            let eh = wh * wrap_angle(self.guess.states[r].pose.theta - self.guess.path_heading[r]);
+            q_acc[0] += ec * nx + el * gx - eh * hx;
+            q_acc[1] += ec * ny + el * gy - eh * hy;
             suffix[r] = acc;
             q_suffix[r] = q_acc;
         }
@@ -1184,9 +1199,11 @@ mod tests {
     }
 
     /// The condensed QP's position terms are the Gauss–Newton model of the
-    /// true cost's position terms and nothing else: with every other weight
-    /// zero (and limits too wide to matter), the QP gradient equals the
-    /// finite-difference gradient of the merit, and where the Gauss–Newton
+    /// true cost's position terms and nothing else: with the speed,
+    /// turn-rate, acceleration and jerk weights zero (and limits too wide
+    /// to matter), leaving the contouring, lag and heading terms (the
+    /// heading reference moves with the projection), the QP gradient equals
+    /// the finite-difference gradient of the merit, and where the Gauss–Newton
     /// model is exact the QP Hessian equals the merit's finite-difference
     /// Hessian entry by entry: everywhere on a zero-residual guess (driving
     /// straight along a straight path), and in the speed block when the
@@ -1201,7 +1218,6 @@ mod tests {
         let (bv, bw) = (channel(1.7, -1.3), channel(2.6, -2.9));
         let mut config = SmpcConfig::<f64>::default();
         config.weights = CostWeights {
-            heading: 0.0,
             speed: 0.0,
             turn_rate: 0.0,
             accel: [0.0; 2],
@@ -1375,11 +1391,18 @@ mod tests {
             let [nx, ny] = smpc.guess.normal[r];
             let wt = if r == 29 { w.terminal } else { 1.0 };
             let [gx, gy] = smpc.guess.lag_gradient[r];
+            let [hx, hy] = smpc.guess.heading_gradient[r];
             let jc: SVector<f64, 60> = (smpc.px.row(r) * nx + smpc.py.row(r) * ny).transpose();
             let jl: SVector<f64, 60> = (smpc.px.row(r) * gx + smpc.py.row(r) * gy).transpose();
-            h += jc * jc.transpose() * (w.contouring * wt) + jl * jl.transpose() * (w.lag * wt);
+            let jh: SVector<f64, 60> = (smpc.px.row(r) * hx + smpc.py.row(r) * hy).transpose();
+            let st = smpc.guess.states[r];
+            let eh = wrap_angle(st.pose.theta - smpc.guess.path_heading[r]);
+            h += jc * jc.transpose() * (w.contouring * wt)
+                + jl * jl.transpose() * (w.lag * wt)
+                + jh * jh.transpose() * (w.heading * wt);
             g += jc * (w.contouring * wt * smpc.guess.contouring[r])
-                + jl * (w.lag * wt * smpc.guess.lag[r]);
+                + jl * (w.lag * wt * smpc.guess.lag[r])
+                - jh * (w.heading * wt * eh);
         }
         let scale = h.amax();
         let dh = (h - smpc.qp.h).amax();

@@ -699,3 +699,48 @@ proptest! {
         prop_assert!(heading_error(last.heading, first.heading + total).abs() < 1e-9);
     }
 }
+
+/// The projection's gradients are those of the projection itself, with the
+/// progress following the point: inside a segment `∂s/∂p = t` and the lag
+/// error stays zero; past the end, and at a vertex outside a bend, `s` is
+/// pinned and `∂e_l/∂p = t`. `∂e_c/∂p` is the segment normal in both.
+#[test]
+fn projection_gradients_follow_the_projection() {
+    let path = P::new(&stadium()).unwrap();
+    let end = path.length();
+    let h = 1e-6;
+    // (point, progress hint, pinned?)
+    let first_bend = path.vertex(5).unwrap();
+    let polar = (first_bend.y - 4.0).atan2(first_bend.x - 14.35);
+    let outside = [14.35 + 4.3 * polar.cos(), 4.0 + 4.3 * polar.sin()];
+    let cases = [
+        ([5.0, 0.3], 4.9, false),
+        (
+            [14.35 + 3.8 * 0.3f64.cos(), 4.0 + 3.8 * 0.3f64.sin()],
+            21.5,
+            false,
+        ),
+        ([2.0, -0.2], end - 0.5, true),
+        (outside, first_bend.s - 0.1, true),
+    ];
+    for (p, hint, pinned) in cases {
+        let q = path.project(p, hint, 1.0);
+        assert_eq!(q.lag.abs() > 1e-9, pinned, "{p:?}: lag {}", q.lag);
+        for axis in 0..2 {
+            let (mut hi, mut lo) = (p, p);
+            hi[axis] += h;
+            lo[axis] -= h;
+            let (a, b) = (path.project(hi, hint, 1.0), path.project(lo, hint, 1.0));
+            let fd = |x: f64, y: f64| (x - y) / (2.0 * h);
+            assert!(close(fd(a.s, b.s), q.d_progress_dp[axis], 1e-6), "{p:?} ∂s");
+            assert!(
+                close(fd(a.lag, b.lag), q.d_lag_dp[axis], 1e-6),
+                "{p:?} ∂e_l"
+            );
+            assert!(
+                close(fd(a.contouring, b.contouring), q.normal[axis], 1e-6),
+                "{p:?} ∂e_c"
+            );
+        }
+    }
+}
