@@ -14,6 +14,7 @@
 //! Stage messages and training progress go to standard error; where the
 //! results went, to standard output.
 
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -287,9 +288,14 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
 
     // 3. Closed loop on the test terrain.
     let (pairs, file_limits) = ModelSet::pairs_of(&file)?;
-    let models = ModelSet::from_features(pairs.clone(), &log, file_limits, Forgetting::default())?;
+    let forgetting = Forgetting::default();
+    let models = ModelSet::from_features(pairs.clone(), &log, file_limits, forgetting)?;
     let limits = models.command_limits::<f64>()?;
     let course = test_course();
+    let course_length =
+        infeat::path::Path::<f64, { crate::closed_loop::COURSE_POINTS }>::new(&course)
+            .map_err(|e| anyhow::anyhow!("course: {e}"))?
+            .length();
     let run_cfg = RunConfig {
         terrain: Terrain::test(),
         noise: MeasurementNoise::default(),
@@ -351,7 +357,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         pairs,
         &log,
         file_limits,
-        Forgetting::default(),
+        forgetting,
         InitialConfidence::Batch,
     )?;
     let mut ablation = Vec::new();
@@ -502,9 +508,18 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         format!(
             "Networks (3 → 3×20 ReLU → 1, 941 parameters each, L1 loss): {model_source} ({train_s:.1} s)."
         ),
-        "Online models: batch Bayesian linear regression on the training data for both pairs (identity and learned), its confidence tempered to the memory of the default forgetting (λ_w = 0.99, λ_σ = 0.995; see the note below).".into(),
         format!(
-            "Closed loop: the test course (an 82 m loop: two 28.7 m straights and two 4 m-radius half circles, counter-clockwise, starting at rest) on the `test` terrain, default sensor noise, plant seed {} for the headline run ({} seeds in all, {}…{}), at most {} steps (10 Hz); the same seeds for every variant.",
+            "Online models: batch Bayesian linear regression on the training data for both pairs (identity and learned), its confidence tempered to the memory of the default forgetting (λ_w = {}, λ_σ = {}{}).",
+            forgetting.weights,
+            forgetting.noise,
+            if ablation.is_empty() { "" } else { "; see the note below" }
+        ),
+        format!(
+            "Closed loop: the test course (a {course_length:.1} m loop: two straights joined by two half circles, counter-clockwise, starting at rest) on the `test` terrain, sensor noise {} m position, {} rad heading, {} m/s speed, {} rad/s turn rate (standard deviations), plant seed {} for the headline run ({} seeds in all, {}…{}), at most {} steps (10 Hz); the same seeds for every variant.",
+            run_cfg.noise.position,
+            run_cfg.noise.heading,
+            run_cfg.noise.speed,
+            run_cfg.noise.turn_rate,
             run_cfg.seed,
             config.repeats.max(1),
             run_cfg.seed,
@@ -533,16 +548,22 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         "Samples whose command did not come from a fresh SMPC plan (fallback or stopping): {}. MM switched model {mm_switches} times.",
         non_optimal.join(", ")
     )];
-    notes.push(speed_note(&runs, &models, &smpc));
+    notes.push(speed_note(&speed_note_input(&runs, &models, &smpc)));
     if !ablation.is_empty() {
-        notes.push(ablation_note(&summaries, &ablation));
+        notes.push(ablation_note(
+            &summaries,
+            &ablation,
+            gen.samples,
+            forgetting,
+        ));
     }
     notes.push(format!(
         "Caveats: a simulated plant, one course, {} plant seed(s); the simulated test terrain differs \
-         from the training terrain by construction (more grip, less rolling resistance, stiffer skid \
-         resistance), which is what the online adaptation has to absorb; the controller weights are \
-         the defaults of `SmpcConfig`, the same for every variant and not tuned.",
-        per_seed.len()
+         from the training terrain by construction ({}), which is what the online adaptation has to \
+         absorb; the controller weights are the defaults of `SmpcConfig`, the same for every variant \
+         and not tuned.",
+        per_seed.len(),
+        terrain_contrast(&Terrain::training(), &run_cfg.terrain)
     ));
     let report = report_markdown(&ReportInput {
         setup,
@@ -575,105 +596,476 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     })
 }
 
-/// Mean true speed of each headline run where the course's speed reference
-/// is at its cap (the straights), and what the learned forward model and
-/// the two terrains say about full command at the DNN run's speed.
-fn speed_note(runs: &[VariantRun], models: &ModelSet, smpc: &SmpcConfig<f64>) -> String {
-    let cap = smpc.speed_profile.v_max();
-    let straight_speed = |rec: &[StepRecord], a: &RunAnalysis| {
-        let v: Vec<f64> = rec
-            .iter()
-            .zip(&a.samples)
-            .filter(|(_, s)| s.speed_ref >= cap - 1e-9)
-            .map(|(r, _)| r.state.twist.v)
-            .collect();
-        v.iter().sum::<f64>() / v.len().max(1) as f64
-    };
-    let speeds: Vec<(Variant, f64)> = runs
-        .iter()
-        .map(|r| (r.variant, straight_speed(&r.records, &r.analysis)))
-        .collect();
-    let list = speeds
-        .iter()
-        .map(|(v, x)| format!("{} {x:.2}", v.name()))
-        .collect::<Vec<_>>()
-        .join(", ");
-    let v_dnn = speeds
-        .iter()
-        .find(|(v, _)| *v == Variant::Dnn)
-        .map_or(cap, |x| x.1);
-    let u_max = models.limits.v_max;
-    let feature = models.learned[0].forward().forward(&[v_dnn, 0.0, u_max]);
-    let rate = |t: Terrain| {
-        t.mean_rates(
-            &infeat::Twist {
-                v: v_dnn,
-                omega: 0.0,
-            },
-            &infeat::Twist {
-                v: u_max,
-                omega: 0.0,
-            },
-        )
-        .v
-    };
-    let w = models.learned_online[0].weights();
-    let predicted = w[0] * feature + w[1] * v_dnn;
-    format!(
-        "Speed on the straights (reference {cap} m/s), mean of the true speed: {list} m/s. \
-         At the DNN run's {v_dnn:.2} m/s with full command ({u_max} m/s) the learned forward model \
-         gives the feature {feature:.2} m/s² and DNN's frozen online model predicts {predicted:+.2} m/s²; \
-         the training terrain's true mean acceleration there is {:+.2} m/s², the test terrain's \
-         {:+.2} m/s². So the frozen model expects a deceleration that the paved terrain never \
-         gives, keeps the command at its limit and overspeeds (hence its large M-RMSE v); the \
-         online adaptation of BLR and BLR-DNN learns the difference (see `multi_step.svg`).",
-        rate(Terrain::training()),
-        rate(Terrain::test()),
-    )
+/// One variant's speed on the straights of the headline run (the samples
+/// at which the course's speed reference is at its cap).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StraightSpeed {
+    /// `"BLR"`, `"DNN"`, `"BLR-DNN"` or `"MM"`.
+    pub variant: String,
+    /// Mean true speed, m/s (NaN without a straight sample).
+    pub mean: f64,
+    /// Largest true speed, m/s.
+    pub max: f64,
+    /// Share of the straight samples whose speed command was at its upper
+    /// limit (within 1 mm/s).
+    pub command_at_limit: f64,
+    /// The run's M-RMSE of speed, m/s.
+    pub m_rmse_v: f64,
 }
 
-/// The headline runs beside the same variants started from the untempered
-/// batch posterior.
-fn ablation_note(
+/// What the frozen model of the DNN run says at DNN's straight speed under
+/// full speed command, beside the two terrains' true mean acceleration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrozenModelCheck {
+    /// DNN's mean true speed on the straights, m/s.
+    pub speed: f64,
+    /// The full speed command, m/s.
+    pub command: f64,
+    /// The learned forward model's feature there, m/s².
+    pub feature: f64,
+    /// DNN's frozen online model's predicted acceleration there, m/s².
+    pub frozen_prediction: f64,
+    /// The training terrain's true mean acceleration there, m/s².
+    pub training_truth: f64,
+    /// The test terrain's true mean acceleration there, m/s².
+    pub test_truth: f64,
+}
+
+/// Everything [`speed_note`] states, as plain numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpeedNoteInput {
+    /// The course's speed reference on the straights, m/s.
+    pub reference: f64,
+    /// Relative excess over the reference that counts as overspeed (0.05 =
+    /// 5 %).
+    pub overspeed_tolerance: f64,
+    /// Difference between a model's predicted and the true acceleration
+    /// below which the note calls them in agreement, m/s².
+    pub agreement_tolerance: f64,
+    /// Every variant's straight speed.
+    pub runs: Vec<StraightSpeed>,
+    /// The frozen (DNN) model at DNN's straight speed, when DNN ran.
+    pub frozen: Option<FrozenModelCheck>,
+    /// Adapting variants' online models at the end of their runs: their
+    /// predicted acceleration at the same point as
+    /// [`SpeedNoteInput::frozen`].
+    pub adapted: Vec<(String, f64)>,
+}
+
+/// The speed note's numbers for the headline runs.
+fn speed_note_input(
+    runs: &[VariantRun],
+    models: &ModelSet,
+    smpc: &SmpcConfig<f64>,
+) -> SpeedNoteInput {
+    let cap = smpc.speed_profile.v_max();
+    let u_max = models.limits.v_max;
+    let runs_in: Vec<StraightSpeed> = runs
+        .iter()
+        .map(|r| {
+            let straight: Vec<&StepRecord> = r
+                .records
+                .iter()
+                .zip(&r.analysis.samples)
+                .filter(|(_, s)| s.speed_ref >= cap - 1e-9)
+                .map(|(rec, _)| rec)
+                .collect();
+            let n = straight.len();
+            let v = straight.iter().map(|x| x.state.twist.v);
+            StraightSpeed {
+                variant: r.variant.name().to_owned(),
+                mean: if n == 0 {
+                    f64::NAN
+                } else {
+                    v.clone().sum::<f64>() / n as f64
+                },
+                max: v.fold(f64::NAN, f64::max),
+                command_at_limit: straight
+                    .iter()
+                    .filter(|x| x.report.command.v >= u_max - 1e-3)
+                    .count() as f64
+                    / n.max(1) as f64,
+                m_rmse_v: r.analysis.summary.m_rmse_v,
+            }
+        })
+        .collect();
+    let frozen = runs_in
+        .iter()
+        .find(|r| r.variant == Variant::Dnn.name())
+        .filter(|r| r.mean.is_finite())
+        .map(|dnn| {
+            let v = dnn.mean;
+            let feature = models.learned[0].forward().forward(&[v, 0.0, u_max]);
+            let rate = |t: Terrain| {
+                t.mean_rates(
+                    &infeat::Twist { v, omega: 0.0 },
+                    &infeat::Twist {
+                        v: u_max,
+                        omega: 0.0,
+                    },
+                )
+                .v
+            };
+            let w = models.learned_online[0].weights();
+            FrozenModelCheck {
+                speed: v,
+                command: u_max,
+                feature,
+                frozen_prediction: w[0] * feature + w[1] * v,
+                training_truth: rate(Terrain::training()),
+                test_truth: rate(Terrain::test()),
+            }
+        });
+    // The adapted models at the end of the single-model adapting runs (MM's
+    // active model changes, so it is left out).
+    let adapted = frozen.map_or_else(Vec::new, |f| {
+        runs.iter()
+            .filter(|r| matches!(r.variant, Variant::Blr | Variant::BlrDnn))
+            .filter_map(|r| {
+                let w = r.records.last()?.online[0];
+                let phi = if r.variant == Variant::Blr {
+                    f.command
+                } else {
+                    f.feature
+                };
+                Some((r.variant.name().to_owned(), w[0] * phi + w[1] * f.speed))
+            })
+            .collect()
+    });
+    SpeedNoteInput {
+        reference: cap,
+        overspeed_tolerance: 0.05,
+        agreement_tolerance: 0.1,
+        runs: runs_in,
+        frozen,
+        adapted,
+    }
+}
+
+/// The note on speed: how fast each variant drove the straights, which was
+/// fastest, which overspeeds, and — when DNN ran — whether its frozen model
+/// explains its speed. Every claim is decided by the numbers of `input`.
+pub fn speed_note(input: &SpeedNoteInput) -> String {
+    let cap = input.reference;
+    let tol = input.overspeed_tolerance;
+    let pct = |v: f64| 100.0 * (v - cap) / cap;
+    let mut s = format!(
+        "Speed on the straights (where the course's speed reference is at its cap of {cap} m/s), \
+         mean / max of the true speed: {} m/s.",
+        input
+            .runs
+            .iter()
+            .map(|r| format!("{} {:.2} / {:.2}", r.variant, r.mean, r.max))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let finite: Vec<&StraightSpeed> = input.runs.iter().filter(|r| r.mean.is_finite()).collect();
+    let fastest = finite
+        .iter()
+        .copied()
+        .max_by(|a, b| a.mean.total_cmp(&b.mean));
+    let Some(fastest) = fastest else {
+        s.push_str(" No run reached a straight, so there is nothing to compare.");
+        return s;
+    };
+    let _ = write!(
+        s,
+        " Fastest on the straights: {} ({:.2} m/s, {:+.0} % against the reference).",
+        fastest.variant,
+        fastest.mean,
+        pct(fastest.mean)
+    );
+    let over: Vec<&StraightSpeed> = finite
+        .iter()
+        .copied()
+        .filter(|r| r.mean > cap * (1.0 + tol))
+        .collect();
+    let peaks: Vec<&StraightSpeed> = finite
+        .iter()
+        .copied()
+        .filter(|r| r.mean <= cap * (1.0 + tol) && r.max > cap * (1.0 + tol))
+        .collect();
+    let list = |v: &[&StraightSpeed], f: fn(&StraightSpeed) -> f64| {
+        v.iter()
+            .map(|r| format!("{} {:+.0} %", r.variant, pct(f(r))))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if over.is_empty() {
+        s.push_str(&format!(
+            " No variant's mean speed exceeds the reference by more than {:.0} %",
+            100.0 * tol
+        ));
+        if peaks.is_empty() {
+            s.push_str(", nor does any peak.");
+        } else {
+            s.push_str(&format!("; peaks above it: {}.", list(&peaks, |r| r.max)));
+        }
+    } else {
+        s.push_str(&format!(
+            " Overspeeding by more than {:.0} % on average: {}.",
+            100.0 * tol,
+            list(&over, |r| r.mean)
+        ));
+    }
+    let Some(f) = input.frozen else {
+        return s;
+    };
+    let dnn = finite.iter().find(|r| r.variant == Variant::Dnn.name());
+    let _ = write!(
+        s,
+        " At DNN's {:.2} m/s with full command ({} m/s) the learned forward model gives the \
+         feature {:.2} m/s² and DNN's frozen online model predicts {:+.2} m/s²; the true mean \
+         acceleration there is {:+.2} m/s² on the training terrain and {:+.2} m/s² on the test \
+         terrain.",
+        f.speed, f.command, f.feature, f.frozen_prediction, f.training_truth, f.test_truth
+    );
+    let gap = f.frozen_prediction - f.test_truth;
+    let at_limit = dnn.map_or(f64::NAN, |d| d.command_at_limit);
+    let dnn_over = dnn.is_some_and(|d| d.mean > cap * (1.0 + tol));
+    if gap.abs() <= input.agreement_tolerance {
+        s.push_str(&format!(
+            " The frozen model agrees with the test terrain there (within {} m/s²), so model \
+             error does not explain DNN's speed",
+            input.agreement_tolerance
+        ));
+        s.push_str(if dnn_over {
+            "; its overspeed has another cause."
+        } else {
+            "."
+        });
+    } else if gap < 0.0 {
+        s.push_str(&format!(
+            " The frozen model under-predicts the test terrain's acceleration there by {:.2} m/s²",
+            -gap
+        ));
+        if f.frozen_prediction < 0.0 && f.test_truth > 0.0 {
+            s.push_str(" — it expects a deceleration where the test terrain accelerates");
+        }
+        s.push_str(&format!(
+            "; DNN's speed command was at its limit for {:.0} % of its straight samples.",
+            100.0 * at_limit
+        ));
+        if dnn_over && at_limit >= 0.5 {
+            s.push_str(
+                " That is consistent with DNN's overspeed: a model that expects less \
+                 acceleration than the terrain gives asks for more command than holding the \
+                 reference needs.",
+            );
+        } else if dnn_over {
+            s.push_str(
+                " DNN overspeeds, but with its command mostly below the limit, so the \
+                 under-prediction at full command is not the whole story.",
+            );
+        } else {
+            s.push_str(&format!(
+                " Yet DNN does not overspeed by more than {:.0} % on average, so the \
+                 under-prediction did not show as overspeed in this run.",
+                100.0 * tol
+            ));
+        }
+    } else {
+        s.push_str(&format!(
+            " The frozen model over-predicts the test terrain's acceleration there by {gap:.2} \
+             m/s²; DNN's speed command was at its limit for {:.0} % of its straight samples{}.",
+            100.0 * at_limit,
+            if dnn_over {
+                ", and it overspeeds all the same: the over-prediction does not explain that"
+            } else {
+                ""
+            }
+        ));
+    }
+    if let (Some(d), Some(worst)) = (
+        dnn,
+        finite
+            .iter()
+            .filter(|r| r.m_rmse_v.is_finite())
+            .max_by(|a, b| a.m_rmse_v.total_cmp(&b.m_rmse_v)),
+    ) {
+        if worst.variant == d.variant {
+            s.push_str(&format!(
+                " DNN has the largest M-RMSE v of the runs ({:.4} m/s).",
+                d.m_rmse_v
+            ));
+        } else {
+            s.push_str(&format!(
+                " DNN's M-RMSE v ({:.4} m/s) is not the largest: {} has {:.4} m/s.",
+                d.m_rmse_v, worst.variant, worst.m_rmse_v
+            ));
+        }
+    }
+    for (name, q) in &input.adapted {
+        let (e_adapted, e_frozen) = ((q - f.test_truth).abs(), gap.abs());
+        s.push_str(&format!(
+            " After its run, {name}'s adapted online model predicts {q:+.2} m/s² at the same \
+             point: {}.",
+            if e_adapted + 1e-9 < e_frozen {
+                format!(
+                    "closer to the test terrain than the frozen model ({e_adapted:.2} vs \
+                     {e_frozen:.2} m/s² off), so its adaptation learned part of the difference"
+                )
+            } else {
+                format!(
+                    "no closer to the test terrain than the frozen model ({e_adapted:.2} vs \
+                     {e_frozen:.2} m/s² off), so its adaptation did not learn the difference there"
+                )
+            }
+        ));
+    }
+    s
+}
+
+/// The headline runs (`tempered`) beside the same variants started from
+/// the untempered batch posterior (`batch`) of `samples` training samples,
+/// with the online models' `forgetting`. The memories and the catch-up time
+/// are computed from `samples` and `forgetting` (see
+/// [`crate::closed_loop::temper`]); the closing sentence from the table.
+pub fn ablation_note(
     tempered: &[crate::report::RunSummary],
     batch: &[crate::report::RunSummary],
+    samples: usize,
+    forgetting: Forgetting<f64>,
 ) -> String {
-    let mut s = String::from(
-        "Initial online models: the batch fit to all training samples is as certain as 25 000 \
-         samples make it, and with the default forgetting (λ_w = 0.99) it takes some 550 samples \
-         (55 s) before new data move it (`closed_loop::temper`). The demo therefore starts every \
-         online model from the batch mean with its confidence cut to the forgetting's memory \
-         (about 100 samples for the weights, 200 for the noise). The same headline seed with the \
-         untempered batch posterior:\n\n\
+    let memory = |l: f64| 1.0 / (1.0 - l);
+    let (mem_w, mem_s) = (memory(forgetting.weights), memory(forgetting.noise));
+    let mut s = String::new();
+    let excess = samples as f64 / mem_w;
+    if forgetting.weights >= 1.0 {
+        s.push_str(
+            "Initial online models: without forgetting (λ_w = 1) the tempered and the batch \
+             posterior are the same. ",
+        );
+    } else if excess > 1.0 {
+        let catch_up = excess.ln() * mem_w;
+        let _ = write!(
+            s,
+            "Initial online models: the batch fit to all {samples} training samples is as \
+             certain as {samples} samples make it, and with the forgetting λ_w = {} it takes \
+             some {catch_up:.0} samples ({:.0} s at 10 Hz) before new data move it \
+             (`closed_loop::temper`). The demo therefore starts every online model from the \
+             batch mean with its confidence cut to the forgetting's memory (about {mem_w:.0} \
+             samples for the weights, {mem_s:.0} for the noise, λ_σ = {}). ",
+            forgetting.weights,
+            catch_up * 0.1,
+            forgetting.noise
+        );
+    } else {
+        let _ = write!(
+            s,
+            "Initial online models: {samples} training samples are no more than the \
+             forgetting's memory of about {mem_w:.0} samples (λ_w = {}), so tempering leaves \
+             the batch posterior's weights as they are (it caps only the noise shape, at a \
+             memory of {mem_s:.0} samples). ",
+            forgetting.weights
+        );
+    }
+    s.push_str(
+        "The same headline seed with the untempered batch posterior:\n\n\
          | variant | initial model | lateral RMS (m) | step cost mean | cumulative cost | M-RMSE v (m/s) | M-RMSZ v |\n|---|---|---|---|---|---|---|\n",
     );
+    let mut lower = Vec::new();
+    let mut pairs = 0;
     for b in batch {
         if let Some(t) = tempered.iter().find(|t| t.variant == b.variant) {
+            pairs += 1;
+            if t.cumulative_cost < b.cumulative_cost {
+                lower.push(format!(
+                    "{} {:+.0} %",
+                    t.variant,
+                    100.0 * (t.cumulative_cost - b.cumulative_cost) / b.cumulative_cost
+                ));
+            }
             for (label, r) in [("tempered (used)", t), ("batch", b)] {
-                s.push_str(&format!(
-                    "| {} | {label} | {:.3} | {:.3} | {:.1} | {:.4} | {:.2} |\n",
+                let _ = writeln!(
+                    s,
+                    "| {} | {label} | {:.3} | {:.3} | {:.1} | {:.4} | {:.2} |",
                     r.variant,
                     r.lateral_rms_m,
                     r.step_cost_mean,
                     r.cumulative_cost,
                     r.m_rmse_v,
                     r.m_rmsz_v
-                ));
+                );
             }
         }
     }
+    let _ = write!(
+        s,
+        "\nThe tempered start has the lower cumulative cost for {} of {pairs} variants{}.",
+        lower.len(),
+        if lower.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", lower.join(", "))
+        }
+    );
     s
+}
+
+/// How the terrain `to` differs from `from`, parameter by parameter, in
+/// words decided by the numbers: the speed channel's gain and traction
+/// limit (grip), its Coulomb and viscous drag (rolling resistance), the
+/// turn-rate channel's Coulomb term (skid resistance to turning) and gain.
+pub fn terrain_contrast(from: &Terrain, to: &Terrain) -> String {
+    let cmp = |what: &str, a: f64, b: f64, more: &str, less: &str| -> Option<String> {
+        if (a - b).abs() <= 1e-12 {
+            None
+        } else {
+            Some(format!(
+                "{} {what} ({a} → {b})",
+                if b > a { more } else { less }
+            ))
+        }
+    };
+    let (fs, ts) = (&from.speed, &to.speed);
+    let (fw, tw) = (&from.turn_rate, &to.turn_rate);
+    let parts: Vec<String> = [
+        cmp("speed gain", fs.gain, ts.gain, "more", "less"),
+        cmp(
+            "traction limit",
+            fs.saturation,
+            ts.saturation,
+            "a higher",
+            "a lower",
+        ),
+        cmp(
+            "rolling resistance (Coulomb)",
+            fs.coulomb,
+            ts.coulomb,
+            "more",
+            "less",
+        ),
+        cmp("speed drag", fs.drag, ts.drag, "more", "less"),
+        cmp(
+            "skid resistance to turning (Coulomb)",
+            fw.coulomb,
+            tw.coulomb,
+            "more",
+            "less",
+        ),
+        cmp("turning gain", fw.gain, tw.gain, "more", "less"),
+        cmp("turn-rate drag", fw.drag, tw.drag, "more", "less"),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if parts.is_empty() {
+        "no difference in gain, traction, resistance or drag".into()
+    } else {
+        parts.join(", ")
+    }
 }
 
 fn print_comparison(runs: &[crate::report::RunSummary]) {
     println!(
-        "{:<8} {:>5} {:>7} {:>8} {:>8} {:>8} {:>9} {:>10} {:>5} {:>8} {:>7} {:>8} {:>7} {:>7} {:>7} {:>7}",
+        "{:<8} {:>5} {:>7} {:>8} {:>8} {:>8} {:>9} {:>10} {:>5} {:>8} {:>7} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}",
         "variant", "done", "time s", "lat rms", "lat p95", "lat max", "cost/stp", "cum cost", "viol",
-        "rmse v", "rmsz v", "rmse ω", "rmsz ω", "p50 µs", "p95 µs", "max µs"
+        "rmse v", "rmsz v", "rmse ω", "rmsz ω", "p50 µs", "p95 µs", "max µs", "max Δv", "max Δω"
     );
     for r in runs {
         println!(
-            "{:<8} {:>5} {:>7.1} {:>8.3} {:>8.3} {:>8.3} {:>9.3} {:>10.1} {:>5} {:>8.4} {:>7.2} {:>8.4} {:>7.2} {:>7.0} {:>7.0} {:>7.0}",
+            "{:<8} {:>5} {:>7.1} {:>8.3} {:>8.3} {:>8.3} {:>9.3} {:>10.1} {:>5} {:>8.4} {:>7.2} {:>8.4} {:>7.2} {:>7.0} {:>7.0} {:>7.0} {:>7.3} {:>7.3}",
             r.variant,
             if r.completed { "yes" } else { "no" },
             r.time_s,
@@ -689,7 +1081,9 @@ fn print_comparison(runs: &[crate::report::RunSummary]) {
             r.m_rmsz_omega,
             r.step_time_p50_us,
             r.step_time_p95_us,
-            r.step_time_max_us
+            r.step_time_max_us,
+            r.max_command_step_v,
+            r.max_command_step_omega
         );
     }
 }

@@ -34,6 +34,12 @@
 //!   run's figure is the mean over `k`;
 //! * **step time**: wall time of `Controller::step`, nearest-rank p50/p95
 //!   and the maximum, µs;
+//! * **command steps** `max_command_step_v` (m/s) and
+//!   `max_command_step_omega` (rad/s): the largest change of the command
+//!   the controller sent between two consecutive samples,
+//!   `max_k |v_cmd[k] − v_cmd[k−1]|` and likewise for `ω_cmd`, over the
+//!   samples scored (the first sample has no predecessor; 0 for a run of one
+//!   sample). Per sample, so divide by the sample time (0.1 s) for a rate;
 //! * **completed**: the controller reported the course finished
 //!   ([`StepMode::Finished`]) within the step limit; `time_s` is the time of
 //!   that sample (of the last sample otherwise).
@@ -108,6 +114,10 @@ pub struct RunSummary {
     pub step_time_p95_us: f64,
     #[serde(with = "nan_as_null")]
     pub step_time_max_us: f64,
+    #[serde(with = "nan_as_null")]
+    pub max_command_step_v: f64,
+    #[serde(with = "nan_as_null")]
+    pub max_command_step_omega: f64,
 }
 
 /// `summary.json`.
@@ -276,8 +286,24 @@ pub fn analyse(
         step_time_p50_us: percentile(&mut step_us, 0.50),
         step_time_p95_us: percentile(&mut step_us, 0.95),
         step_time_max_us: percentile(&mut step_us, 1.0),
+        max_command_step_v: max_command_step(records, |r| r.report.command.v),
+        max_command_step_omega: max_command_step(records, |r| r.report.command.omega),
     };
     Ok(RunAnalysis { summary, samples })
+}
+
+/// The largest `|c[k] − c[k−1]|` of one command channel `c` over
+/// consecutive records (0 with fewer than two; NaN when a command is not
+/// finite).
+pub fn max_command_step(records: &[StepRecord], command: impl Fn(&StepRecord) -> f64) -> f64 {
+    records
+        .windows(2)
+        .map(|w| (command(&w[1]) - command(&w[0])).abs())
+        .try_fold(
+            0.0f64,
+            |m, d| if d.is_nan() { None } else { Some(m.max(d)) },
+        )
+        .unwrap_or(f64::NAN)
 }
 
 /// `(M-RMSE_k, M-RMSZ_k)` of one channel's prediction made at sample `k`
@@ -1231,12 +1257,12 @@ fn num(x: f64, digits: usize) -> String {
 /// A Markdown table of every summary field per run.
 pub fn comparison_table(runs: &[RunSummary]) -> String {
     let mut s = String::from(
-        "| variant | completed | time (s) | lateral RMS (m) | lateral p95 (m) | lateral max (m) | step cost mean | cumulative cost | violations | M-RMSE v (m/s) | M-RMSZ v | M-RMSE ω (rad/s) | M-RMSZ ω | step p50 (µs) | step p95 (µs) | step max (µs) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| variant | completed | time (s) | lateral RMS (m) | lateral p95 (m) | lateral max (m) | step cost mean | cumulative cost | violations | M-RMSE v (m/s) | M-RMSZ v | M-RMSE ω (rad/s) | M-RMSZ ω | step p50 (µs) | step p95 (µs) | step max (µs) | max Δv_cmd (m/s) | max Δω_cmd (rad/s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in runs {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.variant,
             if r.completed { "yes" } else { "no" },
             num(r.time_s, 1),
@@ -1253,6 +1279,8 @@ pub fn comparison_table(runs: &[RunSummary]) -> String {
             num(r.step_time_p50_us, 0),
             num(r.step_time_p95_us, 0),
             num(r.step_time_max_us, 0),
+            num(r.max_command_step_v, 3),
+            num(r.max_command_step_omega, 3),
         );
     }
     s
@@ -1366,7 +1394,7 @@ pub fn seeds_section(per_seed: &[Vec<RunSummary>]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "| variant | completed | time (s) | lateral RMS (m) | lateral max (m) | step cost mean | cumulative cost | violations | M-RMSE v (m/s) | M-RMSZ v |\n|---|---|---|---|---|---|---|---|---|---|"
+        "| variant | completed | time (s) | lateral RMS (m) | lateral max (m) | step cost mean | cumulative cost | violations | M-RMSE v (m/s) | M-RMSZ v | max Δv_cmd (m/s) | max Δω_cmd (rad/s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     let variants: Vec<String> = per_seed
         .first()
@@ -1382,7 +1410,7 @@ pub fn seeds_section(per_seed: &[Vec<RunSummary>]) -> String {
         };
         let _ = writeln!(
             s,
-            "| {v} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {v} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             of.iter().filter(|r| r.completed).count(),
             of.len(),
             col(|r| r.time_s, 1),
@@ -1393,6 +1421,8 @@ pub fn seeds_section(per_seed: &[Vec<RunSummary>]) -> String {
             col(|r| r.constraint_violations as f64, 1),
             col(|r| r.m_rmse_v, 4),
             col(|r| r.m_rmsz_v, 2),
+            col(|r| r.max_command_step_v, 3),
+            col(|r| r.max_command_step_omega, 3),
         );
     }
     let count = |pred: &dyn Fn(&[RunSummary]) -> Option<bool>| {
@@ -1513,7 +1543,10 @@ pub fn report_markdown(input: &ReportInput<'_>) -> String {
          deviation (1 = calibrated, above 1 = overconfident). Only `k + i` within the run \
          count. The table gives the mean over `k`; `multi_step.svg` shows them over time.\n\
          * **step time**: wall time of one `Controller::step` (BLR update, selection, SMPC with \
-         3 re-linearisations, inverse) in `f64` on this host, nearest-rank percentiles.\n\n",
+         3 re-linearisations, inverse) in `f64` on this host, nearest-rank percentiles.\n\
+         * **max Δv_cmd / Δω_cmd**: the largest change of the speed and turn-rate command \
+         between two consecutive samples (0.1 s apart) over the run, `max_k |v_cmd[k] − \
+         v_cmd[k−1]|` (m/s) and likewise for `ω_cmd` (rad/s).\n\n",
     );
     if input.per_seed.len() > 1 {
         let _ = write!(
@@ -1583,6 +1616,8 @@ mod tests {
             step_time_p50_us: 0.0,
             step_time_p95_us: 0.0,
             step_time_max_us: 0.0,
+            max_command_step_v: 0.0,
+            max_command_step_omega: f64::NAN,
         };
         let text = serde_json::to_string(&r).unwrap_or_default();
         assert!(text.contains("\"lateral_rms_m\":null"));
