@@ -23,6 +23,7 @@
 //! channels (for the paper's M-RMSE/M-RMSZ, eq. 26), the model posterior and
 //! the active candidate's online weights ([`StepRecord`]).
 
+use std::collections::VecDeque;
 use std::time::Instant;
 
 use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
@@ -394,12 +395,38 @@ pub struct RunConfig {
     pub seed: u64,
 }
 
+/// Departures of the simulated loop from the ideal one, for robustness
+/// tests. [`LoopOptions::default`] is the ideal loop the demo runs: every
+/// option off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LoopOptions {
+    /// Samples of command latency `d`: the command the controller computes
+    /// at sample `k` reaches the plant for the interval after sample `k + d`
+    /// (transport delay of a bus or a motor driver). The plant holds the
+    /// zero command over the first `d` intervals. The controller is not told:
+    /// it plans, and its online models learn, as if its commands took effect
+    /// at once. 0 (the default): the command acts over the interval that
+    /// follows its own sample.
+    pub command_latency: usize,
+}
+
 /// Runs `candidates` on the plant until the course is finished or
-/// `max_steps` pass, in scalar `T` (the models are cast from `f64`).
+/// `max_steps` pass, in scalar `T` (the models are cast from `f64`): the
+/// ideal loop, [`run_with`] and [`LoopOptions::default`].
 pub fn run<T: Scalar, const M: usize>(
     candidates: &[CandidateModel<f64>; M],
     limits: [Interval<f64>; 2],
     cfg: &RunConfig,
+) -> anyhow::Result<(Vec<StepRecord>, [CandidateModel<f64>; M])> {
+    run_with::<T, M>(candidates, limits, cfg, &LoopOptions::default())
+}
+
+/// [`run`] with the loop's departures from the ideal set by `options`.
+pub fn run_with<T: Scalar, const M: usize>(
+    candidates: &[CandidateModel<f64>; M],
+    limits: [Interval<f64>; 2],
+    cfg: &RunConfig,
+    options: &LoopOptions,
 ) -> anyhow::Result<(Vec<StepRecord>, [CandidateModel<f64>; M])> {
     let cast = |c: &CandidateModel<f64>| -> anyhow::Result<CandidateModel<T>> {
         let f = |m: &FeatureModel<f64>| {
@@ -456,6 +483,9 @@ pub fn run<T: Scalar, const M: usize>(
     let mut plant = Plant::checked(cfg.terrain.clone(), initial, cfg.noise, cfg.seed)?;
     let mut log = Vec::with_capacity(cfg.max_steps.min(100_000));
     let mut previous: Option<(Twist<T>, [T; 2])> = None;
+    // Commands on their way to the plant, oldest first.
+    let mut in_flight: VecDeque<Twist<f64>> =
+        std::iter::repeat_n(Twist::default(), options.command_latency).collect();
     for k in 0..cfg.max_steps {
         let truth = plant.state();
         let m = plant.measure();
@@ -521,13 +551,12 @@ pub fn run<T: Scalar, const M: usize>(
         if report.mode == StepMode::Finished {
             break;
         }
-        plant.step(
-            Twist {
-                v: cmd[0].to_f64(),
-                omega: cmd[1].to_f64(),
-            },
-            dt,
-        );
+        in_flight.push_back(Twist {
+            v: cmd[0].to_f64(),
+            omega: cmd[1].to_f64(),
+        });
+        let applied = in_flight.pop_front().unwrap_or_default();
+        plant.step(applied, dt);
     }
     // Hand the adapted online models back in f64 (for the next lap).
     let mut out = candidates.clone();
