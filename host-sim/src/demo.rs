@@ -515,7 +515,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             if ablation.is_empty() { "" } else { "; see the note below" }
         ),
         format!(
-            "Closed loop: the test course (a {course_length:.1} m loop: two straights joined by two half circles, counter-clockwise, starting at rest) on the `test` terrain, sensor noise {} m position, {} rad heading, {} m/s speed, {} rad/s turn rate (standard deviations), plant seed {} for the headline run ({} seeds in all, {}…{}), at most {} steps (10 Hz); the same seeds for every variant.",
+            "Closed loop: the test course (a loop of {course_length:.1} m: two straights joined by two half circles, counter-clockwise, starting at rest) on the `test` terrain, sensor noise {} m position, {} rad heading, {} m/s speed, {} rad/s turn rate (standard deviations), plant seed {} for the headline run ({} seeds in all, {}…{}), at most {} steps (10 Hz); the same seeds for every variant.",
             run_cfg.noise.position,
             run_cfg.noise.heading,
             run_cfg.noise.speed,
@@ -792,21 +792,28 @@ pub fn speed_note(input: &SpeedNoteInput) -> String {
             .join(", ")
     };
     if over.is_empty() {
-        s.push_str(&format!(
-            " No variant's mean speed exceeds the reference by more than {:.0} %",
+        let _ = write!(
+            s,
+            " No variant's mean speed exceeds the reference by more than {:.0} %.",
             100.0 * tol
-        ));
-        if peaks.is_empty() {
-            s.push_str(", nor does any peak.");
-        } else {
-            s.push_str(&format!("; peaks above it: {}.", list(&peaks, |r| r.max)));
-        }
+        );
     } else {
-        s.push_str(&format!(
+        let _ = write!(
+            s,
             " Overspeeding by more than {:.0} % on average: {}.",
             100.0 * tol,
             list(&over, |r| r.mean)
-        ));
+        );
+    }
+    if !peaks.is_empty() {
+        let _ = write!(
+            s,
+            " Peak speed more than {:.0} % above the reference, though not on average: {}.",
+            100.0 * tol,
+            list(&peaks, |r| r.max)
+        );
+    } else if over.is_empty() {
+        s.push_str(" No peak exceeds it by that much either.");
     }
     let Some(f) = input.frozen else {
         return s;
@@ -1013,7 +1020,7 @@ pub fn terrain_contrast(from: &Terrain, to: &Terrain) -> String {
             None
         } else {
             Some(format!(
-                "{} {what} ({a} → {b})",
+                "{} {what}: {a} → {b}",
                 if b > a { more } else { less }
             ))
         }
