@@ -5,8 +5,12 @@
 
 use std::path::{Path, PathBuf};
 
+use infeat::blr::Forgetting;
 use infeat_sim::dataset::{generate, GenerateConfig, Log};
-use infeat_sim::demo::{generate_job, observed_limits, run_demo, train_job, DemoConfig, TrainJob};
+use infeat_sim::demo::{
+    ablation_note, generate_job, observed_limits, run_demo, speed_note, terrain_contrast,
+    train_job, DemoConfig, FrozenModelCheck, SpeedNoteInput, StraightSpeed, TrainJob,
+};
 use infeat_sim::model_file::{ModelFile, ScalarKind};
 use infeat_sim::plant::Terrain;
 use infeat_sim::report::{RunSummary, Summary};
@@ -84,6 +88,8 @@ fn tiny_demo_writes_every_output() {
         "\"step_time_p50_us\"",
         "\"step_time_p95_us\"",
         "\"step_time_max_us\"",
+        "\"max_command_step_v\"",
+        "\"max_command_step_omega\"",
     ];
     for k in keys {
         assert_eq!(raw.matches(k).count(), 4, "{k} once per variant");
@@ -140,6 +146,7 @@ fn tiny_demo_writes_every_output() {
         check_svg(&out.join(svg));
     }
     let report = std::fs::read_to_string(out.join("report.md")).expect("report");
+    assert!(report.contains("max Δv_cmd (m/s)") && report.contains("max Δω_cmd (rad/s)"));
     for needle in [
         "## What was run",
         "paper",
@@ -188,6 +195,13 @@ fn check_run(r: &RunSummary, max_steps: usize) {
     assert!(r.lateral_p95_m <= r.lateral_max_m + 1e-12);
     assert!(r.step_time_p50_us <= r.step_time_p95_us && r.step_time_p95_us <= r.step_time_max_us);
     assert!(r.constraint_violations <= max_steps);
+    // Command steps: a change between two samples, within the command range
+    // (the demo's limits are v_cmd ∈ [−0.5, 1.6] m/s, ω_cmd ∈ [−1.2, 1.2] rad/s).
+    assert!((0.0..=2.1 + 1e-9).contains(&r.max_command_step_v), "{r:?}");
+    assert!(
+        (0.0..=2.4 + 1e-9).contains(&r.max_command_step_omega),
+        "{r:?}"
+    );
     // A plan is made at nearly every sample, so the multi-step errors exist.
     for m in [r.m_rmse_v, r.m_rmsz_v, r.m_rmse_omega, r.m_rmsz_omega] {
         assert!(m.is_finite() && m >= 0.0, "{r:?}");
@@ -273,4 +287,206 @@ fn train_reports_bad_csv_with_its_line() {
     assert!(format!("{err:#}").contains("omega_cmd"));
     assert!(generate_job("mud", 10, 1, &dir.join("x.csv")).is_err());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn straight(
+    variant: &str,
+    mean: f64,
+    max: f64,
+    command_at_limit: f64,
+    m_rmse_v: f64,
+) -> StraightSpeed {
+    StraightSpeed {
+        variant: variant.into(),
+        mean,
+        max,
+        command_at_limit,
+        m_rmse_v,
+    }
+}
+
+/// The speed note states what the numbers say: fed the numbers of a run in
+/// which DNN's frozen model under-predicts the test terrain and DNN
+/// overspeeds with its command at the limit, and the numbers of a run in
+/// which nothing overspeeds and the frozen model is right, the claims flip.
+#[test]
+fn speed_note_follows_the_numbers() {
+    let overspeed = SpeedNoteInput {
+        reference: 1.2,
+        overspeed_tolerance: 0.05,
+        agreement_tolerance: 0.1,
+        runs: vec![
+            straight("BLR", 1.20, 1.48, 0.1, 0.054),
+            straight("DNN", 1.47, 1.50, 0.99, 0.503),
+            straight("BLR-DNN", 1.21, 1.25, 0.1, 0.032),
+            straight("MM", 1.20, 1.24, 0.1, 0.033),
+        ],
+        frozen: Some(FrozenModelCheck {
+            speed: 1.47,
+            command: 1.6,
+            feature: -0.25,
+            frozen_prediction: -0.24,
+            training_truth: -0.31,
+            test_truth: 0.13,
+        }),
+        adapted: vec![("BLR".into(), 0.02), ("BLR-DNN".into(), 0.10)],
+    };
+    let a = speed_note(&overspeed);
+    for claim in [
+        "Fastest on the straights: DNN (1.47 m/s, +22 %",
+        "Overspeeding by more than 5 % on average: DNN +22 %.",
+        "though not on average: BLR +23 %.",
+        "under-predicts the test terrain's acceleration there by 0.37 m/s²",
+        "expects a deceleration where the test terrain accelerates",
+        "at its limit for 99 % of its straight samples",
+        "consistent with DNN's overspeed",
+        "DNN has the largest M-RMSE v",
+        "BLR's adapted online model predicts +0.02 m/s² at the same point: closer",
+        "BLR-DNN's adapted online model predicts +0.10 m/s² at the same point: closer",
+    ] {
+        assert!(a.contains(claim), "missing {claim:?} in:\n{a}");
+    }
+    assert!(!a.contains("No variant's mean speed exceeds"), "{a}");
+
+    let calm = SpeedNoteInput {
+        runs: vec![
+            straight("BLR", 1.22, 1.25, 0.2, 0.061),
+            straight("DNN", 1.15, 1.19, 0.1, 0.030),
+            straight("BLR-DNN", 1.18, 1.22, 0.1, 0.028),
+            straight("MM", 1.19, 1.23, 0.1, 0.029),
+        ],
+        frozen: Some(FrozenModelCheck {
+            speed: 1.15,
+            command: 1.6,
+            feature: 0.2,
+            frozen_prediction: 0.15,
+            training_truth: -0.1,
+            test_truth: 0.13,
+        }),
+        adapted: vec![("BLR".into(), 0.30), ("BLR-DNN".into(), 0.14)],
+        ..overspeed.clone()
+    };
+    let b = speed_note(&calm);
+    for claim in [
+        "Fastest on the straights: BLR (1.22 m/s, +2 %",
+        "No variant's mean speed exceeds the reference by more than 5 %.",
+        "No peak exceeds it by that much either.",
+        "The frozen model agrees with the test terrain there (within 0.1 m/s²)",
+        "DNN's M-RMSE v (0.0300 m/s) is not the largest: BLR has 0.0610 m/s.",
+        "BLR's adapted online model predicts +0.30 m/s² at the same point: no closer",
+        "BLR-DNN's adapted online model predicts +0.14 m/s² at the same point: closer",
+    ] {
+        assert!(b.contains(claim), "missing {claim:?} in:\n{b}");
+    }
+    for absent in [
+        "Overspeeding",
+        "under-predicts",
+        "expects a deceleration",
+        "consistent with DNN's overspeed",
+        "DNN has the largest M-RMSE v",
+    ] {
+        assert!(
+            !b.contains(absent),
+            "{absent:?} should not be claimed:\n{b}"
+        );
+    }
+
+    // Under-prediction without overspeed is said as such.
+    let slow_dnn = SpeedNoteInput {
+        runs: vec![
+            straight("BLR", 1.20, 1.24, 0.1, 0.054),
+            straight("DNN", 1.22, 1.25, 0.9, 0.2),
+        ],
+        adapted: Vec::new(),
+        ..overspeed.clone()
+    };
+    let c = speed_note(&slow_dnn);
+    assert!(
+        c.contains("Yet DNN does not overspeed by more than 5 % on average"),
+        "{c}"
+    );
+    assert!(!c.contains("consistent with DNN's overspeed"), "{c}");
+
+    // Without DNN there is no model check at all.
+    let no_dnn = SpeedNoteInput {
+        runs: vec![straight("BLR", 1.20, 1.24, 0.1, 0.054)],
+        frozen: None,
+        adapted: Vec::new(),
+        ..overspeed
+    };
+    let d = speed_note(&no_dnn);
+    assert!(
+        d.contains("Fastest on the straights: BLR") && !d.contains("frozen"),
+        "{d}"
+    );
+}
+
+/// The ablation note's memories and catch-up time come from the sample
+/// count and the forgetting, its verdict from the table.
+#[test]
+fn ablation_note_follows_the_numbers() {
+    let run = |variant: &str, cumulative_cost: f64| RunSummary {
+        variant: variant.into(),
+        completed: true,
+        time_s: 70.0,
+        lateral_rms_m: 0.02,
+        lateral_p95_m: 0.04,
+        lateral_max_m: 0.06,
+        step_cost_mean: cumulative_cost / 700.0,
+        cumulative_cost,
+        constraint_violations: 0,
+        m_rmse_v: 0.05,
+        m_rmsz_v: 1.0,
+        m_rmse_omega: 0.02,
+        m_rmsz_omega: 1.0,
+        step_time_p50_us: 200.0,
+        step_time_p95_us: 400.0,
+        step_time_max_us: 900.0,
+        max_command_step_v: 0.5,
+        max_command_step_omega: 0.1,
+    };
+    let tempered = [run("BLR", 40.0), run("BLR-DNN", 30.0)];
+    let batch = [run("BLR", 80.0), run("BLR-DNN", 20.0)];
+    let a = ablation_note(&tempered, &batch, 25_042, Forgetting::default());
+    assert!(a.contains("all 25042 training samples"), "{a}");
+    // ln(25 042 · 0.01) / 0.01 ≈ 552 samples.
+    assert!(a.contains("some 552 samples (55 s at 10 Hz)"), "{a}");
+    assert!(
+        a.contains("about 100 samples for the weights, 200 for the noise"),
+        "{a}"
+    );
+    assert!(
+        a.contains("lower cumulative cost for 1 of 2 variants (BLR -50 %)"),
+        "{a}"
+    );
+    let b = ablation_note(&batch, &tempered, 60, Forgetting::default());
+    assert!(
+        b.contains("60 training samples are no more than the forgetting's memory"),
+        "{b}"
+    );
+    assert!(
+        b.contains("lower cumulative cost for 1 of 2 variants (BLR-DNN -33 %)"),
+        "{b}"
+    );
+    let c = ablation_note(&tempered, &batch, 25_042, Forgetting::none());
+    assert!(c.contains("without forgetting"), "{c}");
+}
+
+/// The caveat's terrain comparison lists what differs, with the numbers.
+#[test]
+fn terrain_contrast_follows_the_parameters() {
+    let t = terrain_contrast(&Terrain::training(), &Terrain::test());
+    assert!(t.contains("more speed gain: 1 → 1.25"), "{t}");
+    assert!(
+        t.contains("less rolling resistance (Coulomb): 0.25 → 0.12"),
+        "{t}"
+    );
+    assert!(
+        t.contains("more skid resistance to turning (Coulomb): 0.3 → 0.6"),
+        "{t}"
+    );
+    let same = terrain_contrast(&Terrain::training(), &Terrain::training());
+    assert!(same.starts_with("no difference"), "{same}");
+    let snow = terrain_contrast(&Terrain::training(), &Terrain::snow());
+    assert!(snow.contains("less speed gain: 1 → 0.7"), "{snow}");
 }
