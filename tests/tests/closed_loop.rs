@@ -281,9 +281,10 @@ fn one_sample_of_command_latency_frozen_model() {
 /// with `--ignored`). The controller's online models learn every
 /// transition as if the command of the same sample had caused it; with the
 /// delay they learn a smaller command gain (the turn-rate channel's
-/// `w_feature` fell from 1.48 to 0.02–1.35 by the end of the runs), ask for
-/// ever larger commands and end in limit-to-limit chatter (`v_cmd` steps of
-/// 2.1 m/s, `ω_cmd` of 2.0 rad/s, the whole command range). Measured over
+/// `w_feature` fell from 1.48 to 0.02–1.35 by the end of the runs, the
+/// speed channel's from 1.52 to 0.22–0.93), and the commands end in
+/// limit-to-limit chatter (`v_cmd` steps of 2.1 m/s, `ω_cmd` of 2.0 rad/s,
+/// the whole command range). Measured over
 /// plant seeds 1–10: seed 9 does not finish in 60 s (max lateral 0.87 m,
 /// 406 violated samples), seed 3 reaches 0.95 m, seeds 1, 3, 6 and 9 have
 /// 100–406 violated samples; the other six stay within lateral RMS 0.047 m,
