@@ -432,12 +432,14 @@ impl<
                 (measured.twist.omega - prev.twist.omega) / dt,
             ];
             let mut loglik = [T::ZERO; M];
+            let mut regressors = [[SVector::<T, 2>::zeros(); 2]; M];
             for (j, cand) in self.candidates.iter_mut().enumerate() {
                 for ch in Channel::ALL {
                     let c = ch.index();
                     let xi_c = prev.twist.get(ch);
                     let f = cand.features[c].feature(&prev.twist, prev.command[c]);
                     let phi = SVector::<T, 2>::new(f, xi_c);
+                    regressors[j][c] = phi;
                     let lp = cand.online[c].log_predictive(&phi, rate[c]);
                     loglik[j] += lp;
                     if cand.adapt {
@@ -452,7 +454,17 @@ impl<
                 // The old plan's features belong to the other model.
                 self.smpc.reset();
             }
-            self.previous_rate = rate;
+            // The first jerk term starts from the last transition's rate as
+            // the (now active) online model explains it, not from the raw
+            // finite difference: 2 cm/s of speed noise at 10 Hz is ~0.3 m/s²
+            // on `Δv/dt`, which the jerk weight would otherwise chase from
+            // sample to sample.
+            let active = self.selector.active();
+            for c in 0..2 {
+                let w = self.candidates[active].online[c].weights();
+                let estimate = w.dot(&regressors[active][c]);
+                self.previous_rate[c] = if estimate.finite() { estimate } else { rate[c] };
+            }
         }
         report.active = self.selector.active();
 

@@ -1132,9 +1132,12 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// `g` the lag error's gradient, zero unless the projection is pinned
     /// (see the [module docs](self)), and `h = κ ∂s/∂p` the reference
     /// heading's, through which the heading error depends on the position
-    /// (its dependence on the heading itself is in the fixed block; the
-    /// cross terms between the two are left out, which keeps the Hessian
-    /// positive semi-definite and the gradient exact). So the
+    /// (its dependence on the heading itself is in the fixed block). The
+    /// Gauss–Newton cross terms between the two, `−w_θ (∂θ (hᵀ∂p)ᵀ + …)`,
+    /// are left out: they would cost an `H × H × Z` product per pass, and
+    /// their size is `κ`-small (on a 16-chord arc of curvature 0.014 1/m,
+    /// 6e-3 against |H| = 15). The Hessian stays positive semi-definite and
+    /// the gradient is exact. So the
     /// Hessian in `u` has blocks `B_lᵀ S_{max(l,m)+1} B_m`, `S_k = Σ_{s≥k} Q_s`
     /// — one 2-vector dot per entry after a suffix sum — and the map from
     /// the features to `u` is a geometric filter (`∂v/∂a_v`) and a running
@@ -1474,6 +1477,7 @@ mod tests {
                 Interval { lo: -3.0, hi: 3.0 },
                 Interval { lo: -3.0, hi: 3.0 },
             ],
+            stage_bounds: None,
             progress,
         };
         // Case 1: on a straight path, on it and aligned, no turning.

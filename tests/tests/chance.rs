@@ -320,6 +320,7 @@ fn straight_input<'a>(channels: [&'a RecursiveBlr<f64, 2>; 2]) -> SmpcInput<'a, 
         previous_rate: [0.0; 2],
         channels,
         feature_bounds: [wide, wide],
+        stage_bounds: None,
         progress: 0.0,
     }
 }

@@ -277,8 +277,9 @@ fn one_sample_of_command_latency_frozen_model() {
 /// One sample of command latency with online adaptation (the BLR variant
 /// as the demo runs it), with the same bounds as the frozen model's test.
 ///
-/// **A finding: this fails today**, so it is ignored in the gate (run it
-/// with `--ignored`). The controller's online models learn every
+/// A finding, measured before the controller limited each command step
+/// (`command_step`, 0.2 m/s and 0.4 rad/s per sample here), when this test
+/// failed: the controller's online models learn every
 /// transition as if the command of the same sample had caused it; with the
 /// delay they learn a smaller command gain (the turn-rate channel's
 /// `w_feature` fell from 1.48 to 0.02–1.35 by the end of the runs, the
@@ -288,9 +289,11 @@ fn one_sample_of_command_latency_frozen_model() {
 /// plant seeds 1–10: seed 9 does not finish in 60 s (max lateral 0.87 m,
 /// 406 violated samples), seed 3 reaches 0.95 m, seeds 1, 3, 6 and 9 have
 /// 100–406 violated samples; the other six stay within lateral RMS 0.047 m,
-/// max 0.105 m, with 0–1 violations.
+/// max 0.105 m, with 0–1 violations. With the step limit the chatter
+/// cannot build up and seeds 1–4 meet the bounds; the models still learn
+/// the delayed response as an immediate one (a latency-aware regressor is
+/// the fidelity issue's business).
 #[test]
-#[ignore = "finding: adaptation under one sample of command latency diverges (see the doc)"]
 fn one_sample_of_command_latency_adapting_model() {
     assert_bounds(
         &blr_candidate(true),
