@@ -781,3 +781,51 @@ fn predicted_variance_agrees_in_f32_and_f64() {
         }
     }
 }
+
+/// The reported final merit is the true merit of the returned plan under
+/// the uncertainty propagated along it, the one `Smpc::true_cost` prices
+/// with: each pass compares its trials with a cost of the same kind. (The
+/// line search used to keep the accepted trial's merit, computed under the
+/// previous pass's tightening, so where a soft constraint was violated the
+/// next pass compared unlike costs.) Cases start far off the path so that
+/// tightened lateral constraints are violated and the penalty, which moves
+/// with the tightening, is not zero.
+#[test]
+fn the_final_merit_is_the_plans_merit_under_its_own_uncertainty() {
+    let blr_v = known_model::<f64>(W_V, 0.05);
+    let blr_w = known_model::<f64>(W_W, 0.05);
+    let pts: Vec<[f64; 2]> = (0..=100)
+        .map(|i| {
+            let x = 0.3 * i as f64;
+            [x, (x / 4.0).sin()]
+        })
+        .collect();
+    let path = Path::<f64, 128>::new(&pts).expect("path");
+    let mut with_penalty = 0;
+    for (k, y0) in [0.2, 0.5, 0.8, 1.1, -0.9, -1.3].into_iter().enumerate() {
+        let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
+        let mut input = straight_input([&blr_v, &blr_w], 0.6 + 0.1 * k as f64, y0);
+        input.state.pose.theta = 0.3 * y0;
+        let info = smpc.solve(&path, &input).expect("solved");
+        let plan = smpc.plan().expect("plan");
+        let mut z = SVector::<f64, 60>::zeros();
+        for c in 0..2 {
+            for i in 0..30 {
+                z[c * 30 + i] = plan.features[c][i];
+            }
+        }
+        let priced = smpc.true_cost(&path, &input, &z);
+        with_penalty += usize::from(priced.penalty > 0.0);
+        assert!(
+            (priced.merit() - info.merit_final).abs() <= 1e-9 * priced.merit().abs().max(1.0),
+            "y0 {y0}: reported {} vs the plan's {} (penalty {})",
+            info.merit_final,
+            priced.merit(),
+            priced.penalty
+        );
+    }
+    assert!(
+        with_penalty >= 2,
+        "too few cases with a violated constraint: {with_penalty}"
+    );
+}
