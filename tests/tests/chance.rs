@@ -150,6 +150,11 @@ fn closed_forms_expansion_and_limits() {
 /// `φ = π/2 − θ` is `c ∫₀^φₜ sin^(ν−1) φ dφ`, and `u = φ^ν` removes the
 /// `φ^(ν−1)` behaviour at 0 for small `ν`: `c ∫₀^(φₜ^ν) (sin φ/φ)^(ν−1)/ν du`.
 fn simpson_tails(t: f64, nu: f64) -> (f64, f64) {
+    simpson_tails_with(t, nu, 4000)
+}
+
+/// [`simpson_tails`] with `n` panels.
+fn simpson_tails_with(t: f64, nu: f64, n: usize) -> (f64, f64) {
     let c = (lgamma((nu + 1.0) / 2.0) - lgamma(nu / 2.0)).exp() / std::f64::consts::PI.sqrt();
     let simpson = |f: &dyn Fn(f64) -> f64, hi: f64, n: usize| {
         let h = hi / n as f64;
@@ -160,7 +165,7 @@ fn simpson_tails(t: f64, nu: f64) -> (f64, f64) {
         sum * h / 3.0
     };
     let theta = (t / nu.sqrt()).atan();
-    let central = c * simpson(&|th: f64| th.cos().powf(nu - 1.0), theta, 4000);
+    let central = c * simpson(&|th: f64| th.cos().powf(nu - 1.0), theta, n);
     let phi_t = (nu.sqrt() / t).atan();
     let tail_integrand = |u: f64| {
         let phi = u.powf(1.0 / nu);
@@ -168,10 +173,10 @@ fn simpson_tails(t: f64, nu: f64) -> (f64, f64) {
         sinc.powf(nu - 1.0) / nu
     };
     let upper = if nu < 4.0 {
-        c * simpson(&tail_integrand, phi_t.powf(nu), 4000)
+        c * simpson(&tail_integrand, phi_t.powf(nu), n)
     } else {
         // φ^(ν−1) is smooth enough at 0 and u = φ^ν would stretch the range.
-        c * simpson(&|phi: f64| phi.sin().powf(nu - 1.0), phi_t, 4000)
+        c * simpson(&|phi: f64| phi.sin().powf(nu - 1.0), phi_t, n)
     };
     (upper, central)
 }
@@ -195,7 +200,12 @@ proptest! {
 
     /// The quantile, put through the CDF integrated above, returns `p`: the
     /// residual converted to a relative error of the quantile (residual
-    /// divided by `t·f(t)`) stays below 1e-8, for non-integer `ν` too.
+    /// divided by `t·f(t)`) stays below 1e-8, for non-integer `ν` too —
+    /// plus the reference's own error where it is larger, estimated as the
+    /// change from 4000 to 8000 panels (for `ν` between 2 and 4 the tail's
+    /// integrand is not smooth at 0 and Simpson converges slowly: at
+    /// ν = 3.35, p = 0.911 the integrator implied 1.7e-8 while the quantile
+    /// is exact to 6e-16 against 40-digit mpmath).
     #[test]
     fn quantile_inverts_an_independently_integrated_cdf(
         nu in 1.0..300.0f64,
@@ -205,12 +215,19 @@ proptest! {
         let p = 1.0 - alpha;
         let t: f64 = student_t_quantile(p, nu);
         prop_assert!(t > 0.0 && t.is_finite());
-        let (upper, central) = simpson_tails(t, nu);
+        let (upper, central) = simpson_tails_with(t, nu, 8000);
+        let (upper_coarse, central_coarse) = simpson_tails(t, nu);
         let c = (lgamma((nu + 1.0) / 2.0) - lgamma(nu / 2.0)).exp() / (nu * std::f64::consts::PI).sqrt();
         let density = c * (1.0 + t * t / nu).powf(-(nu + 1.0) / 2.0);
-        let residual = if alpha < 0.25 { upper - (1.0 - p) } else { (p - 0.5) - central };
+        let (residual, reference_error) = if alpha < 0.25 {
+            (upper - (1.0 - p), (upper - upper_coarse).abs())
+        } else {
+            ((p - 0.5) - central, (central - central_coarse).abs())
+        };
         let implied = residual.abs() / (t * density);
-        prop_assert!(implied < 1e-8, "ν = {nu}, p = {p}: t = {t}, implied relative error {implied:.2e}");
+        let allowed = 1e-8 + 2.0 * reference_error / (t * density);
+        prop_assert!(implied < allowed,
+            "ν = {nu}, p = {p}: t = {t}, implied relative error {implied:.2e} (allowed {allowed:.2e})");
     }
 }
 

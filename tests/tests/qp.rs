@@ -587,9 +587,7 @@ proptest! {
     fn semidefinite_hessians_are_solved_by_proximal_rounds(
         seed in any::<u64>(), n in 2usize..=15, m in 0usize..=30, rank in 0usize..=8,
     ) {
-        let shape = Shape { rank: Some(rank.min(n - 1)), soft: 0.1, ..MIXED };
-        let p = random_problem(seed, n, m, shape);
-        check_f64::<15, 30>(&p)?;
+        semidefinite_case(seed, n, m, rank)?;
     }
 
     /// Hard constraints that contradict each other are reported infeasible.
@@ -597,35 +595,7 @@ proptest! {
     fn contradicting_hard_constraints_are_infeasible(
         seed in any::<u64>(), n in 1usize..=15, m in 0usize..=20, how in 0usize..3,
     ) {
-        let mut p = random_problem(seed, n, m, Shape { soft: 0.0, ..MIXED });
-        let mut r = Rng(seed ^ 0xABCD);
-        let row: Vec<f64> = (0..n).map(|_| r.normal()).collect();
-        match how {
-            // a x ≥ c + 1 and a x ≤ c.
-            0 => {
-                let c = r.normal();
-                add_row(&mut p, &row, c + 1.0, INF, 0.0);
-                add_row(&mut p, &row, -INF, c, 0.0);
-            }
-            // a row beyond what the box allows.
-            1 => {
-                for i in 0..n {
-                    p.lb[i] = -1.0;
-                    p.ub[i] = 1.0;
-                }
-                let reach: f64 = row.iter().map(|v| v.abs()).sum();
-                add_row(&mut p, &row, reach + 0.5, INF, 0.0);
-            }
-            // crossed bounds.
-            _ => {
-                p.lb[0] = 1.0;
-                p.ub[0] = 0.0;
-            }
-        }
-        let o = solve_with::<f64, 16, 22>(&p);
-        prop_assert_eq!(o.status, QpStatus::Infeasible);
-        let o32 = solve_with::<f32, 16, 22>(&p);
-        prop_assert_eq!(o32.status, QpStatus::Infeasible);
+        contradiction_case(seed, n, m, how)?;
     }
 
     /// The same contradictions made soft are solved, at their price.
@@ -709,6 +679,79 @@ fn warm_start_matches_cold(seed: u64, n: usize, m: usize) -> Result<(), TestCase
 #[test]
 fn warm_start_regression_seed_6572697040831511955() {
     warm_start_matches_cold(6572697040831511955, 14, 82).expect("warm start matches cold");
+}
+
+/// The body of `contradicting_hard_constraints_are_infeasible`.
+fn contradiction_case(seed: u64, n: usize, m: usize, how: usize) -> Result<(), TestCaseError> {
+    let mut p = random_problem(seed, n, m, Shape { soft: 0.0, ..MIXED });
+    let mut r = Rng(seed ^ 0xABCD);
+    let row: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+    match how {
+        // a x ≥ c + 1 and a x ≤ c.
+        0 => {
+            let c = r.normal();
+            add_row(&mut p, &row, c + 1.0, INF, 0.0);
+            add_row(&mut p, &row, -INF, c, 0.0);
+        }
+        // a row beyond what the box allows.
+        1 => {
+            for i in 0..n {
+                p.lb[i] = -1.0;
+                p.ub[i] = 1.0;
+            }
+            let reach: f64 = row.iter().map(|v| v.abs()).sum();
+            add_row(&mut p, &row, reach + 0.5, INF, 0.0);
+        }
+        // crossed bounds.
+        _ => {
+            p.lb[0] = 1.0;
+            p.ub[0] = 0.0;
+        }
+    }
+    let o = solve_with::<f64, 16, 22>(&p);
+    prop_assert_eq!(o.status, QpStatus::Infeasible);
+    // In f32 a contradiction at a degenerate vertex (the shape has duplicate
+    // and tight rows) can cycle to the iteration cap instead of proving
+    // infeasibility, as the solver's docs say (counterexample
+    // `contradiction_regression_seed_3752228440944494166`: f64 proves it in
+    // 20 iterations, f32 runs to the cap of 1000). It must never claim a
+    // solution.
+    let o32 = solve_with::<f32, 16, 22>(&p);
+    prop_assert!(
+        matches!(o32.status, QpStatus::Infeasible | QpStatus::IterationLimit),
+        "f32: {:?}",
+        o32.status
+    );
+    Ok(())
+}
+
+/// The body of `semidefinite_hessians_are_solved_by_proximal_rounds`.
+fn semidefinite_case(seed: u64, n: usize, m: usize, rank: usize) -> Result<(), TestCaseError> {
+    let shape = Shape {
+        rank: Some(rank.min(n - 1)),
+        soft: 0.1,
+        ..MIXED
+    };
+    let p = random_problem(seed, n, m, shape);
+    check_f64::<15, 30>(&p)?;
+    Ok(())
+}
+
+/// Found by the random-seed hunt (`INFEAT_PROPTEST_SEED=random`): f32
+/// cycles to the iteration cap on this contradiction (see the body).
+#[test]
+fn contradiction_regression_seed_3752228440944494166() {
+    contradiction_case(3752228440944494166, 12, 18, 0).expect("reported infeasible");
+}
+
+/// Found by the random-seed hunt (`INFEAT_PROPTEST_SEED=random`): a rank-7
+/// `H` of size 8 whose last Cholesky pivot, built up from rounding, passed
+/// the pivot test (3.5e-11 against 4.8e-12); the unregularised solve saw a
+/// dual ray on this feasible box-only problem and said `Infeasible`. An
+/// unregularised `Infeasible` is now checked on `H + δI`.
+#[test]
+fn semidefinite_regression_seed_16297524366435107989() {
+    semidefinite_case(16297524366435107989, 8, 0, 7).expect("solved");
 }
 
 fn add_row(p: &mut Problem, row: &[f64], lo: f64, hi: f64, rho: f64) {

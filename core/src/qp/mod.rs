@@ -644,16 +644,40 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             }
             return info;
         }
-        if !self.factor(settings) {
+        if !self.factor(settings, false) {
             self.clear_outputs();
             self.clear_warm_start();
             return info;
         }
         self.x_prev.fill(T::ZERO);
-        let stop = match self.build_working_set(settings) {
+        let mut stop = match self.build_working_set(settings) {
             Ok(()) => self.proximal_loop(settings, &mut info),
             Err(stop) => stop,
         };
+        // A dual ray is a proof of infeasibility only as far as `M = C L⁻ᵀ`
+        // can be trusted: with a nearly singular `H` that passed the pivot
+        // test (pivots down to 1e-11 relative, built up from rounding) its
+        // rows are huge and a ray appears on a feasible problem. So an
+        // unregularised `Infeasible` is checked once more on `H + δI`, whose
+        // proximal rounds solve the same problem; only the infeasible path
+        // pays for it.
+        if matches!(stop, Stop::Infeasible)
+            && self.prox == T::ZERO
+            && info.iterations < settings.max_iterations
+            && self.factor(settings, true)
+        {
+            self.wlen = 0;
+            self.clear_warm_start();
+            self.skip_bounds = [false; N];
+            self.skip_rows = [false; M];
+            self.entry_bounds = [0; N];
+            self.entry_rows = [0; M];
+            self.x_prev.fill(T::ZERO);
+            stop = match self.build_working_set(settings) {
+                Ok(()) => self.proximal_loop(settings, &mut info),
+                Err(stop) => stop,
+            };
+        }
         info.status = match stop {
             Stop::Optimal => QpStatus::Optimal,
             Stop::Limit => QpStatus::IterationLimit,
@@ -697,9 +721,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
     }
 
-    /// Cholesky factor of `H` (or `H + δI`), row norms. `false` on NaN data
-    /// or a singular `H` without regularisation.
-    fn factor(&mut self, settings: &QpSettings<T>) -> bool {
+    /// Cholesky factor of `H` (or `H + δI`: when `H` fails the pivot test,
+    /// or always with `regularise`), row norms. `false` on NaN data, a
+    /// singular `H` without regularisation, or `regularise` with
+    /// `regularization = 0`.
+    fn factor(&mut self, settings: &QpSettings<T>, regularise: bool) -> bool {
         let (n, rows) = (self.n, self.rows);
         let mut max_diag = T::ZERO;
         for i in 0..n {
@@ -712,15 +738,16 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         let scale = max_diag.max(T::ONE);
         let pivot_min = settings.pivot_tolerance * scale;
         self.prox = T::ZERO;
-        if linalg::cholesky(
-            self.h.as_slice(),
-            self.chol.as_mut_slice(),
-            n,
-            N,
-            T::ZERO,
-            pivot_min,
-        )
-        .is_err()
+        if regularise
+            || linalg::cholesky(
+                self.h.as_slice(),
+                self.chol.as_mut_slice(),
+                n,
+                N,
+                T::ZERO,
+                pivot_min,
+            )
+            .is_err()
         {
             let delta = settings.regularization * scale;
             if !linalg::above(delta, T::ZERO) || !delta.finite() {
