@@ -484,14 +484,33 @@ fn rel_gap(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1.0)
 }
 
-/// Multipliers far above the objective's scale mean nearly dependent
-/// active constraints: f32's rounding of the data alone then moves the
-/// objective by more than 1e-3 (about `|y| · ε_f32 · |b|` per row, and
-/// the optimum's sensitivity is the multiplier), so the f32 comparison is
-/// only asked of problems without them.
-fn well_conditioned(o: &Outcome) -> bool {
-    let big = o.y.iter().chain(&o.z).fold(0.0f64, |m, v| m.max(v.abs()));
-    big <= 100.0 * o.objective.abs().max(1.0)
+/// `Σ |multiplier| · max(1, |bounds|, ‖row‖)` over the constraints: how far
+/// the objective moves when each constraint is violated by one unit of its
+/// own scale.
+fn multiplier_weight(p: &Problem, o: &Outcome) -> f64 {
+    let scale = |lo: f64, hi: f64, norm: f64| {
+        let mut s = norm.max(1.0);
+        if lo.is_finite() {
+            s = s.max(lo.abs());
+        }
+        if hi.is_finite() {
+            s = s.max(hi.abs());
+        }
+        s
+    };
+    let rows: f64 = (0..p.m)
+        .map(|j| {
+            let norm = (0..p.n)
+                .map(|c| p.a[j * p.n + c].powi(2))
+                .sum::<f64>()
+                .sqrt();
+            o.y[j].abs() * scale(p.bl[j], p.bu[j], norm)
+        })
+        .sum();
+    let bounds: f64 = (0..p.n)
+        .map(|i| o.z[i].abs() * scale(p.lb[i], p.ub[i], 1.0))
+        .sum();
+    rows + bounds
 }
 
 /// The checks every generated problem must pass in f64.
@@ -499,7 +518,16 @@ fn check_f64<const N: usize, const M: usize>(p: &Problem) -> Result<Outcome, Tes
     let o = solve_with::<f64, N, M>(p);
     prop_assert_eq!(o.status, QpStatus::Optimal, "{:?}", o);
     let k = kkt(p, &o);
-    prop_assert!(k.max() <= 1e-8, "KKT {:?}", k);
+    // A constraint the solver set aside at a degenerate vertex is accepted
+    // at the end if violated by at most `infeasibility_tolerance` (√ε ≈
+    // 1.5e-8, see the solver's docs); the hunt's seed 7586998557127263415
+    // (n = 3, m = 23, rank 2) ends at 1.34e-8. Everything else to 1e-8.
+    let primal_tol = QpSettings::<f64>::default().infeasibility_tolerance;
+    prop_assert!(
+        k.primal <= primal_tol && k.dual.max(k.complementarity).max(k.stationarity) <= 1e-8,
+        "KKT {:?}",
+        k
+    );
     let (status, obj) = clarabel_objective(p).expect("Clarabel setup");
     prop_assert!(
         matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved),
@@ -520,21 +548,7 @@ proptest! {
         seed in any::<u64>(), n in 1usize..=12, m in 0usize..=30,
         tight in 0.0f64..0.9, dup in 0.0f64..0.4, eq in 0.0f64..0.3,
     ) {
-        let shape = Shape { tight, dup, eq, ..MIXED };
-        let p = random_problem(seed, n, m, shape);
-        let o64 = check_f64::<12, 30>(&p)?;
-        let o32 = solve_with::<f32, 12, 30>(&p);
-        if well_conditioned(&o64) {
-            prop_assert_eq!(o32.status, QpStatus::Optimal);
-            prop_assert!(rel_gap(o32.objective, o64.objective) <= 1e-3,
-                "f32 {} vs f64 {}", o32.objective, o64.objective);
-            let k = kkt(&p, &o32);
-            prop_assert!(k.max() <= 1e-3, "f32 KKT {:?}", k);
-        } else {
-            // Nearly parallel active rows: in f32 such a problem may be
-            // indistinguishable from an infeasible one; it must only return.
-            prop_assert!(o32.iterations <= QpSettings::<f32>::default().max_iterations);
-        }
+        small_case(seed, n, m, tight, dup, eq)?;
     }
 }
 
@@ -752,6 +766,108 @@ fn contradiction_regression_seed_3752228440944494166() {
 #[test]
 fn semidefinite_regression_seed_16297524366435107989() {
     semidefinite_case(16297524366435107989, 8, 0, 7).expect("solved");
+}
+
+/// The body of `small_problems_meet_kkt_and_match_clarabel`.
+fn small_case(
+    seed: u64,
+    n: usize,
+    m: usize,
+    tight: f64,
+    dup: f64,
+    eq: f64,
+) -> Result<(), TestCaseError> {
+    let shape = Shape {
+        tight,
+        dup,
+        eq,
+        ..MIXED
+    };
+    let p = random_problem(seed, n, m, shape);
+    let o64 = check_f64::<12, 30>(&p)?;
+    let o32 = solve_with::<f32, 12, 30>(&p);
+    // f32 may leave a constraint violated by up to its infeasibility
+    // tolerance √ε (relative to the constraint's scale), which moves the
+    // objective by up to Σ |multiplier| · √ε · scale: nearly dependent
+    // active rows have multipliers of 100–650 on objectives of 2–10
+    // (the random-seed hunt's counterexamples, e.g. seed
+    // 9995392762527090157: f32 −2.3975 against f64 −2.3818).
+    let tol = 1e-3 * o64.objective.abs().max(1.0);
+    let sensitivity = f64::from(f32::EPSILON).sqrt() * multiplier_weight(&p, &o64);
+    if sensitivity <= tol {
+        prop_assert_eq!(o32.status, QpStatus::Optimal);
+        prop_assert!(
+            (o32.objective - o64.objective).abs() <= tol,
+            "f32 {} vs f64 {}",
+            o32.objective,
+            o64.objective
+        );
+        let k = kkt(&p, &o32);
+        prop_assert!(k.max() <= 1e-3, "f32 KKT {:?}", k);
+    } else if o32.status == QpStatus::Optimal {
+        prop_assert!(
+            (o32.objective - o64.objective).abs() <= tol + sensitivity,
+            "f32 {} vs f64 {} (allowed {})",
+            o32.objective,
+            o64.objective,
+            tol + sensitivity
+        );
+    } else {
+        // Nearly parallel active rows: in f32 such a problem may be
+        // indistinguishable from an infeasible one; it must only return
+        // a status (never a wrong `Optimal`).
+        prop_assert!(o32.iterations <= QpSettings::<f32>::default().max_iterations);
+    }
+    Ok(())
+}
+
+/// Found by the random-seed hunt: f32 within its tolerance on nearly
+/// dependent active rows (multipliers 164 and 143 on an objective of 2.4).
+#[test]
+fn f32_regression_seed_9995392762527090157() {
+    small_case(
+        9995392762527090157,
+        3,
+        10,
+        0.47596987504645744,
+        0.36496276818025164,
+        0.19473452569628946,
+    )
+    .expect("within the derived tolerance");
+}
+
+/// Found by the random-seed hunt: f32 reports `NumericalFailure` (multiplier 113).
+#[test]
+fn f32_regression_seed_18165373655612486169() {
+    small_case(
+        18165373655612486169,
+        10,
+        28,
+        0.6608806567034958,
+        0.3730619004707371,
+        0.19628228232702788,
+    )
+    .expect("a status");
+}
+
+/// Found by the random-seed hunt: f32 within its tolerance (multiplier 647).
+#[test]
+fn f32_regression_seed_1222009764040999014() {
+    small_case(
+        1222009764040999014,
+        12,
+        23,
+        0.8017049387748159,
+        0.1477405019376057,
+        0.15925060583418224,
+    )
+    .expect("within the derived tolerance");
+}
+
+/// Found by the random-seed hunt (see `check_f64`).
+#[test]
+fn semidefinite_regression_seed_7586998557127263415() {
+    semidefinite_case(7586998557127263415, 3, 23, 2).expect("solved");
 }
 
 fn add_row(p: &mut Problem, row: &[f64], lo: f64, hi: f64, rho: f64) {
