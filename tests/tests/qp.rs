@@ -870,6 +870,14 @@ fn semidefinite_regression_seed_7586998557127263415() {
     semidefinite_case(7586998557127263415, 3, 23, 2).expect("solved");
 }
 
+/// Found by the random-seed hunt: a constraint set aside as rounding noise
+/// during the proximal rounds was violated at the end (`NumericalFailure`);
+/// set-aside constraints now compete again before the solver gives up.
+#[test]
+fn semidefinite_regression_seed_16385747943530052317() {
+    semidefinite_case(16385747943530052317, 7, 24, 2).expect("solved");
+}
+
 fn add_row(p: &mut Problem, row: &[f64], lo: f64, hi: f64, rho: f64) {
     p.a.extend_from_slice(row);
     p.bl.push(lo);

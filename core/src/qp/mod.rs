@@ -371,6 +371,10 @@ enum Push {
     Dependent,
 }
 
+/// How often the active-set loop lets set-aside constraints compete again
+/// when one of them is found violated at a stationary point.
+const MAX_READMISSIONS: u8 = 2;
+
 /// Outcome of the active-set loop.
 enum Stop {
     Optimal,
@@ -1438,6 +1442,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         let mut entering: Option<Entering<T>> = None;
         let mut last_swap: SwapMemory = None;
         let mut fresh = true;
+        let mut readmissions = 0u8;
         let dual_tol = settings.dual_tolerance;
         loop {
             if *iterations >= settings.max_iterations {
@@ -1542,8 +1547,26 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                     if !self.x.iter().take(self.n).all(|v| v.finite()) {
                         return Stop::Failure;
                     }
-                    match self.most_violated(settings.primal_tolerance) {
-                        None => return self.check_skipped(settings.infeasibility_tolerance),
+                    let mut next = self.most_violated(settings.primal_tolerance);
+                    if next.is_none() {
+                        let stop = self.check_skipped(settings.infeasibility_tolerance);
+                        if matches!(stop, Stop::Failure) && readmissions < MAX_READMISSIONS {
+                            // A constraint set aside as rounding noise is
+                            // violated at this stationary point after all
+                            // (in proximal rounds `x` moves on after it was
+                            // set aside): let every set-aside constraint
+                            // compete again before giving up.
+                            readmissions += 1;
+                            self.skip_bounds = [false; N];
+                            self.skip_rows = [false; M];
+                            next = self.most_violated(settings.primal_tolerance);
+                        }
+                        if next.is_none() {
+                            return stop;
+                        }
+                    }
+                    match next {
+                        None => return Stop::Failure,
                         Some(enter) => {
                             if enter.dir < T::ZERO {
                                 // Leaves the penalised set before entering W.
