@@ -180,6 +180,22 @@ impl<T: Scalar> Unicycle<T> {
         j
     }
 
+    /// The entries of the state Jacobian `A` (see `state_jacobian`) that are
+    /// not those of the identity, for the written-out covariance products.
+    fn sparse_jacobian(&self, s: &State<T>) -> SparseJacobian<T> {
+        let dt = self.dt;
+        let (c, sn) = (cos(s.pose.theta), sin(s.pose.theta));
+        let v = s.twist.v;
+        SparseJacobian {
+            a02: -dt * v * sn,
+            a03: dt * c,
+            a12: dt * v * c,
+            a13: dt * sn,
+            av: self.channels[0].discrete(dt).0,
+            aw: self.channels[1].discrete(dt).0,
+        }
+    }
+
     /// Covariance after one step, linearised about `s`: `A Σ Aᵀ + Q` where
     /// `Q` holds the channels' one-step predictive variances of `ξ'`
     /// (`noise = [var v', var ω']`) scaled by `dt²`.
@@ -188,13 +204,14 @@ impl<T: Scalar> Unicycle<T> {
         // so `A Σ Aᵀ` is written out: a sixth of the flops of two dense
         // 5×5 products, and this runs 3·H times per sample.
         let dt = self.dt;
-        let (c, sn) = (cos(s.pose.theta), sin(s.pose.theta));
-        let v = s.twist.v;
-        let (a02, a03, a12, a13) = (-dt * v * sn, dt * c, dt * v * c, dt * sn);
-        let (av, aw) = (
-            self.channels[0].discrete(dt).0,
-            self.channels[1].discrete(dt).0,
-        );
+        let SparseJacobian {
+            a02,
+            a03,
+            a12,
+            a13,
+            av,
+            aw,
+        } = self.sparse_jacobian(s);
         // B = A Σ, row by row.
         let mut b = [[T::ZERO; STATE_DIM]; STATE_DIM];
         for j in 0..STATE_DIM {
@@ -264,13 +281,14 @@ impl<T: Scalar> Unicycle<T> {
         noise: [T; 2],
     ) {
         let dt = self.dt;
-        let (c, sn) = (cos(s.pose.theta), sin(s.pose.theta));
-        let v = s.twist.v;
-        let (a02, a03, a12, a13) = (-dt * v * sn, dt * c, dt * v * c, dt * sn);
-        let (av, aw) = (
-            self.channels[0].discrete(dt).0,
-            self.channels[1].discrete(dt).0,
-        );
+        let SparseJacobian {
+            a02,
+            a03,
+            a12,
+            a13,
+            av,
+            aw,
+        } = self.sparse_jacobian(s);
         // A Σ_sw with the old cross block (A is the identity but for seven entries).
         let x = &mut cov.state_weights;
         for j in 0..WEIGHT_DIM {
@@ -283,7 +301,7 @@ impl<T: Scalar> Unicycle<T> {
         }
         self.propagate_covariance(s, &mut cov.state, noise);
         // B's two non-zero rows, one channel's 2-block each.
-        let bv = [dt * a[0], dt * v];
+        let bv = [dt * a[0], dt * s.twist.v];
         let bw = [dt * a[1], dt * s.twist.omega];
         // A Σ_sw Bᵀ has columns v and ω only; add it and its transpose.
         for i in 0..STATE_DIM {
@@ -371,4 +389,17 @@ mod tests {
         m.propagate_covariance(&s, &mut cov, [0.3, 0.2]);
         assert!((dense - cov).amax() < 1e-14, "{}", (dense - cov).amax());
     }
+}
+
+/// `∂x⁺/∂θ`, `∂x⁺/∂v`, `∂y⁺/∂θ`, `∂y⁺/∂v` and the channels' `∂ξ⁺/∂ξ`: the
+/// entries of the unicycle's state Jacobian besides the identity's
+/// (and `∂θ⁺/∂ω = dt`).
+#[derive(Debug, Clone, Copy)]
+struct SparseJacobian<T> {
+    a02: T,
+    a03: T,
+    a12: T,
+    a13: T,
+    av: T,
+    aw: T,
 }

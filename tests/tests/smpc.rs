@@ -174,6 +174,29 @@ fn follows_an_s_curve() {
     assert!(run.finished);
 }
 
+/// A sine-shaped course, 30 m long: curvature varies along it.
+fn sine_points() -> Vec<[f64; 2]> {
+    (0..=100)
+        .map(|i| {
+            let x = 0.3 * i as f64;
+            [x, (x / 4.0).sin()]
+        })
+        .collect()
+}
+
+fn sine_path() -> Path<f64, 128> {
+    Path::new(&sine_points()).expect("path")
+}
+
+/// 0.3 m off the sine course at 0.8 m/s, turning, with a previous rate.
+fn sine_input<'a>(channels: [&'a RecursiveBlr<f64, 2>; 2]) -> SmpcInput<'a, f64> {
+    let mut input = straight_input(channels, 0.8, 0.3);
+    input.state.pose.theta = 0.2;
+    input.state.twist.omega = 0.1;
+    input.previous_rate = [0.3, -0.2];
+    input
+}
+
 fn straight_input<'a, T: Scalar>(
     channels: [&'a RecursiveBlr<T, 2>; 2],
     v0: f64,
@@ -561,17 +584,8 @@ fn gradient_gap<const P: usize>(path: &Path<f64, P>, input: &SmpcInput<'_, f64>)
 fn qp_gradient_gap_from_the_moving_turn_rate_reference_is_bounded() {
     let blr_v = known_model::<f64>(W_V, 0.01);
     let blr_w = known_model::<f64>(W_W, 0.01);
-    let pts: Vec<[f64; 2]> = (0..=100)
-        .map(|i| {
-            let x = 0.3 * i as f64;
-            [x, (x / 4.0).sin()]
-        })
-        .collect();
-    let path = Path::<f64, 128>::new(&pts).expect("path");
-    let mut input = straight_input([&blr_v, &blr_w], 0.8, 0.3);
-    input.state.pose.theta = 0.2;
-    input.state.twist.omega = 0.1;
-    input.previous_rate = [0.3, -0.2];
+    let path = sine_path();
+    let input = sine_input([&blr_v, &blr_w]);
     let gap = gradient_gap(&path, &input);
     assert!(gap <= 5e-3, "gradient gap {gap:.3e}");
 }
@@ -611,17 +625,8 @@ fn qp_gradient_gap_regression_on_an_arc() {
 fn qp_gradient_without_the_turn_rate_term_is_exact_on_a_path_of_varying_curvature() {
     let blr_v = known_model::<f64>(W_V, 0.01);
     let blr_w = known_model::<f64>(W_W, 0.01);
-    let pts: Vec<[f64; 2]> = (0..=100)
-        .map(|i| {
-            let x = 0.3 * i as f64;
-            [x, (x / 4.0).sin()]
-        })
-        .collect();
-    let path = Path::<f64, 128>::new(&pts).expect("path");
-    let mut input = straight_input([&blr_v, &blr_w], 0.8, 0.3);
-    input.state.pose.theta = 0.2;
-    input.state.twist.omega = 0.1;
-    input.previous_rate = [0.3, -0.2];
+    let path = sine_path();
+    let input = sine_input([&blr_v, &blr_w]);
     let mut cfg = SmpcConfig::default();
     cfg.weights.turn_rate = 0.0;
     let r = check_gradients(cfg, &path, &input, 32.0);
@@ -630,12 +635,7 @@ fn qp_gradient_without_the_turn_rate_term_is_exact_on_a_path_of_varying_curvatur
 
 #[test]
 fn f32_and_f64_plans_agree() {
-    let pts: Vec<[f64; 2]> = (0..=100)
-        .map(|i| {
-            let x = 0.3 * i as f64;
-            [x, (x / 4.0).sin()]
-        })
-        .collect();
+    let pts = sine_points();
     let pts32: Vec<[f32; 2]> = pts.iter().map(|p| [p[0] as f32, p[1] as f32]).collect();
     let blr64 = [known_model::<f64>(W_V, 0.01), known_model::<f64>(W_W, 0.01)];
     let blr32 = [known_model::<f32>(W_V, 0.01), known_model::<f32>(W_W, 0.01)];
@@ -827,13 +827,7 @@ fn predicted_variance_agrees_in_f32_and_f64() {
 fn the_final_merit_is_the_plans_merit_under_its_own_uncertainty() {
     let blr_v = known_model::<f64>(W_V, 0.05);
     let blr_w = known_model::<f64>(W_W, 0.05);
-    let pts: Vec<[f64; 2]> = (0..=100)
-        .map(|i| {
-            let x = 0.3 * i as f64;
-            [x, (x / 4.0).sin()]
-        })
-        .collect();
-    let path = Path::<f64, 128>::new(&pts).expect("path");
+    let path = sine_path();
     let mut with_penalty = 0;
     for (k, y0) in [0.2, 0.5, 0.8, 1.1, -0.9, -1.3].into_iter().enumerate() {
         let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
