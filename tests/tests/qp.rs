@@ -420,8 +420,14 @@ fn clarabel_objective(p: &Problem) -> Option<(SolverStatus, f64)> {
     }
     for j in 0..m {
         let mut row: Vec<f64> = (0..n).map(|c| p.a[j * n + c]).collect();
-        row.resize(nv, 0.0);
         let s = slack_of[j];
+        // A row of zeros that 0 satisfies constrains nothing, and Clarabel
+        // stalls on such a degenerate cone (the hunt's seed
+        // 484198959221722953: `MaxIterations` at any tolerance).
+        if s == usize::MAX && row.iter().all(|&v| v == 0.0) && p.bl[j] <= 0.0 && 0.0 <= p.bu[j] {
+            continue;
+        }
+        row.resize(nv, 0.0);
         if s == usize::MAX && p.bl[j] == p.bu[j] {
             eq_rows.push((row, p.bu[j]));
             continue;
@@ -467,17 +473,29 @@ fn clarabel_objective(p: &Problem) -> Option<(SolverStatus, f64)> {
     if !le_rows.is_empty() {
         cones.push(SupportedConeT::NonnegativeConeT(le_rows.len()));
     }
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-10)
-        .max_iter(200)
-        .build()
-        .expect("valid Clarabel settings");
-    let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
-    solver.solve();
-    Some((solver.solution.status, solver.solution.obj_val))
+    // At 1e-10 Clarabel occasionally stalls (`InsufficientProgress`,
+    // `MaxIterations`: the hunt's small problems with seeds
+    // 484198959221722953 and 11277345998997377091); 1e-8 is still a hundred
+    // times tighter than the 1e-6 objective gap the tests ask for.
+    let mut last = None;
+    for (tol, iters) in [(1e-10, 200), (1e-8, 2000)] {
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .tol_feas(tol)
+            .max_iter(iters)
+            .build()
+            .expect("valid Clarabel settings");
+        let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
+        solver.solve();
+        let status = solver.solution.status;
+        last = Some((status, solver.solution.obj_val));
+        if matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            break;
+        }
+    }
+    last
 }
 
 fn rel_gap(a: f64, b: f64) -> f64 {
@@ -529,11 +547,16 @@ fn check_f64<const N: usize, const M: usize>(p: &Problem) -> Result<Outcome, Tes
         k
     );
     let (status, obj) = clarabel_objective(p).expect("Clarabel setup");
-    prop_assert!(
-        matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved),
-        "Clarabel: {:?}",
-        status
-    );
+    if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+        // The KKT conditions of a convex QP are sufficient for optimality,
+        // so they stand alone where the reference stalls, at a tolerance a
+        // hundred times tighter (the hunt's seed 484198959221722953: a
+        // 2-variable problem Clarabel ends at `MaxIterations` at any
+        // tolerance, which infeat meets to 3e-17).
+        eprintln!("Clarabel {status:?}; checked by the KKT conditions alone: {k:?}");
+        prop_assert!(k.max() <= 1e-10, "Clarabel: {:?}, KKT {:?}", status, k);
+        return Ok(o);
+    }
     let gap = rel_gap(o.objective, obj);
     prop_assert!(gap <= 1e-6, "objective {} vs Clarabel {}", o.objective, obj);
     Ok(o)
@@ -570,20 +593,13 @@ proptest! {
         prop_assert!(o32.iterations <= QpSettings::<f32>::default().max_iterations);
     }
 
-    /// f32 against f64 at the SMPC's sizes on nondegenerate problems.
+    /// f32 against f64 at the SMPC's sizes, few rows tight or duplicated,
+    /// to the accuracy the f64 multipliers imply (see `check_f32_against`).
     #[test]
     fn f32_matches_f64_at_smpc_sizes(
         seed in any::<u64>(), n in 30usize..=60, m in 100usize..=240,
     ) {
-        let p = random_problem(seed, n, m, Shape { tight: 0.05, dup: 0.05, ..MIXED });
-        let o64 = solve_with::<f64, 60, 240>(&p);
-        prop_assert_eq!(o64.status, QpStatus::Optimal);
-        let o32 = solve_with::<f32, 60, 240>(&p);
-        prop_assert_eq!(o32.status, QpStatus::Optimal);
-        prop_assert!(rel_gap(o32.objective, o64.objective) <= 1e-3,
-            "f32 {} vs f64 {}", o32.objective, o64.objective);
-        let k = kkt(&p, &o32);
-        prop_assert!(k.max() <= 1e-3, "f32 KKT {:?}", k);
+        smpc_f32_case(seed, n, m)?;
     }
 
     /// Many tight rows at one point: more active constraints than variables.
@@ -602,6 +618,17 @@ proptest! {
         seed in any::<u64>(), n in 2usize..=15, m in 0usize..=30, rank in 0usize..=8,
     ) {
         semidefinite_case(seed, n, m, rank)?;
+    }
+
+    /// The same with one more eigenvalue between 1e-7 and 1e-2: proximal
+    /// rounds contract that direction only by `δ / (μ + δ)`, and an `H` of
+    /// such small curvature that still factors is barely conditioned.
+    #[test]
+    fn semidefinite_hessians_with_small_curvature_are_solved(
+        seed in any::<u64>(), n in 3usize..=15, m in 0usize..=30, rank in 0usize..=8,
+        log_mu in -7.0f64..-2.0,
+    ) {
+        small_curvature_case(seed, n, m, rank, log_mu)?;
     }
 
     /// Hard constraints that contradict each other are reported infeasible.
@@ -685,8 +712,49 @@ fn warm_start_matches_cold(seed: u64, n: usize, m: usize) -> Result<(), TestCase
             .zip(&w.x)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-    prop_assert!(dx <= 1e-9, "dx {}", dx);
+    // Both are solutions only to the solver's tolerances, and where nearly
+    // dependent rows are active (multipliers in the thousands) the solution
+    // moves by about the primal residual times the multipliers (a row moved
+    // by r tilts the vertex by r / sin(angle), and |y| ≈ |g| / sin(angle)).
+    // The hunt's seeds 6583753556732200473 (n = 6, m = 33, |y| = 2.7e3,
+    // primal residual 1.1e-9) and 5523221979328799215 (n = 20, m = 100,
+    // |y| = 6.0e3) differed by 2.4e-9 and 2.6e-9.
+    let (kc, kw) = (kkt(&p, &c), kkt(&p, &w));
+    let primal_tol = QpSettings::<f64>::default().infeasibility_tolerance;
+    for k in [&kc, &kw] {
+        prop_assert!(
+            k.primal <= primal_tol && k.dual.max(k.complementarity).max(k.stationarity) <= 1e-8,
+            "KKT {:?}",
+            k
+        );
+    }
+    let ymax = c.y.iter().chain(&c.z).fold(1.0f64, |a, v| a.max(v.abs()));
+    let residual = kc.max().max(kw.max()).max(1e-13);
+    let bound = 1e-9 + 10.0 * residual * ymax;
+    prop_assert!(
+        dx <= bound,
+        "dx {} against {} (|y| {}, residual {})",
+        dx,
+        bound,
+        ymax,
+        residual
+    );
+    prop_assert!(
+        rel_gap(c.objective, w.objective) <= 1e-8,
+        "objective {} vs {}",
+        c.objective,
+        w.objective
+    );
     Ok(())
+}
+
+/// Found by the random-seed hunt: see the bound in the body.
+#[test]
+fn warm_start_regressions_of_the_hunt() {
+    for (seed, n, m) in [(6583753556732200473, 6, 33), (5523221979328799215, 20, 100)] {
+        warm_start_matches_cold(seed, n, m)
+            .unwrap_or_else(|e| panic!("seed {seed} n {n} m {m}: {e}"));
+    }
 }
 
 /// The counterexample that failed CI once (`dx 1.69e-8` against `1e-9`).
@@ -751,6 +819,74 @@ fn semidefinite_case(seed: u64, n: usize, m: usize, rank: usize) -> Result<(), T
     Ok(())
 }
 
+/// The body of `semidefinite_hessians_with_small_curvature_are_solved`:
+/// `H` of rank `rank ≤ n − 2` plus `μ u uᵀ` for a random unit `u`.
+fn small_curvature_case(
+    seed: u64,
+    n: usize,
+    m: usize,
+    rank: usize,
+    log_mu: f64,
+) -> Result<(), TestCaseError> {
+    let shape = Shape {
+        rank: Some(rank.min(n - 2)),
+        soft: 0.1,
+        ..MIXED
+    };
+    let mut p = random_problem(seed, n, m, shape);
+    let mut r = Rng(seed ^ 0x5EED_CAFE);
+    let u: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+    let norm2: f64 = u.iter().map(|x| x * x).sum();
+    let mu = 10f64.powf(log_mu);
+    for i in 0..n {
+        for j in 0..n {
+            p.h[i * n + j] += mu * u[i] * u[j] / norm2;
+        }
+    }
+    check_f64::<15, 30>(&p)?;
+    Ok(())
+}
+
+/// Found by the random-seed hunt (`INFEAT_PROPTEST_SEED=random`) on rank
+/// 1–3 Hessians. With the old proximal weight `δ = ε^(1/3)` (6e-6) the
+/// rounds' factor `H + δI` had a condition of 1e5 and the solves lost the
+/// digits the tolerances need: KKT residuals of 1e-8 to 7e-8,
+/// `NumericalFailure`, or the iteration cap. `δ` is now `1e-3` (lowered
+/// only when the rounds converge slowly). The last two are the cycling
+/// seeds: a row violated by 1.9e-9 re-entering with a multiplier of 7e6
+/// and leaving on the next step, forever (now set aside like any
+/// violation below `infeasibility_tolerance` that keeps coming back).
+#[test]
+fn semidefinite_regressions_of_the_hunt() {
+    for (seed, n, m, rank) in [
+        (2081839985396472669, 10, 25, 1),
+        (17248026062484658482, 4, 27, 3),
+        (4164015199226442484, 4, 12, 1),
+        (10153723290015343119, 4, 23, 1),
+        (8170995052502608916, 11, 29, 3),
+        (13170234202646317490, 2, 3, 1),
+        (2402337384850717507, 3, 14, 2),
+        (17502177030278113529, 6, 18, 1),
+        (7742219847195622137, 5, 26, 3),
+    ] {
+        semidefinite_case(seed, n, m, rank)
+            .unwrap_or_else(|e| panic!("seed {seed} n {n} m {m} rank {rank}: {e}"));
+    }
+}
+
+/// Found by the random-seed hunt: the reference, Clarabel at 1e-10, stalled
+/// on these (rows of zeros are now left out, and a stall is retried at 1e-8).
+#[test]
+fn small_regressions_of_the_hunt() {
+    for (seed, n, m, tight) in [
+        (484198959221722953, 2, 9, 0.29340202842384294),
+        (11277345998997377091, 2, 3, 0.6139948982427167),
+    ] {
+        small_case(seed, n, m, tight, 0.0, 0.0)
+            .unwrap_or_else(|e| panic!("seed {seed} n {n} m {m}: {e}"));
+    }
+}
+
 /// Found by the random-seed hunt (`INFEAT_PROPTEST_SEED=random`): f32
 /// cycles to the iteration cap on this contradiction (see the body).
 #[test]
@@ -766,6 +902,77 @@ fn contradiction_regression_seed_3752228440944494166() {
 #[test]
 fn semidefinite_regression_seed_16297524366435107989() {
     semidefinite_case(16297524366435107989, 8, 0, 7).expect("solved");
+}
+
+/// The body of `f32_matches_f64_at_smpc_sizes`.
+fn smpc_f32_case(seed: u64, n: usize, m: usize) -> Result<(), TestCaseError> {
+    let p = random_problem(
+        seed,
+        n,
+        m,
+        Shape {
+            tight: 0.05,
+            dup: 0.05,
+            ..MIXED
+        },
+    );
+    let o64 = solve_with::<f64, 60, 240>(&p);
+    prop_assert_eq!(o64.status, QpStatus::Optimal);
+    let o32 = solve_with::<f32, 60, 240>(&p);
+    check_f32_against(&p, &o64, &o32)
+}
+
+/// Found by the random-seed hunt: f32 0.3 % off f64 (1.6504 against
+/// 1.6456 for the first) where duplicated rows are active with large
+/// multipliers; the flat 1e-3 bound was tighter than f32's own tolerances
+/// allow there.
+#[test]
+fn f32_smpc_sized_regressions_of_the_hunt() {
+    for (seed, n, m) in [
+        (7767604762298547867, 49, 239),
+        (16226759592335261978, 39, 131),
+        (1318420710459331543, 53, 160),
+        (7183689883085925749, 45, 226),
+    ] {
+        smpc_f32_case(seed, n, m).unwrap_or_else(|e| panic!("seed {seed} n {n} m {m}: {e}"));
+    }
+}
+
+/// f32's answer `o32` against the f64 solution `o64` of the same problem.
+fn check_f32_against(p: &Problem, o64: &Outcome, o32: &Outcome) -> Result<(), TestCaseError> {
+    // f32 may leave a constraint violated by up to its infeasibility
+    // tolerance √ε (relative to the constraint's scale), which moves the
+    // objective by up to Σ |multiplier| · √ε · scale: nearly dependent
+    // active rows have multipliers of 100–650 on objectives of 2–10
+    // (the random-seed hunt's counterexamples, e.g. seed
+    // 9995392762527090157: f32 −2.3975 against f64 −2.3818).
+    let tol = 1e-3 * o64.objective.abs().max(1.0);
+    let sensitivity = f64::from(f32::EPSILON).sqrt() * multiplier_weight(p, o64);
+    if sensitivity <= tol {
+        prop_assert_eq!(o32.status, QpStatus::Optimal);
+        prop_assert!(
+            (o32.objective - o64.objective).abs() <= tol,
+            "f32 {} vs f64 {}",
+            o32.objective,
+            o64.objective
+        );
+        let k = kkt(p, o32);
+        prop_assert!(k.max() <= 1e-3, "f32 KKT {:?}", k);
+    } else if o32.status == QpStatus::Optimal {
+        prop_assert!(
+            (o32.objective - o64.objective).abs() <= tol + sensitivity,
+            "f32 {} vs f64 {} (allowed {})",
+            o32.objective,
+            o64.objective,
+            tol + sensitivity
+        );
+    } else {
+        // Nearly parallel active rows: in f32 such a problem may be
+        // indistinguishable from an infeasible one; it must only return
+        // a status (never a wrong `Optimal`).
+        prop_assert!(o32.iterations <= QpSettings::<f32>::default().max_iterations);
+    }
+    Ok(())
 }
 
 /// The body of `small_problems_meet_kkt_and_match_clarabel`.
@@ -786,39 +993,7 @@ fn small_case(
     let p = random_problem(seed, n, m, shape);
     let o64 = check_f64::<12, 30>(&p)?;
     let o32 = solve_with::<f32, 12, 30>(&p);
-    // f32 may leave a constraint violated by up to its infeasibility
-    // tolerance √ε (relative to the constraint's scale), which moves the
-    // objective by up to Σ |multiplier| · √ε · scale: nearly dependent
-    // active rows have multipliers of 100–650 on objectives of 2–10
-    // (the random-seed hunt's counterexamples, e.g. seed
-    // 9995392762527090157: f32 −2.3975 against f64 −2.3818).
-    let tol = 1e-3 * o64.objective.abs().max(1.0);
-    let sensitivity = f64::from(f32::EPSILON).sqrt() * multiplier_weight(&p, &o64);
-    if sensitivity <= tol {
-        prop_assert_eq!(o32.status, QpStatus::Optimal);
-        prop_assert!(
-            (o32.objective - o64.objective).abs() <= tol,
-            "f32 {} vs f64 {}",
-            o32.objective,
-            o64.objective
-        );
-        let k = kkt(&p, &o32);
-        prop_assert!(k.max() <= 1e-3, "f32 KKT {:?}", k);
-    } else if o32.status == QpStatus::Optimal {
-        prop_assert!(
-            (o32.objective - o64.objective).abs() <= tol + sensitivity,
-            "f32 {} vs f64 {} (allowed {})",
-            o32.objective,
-            o64.objective,
-            tol + sensitivity
-        );
-    } else {
-        // Nearly parallel active rows: in f32 such a problem may be
-        // indistinguishable from an infeasible one; it must only return
-        // a status (never a wrong `Optimal`).
-        prop_assert!(o32.iterations <= QpSettings::<f32>::default().max_iterations);
-    }
-    Ok(())
+    check_f32_against(&p, &o64, &o32)
 }
 
 /// Found by the random-seed hunt: f32 within its tolerance on nearly

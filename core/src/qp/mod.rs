@@ -63,10 +63,14 @@
 //! primal problem is infeasible.
 //!
 //! Only semidefinite `H`: when the Cholesky factorisation finds a pivot at
-//! or below `pivot_tolerance · max(1, max H_ii)`, the solver runs proximal-point
-//! iterations (as DAQP does): it factors `H + δ I` once and solves
+//! or below `max(pivot_tolerance, √ε) · max(1, max H_ii)`, the solver runs
+//! proximal-point iterations (as DAQP does): it factors `H + δ I` and solves
 //! `min ½ xᵀ(H + δI)x + (g − δ x_prev)ᵀ x` repeatedly, warm started, until
-//! `x` stops moving; the fixed point solves the original QP. A problem that
+//! `x` stops moving; the fixed point solves the original QP. Rounds that
+//! converge slowly (curvature well below `δ`) lower `δ` and refactor. An
+//! unblocked dual ray proves infeasibility only on a row that depends on
+//! the working set to rounding; one that passed the dependence test only by
+//! its threshold enters as independent instead. A problem that
 //! is unbounded below along a direction of zero curvature never settles and
 //! ends at `IterationLimit`. With `regularization = 0` a singular `H` is a
 //! `NumericalFailure`.
@@ -220,8 +224,10 @@ pub struct QpSettings<T> {
     /// Largest accepted wrong-sign multiplier. Default `ε^(3/4)`.
     pub dual_tolerance: T,
     /// A constraint counts as linearly dependent on the working set when the
-    /// squared sine of its angle to their span is below this; also the
-    /// relative pivot threshold of the Cholesky factorisation.
+    /// squared sine of its angle to their span is below this. `H` counts as
+    /// semidefinite (proximal rounds) when a Cholesky pivot falls below
+    /// `max(this, √ε) · max(1, max H_ii)`: an `H` of condition beyond
+    /// `ε^(-1/2)` leaves too few digits for the working-set solves.
     /// Default `ε^(3/4)` (f64 ≈ 2e-12, f32 ≈ 7e-6).
     pub pivot_tolerance: T,
     /// A dual ray proves infeasibility only if the constraint it adds is
@@ -230,16 +236,19 @@ pub struct QpSettings<T> {
     /// Default `√ε` (f64 ≈ 1.5e-8, f32 ≈ 3.5e-4).
     pub infeasibility_tolerance: T,
     /// Proximal weight `δ` relative to `max(1, max H_ii)` used only when `H`
-    /// is not numerically positive definite; `0` turns that off. Default `ε^(1/3)`
-    /// (f64 ≈ 6e-6, f32 ≈ 5e-3): large enough to keep `H + δI` well
-    /// conditioned, small enough that a few rounds converge.
+    /// is not numerically positive definite; `0` turns that off. Default
+    /// `max(1e-3, ε^(1/3))` (f64 1e-3, f32 ≈ 5e-3): the rounds' solves lose
+    /// about `log10(1/δ)` digits (at the old `ε^(1/3)` ≈ 6e-6 in f64, KKT
+    /// residuals reached 7e-8), and where they converge slowly (small
+    /// nonzero curvature) the solver lowers `δ` tenfold at a time, down to
+    /// `ε^(1/3)`.
     pub regularization: T,
     /// Iterative-refinement steps on each working-set solve. They cost
     /// `2 n |W|` flops each and matter where `M_W M_Wᵀ`, whose condition
     /// number is the square of the constraints', is solved in `f32`.
     /// Default 1 in `f32`, 0 in `f64`; whatever the setting, at least one
     /// step is taken on a working set whose pivots spread by more than
-    /// `ε^(-1/4)` and in proximal rounds.
+    /// `ε^(-1/4)`, and three in proximal rounds.
     pub refinement_steps: u8,
     /// Start from the working set of the previous solve (or the one set with
     /// [`DenseQp::set_working_set`]). Default `true`.
@@ -254,7 +263,7 @@ impl<T: Scalar> Default for QpSettings<T> {
             dual_tolerance: powf(T::EPSILON, T::of(0.75)),
             pivot_tolerance: powf(T::EPSILON, T::of(0.75)),
             infeasibility_tolerance: powf(T::EPSILON, T::of(0.5)),
-            regularization: powf(T::EPSILON, T::of(1.0 / 3.0)),
+            regularization: T::of(1e-3).max(powf(T::EPSILON, T::of(1.0 / 3.0))),
             refinement_steps: if T::EPSILON > T::of(1e-10) { 1 } else { 0 },
             warm_start: true,
         }
@@ -375,12 +384,22 @@ enum Push {
 /// when one of them is found violated at a stationary point.
 const MAX_READMISSIONS: u8 = 2;
 
+/// Refinement steps on each working-set solve in proximal rounds, whose
+/// factor `H + δI` has a condition of about `1/δ`: with one step the
+/// hunt's rank-1 Hessians (`semidefinite_regressions_of_the_hunt`) ended
+/// 2e-8 outside an active row.
+const REFINEMENT_STEPS_PROXIMAL: u8 = 3;
+
 /// Outcome of the active-set loop.
 enum Stop {
     Optimal,
     Limit,
     Infeasible,
     Failure,
+    /// Stationary, but a constraint set aside as rounding noise is violated
+    /// beyond `infeasibility_tolerance` (a `NumericalFailure` unless a
+    /// further proximal round moves `x` on).
+    SetAsideViolated,
 }
 
 /// A dense convex QP of at most `N` variables and `M` general rows, with its
@@ -434,6 +453,11 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     x: SVector<T, N>,
     x_prev: SVector<T, N>,
     prox: T,
+    /// Squared residual of the last row `push` tested, relative to its
+    /// squared norm (`0` when it could not be tested).
+    dependence_residual: T,
+    /// `prox / max(1, max H_ii)`.
+    prox_relative: T,
     tmp: SVector<T, N>,
     tmp2: SVector<T, N>,
     work: SVector<T, N>,
@@ -500,6 +524,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             x: SVector::zeros(),
             x_prev: SVector::zeros(),
             prox: T::ZERO,
+            dependence_residual: T::ZERO,
+            prox_relative: T::ZERO,
             tmp: SVector::zeros(),
             tmp2: SVector::zeros(),
             work: SVector::zeros(),
@@ -686,7 +712,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             Stop::Optimal => QpStatus::Optimal,
             Stop::Limit => QpStatus::IterationLimit,
             Stop::Infeasible => QpStatus::Infeasible,
-            Stop::Failure => QpStatus::NumericalFailure,
+            Stop::Failure | Stop::SetAsideViolated => QpStatus::NumericalFailure,
         };
         self.finish(&mut info);
         info
@@ -730,6 +756,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// singular `H` without regularisation, or `regularise` with
     /// `regularization = 0`.
     fn factor(&mut self, settings: &QpSettings<T>, regularise: bool) -> bool {
+        self.factor_with(settings, regularise, settings.regularization)
+    }
+
+    /// [`Self::factor`] with the proximal weight `relative · max(1, max H_ii)`.
+    fn factor_with(&mut self, settings: &QpSettings<T>, regularise: bool, relative: T) -> bool {
         let (n, rows) = (self.n, self.rows);
         let mut max_diag = T::ZERO;
         for i in 0..n {
@@ -740,7 +771,15 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             max_diag = max_diag.max(d.abs());
         }
         let scale = max_diag.max(T::ONE);
-        let pivot_min = settings.pivot_tolerance * scale;
+        // An `H` this close to singular still factors, but its condition
+        // (beyond `ε^(-1/2)`, 7e7 in f64) leaves too few digits for the
+        // working-set solves: the hunt's seed 1735451139347857330 (a last
+        // pivot of 8e-12 relative) cycled to the iteration cap with
+        // `x ≈ 1e14`. It is treated as semidefinite.
+        let pivot_min = settings
+            .pivot_tolerance
+            .max(powf(T::EPSILON, T::of(2.0 / 3.0)))
+            * scale;
         self.prox = T::ZERO;
         if regularise
             || linalg::cholesky(
@@ -753,7 +792,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             )
             .is_err()
         {
-            let delta = settings.regularization * scale;
+            let delta = relative * scale;
             if !linalg::above(delta, T::ZERO) || !delta.finite() {
                 return false;
             }
@@ -771,6 +810,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 return false;
             }
             self.prox = delta;
+            self.prox_relative = relative;
         }
         // Row norms, column by column so the loop runs down contiguous memory.
         let nrm = &mut self.scale_row.as_mut_slice()[..rows];
@@ -919,6 +959,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
         let dependent =
             k >= n || !linalg::above(d_new, pivot_tol * kjj) || !linalg::above(kjj, T::ZERO);
+        self.dependence_residual = if k >= n || !linalg::above(kjj, T::ZERO) {
+            T::ZERO
+        } else {
+            d_new / kjj
+        };
         if dependent {
             linalg::unit_backward_t(self.lt.as_slice(), self.tmp2.as_mut_slice(), k, N);
             return Push::Dependent;
@@ -1062,12 +1107,26 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
 
     /// Runs the active-set loop, repeated as proximal-point rounds when `H`
     /// needed regularising.
+    ///
+    /// On a fixed working set a round contracts the error by `δ / (μ + δ)`
+    /// along an eigenvector of curvature `μ`: directions of zero curvature
+    /// pinned by constraints settle at once, but a small nonzero `μ` (an `H`
+    /// with eigenvalues `1, 1e-5, 0`) needs thousands of rounds at `δ = 1e-3`.
+    /// So when a round has not halved the step, `δ` drops tenfold (not below
+    /// `ε^(1/3)`, where the rounds lose the digits the tolerances need) and
+    /// the working set is rebuilt on the new factor.
     fn proximal_loop(&mut self, settings: &QpSettings<T>, info: &mut QpInfo<T>) -> Stop {
         let n = self.n;
+        let floor = powf(T::EPSILON, T::of(1.0 / 3.0)).min(settings.regularization);
+        let mut last_step = T::MAX;
         loop {
             info.proximal_rounds = info.proximal_rounds.saturating_add(1);
             let stop = self.active_set(settings, &mut info.iterations);
-            if self.prox == T::ZERO || !matches!(stop, Stop::Optimal) {
+            // A set-aside constraint found violated ends the solve only at
+            // the fixed point: before it, the next round moves `x` on (the
+            // hunt's seed 7573761496629228533 stopped in round one, 2.2e-8
+            // outside a row, on a vertex whose multipliers were 6e5).
+            if self.prox == T::ZERO || !matches!(stop, Stop::Optimal | Stop::SetAsideViolated) {
                 return stop;
             }
             let mut step = T::ZERO;
@@ -1084,9 +1143,42 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 return Stop::Limit;
             }
             self.x_prev.copy_from(&self.x);
+            let slow = step > T::of(0.5) * last_step;
+            last_step = step;
+            let lower = self.prox_relative * T::of(0.1);
+            if slow && lower >= floor && self.rebuild_with(settings, lower) {
+                continue;
+            }
             self.refresh_linear_term();
             // The multipliers stay feasible; the next round restarts from them.
         }
+    }
+
+    /// Refactors with the relative proximal weight `relative` and rebuilds
+    /// the current working set on it (multipliers from zero, which is dual
+    /// feasible). `false`, with nothing changed, if the factor fails.
+    fn rebuild_with(&mut self, settings: &QpSettings<T>, relative: T) -> bool {
+        let (prox, prox_relative) = (self.prox, self.prox_relative);
+        if !self.factor_with(settings, true, relative) {
+            // The old factor was overwritten: restore it.
+            let restored = self.factor_with(settings, true, prox_relative);
+            debug_assert!(restored && self.prox == prox);
+            return false;
+        }
+        for k in 0..self.wlen {
+            let (id, side) = (self.w_id[k], self.w_side[k]);
+            let a = match side {
+                Side::Upper => Activity::Upper,
+                Side::Lower | Side::Equal => Activity::Lower,
+            };
+            self.set_activity(id, a);
+        }
+        self.wlen = 0;
+        let warm = QpSettings {
+            warm_start: true,
+            ..*settings
+        };
+        self.build_working_set(&warm).is_ok()
     }
 
     /// Whether the pivots `D` of the working set's `L D Lᵀ` spread by more
@@ -1271,7 +1363,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 let (lo, hi, x) = (self.lb[i], self.ub[i], self.x[i]);
                 let viol = (lo - x).max(x - hi);
                 if viol > tol * T::ONE.max(lo.abs()).max(hi.abs()) {
-                    return Stop::Failure;
+                    return Stop::SetAsideViolated;
                 }
             }
         }
@@ -1286,7 +1378,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                     viol = viol.max(r - self.bu[j]);
                 }
                 if viol > tol * self.scale_row[j] {
-                    return Stop::Failure;
+                    return Stop::SetAsideViolated;
                 }
             }
         }
@@ -1308,8 +1400,20 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         // A barely violated constraint that depends on the working set and
         // keeps coming back sits on a degenerate vertex: acting on it only
         // trades one rounding error for another, and such trades can cycle
-        // through any number of rows.
-        if self.entries(enter.id) >= 3 && enter.viol <= T::of(10.0) * primal_tolerance {
+        // through any number of rows. "Barely" is ten times the primal
+        // tolerance, and after six entries (a cycle) what the end accepts
+        // of a set-aside constraint (`infeasibility_tolerance`): the hunt's
+        // seed 7742219847195622137 cycled forever on a row violated by
+        // 1.9e-9 that entered with a multiplier of 7e6 and left on the next
+        // step. (Applied from the third entry, the wider threshold cost
+        // f32 accuracy at the SMPC's sizes.)
+        let entries = self.entries(enter.id);
+        let barely = if entries >= 6 {
+            infeasibility_tolerance.max(T::of(10.0) * primal_tolerance)
+        } else {
+            T::of(10.0) * primal_tolerance
+        };
+        if entries >= 3 && enter.viol <= barely {
             self.skip(enter);
             *last_swap = None;
             return Ok(false);
@@ -1398,6 +1502,23 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 return Ok(false);
             }
             if unblocked {
+                // A ray proves infeasibility only if the row truly depends
+                // on the working set. One that passed the dependence test
+                // only by its threshold (squared residual `ε^(3/4)` of its
+                // norm, far above rounding) enters as independent instead:
+                // the hunt's seed 11090439122519501238, a feasible problem
+                // with an `H` of eigenvalues down to 3e-6, was called
+                // infeasible on such a row.
+                let exact = T::of(64.0) * T::EPSILON;
+                if self.dependence_residual > exact
+                    && matches!(
+                        self.push(enter.id, enter.side, enter.lam, T::ZERO),
+                        Push::Added
+                    )
+                {
+                    *last_swap = None;
+                    return Ok(false);
+                }
                 return Err(Stop::Infeasible);
             }
         }
@@ -1492,7 +1613,9 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             // `x` needs (the error of λ* grows with the pivot spread, which
             // estimates the condition of M_W M_Wᵀ), so it is refined even in
             // f64. The check is O(|W|); well-conditioned sets skip the step.
-            let steps = if self.prox > T::ZERO || self.pivots_spread(k) {
+            let steps = if self.prox > T::ZERO {
+                settings.refinement_steps.max(REFINEMENT_STEPS_PROXIMAL)
+            } else if self.pivots_spread(k) {
                 settings.refinement_steps.max(1)
             } else {
                 settings.refinement_steps
@@ -1550,7 +1673,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                     let mut next = self.most_violated(settings.primal_tolerance);
                     if next.is_none() {
                         let stop = self.check_skipped(settings.infeasibility_tolerance);
-                        if matches!(stop, Stop::Failure) && readmissions < MAX_READMISSIONS {
+                        if matches!(stop, Stop::SetAsideViolated) && readmissions < MAX_READMISSIONS
+                        {
                             // A constraint set aside as rounding noise is
                             // violated at this stationary point after all
                             // (in proximal rounds `x` moves on after it was
