@@ -63,7 +63,7 @@
 //! primal problem is infeasible.
 //!
 //! Only semidefinite `H`: when the Cholesky factorisation finds a pivot at
-//! or below `max(pivot_tolerance, √ε) · max(1, max H_ii)`, the solver runs
+//! or below `max(pivot_tolerance, ε^(2/3)) · max(1, max H_ii)`, the solver runs
 //! proximal-point iterations (as DAQP does): it factors `H + δ I` and solves
 //! `min ½ xᵀ(H + δI)x + (g − δ x_prev)ᵀ x` repeatedly, warm started, until
 //! `x` stops moving; the fixed point solves the original QP. Rounds that
@@ -226,8 +226,8 @@ pub struct QpSettings<T> {
     /// A constraint counts as linearly dependent on the working set when the
     /// squared sine of its angle to their span is below this. `H` counts as
     /// semidefinite (proximal rounds) when a Cholesky pivot falls below
-    /// `max(this, √ε) · max(1, max H_ii)`: an `H` of condition beyond
-    /// `ε^(-1/2)` leaves too few digits for the working-set solves.
+    /// `max(this, ε^(2/3)) · max(1, max H_ii)`: an `H` of condition beyond
+    /// `ε^(-2/3)` (3e10 in f64) leaves too few digits for the working-set solves.
     /// Default `ε^(3/4)` (f64 ≈ 2e-12, f32 ≈ 7e-6).
     pub pivot_tolerance: T,
     /// A dual ray proves infeasibility only if the constraint it adds is
@@ -772,7 +772,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
         let scale = max_diag.max(T::ONE);
         // An `H` this close to singular still factors, but its condition
-        // (beyond `ε^(-1/2)`, 7e7 in f64) leaves too few digits for the
+        // (beyond `ε^(-2/3)`, 3e10 in f64) leaves too few digits for the
         // working-set solves: the hunt's seed 1735451139347857330 (a last
         // pivot of 8e-12 relative) cycled to the iteration cap with
         // `x ≈ 1e14`. It is treated as semidefinite.
