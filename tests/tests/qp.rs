@@ -375,10 +375,10 @@ fn kkt(p: &Problem, o: &Outcome) -> Kkt {
     k
 }
 
-/// The optimal value from Clarabel, with one slack per soft row
-/// (`bl − s ≤ a x ≤ bu + s`, `s ≥ 0`, cost `ρ s`). `None` if Clarabel does
-/// not find the problem solved.
-fn clarabel_objective(p: &Problem) -> Option<(SolverStatus, f64)> {
+/// The optimal value and point from Clarabel, with one slack per soft row
+/// (`bl − s ≤ a x ≤ bu + s`, `s ≥ 0`, cost `ρ s`). `None` if Clarabel
+/// cannot be set up.
+fn clarabel_objective(p: &Problem) -> Option<(SolverStatus, f64, Vec<f64>)> {
     let (n, m) = (p.n, p.m);
     let soft_rows: Vec<usize> = (0..m).filter(|&j| p.soft[j] > 0.0).collect();
     let nv = n + soft_rows.len();
@@ -490,7 +490,11 @@ fn clarabel_objective(p: &Problem) -> Option<(SolverStatus, f64)> {
         let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
         solver.solve();
         let status = solver.solution.status;
-        last = Some((status, solver.solution.obj_val));
+        last = Some((
+            status,
+            solver.solution.obj_val,
+            solver.solution.x[..n].to_vec(),
+        ));
         if matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
             break;
         }
@@ -498,6 +502,45 @@ fn clarabel_objective(p: &Problem) -> Option<(SolverStatus, f64)> {
     last
 }
 
+/// The objective (soft rows' penalties included) of `x` and its largest
+/// violation of a hard constraint, relative to the constraint's scale.
+fn evaluate(p: &Problem, x: &[f64]) -> (f64, f64) {
+    let n = p.n;
+    let mut f = 0.0;
+    for i in 0..n {
+        let hx: f64 = (0..n).map(|j| p.h[i * n + j] * x[j]).sum();
+        f += x[i] * (0.5 * hx + p.g[i]);
+    }
+    let mut v = 0.0f64;
+    let scaled = |viol: f64, lo: f64, hi: f64, norm: f64| {
+        let mut s = norm.max(1.0);
+        if lo.is_finite() {
+            s = s.max(lo.abs());
+        }
+        if hi.is_finite() {
+            s = s.max(hi.abs());
+        }
+        viol / s
+    };
+    for i in 0..n {
+        let viol = (p.lb[i] - x[i]).max(x[i] - p.ub[i]).max(0.0);
+        v = v.max(scaled(viol, p.lb[i], p.ub[i], 1.0));
+    }
+    for j in 0..p.m {
+        let row = &p.a[j * n..j * n + n];
+        let ax: f64 = row.iter().zip(x).map(|(a, b)| a * b).sum();
+        let viol = (p.bl[j] - ax).max(ax - p.bu[j]).max(0.0);
+        if p.soft[j] > 0.0 {
+            f += p.soft[j] * viol;
+        } else {
+            let norm = row.iter().map(|a| a * a).sum::<f64>().sqrt();
+            v = v.max(scaled(viol, p.bl[j], p.bu[j], norm));
+        }
+    }
+    (f, v)
+}
+
+/// `|a − b| / max(1, |b|)`.
 fn rel_gap(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1.0)
 }
@@ -546,7 +589,7 @@ fn check_f64<const N: usize, const M: usize>(p: &Problem) -> Result<Outcome, Tes
         "KKT {:?}",
         k
     );
-    let (status, obj) = clarabel_objective(p).expect("Clarabel setup");
+    let (status, obj, xc) = clarabel_objective(p).expect("Clarabel setup");
     if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
         // The KKT conditions of a convex QP are sufficient for optimality,
         // so they stand alone where the reference stalls, at a tolerance a
@@ -558,7 +601,25 @@ fn check_f64<const N: usize, const M: usize>(p: &Problem) -> Result<Outcome, Tes
         return Ok(o);
     }
     let gap = rel_gap(o.objective, obj);
-    prop_assert!(gap <= 1e-6, "objective {} vs Clarabel {}", o.objective, obj);
+    if gap > 1e-6 {
+        // Clarabel's reported value can be wrong (the hunt's seed
+        // 12518956060376087128, n = 2, rank 1: `Solved` at 1.3e26 where
+        // infeat's KKT point has 1.52). The arbiter is Clarabel's own point:
+        // infeat is wrong only if that point is feasible and better.
+        let (fc, vc) = evaluate(p, &xc);
+        let better = vc <= 1e-7 && fc < o.objective - 1e-6 * o.objective.abs().max(1.0);
+        eprintln!(
+            "Clarabel reports {obj} against {}; its point has objective {fc} and violation {vc:e}",
+            o.objective
+        );
+        prop_assert!(
+            !better,
+            "Clarabel's point {:?} is feasible and better: {} < {}",
+            xc,
+            fc,
+            o.objective
+        );
+    }
     Ok(o)
 }
 
@@ -868,6 +929,8 @@ fn semidefinite_regressions_of_the_hunt() {
         (2402337384850717507, 3, 14, 2),
         (17502177030278113529, 6, 18, 1),
         (7742219847195622137, 5, 26, 3),
+        // Clarabel's value is wrong here, not infeat's (see `check_f64`).
+        (12518956060376087128, 2, 16, 1),
     ] {
         semidefinite_case(seed, n, m, rank)
             .unwrap_or_else(|e| panic!("seed {seed} n {n} m {m} rank {rank}: {e}"));
