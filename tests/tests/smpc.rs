@@ -441,6 +441,17 @@ fn fd_gradient<const P: usize>(
 /// tolerance is the rounding of two evaluations over `2h` plus the
 /// truncation `h²/6·f'''`, bounded by `h²·(1 + |H|)` (the residuals'
 /// third derivatives are of the order of their second, `dt`-scaled).
+///
+/// The true cost is only piecewise smooth: a planned position's projection
+/// onto the polyline stays at a vertex while the position crosses the
+/// wedge outside it, so the progress, and the heading reference that moves
+/// with it, has a kink there. A central difference that straddles such a
+/// kink measures the mean of two one-sided slopes (the random-seed hunt's
+/// seed 8875661681224860724: a kink 2.5e-6 from the third pass's point,
+/// slope jump 1.8e-3, gone with the heading weight zero). Such a straddle
+/// fails the central test; the QP's gradient must then match the
+/// second-order one-sided difference of a side without the kink, at this
+/// `h` or a smaller one (down to 1e-7).
 fn check_gradients<const P: usize>(
     cfg: SmpcConfig<f64>,
     path: &Path<f64, P>,
@@ -452,24 +463,65 @@ fn check_gradients<const P: usize>(
     if passes.is_empty() {
         return Err("no QP was built".into());
     }
-    let h = 1e-5;
     for (p, pass) in passes.iter().enumerate() {
-        let f = smpc.true_cost(path, input, &pass.z).cost;
-        let fd = fd_gradient(&smpc, path, input, &pass.z, h);
-        let tol = 2.0 * cost_rounding(f, p_max, &cfg) / (2.0 * h) + h * h * (1.0 + pass.h.amax());
+        let f0 = smpc.true_cost(path, input, &pass.z).cost;
+        let rounding = 2.0 * cost_rounding(f0, p_max, &cfg);
+        let at = |k: usize, d: f64| {
+            let mut x = pass.z;
+            x[k] += d;
+            smpc.true_cost(path, input, &x).cost
+        };
         for k in 0..60 {
-            let d = (pass.g[k] - fd[k]).abs();
-            if d > tol {
+            let curvature = 1.0 + pass.h.amax();
+            let mut last = String::new();
+            let ok = [1e-5, 1e-6, 1e-7].iter().any(|&h| {
+                let (fp, fm) = (at(k, h), at(k, -h));
+                let central = (fp - fm) / (2.0 * h);
+                if (pass.g[k] - central).abs() <= rounding / (2.0 * h) + h * h * curvature {
+                    return true;
+                }
+                // Second-order one-sided differences: exact to O(h²) where
+                // the cost is smooth on that side alone.
+                let right = (-3.0 * f0 + 4.0 * fp - at(k, 2.0 * h)) / (2.0 * h);
+                let left = (3.0 * f0 - 4.0 * fm + at(k, -2.0 * h)) / (2.0 * h);
+                let tol = 8.0 * rounding / (2.0 * h) + 4.0 * h * h * curvature;
+                last = format!(
+                    "central {central} right {right} left {left} at h {h:.0e} (tol {tol:.3e})"
+                );
+                (pass.g[k] - right).abs() <= tol || (pass.g[k] - left).abs() <= tol
+            });
+            if !ok {
                 return Err(format!(
-                    "pass {p}: g[{k}] = {} vs fd {} (|Δ| {d:.3e} > tol {tol:.3e}, |g| {:.3e})",
+                    "pass {p}: g[{k}] = {} vs {last}, |g| {:.3e}",
                     pass.g[k],
-                    fd[k],
                     pass.g.amax()
                 ));
             }
         }
     }
     Ok(())
+}
+
+/// The hunt's counterexample: see `check_gradients`.
+#[test]
+fn qp_gradient_regression_seed_8875661681224860724() {
+    let case = ArcCase::new(
+        -0.12326156409008021,
+        0.9076702461466368,
+        0.0,
+        [1.0, -1.0, 1.5, -1.5],
+        [
+            0.25824504697393,
+            -0.17941208736507225,
+            -0.17622234050676827,
+            0.18007066917405554,
+        ],
+        [-0.1821416723888478, 0.29247114101289545],
+    );
+    let mut cfg = SmpcConfig::default();
+    cfg.weights.turn_rate = 0.0;
+    check_gradients(cfg, &case.path, &case.input(), case.p_max)
+        .expect("QP gradient = true gradient");
 }
 
 proptest! {
