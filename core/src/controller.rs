@@ -91,6 +91,53 @@ pub struct ControllerConfig<T, const M: usize> {
     pub stale_after: u8,
 }
 
+impl<T: Scalar, const M: usize> ControllerConfig<T, M> {
+    /// Checks the fields the SMPC and the selector do not check themselves.
+    pub fn validate(&self) -> Result<(), ControllerError> {
+        let config = self;
+        for l in &config.command_limits {
+            if Interval::new(l.lo, l.hi).is_none() {
+                return Err(ControllerError::InvalidConfig(
+                    "command limits must be finite intervals",
+                ));
+            }
+        }
+        if !config
+            .measurement_std
+            .iter()
+            .all(|s| s.finite() && *s >= T::ZERO)
+        {
+            return Err(ControllerError::InvalidConfig(
+                "measurement std must be finite and >= 0",
+            ));
+        }
+        if !config.stop_rate.iter().all(|s| s.finite() && *s > T::ZERO) {
+            return Err(ControllerError::InvalidConfig(
+                "stop rates must be finite and > 0",
+            ));
+        }
+        if !config
+            .command_step
+            .iter()
+            .all(|s| s.finite() && *s > T::ZERO)
+        {
+            return Err(ControllerError::InvalidConfig(
+                "command steps must be finite and > 0",
+            ));
+        }
+        let dt = config.smpc.dt;
+        if (0..2).any(|c| config.stop_rate[c] * dt > config.command_step[c]) {
+            return Err(ControllerError::InvalidConfig(
+                "the stop ramp (stop_rate * dt) must not exceed command_step",
+            ));
+        }
+        if config.stale_after == 0 {
+            return Err(ControllerError::InvalidConfig("stale_after must be >= 1"));
+        }
+        Ok(())
+    }
+}
+
 /// The command sent to the vehicle.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Command<T> {
@@ -126,6 +173,13 @@ pub enum MeasurementStatus {
     /// Equal to the previous measurement for this many samples in a row
     /// (at least [`ControllerConfig::stale_after`]): treated as missing.
     Stale(u8),
+}
+
+impl MeasurementStatus {
+    /// Whether the measurement was used.
+    pub fn is_valid(&self) -> bool {
+        *self == MeasurementStatus::Valid
+    }
 }
 
 /// Everything a step did, for logs and diagnostics.
@@ -296,45 +350,7 @@ impl<
         candidates: [CandidateModel<T>; M],
         path: Path<T, P>,
     ) -> Result<Self, ControllerError> {
-        for l in &config.command_limits {
-            if Interval::new(l.lo, l.hi).is_none() {
-                return Err(ControllerError::InvalidConfig(
-                    "command limits must be finite intervals",
-                ));
-            }
-        }
-        if !config
-            .measurement_std
-            .iter()
-            .all(|s| s.finite() && *s >= T::ZERO)
-        {
-            return Err(ControllerError::InvalidConfig(
-                "measurement std must be finite and >= 0",
-            ));
-        }
-        if !config.stop_rate.iter().all(|s| s.finite() && *s > T::ZERO) {
-            return Err(ControllerError::InvalidConfig(
-                "stop rates must be finite and > 0",
-            ));
-        }
-        if !config
-            .command_step
-            .iter()
-            .all(|s| s.finite() && *s > T::ZERO)
-        {
-            return Err(ControllerError::InvalidConfig(
-                "command steps must be finite and > 0",
-            ));
-        }
-        let dt = config.smpc.dt;
-        if (0..2).any(|c| config.stop_rate[c] * dt > config.command_step[c]) {
-            return Err(ControllerError::InvalidConfig(
-                "the stop ramp (stop_rate * dt) must not exceed command_step",
-            ));
-        }
-        if config.stale_after == 0 {
-            return Err(ControllerError::InvalidConfig("stale_after must be >= 1"));
-        }
+        config.validate()?;
         let smpc = Smpc::new(config.smpc).map_err(ControllerError::Smpc)?;
         let selector =
             ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
@@ -357,6 +373,74 @@ impl<
     /// The configuration.
     pub fn config(&self) -> &ControllerConfig<T, M> {
         &self.config
+    }
+
+    /// Replaces the configuration, all of it or (on error) nothing. The
+    /// plan is forgotten; a changed selection configuration restarts the
+    /// selection.
+    pub fn set_config(&mut self, config: ControllerConfig<T, M>) -> Result<(), ControllerError> {
+        config.validate()?;
+        config.smpc.validate().map_err(ControllerError::Smpc)?;
+        if config.selection != self.config.selection {
+            self.selector =
+                ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
+        }
+        self.smpc
+            .set_config(config.smpc)
+            .map_err(ControllerError::Smpc)?;
+        self.config = config;
+        Ok(())
+    }
+
+    /// Turns the online learning of every candidate on or off.
+    pub fn set_adaptation(&mut self, adapt: bool) {
+        for c in &mut self.candidates {
+            c.adapt = adapt;
+        }
+    }
+
+    /// Follows `path` from its start: progress and plan are reset.
+    pub fn set_path(&mut self, path: Path<T, P>) {
+        self.path = path;
+        self.restart();
+    }
+
+    /// Starts the path again from its beginning.
+    pub fn restart(&mut self) {
+        self.progress = T::ZERO;
+        self.finished = false;
+        self.smpc.reset();
+    }
+
+    /// One sample of the controlled stop, whatever the plan: the last
+    /// command ramps towards zero at `stop_rate` (for a stop or hold the
+    /// operator asked for, or a watchdog). `measured` is learned from like
+    /// any measurement when it is usable; the plan is aged, and a later
+    /// [`Controller::step`] plans afresh.
+    pub fn stop_step(&mut self, measured: Option<&State<T>>) -> StepReport<T> {
+        let status = measured.map_or(MeasurementStatus::NotFinite, |m| self.freshness(m));
+        let usable = if status == MeasurementStatus::Valid {
+            measured
+        } else {
+            None
+        };
+        let mut report = StepReport {
+            command: Command::default(),
+            mode: StepMode::Stopping,
+            measurement: status,
+            active: self.selector.active(),
+            switched: None,
+            smpc: None,
+            smpc_error: None,
+            features: [T::ZERO; 2],
+            inversion_residual: [T::ZERO; 2],
+            progress: self.progress,
+            lateral_error: T::ZERO,
+            log_likelihood: T::ZERO,
+        };
+        self.smpc.reset();
+        self.stop(usable, &mut report);
+        report
     }
 
     /// The candidates, with their current online models.

@@ -512,6 +512,15 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         &self.config
     }
 
+    /// Replaces the configuration (validated; on error nothing changes)
+    /// and forgets the plan, which the old weights and limits made.
+    pub fn set_config(&mut self, config: SmpcConfig<T>) -> Result<(), SmpcError> {
+        config.validate()?;
+        self.config = config;
+        self.reset();
+        Ok(())
+    }
+
     /// The last plan, if one was produced since construction or
     /// [`Smpc::reset`] and it still reaches the present (its age is below
     /// `H`).

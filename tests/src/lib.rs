@@ -1,6 +1,8 @@
 //! Shared helpers for the infeat test suite (the tests live in `tests/`).
 #![deny(missing_docs)]
 
+pub mod fixtures;
+
 use proptest::test_runner::{Config as ProptestConfig, RngSeed};
 
 /// The seed every property test starts from in the gate, so that the test

@@ -4,80 +4,18 @@
 //! the SMPC's feature bounds follow a learned feature's reachable set along
 //! the horizon.
 
-use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
-use infeat::controller::{
-    CandidateModel, Controller, ControllerConfig, MeasurementStatus, StepMode, StepReport,
-};
-use infeat::dynamics::{ChannelLinear, Unicycle};
+use infeat::controller::{CandidateModel, MeasurementStatus, StepMode, StepReport};
 use infeat::input_feature::{
     FeatureModel, IdentityFeature, InputFeatureModel, LearnedFeature, Refinement,
 };
 use infeat::mlp::{FeatureMlp, Standardisation};
-use infeat::model_selection::SelectorConfig;
-use infeat::path::Path;
 use infeat::qp::QpStatus;
-use infeat::smpc::{SmpcConfig, SmpcError};
+use infeat::smpc::SmpcError;
 use infeat::{Interval, Pose, State, Twist};
+use infeat_tests::fixtures::{
+    config, frozen, identity_candidate, line, plant, Ctrl, COMMAND_STEP, DT, STOP_RATE, TRUE_W,
+};
 use infeat_tests::Rng;
-use nalgebra::{SMatrix, SVector};
-
-type Ctrl = Controller<f64, 1, 20, 30, 60, 90, 256>;
-
-const DT: f64 = 0.1;
-const STOP_RATE: [f64; 2] = [1.0, 2.0];
-const COMMAND_STEP: [f64; 2] = [0.2, 0.4];
-const TRUE_V: [f64; 2] = [2.0, -2.0];
-const TRUE_W: [f64; 2] = [3.0, -3.0];
-
-fn frozen(w: [f64; 2]) -> RecursiveBlr<f64, 2> {
-    let prior = NigPrior {
-        mean: SVector::from(w),
-        covariance: SMatrix::identity() * 1e-6,
-        a: 1e3,
-        b: 1e3 * 1e-3,
-    };
-    RecursiveBlr::new(prior, Forgetting::none()).expect("valid prior")
-}
-
-fn identity_candidate() -> CandidateModel<f64> {
-    CandidateModel {
-        features: [
-            FeatureModel::Identity(IdentityFeature),
-            FeatureModel::Identity(IdentityFeature),
-        ],
-        online: [frozen(TRUE_V), frozen(TRUE_W)],
-        adapt: true,
-    }
-}
-
-fn config() -> ControllerConfig<f64, 1> {
-    ControllerConfig {
-        smpc: SmpcConfig::default(),
-        command_limits: [
-            Interval { lo: -0.5, hi: 2.0 },
-            Interval { lo: -1.2, hi: 1.2 },
-        ],
-        selection: SelectorConfig::default(),
-        measurement_std: [0.01, 0.01, 0.005, 0.01, 0.01],
-        stop_rate: STOP_RATE,
-        command_step: COMMAND_STEP,
-        stale_after: 3,
-    }
-}
-
-fn line() -> Path<f64, 256> {
-    Path::new(&[[0.0, 0.0], [200.0, 0.0]]).expect("path")
-}
-
-fn plant() -> Unicycle<f64> {
-    Unicycle {
-        dt: DT,
-        channels: [
-            ChannelLinear::new(TRUE_V[0], TRUE_V[1]),
-            ChannelLinear::new(TRUE_W[0], TRUE_W[1]),
-        ],
-    }
-}
 
 /// Drives the identity controller along the line for `samples` samples on
 /// a slightly noisy plant (noise keeps consecutive measurements distinct, as

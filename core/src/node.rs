@@ -1,0 +1,516 @@
+//! The device-side application: protocol bytes in, one controller step per
+//! state estimate, commands and telemetry out, with the watchdog and the
+//! heartbeat (DESIGN.md: the *node*).
+//!
+//! The node is transport-agnostic and allocation-free: the board (or the
+//! host simulator, or a TCP server) hands it received bytes with
+//! [`Node::receive`], calls [`Node::poll`] often (every millisecond or so),
+//! and sends whatever bytes the node gives its `tx` callback. Time comes
+//! from a [`Clock`] counting microseconds from boot.
+//!
+//! # Behaviour
+//!
+//! * A state estimate in mode [`Mode::Start`] runs [`Controller::step`] and
+//!   is answered with a command and telemetry. In [`Mode::Stop`] and
+//!   [`Mode::Hold`] (and after the watchdog) it is answered with the
+//!   controlled stop ([`Controller::stop_step`]).
+//! * Watchdog: in [`Mode::Start`], when no state estimate arrived for more
+//!   than `watchdog_samples` sample times, the node ramps the command to
+//!   zero at the configured deceleration, one command per sample time, and
+//!   stays stopped until the next start.
+//! * A start after [`Mode::Stop`] follows the path from its beginning; after
+//!   [`Mode::Hold`] or the watchdog it resumes from where the robot is.
+//! * Heartbeat: one [`NodeHeartbeat`] per `heartbeat_period_us`.
+//! * Requests (uploads, configuration, mode) are acknowledged or rejected
+//!   with a code; a frame that fails its CRC is dropped and counted, since
+//!   nothing in it (its id, its sequence number) can be trusted.
+//! * A path upload is applied only when it is complete, its CRC matches and
+//!   the path is valid; the robot then follows it from its beginning.
+//!   Model uploads are rejected with [`NackCode::Unsupported`]: the model
+//!   file's parser is not in the core yet.
+
+use crate::controller::{Controller, ControllerConfig, StepMode, StepReport};
+use crate::path::Path;
+use crate::protocol::message::{
+    command_flags, health, Ack, CommandMsg, HostMessage, Mode, Nack, NackCode, NodeConfig,
+    NodeHeartbeat, NodeMessage, StateEstimate, Telemetry, UploadKind, Variant,
+    MAX_TELEMETRY_MODELS,
+};
+use crate::protocol::serial::{encode_frame, FrameDecoder};
+use crate::protocol::upload::Upload;
+use crate::protocol::{decode_path, MAX_ENCODED, MAX_PAYLOAD, PROTOCOL_VERSION};
+use crate::qp::QpStatus;
+use crate::smpc::CostWeights;
+use crate::{Channel, Interval, Pose, Scalar, State, Twist};
+
+/// Microseconds since boot.
+pub trait Clock {
+    /// Now, µs since boot (monotonic).
+    fn now_us(&mut self) -> u64;
+}
+
+impl<F: FnMut() -> u64> Clock for F {
+    fn now_us(&mut self) -> u64 {
+        self()
+    }
+}
+
+/// Settings of the node itself (the controller has its own).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NodeSettings {
+    /// Sample times without a state estimate before the watchdog stops
+    /// (default 3: 300 ms at 10 Hz).
+    pub watchdog_samples: u8,
+    /// Period of the node's heartbeat, µs (default 1 s).
+    pub heartbeat_period_us: u64,
+    /// Whether each command is followed by telemetry (default `true`).
+    pub telemetry: bool,
+}
+
+impl Default for NodeSettings {
+    fn default() -> Self {
+        NodeSettings {
+            watchdog_samples: 3,
+            heartbeat_period_us: 1_000_000,
+            telemetry: true,
+        }
+    }
+}
+
+/// Counts of what the node did, besides the decoder's own
+/// ([`Node::decoder_stats`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct NodeStats {
+    /// State estimates received.
+    pub states: u32,
+    /// Controller steps that planned ([`Controller::step`]).
+    pub steps: u32,
+    /// Commands sent.
+    pub commands: u32,
+    /// Requests rejected.
+    pub nacks: u32,
+    /// Frames with an id this node does not know.
+    pub unknown_ids: u32,
+    /// Frames whose payload did not parse.
+    pub bad_payloads: u32,
+    /// Times the watchdog stopped the node.
+    pub watchdog_trips: u32,
+    /// Heartbeats received from the host.
+    pub host_heartbeats: u32,
+}
+
+/// The node around a [`Controller`] (sizes as the controller's) with room
+/// for a path upload of `U` bytes (use [`crate::protocol::path_upload_len`]
+/// of `P`).
+#[derive(Debug, Clone)]
+pub struct Node<
+    T: Scalar,
+    const M: usize,
+    const W: usize,
+    const H: usize,
+    const Z: usize,
+    const C: usize,
+    const P: usize,
+    const U: usize,
+> {
+    controller: Controller<T, M, W, H, Z, C, P>,
+    settings: NodeSettings,
+    decoder: FrameDecoder,
+    upload: Upload<U>,
+    waypoints: [[T; 2]; P],
+    mode: Mode,
+    watchdog_tripped: bool,
+    /// Sequence number and arrival time of the last state estimate (or of
+    /// the start, before the first estimate after it).
+    last_state: Option<(u16, u64)>,
+    /// When the watchdog's last stop command went out.
+    last_stop_us: u64,
+    last_heartbeat_us: Option<u64>,
+    last_host_heartbeat_us: Option<u64>,
+    link_errors_seen: u32,
+    solver_failed: bool,
+    tx_seq: u16,
+    stats: NodeStats,
+}
+
+/// The node of a [`crate::controller::PaperController`].
+pub type PaperNode<T, const M: usize> =
+    Node<T, M, 20, 30, 60, 90, 256, { crate::protocol::path_upload_len(256) }>;
+
+impl<
+        T: Scalar,
+        const M: usize,
+        const W: usize,
+        const H: usize,
+        const Z: usize,
+        const C: usize,
+        const P: usize,
+        const U: usize,
+    > Node<T, M, W, H, Z, C, P, U>
+{
+    /// A node in [`Mode::Stop`] around `controller`.
+    pub fn new(controller: Controller<T, M, W, H, Z, C, P>, settings: NodeSettings) -> Self {
+        Node {
+            controller,
+            settings,
+            decoder: FrameDecoder::new(),
+            upload: Upload::new(),
+            waypoints: [[T::ZERO; 2]; P],
+            mode: Mode::Stop,
+            watchdog_tripped: false,
+            last_state: None,
+            last_stop_us: 0,
+            last_heartbeat_us: None,
+            last_host_heartbeat_us: None,
+            link_errors_seen: 0,
+            solver_failed: false,
+            tx_seq: 0,
+            stats: NodeStats::default(),
+        }
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller<T, M, W, H, Z, C, P> {
+        &self.controller
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Whether the watchdog has stopped the node since the last start.
+    pub fn watchdog_tripped(&self) -> bool {
+        self.watchdog_tripped
+    }
+
+    /// What the node did.
+    pub fn stats(&self) -> &NodeStats {
+        &self.stats
+    }
+
+    /// What the frame decoder saw.
+    pub fn decoder_stats(&self) -> &crate::protocol::serial::DecoderStats {
+        self.decoder.stats()
+    }
+
+    /// Takes received bytes; answers through `tx`, one whole frame per call.
+    pub fn receive(&mut self, bytes: &[u8], clock: &mut impl Clock, tx: &mut impl FnMut(&[u8])) {
+        for &b in bytes {
+            let Some(Ok(header)) = self.decoder.push(b) else {
+                continue;
+            };
+            // The payload lives in the decoder, which the handler cannot
+            // borrow while it changes the node: copy it out (≤ 240 bytes).
+            let mut payload = [0u8; MAX_PAYLOAD];
+            let n = header.len.min(MAX_PAYLOAD);
+            payload[..n].copy_from_slice(&self.decoder.payload()[..n]);
+            match HostMessage::decode(header.id, &payload[..n]) {
+                Ok(Some(msg)) => self.handle(header.seq, &msg, clock, tx),
+                Ok(None) => {
+                    self.stats.unknown_ids = self.stats.unknown_ids.saturating_add(1);
+                    self.nack(header.id, header.seq, NackCode::UnknownId, tx);
+                }
+                Err(_) => {
+                    self.stats.bad_payloads = self.stats.bad_payloads.saturating_add(1);
+                    self.nack(header.id, header.seq, NackCode::BadPayload, tx);
+                }
+            }
+        }
+    }
+
+    /// Runs the watchdog and the heartbeat; call it often.
+    pub fn poll(&mut self, clock: &mut impl Clock, tx: &mut impl FnMut(&[u8])) {
+        let now = clock.now_us();
+        let dt_us = self.sample_us();
+        if self.mode == Mode::Start && !self.watchdog_tripped {
+            if let Some((_, at)) = self.last_state {
+                let limit = dt_us.saturating_mul(u64::from(self.settings.watchdog_samples));
+                if now.saturating_sub(at) > limit {
+                    self.watchdog_tripped = true;
+                    self.stats.watchdog_trips = self.stats.watchdog_trips.saturating_add(1);
+                    self.watchdog_stop(now, tx);
+                }
+            }
+        } else if self.watchdog_tripped
+            && self.mode == Mode::Start
+            && now.saturating_sub(self.last_stop_us) >= dt_us
+        {
+            // Keep ramping down, one command per sample, until stopped.
+            self.watchdog_stop(now, tx);
+        }
+        let due = self
+            .last_heartbeat_us
+            .is_none_or(|t| now.saturating_sub(t) >= self.settings.heartbeat_period_us);
+        if due {
+            self.last_heartbeat_us = Some(now);
+            let hb = NodeHeartbeat {
+                uptime_ms: u32::try_from(now / 1000).unwrap_or(u32::MAX),
+                health: self.health(now),
+                mode: self.mode.code(),
+                version: PROTOCOL_VERSION,
+            };
+            self.link_errors_seen = self.decoder.stats().rejected();
+            self.send(&NodeMessage::Heartbeat(hb), tx);
+        }
+    }
+
+    fn sample_us(&self) -> u64 {
+        let dt = self.controller.config().smpc.dt.to_f64();
+        // A validated dt is finite and positive; at least 1 µs.
+        ((dt * 1e6) as u64).max(1)
+    }
+
+    fn health(&self, now: u64) -> u8 {
+        let mut h = 0;
+        if self.watchdog_tripped {
+            h |= health::WATCHDOG;
+        }
+        let silent = 3 * self.settings.heartbeat_period_us;
+        if self
+            .last_host_heartbeat_us
+            .is_none_or(|t| now.saturating_sub(t) > silent)
+        {
+            h |= health::HOST_SILENT;
+        }
+        if self.decoder.stats().rejected() != self.link_errors_seen {
+            h |= health::LINK_ERRORS;
+        }
+        if self.solver_failed {
+            h |= health::SOLVER_FAILED;
+        }
+        h
+    }
+
+    fn watchdog_stop(&mut self, now: u64, tx: &mut impl FnMut(&[u8])) {
+        self.last_stop_us = now;
+        let last = self.controller.stop_step(None);
+        let answers = self.last_state.map_or(0, |(s, _)| s);
+        let stopped = last.command.v == T::ZERO && last.command.omega == T::ZERO;
+        self.send_command(&last, answers, tx);
+        if stopped {
+            // Stopped: no more commands until the next start.
+            self.last_stop_us = u64::MAX;
+        }
+    }
+
+    fn handle(
+        &mut self,
+        seq: u16,
+        msg: &HostMessage<'_>,
+        clock: &mut impl Clock,
+        tx: &mut impl FnMut(&[u8]),
+    ) {
+        let id = msg.id();
+        let result = match msg {
+            HostMessage::State(s) => {
+                self.on_state(seq, s, clock, tx);
+                return;
+            }
+            HostMessage::Heartbeat(_) => {
+                self.stats.host_heartbeats = self.stats.host_heartbeats.saturating_add(1);
+                self.last_host_heartbeat_us = Some(clock.now_us());
+                return;
+            }
+            HostMessage::Mode(m) => {
+                self.on_mode(*m, clock.now_us());
+                Ok(())
+            }
+            HostMessage::Config(c) => self.on_config(c),
+            HostMessage::UploadBegin(b) => match b.kind {
+                UploadKind::Model => Err(NackCode::Unsupported),
+                UploadKind::Path => self.upload.begin(b),
+            },
+            HostMessage::UploadChunk(c) => self.upload.chunk(c),
+            HostMessage::UploadCommit(c) => self.on_commit(c.kind),
+        };
+        match result {
+            Ok(()) => self.send(&NodeMessage::Ack(Ack { id, seq }), tx),
+            Err(code) => self.nack(id, seq, code, tx),
+        }
+    }
+
+    fn on_state(
+        &mut self,
+        seq: u16,
+        s: &StateEstimate,
+        clock: &mut impl Clock,
+        tx: &mut impl FnMut(&[u8]),
+    ) {
+        let t0 = clock.now_us();
+        self.stats.states = self.stats.states.saturating_add(1);
+        self.last_state = Some((seq, t0));
+        let of = |v: f32| T::of(f64::from(v));
+        let state = State {
+            pose: Pose {
+                x: of(s.pose[0]),
+                y: of(s.pose[1]),
+                theta: of(s.pose[2]),
+            },
+            twist: Twist {
+                v: of(s.twist[0]),
+                omega: of(s.twist[1]),
+            },
+        };
+        let report = if self.mode == Mode::Start && !self.watchdog_tripped {
+            self.stats.steps = self.stats.steps.saturating_add(1);
+            self.controller.step(&state)
+        } else {
+            self.controller.stop_step(Some(&state))
+        };
+        let t1 = clock.now_us();
+        self.solver_failed = report.smpc_error.is_some() && report.measurement.is_valid();
+        self.send_command(&report, seq, tx);
+        if self.settings.telemetry {
+            let t = self.telemetry(&report, seq, t1.saturating_sub(t0));
+            self.send(&NodeMessage::Telemetry(t), tx);
+        }
+    }
+
+    fn on_mode(&mut self, m: Mode, now: u64) {
+        if m == Mode::Start && self.mode != Mode::Start {
+            if self.mode == Mode::Stop {
+                self.controller.restart();
+            }
+            self.last_state = Some((self.last_state.map_or(0, |(s, _)| s), now));
+        }
+        if m == Mode::Start {
+            self.watchdog_tripped = false;
+        }
+        self.mode = m;
+    }
+
+    fn on_config(&mut self, c: &NodeConfig) -> Result<(), NackCode> {
+        let interval = |v: [f32; 2]| {
+            Interval::new(T::of(f64::from(v[0])), T::of(f64::from(v[1]))).ok_or(NackCode::BadConfig)
+        };
+        let of = |v: f32| T::of(f64::from(v));
+        if c.watchdog_samples == 0 {
+            return Err(NackCode::BadConfig);
+        }
+        let mut config: ControllerConfig<T, M> = *self.controller.config();
+        config.command_limits = [interval(c.speed_limits)?, interval(c.turn_rate_limits)?];
+        config.command_step = c.command_step.map(of);
+        config.stop_rate = c.stop_rate.map(of);
+        let w = c.weights.map(of);
+        config.smpc.weights = CostWeights {
+            contouring: w[0],
+            lag: w[1],
+            heading: w[2],
+            speed: w[3],
+            turn_rate: w[4],
+            accel: [w[5], w[6]],
+            jerk: [w[7], w[8]],
+            terminal: w[9],
+        };
+        config.stale_after = c.stale_after;
+        self.controller
+            .set_config(config)
+            .map_err(|_| NackCode::BadConfig)?;
+        self.settings.watchdog_samples = c.watchdog_samples;
+        match c.variant {
+            Variant::AsBuilt => {}
+            Variant::Fixed => self.controller.set_adaptation(false),
+            Variant::Adaptive => self.controller.set_adaptation(true),
+        }
+        Ok(())
+    }
+
+    fn on_commit(&mut self, kind: UploadKind) -> Result<(), NackCode> {
+        let data = self.upload.commit(kind)?;
+        let n = decode_path(data, &mut self.waypoints).map_err(|_| NackCode::BadContent)?;
+        let path = Path::new(&self.waypoints[..n]).map_err(|_| NackCode::BadContent)?;
+        self.controller.set_path(path);
+        Ok(())
+    }
+
+    fn telemetry(&self, report: &StepReport<T>, answers: u16, step_us: u64) -> Telemetry {
+        let active = report.active.min(M.saturating_sub(1));
+        let posterior = self.controller.selector().posterior();
+        let mut probabilities = [0.0f32; MAX_TELEMETRY_MODELS];
+        for (p, q) in probabilities.iter_mut().zip(posterior.iter()) {
+            *p = q.to_f64() as f32;
+        }
+        let cand = &self.controller.candidates()[active];
+        let mut weights = [[0.0f32; 2]; 2];
+        let mut noise_variance = [0.0f32; 2];
+        for ch in Channel::ALL {
+            let c = ch.index();
+            let blr = &cand.online[c];
+            weights[c] = [
+                blr.weights()[0].to_f64() as f32,
+                blr.weights()[1].to_f64() as f32,
+            ];
+            noise_variance[c] = blr.noise_variance().to_f64() as f32;
+        }
+        let (solver_status, qp_iterations) = match &report.smpc {
+            Some(info) => (
+                match info.qp_status {
+                    QpStatus::Optimal => 0,
+                    QpStatus::IterationLimit => 1,
+                    QpStatus::Infeasible => 2,
+                    QpStatus::NumericalFailure => 3,
+                },
+                u16::try_from(info.qp_iterations).unwrap_or(u16::MAX),
+            ),
+            None => (255, 0),
+        };
+        Telemetry {
+            answers,
+            active: u8::try_from(active).unwrap_or(u8::MAX),
+            models: u8::try_from(M).unwrap_or(u8::MAX),
+            probabilities,
+            weights,
+            noise_variance,
+            solver_status,
+            qp_iterations,
+            step_us: u32::try_from(step_us).unwrap_or(u32::MAX),
+            progress: report.progress.to_f64() as f32,
+            lateral_error: report.lateral_error.to_f64() as f32,
+        }
+    }
+
+    fn send_command(&mut self, report: &StepReport<T>, answers: u16, tx: &mut impl FnMut(&[u8])) {
+        let step_mode = match report.mode {
+            StepMode::Optimal => 0,
+            StepMode::Fallback(_) => 1,
+            StepMode::Stopping => 2,
+            StepMode::Finished => 3,
+        };
+        let mut flags = step_mode | (self.mode.code() << command_flags::NODE_MODE_SHIFT);
+        if report.measurement.is_valid() {
+            flags |= command_flags::MEASUREMENT_USED;
+        }
+        if self.watchdog_tripped {
+            flags |= command_flags::WATCHDOG;
+        }
+        let cmd = CommandMsg {
+            v: report.command.v.to_f64() as f32,
+            omega: report.command.omega.to_f64() as f32,
+            answers,
+            flags,
+        };
+        self.stats.commands = self.stats.commands.saturating_add(1);
+        self.send(&NodeMessage::Command(cmd), tx);
+    }
+
+    fn nack(&mut self, id: u8, seq: u16, code: NackCode, tx: &mut impl FnMut(&[u8])) {
+        self.stats.nacks = self.stats.nacks.saturating_add(1);
+        self.send(&NodeMessage::Nack(Nack { id, seq, code }), tx);
+    }
+
+    fn send(&mut self, msg: &NodeMessage, tx: &mut impl FnMut(&[u8])) {
+        let mut payload = [0u8; MAX_PAYLOAD];
+        let mut frame = [0u8; MAX_ENCODED];
+        // Node messages are at most 54 bytes, and a MAX_ENCODED buffer
+        // holds any frame: neither can fail.
+        let Ok(n) = msg.encode(&mut payload) else {
+            return;
+        };
+        let Ok(len) = encode_frame(msg.id(), self.tx_seq, &payload[..n], &mut frame) else {
+            return;
+        };
+        self.tx_seq = self.tx_seq.wrapping_add(1);
+        tx(&frame[..len]);
+    }
+}

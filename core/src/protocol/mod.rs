@@ -1,0 +1,93 @@
+//! The command protocol between a host (the robot's computer) and the node
+//! (the controller on its microcontroller), specified byte by byte in
+//! `docs/PROTOCOL.md`.
+//!
+//! * [`message`]: the messages and their fixed little-endian payloads;
+//! * [`serial`]: COBS framing with a CRC-32, and the resynchronising
+//!   decoder;
+//! * [`upload`]: chunked, checksummed uploads applied only when complete.
+//!
+//! # Panic contract
+//!
+//! Untrusted bytes enter only through [`serial::FrameDecoder::push`] and
+//! the `decode` functions of [`message`]; both check every length before
+//! reading, and nothing in this module panics or allocates on any input.
+//!
+//! # Example
+//!
+//! ```
+//! use infeat::protocol::message::{HostMessage, Mode};
+//! use infeat::protocol::serial::{encode_frame, FrameDecoder};
+//! use infeat::protocol::{MAX_ENCODED, MAX_PAYLOAD};
+//!
+//! // The host encodes a start request as frame 7 …
+//! let msg = HostMessage::Mode(Mode::Start);
+//! let mut payload = [0u8; MAX_PAYLOAD];
+//! let n = msg.encode(&mut payload)?;
+//! let mut frame = [0u8; MAX_ENCODED];
+//! let len = encode_frame(msg.id(), 7, &payload[..n], &mut frame).unwrap();
+//!
+//! // … and the node reads it back out of a stream with garbage before it.
+//! let mut decoder = FrameDecoder::new();
+//! let stream = [&[0x13, 0x37, 0x00][..], &frame[..len]].concat();
+//! let mut got = None;
+//! for &b in &stream {
+//!     if let Some(Ok(header)) = decoder.push(b) {
+//!         got = HostMessage::decode(header.id, decoder.payload())?.map(|m| (header.seq, m));
+//!     }
+//! }
+//! assert_eq!(got, Some((7, HostMessage::Mode(Mode::Start))));
+//! assert_eq!(decoder.stats().rejected(), 1); // the garbage
+//! # Ok::<(), infeat::protocol::wire::WireError>(())
+//! ```
+
+pub mod message;
+pub mod serial;
+pub mod upload;
+pub mod wire;
+
+use crate::Scalar;
+use wire::{Reader, WireError, Writer};
+
+/// The protocol version every frame carries.
+pub const PROTOCOL_VERSION: u8 = 1;
+/// Largest payload of a frame.
+pub const MAX_PAYLOAD: usize = 240;
+/// Largest data of an upload chunk (the payload less its offset).
+pub const MAX_CHUNK: usize = MAX_PAYLOAD - 4;
+/// Bytes before the payload: version, id, sequence number.
+pub const HEADER_LEN: usize = 4;
+/// Largest raw (unencoded) frame.
+pub const MAX_FRAME: usize = HEADER_LEN + MAX_PAYLOAD + serial::CRC_LEN;
+/// Largest frame on the wire: COBS adds one byte per 254 and one more,
+/// and the delimiter follows.
+pub const MAX_ENCODED: usize = MAX_FRAME + MAX_FRAME / 254 + 2;
+
+/// Bytes of a path upload of `waypoints` waypoints.
+pub const fn path_upload_len(waypoints: usize) -> usize {
+    2 + 8 * waypoints
+}
+
+/// Writes `waypoints` as a path upload (`u16` count, then `x, y` as `f32`).
+pub fn encode_path<T: Scalar>(waypoints: &[[T; 2]], out: &mut [u8]) -> Result<usize, WireError> {
+    let count = u16::try_from(waypoints.len()).map_err(|_| WireError::BadValue("count"))?;
+    let mut w = Writer::new(out);
+    w.u16(count)?;
+    for p in waypoints {
+        w.f32(p[0].to_f64() as f32)?;
+        w.f32(p[1].to_f64() as f32)?;
+    }
+    Ok(w.len())
+}
+
+/// Reads a path upload into `out`; returns the number of waypoints.
+pub fn decode_path<T: Scalar>(bytes: &[u8], out: &mut [[T; 2]]) -> Result<usize, WireError> {
+    let mut r = Reader::new(bytes);
+    let count = usize::from(r.u16()?);
+    let dest = out.get_mut(..count).ok_or(WireError::BadValue("count"))?;
+    for p in dest {
+        *p = [T::of(f64::from(r.f32()?)), T::of(f64::from(r.f32()?))];
+    }
+    r.finish()?;
+    Ok(count)
+}

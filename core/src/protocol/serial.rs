@@ -1,0 +1,234 @@
+//! Serial framing: `COBS(version ‖ id ‖ seq ‖ payload ‖ CRC-32) ‖ 0x00`.
+//!
+//! The raw frame is the protocol version (`u8`), the message id (`u8`), the
+//! sender's sequence number (`u16`, little-endian), the payload (at most
+//! [`super::MAX_PAYLOAD`] bytes) and the CRC-32/ISO-HDLC (zlib's `crc32`)
+//! of everything before it (`u32`, little-endian). It is COBS-encoded, so it
+//! holds no zero byte, and a single `0x00` ends it.
+//!
+//! [`FrameDecoder`] takes bytes as they arrive. A zero byte always ends a
+//! frame, so after garbage, a cut-off frame or a bad CRC the decoder is in
+//! step again at the next delimiter; every rejected frame is counted in
+//! [`DecoderStats`]. Nothing here panics or allocates, whatever the bytes.
+
+use crc::{Crc, CRC_32_ISO_HDLC};
+
+use super::{HEADER_LEN, MAX_ENCODED, MAX_FRAME, MAX_PAYLOAD, PROTOCOL_VERSION};
+
+const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+
+/// Bytes of the trailing CRC.
+pub const CRC_LEN: usize = 4;
+
+/// The CRC-32/ISO-HDLC of `bytes` (zlib's `crc32`), as frames and uploads
+/// carry it.
+pub fn crc32(bytes: &[u8]) -> u32 {
+    CRC32.checksum(bytes)
+}
+
+/// Why a frame could not be written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EncodeError {
+    /// The payload is longer than [`super::MAX_PAYLOAD`].
+    PayloadTooLong,
+    /// The output buffer is shorter than [`super::MAX_ENCODED`] needs for
+    /// this payload.
+    BufferTooSmall,
+}
+
+/// Writes the frame of message `id` with sequence number `seq` and
+/// `payload` into `out`, delimiter included; returns its length. An `out`
+/// of [`super::MAX_ENCODED`] bytes always suffices.
+pub fn encode_frame(
+    id: u8,
+    seq: u16,
+    payload: &[u8],
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
+    if payload.len() > MAX_PAYLOAD {
+        return Err(EncodeError::PayloadTooLong);
+    }
+    let mut raw = [0u8; MAX_FRAME];
+    let n = HEADER_LEN + payload.len();
+    raw[0] = PROTOCOL_VERSION;
+    raw[1] = id;
+    raw[2..4].copy_from_slice(&seq.to_le_bytes());
+    raw[HEADER_LEN..n].copy_from_slice(payload);
+    let crc = crc32(&raw[..n]);
+    raw[n..n + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
+    let len =
+        cobs::try_encode(&raw[..n + CRC_LEN], out).map_err(|_| EncodeError::BufferTooSmall)?;
+    let delimiter = out.get_mut(len).ok_or(EncodeError::BufferTooSmall)?;
+    *delimiter = 0;
+    Ok(len + 1)
+}
+
+/// A received frame's header; its payload is [`FrameDecoder::payload`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameHeader {
+    /// The message id.
+    pub id: u8,
+    /// The sender's sequence number.
+    pub seq: u16,
+    /// Payload bytes.
+    pub len: usize,
+}
+
+/// Why a frame was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameError {
+    /// Longer than [`super::MAX_ENCODED`] before its delimiter.
+    Oversize,
+    /// Not valid COBS.
+    Cobs,
+    /// Shorter than a header and CRC.
+    TooShort,
+    /// The CRC does not match.
+    Crc,
+    /// Another protocol version (the byte received).
+    Version(u8),
+}
+
+/// Counts of what the decoder saw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DecoderStats {
+    /// Frames accepted.
+    pub frames: u32,
+    /// Frames longer than the maximum.
+    pub oversize: u32,
+    /// Frames that were not valid COBS.
+    pub cobs: u32,
+    /// Frames shorter than a header and CRC.
+    pub too_short: u32,
+    /// Frames with a bad CRC.
+    pub crc: u32,
+    /// Frames of another protocol version.
+    pub version: u32,
+}
+
+impl DecoderStats {
+    /// Frames rejected, for any reason.
+    pub fn rejected(&self) -> u32 {
+        self.oversize
+            .saturating_add(self.cobs)
+            .saturating_add(self.too_short)
+            .saturating_add(self.crc)
+            .saturating_add(self.version)
+    }
+}
+
+/// Reassembles frames from a byte stream.
+#[derive(Debug, Clone)]
+pub struct FrameDecoder {
+    buf: [u8; MAX_ENCODED],
+    len: usize,
+    /// The current frame passed the maximum: drop bytes to the delimiter.
+    overflow: bool,
+    /// Start of the decoded frame's payload in `buf`, and its length.
+    payload: (usize, usize),
+    stats: DecoderStats,
+}
+
+impl Default for FrameDecoder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl FrameDecoder {
+    /// An empty decoder.
+    pub const fn new() -> Self {
+        FrameDecoder {
+            buf: [0; MAX_ENCODED],
+            len: 0,
+            overflow: false,
+            payload: (0, 0),
+            stats: DecoderStats {
+                frames: 0,
+                oversize: 0,
+                cobs: 0,
+                too_short: 0,
+                crc: 0,
+                version: 0,
+            },
+        }
+    }
+
+    /// What the decoder has seen.
+    pub fn stats(&self) -> &DecoderStats {
+        &self.stats
+    }
+
+    /// Takes one byte. At a delimiter, returns the frame it ended (or why
+    /// it was rejected); empty frames (two delimiters in a row) are skipped
+    /// silently, so a sender may start with a delimiter to flush a peer.
+    pub fn push(&mut self, byte: u8) -> Option<Result<FrameHeader, FrameError>> {
+        if byte != 0 {
+            if self.len < self.buf.len() {
+                self.buf[self.len] = byte;
+                self.len += 1;
+            } else {
+                self.overflow = true;
+            }
+            return None;
+        }
+        let (len, overflow) = (self.len, self.overflow);
+        self.len = 0;
+        self.overflow = false;
+        if overflow {
+            self.stats.oversize = self.stats.oversize.saturating_add(1);
+            return Some(Err(FrameError::Oversize));
+        }
+        if len == 0 {
+            return None;
+        }
+        let result = self.decode(len);
+        match result {
+            Ok(_) => self.stats.frames = self.stats.frames.saturating_add(1),
+            Err(e) => {
+                let counter = match e {
+                    FrameError::Oversize => &mut self.stats.oversize,
+                    FrameError::Cobs => &mut self.stats.cobs,
+                    FrameError::TooShort => &mut self.stats.too_short,
+                    FrameError::Crc => &mut self.stats.crc,
+                    FrameError::Version(_) => &mut self.stats.version,
+                };
+                *counter = counter.saturating_add(1);
+            }
+        }
+        Some(result)
+    }
+
+    /// The payload of the frame [`Self::push`] returned last (valid until
+    /// the next byte is pushed).
+    pub fn payload(&self) -> &[u8] {
+        let (start, len) = self.payload;
+        self.buf.get(start..start + len).unwrap_or(&[])
+    }
+
+    fn decode(&mut self, len: usize) -> Result<FrameHeader, FrameError> {
+        let raw = &mut self.buf[..len];
+        let n = cobs::decode_in_place(raw).map_err(|_| FrameError::Cobs)?;
+        if n > MAX_FRAME {
+            return Err(FrameError::Oversize);
+        }
+        if n < HEADER_LEN + CRC_LEN {
+            return Err(FrameError::TooShort);
+        }
+        let body = n - CRC_LEN;
+        let mut crc = [0u8; CRC_LEN];
+        crc.copy_from_slice(&raw[body..n]);
+        if crc32(&raw[..body]) != u32::from_le_bytes(crc) {
+            return Err(FrameError::Crc);
+        }
+        if raw[0] != PROTOCOL_VERSION {
+            return Err(FrameError::Version(raw[0]));
+        }
+        self.payload = (HEADER_LEN, body - HEADER_LEN);
+        Ok(FrameHeader {
+            id: raw[1],
+            seq: u16::from_le_bytes([raw[2], raw[3]]),
+            len: body - HEADER_LEN,
+        })
+    }
+}
