@@ -6,6 +6,7 @@ pub mod bench;
 pub mod closed_loop;
 pub mod dataset;
 pub mod demo;
+pub mod link;
 pub mod model_file;
 pub mod plant;
 pub mod report;

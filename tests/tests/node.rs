@@ -1,0 +1,480 @@
+//! The node end to end over bytes: it steers the plant exactly as the
+//! controller does when linked in, its watchdog ramps the command down when
+//! state estimates stop, uploads and configurations are applied whole or
+//! not at all, and garbage on the link changes nothing but the counters.
+
+use infeat::controller::StepReport;
+use infeat::node::{Node, NodeSettings};
+use infeat::path::Path;
+use infeat::protocol::message::{
+    command_flags, id, CommandMsg, HostMessage, Mode, NackCode, NodeConfig, NodeMessage,
+    StateEstimate, UploadKind, Variant,
+};
+use infeat::protocol::{encode_path, path_upload_len};
+use infeat::{Pose, State, Twist};
+use infeat_sim::link::{HostLink, Received};
+use infeat_tests::fixtures::{config, identity_candidate, line, plant, Ctrl, DT, STOP_RATE};
+use infeat_tests::Rng;
+
+type TestNode = Node<f64, 1, 20, 30, 60, 90, 256, { path_upload_len(256) }>;
+
+const DT_US: u64 = 100_000;
+
+fn node() -> Box<TestNode> {
+    let ctrl = Ctrl::new(config(), [identity_candidate()], line()).expect("controller");
+    Box::new(TestNode::new(ctrl, NodeSettings::default()))
+}
+
+/// A node, the host's end of its link and a clock.
+struct Bench {
+    node: Box<TestNode>,
+    link: HostLink,
+    now: u64,
+}
+
+impl Bench {
+    fn new() -> Self {
+        Bench {
+            node: node(),
+            link: HostLink::new(),
+            now: 0,
+        }
+    }
+
+    /// Sends bytes to the node and returns what it answered.
+    fn send_bytes(&mut self, bytes: &[u8]) -> Vec<Received> {
+        let mut out = Vec::new();
+        let now = self.now;
+        self.node
+            .receive(bytes, &mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
+        self.link.receive(&out)
+    }
+
+    fn send(&mut self, msg: &HostMessage<'_>) -> Vec<Received> {
+        let f = self.link.frame(msg);
+        self.send_bytes(&f)
+    }
+
+    fn poll(&mut self) -> Vec<Received> {
+        let mut out = Vec::new();
+        let now = self.now;
+        self.node
+            .poll(&mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
+        self.link.receive(&out)
+    }
+
+    fn state(&mut self, s: &State<f64>) -> Vec<Received> {
+        self.send(&HostMessage::State(estimate(s, self.now)))
+    }
+}
+
+fn estimate(s: &State<f64>, now: u64) -> StateEstimate {
+    StateEstimate {
+        stamp_us: now,
+        pose: [s.pose.x as f32, s.pose.y as f32, s.pose.theta as f32],
+        twist: [s.twist.v as f32, s.twist.omega as f32],
+        std: None,
+    }
+}
+
+/// The state as the wire carries it.
+fn as_f32(s: &State<f64>) -> State<f64> {
+    let r = |v: f64| f64::from(v as f32);
+    State {
+        pose: Pose {
+            x: r(s.pose.x),
+            y: r(s.pose.y),
+            theta: r(s.pose.theta),
+        },
+        twist: Twist {
+            v: r(s.twist.v),
+            omega: r(s.twist.omega),
+        },
+    }
+}
+
+fn commands(rx: &[Received]) -> Vec<CommandMsg> {
+    rx.iter()
+        .filter_map(|r| match r.msg {
+            NodeMessage::Command(c) => Some(c),
+            _ => None,
+        })
+        .collect()
+}
+
+fn is_ack(rx: &[Received], of: u8) -> bool {
+    rx.iter()
+        .any(|r| matches!(r.msg, NodeMessage::Ack(a) if a.id == of))
+}
+
+fn nack(rx: &[Received]) -> Option<NackCode> {
+    rx.iter().find_map(|r| match r.msg {
+        NodeMessage::Nack(n) => Some(n.code),
+        _ => None,
+    })
+}
+
+/// Drives the plant for `samples` samples through the node; returns the
+/// true states after each command and the commands.
+fn drive(
+    bench: &mut Bench,
+    start: State<f64>,
+    samples: usize,
+    garbage: Option<&mut Rng>,
+) -> (State<f64>, Vec<CommandMsg>) {
+    let m = plant();
+    let mut s = start;
+    let mut out = Vec::new();
+    let mut garbage = garbage;
+    for _ in 0..samples {
+        if let Some(rng) = garbage.as_deref_mut() {
+            // Up to 2 000 bytes of line noise, then a delimiter, before
+            // every estimate.
+            let n = (rng.uniform() * 2000.0) as usize;
+            let mut noise: Vec<u8> = (0..n).map(|_| (rng.next_u64() & 0xff) as u8).collect();
+            noise.push(0);
+            let rx = bench.send_bytes(&noise);
+            assert!(commands(&rx).is_empty(), "garbage made a command: {rx:?}");
+        }
+        let rx = bench.state(&s);
+        let c = commands(&rx);
+        assert_eq!(c.len(), 1, "one command per estimate: {rx:?}");
+        s = m.step(&s, [f64::from(c[0].v), f64::from(c[0].omega)]);
+        bench.now += DT_US;
+        out.push(c[0]);
+    }
+    (s, out)
+}
+
+/// Through the node and over the wire, the commands are the linked-in
+/// controller's commands for the same (f32-rounded) estimates, to the
+/// f32 rounding of the command itself, and each answers its estimate.
+#[test]
+fn the_node_steers_as_the_linked_in_controller() {
+    let mut bench = Bench::new();
+    assert!(is_ack(
+        &bench.send(&HostMessage::Mode(Mode::Start)),
+        id::MODE
+    ));
+    let mut direct =
+        Box::new(Ctrl::new(config(), [identity_candidate()], line()).expect("controller"));
+    let m = plant();
+    let mut s = State::default();
+    for k in 0..80 {
+        let seq = bench.link.next_seq();
+        let rx = bench.state(&s);
+        let c = commands(&rx);
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].answers, seq);
+        let r: StepReport<f64> = direct.step(&as_f32(&s));
+        assert_eq!(c[0].v, r.command.v as f32, "sample {k}");
+        assert_eq!(c[0].omega, r.command.omega as f32, "sample {k}");
+        assert_eq!(c[0].flags & command_flags::STEP_MODE_MASK, 0, "optimal");
+        let tele = rx.iter().find_map(|r| match r.msg {
+            NodeMessage::Telemetry(t) => Some(t),
+            _ => None,
+        });
+        let t = tele.expect("telemetry follows the command");
+        assert_eq!((t.answers, t.models, t.solver_status), (seq, 1, 0));
+        s = m.step(&s, [f64::from(c[0].v), f64::from(c[0].omega)]);
+        bench.now += DT_US;
+    }
+    assert!(s.pose.x > 5.0, "it drove: {s:?}");
+    assert_eq!(bench.node.stats().steps, 80);
+}
+
+/// The watchdog: estimates stop while cruising; after three sample times
+/// the node ramps the command to zero at the stop rate, one command per
+/// sample, flagged; estimates that come back do not restart it, a start
+/// does.
+#[test]
+fn the_watchdog_ramps_down_when_estimates_stop() {
+    let mut bench = Bench::new();
+    bench.send(&HostMessage::Mode(Mode::Start));
+    let (s, cmds) = drive(&mut bench, State::default(), 60, None);
+    let cruise = cmds.last().expect("commands").v;
+    assert!(cruise > 0.8, "cruising: {cruise}");
+    // Estimates stop. Poll every 10 ms for 3 s.
+    let mut ramp = Vec::new();
+    let silent_from = bench.now - DT_US;
+    for _ in 0..300 {
+        bench.now += 10_000;
+        for r in bench.poll() {
+            if let NodeMessage::Command(c) = r.msg {
+                ramp.push((bench.now, c));
+            }
+        }
+    }
+    let (first_at, _) = ramp[0];
+    assert!(
+        first_at - silent_from > 3 * DT_US && first_at - silent_from <= 3 * DT_US + 20_000,
+        "the watchdog trips just after three samples: {} µs",
+        first_at - silent_from
+    );
+    let mut last = cruise;
+    for (k, (at, c)) in ramp.iter().enumerate() {
+        assert!(c.flags & command_flags::WATCHDOG != 0);
+        assert_eq!(c.flags & command_flags::STEP_MODE_MASK, 2, "stopping");
+        assert!(
+            (last - c.v).abs() <= (STOP_RATE[0] * DT) as f32 + 1e-6,
+            "ramp step {k}: {last} -> {}",
+            c.v
+        );
+        if k > 0 {
+            assert!(at - ramp[k - 1].0 >= DT_US, "one command per sample");
+        }
+        last = c.v;
+    }
+    assert_eq!(last, 0.0, "ramped to zero");
+    let first_zero = ramp
+        .iter()
+        .position(|(_, c)| c.v == 0.0 && c.omega == 0.0)
+        .expect("a zero command");
+    assert_eq!(first_zero, ramp.len() - 1, "no commands once stopped");
+    assert!(
+        ramp.len() as f32 <= cruise / (STOP_RATE[0] * DT) as f32 + 2.0,
+        "{}",
+        ramp.len()
+    );
+    assert_eq!(bench.node.stats().watchdog_trips, 1);
+    // Estimates come back: still stopped.
+    let c = commands(&bench.state(&s));
+    assert_eq!(c[0].v, 0.0);
+    assert!(c[0].flags & command_flags::WATCHDOG != 0);
+    // A start resumes where the robot is.
+    bench.send(&HostMessage::Mode(Mode::Start));
+    let (_, again) = drive(&mut bench, s, 20, None);
+    assert!(again.iter().all(|c| c.flags & command_flags::WATCHDOG == 0));
+    assert!(again.last().expect("commands").v > 0.5, "moving again");
+}
+
+/// Stop ramps down and restarts the path on the next start; hold ramps
+/// down and resumes.
+#[test]
+fn stop_restarts_the_path_and_hold_resumes() {
+    let mut bench = Bench::new();
+    bench.send(&HostMessage::Mode(Mode::Start));
+    let (s, _) = drive(&mut bench, State::default(), 50, None);
+    let progress = bench.node.controller().progress();
+    assert!(progress > 2.0);
+    bench.send(&HostMessage::Mode(Mode::Hold));
+    let (s, held) = drive(&mut bench, s, 20, None);
+    assert_eq!(held.last().expect("commands").v, 0.0, "held: stopped");
+    assert!(held
+        .iter()
+        .all(|c| (c.flags & command_flags::STEP_MODE_MASK) == 2));
+    bench.send(&HostMessage::Mode(Mode::Start));
+    drive(&mut bench, s, 1, None);
+    assert!(
+        bench.node.controller().progress() >= progress,
+        "hold resumes"
+    );
+    bench.send(&HostMessage::Mode(Mode::Stop));
+    drive(&mut bench, s, 20, None);
+    bench.send(&HostMessage::Mode(Mode::Start));
+    drive(&mut bench, State::default(), 1, None);
+    assert!(
+        bench.node.controller().progress() < 1.0,
+        "stop restarts the path"
+    );
+}
+
+/// A path upload with a wrong CRC, or cut off, changes nothing; a valid one
+/// replaces the path; a model upload is refused as unsupported.
+#[test]
+fn path_uploads_are_applied_whole_or_not_at_all() {
+    let mut bench = Bench::new();
+    let before = bench.node.controller().path().length();
+    let points: Vec<[f64; 2]> = (0..=100)
+        .map(|i| [i as f64, 0.1 * (i as f64 / 10.0).sin()])
+        .collect();
+    let mut data = vec![0u8; path_upload_len(points.len())];
+    encode_path(&points, &mut data).expect("fits");
+
+    let mut frames = bench.link.upload(UploadKind::Path, &data);
+    // Corrupt one byte of one chunk's payload and fix nothing else: the
+    // frame's CRC fails, the chunk is missing, the commit is refused.
+    let chunk = &mut frames[2];
+    chunk[5] ^= 0x10;
+    let mut last = Vec::new();
+    for f in &frames {
+        last = bench.send_bytes(f);
+    }
+    assert_eq!(nack(&last), Some(NackCode::BadChecksum), "{last:?}");
+    assert_eq!(bench.node.controller().path().length(), before);
+    assert!(bench.node.decoder_stats().crc + bench.node.decoder_stats().cobs >= 1);
+
+    // Cut off before the commit, then a new upload starts: the old one is dropped.
+    let frames = bench.link.upload(UploadKind::Path, &data);
+    for f in &frames[..3] {
+        bench.send_bytes(f);
+    }
+    assert_eq!(bench.node.controller().path().length(), before);
+
+    let frames = bench.link.upload(UploadKind::Path, &data);
+    for f in &frames {
+        last = bench.send_bytes(f);
+    }
+    assert!(is_ack(&last, id::UPLOAD_COMMIT), "{last:?}");
+    let expected = Path::<f64, 256>::new(
+        &points
+            .iter()
+            .map(|p| [f64::from(p[0] as f32), f64::from(p[1] as f32)])
+            .collect::<Vec<_>>(),
+    )
+    .expect("path")
+    .length();
+    assert_eq!(bench.node.controller().path().length(), expected);
+
+    // A path of one point is refused whole.
+    let mut one = vec![0u8; path_upload_len(1)];
+    encode_path(&[[1.0f64, 1.0]], &mut one).expect("fits");
+    for f in &bench.link.upload(UploadKind::Path, &one) {
+        last = bench.send_bytes(f);
+    }
+    assert_eq!(nack(&last), Some(NackCode::BadContent));
+    assert_eq!(bench.node.controller().path().length(), expected);
+
+    let begin = bench.link.upload(UploadKind::Model, &[1, 2, 3]).remove(0);
+    let rx = bench.send_bytes(&begin);
+    assert_eq!(nack(&rx), Some(NackCode::Unsupported));
+}
+
+fn valid_config() -> NodeConfig {
+    let c = config();
+    let w = c.smpc.weights;
+    NodeConfig {
+        speed_limits: [-0.4, 1.5],
+        turn_rate_limits: [-1.0, 1.0],
+        command_step: [0.15, 0.3],
+        stop_rate: [1.0, 2.0],
+        weights: [
+            w.contouring,
+            w.lag,
+            w.heading,
+            w.speed,
+            w.turn_rate,
+            w.accel[0],
+            w.accel[1],
+            w.jerk[0],
+            w.jerk[1],
+            w.terminal,
+        ]
+        .map(|v| v as f32),
+        stale_after: 4,
+        watchdog_samples: 5,
+        variant: Variant::Fixed,
+    }
+}
+
+/// A configuration out of range is refused and changes nothing; a valid
+/// one is applied whole.
+#[test]
+fn configurations_are_validated_and_applied_whole() {
+    let mut bench = Bench::new();
+    let before = *bench.node.controller().config();
+    for bad in [
+        NodeConfig {
+            speed_limits: [1.0, -1.0],
+            ..valid_config()
+        },
+        NodeConfig {
+            command_step: [0.0, 0.3],
+            ..valid_config()
+        },
+        NodeConfig {
+            stop_rate: [f32::NAN, 1.0],
+            ..valid_config()
+        },
+        NodeConfig {
+            stop_rate: [5.0, 1.0],
+            ..valid_config()
+        },
+        NodeConfig {
+            stale_after: 0,
+            ..valid_config()
+        },
+        NodeConfig {
+            watchdog_samples: 0,
+            ..valid_config()
+        },
+        NodeConfig {
+            weights: [-1.0; 10],
+            ..valid_config()
+        },
+    ] {
+        let rx = bench.send(&HostMessage::Config(bad));
+        assert_eq!(nack(&rx), Some(NackCode::BadConfig), "{bad:?}");
+        assert_eq!(*bench.node.controller().config(), before);
+    }
+    let rx = bench.send(&HostMessage::Config(valid_config()));
+    assert!(is_ack(&rx, id::CONFIG), "{rx:?}");
+    let after = bench.node.controller().config();
+    assert_eq!(after.command_limits[0].hi, f64::from(1.5f32));
+    assert_eq!(after.command_step, [f64::from(0.15f32), f64::from(0.3f32)]);
+    assert_eq!(after.stale_after, 4);
+    assert!(
+        !bench.node.controller().candidates()[0].adapt,
+        "variant Fixed"
+    );
+}
+
+/// Up to 2 000 bytes of line noise before every estimate: every estimate is
+/// still answered, the course is driven as without noise, and the noise is
+/// counted, never acted on.
+#[test]
+fn garbage_on_the_link_changes_nothing_but_the_counters() {
+    let mut clean = Bench::new();
+    clean.send(&HostMessage::Mode(Mode::Start));
+    let (_, a) = drive(&mut clean, State::default(), 60, None);
+    let mut noisy = Bench::new();
+    noisy.send(&HostMessage::Mode(Mode::Start));
+    let mut rng = Rng::new(5);
+    let (_, b) = drive(&mut noisy, State::default(), 60, Some(&mut rng));
+    assert_eq!(a, b);
+    let stats = noisy.node.decoder_stats();
+    assert!(stats.rejected() >= 50, "{stats:?}");
+    assert_eq!(stats.frames, 61);
+}
+
+/// One heartbeat per second, with the protocol version and the mode; the
+/// host's silence shows in its health bits.
+#[test]
+fn heartbeats_once_per_second() {
+    let mut bench = Bench::new();
+    let mut beats = Vec::new();
+    for _ in 0..350 {
+        for r in bench.poll() {
+            if let NodeMessage::Heartbeat(h) = r.msg {
+                beats.push(h);
+            }
+        }
+        bench.now += 10_000;
+        if bench.now == 1_500_000 {
+            bench.send(&HostMessage::Mode(Mode::Start));
+        }
+    }
+    assert_eq!(beats.len(), 4, "at 0, 1, 2 and 3 s: {beats:?}");
+    assert!(beats
+        .iter()
+        .all(|h| h.version == infeat::protocol::PROTOCOL_VERSION));
+    assert_eq!(beats[0].mode, Mode::Stop.code());
+    assert_eq!(beats[3].mode, Mode::Start.code());
+    assert!(beats[0].health & infeat::protocol::message::health::HOST_SILENT != 0);
+}
+
+/// Unknown ids and bad payloads are refused with their code and counted.
+#[test]
+fn unknown_and_malformed_messages_are_refused() {
+    let mut bench = Bench::new();
+    let mut out = [0u8; infeat::protocol::MAX_ENCODED];
+    let n = infeat::protocol::serial::encode_frame(0x7f, 1, &[1, 2, 3], &mut out).expect("fits");
+    let rx = bench.send_bytes(&out[..n]);
+    assert_eq!(nack(&rx), Some(NackCode::UnknownId));
+    let n = infeat::protocol::serial::encode_frame(id::MODE, 2, &[9], &mut out).expect("fits");
+    let rx = bench.send_bytes(&out[..n]);
+    assert_eq!(nack(&rx), Some(NackCode::BadPayload));
+    assert_eq!(bench.node.stats().unknown_ids, 1);
+    assert_eq!(bench.node.stats().bad_payloads, 1);
+    assert_eq!(bench.node.mode(), Mode::Stop);
+}
