@@ -14,11 +14,25 @@ pub const UART0: usize = 0x4000_4000;
 const DATA: usize = 0x00;
 const STATE: usize = 0x04;
 const CTRL: usize = 0x08;
+const INTCLEAR: usize = 0x0C;
 const BAUDDIV: usize = 0x10;
 const STATE_TX_FULL: u32 = 1 << 0;
 const STATE_RX_FULL: u32 = 1 << 1;
 const CTRL_TX_EN: u32 = 1 << 0;
 const CTRL_RX_EN: u32 = 1 << 1;
+const CTRL_RX_INT_EN: u32 = 1 << 3;
+const INT_RX: u32 = 1 << 1;
+
+/// The NVIC line of UART0's receive interrupt on the MPS2 boards.
+#[derive(Debug, Clone, Copy)]
+pub struct Uart0Rx;
+
+// SAFETY: IRQ 0 is UART0 RX on mps2-an385/an386 (QEMU's `mps2.c`).
+unsafe impl cortex_m::interrupt::InterruptNumber for Uart0Rx {
+    fn number(self) -> u16 {
+        0
+    }
+}
 
 /// A CMSDK APB UART at `base`.
 #[derive(Debug, Clone, Copy)]
@@ -30,10 +44,15 @@ impl Uart {
     /// Enables transmitter and receiver. (The baud divider only has to be
     /// at least 16 for QEMU; the socket carries bytes at any rate.)
     pub fn new(base: usize) -> Self {
-        let u = Uart { base };
+        let u = Self::at(base);
         u.write_reg(BAUDDIV, 16);
         u.write_reg(CTRL, CTRL_TX_EN | CTRL_RX_EN);
         u
+    }
+
+    /// The UART at `base` as it is configured.
+    pub const fn at(base: usize) -> Self {
+        Uart { base }
     }
 
     fn read_reg(&self, off: usize) -> u32 {
@@ -44,6 +63,19 @@ impl Uart {
     fn write_reg(&self, off: usize, v: u32) {
         // SAFETY: as above.
         unsafe { write_volatile((self.base + off) as *mut u32, v) }
+    }
+
+    /// Raises the receive interrupt for each byte, so that the core can
+    /// sleep (`wfi`) between frames instead of spinning: under `-icount`
+    /// spinning burns virtual time while QEMU feeds the UART byte by byte,
+    /// and a frame then seemed to take longer than the watchdog allows.
+    pub fn enable_rx_interrupt(&self) {
+        self.write_reg(CTRL, CTRL_TX_EN | CTRL_RX_EN | CTRL_RX_INT_EN);
+    }
+
+    /// Acknowledges the receive interrupt.
+    pub fn clear_rx_interrupt(&self) {
+        self.write_reg(INTCLEAR, INT_RX);
     }
 
     /// A received byte, if one is waiting.
@@ -66,7 +98,9 @@ impl Uart {
 
 /// SysTick wraps counted by its exception.
 static WRAPS: AtomicU32 = AtomicU32::new(0);
-const RELOAD: u32 = 0x00FF_FFFF;
+/// One SysTick exception per millisecond (25 000 ticks): it wakes the core
+/// for the watchdog and the heartbeat.
+const RELOAD: u32 = 25_000 - 1;
 /// The processor clock SysTick counts: 25 MHz on the MPS2 boards.
 pub const CPU_HZ: u64 = 25_000_000;
 
@@ -75,7 +109,7 @@ pub fn on_systick() {
     WRAPS.fetch_add(1, Ordering::Relaxed);
 }
 
-/// Starts SysTick on the processor clock, wrapping every 2^24 ticks.
+/// Starts SysTick on the processor clock, wrapping every millisecond.
 pub fn start_clock(mut syst: SYST) {
     syst.set_clock_source(SystClkSource::Core);
     syst.set_reload(RELOAD);

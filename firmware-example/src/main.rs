@@ -2,10 +2,11 @@
 //! protocol on UART0 (see `docs/PROTOCOL.md`), everything in statics, no
 //! heap and no allocator.
 //!
-//! The controller is MM over two candidates with the identity input-feature
-//! pair (the paper's BLR), one adapting online and one holding its prior:
-//! the model file's parser is not in the core yet, so no learned networks
-//! are baked in. It follows a straight line until the host uploads a path.
+//! The controller is [`infeat::node::preset`]'s: MM over two candidates
+//! with the identity input-feature pair (the paper's BLR), one adapting
+//! online and one holding its prior (the model file's parser is not in the
+//! core yet, so no learned networks are baked in). It follows a straight
+//! line until the host uploads a path.
 //!
 //! Semihosting prints, on QEMU's standard output, one calibration line at
 //! boot and a report line each time the node leaves [`Mode::Start`]:
@@ -26,63 +27,20 @@ use core::ptr::addr_of_mut;
 use cortex_m_rt::{entry, exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, hprintln};
 
-use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
-use infeat::controller::{CandidateModel, ControllerConfig, PaperController};
-use infeat::input_feature::{FeatureModel, IdentityFeature};
-use infeat::model_selection::SelectorConfig;
-use infeat::node::{NodeSettings, PaperNode};
+use infeat::controller::PaperController;
+use infeat::node::{preset, NodeSettings, PaperNode};
 use infeat::path::Path;
 use infeat::protocol::message::Mode;
-use infeat::smpc::SmpcConfig;
-use infeat::Interval;
-use nalgebra::{Matrix2, Vector2};
 
 type Node = PaperNode<f32, 2>;
 
 static mut NODE: MaybeUninit<Node> = MaybeUninit::uninit();
 
-/// The identity pair with an online model from a weak prior (`w ≈ (1, 0)`:
-/// acceleration = command), as the simulator starts its batch fits.
-fn candidate(adapt: bool) -> CandidateModel<f32> {
-    let prior = NigPrior {
-        mean: Vector2::new(1.0, 0.0),
-        covariance: Matrix2::identity() * 10.0,
-        a: 2.0,
-        b: 0.1,
-    };
-    let blr = || RecursiveBlr::new(prior, Forgetting::default());
-    let id = FeatureModel::Identity(IdentityFeature);
-    match (blr(), blr()) {
-        (Ok(v), Ok(w)) => CandidateModel {
-            features: [id.clone(), id],
-            online: [v, w],
-            adapt,
-        },
-        _ => fail("invalid prior"),
-    }
-}
-
-fn config() -> ControllerConfig<f32, 2> {
-    ControllerConfig {
-        smpc: SmpcConfig::default(),
-        command_limits: [
-            Interval { lo: -0.5, hi: 1.6 },
-            Interval { lo: -1.0, hi: 1.0 },
-        ],
-        selection: SelectorConfig::default(),
-        measurement_std: [0.01, 0.01, 0.002, 0.003, 0.003],
-        stop_rate: [1.0, 2.0],
-        command_step: [0.2, 0.4],
-        stale_after: 3,
-    }
-}
-
 fn fail(why: &str) -> ! {
     hprintln!("infeat-firmware: error {}", why);
     debug::exit(debug::EXIT_FAILURE);
-    loop {
-        cortex_m::asm::udf();
-    }
+    // Not reached under QEMU; on a board without a debugger, trap.
+    cortex_m::asm::udf()
 }
 
 #[entry]
@@ -95,14 +53,18 @@ fn main() -> ! {
     calibrate();
 
     let uart = board::Uart::new(board::UART0);
+    uart.enable_rx_interrupt();
+    // SAFETY: the handler (DefaultHandler) only acknowledges the interrupt.
+    unsafe { cortex_m::peripheral::NVIC::unmask(board::Uart0Rx) };
     let path = match Path::new(&[[0.0f32, 0.0], [100.0, 0.0]]) {
         Ok(p) => p,
         Err(_) => fail("default path"),
     };
-    let ctrl = match PaperController::<f32, 2>::new(config(), [candidate(true), candidate(false)], path)
-    {
-        Ok(c) => c,
-        Err(_) => fail("controller configuration"),
+    let Ok(candidates) = preset::candidates::<f32>() else {
+        fail("candidate priors")
+    };
+    let Ok(ctrl) = PaperController::<f32, 2>::new(preset::config(), candidates, path) else {
+        fail("controller configuration")
     };
     // SAFETY: the only access to NODE; it lives for the program.
     let node: &'static mut Node =
@@ -126,6 +88,8 @@ fn main() -> ! {
             );
         }
         was_running = running;
+        // Sleep until a byte or the next millisecond tick.
+        cortex_m::asm::wfi();
     }
 }
 
@@ -152,6 +116,11 @@ fn SysTick() {
 }
 
 #[exception]
+unsafe fn DefaultHandler(_irqn: i16) {
+    board::Uart::at(board::UART0).clear_rx_interrupt();
+}
+
+#[exception]
 unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
     fail("hard fault")
 }
@@ -160,7 +129,6 @@ unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
 fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
     hprintln!("infeat-firmware: panic {}", info);
     debug::exit(debug::EXIT_FAILURE);
-    loop {
-        cortex_m::asm::udf();
-    }
+    // Not reached under QEMU; on a board without a debugger, trap.
+    cortex_m::asm::udf()
 }

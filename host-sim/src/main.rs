@@ -84,6 +84,38 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Hardware in the loop: drive the test course with a node over the
+    /// serial protocol in lockstep (the firmware in QEMU, or any node behind
+    /// TCP) and write DIR/summary.json with the firmware's instruction,
+    /// stack, flash and RAM figures.
+    Hil {
+        /// `qemu` (builds and runs firmware-example/) or `tcp:ADDR`.
+        #[arg(long, default_value = "qemu")]
+        target: infeat_sim::hil::Target,
+        /// The link: `serial` (UART0) or `can` (SLCAN on UART1; not built yet).
+        #[arg(long, value_enum, default_value_t = LinkKind::Serial)]
+        link: LinkKind,
+        /// Output directory.
+        #[arg(long, default_value = "out/hil")]
+        out: PathBuf,
+        /// Step limit (10 Hz).
+        #[arg(long, default_value_t = 3000)]
+        max_steps: usize,
+        /// Plant seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Run the device-side node on the host behind TCP, speaking exactly the
+    /// firmware's serial protocol.
+    Node {
+        /// Address to listen on, e.g. 127.0.0.1:7000.
+        #[arg(long)]
+        listen: String,
+        /// A model file to start with (not supported yet: the node runs the
+        /// firmware's preset models).
+        #[arg(long)]
+        models: Option<PathBuf>,
+    },
     /// Run a benchmark and write its figures to `DIR/bench.json`.
     Bench {
         /// Which benchmark to run.
@@ -100,6 +132,12 @@ enum BenchKind {
     Qp,
     /// The whole controller per sample, closed loop, MM with two models.
     Controller,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum LinkKind {
+    Serial,
+    Can,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -198,6 +236,35 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             generate_job(name, samples, seed, &out)?;
             Ok(())
+        }
+        Command::Hil {
+            target,
+            link,
+            out,
+            max_steps,
+            seed,
+        } => {
+            let mut cfg = infeat_sim::hil::HilConfig::new(target, out.clone());
+            cfg.link = match link {
+                LinkKind::Serial => infeat_sim::hil::Link::Serial,
+                LinkKind::Can => infeat_sim::hil::Link::Can,
+            };
+            cfg.max_steps = max_steps;
+            cfg.seed = seed;
+            let s = infeat_sim::hil::run_hil(&cfg)?;
+            println!("{}", serde_json::to_string_pretty(&s)?);
+            eprintln!("hil: wrote {}", out.join("summary.json").display());
+            Ok(())
+        }
+        Command::Node { listen, models } => {
+            if let Some(m) = models {
+                anyhow::bail!(
+                    "--models {}: the node cannot load a model file yet (its parser is not in the core); \
+                     run without --models for the preset models",
+                    m.display()
+                );
+            }
+            infeat_sim::node_server::serve(&listen, None)
         }
         Command::Bench { which, out } => match which {
             BenchKind::Qp => infeat_sim::bench::qp::run(&out),

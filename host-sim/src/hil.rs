@@ -1,0 +1,618 @@
+//! Hardware in the loop: the simulator's plant driven by a node over the
+//! serial protocol, in lockstep (the plant waits for each command, so the
+//! result does not depend on the host's speed).
+//!
+//! The pipeline of [`run_hil`]:
+//!
+//! 1. **build**: `cargo build --release` in `firmware-example/` (a no-op
+//!    when the firmware is fresh);
+//! 2. **launch**: QEMU `mps2-an386` with UART0 on a TCP socket and
+//!    semihosting on its standard output;
+//! 3. **drive**: upload the course, start, then one state estimate per
+//!    sample and the plant stepped with the command that answers it;
+//! 4. **finish**: stop, read the firmware's report (stack peak) and the
+//!    ELF's flash and RAM sizes;
+//! 5. **reference**: the same course through the same node code, in-process
+//!    in `f32`, for the agreement check;
+//! 6. **write**: `summary.json` with the demo's run summary and the
+//!    firmware's figures.
+//!
+//! `--target tcp:ADDR` skips 1, 2 and the firmware figures: any node that
+//! speaks the serial protocol (e.g. `infeat-sim node`) is driven alike.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::path::{Path as FsPath, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use infeat::controller::{Command as Cmd, MeasurementStatus, StepMode, StepReport};
+use infeat::node::{preset, NodeSettings, PaperNode};
+use infeat::path::Path;
+use infeat::protocol::message::{
+    command_flags, CommandMsg, HostMessage, Mode, NodeMessage, StateEstimate, Telemetry, UploadKind,
+};
+use infeat::protocol::{encode_path, path_upload_len};
+use infeat::qp::QpStatus;
+use infeat::smpc::SmpcInfo;
+use infeat::{Pose, State, Twist};
+use serde::Serialize;
+
+use crate::bench::percentile;
+use crate::closed_loop::{test_course, StepRecord, COURSE_POINTS};
+use crate::link::HostLink;
+use crate::plant::{MeasurementNoise, Plant, Terrain};
+use crate::report::{analyse, RunSummary};
+
+/// Where the node runs.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Target {
+    /// The firmware example in QEMU.
+    Qemu,
+    /// Any node behind TCP at this address.
+    Tcp(String),
+}
+
+impl std::str::FromStr for Target {
+    type Err = anyhow::Error;
+    fn from_str(s: &str) -> anyhow::Result<Self> {
+        match s {
+            "qemu" => Ok(Target::Qemu),
+            _ => match s.strip_prefix("tcp:") {
+                Some(addr) if !addr.is_empty() => Ok(Target::Tcp(addr.to_owned())),
+                _ => bail!("target must be `qemu` or `tcp:ADDR`, not {s:?}"),
+            },
+        }
+    }
+}
+
+/// Which link carries the protocol.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Link {
+    /// The serial protocol (COBS frames) on UART0.
+    Serial,
+    /// CAN frames as SLCAN on UART1.
+    Can,
+}
+
+/// A hardware-in-the-loop run.
+#[derive(Debug, Clone)]
+pub struct HilConfig {
+    /// Where the node runs.
+    pub target: Target,
+    /// Which link.
+    pub link: Link,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Step limit (10 Hz).
+    pub max_steps: usize,
+    /// Plant seed.
+    pub seed: u64,
+    /// `firmware-example/`.
+    pub firmware_dir: PathBuf,
+}
+
+impl HilConfig {
+    /// Defaults for `target`: the serial link, the test course, 3 000 steps.
+    pub fn new(target: Target, out: PathBuf) -> Self {
+        HilConfig {
+            target,
+            link: Link::Serial,
+            out,
+            max_steps: 3000,
+            seed: 1,
+            firmware_dir: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example"),
+        }
+    }
+}
+
+/// The firmware's figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct FirmwareFigures {
+    /// Instructions per control step (from the node's step time at one
+    /// instruction per nanosecond, checked against the calibration loop).
+    pub instructions_per_step_p50: f64,
+    /// 99th percentile of the same.
+    pub instructions_per_step_p99: f64,
+    /// Largest.
+    pub instructions_per_step_max: f64,
+    /// Stack high-water mark.
+    pub stack_peak_bytes: u64,
+    /// Code and read-only data (`.vector_table`, `.text`, `.rodata`, `.data`'s image).
+    pub flash_bytes: u64,
+    /// Statics (`.data`, `.bss`, `.uninit`).
+    pub ram_bytes: u64,
+    /// Instructions per nanosecond of virtual time the calibration loop
+    /// measured (1 under `-icount shift=0`).
+    pub calibration_instructions_per_ns: f64,
+}
+
+/// `summary.json` of a HIL run.
+#[derive(Debug, Clone, Serialize)]
+pub struct HilSummary {
+    /// `"qemu"` or `"tcp:ADDR"`.
+    pub target: String,
+    /// `"serial"` or `"can"`.
+    pub link: String,
+    /// The run, scored as the demo scores its runs.
+    pub run: RunSummary,
+    /// The same course through the same node code in-process in `f32`.
+    pub in_process: RunSummary,
+    /// `run.lateral_rms_m / in_process.lateral_rms_m`.
+    pub lateral_rms_ratio: f64,
+    /// The firmware's figures (QEMU only).
+    #[serde(flatten)]
+    pub firmware: Option<FirmwareFigures>,
+}
+
+/// A byte link to a node.
+trait Transport {
+    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()>;
+    /// Bytes the node sent, waiting up to `timeout` for at least one.
+    fn recv(&mut self, timeout: Duration) -> anyhow::Result<Vec<u8>>;
+    /// Lets `dt` of the node's time pass (in-process only).
+    fn advance(&mut self, _dt_us: u64) {}
+}
+
+struct TcpTransport(TcpStream);
+
+impl Transport for TcpTransport {
+    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        self.0.write_all(bytes).context("writing to the node")
+    }
+
+    fn recv(&mut self, timeout: Duration) -> anyhow::Result<Vec<u8>> {
+        self.0.set_read_timeout(Some(timeout))?;
+        let mut buf = [0u8; 4096];
+        match self.0.read(&mut buf) {
+            Ok(0) => bail!("the node closed the link"),
+            Ok(n) => Ok(buf[..n].to_vec()),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                Ok(Vec::new())
+            }
+            Err(e) => Err(e).context("reading from the node"),
+        }
+    }
+}
+
+type HostNode = PaperNode<f32, 2>;
+
+/// The preset node in-process, on a virtual clock.
+struct InProcess {
+    node: Box<HostNode>,
+    now_us: u64,
+    pending: Vec<u8>,
+}
+
+impl InProcess {
+    fn new() -> anyhow::Result<Self> {
+        Ok(InProcess {
+            node: preset_node()?,
+            now_us: 0,
+            pending: Vec::new(),
+        })
+    }
+}
+
+/// The node the firmware runs, built on the host.
+pub fn preset_node() -> anyhow::Result<Box<HostNode>> {
+    let path = Path::new(&[[0.0f32, 0.0], [100.0, 0.0]]).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let candidates = preset::candidates::<f32>().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let ctrl =
+        infeat::controller::PaperController::<f32, 2>::new(preset::config(), candidates, path)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(Box::new(HostNode::new(ctrl, NodeSettings::default())))
+}
+
+impl Transport for InProcess {
+    fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        let now = self.now_us;
+        let out = &mut self.pending;
+        self.node
+            .receive(bytes, &mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
+        Ok(())
+    }
+
+    fn recv(&mut self, _timeout: Duration) -> anyhow::Result<Vec<u8>> {
+        Ok(std::mem::take(&mut self.pending))
+    }
+
+    fn advance(&mut self, dt_us: u64) {
+        self.now_us += dt_us;
+        let now = self.now_us;
+        let out = &mut self.pending;
+        self.node
+            .poll(&mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
+    }
+}
+
+/// What one lockstep course produced.
+struct Driven {
+    records: Vec<StepRecord>,
+}
+
+const LINK_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// Sends `msg` and waits for its ack (or fails on a nack).
+fn request(t: &mut dyn Transport, link: &mut HostLink, frame: &[u8]) -> anyhow::Result<()> {
+    t.send(frame)?;
+    let deadline = Instant::now() + LINK_TIMEOUT;
+    while Instant::now() < deadline {
+        for r in link.receive(&t.recv(Duration::from_millis(200))?) {
+            match r.msg {
+                NodeMessage::Ack(_) => return Ok(()),
+                NodeMessage::Nack(n) => bail!("the node refused a request: {:?}", n.code),
+                _ => {}
+            }
+        }
+    }
+    bail!("no answer from the node within {LINK_TIMEOUT:?}")
+}
+
+/// Stage 3: upload the course, start, drive in lockstep.
+fn drive(
+    t: &mut dyn Transport,
+    course: &[[f64; 2]],
+    max_steps: usize,
+    seed: u64,
+) -> anyhow::Result<Driven> {
+    let mut link = HostLink::new();
+    let mut data = vec![0u8; path_upload_len(course.len())];
+    encode_path(course, &mut data).map_err(|e| anyhow::anyhow!("course: {e}"))?;
+    for frame in link.upload(UploadKind::Path, &data) {
+        request(t, &mut link, &frame).context("uploading the course")?;
+    }
+    let start = link.frame(&HostMessage::Mode(Mode::Start));
+    request(t, &mut link, &start).context("starting the node")?;
+
+    let heading = (course[1][1] - course[0][1]).atan2(course[1][0] - course[0][0]);
+    let initial = State {
+        pose: Pose {
+            x: course[0][0],
+            y: course[0][1],
+            theta: heading,
+        },
+        twist: Twist::default(),
+    };
+    let dt = 0.1;
+    let mut plant = Plant::checked(Terrain::test(), initial, MeasurementNoise::default(), seed)?;
+    let mut records = Vec::new();
+    for k in 0..max_steps {
+        let truth = plant.state();
+        let m = plant.measure();
+        let seq = link.next_seq();
+        let frame = link.frame(&HostMessage::State(StateEstimate {
+            stamp_us: (k as u64) * 100_000,
+            pose: [m.pose.x as f32, m.pose.y as f32, m.pose.theta as f32],
+            twist: [m.twist.v as f32, m.twist.omega as f32],
+            std: None,
+        }));
+        t.send(&frame)?;
+        let (cmd, tele) = answer(t, &mut link, seq)?;
+        // Lockstep: a command that does not come is an error, not a skip.
+        let Some(cmd) = cmd else {
+            bail!("no command for state {seq} within {LINK_TIMEOUT:?} (step {k})");
+        };
+        let report = report_of(&cmd, tele.as_ref());
+        let finished = report.mode == StepMode::Finished;
+        records.push(StepRecord {
+            t: k as f64 * dt,
+            state: truth,
+            measured: m,
+            report,
+            step_us: tele.map_or(f64::NAN, |t| f64::from(t.step_us)),
+            learned_us: f64::NAN,
+            predicted_v: None,
+            predicted_omega: None,
+            posterior: tele.map_or(Vec::new(), |t| {
+                t.probabilities[..usize::from(t.models).min(4)]
+                    .iter()
+                    .map(|&p| f64::from(p))
+                    .collect()
+            }),
+            online: tele.map_or([[f64::NAN; 3]; 2], |t| {
+                [0, 1].map(|c| {
+                    [
+                        f64::from(t.weights[c][0]),
+                        f64::from(t.weights[c][1]),
+                        f64::from(t.noise_variance[c]),
+                    ]
+                })
+            }),
+        });
+        if finished {
+            break;
+        }
+        plant.step(
+            Twist {
+                v: f64::from(cmd.v),
+                omega: f64::from(cmd.omega),
+            },
+            dt,
+        );
+        t.advance(100_000);
+    }
+    let stop = link.frame(&HostMessage::Mode(Mode::Stop));
+    request(t, &mut link, &stop).context("stopping the node")?;
+    Ok(Driven { records })
+}
+
+/// Reads until the command and the telemetry answering `seq` are in.
+fn answer(
+    t: &mut dyn Transport,
+    link: &mut HostLink,
+    seq: u16,
+) -> anyhow::Result<(Option<CommandMsg>, Option<Telemetry>)> {
+    let deadline = Instant::now() + LINK_TIMEOUT;
+    let (mut cmd, mut tele) = (None, None);
+    while Instant::now() < deadline {
+        for r in link.receive(&t.recv(Duration::from_millis(500))?) {
+            match r.msg {
+                NodeMessage::Command(c) if c.answers == seq => cmd = Some(c),
+                NodeMessage::Telemetry(x) if x.answers == seq => tele = Some(x),
+                _ => {}
+            }
+        }
+        if cmd.is_some() && tele.is_some() {
+            break;
+        }
+    }
+    Ok((cmd, tele))
+}
+
+/// The step report the demo's scoring reads, from what the wire carries.
+fn report_of(c: &CommandMsg, t: Option<&Telemetry>) -> StepReport<f64> {
+    let mode = match c.flags & command_flags::STEP_MODE_MASK {
+        0 => StepMode::Optimal,
+        1 => StepMode::Fallback(1),
+        2 => StepMode::Stopping,
+        _ => StepMode::Finished,
+    };
+    let smpc = t.filter(|t| t.solver_status != 255).map(|t| SmpcInfo {
+        qp_status: match t.solver_status {
+            0 => QpStatus::Optimal,
+            1 => QpStatus::IterationLimit,
+            2 => QpStatus::Infeasible,
+            _ => QpStatus::NumericalFailure,
+        },
+        qp_iterations: u32::from(t.qp_iterations),
+        passes: 0,
+        accepted: 0,
+        merit_initial: f64::NAN,
+        merit_final: f64::NAN,
+        max_violation: f64::NAN,
+    });
+    StepReport {
+        command: Cmd {
+            v: f64::from(c.v),
+            omega: f64::from(c.omega),
+        },
+        mode,
+        measurement: if c.flags & command_flags::MEASUREMENT_USED != 0 {
+            MeasurementStatus::Valid
+        } else {
+            MeasurementStatus::NotFinite
+        },
+        active: t.map_or(0, |t| usize::from(t.active)),
+        switched: None,
+        smpc,
+        smpc_error: None,
+        features: [0.0; 2],
+        inversion_residual: [0.0; 2],
+        progress: t.map_or(f64::NAN, |t| f64::from(t.progress)),
+        lateral_error: t.map_or(f64::NAN, |t| f64::from(t.lateral_error)),
+        log_likelihood: f64::NAN,
+    }
+}
+
+/// Stage 1.
+fn build_firmware(dir: &FsPath) -> anyhow::Result<PathBuf> {
+    eprintln!("hil: building the firmware in {}", dir.display());
+    let status = Command::new("cargo")
+        .args(["build", "--release", "--quiet"])
+        .current_dir(dir)
+        // The host workspace's settings must not leak into the firmware's.
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_TARGET_DIR")
+        .status()
+        .context("running cargo for the firmware")?;
+    if !status.success() {
+        bail!("the firmware did not build ({status})");
+    }
+    let elf = dir.join("target/thumbv7em-none-eabihf/release/infeat-firmware");
+    if !elf.exists() {
+        bail!("the firmware build left no {}", elf.display());
+    }
+    Ok(elf)
+}
+
+/// A QEMU process that is killed when dropped.
+struct Qemu {
+    child: Child,
+    lines: mpsc::Receiver<String>,
+}
+
+impl Drop for Qemu {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Qemu {
+    /// The next line of semihosting output that starts with `prefix`.
+    fn line(&self, prefix: &str, timeout: Duration) -> anyhow::Result<String> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(l) if l.starts_with(prefix) => return Ok(l),
+                Ok(l) if l.contains("infeat-firmware: error") || l.contains("panic") => {
+                    bail!("the firmware failed: {l}")
+                }
+                Ok(_) => {}
+                Err(_) => bail!("no {prefix:?} line from the firmware within {timeout:?}"),
+            }
+        }
+    }
+}
+
+/// Stage 2: QEMU with UART0 on a local TCP port, and a connection to it.
+fn launch_qemu(elf: &FsPath) -> anyhow::Result<(Qemu, TcpStream)> {
+    let port = {
+        let l = TcpListener::bind("127.0.0.1:0").context("finding a free port")?;
+        l.local_addr()?.port()
+    };
+    let mut child = Command::new("qemu-system-arm")
+        .args([
+            "-machine",
+            "mps2-an386",
+            "-nographic",
+            "-monitor",
+            "none",
+            "-semihosting-config",
+            "enable=on,target=native",
+            "-icount",
+            "shift=0",
+            "-chardev",
+            &format!("socket,id=uart0,host=127.0.0.1,port={port},server=on,wait=off"),
+            "-serial",
+            "chardev:uart0",
+            "-serial",
+            "null",
+            "-kernel",
+        ])
+        .arg(elf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .context("starting qemu-system-arm (apt-get install qemu-system-arm)")?;
+    let stdout = child.stdout.take().context("QEMU's standard output")?;
+    let (tx, lines) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let qemu = Qemu { child, lines };
+    let addr: SocketAddr = ([127, 0, 0, 1], port).into();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let stream = loop {
+        match TcpStream::connect(addr) {
+            Ok(s) => break s,
+            Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
+            Err(e) => return Err(e).context("connecting to QEMU's UART0"),
+        }
+    };
+    stream.set_nodelay(true)?;
+    Ok((qemu, stream))
+}
+
+fn field(line: &str, key: &str) -> anyhow::Result<u64> {
+    line.split_whitespace()
+        .find_map(|kv| kv.strip_prefix(key).and_then(|v| v.strip_prefix('=')))
+        .with_context(|| format!("no {key} in {line:?}"))?
+        .parse()
+        .with_context(|| format!("{key} in {line:?}"))
+}
+
+/// Flash and RAM bytes of the firmware's ELF, by section.
+fn elf_sizes(elf: &FsPath) -> anyhow::Result<(u64, u64)> {
+    use object::{Object, ObjectSection};
+    let data = std::fs::read(elf).with_context(|| format!("reading {}", elf.display()))?;
+    let file = object::File::parse(&*data).context("parsing the firmware ELF")?;
+    let size = |name: &str| file.section_by_name(name).map_or(0, |s| s.size());
+    let data_len = size(".data");
+    let flash = size(".vector_table") + size(".text") + size(".rodata") + data_len;
+    let ram = data_len + size(".bss") + size(".uninit");
+    Ok((flash, ram))
+}
+
+/// Runs the pipeline in the module docs and writes `summary.json`.
+pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
+    if cfg.link == Link::Can {
+        bail!("the CAN link (SLCAN on UART1, docs/infeat.dbc) is not built yet; use --link serial");
+    }
+    std::fs::create_dir_all(&cfg.out).with_context(|| format!("creating {}", cfg.out.display()))?;
+    let course = test_course();
+    let smpc = preset::config::<f64, 2>().smpc;
+
+    let (driven, firmware) = match &cfg.target {
+        Target::Qemu => {
+            let elf = build_firmware(&cfg.firmware_dir)?;
+            let (qemu, stream) = launch_qemu(&elf)?;
+            let cal = qemu.line("infeat-firmware: calibration", Duration::from_secs(30))?;
+            let instructions = field(&cal, "instructions")? as f64;
+            let ns = field(&cal, "ticks")? as f64 * 1e9 / field(&cal, "cpu_hz")? as f64;
+            eprintln!("hil: firmware up ({cal}); driving the course over the serial link");
+            let mut t = TcpTransport(stream);
+            let t0 = Instant::now();
+            let driven = drive(&mut t, &course, cfg.max_steps, cfg.seed)?;
+            eprintln!(
+                "hil: {} steps in {:.1} s of host time",
+                driven.records.len(),
+                t0.elapsed().as_secs_f64()
+            );
+            let report = qemu.line("infeat-firmware: report", Duration::from_secs(30))?;
+            let (flash, ram) = elf_sizes(&elf)?;
+            let per_ns = instructions / ns;
+            let mut instr: Vec<f64> = driven
+                .records
+                .iter()
+                .filter(|r| r.report.mode == StepMode::Optimal)
+                .map(|r| r.step_us * 1000.0 * per_ns)
+                .collect();
+            let fw = FirmwareFigures {
+                instructions_per_step_p50: percentile(&mut instr, 0.50),
+                instructions_per_step_p99: percentile(&mut instr, 0.99),
+                instructions_per_step_max: percentile(&mut instr, 1.0),
+                stack_peak_bytes: field(&report, "stack_peak_bytes")?,
+                flash_bytes: flash,
+                ram_bytes: ram,
+                calibration_instructions_per_ns: per_ns,
+            };
+            (driven, Some(fw))
+        }
+        Target::Tcp(addr) => {
+            let stream =
+                TcpStream::connect(addr).with_context(|| format!("connecting to {addr}"))?;
+            stream.set_nodelay(true)?;
+            let mut t = TcpTransport(stream);
+            (drive(&mut t, &course, cfg.max_steps, cfg.seed)?, None)
+        }
+    };
+    eprintln!("hil: the same course in-process (f32) for the agreement check");
+    let mut local = InProcess::new()?;
+    let reference = drive(&mut local, &course, cfg.max_steps, cfg.seed)?;
+
+    let run = analyse("MM", &driven.records, &course, &smpc)?.summary;
+    let in_process = analyse("MM", &reference.records, &course, &smpc)?.summary;
+    let summary = HilSummary {
+        target: match &cfg.target {
+            Target::Qemu => "qemu".into(),
+            Target::Tcp(a) => format!("tcp:{a}"),
+        },
+        link: "serial".into(),
+        lateral_rms_ratio: run.lateral_rms_m / in_process.lateral_rms_m,
+        run,
+        in_process,
+        firmware,
+    };
+    let path = cfg.out.join("summary.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(summary)
+}
+
+/// The course the HIL drives has at most this many waypoints.
+pub const MAX_COURSE_POINTS: usize = COURSE_POINTS;

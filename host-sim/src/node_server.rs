@@ -1,0 +1,60 @@
+//! `infeat-sim node --listen ADDR`: the node behind TCP, speaking exactly
+//! the firmware's serial protocol, on the host's clock. One connection at a
+//! time; each connection gets a fresh node, as a rebooted board would.
+
+use std::io::{ErrorKind, Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+
+use crate::hil::preset_node;
+
+/// Serves connections on `addr` until an error; `max_connections` ends it
+/// after that many (for tests; `None`: forever).
+pub fn serve(addr: &str, max_connections: Option<usize>) -> anyhow::Result<()> {
+    let listener = TcpListener::bind(addr).with_context(|| format!("listening on {addr}"))?;
+    eprintln!("node: listening on {}", listener.local_addr()?);
+    serve_on(listener, max_connections)
+}
+
+/// [`serve`] on a bound listener.
+pub fn serve_on(listener: TcpListener, max_connections: Option<usize>) -> anyhow::Result<()> {
+    for (served, stream) in listener.incoming().enumerate() {
+        let stream = stream.context("accepting a connection")?;
+        let peer = stream.peer_addr().ok();
+        eprintln!("node: connection from {peer:?}");
+        if let Err(e) = session(stream) {
+            eprintln!("node: connection from {peer:?} ended: {e:#}");
+        }
+        if max_connections.is_some_and(|m| served + 1 >= m) {
+            break;
+        }
+    }
+    Ok(())
+}
+
+fn session(mut stream: TcpStream) -> anyhow::Result<()> {
+    stream.set_nodelay(true)?;
+    stream.set_read_timeout(Some(Duration::from_millis(1)))?;
+    let mut node = preset_node()?;
+    let boot = Instant::now();
+    let mut clock = move || u64::try_from(boot.elapsed().as_micros()).unwrap_or(u64::MAX);
+    let mut buf = [0u8; 4096];
+    let mut out = Vec::new();
+    loop {
+        match stream.read(&mut buf) {
+            Ok(0) => return Ok(()),
+            Ok(n) => node.receive(&buf[..n], &mut clock, &mut |b: &[u8]| {
+                out.extend_from_slice(b)
+            }),
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
+            Err(e) => return Err(e).context("reading"),
+        }
+        node.poll(&mut clock, &mut |b: &[u8]| out.extend_from_slice(b));
+        if !out.is_empty() {
+            stream.write_all(&out).context("writing")?;
+            out.clear();
+        }
+    }
+}
