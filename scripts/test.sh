@@ -24,6 +24,7 @@ else
 fi
 need_apt=()
 command -v cmake >/dev/null 2>&1 || need_apt+=(cmake)
+command -v qemu-system-arm >/dev/null 2>&1 || need_apt+=(qemu-system-arm)
 if [ ${#need_apt[@]} -gt 0 ]; then
     if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
         apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_apt[@]}" >/dev/null \
@@ -33,6 +34,7 @@ if [ ${#need_apt[@]} -gt 0 ]; then
     fi
 fi
 command -v cmake >/dev/null 2>&1 || missing "cmake not found (the OSQP peer in the QP tests needs it)"
+command -v qemu-system-arm >/dev/null 2>&1 || missing "qemu-system-arm not found (the HIL test runs the firmware in it)"
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
@@ -40,7 +42,14 @@ cargo fmt --all -- --check
 step "cargo clippy (warnings denied)"
 cargo clippy --workspace --all-targets -- -D warnings
 
-step "host tests"
+step "firmware: fmt, clippy (warnings denied), release build"
+if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
+    (cd firmware-example && cargo fmt -- --check && cargo clippy --release -- -D warnings && cargo build --release)
+else
+    missing "target thumbv7em-none-eabihf is not installed: cannot build the firmware"
+fi
+
+step "host tests (with a short HIL course in QEMU and over TCP)"
 cargo test --workspace
 
 step "docs build without broken links"

@@ -1,0 +1,105 @@
+//! Hardware in the loop, short: the test course's first 15 s driven in
+//! lockstep by a node over the serial protocol — behind TCP on the host,
+//! and the firmware in QEMU — and checked against the same node in-process.
+//!
+//! The QEMU run needs `qemu-system-arm` and the `thumbv7em-none-eabihf`
+//! target: with `CI=true` their absence fails the test; elsewhere it is
+//! skipped with the reason printed.
+
+use std::net::TcpListener;
+use std::process::Command;
+
+use infeat_sim::hil::{run_hil, HilConfig, HilSummary, Target};
+
+const STEPS: usize = 150;
+
+fn out_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("infeat-hil-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// The run agrees with the in-process run of the same node code: the
+/// issue's bound is 5 % on lateral RMS; the same f32 code on the same
+/// inputs gives the same commands, so the runs are expected to be equal.
+fn assert_agrees(s: &HilSummary) {
+    assert!(s.run.time_s >= 14.0, "drove {} s", s.run.time_s);
+    assert!(s.run.lateral_rms_m.is_finite() && s.run.lateral_rms_m > 0.0);
+    assert!(
+        (s.lateral_rms_ratio - 1.0).abs() <= 0.05,
+        "lateral RMS {} against {} in-process",
+        s.run.lateral_rms_m,
+        s.in_process.lateral_rms_m
+    );
+    assert_eq!(s.run.constraint_violations, 0);
+    assert!(s.run.max_command_step_v <= 0.2 + 1e-6);
+}
+
+#[test]
+fn a_node_behind_tcp_drives_the_course_as_in_process() {
+    let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = listener.local_addr().expect("address");
+    let server = std::thread::spawn(move || infeat_sim::node_server::serve_on(listener, Some(1)));
+    let out = out_dir("tcp");
+    let mut cfg = HilConfig::new(Target::Tcp(addr.to_string()), out.clone());
+    cfg.max_steps = STEPS;
+    let s = run_hil(&cfg).expect("HIL over TCP");
+    assert_agrees(&s);
+    assert!(s.firmware.is_none());
+    assert!(out.join("summary.json").exists());
+    server.join().expect("server thread").expect("server");
+}
+
+fn qemu_missing() -> Option<String> {
+    let qemu = Command::new("qemu-system-arm").arg("--version").output();
+    if !qemu.is_ok_and(|o| o.status.success()) {
+        return Some("qemu-system-arm not found (apt-get install qemu-system-arm)".into());
+    }
+    let targets = Command::new("rustup")
+        .args(["target", "list", "--installed"])
+        .output();
+    match targets {
+        Ok(o) if String::from_utf8_lossy(&o.stdout).contains("thumbv7em-none-eabihf") => None,
+        _ => Some("the thumbv7em-none-eabihf target is not installed".into()),
+    }
+}
+
+#[test]
+fn the_firmware_in_qemu_drives_the_course_as_in_process() {
+    if let Some(why) = qemu_missing() {
+        if std::env::var("CI").is_ok_and(|v| v == "true") {
+            panic!("{why} (required in CI)");
+        }
+        eprintln!("skipped: {why}");
+        return;
+    }
+    let out = out_dir("qemu");
+    let mut cfg = HilConfig::new(Target::Qemu, out.clone());
+    cfg.max_steps = STEPS;
+    let s = run_hil(&cfg).expect("HIL in QEMU");
+    assert_agrees(&s);
+    let fw = s.firmware.expect("firmware figures");
+    // Under -icount shift=0 the calibration loop runs one instruction per
+    // nanosecond; anything else means the clock or the counting is off.
+    assert!(
+        (fw.calibration_instructions_per_ns - 1.0).abs() < 1e-3,
+        "{fw:?}"
+    );
+    assert!(
+        fw.instructions_per_step_p50 > 1e5
+            && fw.instructions_per_step_p50 <= fw.instructions_per_step_max
+    );
+    assert!(
+        fw.stack_peak_bytes > 0 && fw.flash_bytes > 0 && fw.ram_bytes > 0,
+        "{fw:?}"
+    );
+    eprintln!(
+        "hil qemu: instructions p50 {:.0} p99 {:.0} max {:.0}, stack {} B, flash {} B, RAM {} B",
+        fw.instructions_per_step_p50,
+        fw.instructions_per_step_p99,
+        fw.instructions_per_step_max,
+        fw.stack_peak_bytes,
+        fw.flash_bytes,
+        fw.ram_bytes
+    );
+}
