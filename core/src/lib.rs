@@ -73,6 +73,7 @@ pub mod controller;
 pub mod dynamics;
 pub mod input_feature;
 pub mod mlp;
+pub mod model_file;
 pub mod model_selection;
 pub mod node;
 pub mod path;

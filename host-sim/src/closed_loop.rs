@@ -41,6 +41,7 @@ use crate::dataset::{ChannelData, CommandLimits, Log};
 use crate::model_file::ModelFile;
 use crate::plant::{MeasurementNoise, Plant, Terrain};
 use crate::training::{identity_blr_samples, TrainedModels};
+use infeat::model_file::OnlineRecord;
 
 /// Horizon, selection window and path capacity of the simulated controller
 /// (the paper's sizes).
@@ -122,16 +123,23 @@ impl ModelSet {
         )
     }
 
-    /// The pairs and command limits of a model file, with both pair kinds'
-    /// online models fitted to `log` (the data the pairs were trained on, or
-    /// data from the same terrain).
-    pub fn from_model_file(
-        file: &ModelFile,
-        log: &Log,
-        forgetting: Forgetting<f64>,
-    ) -> anyhow::Result<Self> {
+    /// Everything a model file holds: the learned pairs, the command limits
+    /// and both pair kinds' initial online models (no log needed).
+    pub fn from_model_file(file: &ModelFile) -> anyhow::Result<Self> {
         let (learned, limits) = Self::pairs_of(file)?;
-        Self::from_features(learned, log, limits, forgetting)
+        let blr = |r: &OnlineRecord<f64>| {
+            r.blr()
+                .map_err(|e| anyhow::anyhow!("model file, initial online model: {e}"))
+        };
+        let pair = |rs: &[OnlineRecord<f64>; 2]| -> anyhow::Result<[RecursiveBlr<f64, 2>; 2]> {
+            Ok([blr(&rs[0])?, blr(&rs[1])?])
+        };
+        Ok(Self {
+            learned,
+            identity_online: pair(&file.identity_online)?,
+            learned_online: pair(&file.learned_online)?,
+            limits,
+        })
     }
 
     /// A model file's learned pairs (speed, turn rate) and command limits.

@@ -235,13 +235,15 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     // 2. The four networks: trained here, or from a model file.
     let t_train = Instant::now();
     let tc = train_config(config.epochs, config.seed);
-    let (file, validation, history, model_source) = match &config.models {
+    let (file, models, validation, history, model_source) = match &config.models {
         Some(path) => {
             eprintln!("demo: loading the networks from {}", path.display());
             let file = ModelFile::load(path)
                 .with_context(|| format!("loading the model file {}", path.display()))?;
+            let models = ModelSet::from_model_file(&file)?;
             (
                 file,
+                models,
                 None,
                 Vec::new(),
                 format!("loaded from `{}`", path.display()),
@@ -253,7 +255,10 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
                 tc.epochs, tc.inverse_epochs, tc.batch_size
             );
             let trained = train(&log, &tc, &print_progress)?;
-            let file = ModelFile::from_trained(&trained, &gen.limits, ScalarKind::F64)?;
+            // The initial online models are fitted to the training log
+            // (Sec. V) and travel in the model file.
+            let models = ModelSet::new(trained.clone(), &log, gen.limits, Forgetting::default())?;
+            let file = ModelFile::from_models(&models, ScalarKind::F64)?;
             let history: Vec<EpochReport> = trained
                 .speed
                 .history
@@ -265,7 +270,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
                 "trained here: {} forward and {} inverse epochs per channel, batch {}, Adam {} → {}, 20 % validation split, seed {}",
                 tc.epochs, tc.inverse_epochs, tc.batch_size, tc.learning_rate, tc.final_learning_rate, tc.seed
             );
-            (file, Some(trained.accuracy()), history, src)
+            (file, models, Some(trained.accuracy()), history, src)
         }
     };
     let train_s = t_train.elapsed().as_secs_f64();
@@ -289,7 +294,6 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     // 3. Closed loop on the test terrain.
     let (pairs, file_limits) = ModelSet::pairs_of(&file)?;
     let forgetting = Forgetting::default();
-    let models = ModelSet::from_features(pairs.clone(), &log, file_limits, forgetting)?;
     let limits = models.command_limits::<f64>()?;
     let course = test_course();
     let course_length =
@@ -1177,7 +1181,8 @@ pub fn train_job(job: &TrainJob) -> anyhow::Result<TrainOutcome> {
     let trained = train(&log, &tc, &print_progress)?;
     let accuracy = trained.accuracy();
     print_accuracy("train: accuracy on the validation split", &accuracy);
-    let file = ModelFile::from_trained(&trained, &limits, job.scalar)?;
+    let models = ModelSet::new(trained, &log, limits, Forgetting::default())?;
+    let file = ModelFile::from_models(&models, job.scalar)?;
     if let Some(dir) = job.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

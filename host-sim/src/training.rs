@@ -248,23 +248,7 @@ impl From<MlpError> for TrainError {
     }
 }
 
-/// Which network of a pair.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum NetworkRole {
-    /// `f(v, ω, u) → ξ'^f`.
-    Forward,
-    /// `f⁻¹(v, ω, ξ'^f) → u`.
-    Inverse,
-}
-
-impl fmt::Display for NetworkRole {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Self::Forward => "forward",
-            Self::Inverse => "inverse",
-        })
-    }
-}
+pub use infeat::model_file::NetworkRole;
 
 /// Progress after one epoch, for a progress display; losses are mean
 /// absolute errors in the target's units.

@@ -349,7 +349,11 @@ fn frame_layout_matches_the_document() {
         [0x0a, 0x01, 0x30, 0x02, 0x01, 0x01, 0xb5, 0xf3, 0xf1, 0x66, 0x00],
         "the example in docs/PROTOCOL.md"
     );
-    assert_eq!(infeat::protocol::MAX_ENCODED, 250, "docs/PROTOCOL.md: 250 bytes on the wire");
+    assert_eq!(
+        infeat::protocol::MAX_ENCODED,
+        250,
+        "docs/PROTOCOL.md: 250 bytes on the wire"
+    );
     // With no zero in the raw frame, COBS adds one leading length byte.
     if !raw.contains(&0) {
         assert_eq!(bytes[0] as usize, raw.len() + 1);

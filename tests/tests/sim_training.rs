@@ -7,10 +7,11 @@ use std::sync::OnceLock;
 use infeat::blr::{Forgetting, NigPrior};
 use infeat::input_feature::{InputFeatureModel, InversionStatus, Refinement};
 use infeat::{Channel, Twist};
+use infeat_sim::closed_loop::ModelSet;
 use infeat_sim::dataset::{
     generate, ChannelData, CommandLimits, DatasetError, GenerateConfig, Log, LogRow,
 };
-use infeat_sim::model_file::{file_len, ModelFile, ModelFileError, ScalarKind};
+use infeat_sim::model_file::{file_len, FormatError, ModelFile, ModelFileError, ScalarKind};
 use infeat_sim::plant::{MeasurementNoise, Terrain};
 use infeat_sim::training::{train, NetworkRole, PairKind, TrainConfig, TrainError, TrainedModels};
 use nalgebra::Vector2;
@@ -425,9 +426,24 @@ fn training_rejects_bad_settings_and_too_little_data() {
 
 // ---------------------------------------------------------------- model file
 
-fn model_file(scalar: ScalarKind) -> ModelFile {
-    ModelFile::from_trained(models(), &CommandLimits::default(), scalar).expect("builds")
+fn model_set() -> &'static ModelSet {
+    static SET: OnceLock<ModelSet> = OnceLock::new();
+    SET.get_or_init(|| {
+        ModelSet::new(
+            models().clone(),
+            training_log(),
+            CommandLimits::default(),
+            Forgetting::default(),
+        )
+        .expect("online models fit")
+    })
 }
+
+fn model_file(scalar: ScalarKind) -> ModelFile {
+    ModelFile::from_models(model_set(), scalar).expect("builds")
+}
+
+const F32_LEN: usize = 15_432;
 
 #[test]
 fn model_file_round_trips_in_f64_exactly_and_in_f32_to_rounding() {
@@ -440,7 +456,7 @@ fn model_file_round_trips_in_f64_exactly_and_in_f32_to_rounding() {
 
     let small = model_file(ScalarKind::F32);
     let bytes32 = small.to_bytes().expect("encodes");
-    assert_eq!(bytes32.len(), 15_224);
+    assert_eq!(bytes32.len(), F32_LEN);
     let back32 = ModelFile::from_bytes(&bytes32).expect("decodes");
     // Re-encoding a decoded f32 file gives the same bytes.
     assert_eq!(back32.to_bytes().expect("encodes"), bytes32);
@@ -479,7 +495,10 @@ fn model_file_rejects_damaged_files_with_clear_errors() {
     let mut flipped = bytes.clone();
     flipped[5000] ^= 0x10;
     let e = ModelFile::from_bytes(&flipped).expect_err("corrupt");
-    assert!(matches!(e, ModelFileError::CrcMismatch { .. }), "{e:?}");
+    assert!(
+        matches!(e, ModelFileError::Format(FormatError::CrcMismatch { .. })),
+        "{e:?}"
+    );
     assert!(e.to_string().contains("corrupt"));
 
     let mut bad_crc = bytes.clone();
@@ -487,31 +506,31 @@ fn model_file_rejects_damaged_files_with_clear_errors() {
     bad_crc[last] ^= 1;
     assert!(matches!(
         ModelFile::from_bytes(&bad_crc),
-        Err(ModelFileError::CrcMismatch { .. })
+        Err(ModelFileError::Format(FormatError::CrcMismatch { .. }))
     ));
 
     assert!(matches!(
         ModelFile::from_bytes(&bytes[..bytes.len() - 1]),
-        Err(ModelFileError::WrongLength {
-            expected: 15_224,
-            got: 15_223
-        })
+        Err(ModelFileError::Format(FormatError::WrongLength {
+            expected: F32_LEN,
+            got: 15_431
+        }))
     ));
     assert!(matches!(
         ModelFile::from_bytes(&bytes[..10]),
-        Err(ModelFileError::TooShort { len: 10 })
+        Err(ModelFileError::Format(FormatError::TooShort { len: 10 }))
     ));
     let mut magic = bytes.clone();
     magic[0] = b'X';
     assert!(matches!(
         ModelFile::from_bytes(&magic),
-        Err(ModelFileError::BadMagic(_))
+        Err(ModelFileError::Format(FormatError::BadMagic(_)))
     ));
     let mut kind = bytes.clone();
     kind[6] = 9;
     assert!(matches!(
         ModelFile::from_bytes(&kind),
-        Err(ModelFileError::UnknownScalarKind(9))
+        Err(ModelFileError::Format(FormatError::UnknownScalarKind(9)))
     ));
 
     // A NaN parameter behind a valid checksum is still refused.
@@ -525,11 +544,62 @@ fn model_file_rejects_damaged_files_with_clear_errors() {
     assert!(
         matches!(
             e,
-            ModelFileError::InvalidNetwork {
+            ModelFileError::Format(FormatError::InvalidNetwork {
                 channel: Channel::Speed,
                 role: NetworkRole::Forward,
                 ..
-            }
+            })
+        ),
+        "{e:?}"
+    );
+}
+
+/// The file carries the initial online models: a node needs nothing else.
+/// They survive the trip (f64 exactly), a version-1 file (networks only) is
+/// refused with an error that says what to do, and an invalid online model
+/// behind a valid checksum is refused.
+#[test]
+fn model_file_carries_the_initial_online_models() {
+    let file = model_file(ScalarKind::F64);
+    let back = ModelFile::from_bytes(&file.to_bytes().expect("encodes")).expect("decodes");
+    let set = ModelSet::from_model_file(&back).expect("a model set from the file alone");
+    for c in 0..2 {
+        let (a, b) = (&model_set().identity_online[c], &set.identity_online[c]);
+        assert_eq!(a.posterior().mean, b.posterior().mean);
+        assert_eq!(a.posterior().a, b.posterior().a);
+        assert_eq!(a.forgetting(), b.forgetting());
+        assert_eq!(a.guards(), b.guards());
+        assert_eq!(
+            model_set().learned_online[c].posterior().mean,
+            set.learned_online[c].posterior().mean
+        );
+    }
+
+    let mut v1 = model_file(ScalarKind::F32).to_bytes().expect("encodes");
+    v1[4] = 1;
+    let e = ModelFile::from_bytes(&v1).expect_err("version 1");
+    assert!(matches!(
+        e,
+        ModelFileError::Format(FormatError::UnsupportedVersion(1))
+    ));
+    assert!(e.to_string().contains("retrain"), "{e}");
+
+    // a ≤ 1 in the first online record (identity, speed), CRC fixed up.
+    let mut bad = model_file(ScalarKind::F32).to_bytes().expect("encodes");
+    let online = 12 + 2 * (4 + 1900 * 4);
+    let a_at = online + 4 + 5 * 4;
+    bad[a_at..a_at + 4].copy_from_slice(&0.5f32.to_le_bytes());
+    let body = bad.len() - 4;
+    let crc = crc32(&bad[..body]);
+    bad[body..].copy_from_slice(&crc.to_le_bytes());
+    let e = ModelFile::from_bytes(&bad).expect_err("a <= 1");
+    assert!(
+        matches!(
+            e,
+            ModelFileError::Format(FormatError::InvalidOnlineModel {
+                channel: Channel::Speed,
+                ..
+            })
         ),
         "{e:?}"
     );
@@ -561,7 +631,7 @@ proptest! {
     #![proptest_config(infeat_tests::proptest_config(64))]
 
     #[test]
-    fn any_single_bit_flip_is_rejected(pos in 0usize..15_224, bit in 0u8..8) {
+    fn any_single_bit_flip_is_rejected(pos in 0usize..F32_LEN, bit in 0u8..8) {
         let mut bytes = sample_file_bytes().to_vec();
         bytes[pos] ^= 1 << bit;
         prop_assert!(ModelFile::from_bytes(&bytes).is_err());

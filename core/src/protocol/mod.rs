@@ -30,13 +30,15 @@
 //! // … and the node reads it back out of a stream with garbage before it.
 //! let mut decoder = FrameDecoder::new();
 //! let stream = [&[0x13, 0x37, 0x00][..], &frame[..len]].concat();
-//! let mut got = None;
+//! let mut found = 0;
 //! for &b in &stream {
 //!     if let Some(Ok(header)) = decoder.push(b) {
-//!         got = HostMessage::decode(header.id, decoder.payload())?.map(|m| (header.seq, m));
+//!         let msg = HostMessage::decode(header.id, decoder.payload())?;
+//!         assert_eq!((header.seq, msg), (7, Some(HostMessage::Mode(Mode::Start))));
+//!         found += 1;
 //!     }
 //! }
-//! assert_eq!(got, Some((7, HostMessage::Mode(Mode::Start))));
+//! assert_eq!(found, 1);
 //! assert_eq!(decoder.stats().rejected(), 1); // the garbage
 //! # Ok::<(), infeat::protocol::wire::WireError>(())
 //! ```
