@@ -392,6 +392,26 @@ impl<
         Ok(())
     }
 
+    /// Replaces the candidate models and the command limits (e.g. from an
+    /// uploaded model file), all or (on error) nothing; the selection
+    /// restarts and the plan is forgotten.
+    pub fn set_models(
+        &mut self,
+        candidates: [CandidateModel<T>; M],
+        command_limits: [Interval<T>; 2],
+    ) -> Result<(), ControllerError> {
+        let mut config = self.config;
+        config.command_limits = command_limits;
+        config.validate()?;
+        self.selector =
+            ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
+        self.config = config;
+        self.candidates = candidates;
+        self.previous = None;
+        self.smpc.reset();
+        Ok(())
+    }
+
     /// Turns the online learning of every candidate on or off.
     pub fn set_adaptation(&mut self, adapt: bool) {
         for c in &mut self.candidates {

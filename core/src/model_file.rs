@@ -447,6 +447,24 @@ impl<T: Scalar> ModelFile<T> {
         })
     }
 
+    /// `M` candidates for a controller: one, the learned pair adapting
+    /// online (the paper's BLR-DNN); two, the identity pair and the learned
+    /// pair, both adapting (the paper's MM, in that order). `None` for other
+    /// counts.
+    pub fn candidates<const M: usize>(&self) -> Option<Result<[CandidateModel<T>; M], BlrError>> {
+        let learned = match self.learned_candidate(true, Refinement::default()) {
+            Ok(l) => l,
+            Err(e) => return Some(Err(e)),
+        };
+        match M {
+            1 => Some(Ok(core::array::from_fn(|_| learned.clone()))),
+            2 => Some(self.identity_candidate().map(|id| {
+                core::array::from_fn(|i| if i == 0 { id.clone() } else { learned.clone() })
+            })),
+            _ => None,
+        }
+    }
+
     /// Writes the file into `out` (at least [`file_len`] bytes); returns its
     /// length. Everything written decodes: the result is checked.
     pub fn encode(&self, out: &mut [u8]) -> Result<usize, ModelFileError> {

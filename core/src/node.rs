@@ -24,12 +24,13 @@
 //! * Requests (uploads, configuration, mode) are acknowledged or rejected
 //!   with a code; a frame that fails its CRC is dropped and counted, since
 //!   nothing in it (its id, its sequence number) can be trusted.
-//! * A path upload is applied only when it is complete, its CRC matches and
-//!   the path is valid; the robot then follows it from its beginning.
-//!   Model uploads are rejected with [`NackCode::Unsupported`]: the model
-//!   file's parser is not in the core yet.
+//! * Uploads are applied only when complete, their CRC matches and their
+//!   content is valid. A path: the robot then follows it from its
+//!   beginning. A model file ([`crate::model_file`]): its models and
+//!   command limits replace the controller's, and the selection restarts.
 
 use crate::controller::{Controller, ControllerConfig, StepMode, StepReport};
+use crate::model_file::{file_len, ModelFile, ScalarKind};
 use crate::path::Path;
 use crate::protocol::message::{
     command_flags, health, Ack, CommandMsg, HostMessage, Mode, Nack, NackCode, NodeConfig,
@@ -133,9 +134,15 @@ pub struct Node<
     stats: NodeStats,
 }
 
-/// The node of a [`crate::controller::PaperController`].
-pub type PaperNode<T, const M: usize> =
-    Node<T, M, 20, 30, 60, 90, 256, { crate::protocol::path_upload_len(256) }>;
+/// Upload room of a [`PaperNode`]: an `f32` model file (the larger of it
+/// and a path of 256 waypoints).
+pub const PAPER_UPLOAD_BYTES: usize = file_len(ScalarKind::F32);
+
+/// The node of a [`crate::controller::PaperController`] (`f64` model files
+/// are too large for its upload room; the firmware takes `f32` ones).
+pub type PaperNode<T, const M: usize> = Node<T, M, 20, 30, 60, 90, 256, PAPER_UPLOAD_BYTES>;
+
+const _: () = assert!(PAPER_UPLOAD_BYTES >= crate::protocol::path_upload_len(256));
 
 impl<
         T: Scalar,
@@ -317,10 +324,7 @@ impl<
                 Ok(())
             }
             HostMessage::Config(c) => self.on_config(c),
-            HostMessage::UploadBegin(b) => match b.kind {
-                UploadKind::Model => Err(NackCode::Unsupported),
-                UploadKind::Path => self.upload.begin(b),
-            },
+            HostMessage::UploadBegin(b) => self.upload.begin(b),
             HostMessage::UploadChunk(c) => self.upload.chunk(c),
             HostMessage::UploadCommit(c) => self.on_commit(c.kind),
         };
@@ -418,10 +422,32 @@ impl<
 
     fn on_commit(&mut self, kind: UploadKind) -> Result<(), NackCode> {
         let data = self.upload.commit(kind)?;
-        let n = decode_path(data, &mut self.waypoints).map_err(|_| NackCode::BadContent)?;
-        let path = Path::new(&self.waypoints[..n]).map_err(|_| NackCode::BadContent)?;
-        self.controller.set_path(path);
-        Ok(())
+        match kind {
+            UploadKind::Path => {
+                let n = decode_path(data, &mut self.waypoints).map_err(|_| NackCode::BadContent)?;
+                let path = Path::new(&self.waypoints[..n]).map_err(|_| NackCode::BadContent)?;
+                self.controller.set_path(path);
+                Ok(())
+            }
+            UploadKind::Model => {
+                let file = ModelFile::<T>::decode(data).map_err(|_| NackCode::BadContent)?;
+                self.apply_models(&file)
+            }
+        }
+    }
+
+    /// Puts a model file's models and command limits into the controller
+    /// (see [`ModelFile::candidates`] for which candidates `M` gets), all
+    /// or nothing. This is what a model upload does once the file is
+    /// complete and checked.
+    pub fn apply_models(&mut self, file: &ModelFile<T>) -> Result<(), NackCode> {
+        let candidates = file
+            .candidates::<M>()
+            .ok_or(NackCode::Unsupported)?
+            .map_err(|_| NackCode::BadContent)?;
+        self.controller
+            .set_models(candidates, file.command_limits())
+            .map_err(|_| NackCode::BadContent)
     }
 
     fn telemetry(&self, report: &StepReport<T>, answers: u16, step_us: u64) -> Telemetry {
@@ -516,7 +542,10 @@ impl<
 }
 
 /// The node configuration the firmware example and the simulator's
-/// in-process and TCP nodes share, so that their runs can be compared.
+/// in-process and TCP nodes share, so that their runs can be compared: the
+/// simulator's controller configuration ([`preset::config_for`]) with a
+/// model file's candidates ([`ModelFile::candidates`]), or, without a model
+/// file, the identity pair from a weak prior ([`preset::candidates`]).
 pub mod preset {
     use crate::blr::{BlrError, Forgetting, NigPrior, RecursiveBlr};
     use crate::controller::{CandidateModel, ControllerConfig};
@@ -550,6 +579,16 @@ pub mod preset {
     /// its prior.
     pub fn candidates<T: Scalar>() -> Result<[CandidateModel<T>; 2], BlrError> {
         Ok([identity_candidate(true)?, identity_candidate(false)?])
+    }
+
+    /// [`config`] with a model file's command limits.
+    pub fn config_for<T: Scalar, const M: usize>(
+        file: &crate::model_file::ModelFile<T>,
+    ) -> ControllerConfig<T, M> {
+        ControllerConfig {
+            command_limits: file.command_limits(),
+            ..config()
+        }
     }
 
     /// The simulator's controller configuration for `M` candidates: its

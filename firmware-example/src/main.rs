@@ -2,11 +2,11 @@
 //! protocol on UART0 (see `docs/PROTOCOL.md`), everything in statics, no
 //! heap and no allocator.
 //!
-//! The controller is [`infeat::node::preset`]'s: MM over two candidates
-//! with the identity input-feature pair (the paper's BLR), one adapting
-//! online and one holding its prior (the model file's parser is not in the
-//! core yet, so no learned networks are baked in). It follows a straight
-//! line until the host uploads a path.
+//! The controller is the paper's MM over two candidates — the identity pair
+//! (BLR) and the learned pair (BLR-DNN), both adapting online — from the
+//! model file baked in at build time (`models.ifm`), with the simulator's
+//! configuration ([`infeat::node::preset::config_for`]). It follows a
+//! straight line until the host uploads a path.
 //!
 //! Semihosting prints, on QEMU's standard output, one calibration line at
 //! boot and a report line each time the node leaves [`Mode::Start`]:
@@ -28,11 +28,17 @@ use cortex_m_rt::{entry, exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, hprintln};
 
 use infeat::controller::PaperController;
+use infeat::model_file::ModelFile;
 use infeat::node::{preset, NodeSettings, PaperNode};
 use infeat::path::Path;
 use infeat::protocol::message::Mode;
 
 type Node = PaperNode<f32, 2>;
+
+/// The model file baked in at build time (`f32`, version 2): trained by
+/// `infeat-sim train --scalar f32` on 25 042 samples of the training
+/// terrain (see the README); an upload replaces it at run time.
+static MODELS: &[u8] = include_bytes!("../models.ifm");
 
 static mut NODE: MaybeUninit<Node> = MaybeUninit::uninit();
 
@@ -60,10 +66,14 @@ fn main() -> ! {
         Ok(p) => p,
         Err(_) => fail("default path"),
     };
-    let Ok(candidates) = preset::candidates::<f32>() else {
-        fail("candidate priors")
+    let Ok(file) = ModelFile::<f32>::decode(MODELS) else {
+        fail("the baked model file does not decode")
     };
-    let Ok(ctrl) = PaperController::<f32, 2>::new(preset::config(), candidates, path) else {
+    let Some(Ok(candidates)) = file.candidates::<2>() else {
+        fail("the baked model file's online models")
+    };
+    let Ok(ctrl) = PaperController::<f32, 2>::new(preset::config_for(&file), candidates, path)
+    else {
         fail("controller configuration")
     };
     // SAFETY: the only access to NODE; it lives for the program.

@@ -29,6 +29,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use infeat::controller::{Command as Cmd, MeasurementStatus, StepMode, StepReport};
+use infeat::model_file::ModelFile;
 use infeat::node::{preset, NodeSettings, PaperNode};
 use infeat::path::Path;
 use infeat::protocol::message::{
@@ -194,20 +195,31 @@ struct InProcess {
 impl InProcess {
     fn new() -> anyhow::Result<Self> {
         Ok(InProcess {
-            node: preset_node()?,
+            node: preset_node(FIRMWARE_MODELS)?,
             now_us: 0,
             pending: Vec::new(),
         })
     }
 }
 
-/// The node the firmware runs, built on the host.
-pub fn preset_node() -> anyhow::Result<Box<HostNode>> {
+/// The model file the firmware bakes in.
+pub static FIRMWARE_MODELS: &[u8] = include_bytes!("../../firmware-example/models.ifm");
+
+/// The node the firmware runs, built on the host from the model file
+/// `models` (the firmware's own: [`FIRMWARE_MODELS`]).
+pub fn preset_node(models: &[u8]) -> anyhow::Result<Box<HostNode>> {
     let path = Path::new(&[[0.0f32, 0.0], [100.0, 0.0]]).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let candidates = preset::candidates::<f32>().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let ctrl =
-        infeat::controller::PaperController::<f32, 2>::new(preset::config(), candidates, path)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let file = ModelFile::<f32>::decode(models).map_err(|e| anyhow::anyhow!("model file: {e}"))?;
+    let candidates = file
+        .candidates::<2>()
+        .context("two candidates")?
+        .map_err(|e| anyhow::anyhow!("model file: {e}"))?;
+    let ctrl = infeat::controller::PaperController::<f32, 2>::new(
+        preset::config_for(&file),
+        candidates,
+        path,
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(Box::new(HostNode::new(ctrl, NodeSettings::default())))
 }
 

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use infeat_sim::demo::{generate_job, run_demo, train_job, DemoConfig, TrainJob};
 use infeat_sim::model_file::ScalarKind;
@@ -111,8 +112,9 @@ enum Command {
         /// Address to listen on, e.g. 127.0.0.1:7000.
         #[arg(long)]
         listen: String,
-        /// A model file to start with (not supported yet: the node runs the
-        /// firmware's preset models).
+        /// The model file to start with (f32, version 2; default: the one
+        /// the firmware bakes in, firmware-example/models.ifm). The host
+        /// can replace it by upload.
         #[arg(long)]
         models: Option<PathBuf>,
     },
@@ -257,14 +259,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Node { listen, models } => {
-            if let Some(m) = models {
-                anyhow::bail!(
-                    "--models {}: the node cannot load a model file yet (its parser is not in the core); \
-                     run without --models for the preset models",
-                    m.display()
-                );
-            }
-            infeat_sim::node_server::serve(&listen, None)
+            let bytes = models
+                .map(|m| {
+                    std::fs::read(&m)
+                        .with_context(|| format!("reading the model file {}", m.display()))
+                })
+                .transpose()?;
+            infeat_sim::node_server::serve(&listen, bytes.as_deref(), None)
         }
         Command::Bench { which, out } => match which {
             BenchKind::Qp => infeat_sim::bench::qp::run(&out),

@@ -8,23 +8,35 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
-use crate::hil::preset_node;
+use crate::hil::{preset_node, FIRMWARE_MODELS};
 
-/// Serves connections on `addr` until an error; `max_connections` ends it
-/// after that many (for tests; `None`: forever).
-pub fn serve(addr: &str, max_connections: Option<usize>) -> anyhow::Result<()> {
+/// Serves connections on `addr` until an error, each node starting from the
+/// model file `models` (`None`: the firmware's baked-in file);
+/// `max_connections` ends it after that many (for tests; `None`: forever).
+pub fn serve(
+    addr: &str,
+    models: Option<&[u8]>,
+    max_connections: Option<usize>,
+) -> anyhow::Result<()> {
     let listener = TcpListener::bind(addr).with_context(|| format!("listening on {addr}"))?;
     eprintln!("node: listening on {}", listener.local_addr()?);
-    serve_on(listener, max_connections)
+    serve_on(listener, models, max_connections)
 }
 
 /// [`serve`] on a bound listener.
-pub fn serve_on(listener: TcpListener, max_connections: Option<usize>) -> anyhow::Result<()> {
+pub fn serve_on(
+    listener: TcpListener,
+    models: Option<&[u8]>,
+    max_connections: Option<usize>,
+) -> anyhow::Result<()> {
+    let models = models.unwrap_or(FIRMWARE_MODELS);
+    // Refuse a bad file before the first connection, not at it.
+    preset_node(models)?;
     for (served, stream) in listener.incoming().enumerate() {
         let stream = stream.context("accepting a connection")?;
         let peer = stream.peer_addr().ok();
         eprintln!("node: connection from {peer:?}");
-        if let Err(e) = session(stream) {
+        if let Err(e) = session(stream, models) {
             eprintln!("node: connection from {peer:?} ended: {e:#}");
         }
         if max_connections.is_some_and(|m| served + 1 >= m) {
@@ -34,10 +46,10 @@ pub fn serve_on(listener: TcpListener, max_connections: Option<usize>) -> anyhow
     Ok(())
 }
 
-fn session(mut stream: TcpStream) -> anyhow::Result<()> {
+fn session(mut stream: TcpStream, models: &[u8]) -> anyhow::Result<()> {
     stream.set_nodelay(true)?;
     stream.set_read_timeout(Some(Duration::from_millis(1)))?;
-    let mut node = preset_node()?;
+    let mut node = preset_node(models)?;
     let boot = Instant::now();
     let mut clock = move || u64::try_from(boot.elapsed().as_micros()).unwrap_or(u64::MAX);
     let mut buf = [0u8; 4096];

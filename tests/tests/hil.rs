@@ -39,7 +39,8 @@ fn assert_agrees(s: &HilSummary) {
 fn a_node_behind_tcp_drives_the_course_as_in_process() {
     let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
     let addr = listener.local_addr().expect("address");
-    let server = std::thread::spawn(move || infeat_sim::node_server::serve_on(listener, Some(1)));
+    let server =
+        std::thread::spawn(move || infeat_sim::node_server::serve_on(listener, None, Some(1)));
     let out = out_dir("tcp");
     let mut cfg = HilConfig::new(Target::Tcp(addr.to_string()), out.clone());
     cfg.max_steps = STEPS;

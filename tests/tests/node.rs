@@ -4,7 +4,7 @@
 //! not at all, and garbage on the link changes nothing but the counters.
 
 use infeat::controller::StepReport;
-use infeat::node::{Node, NodeSettings};
+use infeat::node::{Node, NodeSettings, PAPER_UPLOAD_BYTES};
 use infeat::path::Path;
 use infeat::protocol::message::{
     command_flags, id, CommandMsg, HostMessage, Mode, NackCode, NodeConfig, NodeMessage,
@@ -16,7 +16,7 @@ use infeat_sim::link::{HostLink, Received};
 use infeat_tests::fixtures::{config, identity_candidate, line, plant, Ctrl, DT, STOP_RATE};
 use infeat_tests::Rng;
 
-type TestNode = Node<f64, 1, 20, 30, 60, 90, 256, { path_upload_len(256) }>;
+type TestNode = Node<f64, 1, 20, 30, 60, 90, 256, PAPER_UPLOAD_BYTES>;
 
 const DT_US: u64 = 100_000;
 
@@ -334,10 +334,87 @@ fn path_uploads_are_applied_whole_or_not_at_all() {
     }
     assert_eq!(nack(&last), Some(NackCode::BadContent));
     assert_eq!(bench.node.controller().path().length(), expected);
+}
 
-    let begin = bench.link.upload(UploadKind::Model, &[1, 2, 3]).remove(0);
-    let rx = bench.send_bytes(&begin);
-    assert_eq!(nack(&rx), Some(NackCode::Unsupported));
+/// A model file whose networks map everything to `value` (for tests).
+fn model_file_bytes(value: f64) -> Vec<u8> {
+    use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
+    use infeat::mlp::{FeatureMlp, Standardisation};
+    use infeat::model_file::{ModelFile, OnlineRecord, ScalarKind};
+    use infeat::Interval;
+    let mut params = vec![0.0; 941];
+    params[940] = value; // the output bias
+    let net = FeatureMlp::from_params(&params, Standardisation::identity()).expect("network");
+    let channel = |lo: f64, hi: f64| infeat::model_file::ChannelRecord {
+        forward: net.clone(),
+        inverse: net.clone(),
+        limits: Interval::new(lo, hi).expect("limits"),
+    };
+    let prior = NigPrior {
+        mean: nalgebra::Vector2::new(1.0, 0.0),
+        covariance: nalgebra::Matrix2::identity(),
+        a: 2.0,
+        b: 0.1,
+    };
+    let online = OnlineRecord::of(&RecursiveBlr::new(prior, Forgetting::default()).expect("prior"));
+    let file = ModelFile {
+        scalar: ScalarKind::F32,
+        channels: [channel(-0.4, 1.4), channel(-0.9, 0.9)],
+        identity: [online; 2],
+        learned: [online; 2],
+    };
+    let mut out = vec![0u8; infeat::model_file::file_len(ScalarKind::F32)];
+    let n = file.encode(&mut out).expect("encodes");
+    out.truncate(n);
+    out
+}
+
+/// A model upload replaces the models and the command limits when it is
+/// whole and valid; a corrupt or cut-off one changes nothing.
+#[test]
+fn model_uploads_are_applied_whole_or_not_at_all() {
+    use infeat::input_feature::FeatureModel;
+    let mut bench = Bench::new();
+    let data = model_file_bytes(0.25);
+    let identity = |b: &Bench| {
+        matches!(
+            b.node.controller().candidates()[0].features[0],
+            FeatureModel::Identity(_)
+        )
+    };
+    assert!(identity(&bench));
+
+    // A valid frame sequence whose file has a wrong byte: the upload's CRC
+    // (over the file) fails at the commit.
+    let mut bad = data.clone();
+    bad[100] ^= 1;
+    let mut frames = bench.link.upload(UploadKind::Model, &data);
+    let forged = bench.link.upload(UploadKind::Model, &bad);
+    frames[1] = forged[1].clone();
+    let mut last = Vec::new();
+    for f in &frames {
+        last = bench.send_bytes(f);
+    }
+    assert_eq!(nack(&last), Some(NackCode::BadChecksum), "{last:?}");
+    assert!(identity(&bench));
+
+    // A file with the right CRC but not a model file: refused at the commit.
+    for f in &bench.link.upload(UploadKind::Model, &bad[..1000]) {
+        last = bench.send_bytes(f);
+    }
+    assert_eq!(nack(&last), Some(NackCode::BadContent));
+    assert!(identity(&bench));
+
+    for f in &bench.link.upload(UploadKind::Model, &data) {
+        last = bench.send_bytes(f);
+    }
+    assert!(is_ack(&last, id::UPLOAD_COMMIT), "{last:?}");
+    assert!(!identity(&bench), "the learned pair now");
+    let limits = bench.node.controller().config().command_limits;
+    assert_eq!(
+        (limits[0].lo, limits[0].hi),
+        (f64::from(-0.4f32), f64::from(1.4f32))
+    );
 }
 
 fn valid_config() -> NodeConfig {
