@@ -444,20 +444,7 @@ impl<
         } else {
             None
         };
-        let mut report = StepReport {
-            command: Command::default(),
-            mode: StepMode::Stopping,
-            measurement: status,
-            active: self.selector.active(),
-            switched: None,
-            smpc: None,
-            smpc_error: None,
-            features: [T::ZERO; 2],
-            inversion_residual: [T::ZERO; 2],
-            progress: self.progress,
-            lateral_error: T::ZERO,
-            log_likelihood: T::ZERO,
-        };
+        let mut report = self.report_start(status);
         self.smpc.reset();
         self.stop(usable, &mut report);
         report
@@ -506,20 +493,8 @@ impl<
         on_qp: impl FnMut(&DenseQp<T, Z, C>),
     ) -> StepReport<T> {
         let dt = self.config.smpc.dt;
-        let mut report = StepReport {
-            command: Command::default(),
-            mode: StepMode::Stopping,
-            measurement: self.freshness(measured),
-            active: self.selector.active(),
-            switched: None,
-            smpc: None,
-            smpc_error: None,
-            features: [T::ZERO; 2],
-            inversion_residual: [T::ZERO; 2],
-            progress: self.progress,
-            lateral_error: T::ZERO,
-            log_likelihood: T::ZERO,
-        };
+        let status = self.freshness(measured);
+        let mut report = self.report_start(status);
         if report.measurement != MeasurementStatus::Valid {
             report.smpc_error = Some(SmpcError::InvalidInput);
             // Nothing is learned across the gap.
@@ -720,6 +695,24 @@ impl<
             };
         }
         self.apply(measured, cmd, report);
+    }
+
+    /// A step's report before anything is decided: stopping, no solve.
+    fn report_start(&self, measurement: MeasurementStatus) -> StepReport<T> {
+        StepReport {
+            command: Command::default(),
+            mode: StepMode::Stopping,
+            measurement,
+            active: self.selector.active(),
+            switched: None,
+            smpc: None,
+            smpc_error: None,
+            features: [T::ZERO; 2],
+            inversion_residual: [T::ZERO; 2],
+            progress: self.progress,
+            lateral_error: T::ZERO,
+            log_likelihood: T::ZERO,
+        }
     }
 
     /// Sends `cmd`: a NaN component becomes the stop ramp's value, then each
