@@ -35,6 +35,15 @@ if [ ${#need_apt[@]} -gt 0 ]; then
 fi
 command -v cmake >/dev/null 2>&1 || missing "cmake not found (the OSQP peer in the QP tests needs it)"
 command -v qemu-system-arm >/dev/null 2>&1 || missing "qemu-system-arm not found (the HIL test runs the firmware in it)"
+# The CAN check decodes the Rust encoder's frames with cantools.
+if command -v python3 >/dev/null 2>&1; then
+    python3 -c "import cantools" 2>/dev/null \
+        || python3 -m pip install --quiet --disable-pip-version-check cantools >/dev/null 2>&1 \
+        || missing "pip could not install cantools"
+    python3 -c "import cantools" 2>/dev/null || missing "the Python package cantools is not importable"
+else
+    missing "python3 not found (the CAN check decodes with cantools)"
+fi
 
 step "cargo fmt --check"
 cargo fmt --all -- --check

@@ -5,7 +5,10 @@
 //! * [`message`]: the messages and their fixed little-endian payloads;
 //! * [`serial`]: COBS framing with a CRC-32, and the resynchronising
 //!   decoder;
-//! * [`upload`]: chunked, checksummed uploads applied only when complete.
+//! * [`upload`]: chunked, checksummed uploads applied only when complete;
+//! * [`can`]: the CAN frames of `docs/infeat.dbc` (scaled integer signals),
+//!   and [`slcan`]: those frames as SLCAN text lines. (The node speaks the
+//!   serial protocol; its CAN link is not wired up yet.)
 //!
 //! # Panic contract
 //!
@@ -43,8 +46,10 @@
 //! # Ok::<(), infeat::protocol::wire::WireError>(())
 //! ```
 
+pub mod can;
 pub mod message;
 pub mod serial;
+pub mod slcan;
 pub mod upload;
 pub mod wire;
 

@@ -1,0 +1,151 @@
+//! SLCAN (Lawicel ASCII): CAN frames as text lines such as
+//! `t1238DEADBEEF00112233\r` (`t`, three hex digits of 11-bit id, the
+//! length digit, two hex digits per data byte, carriage return) — what
+//! USB-CAN adapters and Linux `slcand` speak.
+//!
+//! [`SlcanDecoder`] takes characters as they arrive; a line that does not
+//! parse is counted and dropped at its `\r`, so garbage costs at most the
+//! line it is in. Other SLCAN commands (open, bitrate, extended frames) are
+//! counted as unsupported. Nothing panics on any input.
+
+use super::can::CanFrame;
+
+/// Longest line: `t`, 3 + 1 + 16 hex digits.
+pub const MAX_LINE: usize = 21;
+
+const HEX: &[u8; 16] = b"0123456789ABCDEF";
+
+/// Writes `frame` as an SLCAN line into `out`; returns its length
+/// (at most `MAX_LINE + 1` with the `\r`).
+pub fn encode(frame: &CanFrame, out: &mut [u8; MAX_LINE + 1]) -> usize {
+    let len = frame.len.min(8);
+    let id = frame.id & 0x7FF;
+    out[0] = b't';
+    out[1] = HEX[usize::from(id >> 8)];
+    out[2] = HEX[usize::from((id >> 4) & 0xF)];
+    out[3] = HEX[usize::from(id & 0xF)];
+    out[4] = HEX[usize::from(len)];
+    let mut n = 5;
+    for &b in &frame.data[..usize::from(len)] {
+        out[n] = HEX[usize::from(b >> 4)];
+        out[n + 1] = HEX[usize::from(b & 0xF)];
+        n += 2;
+    }
+    out[n] = b'\r';
+    n + 1
+}
+
+/// What the decoder rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SlcanStats {
+    /// Frames accepted.
+    pub frames: u32,
+    /// Lines that do not parse as a standard data frame.
+    pub malformed: u32,
+    /// Lines longer than [`MAX_LINE`].
+    pub oversize: u32,
+    /// Valid SLCAN commands other than `t` (ignored).
+    pub unsupported: u32,
+}
+
+/// Reassembles frames from SLCAN text.
+#[derive(Debug, Clone, Default)]
+pub struct SlcanDecoder {
+    line: [u8; MAX_LINE],
+    len: usize,
+    overflow: bool,
+    stats: SlcanStats,
+}
+
+fn hex(c: u8) -> Option<u8> {
+    match c {
+        b'0'..=b'9' => Some(c - b'0'),
+        b'a'..=b'f' => Some(c - b'a' + 10),
+        b'A'..=b'F' => Some(c - b'A' + 10),
+        _ => None,
+    }
+}
+
+impl SlcanDecoder {
+    /// An empty decoder.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// What it has seen.
+    pub fn stats(&self) -> &SlcanStats {
+        &self.stats
+    }
+
+    /// Takes one character; at a `\r` (or `\n`), returns the frame the
+    /// line holds, if it holds one.
+    pub fn push(&mut self, c: u8) -> Option<CanFrame> {
+        if c != b'\r' && c != b'\n' {
+            if self.len < MAX_LINE {
+                self.line[self.len] = c;
+                self.len += 1;
+            } else {
+                self.overflow = true;
+            }
+            return None;
+        }
+        let (len, overflow) = (self.len, self.overflow);
+        self.len = 0;
+        self.overflow = false;
+        if overflow {
+            self.stats.oversize = self.stats.oversize.saturating_add(1);
+            return None;
+        }
+        if len == 0 {
+            return None;
+        }
+        match parse(&self.line[..len]) {
+            Ok(f) => {
+                self.stats.frames = self.stats.frames.saturating_add(1);
+                Some(f)
+            }
+            Err(Rejected::Unsupported) => {
+                self.stats.unsupported = self.stats.unsupported.saturating_add(1);
+                None
+            }
+            Err(Rejected::Malformed) => {
+                self.stats.malformed = self.stats.malformed.saturating_add(1);
+                None
+            }
+        }
+    }
+}
+
+enum Rejected {
+    Malformed,
+    Unsupported,
+}
+
+fn parse(line: &[u8]) -> Result<CanFrame, Rejected> {
+    match line.first() {
+        Some(b't') => {}
+        Some(b'T' | b'r' | b'R' | b'O' | b'C' | b'S' | b's' | b'V' | b'v' | b'N' | b'F' | b'Z') => {
+            return Err(Rejected::Unsupported)
+        }
+        _ => return Err(Rejected::Malformed),
+    }
+    let digit = |i: usize| {
+        line.get(i)
+            .copied()
+            .and_then(hex)
+            .ok_or(Rejected::Malformed)
+    };
+    let id = (u16::from(digit(1)?) << 8) | (u16::from(digit(2)?) << 4) | u16::from(digit(3)?);
+    if id > 0x7FF {
+        return Err(Rejected::Malformed);
+    }
+    let len = digit(4)?;
+    if len > 8 || line.len() != 5 + 2 * usize::from(len) {
+        return Err(Rejected::Malformed);
+    }
+    let mut data = [0u8; 8];
+    for (k, d) in data.iter_mut().take(usize::from(len)).enumerate() {
+        *d = (digit(5 + 2 * k)? << 4) | digit(6 + 2 * k)?;
+    }
+    Ok(CanFrame { id, len, data })
+}
