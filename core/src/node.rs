@@ -32,6 +32,7 @@
 use crate::controller::{Controller, ControllerConfig, StepMode, StepReport};
 use crate::model_file::{file_len, ModelFile, ScalarKind};
 use crate::path::Path;
+use crate::protocol::can::{encode_node_message, CanFrame, CanInput, CanReceiver};
 use crate::protocol::message::{
     command_flags, health, Ack, CommandMsg, HostMessage, Mode, Nack, NackCode, NodeConfig,
     NodeHeartbeat, NodeMessage, StateEstimate, Telemetry, UploadKind, Variant,
@@ -53,6 +54,43 @@ pub trait Clock {
 impl<F: FnMut() -> u64> Clock for F {
     fn now_us(&mut self) -> u64 {
         self()
+    }
+}
+
+/// Where the node's messages go: a link's encoder.
+pub trait Transmit {
+    /// Sends `msg`, the node's `seq`-th message.
+    fn send(&mut self, seq: u16, msg: &NodeMessage);
+}
+
+/// The serial link: each message as one frame (`docs/PROTOCOL.md`) to the
+/// byte sink.
+#[derive(Debug)]
+pub struct Serial<F>(pub F);
+
+impl<F: FnMut(&[u8])> Transmit for Serial<F> {
+    fn send(&mut self, seq: u16, msg: &NodeMessage) {
+        let mut payload = [0u8; MAX_PAYLOAD];
+        let mut frame = [0u8; MAX_ENCODED];
+        // Node messages are at most 59 bytes, and a MAX_ENCODED buffer
+        // holds any frame: neither can fail.
+        let Ok(n) = msg.encode(&mut payload) else {
+            return;
+        };
+        let Ok(len) = encode_frame(msg.id(), seq, &payload[..n], &mut frame) else {
+            return;
+        };
+        (self.0)(&frame[..len]);
+    }
+}
+
+/// The CAN link: each message as its frames of `docs/infeat.dbc`.
+#[derive(Debug)]
+pub struct Can<F>(pub F);
+
+impl<F: FnMut(&CanFrame)> Transmit for Can<F> {
+    fn send(&mut self, _seq: u16, msg: &NodeMessage) {
+        encode_node_message(msg, &mut self.0);
     }
 }
 
@@ -131,6 +169,9 @@ pub struct Node<
     link_errors_seen: u32,
     solver_failed: bool,
     tx_seq: u16,
+    can: CanReceiver,
+    /// Requests received over CAN (they carry no sequence number).
+    can_requests: u16,
     stats: NodeStats,
 }
 
@@ -172,6 +213,8 @@ impl<
             link_errors_seen: 0,
             solver_failed: false,
             tx_seq: 0,
+            can: CanReceiver::default(),
+            can_requests: 0,
             stats: NodeStats::default(),
         }
     }
@@ -203,6 +246,7 @@ impl<
 
     /// Takes received bytes; answers through `tx`, one whole frame per call.
     pub fn receive(&mut self, bytes: &[u8], clock: &mut impl Clock, tx: &mut impl FnMut(&[u8])) {
+        let tx = &mut Serial(tx);
         for &b in bytes {
             let Some(Ok(header)) = self.decoder.push(b) else {
                 continue;
@@ -226,8 +270,47 @@ impl<
         }
     }
 
-    /// Runs the watchdog and the heartbeat; call it often.
+    /// Runs the watchdog and the heartbeat, answering on the serial link;
+    /// call it often.
     pub fn poll(&mut self, clock: &mut impl Clock, tx: &mut impl FnMut(&[u8])) {
+        self.poll_on(clock, &mut Serial(tx));
+    }
+
+    /// Takes a CAN frame (`docs/infeat.dbc`); answers with CAN frames. A
+    /// state estimate is its `STATE_POSE` then its `STATE_TWIST`; a mode
+    /// request is acknowledged with `NODE_ACK`. (Uploads and configuration
+    /// travel on the serial link.)
+    pub fn receive_can(
+        &mut self,
+        frame: &CanFrame,
+        clock: &mut impl Clock,
+        tx: &mut impl FnMut(&CanFrame),
+    ) {
+        let tx = &mut Can(tx);
+        match self.can.push(frame) {
+            CanInput::State(s, seq) => self.on_state(seq, &s, clock, tx),
+            CanInput::Mode(m) => {
+                let seq = self.can_requests;
+                self.can_requests = self.can_requests.wrapping_add(1);
+                self.handle(seq, &HostMessage::Mode(m), clock, tx);
+            }
+            CanInput::Heartbeat(h) => {
+                let seq = self.can_requests;
+                self.handle(seq, &HostMessage::Heartbeat(h), clock, tx);
+            }
+            CanInput::Partial => {}
+            CanInput::Unknown => {
+                self.stats.unknown_ids = self.stats.unknown_ids.saturating_add(1);
+            }
+        }
+    }
+
+    /// [`Node::poll`], answering on the CAN link.
+    pub fn poll_can(&mut self, clock: &mut impl Clock, tx: &mut impl FnMut(&CanFrame)) {
+        self.poll_on(clock, &mut Can(tx));
+    }
+
+    fn poll_on(&mut self, clock: &mut impl Clock, tx: &mut impl Transmit) {
         let now = clock.now_us();
         let dt_us = self.sample_us();
         if self.mode == Mode::Start && !self.watchdog_tripped {
@@ -289,7 +372,7 @@ impl<
         h
     }
 
-    fn watchdog_stop(&mut self, now: u64, tx: &mut impl FnMut(&[u8])) {
+    fn watchdog_stop(&mut self, now: u64, tx: &mut impl Transmit) {
         self.last_stop_us = now;
         let last = self.controller.stop_step(None);
         let answers = self.last_state.map_or(0, |(s, _)| s);
@@ -306,7 +389,7 @@ impl<
         seq: u16,
         msg: &HostMessage<'_>,
         clock: &mut impl Clock,
-        tx: &mut impl FnMut(&[u8]),
+        tx: &mut impl Transmit,
     ) {
         let id = msg.id();
         let result = match msg {
@@ -339,7 +422,7 @@ impl<
         seq: u16,
         s: &StateEstimate,
         clock: &mut impl Clock,
-        tx: &mut impl FnMut(&[u8]),
+        tx: &mut impl Transmit,
     ) {
         let t0 = clock.now_us();
         self.stats.states = self.stats.states.saturating_add(1);
@@ -496,7 +579,7 @@ impl<
         }
     }
 
-    fn send_command(&mut self, report: &StepReport<T>, answers: u16, tx: &mut impl FnMut(&[u8])) {
+    fn send_command(&mut self, report: &StepReport<T>, answers: u16, tx: &mut impl Transmit) {
         let step_mode = match report.mode {
             StepMode::Optimal => 0,
             StepMode::Fallback(_) => 1,
@@ -520,24 +603,14 @@ impl<
         self.send(&NodeMessage::Command(cmd), tx);
     }
 
-    fn nack(&mut self, id: u8, seq: u16, code: NackCode, tx: &mut impl FnMut(&[u8])) {
+    fn nack(&mut self, id: u8, seq: u16, code: NackCode, tx: &mut impl Transmit) {
         self.stats.nacks = self.stats.nacks.saturating_add(1);
         self.send(&NodeMessage::Nack(Nack { id, seq, code }), tx);
     }
 
-    fn send(&mut self, msg: &NodeMessage, tx: &mut impl FnMut(&[u8])) {
-        let mut payload = [0u8; MAX_PAYLOAD];
-        let mut frame = [0u8; MAX_ENCODED];
-        // Node messages are at most 54 bytes, and a MAX_ENCODED buffer
-        // holds any frame: neither can fail.
-        let Ok(n) = msg.encode(&mut payload) else {
-            return;
-        };
-        let Ok(len) = encode_frame(msg.id(), self.tx_seq, &payload[..n], &mut frame) else {
-            return;
-        };
+    fn send(&mut self, msg: &NodeMessage, tx: &mut impl Transmit) {
+        tx.send(self.tx_seq, msg);
         self.tx_seq = self.tx_seq.wrapping_add(1);
-        tx(&frame[..len]);
     }
 }
 

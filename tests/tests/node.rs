@@ -555,3 +555,74 @@ fn unknown_and_malformed_messages_are_refused() {
     assert_eq!(bench.node.stats().bad_payloads, 1);
     assert_eq!(bench.node.mode(), Mode::Stop);
 }
+
+/// Over the CAN link (`docs/infeat.dbc`): a start is acknowledged with
+/// `NODE_ACK`, every estimate (pose then twist) is answered with a command
+/// and two telemetry frames, and the commands are the linked-in
+/// controller's for the estimates as CAN quantises them; when the
+/// estimates stop, the watchdog ramps down on CAN too.
+#[test]
+fn the_node_steers_over_can_as_the_linked_in_controller() {
+    use infeat::protocol::can::{self, CanFrame, CanReceiver, MODE, NODE_ACK};
+    let mut node = node();
+    let mut direct =
+        Box::new(Ctrl::new(config(), [identity_candidate()], line()).expect("controller"));
+    let mut now = 0u64;
+    let mut out: Vec<CanFrame> = Vec::new();
+    let mode = MODE.encode(&[1.0]);
+    node.receive_can(&mode, &mut || now, &mut |f: &CanFrame| out.push(*f));
+    let ack = NODE_ACK.decode::<3>(&out[0]).expect("NODE_ACK");
+    assert_eq!(ack, [f64::from(id::MODE), 0.0, 0.0], "acked, code 0");
+    let m = plant();
+    let mut s = State::default();
+    let mut quantise = CanReceiver::default();
+    for k in 0..60u16 {
+        out.clear();
+        let frames = can::encode_state(&estimate(&s, now), k);
+        for f in &frames {
+            node.receive_can(f, &mut || now, &mut |f: &CanFrame| out.push(*f));
+        }
+        assert_eq!(out.len(), 3, "command and two telemetry frames: {out:?}");
+        let [v, omega, answers, _flags] = can::COMMAND.decode::<4>(&out[0]).expect("COMMAND");
+        assert_eq!(answers, f64::from(k));
+        quantise.push(&frames[0]);
+        let can::CanInput::State(q, _) = quantise.push(&frames[1]) else {
+            panic!("a state");
+        };
+        let as_state = State {
+            pose: Pose {
+                x: f64::from(q.pose[0]),
+                y: f64::from(q.pose[1]),
+                theta: f64::from(q.pose[2]),
+            },
+            twist: Twist {
+                v: f64::from(q.twist[0]),
+                omega: f64::from(q.twist[1]),
+            },
+        };
+        let r = direct.step(&as_state);
+        // The command travels in mm/s and mrad/s.
+        assert!(
+            (v - r.command.v).abs() <= 0.5e-3 + 1e-9,
+            "sample {k}: {v} vs {}",
+            r.command.v
+        );
+        assert!((omega - r.command.omega).abs() <= 0.5e-3 + 1e-9);
+        s = m.step(&s, [v, omega]);
+        now += DT_US;
+    }
+    assert!(s.twist.v > 0.8, "cruising: {s:?}");
+    // Silence: the watchdog's ramp goes out as COMMAND frames.
+    let mut ramp = Vec::new();
+    for _ in 0..200 {
+        now += 10_000;
+        out.clear();
+        node.poll_can(&mut || now, &mut |f: &CanFrame| out.push(*f));
+        ramp.extend(out.iter().filter_map(|f| can::COMMAND.decode::<4>(f)));
+    }
+    assert!(!ramp.is_empty());
+    assert!(ramp
+        .iter()
+        .all(|c| (c[3] as u8) & command_flags::WATCHDOG != 0));
+    assert_eq!(ramp.last().expect("ramp")[0], 0.0);
+}

@@ -10,7 +10,9 @@
 //! the most negative raw value, which means *not available* (the node then
 //! treats the estimate as missing).
 
-use super::message::{CommandMsg, NodeHeartbeat, StateEstimate, Telemetry};
+use super::message::{
+    CommandMsg, HostHeartbeat, Mode, NodeHeartbeat, NodeMessage, StateEstimate, Telemetry,
+};
 
 /// A classic CAN data frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -139,6 +141,17 @@ pub const TELEMETRY_PATH: MessageSpec = MessageSpec {
         sig("answers", 48, 16, false, 1.0),
     ],
 };
+/// `NODE_ACK`.
+pub const NODE_ACK: MessageSpec = MessageSpec {
+    id: 0x220,
+    name: "NODE_ACK",
+    len: 4,
+    signals: &[
+        sig("request", 0, 8, false, 1.0),
+        sig("seq", 8, 16, false, 1.0),
+        sig("code", 24, 8, false, 1.0),
+    ],
+};
 /// `NODE_HEARTBEAT`.
 pub const NODE_HEARTBEAT: MessageSpec = MessageSpec {
     id: 0x300,
@@ -153,7 +166,7 @@ pub const NODE_HEARTBEAT: MessageSpec = MessageSpec {
 };
 
 /// Every message of `docs/infeat.dbc`, in the file's order.
-pub const MESSAGES: [MessageSpec; 8] = [
+pub const MESSAGES: [MessageSpec; 9] = [
     STATE_POSE,
     STATE_TWIST,
     MODE,
@@ -161,6 +174,7 @@ pub const MESSAGES: [MessageSpec; 8] = [
     COMMAND,
     TELEMETRY,
     TELEMETRY_PATH,
+    NODE_ACK,
     NODE_HEARTBEAT,
 ];
 
@@ -303,4 +317,85 @@ pub fn encode_heartbeat(h: &NodeHeartbeat) -> CanFrame {
         f64::from(h.mode),
         f64::from(h.version),
     ])
+}
+
+/// The CAN frames of a node message: a command is one, telemetry two, an
+/// ack or nack one (`NODE_ACK`, code 0 for an ack), a heartbeat one.
+pub fn encode_node_message(msg: &NodeMessage, out: &mut impl FnMut(&CanFrame)) {
+    match msg {
+        NodeMessage::Command(c) => out(&encode_command(c)),
+        NodeMessage::Telemetry(t) => encode_telemetry(t).iter().for_each(out),
+        NodeMessage::Ack(a) => out(&NODE_ACK.encode(&[f64::from(a.id), f64::from(a.seq), 0.0])),
+        NodeMessage::Nack(n) => {
+            out(&NODE_ACK.encode(&[f64::from(n.id), f64::from(n.seq), f64::from(n.code.code())]))
+        }
+        NodeMessage::Heartbeat(h) => out(&encode_heartbeat(h)),
+    }
+}
+
+/// Host messages from CAN frames: a state estimate needs its
+/// `STATE_POSE` then its `STATE_TWIST`, which completes it.
+#[derive(Debug, Clone, Default)]
+pub struct CanReceiver {
+    pose: Option<[f64; 2]>,
+    /// Frames of no host message (unknown id or wrong length).
+    pub unknown: u32,
+}
+
+/// What a CAN frame gave.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CanInput {
+    /// A complete state estimate and its sequence number.
+    State(StateEstimate, u16),
+    /// A mode request.
+    Mode(Mode),
+    /// The host is alive.
+    Heartbeat(HostHeartbeat),
+    /// Part of a message; nothing to do yet.
+    Partial,
+    /// Not a host message (counted).
+    Unknown,
+}
+
+impl CanReceiver {
+    /// Takes one frame.
+    pub fn push(&mut self, f: &CanFrame) -> CanInput {
+        let narrow = |x: f64| x as f32;
+        if let Some([x, y]) = STATE_POSE.decode::<2>(f) {
+            self.pose = Some([x, y]);
+            return CanInput::Partial;
+        }
+        if let Some([theta, v, omega, seq]) = STATE_TWIST.decode::<4>(f) {
+            let Some([x, y]) = self.pose.take() else {
+                // A twist without its pose: the estimate is incomplete.
+                self.unknown = self.unknown.saturating_add(1);
+                return CanInput::Unknown;
+            };
+            let est = StateEstimate {
+                stamp_us: 0,
+                pose: [narrow(x), narrow(y), narrow(theta)],
+                twist: [narrow(v), narrow(omega)],
+                std: None,
+            };
+            return CanInput::State(est, seq as u16);
+        }
+        if let Some([m]) = MODE.decode::<1>(f) {
+            return match m as u8 {
+                0 => CanInput::Mode(Mode::Stop),
+                1 => CanInput::Mode(Mode::Start),
+                2 => CanInput::Mode(Mode::Hold),
+                _ => {
+                    self.unknown = self.unknown.saturating_add(1);
+                    CanInput::Unknown
+                }
+            };
+        }
+        if let Some([ms]) = HOST_HEARTBEAT.decode::<1>(f) {
+            return CanInput::Heartbeat(HostHeartbeat {
+                uptime_ms: ms as u32,
+            });
+        }
+        self.unknown = self.unknown.saturating_add(1);
+        CanInput::Unknown
+    }
 }

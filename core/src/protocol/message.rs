@@ -293,7 +293,8 @@ pub enum NackCode {
 }
 
 impl NackCode {
-    fn code(self) -> u8 {
+    /// The byte on the wire.
+    pub fn code(self) -> u8 {
         match self {
             NackCode::BadPayload => 1,
             NackCode::UnknownId => 2,
@@ -307,7 +308,8 @@ impl NackCode {
         }
     }
 
-    fn from_code(c: u8) -> Result<Self, WireError> {
+    /// The code of a byte on the wire.
+    pub fn from_code(c: u8) -> Result<Self, WireError> {
         Ok(match c {
             1 => NackCode::BadPayload,
             2 => NackCode::UnknownId,
