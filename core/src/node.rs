@@ -94,6 +94,15 @@ impl<F: FnMut(&CanFrame)> Transmit for Can<F> {
     }
 }
 
+/// A link of the node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Link {
+    /// COBS frames (`docs/PROTOCOL.md`).
+    Serial,
+    /// CAN frames (`docs/infeat.dbc`).
+    Can,
+}
+
 /// Settings of the node itself (the controller has its own).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct NodeSettings {
@@ -170,6 +179,7 @@ pub struct Node<
     solver_failed: bool,
     tx_seq: u16,
     can: CanReceiver,
+    state_link: Link,
     /// Requests received over CAN (they carry no sequence number).
     can_requests: u16,
     stats: NodeStats,
@@ -214,6 +224,7 @@ impl<
             solver_failed: false,
             tx_seq: 0,
             can: CanReceiver::default(),
+            state_link: Link::Serial,
             can_requests: 0,
             stats: NodeStats::default(),
         }
@@ -222,6 +233,12 @@ impl<
     /// The controller.
     pub fn controller(&self) -> &Controller<T, M, W, H, Z, C, P> {
         &self.controller
+    }
+
+    /// The link the last state estimate came on (where the watchdog's and
+    /// the heartbeat's messages belong: poll that link).
+    pub fn state_link(&self) -> Link {
+        self.state_link
     }
 
     /// The mode.
@@ -257,7 +274,12 @@ impl<
             let n = header.len.min(MAX_PAYLOAD);
             payload[..n].copy_from_slice(&self.decoder.payload()[..n]);
             match HostMessage::decode(header.id, &payload[..n]) {
-                Ok(Some(msg)) => self.handle(header.seq, &msg, clock, tx),
+                Ok(Some(msg)) => {
+                    if matches!(msg, HostMessage::State(_)) {
+                        self.state_link = Link::Serial;
+                    }
+                    self.handle(header.seq, &msg, clock, tx);
+                }
                 Ok(None) => {
                     self.stats.unknown_ids = self.stats.unknown_ids.saturating_add(1);
                     self.nack(header.id, header.seq, NackCode::UnknownId, tx);
@@ -288,7 +310,10 @@ impl<
     ) {
         let tx = &mut Can(tx);
         match self.can.push(frame) {
-            CanInput::State(s, seq) => self.on_state(seq, &s, clock, tx),
+            CanInput::State(s, seq) => {
+                self.state_link = Link::Can;
+                self.on_state(seq, &s, clock, tx);
+            }
             CanInput::Mode(m) => {
                 let seq = self.can_requests;
                 self.can_requests = self.can_requests.wrapping_add(1);

@@ -10,6 +10,8 @@ use cortex_m::peripheral::SYST;
 
 /// UART0: the serial protocol.
 pub const UART0: usize = 0x4000_4000;
+/// UART1: CAN frames as SLCAN text.
+pub const UART1: usize = 0x4000_5000;
 
 const DATA: usize = 0x00;
 const STATE: usize = 0x04;
@@ -23,14 +25,23 @@ const CTRL_RX_EN: u32 = 1 << 1;
 const CTRL_RX_INT_EN: u32 = 1 << 3;
 const INT_RX: u32 = 1 << 1;
 
-/// The NVIC line of UART0's receive interrupt on the MPS2 boards.
+/// The NVIC lines of the UARTs' receive interrupts on the MPS2 boards.
 #[derive(Debug, Clone, Copy)]
-pub struct Uart0Rx;
+pub enum UartRx {
+    /// UART0.
+    Uart0,
+    /// UART1.
+    Uart1,
+}
 
-// SAFETY: IRQ 0 is UART0 RX on mps2-an385/an386 (QEMU's `mps2.c`).
-unsafe impl cortex_m::interrupt::InterruptNumber for Uart0Rx {
+// SAFETY: IRQ 0 is UART0 RX and IRQ 2 UART1 RX on mps2-an385/an386 (QEMU's
+// `mps2.c`: UART n's RX line is IRQ 2n for n < 3).
+unsafe impl cortex_m::interrupt::InterruptNumber for UartRx {
     fn number(self) -> u16 {
-        0
+        match self {
+            UartRx::Uart0 => 0,
+            UartRx::Uart1 => 2,
+        }
     }
 }
 

@@ -1,6 +1,8 @@
 //! The infeat node on a Cortex-M4F: QEMU's `mps2-an386`, the serial
-//! protocol on UART0 (see `docs/PROTOCOL.md`), everything in statics, no
-//! heap and no allocator.
+//! protocol on UART0 (see `docs/PROTOCOL.md`) and CAN frames as SLCAN text
+//! on UART1 (`docs/infeat.dbc`; QEMU has no CAN controller on this machine,
+//! so the board layer is what changes on hardware with one), everything in
+//! statics, no heap and no allocator.
 //!
 //! The controller is the paper's MM over two candidates — the identity pair
 //! (BLR) and the learned pair (BLR-DNN), both adapting online — from the
@@ -29,9 +31,11 @@ use cortex_m_semihosting::{debug, hprintln};
 
 use infeat::controller::PaperController;
 use infeat::model_file::ModelFile;
-use infeat::node::{preset, NodeSettings, PaperNode};
+use infeat::node::{preset, Link, NodeSettings, PaperNode};
 use infeat::path::Path;
+use infeat::protocol::can::CanFrame;
 use infeat::protocol::message::Mode;
+use infeat::protocol::slcan::{self, SlcanDecoder};
 
 type Node = PaperNode<f32, 2>;
 
@@ -59,9 +63,14 @@ fn main() -> ! {
     calibrate();
 
     let uart = board::Uart::new(board::UART0);
+    let can_uart = board::Uart::new(board::UART1);
     uart.enable_rx_interrupt();
-    // SAFETY: the handler (DefaultHandler) only acknowledges the interrupt.
-    unsafe { cortex_m::peripheral::NVIC::unmask(board::Uart0Rx) };
+    can_uart.enable_rx_interrupt();
+    // SAFETY: the handler (DefaultHandler) only acknowledges the interrupts.
+    unsafe {
+        cortex_m::peripheral::NVIC::unmask(board::UartRx::Uart0);
+        cortex_m::peripheral::NVIC::unmask(board::UartRx::Uart1);
+    }
     let path = match Path::new(&[[0.0f32, 0.0], [100.0, 0.0]]) {
         Ok(p) => p,
         Err(_) => fail("default path"),
@@ -82,12 +91,26 @@ fn main() -> ! {
 
     let mut clock = board::now_us;
     let mut tx = |bytes: &[u8]| uart.write_all(bytes);
+    let mut tx_can = |frame: &CanFrame| {
+        let mut line = [0u8; slcan::MAX_LINE + 1];
+        let n = slcan::encode(frame, &mut line);
+        can_uart.write_all(&line[..n]);
+    };
+    let mut slcan_rx = SlcanDecoder::new();
     let mut was_running = false;
     loop {
         while let Some(b) = uart.read() {
             node.receive(&[b], &mut clock, &mut tx);
         }
-        node.poll(&mut clock, &mut tx);
+        while let Some(c) = can_uart.read() {
+            if let Some(frame) = slcan_rx.push(c) {
+                node.receive_can(&frame, &mut clock, &mut tx_can);
+            }
+        }
+        match node.state_link() {
+            Link::Serial => node.poll(&mut clock, &mut tx),
+            Link::Can => node.poll_can(&mut clock, &mut tx_can),
+        }
         let running = node.mode() == Mode::Start;
         if was_running && !running {
             hprintln!(
@@ -128,6 +151,7 @@ fn SysTick() {
 #[exception]
 unsafe fn DefaultHandler(_irqn: i16) {
     board::Uart::at(board::UART0).clear_rx_interrupt();
+    board::Uart::at(board::UART1).clear_rx_interrupt();
 }
 
 #[exception]

@@ -8,12 +8,15 @@
 //!    when the firmware is fresh);
 //! 2. **launch**: QEMU `mps2-an386` with UART0 on a TCP socket and
 //!    semihosting on its standard output;
-//! 3. **drive**: upload the course, start, then one state estimate per
-//!    sample and the plant stepped with the command that answers it;
+//! 3. **drive**: upload the course, start (both over the serial link), then
+//!    one state estimate per sample and the plant stepped with the command
+//!    that answers it — over the serial link, or with `--link can` as CAN
+//!    frames (`docs/infeat.dbc`) in SLCAN on UART1, logged to `DIR/can.log`
+//!    in candump format;
 //! 4. **finish**: stop, read the firmware's report (stack peak) and the
 //!    ELF's flash and RAM sizes;
-//! 5. **reference**: the same course through the same node code, in-process
-//!    in `f32`, for the agreement check;
+//! 5. **reference**: the same course through the same node code over the
+//!    same link, in-process in `f32`, for the agreement check;
 //! 6. **write**: `summary.json` with the demo's run summary and the
 //!    firmware's figures.
 //!
@@ -32,9 +35,11 @@ use infeat::controller::{Command as Cmd, MeasurementStatus, StepMode, StepReport
 use infeat::model_file::ModelFile;
 use infeat::node::{preset, NodeSettings, PaperNode};
 use infeat::path::Path;
+use infeat::protocol::can::{self, CanFrame};
 use infeat::protocol::message::{
     command_flags, CommandMsg, HostMessage, Mode, NodeMessage, StateEstimate, Telemetry, UploadKind,
 };
+use infeat::protocol::slcan::{self, SlcanDecoder};
 use infeat::protocol::{encode_path, path_upload_len};
 use infeat::qp::QpStatus;
 use infeat::smpc::SmpcInfo;
@@ -155,11 +160,20 @@ trait Transport {
     fn recv(&mut self, timeout: Duration) -> anyhow::Result<Vec<u8>>;
     /// Lets `dt` of the node's time pass (in-process only).
     fn advance(&mut self, _dt_us: u64) {}
+    /// The CAN link to the same node, if there is one.
+    fn can(&mut self) -> Option<&mut dyn CanLink> {
+        None
+    }
 }
 
-struct TcpTransport(TcpStream);
+/// The serial link over TCP, and the CAN link beside it when used.
+struct TcpTransport(TcpStream, Option<SlcanTcp>);
 
 impl Transport for TcpTransport {
+    fn can(&mut self) -> Option<&mut dyn CanLink> {
+        self.1.as_mut().map(|c| c as &mut dyn CanLink)
+    }
+
     fn send(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
         self.0.write_all(bytes).context("writing to the node")
     }
@@ -190,15 +204,47 @@ struct InProcess {
     node: Box<HostNode>,
     now_us: u64,
     pending: Vec<u8>,
+    /// Whether the CAN link is used; its frames waiting, and its log.
+    can: bool,
+    pending_can: Vec<CanFrame>,
+    log: String,
 }
 
 impl InProcess {
-    fn new() -> anyhow::Result<Self> {
+    fn new(can: bool) -> anyhow::Result<Self> {
         Ok(InProcess {
             node: preset_node(FIRMWARE_MODELS)?,
             now_us: 0,
             pending: Vec::new(),
+            can,
+            pending_can: Vec::new(),
+            log: String::new(),
         })
+    }
+}
+
+impl CanLink for InProcess {
+    fn send(&mut self, frames: &[CanFrame], t: f64) -> anyhow::Result<()> {
+        let now = self.now_us;
+        for f in frames {
+            candump_line(&mut self.log, t, f);
+            let out = &mut self.pending_can;
+            self.node
+                .receive_can(f, &mut || now, &mut |g: &CanFrame| out.push(*g));
+        }
+        Ok(())
+    }
+
+    fn recv(&mut self, _timeout: Duration, t: f64) -> anyhow::Result<Vec<CanFrame>> {
+        let out = std::mem::take(&mut self.pending_can);
+        for f in &out {
+            candump_line(&mut self.log, t, f);
+        }
+        Ok(out)
+    }
+
+    fn candump(&self) -> &str {
+        &self.log
     }
 }
 
@@ -239,10 +285,165 @@ impl Transport for InProcess {
     fn advance(&mut self, dt_us: u64) {
         self.now_us += dt_us;
         let now = self.now_us;
-        let out = &mut self.pending;
-        self.node
-            .poll(&mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
+        match self.node.state_link() {
+            infeat::node::Link::Serial => {
+                let out = &mut self.pending;
+                self.node
+                    .poll(&mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
+            }
+            infeat::node::Link::Can => {
+                let out = &mut self.pending_can;
+                self.node
+                    .poll_can(&mut || now, &mut |g: &CanFrame| out.push(*g));
+            }
+        }
     }
+
+    fn can(&mut self) -> Option<&mut dyn CanLink> {
+        if self.can {
+            Some(self)
+        } else {
+            None
+        }
+    }
+}
+
+/// A CAN link to a node: frames out, frames in, and a candump log.
+trait CanLink {
+    fn send(&mut self, frames: &[CanFrame], t: f64) -> anyhow::Result<()>;
+    /// Frames the node sent, waiting up to `timeout` for at least one.
+    fn recv(&mut self, timeout: Duration, t: f64) -> anyhow::Result<Vec<CanFrame>>;
+    /// The traffic so far in candump format.
+    fn candump(&self) -> &str;
+}
+
+fn write_candump(out: &FsPath, log: &str) -> anyhow::Result<()> {
+    let path = out.join("can.log");
+    std::fs::write(&path, log).with_context(|| format!("writing {}", path.display()))
+}
+
+/// One candump line: `(time) can0 123#DEADBEEF`.
+fn candump_line(out: &mut String, t: f64, f: &CanFrame) {
+    use std::fmt::Write as _;
+    let _ = write!(out, "({t:.6}) can0 {:03X}#", f.id);
+    for b in f.bytes() {
+        let _ = write!(out, "{b:02X}");
+    }
+    out.push('\n');
+}
+
+/// SLCAN over a TCP socket (QEMU's UART1).
+struct SlcanTcp {
+    stream: TcpStream,
+    decoder: SlcanDecoder,
+    log: String,
+}
+
+impl SlcanTcp {
+    fn new(stream: TcpStream) -> Self {
+        SlcanTcp {
+            stream,
+            decoder: SlcanDecoder::new(),
+            log: String::new(),
+        }
+    }
+}
+
+impl CanLink for SlcanTcp {
+    fn send(&mut self, frames: &[CanFrame], t: f64) -> anyhow::Result<()> {
+        let mut bytes = Vec::new();
+        for f in frames {
+            let mut line = [0u8; slcan::MAX_LINE + 1];
+            let n = slcan::encode(f, &mut line);
+            bytes.extend_from_slice(&line[..n]);
+            candump_line(&mut self.log, t, f);
+        }
+        self.stream
+            .write_all(&bytes)
+            .context("writing SLCAN to the node")
+    }
+
+    fn recv(&mut self, timeout: Duration, t: f64) -> anyhow::Result<Vec<CanFrame>> {
+        self.stream.set_read_timeout(Some(timeout))?;
+        let mut buf = [0u8; 4096];
+        let n = match self.stream.read(&mut buf) {
+            Ok(0) => bail!("the node closed the CAN link"),
+            Ok(n) => n,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                0
+            }
+            Err(e) => return Err(e).context("reading SLCAN from the node"),
+        };
+        let mut out = Vec::new();
+        for &c in &buf[..n] {
+            if let Some(f) = self.decoder.push(c) {
+                candump_line(&mut self.log, t, &f);
+                out.push(f);
+            }
+        }
+        Ok(out)
+    }
+
+    fn candump(&self) -> &str {
+        &self.log
+    }
+}
+
+/// Sends an estimate as its two frames and reads until the command and
+/// the telemetry answering `seq` are in.
+fn answer_can(
+    c: &mut dyn CanLink,
+    estimate: &StateEstimate,
+    seq: u16,
+    t: f64,
+) -> anyhow::Result<(Option<CommandMsg>, Option<Telemetry>)> {
+    c.send(&can::encode_state(estimate, seq), t)?;
+    let deadline = Instant::now() + LINK_TIMEOUT;
+    let (mut cmd, mut solver, mut path) = (None, None, None);
+    while Instant::now() < deadline && (cmd.is_none() || path.is_none()) {
+        for f in c.recv(Duration::from_millis(500), t)? {
+            if let Some([v, omega, answers, flags]) = can::COMMAND.decode::<4>(&f) {
+                if answers as u16 == seq {
+                    cmd = Some(CommandMsg {
+                        v: v as f32,
+                        omega: omega as f32,
+                        answers: seq,
+                        flags: flags as u8,
+                    });
+                }
+            } else if let Some(x) = can::TELEMETRY.decode::<4>(&f) {
+                solver = Some(x);
+            } else if let Some([progress, lateral, answers]) = can::TELEMETRY_PATH.decode::<3>(&f) {
+                if answers as u16 == seq {
+                    path = Some([progress, lateral]);
+                }
+            }
+        }
+    }
+    let tele = match (solver, path) {
+        (Some([active, status, iterations, step_us]), Some([progress, lateral])) => {
+            Some(Telemetry {
+                answers: seq,
+                active: active as u8,
+                models: 0,
+                probabilities: [0.0; 4],
+                weights: [[f32::NAN; 2]; 2],
+                noise_variance: [f32::NAN; 2],
+                solver_status: status as u8,
+                qp_iterations: iterations as u16,
+                step_us: step_us as u32,
+                progress: progress as f32,
+                lateral_error: lateral as f32,
+            })
+        }
+        _ => None,
+    };
+    Ok((cmd, tele))
 }
 
 /// What one lockstep course produced.
@@ -271,6 +472,7 @@ fn request(t: &mut dyn Transport, link: &mut HostLink, frame: &[u8]) -> anyhow::
 /// Stage 3: upload the course, start, drive in lockstep.
 fn drive(
     t: &mut dyn Transport,
+    over_can: bool,
     course: &[[f64; 2]],
     max_steps: usize,
     seed: u64,
@@ -299,15 +501,21 @@ fn drive(
     for k in 0..max_steps {
         let truth = plant.state();
         let m = plant.measure();
-        let seq = link.next_seq();
-        let frame = link.frame(&HostMessage::State(StateEstimate {
+        let estimate = StateEstimate {
             stamp_us: (k as u64) * 100_000,
             pose: [m.pose.x as f32, m.pose.y as f32, m.pose.theta as f32],
             twist: [m.twist.v as f32, m.twist.omega as f32],
             std: None,
-        }));
-        t.send(&frame)?;
-        let (cmd, tele) = answer(t, &mut link, seq)?;
+        };
+        let (seq, (cmd, tele)) = if over_can {
+            let seq = k as u16;
+            let c = t.can().context("no CAN link to the node")?;
+            (seq, answer_can(c, &estimate, seq, k as f64 * dt)?)
+        } else {
+            let seq = link.next_seq();
+            t.send(&link.frame(&HostMessage::State(estimate)))?;
+            (seq, answer(t, &mut link, seq)?)
+        };
         // Lockstep: a command that does not come is an error, not a skip.
         let Some(cmd) = cmd else {
             bail!("no command for state {seq} within {LINK_TIMEOUT:?} (step {k})");
@@ -476,12 +684,30 @@ impl Qemu {
     }
 }
 
-/// Stage 2: QEMU with UART0 on a local TCP port, and a connection to it.
-fn launch_qemu(elf: &FsPath) -> anyhow::Result<(Qemu, TcpStream)> {
-    let port = {
-        let l = TcpListener::bind("127.0.0.1:0").context("finding a free port")?;
-        l.local_addr()?.port()
+fn free_port() -> anyhow::Result<u16> {
+    let l = TcpListener::bind("127.0.0.1:0").context("finding a free port")?;
+    Ok(l.local_addr()?.port())
+}
+
+fn connect(port: u16, what: &str) -> anyhow::Result<TcpStream> {
+    let addr: SocketAddr = ([127, 0, 0, 1], port).into();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let stream = loop {
+        match TcpStream::connect(addr) {
+            Ok(s) => break s,
+            Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
+            Err(e) => return Err(e).with_context(|| format!("connecting to QEMU's {what}")),
+        }
     };
+    stream.set_nodelay(true)?;
+    Ok(stream)
+}
+
+/// Stage 2: QEMU with UART0 and UART1 on local TCP ports; a connection to
+/// UART0, and to UART1 when `can`.
+fn launch_qemu(elf: &FsPath, can: bool) -> anyhow::Result<(Qemu, TcpStream, Option<TcpStream>)> {
+    let port = free_port()?;
+    let port1 = free_port()?;
     let mut child = Command::new("qemu-system-arm")
         .args([
             "-machine",
@@ -497,8 +723,10 @@ fn launch_qemu(elf: &FsPath) -> anyhow::Result<(Qemu, TcpStream)> {
             &format!("socket,id=uart0,host=127.0.0.1,port={port},server=on,wait=off"),
             "-serial",
             "chardev:uart0",
+            "-chardev",
+            &format!("socket,id=uart1,host=127.0.0.1,port={port1},server=on,wait=off"),
             "-serial",
-            "null",
+            "chardev:uart1",
             "-kernel",
         ])
         .arg(elf)
@@ -517,17 +745,13 @@ fn launch_qemu(elf: &FsPath) -> anyhow::Result<(Qemu, TcpStream)> {
         }
     });
     let qemu = Qemu { child, lines };
-    let addr: SocketAddr = ([127, 0, 0, 1], port).into();
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let stream = loop {
-        match TcpStream::connect(addr) {
-            Ok(s) => break s,
-            Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
-            Err(e) => return Err(e).context("connecting to QEMU's UART0"),
-        }
+    let uart0 = connect(port, "UART0")?;
+    let uart1 = if can {
+        Some(connect(port1, "UART1")?)
+    } else {
+        None
     };
-    stream.set_nodelay(true)?;
-    Ok((qemu, stream))
+    Ok((qemu, uart0, uart1))
 }
 
 fn field(line: &str, key: &str) -> anyhow::Result<u64> {
@@ -552,9 +776,8 @@ fn elf_sizes(elf: &FsPath) -> anyhow::Result<(u64, u64)> {
 
 /// Runs the pipeline in the module docs and writes `summary.json`.
 pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
-    if cfg.link == Link::Can {
-        bail!("the CAN link (SLCAN on UART1, docs/infeat.dbc) is not built yet; use --link serial");
-    }
+    let over_can = cfg.link == Link::Can;
+    let link_name = if over_can { "can" } else { "serial" };
     std::fs::create_dir_all(&cfg.out).with_context(|| format!("creating {}", cfg.out.display()))?;
     let course = test_course();
     let smpc = preset::config::<f64, 2>().smpc;
@@ -562,14 +785,17 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
     let (driven, firmware) = match &cfg.target {
         Target::Qemu => {
             let elf = build_firmware(&cfg.firmware_dir)?;
-            let (qemu, stream) = launch_qemu(&elf)?;
+            let (qemu, stream, uart1) = launch_qemu(&elf, over_can)?;
             let cal = qemu.line("infeat-firmware: calibration", Duration::from_secs(30))?;
             let instructions = field(&cal, "instructions")? as f64;
             let ns = field(&cal, "ticks")? as f64 * 1e9 / field(&cal, "cpu_hz")? as f64;
-            eprintln!("hil: firmware up ({cal}); driving the course over the serial link");
-            let mut t = TcpTransport(stream);
+            eprintln!("hil: firmware up ({cal}); driving the course over the {link_name} link");
+            let mut t = TcpTransport(stream, uart1.map(SlcanTcp::new));
             let t0 = Instant::now();
-            let driven = drive(&mut t, &course, cfg.max_steps, cfg.seed)?;
+            let driven = drive(&mut t, over_can, &course, cfg.max_steps, cfg.seed)?;
+            if let Some(c) = t.can() {
+                write_candump(&cfg.out, c.candump())?;
+            }
             eprintln!(
                 "hil: {} steps in {:.1} s of host time",
                 driven.records.len(),
@@ -599,13 +825,19 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
             let stream =
                 TcpStream::connect(addr).with_context(|| format!("connecting to {addr}"))?;
             stream.set_nodelay(true)?;
-            let mut t = TcpTransport(stream);
-            (drive(&mut t, &course, cfg.max_steps, cfg.seed)?, None)
+            if over_can {
+                bail!("a node behind TCP speaks the serial protocol only; use --link serial");
+            }
+            let mut t = TcpTransport(stream, None);
+            (
+                drive(&mut t, false, &course, cfg.max_steps, cfg.seed)?,
+                None,
+            )
         }
     };
     eprintln!("hil: the same course in-process (f32) for the agreement check");
-    let mut local = InProcess::new()?;
-    let reference = drive(&mut local, &course, cfg.max_steps, cfg.seed)?;
+    let mut local = InProcess::new(over_can)?;
+    let reference = drive(&mut local, over_can, &course, cfg.max_steps, cfg.seed)?;
 
     let run = analyse("MM", &driven.records, &course, &smpc)?.summary;
     let in_process = analyse("MM", &reference.records, &course, &smpc)?.summary;
@@ -614,7 +846,7 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
             Target::Qemu => "qemu".into(),
             Target::Tcp(a) => format!("tcp:{a}"),
         },
-        link: "serial".into(),
+        link: link_name.into(),
         lateral_rms_ratio: run.lateral_rms_m / in_process.lateral_rms_m,
         run,
         in_process,

@@ -104,3 +104,45 @@ fn the_firmware_in_qemu_drives_the_course_as_in_process() {
         fw.ram_bytes
     );
 }
+
+#[test]
+fn the_firmware_in_qemu_drives_the_course_over_can() {
+    if let Some(why) = qemu_missing() {
+        if std::env::var("CI").is_ok_and(|v| v == "true") {
+            panic!("{why} (required in CI)");
+        }
+        eprintln!("skipped: {why}");
+        return;
+    }
+    let out = out_dir("qemu-can");
+    let mut cfg = HilConfig::new(Target::Qemu, out.clone());
+    cfg.max_steps = STEPS;
+    cfg.link = infeat_sim::hil::Link::Can;
+    let s = run_hil(&cfg).expect("HIL in QEMU over CAN");
+    assert_eq!(s.link, "can");
+    assert_agrees(&s);
+    // The log is candump's format, and every frame is one of the DBC's.
+    let log = std::fs::read_to_string(out.join("can.log")).expect("can.log");
+    let ids: Vec<u16> = infeat::protocol::can::MESSAGES
+        .iter()
+        .map(|m| m.id)
+        .collect();
+    let mut lines = 0;
+    for line in log.lines() {
+        let mut parts = line.split_whitespace();
+        let time = parts.next().expect("time");
+        assert!(time.starts_with('(') && time.ends_with(')'), "{line}");
+        assert_eq!(parts.next(), Some("can0"), "{line}");
+        let (id, data) = parts
+            .next()
+            .expect("frame")
+            .split_once('#')
+            .expect("ID#DATA");
+        let id = u16::from_str_radix(id, 16).expect("hex id");
+        assert!(ids.contains(&id), "{line}: not a DBC frame");
+        assert!(data.len() % 2 == 0 && data.len() <= 16, "{line}");
+        lines += 1;
+    }
+    // Per step: two state frames, a command and two telemetry frames.
+    assert!(lines >= 5 * STEPS, "{lines} lines");
+}

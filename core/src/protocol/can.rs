@@ -272,12 +272,16 @@ impl MessageSpec {
 }
 
 /// The two frames of a state estimate (the time stamp and the standard
-/// deviations do not travel on CAN).
+/// deviations do not travel on CAN). The heading is wrapped to `(−π, π]`
+/// first: an estimator that counts turns would saturate the signal after
+/// half of one (the HIL's first CAN run, heading stuck at 3.2767 rad after
+/// the first half circle, never finished the course).
 pub fn encode_state(s: &StateEstimate, seq: u16) -> [CanFrame; 2] {
     let f = f64::from;
+    let theta = crate::scalar::wrap_angle(f(s.pose[2]));
     [
         STATE_POSE.encode(&[f(s.pose[0]), f(s.pose[1])]),
-        STATE_TWIST.encode(&[f(s.pose[2]), f(s.twist[0]), f(s.twist[1]), f64::from(seq)]),
+        STATE_TWIST.encode(&[theta, f(s.twist[0]), f(s.twist[1]), f64::from(seq)]),
     ]
 }
 

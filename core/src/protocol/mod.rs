@@ -7,8 +7,9 @@
 //!   decoder;
 //! * [`upload`]: chunked, checksummed uploads applied only when complete;
 //! * [`can`]: the CAN frames of `docs/infeat.dbc` (scaled integer signals),
-//!   and [`slcan`]: those frames as SLCAN text lines. (The node speaks the
-//!   serial protocol; its CAN link is not wired up yet.)
+//!   and [`slcan`]: those frames as SLCAN text lines (the node's control
+//!   loop runs on either link; uploads and configuration need the serial
+//!   one).
 //!
 //! # Panic contract
 //!
