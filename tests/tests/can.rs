@@ -228,8 +228,10 @@ proptest! {
                 (0.0, 2f64.powi(i32::from(s.bits)) - 1.0)
             };
             let (plo, phi) = (lo * s.scale, hi * s.scale);
-            if s.signed && s.scale != 1.0 && x <= plo {
-                prop_assert!(got.is_nan() || (got - plo).abs() <= s.scale, "{}: {} -> {}", s.name, x, got);
+            if s.signed && s.scale != 1.0 && x <= plo + s.scale {
+                // The most negative raw value is the NaN marker: finite
+                // values saturate one step above it.
+                prop_assert!((got - (plo + s.scale)).abs() <= 0.5 * s.scale + 1e-9, "{}: {} -> {}", s.name, x, got);
             } else if x <= plo {
                 prop_assert!((got - plo).abs() <= 0.5 * s.scale + 1e-12, "{}: {} -> {}", s.name, x, got);
             } else if x >= phi {
@@ -285,4 +287,25 @@ fn slcan_reads_the_documented_line_and_counts_garbage() {
     let [pose, _] = encode_state(&nan, 0);
     let v = decode_any(&pose);
     assert!(v[0].is_nan() && (v[1] - 1.0).abs() < 1e-9, "{v:?}");
+}
+
+/// A finite value at the bottom of a signed, scaled signal's range never
+/// decodes as *not available*: it saturates one step above the marker. (A
+/// heading of −3.27675 rad rounded to the marker's raw value −32768 and
+/// came back as NaN, which the node would take for a missing estimate.)
+#[test]
+fn finite_values_never_decode_as_not_available() {
+    let est = StateEstimate {
+        stamp_us: 0,
+        pose: [-214_748.36, 0.0, -3.276_75],
+        twist: [-40.0, -32.7681],
+        std: None,
+    };
+    // The heading is wrapped first; pack it directly to test the signal.
+    let twist = infeat::protocol::can::STATE_TWIST.encode(&[-3.276_75, -40.0, -32.7681, 0.0]);
+    for v in decode_any(&twist).iter().take(3) {
+        assert!(v.is_finite(), "{v}");
+    }
+    let [pose, _] = encode_state(&est, 0);
+    assert!(decode_any(&pose)[0].is_finite());
 }

@@ -6,9 +6,10 @@
 //! `.dbc` file, signal by signal, and decodes the encoder's frames with the
 //! Python `cantools` library, so the file stays the single definition.
 //!
-//! A value outside a signal's range saturates; a NaN state value is sent as
-//! the most negative raw value, which means *not available* (the node then
-//! treats the estimate as missing).
+//! A value outside a signal's range saturates; a NaN is sent as the most
+//! negative raw value of a signed, scaled signal, which means *not
+//! available* (the node then treats the estimate as missing) and which no
+//! finite value is given (it saturates one step above).
 
 use super::message::{
     CommandMsg, HostHeartbeat, Mode, NodeHeartbeat, NodeMessage, StateEstimate, Telemetry,
@@ -187,12 +188,22 @@ impl Signal {
         }
     }
 
+    /// Whether the most negative raw value means *not available* (signed
+    /// signals with a fractional scale: the state's and the command's).
+    fn has_marker(&self) -> bool {
+        self.signed && self.scale != 1.0
+    }
+
     /// The raw value of physical value `x`: rounded, saturated to the
-    /// signal's range; NaN gives the most negative raw value.
+    /// signal's range; NaN gives the most negative raw value, which a
+    /// finite value never gets where it is the *not available* marker.
     pub fn raw_of(&self, x: f64) -> i64 {
-        let (lo, hi) = self.raw_range();
+        let (mut lo, hi) = self.raw_range();
         if x.is_nan() {
             return lo;
+        }
+        if self.has_marker() {
+            lo += 1;
         }
         let r = libm::round((x - self.offset) / self.scale);
         if r <= lo as f64 {
@@ -207,7 +218,7 @@ impl Signal {
     /// The physical value of a raw value (NaN for the *not available*
     /// marker of a signed signal with a fractional scale).
     pub fn value_of(&self, raw: i64) -> f64 {
-        if self.signed && self.scale != 1.0 && raw == self.raw_range().0 {
+        if self.has_marker() && raw == self.raw_range().0 {
             return f64::NAN;
         }
         raw as f64 * self.scale + self.offset
