@@ -59,6 +59,14 @@
 //! | [`smpc`] | stochastic MPC over input features (eq. 11–16, 24–25) |
 //! | [`controller`] | one sample of Fig. 2: update, select, optimise, invert, limit |
 //!
+//! Around them, what puts the controller on a robot:
+//!
+//! | module | role |
+//! | --- | --- |
+//! | [`model_file`] | the trained models and initial online models in one checked file |
+//! | [`protocol`] | the serial protocol (`docs/PROTOCOL.md`), the CAN frames (`docs/infeat.dbc`), SLCAN, uploads |
+//! | [`node`] | the device-side application: messages in, a step per estimate, commands out, watchdog, heartbeat |
+//!
 //! Everything is generic over [`Scalar`] (`f32` on the MCU, `f64` on the
 //! host); transcendental math is routed through [`scalar`] so both targets
 //! compute with the same `libm`. Nothing allocates and nothing panics on any
