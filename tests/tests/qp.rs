@@ -937,6 +937,34 @@ fn semidefinite_regressions_of_the_hunt() {
     }
 }
 
+/// Found by a sweep of small-curvature Hessians: a rank-3 `H` of size 4 whose
+/// Cholesky factor ended on a pivot of 6.6e-11 (rounding, not curvature)
+/// passed the semidefinite test at `ε^(2/3)` and came out a wrong `Optimal`
+/// (objective −0.825 against Clarabel's −0.879, complementarity 0.076).
+#[test]
+fn near_singular_hessian_regression_seed_18093159083406644621() {
+    let shape = Shape {
+        rank: Some(2),
+        soft: 0.1,
+        ..MIXED
+    };
+    let mut p = random_problem(18093159083406644621, 4, 1, shape);
+    let mu = 0.0016268457906497152;
+    let u = [
+        -0.5275178609099893,
+        -0.4130401879153449,
+        0.5019814958598766,
+        -0.6351924353252785,
+    ];
+    let norm2: f64 = u.iter().map(|x| x * x).sum();
+    for i in 0..4 {
+        for j in 0..4 {
+            p.h[i * 4 + j] += mu * u[i] * u[j] / norm2;
+        }
+    }
+    check_f64::<15, 30>(&p).expect("solved");
+}
+
 /// Found by the random-seed hunt: the reference, Clarabel at 1e-10, stalled
 /// on these (rows of zeros are now left out, and a stall is retried at 1e-8).
 #[test]

@@ -63,7 +63,7 @@
 //! primal problem is infeasible.
 //!
 //! Only semidefinite `H`: when the Cholesky factorisation finds a pivot at
-//! or below `max(pivot_tolerance, ε^(2/3)) · max(1, max H_ii)`, the solver runs
+//! or below `max(pivot_tolerance, min(√ε, 1e-8)) · max(1, max H_ii)`, the solver runs
 //! proximal-point iterations (as DAQP does): it factors `H + δ I` and solves
 //! `min ½ xᵀ(H + δI)x + (g − δ x_prev)ᵀ x` repeatedly, warm started, until
 //! `x` stops moving; the fixed point solves the original QP. Rounds that
@@ -226,8 +226,8 @@ pub struct QpSettings<T> {
     /// A constraint counts as linearly dependent on the working set when the
     /// squared sine of its angle to their span is below this. `H` counts as
     /// semidefinite (proximal rounds) when a Cholesky pivot falls below
-    /// `max(this, ε^(2/3)) · max(1, max H_ii)`: an `H` of condition beyond
-    /// `ε^(-2/3)` (3e10 in f64) leaves too few digits for the working-set solves.
+    /// `max(this, min(√ε, 1e-8)) · max(1, max H_ii)`: an `H` of condition
+    /// beyond 1e8 leaves too few digits for the working-set solves in `f64`.
     /// Default `ε^(3/4)` (f64 ≈ 2e-12, f32 ≈ 7e-6).
     pub pivot_tolerance: T,
     /// A dual ray proves infeasibility only if the constraint it adds is
@@ -772,13 +772,16 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
         let scale = max_diag.max(T::ONE);
         // An `H` this close to singular still factors, but its condition
-        // (beyond `ε^(-2/3)`, 3e10 in f64) leaves too few digits for the
-        // working-set solves: the hunt's seed 1735451139347857330 (a last
-        // pivot of 8e-12 relative) cycled to the iteration cap with
-        // `x ≈ 1e14`. It is treated as semidefinite.
+        // (beyond 1e8 in f64) leaves too few digits for the working-set
+        // solves: a sweep's rank-3 `H` of size 4 factored with a last pivot
+        // of 6.6e-11 (rounding) and came out a wrong `Optimal` (objective
+        // −0.825 against −0.879), and the hunt's seed 1735451139347857330
+        // (a last pivot of 8e-12) cycled to the cap with `x ≈ 1e14`. It is
+        // treated as semidefinite. In `f32` the pivot tolerance (7e-6)
+        // already bounds the condition by 1.5e5.
         let pivot_min = settings
             .pivot_tolerance
-            .max(powf(T::EPSILON, T::of(2.0 / 3.0)))
+            .max(sqrt(T::EPSILON).min(T::of(1e-8)))
             * scale;
         self.prox = T::ZERO;
         if regularise
