@@ -639,79 +639,45 @@ impl<
     }
 }
 
-/// The node configuration the firmware example and the simulator's
-/// in-process and TCP nodes share, so that their runs can be compared: the
-/// simulator's controller configuration ([`preset::config_for`]) with a
-/// model file's candidates ([`ModelFile::candidates`]), or, without a model
-/// file, the identity pair from a weak prior ([`preset::candidates`]).
+/// The controller configuration the firmware example and the simulator
+/// share, so that their runs can be compared: one place for the stop ramp,
+/// the per-sample command step and the stale-measurement count.
 pub mod preset {
-    use crate::blr::{BlrError, Forgetting, NigPrior, RecursiveBlr};
-    use crate::controller::{CandidateModel, ControllerConfig};
-    use crate::input_feature::{FeatureModel, IdentityFeature};
+    use crate::controller::ControllerConfig;
     use crate::model_selection::SelectorConfig;
     use crate::smpc::SmpcConfig;
     use crate::{Interval, Scalar};
-    use nalgebra::{Matrix2, Vector2};
 
-    /// The identity input-feature pair (the paper's BLR) with online models
-    /// from a weak prior, `w ≈ (1, 0)` (acceleration = command), wide, with
-    /// a noise scale of order `(0.3 m/s²)²`: the prior the simulator's batch
-    /// fits start from. `adapt`: whether it learns online.
-    pub fn identity_candidate<T: Scalar>(adapt: bool) -> Result<CandidateModel<T>, BlrError> {
-        let prior = NigPrior {
-            mean: Vector2::new(T::ONE, T::ZERO),
-            covariance: Matrix2::identity() * T::of(10.0),
-            a: T::of(2.0),
-            b: T::of(0.1),
-        };
-        let blr = || RecursiveBlr::new(prior, Forgetting::default());
-        let id = FeatureModel::Identity(IdentityFeature);
-        Ok(CandidateModel {
-            features: [id.clone(), id],
-            online: [blr()?, blr()?],
-            adapt,
-        })
-    }
+    /// Standard deviations of `[x, y, θ, v, ω]` of a visual-odometry-like
+    /// estimator (1 cm, 0.1°, 3 mm/s, 3 mrad/s): the simulator's default
+    /// measurement noise.
+    pub const MEASUREMENT_STD: [f64; 5] = [0.01, 0.01, 0.002, 0.003, 0.003];
 
-    /// MM over two identity candidates, one learning online and one holding
-    /// its prior.
-    pub fn candidates<T: Scalar>() -> Result<[CandidateModel<T>; 2], BlrError> {
-        Ok([identity_candidate(true)?, identity_candidate(false)?])
-    }
-
-    /// [`config`] with a model file's command limits.
-    pub fn config_for<T: Scalar, const M: usize>(
-        file: &crate::model_file::ModelFile<T>,
+    /// The configuration for `M` candidates with these command limits and
+    /// measurement noise: the default SMPC and selection, a stop at 1 m/s²
+    /// and 2 rad/s², steps of at most 0.2 m/s and 0.4 rad/s per sample, a
+    /// frozen sensor noticed after 3 repeats.
+    pub fn config<T: Scalar, const M: usize>(
+        command_limits: [Interval<T>; 2],
+        measurement_std: [T; 5],
     ) -> ControllerConfig<T, M> {
-        ControllerConfig {
-            command_limits: file.command_limits(),
-            ..config()
-        }
-    }
-
-    /// The simulator's controller configuration for `M` candidates: its
-    /// command limits (speed `[-0.5, 1.6]` m/s, turn rate `[-1, 1]` rad/s),
-    /// its measurement noise, a stop at 1 m/s² and 2 rad/s², steps of at
-    /// most 0.2 m/s and 0.4 rad/s per sample.
-    pub fn config<T: Scalar, const M: usize>() -> ControllerConfig<T, M> {
         let f = T::of;
         ControllerConfig {
             smpc: SmpcConfig::default(),
-            command_limits: [
-                Interval {
-                    lo: f(-0.5),
-                    hi: f(1.6),
-                },
-                Interval {
-                    lo: f(-1.0),
-                    hi: f(1.0),
-                },
-            ],
+            command_limits,
             selection: SelectorConfig::default(),
-            measurement_std: [f(0.01), f(0.01), f(0.002), f(0.003), f(0.003)],
+            measurement_std,
             stop_rate: [f(1.0), f(2.0)],
             command_step: [f(0.2), f(0.4)],
             stale_after: 3,
         }
+    }
+
+    /// [`config`] with a model file's command limits and [`MEASUREMENT_STD`]:
+    /// what the firmware runs.
+    pub fn config_for<T: Scalar, const M: usize>(
+        file: &crate::model_file::ModelFile<T>,
+    ) -> ControllerConfig<T, M> {
+        config(file.command_limits(), MEASUREMENT_STD.map(T::of))
     }
 }

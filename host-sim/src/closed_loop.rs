@@ -31,9 +31,7 @@ use infeat::controller::{CandidateModel, Controller, ControllerConfig, StepMode,
 use infeat::input_feature::{
     FeatureModel, IdentityFeature, InputFeatureModel, LearnedFeature, Refinement,
 };
-use infeat::model_selection::SelectorConfig;
 use infeat::path::Path;
-use infeat::smpc::SmpcConfig;
 use infeat::{Channel, Interval, Pose, Scalar, State, Twist};
 use nalgebra::{Matrix2, Vector2};
 
@@ -312,29 +310,24 @@ pub fn temper(
         .map_err(|e| anyhow::anyhow!("tempering the initial online model: {e}"))
 }
 
-/// The controller configuration the simulator uses for `M` candidates.
+/// The controller configuration the simulator uses for `M` candidates
+/// ([`infeat::node::preset::config`], which the firmware shares).
 pub fn controller_config<T: Scalar, const M: usize>(
     limits: [Interval<T>; 2],
     noise: &MeasurementNoise,
 ) -> ControllerConfig<T, M> {
-    let f = T::of;
     // A tiny floor keeps the state covariance positive for noise-free runs.
-    let std = |s: f64| f(s.max(1e-4));
-    ControllerConfig {
-        smpc: SmpcConfig::default(),
-        command_limits: limits,
-        selection: SelectorConfig::default(),
-        measurement_std: [
+    let std = |s: f64| T::of(s.max(1e-4));
+    infeat::node::preset::config(
+        limits,
+        [
             std(noise.position),
             std(noise.position),
             std(noise.heading),
             std(noise.speed),
             std(noise.turn_rate),
         ],
-        stop_rate: [f(1.0), f(2.0)],
-        command_step: [f(0.2), f(0.4)],
-        stale_after: 3,
-    }
+    )
 }
 
 /// The paper's test course: an 82 m loop — two 28.7 m straights joined by

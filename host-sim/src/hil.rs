@@ -47,7 +47,7 @@ use infeat::{Pose, State, Twist};
 use serde::Serialize;
 
 use crate::bench::percentile;
-use crate::closed_loop::{test_course, StepRecord, COURSE_POINTS};
+use crate::closed_loop::{test_course, StepRecord};
 use crate::link::HostLink;
 use crate::plant::{MeasurementNoise, Plant, Terrain};
 use crate::report::{analyse, RunSummary};
@@ -780,7 +780,7 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
     let link_name = if over_can { "can" } else { "serial" };
     std::fs::create_dir_all(&cfg.out).with_context(|| format!("creating {}", cfg.out.display()))?;
     let course = test_course();
-    let smpc = preset::config::<f64, 2>().smpc;
+    let smpc = infeat::smpc::SmpcConfig::<f64>::default();
 
     let (driven, firmware) = match &cfg.target {
         Target::Qemu => {
@@ -857,6 +857,3 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(summary)
 }
-
-/// The course the HIL drives has at most this many waypoints.
-pub const MAX_COURSE_POINTS: usize = COURSE_POINTS;

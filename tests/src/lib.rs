@@ -3,6 +3,22 @@
 
 pub mod fixtures;
 
+/// Whether a test that needs an outside tool runs: `missing` is `None` when
+/// the tool is there, else why it is not. With `CI=true` a missing tool
+/// fails the test; elsewhere the test is skipped with the reason printed.
+pub fn tool_present(missing: Option<String>) -> bool {
+    match missing {
+        None => true,
+        Some(why) if std::env::var("CI").is_ok_and(|v| v == "true") => {
+            panic!("{why} (required in CI)")
+        }
+        Some(why) => {
+            eprintln!("skipped: {why}");
+            false
+        }
+    }
+}
+
 use proptest::test_runner::{Config as ProptestConfig, RngSeed};
 
 /// The seed every property test starts from in the gate, so that the test

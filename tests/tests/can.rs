@@ -157,11 +157,7 @@ fn cantools_missing() -> Option<String> {
 /// raw integers, so they agree to the last bit of an `f64` product).
 #[test]
 fn cantools_decodes_the_rust_frames() {
-    if let Some(why) = cantools_missing() {
-        if std::env::var("CI").is_ok_and(|v| v == "true") {
-            panic!("{why} (required in CI)");
-        }
-        eprintln!("skipped: {why}");
+    if !infeat_tests::tool_present(cantools_missing()) {
         return;
     }
     let frames = sample_frames(3, 40);

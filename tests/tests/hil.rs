@@ -67,11 +67,7 @@ fn qemu_missing() -> Option<String> {
 
 #[test]
 fn the_firmware_in_qemu_drives_the_course_as_in_process() {
-    if let Some(why) = qemu_missing() {
-        if std::env::var("CI").is_ok_and(|v| v == "true") {
-            panic!("{why} (required in CI)");
-        }
-        eprintln!("skipped: {why}");
+    if !infeat_tests::tool_present(qemu_missing()) {
         return;
     }
     let out = out_dir("qemu");
@@ -107,11 +103,7 @@ fn the_firmware_in_qemu_drives_the_course_as_in_process() {
 
 #[test]
 fn the_firmware_in_qemu_drives_the_course_over_can() {
-    if let Some(why) = qemu_missing() {
-        if std::env::var("CI").is_ok_and(|v| v == "true") {
-            panic!("{why} (required in CI)");
-        }
-        eprintln!("skipped: {why}");
+    if !infeat_tests::tool_present(qemu_missing()) {
         return;
     }
     let out = out_dir("qemu-can");

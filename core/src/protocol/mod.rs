@@ -48,6 +48,7 @@
 //! ```
 
 pub mod can;
+pub mod delimited;
 pub mod message;
 pub mod serial;
 pub mod slcan;

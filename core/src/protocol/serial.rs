@@ -13,6 +13,7 @@
 
 use crc::{Crc, CRC_32_ISO_HDLC};
 
+use super::delimited::{Delimited, Pushed};
 use super::{HEADER_LEN, MAX_ENCODED, MAX_FRAME, MAX_PAYLOAD, PROTOCOL_VERSION};
 
 const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
@@ -120,10 +121,7 @@ impl DecoderStats {
 /// Reassembles frames from a byte stream.
 #[derive(Debug, Clone)]
 pub struct FrameDecoder {
-    buf: [u8; MAX_ENCODED],
-    len: usize,
-    /// The current frame passed the maximum: drop bytes to the delimiter.
-    overflow: bool,
+    input: Delimited<MAX_ENCODED>,
     /// Start of the decoded frame's payload in `buf`, and its length.
     payload: (usize, usize),
     stats: DecoderStats,
@@ -139,9 +137,7 @@ impl FrameDecoder {
     /// An empty decoder.
     pub const fn new() -> Self {
         FrameDecoder {
-            buf: [0; MAX_ENCODED],
-            len: 0,
-            overflow: false,
+            input: Delimited::new(),
             payload: (0, 0),
             stats: DecoderStats {
                 frames: 0,
@@ -163,25 +159,14 @@ impl FrameDecoder {
     /// it was rejected); empty frames (two delimiters in a row) are skipped
     /// silently, so a sender may start with a delimiter to flush a peer.
     pub fn push(&mut self, byte: u8) -> Option<Result<FrameHeader, FrameError>> {
-        if byte != 0 {
-            if self.len < self.buf.len() {
-                self.buf[self.len] = byte;
-                self.len += 1;
-            } else {
-                self.overflow = true;
+        let len = match self.input.push(byte, byte == 0) {
+            Pushed::More | Pushed::Empty => return None,
+            Pushed::Overflowed => {
+                self.stats.oversize = self.stats.oversize.saturating_add(1);
+                return Some(Err(FrameError::Oversize));
             }
-            return None;
-        }
-        let (len, overflow) = (self.len, self.overflow);
-        self.len = 0;
-        self.overflow = false;
-        if overflow {
-            self.stats.oversize = self.stats.oversize.saturating_add(1);
-            return Some(Err(FrameError::Oversize));
-        }
-        if len == 0 {
-            return None;
-        }
+            Pushed::Ended(len) => len,
+        };
         let result = self.decode(len);
         match result {
             Ok(_) => self.stats.frames = self.stats.frames.saturating_add(1),
@@ -203,11 +188,11 @@ impl FrameDecoder {
     /// the next byte is pushed).
     pub fn payload(&self) -> &[u8] {
         let (start, len) = self.payload;
-        self.buf.get(start..start + len).unwrap_or(&[])
+        self.input.bytes().get(start..start + len).unwrap_or(&[])
     }
 
     fn decode(&mut self, len: usize) -> Result<FrameHeader, FrameError> {
-        let raw = &mut self.buf[..len];
+        let raw = &mut self.input.bytes_mut()[..len];
         let n = cobs::decode_in_place(raw).map_err(|_| FrameError::Cobs)?;
         if n > MAX_FRAME {
             return Err(FrameError::Oversize);

@@ -9,6 +9,7 @@
 //! counted as unsupported. Nothing panics on any input.
 
 use super::can::CanFrame;
+use super::delimited::{Delimited, Pushed};
 
 /// Longest line: `t`, 3 + 1 + 16 hex digits.
 pub const MAX_LINE: usize = 21;
@@ -51,9 +52,7 @@ pub struct SlcanStats {
 /// Reassembles frames from SLCAN text.
 #[derive(Debug, Clone, Default)]
 pub struct SlcanDecoder {
-    line: [u8; MAX_LINE],
-    len: usize,
-    overflow: bool,
+    line: Delimited<MAX_LINE>,
     stats: SlcanStats,
 }
 
@@ -80,26 +79,15 @@ impl SlcanDecoder {
     /// Takes one character; at a `\r` (or `\n`), returns the frame the
     /// line holds, if it holds one.
     pub fn push(&mut self, c: u8) -> Option<CanFrame> {
-        if c != b'\r' && c != b'\n' {
-            if self.len < MAX_LINE {
-                self.line[self.len] = c;
-                self.len += 1;
-            } else {
-                self.overflow = true;
+        let len = match self.line.push(c, c == b'\r' || c == b'\n') {
+            Pushed::More | Pushed::Empty => return None,
+            Pushed::Overflowed => {
+                self.stats.oversize = self.stats.oversize.saturating_add(1);
+                return None;
             }
-            return None;
-        }
-        let (len, overflow) = (self.len, self.overflow);
-        self.len = 0;
-        self.overflow = false;
-        if overflow {
-            self.stats.oversize = self.stats.oversize.saturating_add(1);
-            return None;
-        }
-        if len == 0 {
-            return None;
-        }
-        match parse(&self.line[..len]) {
+            Pushed::Ended(len) => len,
+        };
+        match parse(&self.line.bytes()[..len]) {
             Ok(f) => {
                 self.stats.frames = self.stats.frames.saturating_add(1);
                 Some(f)
