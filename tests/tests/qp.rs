@@ -1270,3 +1270,23 @@ fn hard_violation_matches_an_independent_residual() {
     // The check has teeth: capped iterates do violate hard constraints.
     assert!(capped_infeasible > 10, "{capped_infeasible}");
 }
+
+/// The random-seed hunt's degenerate vertices at the SMPC's sizes: about
+/// 40 % of 220 rows tight at one point, so the optimum has far more tight
+/// rows than variables and the rows set aside depend on the working set
+/// with coefficients up to 1e4. Unrefined, the members held to 5e-11, which
+/// those coefficients turned into 4.1e-8 (seed 8677720997684969625) outside
+/// a set-aside row, beyond the `infeasibility_tolerance` (1.5e-8) the end
+/// accepts: `NumericalFailure` after 417 iterations. Refined (see
+/// `REFINEMENT_STEPS_DEGENERATE` in the solver) they meet the KKT
+/// conditions to 3e-12 and Clarabel's objective.
+#[test]
+fn degenerate_vertex_regressions_of_the_hunt() {
+    for (seed, n, m, tight) in [
+        (8677720997684969625, 42, 218, 0.44054384275762043),
+        (14693210338427211244, 44, 233, 0.36167529020629374),
+    ] {
+        let p = random_problem(seed, n, m, Shape { tight, ..MIXED });
+        check_f64::<60, 240>(&p).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+    }
+}

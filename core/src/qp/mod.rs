@@ -91,7 +91,10 @@
 //! not stand out from the rounding noise of the dual ray (`ε Σ |z_k|` times
 //! the constraints' scales, against `infeasibility_tolerance`) or that would
 //! only swap two parallel rows straight back: such a constraint is set aside
-//! for the rest of the solve and checked once more at the end; if it is then
+//! for the rest of the solve and checked once more at the end. A set-aside
+//! row is a combination of the working set's rows and inherits their
+//! residuals times its coefficients, so from the first one on every
+//! working-set solve is refined twice. If it is then
 //! violated beyond `infeasibility_tolerance` the status is
 //! `NumericalFailure` rather than a wrong `Optimal`. In `f64` the property
 //! tests meet the KKT conditions to 1e-8 on such problems; in `f32`, with
@@ -390,6 +393,15 @@ const MAX_READMISSIONS: u8 = 2;
 /// 2e-8 outside an active row.
 const REFINEMENT_STEPS_PROXIMAL: u8 = 3;
 
+/// Refinement steps on each working-set solve once a constraint is set
+/// aside. A set-aside row depends on the working set, `c_j = Σ z_k c_k`, so
+/// its residual is the members' residuals summed with weights `|z_k|`,
+/// which reach 1e4 at a vertex with many more tight rows than variables:
+/// the hunt's seed 8677720997684969625 (n = 42, 218 rows) left the members
+/// at 5e-11 unrefined (pivots within the `pivots_spread` test) and a
+/// set-aside row 4.1e-8 outside, beyond `infeasibility_tolerance`.
+const REFINEMENT_STEPS_DEGENERATE: u8 = 2;
+
 /// Outcome of the active-set loop.
 enum Stop {
     Optimal,
@@ -471,6 +483,8 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     /// Constraints whose only infeasibility proof was below the noise floor.
     skip_bounds: [bool; N],
     skip_rows: [bool; M],
+    /// Whether any constraint is set aside (the vertex is degenerate).
+    set_aside: bool,
     /// Times each constraint was picked to enter in this solve.
     entry_bounds: [u8; N],
     entry_rows: [u8; M],
@@ -538,6 +552,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             ws: WorkingSet::new(),
             skip_bounds: [false; N],
             skip_rows: [false; M],
+            set_aside: false,
             entry_bounds: [0; N],
             entry_rows: [0; M],
         }
@@ -662,8 +677,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             self.clear_warm_start();
         }
         self.wlen = 0;
-        self.skip_bounds = [false; N];
-        self.skip_rows = [false; M];
+        self.clear_set_aside();
         self.entry_bounds = [0; N];
         self.entry_rows = [0; M];
         if let Err(status) = self.check_data() {
@@ -698,8 +712,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         {
             self.wlen = 0;
             self.clear_warm_start();
-            self.skip_bounds = [false; N];
-            self.skip_rows = [false; M];
+            self.clear_set_aside();
             self.entry_bounds = [0; N];
             self.entry_rows = [0; M];
             self.x_prev.fill(T::ZERO);
@@ -1320,6 +1333,13 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         best
     }
 
+    /// Lets every set-aside constraint compete again.
+    fn clear_set_aside(&mut self) {
+        self.skip_bounds = [false; N];
+        self.skip_rows = [false; M];
+        self.set_aside = false;
+    }
+
     /// How often constraint `id` was picked to enter in this solve.
     fn entries(&self, id: usize) -> u8 {
         if id < N {
@@ -1341,6 +1361,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Leaves `enter` out for the rest of the solve (`check_skipped` looks at
     /// it again at the end).
     fn skip(&mut self, enter: &Entering<T>) {
+        self.set_aside = true;
         if enter.id < N {
             self.skip_bounds[enter.id] = true;
         } else {
@@ -1618,6 +1639,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             // f64. The check is O(|W|); well-conditioned sets skip the step.
             let steps = if self.prox > T::ZERO {
                 settings.refinement_steps.max(REFINEMENT_STEPS_PROXIMAL)
+            } else if self.set_aside {
+                settings.refinement_steps.max(REFINEMENT_STEPS_DEGENERATE)
             } else if self.pivots_spread(k) {
                 settings.refinement_steps.max(1)
             } else {
@@ -1684,8 +1707,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                             // set aside): let every set-aside constraint
                             // compete again before giving up.
                             readmissions += 1;
-                            self.skip_bounds = [false; N];
-                            self.skip_rows = [false; M];
+                            self.clear_set_aside();
                             next = self.most_violated(settings.primal_tolerance);
                         }
                         if next.is_none() {
