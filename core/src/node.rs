@@ -273,21 +273,42 @@ impl<
             let mut payload = [0u8; MAX_PAYLOAD];
             let n = header.len.min(MAX_PAYLOAD);
             payload[..n].copy_from_slice(&self.decoder.payload()[..n]);
-            match HostMessage::decode(header.id, &payload[..n]) {
-                Ok(Some(msg)) => {
-                    if matches!(msg, HostMessage::State(_)) {
-                        self.state_link = Link::Serial;
-                    }
-                    self.handle(header.seq, &msg, clock, tx);
+            self.dispatch(
+                header.id,
+                header.seq,
+                &payload[..n],
+                Link::Serial,
+                clock,
+                tx,
+            );
+        }
+    }
+
+    /// Decodes the payload of serial message `id` and handles it, or
+    /// answers why it cannot.
+    fn dispatch(
+        &mut self,
+        id: u8,
+        seq: u16,
+        payload: &[u8],
+        link: Link,
+        clock: &mut impl Clock,
+        tx: &mut impl Transmit,
+    ) {
+        match HostMessage::decode(id, payload) {
+            Ok(Some(msg)) => {
+                if matches!(msg, HostMessage::State(_)) {
+                    self.state_link = link;
                 }
-                Ok(None) => {
-                    self.stats.unknown_ids = self.stats.unknown_ids.saturating_add(1);
-                    self.nack(header.id, header.seq, NackCode::UnknownId, tx);
-                }
-                Err(_) => {
-                    self.stats.bad_payloads = self.stats.bad_payloads.saturating_add(1);
-                    self.nack(header.id, header.seq, NackCode::BadPayload, tx);
-                }
+                self.handle(seq, &msg, clock, tx);
+            }
+            Ok(None) => {
+                self.stats.unknown_ids = self.stats.unknown_ids.saturating_add(1);
+                self.nack(id, seq, NackCode::UnknownId, tx);
+            }
+            Err(_) => {
+                self.stats.bad_payloads = self.stats.bad_payloads.saturating_add(1);
+                self.nack(id, seq, NackCode::BadPayload, tx);
             }
         }
     }
@@ -299,9 +320,10 @@ impl<
     }
 
     /// Takes a CAN frame (`docs/infeat.dbc`); answers with CAN frames. A
-    /// state estimate is its `STATE_POSE` then its `STATE_TWIST`; a mode
-    /// request is acknowledged with `NODE_ACK`. (Uploads and configuration
-    /// travel on the serial link.)
+    /// state estimate is its `STATE_POSE` then its `STATE_TWIST`; uploads
+    /// and configuration come as segmented transfers
+    /// ([`crate::protocol::can_transfer`]); a mode request and a transfer
+    /// are answered with `NODE_ACK`.
     pub fn receive_can(
         &mut self,
         frame: &CanFrame,
@@ -322,6 +344,22 @@ impl<
             CanInput::Heartbeat(h) => {
                 let seq = self.can_requests;
                 self.handle(seq, &HostMessage::Heartbeat(h), clock, tx);
+            }
+            CanInput::Transfer { message, transfer } => {
+                let mut payload = [0u8; MAX_PAYLOAD];
+                let p = self.can.transfer_payload();
+                let n = p.len().min(MAX_PAYLOAD);
+                payload[..n].copy_from_slice(&p[..n]);
+                let seq = u16::from(transfer);
+                self.dispatch(message, seq, &payload[..n], Link::Can, clock, tx);
+            }
+            CanInput::TransferFailed {
+                message,
+                transfer,
+                code,
+            } => {
+                self.stats.bad_payloads = self.stats.bad_payloads.saturating_add(1);
+                self.nack(message, u16::from(transfer), code, tx);
             }
             CanInput::Partial => {}
             CanInput::Unknown => {

@@ -8,11 +8,11 @@
 //!    when the firmware is fresh);
 //! 2. **launch**: QEMU `mps2-an386` with UART0 on a TCP socket and
 //!    semihosting on its standard output;
-//! 3. **drive**: upload the course, start (both over the serial link), then
-//!    one state estimate per sample and the plant stepped with the command
-//!    that answers it — over the serial link, or with `--link can` as CAN
-//!    frames (`docs/infeat.dbc`) in SLCAN on UART1, logged to `DIR/can.log`
-//!    in candump format;
+//! 3. **drive**: upload the course, start, then one state estimate per
+//!    sample and the plant stepped with the command that answers it, and
+//!    stop — all over the serial link, or with `--link can` all as CAN
+//!    frames (`docs/infeat.dbc`; the upload as segmented transfers) in
+//!    SLCAN on UART1, logged to `DIR/can.log` in candump format;
 //! 4. **finish**: stop, read the firmware's report (stack peak) and the
 //!    ELF's flash and RAM sizes;
 //! 5. **reference**: the same course through the same node code over the
@@ -469,6 +469,60 @@ fn request(t: &mut dyn Transport, link: &mut HostLink, frame: &[u8]) -> anyhow::
     bail!("no answer from the node within {LINK_TIMEOUT:?}")
 }
 
+/// Sends `frames` on the CAN link and waits for the `NODE_ACK` of request
+/// `message` number `seq` (or fails on its nack).
+fn request_can(
+    c: &mut dyn CanLink,
+    frames: &[CanFrame],
+    message: u8,
+    seq: u16,
+) -> anyhow::Result<()> {
+    c.send(frames, 0.0)?;
+    let deadline = Instant::now() + LINK_TIMEOUT;
+    while Instant::now() < deadline {
+        for f in c.recv(Duration::from_millis(200), 0.0)? {
+            if let Some([request, ack_seq, code]) = can::NODE_ACK.decode::<3>(&f) {
+                if request as u8 != message || ack_seq as u16 != seq {
+                    continue;
+                }
+                if code != 0.0 {
+                    bail!("the node refused request {message:#04x}: nack code {code}");
+                }
+                return Ok(());
+            }
+        }
+    }
+    bail!("no NODE_ACK from the node within {LINK_TIMEOUT:?}")
+}
+
+/// The host's CAN requests: uploads as segmented transfers, modes as
+/// `MODE` frames (the node numbers those in order).
+struct CanRequests {
+    modes: u16,
+}
+
+impl CanRequests {
+    fn upload(
+        &mut self,
+        c: &mut dyn CanLink,
+        link: &mut HostLink,
+        kind: UploadKind,
+        data: &[u8],
+    ) -> anyhow::Result<()> {
+        for x in link.can_upload(kind, data) {
+            request_can(c, &x.frames, x.message, u16::from(x.transfer))?;
+        }
+        Ok(())
+    }
+
+    fn mode(&mut self, c: &mut dyn CanLink, mode: Mode) -> anyhow::Result<()> {
+        let seq = self.modes;
+        self.modes = self.modes.wrapping_add(1);
+        let id = HostMessage::Mode(mode).id();
+        request_can(c, &[can::encode_mode(mode)], id, seq)
+    }
+}
+
 /// Stage 3: upload the course, start, drive in lockstep.
 fn drive(
     t: &mut dyn Transport,
@@ -480,11 +534,22 @@ fn drive(
     let mut link = HostLink::new();
     let mut data = vec![0u8; path_upload_len(course.len())];
     encode_path(course, &mut data).map_err(|e| anyhow::anyhow!("course: {e}"))?;
-    for frame in link.upload(UploadKind::Path, &data) {
-        request(t, &mut link, &frame).context("uploading the course")?;
+    let mut can_requests = CanRequests { modes: 0 };
+    if over_can {
+        let c = t.can().context("no CAN link to the node")?;
+        can_requests
+            .upload(c, &mut link, UploadKind::Path, &data)
+            .context("uploading the course over CAN")?;
+        can_requests
+            .mode(c, Mode::Start)
+            .context("starting the node over CAN")?;
+    } else {
+        for frame in link.upload(UploadKind::Path, &data) {
+            request(t, &mut link, &frame).context("uploading the course")?;
+        }
+        let start = link.frame(&HostMessage::Mode(Mode::Start));
+        request(t, &mut link, &start).context("starting the node")?;
     }
-    let start = link.frame(&HostMessage::Mode(Mode::Start));
-    request(t, &mut link, &start).context("starting the node")?;
 
     let heading = (course[1][1] - course[0][1]).atan2(course[1][0] - course[0][0]);
     let initial = State {
@@ -559,8 +624,15 @@ fn drive(
         );
         t.advance(100_000);
     }
-    let stop = link.frame(&HostMessage::Mode(Mode::Stop));
-    request(t, &mut link, &stop).context("stopping the node")?;
+    if over_can {
+        let c = t.can().context("no CAN link to the node")?;
+        can_requests
+            .mode(c, Mode::Stop)
+            .context("stopping the node over CAN")?;
+    } else {
+        let stop = link.frame(&HostMessage::Mode(Mode::Stop));
+        request(t, &mut link, &stop).context("stopping the node")?;
+    }
     Ok(Driven { records })
 }
 

@@ -1,8 +1,11 @@
 //! The host's end of the serial protocol: frames host messages with a
-//! running sequence number and decodes what the node sends back. Used by
+//! running sequence number (or, for the CAN link, as segmented transfers
+//! with a running transfer id) and decodes what the node sends back. Used by
 //! the TCP node server's tests, the hardware-in-the-loop driver and the
 //! end-to-end tests.
 
+use infeat::protocol::can::CanFrame;
+use infeat::protocol::can_transfer::encode_transfer;
 use infeat::protocol::message::{
     HostMessage, NodeMessage, UploadBegin, UploadChunk, UploadCommit, UploadKind,
 };
@@ -18,10 +21,40 @@ pub struct Received {
     pub msg: NodeMessage,
 }
 
-/// The host side of one link.
+/// One host message as a segmented CAN transfer.
+#[derive(Debug, Clone)]
+pub struct CanTransfer {
+    /// The serial message id it carries.
+    pub message: u8,
+    /// Its transfer id (the `seq` of the `NODE_ACK` answering it).
+    pub transfer: u8,
+    /// `TRANSFER_START` and the `TRANSFER_DATA` frames.
+    pub frames: Vec<CanFrame>,
+}
+
+/// The messages of a whole upload: begin, chunks, commit.
+fn upload_messages(kind: UploadKind, data: &[u8]) -> Vec<HostMessage<'_>> {
+    let mut msgs = vec![HostMessage::UploadBegin(UploadBegin {
+        kind,
+        length: u32::try_from(data.len()).unwrap_or(u32::MAX),
+        crc: crc32(data),
+    })];
+    for (i, chunk) in data.chunks(MAX_CHUNK).enumerate() {
+        msgs.push(HostMessage::UploadChunk(UploadChunk {
+            offset: u32::try_from(i * MAX_CHUNK).unwrap_or(u32::MAX),
+            data: chunk,
+        }));
+    }
+    msgs.push(HostMessage::UploadCommit(UploadCommit { kind }));
+    msgs
+}
+
+/// The host side of one link (the serial protocol, and the segmented
+/// transfers of the CAN link).
 #[derive(Debug, Default)]
 pub struct HostLink {
     seq: u16,
+    transfer: u8,
     decoder: FrameDecoder,
     /// Frames that decoded but held no node message (an unknown id or a
     /// payload that does not parse).
@@ -56,19 +89,38 @@ impl HostLink {
 
     /// The frames of a whole upload: begin, chunks, commit.
     pub fn upload(&mut self, kind: UploadKind, data: &[u8]) -> Vec<Vec<u8>> {
-        let mut frames = vec![self.frame(&HostMessage::UploadBegin(UploadBegin {
-            kind,
-            length: u32::try_from(data.len()).unwrap_or(u32::MAX),
-            crc: crc32(data),
-        }))];
-        for (i, chunk) in data.chunks(MAX_CHUNK).enumerate() {
-            frames.push(self.frame(&HostMessage::UploadChunk(UploadChunk {
-                offset: u32::try_from(i * MAX_CHUNK).unwrap_or(u32::MAX),
-                data: chunk,
-            })));
-        }
-        frames.push(self.frame(&HostMessage::UploadCommit(UploadCommit { kind })));
+        upload_messages(kind, data)
+            .iter()
+            .map(|m| self.frame(m))
+            .collect()
+    }
+
+    /// The transfer id the next CAN transfer gets.
+    pub fn next_transfer(&self) -> u8 {
+        self.transfer
+    }
+
+    /// The CAN frames of `msg` as a segmented transfer with the next
+    /// transfer id.
+    pub fn transfer(&mut self, msg: &HostMessage<'_>) -> Vec<CanFrame> {
+        let mut frames = Vec::new();
+        encode_transfer(msg, self.transfer, &mut |f: &CanFrame| frames.push(*f))
+            .expect("host messages fit a payload");
+        self.transfer = self.transfer.wrapping_add(1);
         frames
+    }
+
+    /// A whole upload as CAN transfers (begin, chunks, commit), each with
+    /// its message id and transfer id.
+    pub fn can_upload(&mut self, kind: UploadKind, data: &[u8]) -> Vec<CanTransfer> {
+        upload_messages(kind, data)
+            .iter()
+            .map(|m| CanTransfer {
+                message: m.id(),
+                transfer: self.transfer,
+                frames: self.transfer(m),
+            })
+            .collect()
     }
 
     /// Decodes bytes from the node.

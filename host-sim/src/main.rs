@@ -93,9 +93,9 @@ enum Command {
         /// `qemu` (builds and runs firmware-example/) or `tcp:ADDR`.
         #[arg(long, default_value = "qemu")]
         target: infeat_sim::hil::Target,
-        /// The link of the control loop: `serial` (UART0) or `can` (CAN frames
-        /// of docs/infeat.dbc as SLCAN on UART1; the course upload and the
-        /// start go over the serial link). CAN traffic goes to DIR/can.log.
+        /// The link: `serial` (UART0) or `can` (CAN frames of
+        /// docs/infeat.dbc as SLCAN on UART1, the course upload as segmented
+        /// transfers). CAN traffic goes to DIR/can.log.
         #[arg(long, value_enum, default_value_t = LinkKind::Serial)]
         link: LinkKind,
         /// Output directory.

@@ -11,11 +11,18 @@ use std::io::Write;
 use std::process::{Command, Stdio};
 
 use infeat::protocol::can::{
-    encode_command, encode_heartbeat, encode_state, encode_telemetry, CanFrame, MessageSpec,
-    MESSAGES,
+    encode_command, encode_heartbeat, encode_mode, encode_state, encode_telemetry, CanFrame,
+    MessageSpec, MESSAGES,
 };
-use infeat::protocol::message::{CommandMsg, NodeHeartbeat, StateEstimate, Telemetry};
+use infeat::protocol::can_transfer::{
+    encode_transfer, TransferInput, TransferReceiver, MAX_SEGMENTS, SEGMENT_BYTES,
+};
+use infeat::protocol::message::{
+    CommandMsg, HostMessage, Mode, NackCode, NodeHeartbeat, StateEstimate, Telemetry, UploadBegin,
+    UploadChunk, UploadCommit, UploadKind,
+};
 use infeat::protocol::slcan::{self, SlcanDecoder, MAX_LINE};
+use infeat::protocol::MAX_CHUNK;
 use infeat_tests::Rng;
 use proptest::prelude::*;
 
@@ -137,8 +144,48 @@ fn sample_frames(seed: u64, n: usize) -> Vec<CanFrame> {
             mode: (k % 3) as u8,
             version: 1,
         }));
+        out.push(encode_mode([Mode::Stop, Mode::Start, Mode::Hold][k % 3]));
+        let bytes: Vec<u8> = (0..(r.next_u64() % 60) as usize)
+            .map(|_| r.next_u64() as u8)
+            .collect();
+        let chunk = HostMessage::UploadChunk(UploadChunk {
+            offset: (r.next_u64() % 10_000) as u32,
+            data: &bytes,
+        });
+        encode_transfer(&chunk, k as u8, &mut |f: &CanFrame| out.push(*f)).expect("fits");
     }
     out
+}
+
+/// A random host message that needs a transfer, and its payload bytes.
+fn transfer_message(seed: u64, len: usize, bytes: &mut Vec<u8>) -> u8 {
+    let mut r = Rng::new(seed);
+    bytes.clear();
+    bytes.extend((0..len).map(|_| r.next_u64() as u8));
+    (r.next_u64() % 3) as u8
+}
+
+fn message_of(kind: u8, bytes: &[u8]) -> HostMessage<'_> {
+    match kind {
+        0 => HostMessage::UploadChunk(UploadChunk {
+            offset: 4096,
+            data: bytes,
+        }),
+        1 => HostMessage::UploadBegin(UploadBegin {
+            kind: UploadKind::Model,
+            length: bytes.len() as u32,
+            crc: 0xDEAD_BEEF,
+        }),
+        _ => HostMessage::UploadCommit(UploadCommit {
+            kind: UploadKind::Path,
+        }),
+    }
+}
+
+fn receive_all(frames: &[CanFrame]) -> (Vec<TransferInput>, TransferReceiver) {
+    let mut rx = TransferReceiver::new();
+    let inputs = frames.iter().map(|f| rx.push(f)).collect();
+    (inputs, rx)
 }
 
 fn cantools_missing() -> Option<String> {
@@ -304,4 +351,105 @@ fn finite_values_never_decode_as_not_available() {
     }
     let [pose, _] = encode_state(&est, 0);
     assert!(decode_any(&pose)[0].is_finite());
+}
+
+proptest! {
+    #![proptest_config(infeat_tests::proptest_config(256))]
+
+    /// A transfer of any host message comes back as the same payload, in
+    /// `ceil(len / 6)` data frames after its start, complete at the last.
+    #[test]
+    fn transfers_round_trip(seed in any::<u64>(), len in 0usize..=MAX_CHUNK, id in any::<u8>()) {
+        let mut bytes = Vec::new();
+        let kind = transfer_message(seed, len, &mut bytes);
+        let msg = message_of(kind, &bytes);
+        let mut frames = Vec::new();
+        encode_transfer(&msg, id, &mut |f: &CanFrame| frames.push(*f)).expect("fits");
+        let mut payload = [0u8; infeat::protocol::MAX_PAYLOAD];
+        let n = msg.encode(&mut payload).expect("fits");
+        prop_assert_eq!(frames.len(), 1 + n.div_ceil(SEGMENT_BYTES));
+        prop_assert!(frames.len() <= 1 + MAX_SEGMENTS);
+        let (inputs, rx) = receive_all(&frames);
+        let (last, partial) = inputs.split_last().expect("frames");
+        prop_assert!(partial.iter().all(|i| *i == TransferInput::Partial), "{:?}", inputs);
+        prop_assert_eq!(*last, TransferInput::Complete { message: msg.id(), transfer: id });
+        prop_assert_eq!(rx.payload(), &payload[..n]);
+        prop_assert_eq!(HostMessage::decode(msg.id(), rx.payload()).expect("parses"), Some(msg));
+    }
+
+    /// One flipped bit anywhere in a transfer's frames, or one frame lost:
+    /// the transfer fails, or (a bit of the last segment's padding) it
+    /// completes with the very payload sent. Never a wrong payload.
+    #[test]
+    fn damaged_transfers_never_deliver_a_wrong_payload(
+        seed in any::<u64>(), len in 1usize..=MAX_CHUNK, which in any::<u64>(), bit in 0u32..64,
+        lose in any::<bool>(),
+    ) {
+        let mut bytes = Vec::new();
+        let kind = transfer_message(seed, len, &mut bytes);
+        let msg = message_of(kind, &bytes);
+        let mut frames = Vec::new();
+        encode_transfer(&msg, 3, &mut |f: &CanFrame| frames.push(*f)).expect("fits");
+        let mut payload = [0u8; infeat::protocol::MAX_PAYLOAD];
+        let n = msg.encode(&mut payload).expect("fits");
+        let k = (which % frames.len() as u64) as usize;
+        if lose {
+            frames.remove(k);
+        } else {
+            let mut word = u64::from_le_bytes(frames[k].data);
+            word ^= 1 << bit;
+            frames[k].data = word.to_le_bytes();
+        }
+        let (inputs, rx) = receive_all(&frames);
+        for (i, input) in inputs.iter().enumerate() {
+            if let TransferInput::Complete { .. } = input {
+                prop_assert_eq!(rx.payload(), &payload[..n], "frame {} of {:?}", i, inputs);
+            }
+        }
+        if lose {
+            prop_assert!(!inputs.iter().any(|i| matches!(i, TransferInput::Complete { .. })),
+                "a lost frame never completes: {:?}", inputs);
+        }
+    }
+}
+
+/// The refusals a receiver gives: data before any start, a length beyond
+/// the payload limit, a segment of another transfer.
+#[test]
+fn transfer_refusals_name_their_reason() {
+    use infeat::protocol::can::{TRANSFER_DATA, TRANSFER_START};
+    let mut rx = TransferReceiver::new();
+    let data = TRANSFER_DATA.encode(&[1.0, 0.0, 0.0]);
+    assert_eq!(
+        rx.push(&data),
+        TransferInput::Failed {
+            message: 0,
+            transfer: 1,
+            code: NackCode::BadOffset
+        }
+    );
+    let big = TRANSFER_START.encode(&[2.0, 0x41 as f64, 241.0, 0.0]);
+    assert_eq!(
+        rx.push(&big),
+        TransferInput::Failed {
+            message: 0x41,
+            transfer: 2,
+            code: NackCode::TooLarge
+        }
+    );
+    let start = TRANSFER_START.encode(&[4.0, 0x41 as f64, 12.0, 0.0]);
+    assert_eq!(rx.push(&start), TransferInput::Partial);
+    let other = TRANSFER_DATA.encode(&[5.0, 0.0, 0.0]);
+    assert_eq!(
+        rx.push(&other),
+        TransferInput::Failed {
+            message: 0x41,
+            transfer: 5,
+            code: NackCode::BadOffset
+        }
+    );
+    // A new start drops the one in progress, and says so.
+    rx.push(&start);
+    rx.push(&start);
+    assert_eq!(rx.abandoned, 1);
 }

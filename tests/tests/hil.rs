@@ -120,6 +120,7 @@ fn the_firmware_in_qemu_drives_the_course_over_can() {
         .map(|m| m.id)
         .collect();
     let mut lines = 0;
+    let mut seen = std::collections::BTreeSet::new();
     for line in log.lines() {
         let mut parts = line.split_whitespace();
         let time = parts.next().expect("time");
@@ -132,9 +133,16 @@ fn the_firmware_in_qemu_drives_the_course_over_can() {
             .expect("ID#DATA");
         let id = u16::from_str_radix(id, 16).expect("hex id");
         assert!(ids.contains(&id), "{line}: not a DBC frame");
+        seen.insert(id);
         assert!(data.len() % 2 == 0 && data.len() <= 16, "{line}");
         lines += 1;
     }
     // Per step: two state frames, a command and two telemetry frames.
     assert!(lines >= 5 * STEPS, "{lines} lines");
+    // The course went up as segmented transfers and the node was started
+    // and stopped with MODE frames, each acknowledged: CAN alone.
+    use infeat::protocol::can::{MODE, NODE_ACK, TRANSFER_DATA, TRANSFER_START};
+    for m in [TRANSFER_START, TRANSFER_DATA, MODE, NODE_ACK] {
+        assert!(seen.contains(&m.id), "no {} frame in can.log", m.name);
+    }
 }

@@ -626,3 +626,126 @@ fn the_node_steers_over_can_as_the_linked_in_controller() {
         .all(|c| (c[3] as u8) & command_flags::WATCHDOG != 0));
     assert_eq!(ramp.last().expect("ramp")[0], 0.0);
 }
+
+/// The CAN frames the node answered `frames` with.
+fn send_can(node: &mut TestNode, frames: &[infeat::protocol::can::CanFrame]) -> Vec<[f64; 3]> {
+    use infeat::protocol::can::{CanFrame, NODE_ACK};
+    let mut out: Vec<CanFrame> = Vec::new();
+    for f in frames {
+        node.receive_can(f, &mut || 0, &mut |f: &CanFrame| out.push(*f));
+    }
+    out.iter().filter_map(|f| NODE_ACK.decode::<3>(f)).collect()
+}
+
+/// Over CAN alone, uploads and configurations travel as segmented
+/// transfers of their serial payload: each is acknowledged with `NODE_ACK`
+/// (its message id, its transfer id, code 0) and applied as over the serial
+/// link; a transfer with a corrupted segment or a lost one is refused
+/// (checksum, order) and nothing of the upload is applied.
+#[test]
+fn uploads_and_configurations_travel_over_can() {
+    let mut node = node();
+    let mut link = HostLink::new();
+    let before = node.controller().path().length();
+    let points: Vec<[f64; 2]> = (0..=60).map(|i| [i as f64, 0.05 * i as f64]).collect();
+    let mut data = vec![0u8; path_upload_len(points.len())];
+    encode_path(&points, &mut data).expect("fits");
+
+    // A flipped payload bit in one segment: that transfer fails its CRC,
+    // so the chunk is missing and the commit is refused.
+    let mut transfers = link.can_upload(UploadKind::Path, &data);
+    assert!(transfers.len() >= 3, "begin, chunks, commit");
+    transfers[1].frames[3].data[4] ^= 0x08;
+    let answers: Vec<[f64; 3]> = transfers
+        .iter()
+        .flat_map(|t| send_can(&mut node, &t.frames))
+        .collect();
+    let code = |c: NackCode| f64::from(c.code());
+    assert_eq!(
+        answers.len(),
+        transfers.len(),
+        "one NODE_ACK each: {answers:?}"
+    );
+    assert_eq!(
+        answers[0],
+        [
+            f64::from(id::UPLOAD_BEGIN),
+            f64::from(transfers[0].transfer),
+            0.0
+        ]
+    );
+    assert_eq!(answers[1][2], code(NackCode::BadChecksum));
+    assert_eq!(
+        answers.last().expect("commit")[2],
+        code(NackCode::BadChecksum)
+    );
+    assert_eq!(node.controller().path().length(), before);
+
+    // A lost segment: the transfer is refused as out of order.
+    let mut transfers = link.can_upload(UploadKind::Path, &data);
+    transfers[1].frames.remove(2);
+    let answers = send_can(&mut node, &transfers[1].frames);
+    assert_eq!(
+        answers,
+        [[
+            f64::from(id::UPLOAD_CHUNK),
+            f64::from(transfers[1].transfer),
+            code(NackCode::BadOffset)
+        ]]
+    );
+    assert_eq!(node.controller().path().length(), before);
+
+    // Whole: every transfer acked, the path applied.
+    let transfers = link.can_upload(UploadKind::Path, &data);
+    for t in &transfers {
+        let answers = send_can(&mut node, &t.frames);
+        assert_eq!(
+            answers,
+            [[f64::from(t.message), f64::from(t.transfer), 0.0]]
+        );
+    }
+    let expected = Path::<f64, 256>::new(
+        &points
+            .iter()
+            .map(|p| [f64::from(p[0] as f32), f64::from(p[1] as f32)])
+            .collect::<Vec<_>>(),
+    )
+    .expect("path")
+    .length();
+    assert_eq!(node.controller().path().length(), expected);
+
+    // A configuration: refused out of range, applied whole when valid.
+    let bad = NodeConfig {
+        speed_limits: [1.0, -1.0],
+        ..valid_config()
+    };
+    let config_before = *node.controller().config();
+    let answers = send_can(&mut node, &link.transfer(&HostMessage::Config(bad)));
+    assert_eq!(answers[0][2], code(NackCode::BadConfig));
+    assert_eq!(*node.controller().config(), config_before);
+    let answers = send_can(
+        &mut node,
+        &link.transfer(&HostMessage::Config(valid_config())),
+    );
+    assert_eq!(answers[0][2], 0.0);
+    assert_eq!(
+        node.controller().config().command_limits[0].hi,
+        f64::from(1.5f32)
+    );
+
+    // A whole model file: 66 chunks, every one acked, the learned pair in.
+    use infeat::input_feature::FeatureModel;
+    let transfers = link.can_upload(UploadKind::Model, &model_file_bytes(0.25));
+    assert_eq!(transfers.len(), 2 + 66);
+    for t in &transfers {
+        let answers = send_can(&mut node, &t.frames);
+        assert_eq!(
+            answers,
+            [[f64::from(t.message), f64::from(t.transfer), 0.0]]
+        );
+    }
+    assert!(matches!(
+        node.controller().candidates()[0].features[0],
+        FeatureModel::Learned(_)
+    ));
+}

@@ -11,8 +11,9 @@
 //! available* (the node then treats the estimate as missing) and which no
 //! finite value is given (it saturates one step above).
 
+use super::can_transfer::{TransferInput, TransferReceiver};
 use super::message::{
-    CommandMsg, HostHeartbeat, Mode, NodeHeartbeat, NodeMessage, StateEstimate, Telemetry,
+    CommandMsg, HostHeartbeat, Mode, NackCode, NodeHeartbeat, NodeMessage, StateEstimate, Telemetry,
 };
 
 /// A classic CAN data frame.
@@ -107,6 +108,31 @@ pub const HOST_HEARTBEAT: MessageSpec = MessageSpec {
     len: 4,
     signals: &[sig("uptime_ms", 0, 32, false, 1.0)],
 };
+/// `TRANSFER_START`: the first frame of a segmented transfer
+/// ([`super::can_transfer`]).
+pub const TRANSFER_START: MessageSpec = MessageSpec {
+    id: 0x120,
+    name: "TRANSFER_START",
+    len: 8,
+    signals: &[
+        sig("transfer", 0, 8, false, 1.0),
+        sig("message", 8, 8, false, 1.0),
+        sig("length", 16, 16, false, 1.0),
+        sig("crc", 32, 32, false, 1.0),
+    ],
+};
+/// `TRANSFER_DATA`: six payload bytes of a segmented transfer, as the raw
+/// value of the 48-bit `data` signal (its bytes in order).
+pub const TRANSFER_DATA: MessageSpec = MessageSpec {
+    id: 0x121,
+    name: "TRANSFER_DATA",
+    len: 8,
+    signals: &[
+        sig("transfer", 0, 8, false, 1.0),
+        sig("index", 8, 8, false, 1.0),
+        sig("data", 16, 48, false, 1.0),
+    ],
+};
 /// `COMMAND`.
 pub const COMMAND: MessageSpec = MessageSpec {
     id: 0x200,
@@ -167,11 +193,13 @@ pub const NODE_HEARTBEAT: MessageSpec = MessageSpec {
 };
 
 /// Every message of `docs/infeat.dbc`, in the file's order.
-pub const MESSAGES: [MessageSpec; 9] = [
+pub const MESSAGES: [MessageSpec; 11] = [
     STATE_POSE,
     STATE_TWIST,
     MODE,
     HOST_HEARTBEAT,
+    TRANSFER_START,
+    TRANSFER_DATA,
     COMMAND,
     TELEMETRY,
     TELEMETRY_PATH,
@@ -296,6 +324,11 @@ pub fn encode_state(s: &StateEstimate, seq: u16) -> [CanFrame; 2] {
     ]
 }
 
+/// The `MODE` frame of a mode request.
+pub fn encode_mode(mode: Mode) -> CanFrame {
+    MODE.encode(&[f64::from(mode.code())])
+}
+
 /// The command frame.
 pub fn encode_command(c: &CommandMsg) -> CanFrame {
     COMMAND.encode(&[
@@ -349,10 +382,12 @@ pub fn encode_node_message(msg: &NodeMessage, out: &mut impl FnMut(&CanFrame)) {
 }
 
 /// Host messages from CAN frames: a state estimate needs its
-/// `STATE_POSE` then its `STATE_TWIST`, which completes it.
+/// `STATE_POSE` then its `STATE_TWIST`, which completes it; any other host
+/// message comes as a segmented transfer.
 #[derive(Debug, Clone, Default)]
 pub struct CanReceiver {
     pose: Option<[f64; 2]>,
+    transfer: TransferReceiver,
     /// Frames of no host message (unknown id or wrong length).
     pub unknown: u32,
 }
@@ -366,6 +401,23 @@ pub enum CanInput {
     Mode(Mode),
     /// The host is alive.
     Heartbeat(HostHeartbeat),
+    /// A complete segmented transfer: the payload of serial message
+    /// `message` is in [`CanReceiver::transfer_payload`].
+    Transfer {
+        /// The serial message id.
+        message: u8,
+        /// The transfer id (the `seq` of the answering `NODE_ACK`).
+        transfer: u8,
+    },
+    /// A segmented transfer failed (answered with a nack).
+    TransferFailed {
+        /// The serial message id, 0 if unknown.
+        message: u8,
+        /// The transfer id.
+        transfer: u8,
+        /// Why.
+        code: NackCode,
+    },
     /// Part of a message; nothing to do yet.
     Partial,
     /// Not a host message (counted).
@@ -373,9 +425,37 @@ pub enum CanInput {
 }
 
 impl CanReceiver {
+    /// The payload of the last [`CanInput::Transfer`].
+    pub fn transfer_payload(&self) -> &[u8] {
+        self.transfer.payload()
+    }
+
+    /// Segmented transfers dropped by a new one before they completed.
+    pub fn abandoned_transfers(&self) -> u32 {
+        self.transfer.abandoned
+    }
+
     /// Takes one frame.
     pub fn push(&mut self, f: &CanFrame) -> CanInput {
         let narrow = |x: f64| x as f32;
+        match self.transfer.push(f) {
+            TransferInput::NotTransfer => {}
+            TransferInput::Partial => return CanInput::Partial,
+            TransferInput::Complete { message, transfer } => {
+                return CanInput::Transfer { message, transfer }
+            }
+            TransferInput::Failed {
+                message,
+                transfer,
+                code,
+            } => {
+                return CanInput::TransferFailed {
+                    message,
+                    transfer,
+                    code,
+                }
+            }
+        }
         if let Some([x, y]) = STATE_POSE.decode::<2>(f) {
             self.pose = Some([x, y]);
             return CanInput::Partial;

@@ -7,9 +7,9 @@
 //!   decoder;
 //! * [`upload`]: chunked, checksummed uploads applied only when complete;
 //! * [`can`]: the CAN frames of `docs/infeat.dbc` (scaled integer signals),
-//!   and [`slcan`]: those frames as SLCAN text lines (the node's control
-//!   loop runs on either link; uploads and configuration need the serial
-//!   one).
+//!   [`can_transfer`]: the other host messages (uploads, configuration) as
+//!   segmented transfers of their serial payload, and [`slcan`]: CAN frames
+//!   as SLCAN text lines. The node runs on either link alone.
 //!
 //! # Panic contract
 //!
@@ -48,6 +48,7 @@
 //! ```
 
 pub mod can;
+pub mod can_transfer;
 pub mod delimited;
 pub mod message;
 pub mod serial;

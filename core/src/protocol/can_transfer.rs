@@ -1,0 +1,258 @@
+//! Segmented transfers: the host messages that do not fit one CAN frame
+//! (uploads, configuration) carried over CAN as their serial payload.
+//!
+//! A transfer is one `TRANSFER_START` frame — a transfer id, the serial
+//! message id, the payload's length and its CRC-32 (ISO-HDLC, as the
+//! serial frames use) — then `TRANSFER_DATA` frames of six payload bytes
+//! each, numbered from 0, the last one padded with zeros. The receiver
+//! hands the payload out only when all of it is in and its CRC matches;
+//! the node then treats it exactly like the serial frame of that message
+//! and answers `NODE_ACK` with the message id and the transfer id.
+//!
+//! The host counts transfer ids up (wrapping); a `TRANSFER_START` drops any
+//! transfer in progress, and a data frame of another transfer or out of
+//! order ends the transfer in progress with an error (once: the rest of
+//! that transfer's frames are dropped quietly). CAN keeps the order
+//! of one sender's frames, so a gap means a lost frame: the host sends the
+//! whole transfer again.
+//!
+//! ```
+//! use infeat::protocol::can::CanFrame;
+//! use infeat::protocol::can_transfer::{encode_transfer, TransferInput, TransferReceiver};
+//! use infeat::protocol::message::{HostMessage, UploadCommit, UploadKind};
+//!
+//! let msg = HostMessage::UploadCommit(UploadCommit { kind: UploadKind::Path });
+//! let mut frames: Vec<CanFrame> = Vec::new();
+//! encode_transfer(&msg, 7, &mut |f: &CanFrame| frames.push(*f))?;
+//!
+//! let mut rx = TransferReceiver::new();
+//! let mut done = None;
+//! for f in &frames {
+//!     match rx.push(f) {
+//!         TransferInput::Complete { message, transfer } => done = Some((message, transfer)),
+//!         TransferInput::Partial => {}
+//!         other => panic!("{other:?}"),
+//!     }
+//! }
+//! assert_eq!(done, Some((msg.id(), 7)));
+//! assert_eq!(HostMessage::decode(msg.id(), rx.payload())?, Some(msg));
+//! # Ok::<(), infeat::protocol::wire::WireError>(())
+//! ```
+
+use super::can::{CanFrame, MessageSpec, TRANSFER_DATA, TRANSFER_START};
+use super::message::{HostMessage, NackCode};
+use super::serial::crc32;
+use super::wire::WireError;
+use super::MAX_PAYLOAD;
+
+/// Payload bytes per `TRANSFER_DATA` frame.
+pub const SEGMENT_BYTES: usize = 6;
+
+/// `TRANSFER_DATA` frames of the largest payload.
+pub const MAX_SEGMENTS: usize = MAX_PAYLOAD.div_ceil(SEGMENT_BYTES);
+
+/// The frames of `msg` as transfer `transfer`, through `out`.
+pub fn encode_transfer(
+    msg: &HostMessage<'_>,
+    transfer: u8,
+    out: &mut impl FnMut(&CanFrame),
+) -> Result<(), WireError> {
+    let mut payload = [0u8; MAX_PAYLOAD];
+    let n = msg.encode(&mut payload)?;
+    let payload = &payload[..n];
+    out(&start_frame(transfer, msg.id(), payload));
+    for (index, segment) in payload.chunks(SEGMENT_BYTES).enumerate() {
+        out(&data_frame(transfer, index as u8, segment));
+    }
+    Ok(())
+}
+
+fn start_frame(transfer: u8, message: u8, payload: &[u8]) -> CanFrame {
+    TRANSFER_START.encode(&[
+        f64::from(transfer),
+        f64::from(message),
+        payload.len() as f64,
+        f64::from(crc32(payload)),
+    ])
+}
+
+fn data_frame(transfer: u8, index: u8, segment: &[u8]) -> CanFrame {
+    let mut bytes = [0u8; 8];
+    bytes[..segment.len()].copy_from_slice(segment);
+    let mut frame = TRANSFER_DATA.encode(&[f64::from(transfer), f64::from(index), 0.0]);
+    // The segment is raw bytes: packed as the 48-bit `data` signal's raw
+    // value, not through a physical value.
+    TRANSFER_DATA.signals[2].pack(i64::from_le_bytes(bytes), &mut frame.data);
+    frame
+}
+
+/// What a frame did to the transfer in progress.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TransferInput {
+    /// Not a transfer frame.
+    NotTransfer,
+    /// Part of a transfer (or the rest of a failed one); nothing to do yet.
+    Partial,
+    /// A whole transfer is in and its CRC matches: [`TransferReceiver::payload`]
+    /// holds the payload of serial message `message`.
+    Complete {
+        /// The serial message id.
+        message: u8,
+        /// The transfer id.
+        transfer: u8,
+    },
+    /// The transfer failed; nothing of it is kept.
+    Failed {
+        /// The serial message id (0 when no transfer was in progress).
+        message: u8,
+        /// The transfer id of the frame.
+        transfer: u8,
+        /// Why: [`NackCode::TooLarge`] (announced length),
+        /// [`NackCode::BadOffset`] (a frame out of order, of another
+        /// transfer or with none in progress), [`NackCode::BadChecksum`].
+        code: NackCode,
+    },
+}
+
+/// The announced transfer being received.
+#[derive(Debug, Clone, Copy)]
+struct Announced {
+    transfer: u8,
+    message: u8,
+    length: usize,
+    crc: u32,
+}
+
+/// Reassembles transfers, one at a time.
+#[derive(Debug, Clone)]
+pub struct TransferReceiver {
+    buf: [u8; MAX_PAYLOAD],
+    received: usize,
+    next: u8,
+    announced: Option<Announced>,
+    /// The transfer that failed last: its remaining frames are dropped
+    /// without another answer.
+    failed: Option<u8>,
+    /// Transfers dropped by a new `TRANSFER_START` before they completed.
+    pub abandoned: u32,
+    /// Frames of a failed transfer that came after its failure.
+    pub dropped: u32,
+}
+
+impl Default for TransferReceiver {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+fn field(spec: &MessageSpec, i: usize, frame: &CanFrame) -> i64 {
+    spec.signals[i].unpack(&frame.data)
+}
+
+impl TransferReceiver {
+    /// Nothing in progress.
+    pub const fn new() -> Self {
+        TransferReceiver {
+            buf: [0; MAX_PAYLOAD],
+            received: 0,
+            next: 0,
+            announced: None,
+            failed: None,
+            abandoned: 0,
+            dropped: 0,
+        }
+    }
+
+    /// The payload of the last [`TransferInput::Complete`] transfer.
+    pub fn payload(&self) -> &[u8] {
+        &self.buf[..self.received.min(MAX_PAYLOAD)]
+    }
+
+    /// Takes one frame.
+    pub fn push(&mut self, frame: &CanFrame) -> TransferInput {
+        let is = |spec: &MessageSpec| frame.id == spec.id && frame.len == spec.len;
+        if is(&TRANSFER_START) {
+            self.start(frame)
+        } else if is(&TRANSFER_DATA) {
+            self.data(frame)
+        } else {
+            TransferInput::NotTransfer
+        }
+    }
+
+    fn start(&mut self, frame: &CanFrame) -> TransferInput {
+        if self.announced.take().is_some() {
+            self.abandoned = self.abandoned.saturating_add(1);
+        }
+        self.received = 0;
+        self.next = 0;
+        self.failed = None;
+        let a = Announced {
+            transfer: field(&TRANSFER_START, 0, frame) as u8,
+            message: field(&TRANSFER_START, 1, frame) as u8,
+            length: field(&TRANSFER_START, 2, frame) as usize,
+            crc: field(&TRANSFER_START, 3, frame) as u32,
+        };
+        if a.length > MAX_PAYLOAD {
+            return self.fail(a.message, a.transfer, NackCode::TooLarge);
+        }
+        self.announced = Some(a);
+        if a.length == 0 {
+            return self.finish(a);
+        }
+        TransferInput::Partial
+    }
+
+    fn data(&mut self, frame: &CanFrame) -> TransferInput {
+        let transfer = field(&TRANSFER_DATA, 0, frame) as u8;
+        let index = field(&TRANSFER_DATA, 1, frame) as u8;
+        let Some(a) = self.announced else {
+            if self.failed == Some(transfer) {
+                self.dropped = self.dropped.saturating_add(1);
+                return TransferInput::Partial;
+            }
+            return self.fail(0, transfer, NackCode::BadOffset);
+        };
+        if transfer != a.transfer || index != self.next {
+            return self.fail(a.message, transfer, NackCode::BadOffset);
+        }
+        let raw = field(&TRANSFER_DATA, 2, frame).to_le_bytes();
+        let n = SEGMENT_BYTES.min(a.length.saturating_sub(self.received));
+        // Within bounds: `received + n ≤ length ≤ MAX_PAYLOAD` and `n ≤ 6`.
+        if let (Some(dst), Some(src)) = (
+            self.buf.get_mut(self.received..self.received + n),
+            raw.get(..n),
+        ) {
+            dst.copy_from_slice(src);
+        }
+        self.received += n;
+        self.next = self.next.wrapping_add(1);
+        if self.received == a.length {
+            self.finish(a)
+        } else {
+            TransferInput::Partial
+        }
+    }
+
+    fn finish(&mut self, a: Announced) -> TransferInput {
+        self.announced = None;
+        if crc32(self.payload()) != a.crc {
+            return self.fail(a.message, a.transfer, NackCode::BadChecksum);
+        }
+        TransferInput::Complete {
+            message: a.message,
+            transfer: a.transfer,
+        }
+    }
+
+    fn fail(&mut self, message: u8, transfer: u8, code: NackCode) -> TransferInput {
+        self.announced = None;
+        self.received = 0;
+        self.failed = Some(transfer);
+        TransferInput::Failed {
+            message,
+            transfer,
+            code,
+        }
+    }
+}
