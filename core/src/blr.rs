@@ -311,6 +311,16 @@ impl<T: Scalar> Forgetting<T> {
     }
 }
 
+impl<T: Scalar> Forgetting<T> {
+    /// All zero (invalid; the blank state of an unconfigured controller).
+    pub(crate) const fn zeroed() -> Self {
+        Forgetting {
+            weights: T::ZERO,
+            noise: T::ZERO,
+        }
+    }
+}
+
 impl<T: Scalar> Default for Forgetting<T> {
     /// `λ_w = 0.99`, `λ_σ = 0.995`: memories of about 100 and 200 samples
     /// (10 s and 20 s at the paper's 10 Hz), fast enough to follow a terrain
@@ -428,6 +438,30 @@ pub struct RecursiveBlr<T: Scalar, const D: usize> {
     inv_lambda_w: T,
     guards: Guards<T, D>,
     activity: GuardActivity,
+}
+
+impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
+    /// All zero: no model at all (the blank state of an unconfigured
+    /// controller, replaced before any use).
+    pub(crate) const fn zeroed() -> Self {
+        RecursiveBlr {
+            mean: crate::scalar::zeros(),
+            covariance: crate::scalar::zeros(),
+            a: T::ZERO,
+            b: T::ZERO,
+            forgetting: Forgetting::zeroed(),
+            inv_lambda_w: T::ZERO,
+            guards: Guards {
+                max_variance: crate::scalar::zeros(),
+                min_b: T::ZERO,
+            },
+            activity: GuardActivity {
+                inflation_capped: 0,
+                covariance_repaired: 0,
+                noise_floored: 0,
+            },
+        }
+    }
 }
 
 impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {

@@ -48,7 +48,7 @@ use nalgebra::SVector;
 
 use crate::blr::RecursiveBlr;
 use crate::dynamics::StateCovariance;
-use crate::input_feature::{FeatureModel, InputFeatureModel, Inversion};
+use crate::input_feature::{FeatureModel, IdentityFeature, InputFeatureModel, Inversion};
 use crate::model_selection::{ModelSelector, SelectorConfig, Switch};
 use crate::path::Path;
 use crate::qp::DenseQp;
@@ -65,6 +65,21 @@ pub struct CandidateModel<T: Scalar> {
     pub online: [RecursiveBlr<T, 2>; 2],
     /// Whether the online models learn (`false`: the paper's DNN variant).
     pub adapt: bool,
+}
+
+impl<T: Scalar> CandidateModel<T> {
+    /// No model (identity features, zero online models); the blank state of
+    /// an unconfigured controller.
+    const fn zeroed() -> Self {
+        CandidateModel {
+            features: [
+                FeatureModel::Identity(IdentityFeature),
+                FeatureModel::Identity(IdentityFeature),
+            ],
+            online: [RecursiveBlr::zeroed(), RecursiveBlr::zeroed()],
+            adapt: false,
+        }
+    }
 }
 
 /// Configuration of the controller.
@@ -292,6 +307,9 @@ pub struct Controller<
     previous_rate: [T; 2],
     progress: T,
     finished: bool,
+    /// `false` only for [`Controller::unconfigured`] until
+    /// [`Controller::configure`].
+    configured: bool,
 }
 
 /// The paper's sizes: horizon 30, a 2 s selection window at 10 Hz, paths of
@@ -350,16 +368,39 @@ impl<
         candidates: [CandidateModel<T>; M],
         path: Path<T, P>,
     ) -> Result<Self, ControllerError> {
-        config.validate()?;
-        let smpc = Smpc::new(config.smpc).map_err(ControllerError::Smpc)?;
-        let selector =
-            ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
-        Ok(Self {
-            config,
-            candidates,
-            selector,
-            smpc,
-            path,
+        let mut controller = Self::unconfigured();
+        controller.configure(config, candidates, path)?;
+        Ok(controller)
+    }
+
+    /// A controller with no configuration, models or path yet, built in a
+    /// `const` context so that it can be a `static`'s initial value: on a
+    /// microcontroller the whole controller then sits in `.bss` and
+    /// [`Controller::configure`] fills it in place, with no copy of it
+    /// through the stack. Until then every step is the controlled stop from
+    /// rest (a zero command) reporting
+    /// `SmpcError::InvalidConfig("not configured")`.
+    ///
+    /// ```
+    /// use infeat::controller::PaperController;
+    ///
+    /// static mut CONTROLLER: PaperController<f32, 2> = PaperController::unconfigured();
+    /// ```
+    pub const fn unconfigured() -> Self {
+        Self {
+            config: ControllerConfig {
+                smpc: SmpcConfig::zeroed(),
+                command_limits: [Interval::ZERO; 2],
+                selection: SelectorConfig::zeroed(),
+                measurement_std: [T::ZERO; 5],
+                stop_rate: [T::ZERO; 2],
+                command_step: [T::ZERO; 2],
+                stale_after: 0,
+            },
+            candidates: [const { CandidateModel::zeroed() }; M],
+            selector: ModelSelector::zeroed(),
+            smpc: Smpc::zeroed(),
+            path: Path::empty(),
             previous: None,
             last_command: None,
             last_measured: None,
@@ -367,7 +408,53 @@ impl<
             previous_rate: [T::ZERO; 2],
             progress: T::ZERO,
             finished: false,
-        })
+            configured: false,
+        }
+    }
+
+    /// Gives the controller its configuration, candidates and path, in
+    /// place, and starts it afresh as [`Controller::new`] would (no plan,
+    /// nothing learned across, the path from its start). On error nothing
+    /// changes.
+    pub fn configure(
+        &mut self,
+        config: ControllerConfig<T, M>,
+        candidates: [CandidateModel<T>; M],
+        path: Path<T, P>,
+    ) -> Result<(), ControllerError> {
+        config.validate()?;
+        config.smpc.validate().map_err(ControllerError::Smpc)?;
+        let selector =
+            ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
+        self.smpc
+            .set_config(config.smpc)
+            .map_err(ControllerError::Smpc)?;
+        self.config = config;
+        self.candidates = candidates;
+        self.selector = selector;
+        self.path = path;
+        self.previous = None;
+        self.last_command = None;
+        self.last_measured = None;
+        self.repeats = 0;
+        self.previous_rate = [T::ZERO; 2];
+        self.progress = T::ZERO;
+        self.finished = false;
+        self.configured = true;
+        Ok(())
+    }
+
+    /// `false` for an [`unconfigured`](Controller::unconfigured) controller
+    /// until [`configure`](Controller::configure) succeeds.
+    pub fn is_configured(&self) -> bool {
+        self.configured
+    }
+
+    /// The step of an unconfigured controller: a zero command, reported.
+    fn not_configured(&self) -> StepReport<T> {
+        let mut report = self.report_start(MeasurementStatus::NotFinite);
+        report.smpc_error = Some(SmpcError::InvalidConfig("not configured"));
+        report
     }
 
     /// The configuration.
@@ -438,6 +525,9 @@ impl<
     /// any measurement when it is usable; the plan is aged, and a later
     /// [`Controller::step`] plans afresh.
     pub fn stop_step(&mut self, measured: Option<&State<T>>) -> StepReport<T> {
+        if !self.configured {
+            return self.not_configured();
+        }
         let status = measured.map_or(MeasurementStatus::NotFinite, |m| self.freshness(m));
         let usable = if status == MeasurementStatus::Valid {
             measured
@@ -492,6 +582,9 @@ impl<
         measured: &State<T>,
         on_qp: impl FnMut(&DenseQp<T, Z, C>),
     ) -> StepReport<T> {
+        if !self.configured {
+            return self.not_configured();
+        }
         let dt = self.config.smpc.dt;
         let status = self.freshness(measured);
         let mut report = self.report_start(status);

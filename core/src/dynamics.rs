@@ -77,13 +77,20 @@ impl<T: Scalar> JointCovariance<T> {
     }
 }
 
+impl<T: Scalar> JointCovariance<T> {
+    /// All zero, usable in a `const` context.
+    pub const fn zeroed() -> Self {
+        Self {
+            state: crate::scalar::zeros(),
+            state_weights: crate::scalar::zeros(),
+            weights: crate::scalar::zeros(),
+        }
+    }
+}
+
 impl<T: Scalar> Default for JointCovariance<T> {
     fn default() -> Self {
-        Self {
-            state: StateCovariance::zeros(),
-            state_weights: SMatrix::zeros(),
-            weights: SMatrix::zeros(),
-        }
+        Self::zeroed()
     }
 }
 

@@ -117,6 +117,20 @@ pub struct SelectorConfig<T, const M: usize> {
     pub log_likelihood_bound: T,
 }
 
+impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
+    /// All zero (invalid: period 0; the blank state of an unconfigured
+    /// controller).
+    pub(crate) const fn zeroed() -> Self {
+        SelectorConfig {
+            period: 0,
+            threshold: T::ZERO,
+            log_prior: [T::ZERO; M],
+            initial: 0,
+            log_likelihood_bound: T::ZERO,
+        }
+    }
+}
+
 impl<T: Scalar, const M: usize> Default for SelectorConfig<T, M> {
     fn default() -> Self {
         let uniform = -scalar::ln(T::of(M.max(1) as f64));
@@ -186,6 +200,21 @@ pub struct ModelSelector<T: Scalar, const M: usize, const W: usize> {
 }
 
 impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
+    /// An unconfigured selector (zero configuration; replaced before use).
+    pub(crate) const fn zeroed() -> Self {
+        Self {
+            config: SelectorConfig::zeroed(),
+            window: [[T::ZERO; W]; M],
+            head: 0,
+            filled: 0,
+            since_evaluation: 0,
+            samples_seen: 0,
+            active: 0,
+            log_posterior: [T::ZERO; M],
+            log_margin: T::ZERO,
+        }
+    }
+
     /// A selector with `config` (validated) and an empty window; the posterior
     /// starts at the normalised prior.
     pub fn new(config: SelectorConfig<T, M>) -> Result<Self, SelectorError> {

@@ -29,7 +29,9 @@
 //!   beginning. A model file ([`crate::model_file`]): its models and
 //!   command limits replace the controller's, and the selection restarts.
 
-use crate::controller::{Controller, ControllerConfig, StepMode, StepReport};
+use crate::controller::{
+    CandidateModel, Controller, ControllerConfig, ControllerError, StepMode, StepReport,
+};
 use crate::model_file::{file_len, ModelFile, ScalarKind};
 use crate::path::Path;
 use crate::protocol::can::{encode_node_message, CanFrame, CanInput, CanReceiver};
@@ -115,13 +117,18 @@ pub struct NodeSettings {
     pub telemetry: bool,
 }
 
+impl NodeSettings {
+    /// The defaults, in a `const` context.
+    pub const DEFAULT: Self = NodeSettings {
+        watchdog_samples: 3,
+        heartbeat_period_us: 1_000_000,
+        telemetry: true,
+    };
+}
+
 impl Default for NodeSettings {
     fn default() -> Self {
-        NodeSettings {
-            watchdog_samples: 3,
-            heartbeat_period_us: 1_000_000,
-            telemetry: true,
-        }
+        Self::DEFAULT
     }
 }
 
@@ -145,6 +152,20 @@ pub struct NodeStats {
     pub watchdog_trips: u32,
     /// Heartbeats received from the host.
     pub host_heartbeats: u32,
+}
+
+impl NodeStats {
+    /// Nothing counted yet.
+    pub const ZERO: Self = NodeStats {
+        states: 0,
+        steps: 0,
+        commands: 0,
+        nacks: 0,
+        unknown_ids: 0,
+        bad_payloads: 0,
+        watchdog_trips: 0,
+        host_heartbeats: 0,
+    };
 }
 
 /// The node around a [`Controller`] (sizes as the controller's) with room
@@ -208,9 +229,33 @@ impl<
 {
     /// A node in [`Mode::Stop`] around `controller`.
     pub fn new(controller: Controller<T, M, W, H, Z, C, P>, settings: NodeSettings) -> Self {
+        let mut node = Self::unconfigured();
+        node.controller = controller;
+        node.settings = settings;
+        node
+    }
+
+    /// A node around an [unconfigured](Controller::unconfigured) controller,
+    /// in a `const` context and all zero bits: the initial value of a
+    /// `static`, so that the node (controller included) sits in `.bss` and
+    /// [`Node::configure`] fills it in place, with no copy of it through
+    /// the stack. It refuses [`Mode::Start`] until then.
+    ///
+    /// ```
+    /// use infeat::node::PaperNode;
+    ///
+    /// static mut NODE: PaperNode<f32, 2> = PaperNode::unconfigured();
+    /// ```
+    pub const fn unconfigured() -> Self {
         Node {
-            controller,
-            settings,
+            controller: Controller::unconfigured(),
+            // Zero until configured (the defaults would put the node in
+            // `.data`, an image of it in flash).
+            settings: NodeSettings {
+                watchdog_samples: 0,
+                heartbeat_period_us: 0,
+                telemetry: false,
+            },
             decoder: FrameDecoder::new(),
             upload: Upload::new(),
             waypoints: [[T::ZERO; 2]; P],
@@ -223,11 +268,26 @@ impl<
             link_errors_seen: 0,
             solver_failed: false,
             tx_seq: 0,
-            can: CanReceiver::default(),
+            can: CanReceiver::new(),
             state_link: Link::Serial,
             can_requests: 0,
-            stats: NodeStats::default(),
+            stats: NodeStats::ZERO,
         }
+    }
+
+    /// Configures the node and its controller in place
+    /// ([`Controller::configure`]; on error nothing changes). The node
+    /// stays in its mode ([`Mode::Stop`] after [`Node::unconfigured`]).
+    pub fn configure(
+        &mut self,
+        settings: NodeSettings,
+        config: ControllerConfig<T, M>,
+        candidates: [CandidateModel<T>; M],
+        path: Path<T, P>,
+    ) -> Result<(), ControllerError> {
+        self.controller.configure(config, candidates, path)?;
+        self.settings = settings;
+        Ok(())
     }
 
     /// The controller.
@@ -465,10 +525,7 @@ impl<
                 self.last_host_heartbeat_us = Some(clock.now_us());
                 return;
             }
-            HostMessage::Mode(m) => {
-                self.on_mode(*m, clock.now_us());
-                Ok(())
-            }
+            HostMessage::Mode(m) => self.on_mode(*m, clock.now_us()),
             HostMessage::Config(c) => self.on_config(c),
             HostMessage::UploadBegin(b) => self.upload.begin(b),
             HostMessage::UploadChunk(c) => self.upload.chunk(c),
@@ -517,7 +574,10 @@ impl<
         }
     }
 
-    fn on_mode(&mut self, m: Mode, now: u64) {
+    fn on_mode(&mut self, m: Mode, now: u64) -> Result<(), NackCode> {
+        if m == Mode::Start && !self.controller.is_configured() {
+            return Err(NackCode::Unsupported);
+        }
         if m == Mode::Start && self.mode != Mode::Start {
             if self.mode == Mode::Stop {
                 self.controller.restart();
@@ -528,6 +588,7 @@ impl<
             self.watchdog_tripped = false;
         }
         self.mode = m;
+        Ok(())
     }
 
     fn on_config(&mut self, c: &NodeConfig) -> Result<(), NackCode> {

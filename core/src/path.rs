@@ -312,7 +312,8 @@ fn hypot<T: Scalar>(dx: T, dy: T) -> T {
 /// contract. Stored inline: about `8 N` scalars.
 #[derive(Debug, Clone)]
 pub struct Path<T: Scalar, const N: usize> {
-    /// Never empty once built; `segments.len() + 1` vertices.
+    /// Never empty once built (only [`Path::empty`] is); `segments.len() + 1`
+    /// vertices.
     segments: Vec<Segment<T>, N>,
     /// The last vertex.
     end: [T; 2],
@@ -320,6 +321,17 @@ pub struct Path<T: Scalar, const N: usize> {
 }
 
 impl<T: Scalar, const N: usize> Path<T, N> {
+    /// No path at all (length 0, every projection at the origin): the
+    /// path of an unconfigured controller, all zero bits so that a
+    /// `static` holding it stays in `.bss`. [`Path::new`] never makes one.
+    pub(crate) const fn empty() -> Self {
+        Path {
+            segments: Vec::new(),
+            end: [T::ZERO; 2],
+            length: T::ZERO,
+        }
+    }
+
     /// Builds the path through `waypoints` in order.
     ///
     /// Consecutive waypoints closer together than a few rounding errors of
@@ -640,6 +652,15 @@ impl<T: Scalar> Default for SpeedProfile<T> {
 }
 
 impl<T: Scalar> SpeedProfile<T> {
+    /// All zero (the blank state of an unconfigured controller).
+    pub(crate) const fn zeroed() -> Self {
+        SpeedProfile {
+            v_max: T::ZERO,
+            a_lat_max: T::ZERO,
+            decel: T::ZERO,
+        }
+    }
+
     /// `v_max` (m/s), `a_lat_max` (m/s²) and braking `decel` (m/s²).
     ///
     /// # Errors

@@ -27,6 +27,8 @@ pub trait Scalar:
     const EPSILON: Self;
     /// Largest finite value of the type.
     const MAX: Self;
+    /// Most negative finite value of the type (`-MAX`).
+    const MIN: Self;
     /// `0`
     const ZERO: Self;
     /// `1`
@@ -64,6 +66,7 @@ macro_rules! impl_scalar {
         impl Scalar for $t {
             const EPSILON: Self = <$t>::EPSILON;
             const MAX: Self = <$t>::MAX;
+            const MIN: Self = <$t>::MIN;
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
             #[inline]
@@ -171,6 +174,21 @@ pub fn powf<T: Scalar>(x: T, e: T) -> T {
 #[inline]
 pub fn wrap_angle<T: Scalar>(a: T) -> T {
     atan2(sin(a), cos(a))
+}
+
+/// An `R × C` matrix of `value`, in a `const` context (the blank state of
+/// the big structs, which a `static` holds in `.bss` without a copy through
+/// the stack).
+pub(crate) const fn filled<T: Scalar, const R: usize, const C: usize>(
+    value: T,
+) -> nalgebra::SMatrix<T, R, C> {
+    nalgebra::SMatrix::from_array_storage(nalgebra::ArrayStorage([[value; R]; C]))
+}
+
+/// [`filled`] with zeros.
+pub(crate) const fn zeros<T: Scalar, const R: usize, const C: usize>() -> nalgebra::SMatrix<T, R, C>
+{
+    filled(T::ZERO)
 }
 
 #[cfg(test)]

@@ -98,7 +98,7 @@ use crate::chance::tightening;
 use crate::dynamics::{ChannelLinear, JointCovariance, StateCovariance, Unicycle};
 use crate::path::{Path, SpeedProfile};
 use crate::qp::{DenseQp, QpSettings, QpStatus};
-use crate::scalar::{cos, sin, sqrt, wrap_angle};
+use crate::scalar::{cos, sin, sqrt, wrap_angle, zeros};
 use crate::{Interval, Scalar, State, Twist};
 
 /// Weights of the SMPC cost (eq. 24–25). All must be finite and `≥ 0`.
@@ -157,6 +157,37 @@ pub struct SmpcConfig<T> {
     pub progress_window: T,
     /// Settings of the QP solver.
     pub qp: QpSettings<T>,
+}
+
+impl<T: Scalar> SmpcConfig<T> {
+    /// All zero (invalid: `dt = 0`; the blank state of an unconfigured
+    /// controller).
+    pub(crate) const fn zeroed() -> Self {
+        SmpcConfig {
+            dt: T::ZERO,
+            relinearisations: 0,
+            weights: CostWeights {
+                contouring: T::ZERO,
+                lag: T::ZERO,
+                heading: T::ZERO,
+                speed: T::ZERO,
+                turn_rate: T::ZERO,
+                accel: [T::ZERO; 2],
+                jerk: [T::ZERO; 2],
+                terminal: T::ZERO,
+            },
+            limits: StateLimits {
+                lateral: T::ZERO,
+                speed: Interval::ZERO,
+                turn_rate: Interval::ZERO,
+                epsilon: T::ZERO,
+                soft_penalty: T::ZERO,
+            },
+            speed_profile: SpeedProfile::zeroed(),
+            progress_window: T::ZERO,
+            qp: QpSettings::zeroed(),
+        }
+    }
 }
 
 impl<T: Scalar> Default for SmpcConfig<T> {
@@ -324,15 +355,21 @@ pub struct Plan<T, const H: usize> {
     pub progress: [T; H],
 }
 
-impl<T: Scalar, const H: usize> Default for Plan<T, H> {
-    fn default() -> Self {
+impl<T: Scalar, const H: usize> Plan<T, H> {
+    const fn zeroed() -> Self {
         Self {
             features: [[T::ZERO; H]; 2],
-            states: [State::default(); H],
+            states: [State::ZERO; H],
             variance: [[T::ZERO; H]; 2],
             lateral_std: [T::ZERO; H],
             progress: [T::ZERO; H],
         }
+    }
+}
+
+impl<T: Scalar, const H: usize> Default for Plan<T, H> {
+    fn default() -> Self {
+        Self::zeroed()
     }
 }
 
@@ -400,8 +437,14 @@ struct Rollout<T, const H: usize> {
 
 impl<T: Scalar, const H: usize> Default for Rollout<T, H> {
     fn default() -> Self {
+        Self::zeroed()
+    }
+}
+
+impl<T: Scalar, const H: usize> Rollout<T, H> {
+    const fn zeroed() -> Self {
         Self {
-            states: [State::default(); H],
+            states: [State::ZERO; H],
             progress: [T::ZERO; H],
             contouring: [T::ZERO; H],
             normal: [[T::ZERO; 2]; H],
@@ -474,37 +517,45 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
 
     /// A controller with the given configuration (validated) and no plan.
     pub fn new(config: SmpcConfig<T>) -> Result<Self, SmpcError> {
+        let mut smpc = Self::zeroed();
+        smpc.set_config(config)?;
+        Ok(smpc)
+    }
+
+    /// Zero configuration and workspace, usable in a `const` context: the
+    /// blank state of an unconfigured controller, given its configuration
+    /// in place by [`Smpc::set_config`].
+    pub(crate) const fn zeroed() -> Self {
         #[allow(clippy::let_unit_value)]
         let () = Self::SIZES_MATCH;
-        config.validate()?;
-        Ok(Self {
-            config,
-            qp: DenseQp::new(),
-            gv: SMatrix::zeros(),
-            gw: SMatrix::zeros(),
-            gth: SMatrix::zeros(),
-            scratch: SMatrix::zeros(),
-            h_fixed: SMatrix::zeros(),
-            px: SMatrix::zeros(),
-            py: SMatrix::zeros(),
-            jc: SMatrix::zeros(),
-            z: SVector::zeros(),
-            trial: SVector::zeros(),
-            guess: Rollout::default(),
+        Self {
+            config: SmpcConfig::zeroed(),
+            qp: DenseQp::zeroed(),
+            gv: zeros(),
+            gw: zeros(),
+            gth: zeros(),
+            scratch: zeros(),
+            h_fixed: zeros(),
+            px: zeros(),
+            py: zeros(),
+            jc: zeros(),
+            z: zeros(),
+            trial: zeros(),
+            guess: Rollout::zeroed(),
             sigma: [[T::ZERO; H]; 3],
             quantile: T::ZERO,
             alpha: [T::ZERO; 2],
             beta: [T::ZERO; 2],
-            xvv: SMatrix::zeros(),
-            xvt: SMatrix::zeros(),
-            xtt: SMatrix::zeros(),
+            xvv: zeros(),
+            xvt: zeros(),
+            xtt: zeros(),
             variance: [[T::ZERO; H]; 2],
-            bounds: [[Interval::default(); 2]; H],
-            joint: JointCovariance::default(),
-            plan: Plan::default(),
+            bounds: [[Interval::ZERO; 2]; H],
+            joint: JointCovariance::zeroed(),
+            plan: Plan::zeroed(),
             has_plan: false,
             plan_age: 0,
-        })
+        }
     }
 
     /// The configuration.

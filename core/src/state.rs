@@ -57,6 +57,21 @@ impl Channel {
     }
 }
 
+impl<T: Scalar> State<T> {
+    /// At rest at the origin, heading along x.
+    pub const ZERO: Self = State {
+        pose: Pose {
+            x: T::ZERO,
+            y: T::ZERO,
+            theta: T::ZERO,
+        },
+        twist: Twist {
+            v: T::ZERO,
+            omega: T::ZERO,
+        },
+    };
+}
+
 impl<T: Scalar> Twist<T> {
     /// The channel's component.
     #[inline]
@@ -95,6 +110,12 @@ pub struct Interval<T> {
 }
 
 impl<T: Scalar> Interval<T> {
+    /// `[0, 0]`.
+    pub const ZERO: Self = Interval {
+        lo: T::ZERO,
+        hi: T::ZERO,
+    };
+
     /// `[lo, hi]`; `None` unless both ends are finite and `lo <= hi`.
     pub fn new(lo: T, hi: T) -> Option<Self> {
         (lo.finite() && hi.finite() && lo <= hi).then_some(Self { lo, hi })

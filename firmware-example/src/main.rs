@@ -23,13 +23,11 @@
 mod board;
 mod stack;
 
-use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
 
 use cortex_m_rt::{entry, exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, hprintln};
 
-use infeat::controller::PaperController;
 use infeat::model_file::ModelFile;
 use infeat::node::{preset, Link, NodeSettings, PaperNode};
 use infeat::path::Path;
@@ -44,7 +42,9 @@ type Node = PaperNode<f32, 2>;
 /// terrain (see the README); an upload replaces it at run time.
 static MODELS: &[u8] = include_bytes!("../models.ifm");
 
-static mut NODE: MaybeUninit<Node> = MaybeUninit::uninit();
+/// The node, controller and workspaces included, in `.bss`: built at
+/// compile time, configured in place at boot (no copy through the stack).
+static mut NODE: Node = Node::unconfigured();
 
 fn fail(why: &str) -> ! {
     hprintln!("infeat-firmware: error {}", why);
@@ -81,13 +81,20 @@ fn main() -> ! {
     let Some(Ok(candidates)) = file.candidates::<2>() else {
         fail("the baked model file's online models")
     };
-    let Ok(ctrl) = PaperController::<f32, 2>::new(preset::config_for(&file), candidates, path)
-    else {
+    // SAFETY: the only reference to NODE, taken once; it lives for the
+    // program and no interrupt handler touches it.
+    let node: &'static mut Node = unsafe { &mut *addr_of_mut!(NODE) };
+    if node
+        .configure(
+            NodeSettings::DEFAULT,
+            preset::config_for(&file),
+            candidates,
+            path,
+        )
+        .is_err()
+    {
         fail("controller configuration")
-    };
-    // SAFETY: the only access to NODE; it lives for the program.
-    let node: &'static mut Node =
-        unsafe { (*addr_of_mut!(NODE)).write(Node::new(ctrl, NodeSettings::default())) };
+    }
 
     let mut clock = board::now_us;
     let mut tx = |bytes: &[u8]| uart.write_all(bytes);

@@ -201,3 +201,70 @@ const _: () = assert!(
     infeat::controller::PAPER_CONTROLLER_F64_BYTES
         <= 2 * infeat::controller::PAPER_CONTROLLER_F32_BYTES + 4096
 );
+
+type Mm2 = Controller<f64, 2, 20, 30, 60, 90, 256>;
+
+/// Drives `ctrl` for `steps` samples from rest at `y = 0.3` on the true
+/// plant, with adapting candidates, and returns every command.
+fn commands_of(ctrl: &mut Mm2, steps: usize) -> Vec<[f64; 2]> {
+    let m = plant();
+    let mut s = State {
+        pose: Pose {
+            x: 0.0,
+            y: 0.3,
+            theta: 0.0,
+        },
+        twist: Twist::default(),
+    };
+    (0..steps)
+        .map(|_| {
+            let r = ctrl.step(&s);
+            s = m.step(&s, [r.command.v, r.command.omega]);
+            [r.command.v, r.command.omega]
+        })
+        .collect()
+}
+
+fn mm2_candidates() -> [CandidateModel<f64>; 2] {
+    [
+        candidate([1.0, -1.0], [1.5, -1.5], true),
+        candidate(TRUE_V, TRUE_W, true),
+    ]
+}
+
+/// The `static`-friendly construction: an unconfigured controller commands
+/// zero and says why, refuses an invalid configuration without changing,
+/// and once configured in place drives exactly as one built by `new` — also
+/// when it is configured again after a run (nothing of the run survives:
+/// plan, learning, selection, progress).
+#[test]
+fn a_controller_configured_in_place_drives_as_a_new_one() {
+    let mut ctrl = Box::new(Mm2::unconfigured());
+    assert!(!ctrl.is_configured());
+    let r = ctrl.step(&State::default());
+    assert_eq!([r.command.v, r.command.omega], [0.0, 0.0]);
+    assert_eq!(
+        r.smpc_error,
+        Some(infeat::smpc::SmpcError::InvalidConfig("not configured"))
+    );
+    let r = ctrl.stop_step(None);
+    assert_eq!([r.command.v, r.command.omega], [0.0, 0.0]);
+    let mut bad = config::<2>();
+    bad.stop_rate = [-1.0, 1.0];
+    assert!(ctrl.configure(bad, mm2_candidates(), line()).is_err());
+    assert!(!ctrl.is_configured());
+
+    let mut fresh = Box::new(Mm2::new(config(), mm2_candidates(), line()).expect("controller"));
+    let expected = commands_of(&mut fresh, 80);
+    assert!(expected[79][0] > 0.5, "under way: {:?}", expected[79]);
+
+    ctrl.configure(config(), mm2_candidates(), line())
+        .expect("configures");
+    assert!(ctrl.is_configured());
+    assert_eq!(commands_of(&mut ctrl, 80), expected);
+    // Again, after the run moved every piece of state.
+    assert!(ctrl.active() == 1 && ctrl.progress() > 1.0);
+    ctrl.configure(config(), mm2_candidates(), line())
+        .expect("configures");
+    assert_eq!(commands_of(&mut ctrl, 80), expected);
+}

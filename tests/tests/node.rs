@@ -749,3 +749,38 @@ fn uploads_and_configurations_travel_over_can() {
         FeatureModel::Learned(_)
     ));
 }
+
+/// A node built for a `static` refuses to start until it is configured in
+/// place, then drives as one built around a ready controller.
+#[test]
+fn an_unconfigured_node_refuses_to_start_until_configured() {
+    let mut bench = Bench::new();
+    *bench.node = TestNode::unconfigured();
+    let rx = bench.send(&HostMessage::Mode(Mode::Start));
+    assert_eq!(nack(&rx), Some(NackCode::Unsupported), "{rx:?}");
+    assert_eq!(bench.node.mode(), Mode::Stop);
+    bench
+        .node
+        .configure(
+            NodeSettings::default(),
+            config(),
+            [identity_candidate()],
+            line(),
+        )
+        .expect("configures");
+    let rx = bench.send(&HostMessage::Mode(Mode::Start));
+    assert!(is_ack(&rx, id::MODE), "{rx:?}");
+
+    let mut reference = Bench::new();
+    reference.send(&HostMessage::Mode(Mode::Start));
+    let s = State::default();
+    for _ in 0..20 {
+        let a = commands(&bench.state(&s));
+        let b = commands(&reference.state(&s));
+        assert_eq!(a.len(), 1);
+        assert_eq!(
+            (a[0].v, a[0].omega, a[0].flags),
+            (b[0].v, b[0].omega, b[0].flags)
+        );
+    }
+}

@@ -384,12 +384,18 @@ pub fn encode_node_message(msg: &NodeMessage, out: &mut impl FnMut(&CanFrame)) {
 /// Host messages from CAN frames: a state estimate needs its
 /// `STATE_POSE` then its `STATE_TWIST`, which completes it; any other host
 /// message comes as a segmented transfer.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct CanReceiver {
     pose: Option<[f64; 2]>,
     transfer: TransferReceiver,
     /// Frames of no host message (unknown id or wrong length).
     pub unknown: u32,
+}
+
+impl Default for CanReceiver {
+    fn default() -> Self {
+        Self::new()
+    }
 }
 
 /// What a CAN frame gave.
@@ -425,6 +431,15 @@ pub enum CanInput {
 }
 
 impl CanReceiver {
+    /// Nothing received yet.
+    pub const fn new() -> Self {
+        CanReceiver {
+            pose: None,
+            transfer: TransferReceiver::new(),
+            unknown: 0,
+        }
+    }
+
     /// The payload of the last [`CanInput::Transfer`].
     pub fn transfer_payload(&self) -> &[u8] {
         self.transfer.payload()

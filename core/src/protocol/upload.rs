@@ -10,7 +10,11 @@ use super::serial::crc32;
 pub struct Upload<const N: usize> {
     buf: [u8; N],
     received: usize,
-    expected: Option<UploadBegin>,
+    /// The begin of the upload in progress, if `active`. (Not an `Option`:
+    /// its `None` would be a nonzero niche of `UploadKind`, and a node in a
+    /// `static` must be all zero bits to stay in `.bss`.)
+    expected: UploadBegin,
+    active: bool,
 }
 
 impl<const N: usize> Default for Upload<N> {
@@ -25,25 +29,31 @@ impl<const N: usize> Upload<N> {
         Upload {
             buf: [0; N],
             received: 0,
-            expected: None,
+            expected: UploadBegin {
+                kind: UploadKind::Path,
+                length: 0,
+                crc: 0,
+            },
+            active: false,
         }
     }
 
     /// Starts an upload, dropping any in progress.
     pub fn begin(&mut self, begin: &UploadBegin) -> Result<(), NackCode> {
-        self.expected = None;
+        self.active = false;
         self.received = 0;
         if usize::try_from(begin.length).map_or(true, |l| l > N) {
             return Err(NackCode::TooLarge);
         }
-        self.expected = Some(*begin);
+        self.expected = *begin;
+        self.active = true;
         Ok(())
     }
 
     /// Appends a chunk; it must start where the last one ended (a repeated
     /// chunk, as a retrying host sends it, is accepted and ignored).
     pub fn chunk(&mut self, chunk: &UploadChunk<'_>) -> Result<(), NackCode> {
-        let begin = self.expected.ok_or(NackCode::NoUpload)?;
+        let begin = self.in_progress_begin().ok_or(NackCode::NoUpload)?;
         let offset = usize::try_from(chunk.offset).map_err(|_| NackCode::BadOffset)?;
         let end = offset
             .checked_add(chunk.data.len())
@@ -69,7 +79,8 @@ impl<const N: usize> Upload<N> {
     /// Ends the upload: its bytes if it is complete and its CRC matches.
     /// Either way nothing remains in progress.
     pub fn commit(&mut self, kind: UploadKind) -> Result<&[u8], NackCode> {
-        let begin = self.expected.take().ok_or(NackCode::NoUpload)?;
+        let begin = self.in_progress_begin().ok_or(NackCode::NoUpload)?;
+        self.active = false;
         let received = core::mem::take(&mut self.received);
         if begin.kind != kind {
             return Err(NackCode::NoUpload);
@@ -83,6 +94,10 @@ impl<const N: usize> Upload<N> {
 
     /// Whether an upload is in progress.
     pub fn in_progress(&self) -> bool {
-        self.expected.is_some()
+        self.active
+    }
+
+    fn in_progress_begin(&self) -> Option<UploadBegin> {
+        self.active.then_some(self.expected)
     }
 }

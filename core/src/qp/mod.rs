@@ -166,7 +166,7 @@ use core::fmt;
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::scalar::{powf, sqrt, Scalar};
+use crate::scalar::{filled, powf, sqrt, zeros, Scalar};
 
 /// Why [`DenseQp::set_dims`] refused the sizes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -256,6 +256,23 @@ pub struct QpSettings<T> {
     /// Start from the working set of the previous solve (or the one set with
     /// [`DenseQp::set_working_set`]). Default `true`.
     pub warm_start: bool,
+}
+
+impl<T: Scalar> QpSettings<T> {
+    /// All zero: the blank state of an unconfigured controller (never
+    /// solved with).
+    pub(crate) const fn zeroed() -> Self {
+        QpSettings {
+            max_iterations: 0,
+            primal_tolerance: T::ZERO,
+            dual_tolerance: T::ZERO,
+            pivot_tolerance: T::ZERO,
+            infeasibility_tolerance: T::ZERO,
+            regularization: T::ZERO,
+            refinement_steps: 0,
+            warm_start: false,
+        }
+    }
 }
 
 impl<T: Scalar> Default for QpSettings<T> {
@@ -510,45 +527,57 @@ fn unbounded<T: Scalar>(b: T) -> bool {
 impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// A problem of full size `N × M` with all data zero, bounds infinite and
     /// an empty working set.
-    pub fn new() -> Self {
-        let inf = T::MAX;
+    pub const fn new() -> Self {
+        Self::blank([T::MIN, T::MAX], N, M)
+    }
+
+    /// All zero bits, bounds included, and no size: the blank QP of an
+    /// unconfigured controller, which a `static` keeps in `.bss` (the SMPC
+    /// sets the sizes and every bound before each solve).
+    pub(crate) const fn zeroed() -> Self {
+        Self::blank([T::ZERO; 2], 0, 0)
+    }
+
+    /// Zero data, every bound `[lo, hi]`, sizes `n × rows`, an empty
+    /// working set.
+    const fn blank([lo, hi]: [T; 2], n: usize, rows: usize) -> Self {
         DenseQp {
-            h: SMatrix::zeros(),
-            g: SVector::zeros(),
-            a: SMatrix::zeros(),
-            bl: SVector::repeat(-inf),
-            bu: SVector::repeat(inf),
-            lb: SVector::repeat(-inf),
-            ub: SVector::repeat(inf),
-            soft: SVector::zeros(),
-            n: N,
-            rows: M,
-            chol: SMatrix::zeros(),
-            wm: SMatrix::zeros(),
-            lt: SMatrix::zeros(),
-            diag: SVector::zeros(),
-            lam: SVector::zeros(),
-            lam_star: SVector::zeros(),
-            dw: SVector::zeros(),
+            h: zeros(),
+            g: zeros(),
+            a: zeros(),
+            bl: filled(lo),
+            bu: filled(hi),
+            lb: filled(lo),
+            ub: filled(hi),
+            soft: zeros(),
+            n,
+            rows,
+            chol: zeros(),
+            wm: zeros(),
+            lt: zeros(),
+            diag: zeros(),
+            lam: zeros(),
+            lam_star: zeros(),
+            dw: zeros(),
             w_id: [0; N],
-            w_side: [Side::Upper; N],
+            w_side: [Side::Lower; N],
             wlen: 0,
-            geff: SVector::zeros(),
-            v: SVector::zeros(),
-            x: SVector::zeros(),
-            x_prev: SVector::zeros(),
+            geff: zeros(),
+            v: zeros(),
+            x: zeros(),
+            x_prev: zeros(),
             prox: T::ZERO,
             dependence_residual: T::ZERO,
             prox_relative: T::ZERO,
-            tmp: SVector::zeros(),
-            tmp2: SVector::zeros(),
-            work: SVector::zeros(),
-            work2: SVector::zeros(),
-            ax: SVector::zeros(),
-            inv_norm: SVector::zeros(),
-            scale_row: SVector::zeros(),
-            row_y: SVector::zeros(),
-            bound_z: SVector::zeros(),
+            tmp: zeros(),
+            tmp2: zeros(),
+            work: zeros(),
+            work2: zeros(),
+            ax: zeros(),
+            inv_norm: zeros(),
+            scale_row: zeros(),
+            row_y: zeros(),
+            bound_z: zeros(),
             ws: WorkingSet::new(),
             skip_bounds: [false; N],
             skip_rows: [false; M],
