@@ -46,9 +46,10 @@
 
 use nalgebra::SVector;
 
-use crate::blr::RecursiveBlr;
+use crate::blr::{BlrError, RecursiveBlr};
 use crate::dynamics::StateCovariance;
 use crate::input_feature::{FeatureModel, IdentityFeature, InputFeatureModel, Inversion};
+use crate::model_file::ModelFile;
 use crate::model_selection::{ModelSelector, SelectorConfig, Switch};
 use crate::path::Path;
 use crate::qp::DenseQp;
@@ -70,7 +71,7 @@ pub struct CandidateModel<T: Scalar> {
 impl<T: Scalar> CandidateModel<T> {
     /// No model (identity features, zero online models); the blank state of
     /// an unconfigured controller.
-    const fn zeroed() -> Self {
+    pub(crate) const fn zeroed() -> Self {
         CandidateModel {
             features: [
                 FeatureModel::Identity(IdentityFeature),
@@ -327,9 +328,25 @@ pub const PAPER_CONTROLLER_F32_BYTES: usize = core::mem::size_of::<PaperControll
 /// [`PAPER_CONTROLLER_F32_BYTES`] for the `f64` host build.
 pub const PAPER_CONTROLLER_F64_BYTES: usize = core::mem::size_of::<PaperController<f64, 2>>();
 
+/// A model file's candidates into `slots` (all or nothing).
+fn load_candidates<T: Scalar, const M: usize>(
+    file: &ModelFile<T>,
+    slots: &mut [CandidateModel<T>; M],
+) -> Result<(), ControllerError> {
+    match file.candidates_into(slots) {
+        Some(Ok(())) => Ok(()),
+        Some(Err(e)) => Err(ControllerError::Models(e)),
+        None => Err(ControllerError::InvalidConfig(
+            "a model file fills one or two candidates",
+        )),
+    }
+}
+
 /// Why a controller could not be built.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ControllerError {
+    /// A model file's online models are invalid.
+    Models(BlrError),
     /// The SMPC configuration is invalid.
     Smpc(SmpcError),
     /// The selection configuration is invalid.
@@ -342,6 +359,7 @@ impl core::fmt::Display for ControllerError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             ControllerError::Smpc(e) => write!(f, "{e}"),
+            ControllerError::Models(e) => write!(f, "the model file's online models: {e}"),
             ControllerError::Selection => f.write_str("invalid model-selection configuration"),
             ControllerError::InvalidConfig(why) => {
                 write!(f, "invalid controller configuration: {why}")
@@ -422,15 +440,43 @@ impl<
         candidates: [CandidateModel<T>; M],
         path: Path<T, P>,
     ) -> Result<(), ControllerError> {
+        self.configure_with(config, path, |slots| {
+            *slots = candidates;
+            Ok(())
+        })
+    }
+
+    /// [`Controller::configure`] with the candidates of a model file
+    /// ([`ModelFile::candidates`]), written in place: neither they nor the
+    /// controller pass through the stack. `config` is used as given (take
+    /// its command limits from the file, as
+    /// [`crate::node::preset::config_for`] does).
+    pub fn configure_from_file(
+        &mut self,
+        config: ControllerConfig<T, M>,
+        file: &ModelFile<T>,
+        path: Path<T, P>,
+    ) -> Result<(), ControllerError> {
+        self.configure_with(config, path, |slots| load_candidates(file, slots))
+    }
+
+    /// The body of the two `configure`s: `fill` puts the candidates in
+    /// (all or, on error, nothing) once everything else is checked.
+    fn configure_with(
+        &mut self,
+        config: ControllerConfig<T, M>,
+        path: Path<T, P>,
+        fill: impl FnOnce(&mut [CandidateModel<T>; M]) -> Result<(), ControllerError>,
+    ) -> Result<(), ControllerError> {
         config.validate()?;
         config.smpc.validate().map_err(ControllerError::Smpc)?;
         let selector =
             ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
+        fill(&mut self.candidates)?;
         self.smpc
             .set_config(config.smpc)
             .map_err(ControllerError::Smpc)?;
         self.config = config;
-        self.candidates = candidates;
         self.selector = selector;
         self.path = path;
         self.previous = None;
@@ -487,13 +533,32 @@ impl<
         candidates: [CandidateModel<T>; M],
         command_limits: [Interval<T>; 2],
     ) -> Result<(), ControllerError> {
+        self.set_models_with(command_limits, |slots| {
+            *slots = candidates;
+            Ok(())
+        })
+    }
+
+    /// [`Controller::set_models`] with a model file's candidates and
+    /// command limits, written in place (see
+    /// [`Controller::configure_from_file`]); what a model upload does.
+    pub fn load_models(&mut self, file: &ModelFile<T>) -> Result<(), ControllerError> {
+        self.set_models_with(file.command_limits(), |slots| load_candidates(file, slots))
+    }
+
+    fn set_models_with(
+        &mut self,
+        command_limits: [Interval<T>; 2],
+        fill: impl FnOnce(&mut [CandidateModel<T>; M]) -> Result<(), ControllerError>,
+    ) -> Result<(), ControllerError> {
         let mut config = self.config;
         config.command_limits = command_limits;
         config.validate()?;
-        self.selector =
+        let selector =
             ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
+        fill(&mut self.candidates)?;
+        self.selector = selector;
         self.config = config;
-        self.candidates = candidates;
         self.previous = None;
         self.smpc.reset();
         Ok(())

@@ -452,17 +452,50 @@ impl<T: Scalar> ModelFile<T> {
     /// pair, both adapting (the paper's MM, in that order). `None` for other
     /// counts.
     pub fn candidates<const M: usize>(&self) -> Option<Result<[CandidateModel<T>; M], BlrError>> {
-        let learned = match self.learned_candidate(true, Refinement::default()) {
-            Ok(l) => l,
-            Err(e) => return Some(Err(e)),
-        };
-        match M {
-            1 => Some(Ok(core::array::from_fn(|_| learned.clone()))),
-            2 => Some(self.identity_candidate().map(|id| {
-                core::array::from_fn(|i| if i == 0 { id.clone() } else { learned.clone() })
-            })),
-            _ => None,
+        let mut out = core::array::from_fn(|_| CandidateModel::zeroed());
+        Some(self.candidates_into(&mut out)?.map(|()| out))
+    }
+
+    /// [`ModelFile::candidates`] written into `out` in place: each network
+    /// goes straight into its slot, so no array of candidates passes
+    /// through the stack (what a microcontroller's boot and its model
+    /// uploads need: two `f32` candidates are 30 kB). On error `out` is
+    /// unchanged.
+    pub fn candidates_into<const M: usize>(
+        &self,
+        out: &mut [CandidateModel<T>; M],
+    ) -> Option<Result<(), BlrError>> {
+        if M != 1 && M != 2 {
+            return None;
         }
+        // Everything that can fail first, so that an error changes nothing.
+        let online = |r: &[OnlineRecord<T>; 2]| -> Result<[RecursiveBlr<T, 2>; 2], BlrError> {
+            Ok([r[0].blr()?, r[1].blr()?])
+        };
+        let (identity, learned) = match (online(&self.identity), online(&self.learned)) {
+            (Ok(i), Ok(l)) => (i, l),
+            (Err(e), _) | (_, Err(e)) => return Some(Err(e)),
+        };
+        for (i, slot) in out.iter_mut().enumerate() {
+            if M == 2 && i == 0 {
+                slot.features = [
+                    FeatureModel::Identity(IdentityFeature),
+                    FeatureModel::Identity(IdentityFeature),
+                ];
+                slot.online = identity.clone();
+            } else {
+                for (feature, c) in slot.features.iter_mut().zip(&self.channels) {
+                    *feature = FeatureModel::Learned(LearnedFeature::new(
+                        c.forward.clone(),
+                        c.inverse.clone(),
+                        Refinement::default(),
+                    ));
+                }
+                slot.online = learned.clone();
+            }
+            slot.adapt = true;
+        }
+        Some(Ok(()))
     }
 
     /// Writes the file into `out` (at least [`file_len`] bytes); returns its

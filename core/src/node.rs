@@ -290,6 +290,20 @@ impl<
         Ok(())
     }
 
+    /// [`Node::configure`] with a model file's candidates, written in place
+    /// ([`Controller::configure_from_file`]): how a microcontroller boots.
+    pub fn configure_from_file(
+        &mut self,
+        settings: NodeSettings,
+        config: ControllerConfig<T, M>,
+        file: &ModelFile<T>,
+        path: Path<T, P>,
+    ) -> Result<(), ControllerError> {
+        self.controller.configure_from_file(config, file, path)?;
+        self.settings = settings;
+        Ok(())
+    }
+
     /// The controller.
     pub fn controller(&self) -> &Controller<T, M, W, H, Z, C, P> {
         &self.controller
@@ -648,12 +662,11 @@ impl<
     /// or nothing. This is what a model upload does once the file is
     /// complete and checked.
     pub fn apply_models(&mut self, file: &ModelFile<T>) -> Result<(), NackCode> {
-        let candidates = file
-            .candidates::<M>()
-            .ok_or(NackCode::Unsupported)?
-            .map_err(|_| NackCode::BadContent)?;
+        if M != 1 && M != 2 {
+            return Err(NackCode::Unsupported);
+        }
         self.controller
-            .set_models(candidates, file.command_limits())
+            .load_models(file)
             .map_err(|_| NackCode::BadContent)
     }
 

@@ -15,6 +15,7 @@
 //!
 //! ```text
 //! infeat-firmware: calibration instructions=2000000 ticks=50000 cpu_hz=25000000
+//! infeat-firmware: configured stack_peak_bytes=...
 //! infeat-firmware: report steps=812 stack_peak_bytes=... stack_capacity_bytes=...
 //! ```
 #![no_std]
@@ -78,23 +79,26 @@ fn main() -> ! {
     let Ok(file) = ModelFile::<f32>::decode(MODELS) else {
         fail("the baked model file does not decode")
     };
-    let Some(Ok(candidates)) = file.candidates::<2>() else {
-        fail("the baked model file's online models")
-    };
     // SAFETY: the only reference to NODE, taken once; it lives for the
     // program and no interrupt handler touches it.
     let node: &'static mut Node = unsafe { &mut *addr_of_mut!(NODE) };
     if node
-        .configure(
+        .configure_from_file(
             NodeSettings::DEFAULT,
             preset::config_for(&file),
-            candidates,
+            &file,
             path,
         )
         .is_err()
     {
         fail("controller configuration")
     }
+    // The stack the boot took (decoding the file, building the candidates,
+    // configuring the node), apart from what the control steps take later.
+    hprintln!(
+        "infeat-firmware: configured stack_peak_bytes={}",
+        stack::peak_bytes()
+    );
 
     let mut clock = board::now_us;
     let mut tx = |bytes: &[u8]| uart.write_all(bytes);

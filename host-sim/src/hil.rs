@@ -130,6 +130,9 @@ pub struct FirmwareFigures {
     pub flash_bytes: u64,
     /// Statics (`.data`, `.bss`, `.uninit`).
     pub ram_bytes: u64,
+    /// The stack peak when the node was configured at boot, before the
+    /// first control step (part of `stack_peak_bytes`).
+    pub stack_peak_boot_bytes: u64,
     /// Instructions per nanosecond of virtual time the calibration loop
     /// measured (1 under `-icount shift=0`).
     pub calibration_instructions_per_ns: f64,
@@ -861,6 +864,7 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
             let cal = qemu.line("infeat-firmware: calibration", Duration::from_secs(30))?;
             let instructions = field(&cal, "instructions")? as f64;
             let ns = field(&cal, "ticks")? as f64 * 1e9 / field(&cal, "cpu_hz")? as f64;
+            let boot = qemu.line("infeat-firmware: configured", Duration::from_secs(30))?;
             eprintln!("hil: firmware up ({cal}); driving the course over the {link_name} link");
             let mut t = TcpTransport(stream, uart1.map(SlcanTcp::new));
             let t0 = Instant::now();
@@ -887,6 +891,7 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
                 instructions_per_step_p99: percentile(&mut instr, 0.99),
                 instructions_per_step_max: percentile(&mut instr, 1.0),
                 stack_peak_bytes: field(&report, "stack_peak_bytes")?,
+                stack_peak_boot_bytes: field(&boot, "stack_peak_bytes")?,
                 flash_bytes: flash,
                 ram_bytes: ram,
                 calibration_instructions_per_ns: per_ns,

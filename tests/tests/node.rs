@@ -784,3 +784,44 @@ fn an_unconfigured_node_refuses_to_start_until_configured() {
         );
     }
 }
+
+/// A model file written into a controller in place (the firmware's boot
+/// and the node's model uploads) gives the controller that its candidates
+/// by value give; a file whose online models are invalid is refused and
+/// changes nothing.
+#[test]
+fn model_files_are_loaded_in_place_as_by_value() {
+    use infeat::model_file::ModelFile;
+    let bytes = model_file_bytes(0.25);
+    let file = ModelFile::<f64>::decode(&bytes).expect("decodes");
+    let candidates = file.candidates::<1>().expect("one").expect("valid");
+    let mut by_value = Box::new(Ctrl::new(config(), candidates, line()).expect("controller"));
+    let mut in_place = Box::new(Ctrl::unconfigured());
+    in_place
+        .configure_from_file(config(), &file, line())
+        .expect("configures");
+    let m = plant();
+    let (mut a, mut b) = (State::default(), State::default());
+    for k in 0..40 {
+        let (ra, rb) = (in_place.step(&a), by_value.step(&b));
+        assert_eq!(
+            [ra.command.v, ra.command.omega],
+            [rb.command.v, rb.command.omega],
+            "sample {k}"
+        );
+        a = m.step(&a, [ra.command.v, ra.command.omega]);
+        b = m.step(&b, [rb.command.v, rb.command.omega]);
+    }
+
+    // The same file with a learned-pair record of shape a = 0.5 (the
+    // predictive variance needs a > 1).
+    let mut bad = file.clone();
+    bad.learned[1].prior.a = 0.5;
+    let mut fresh = Box::new(Ctrl::unconfigured());
+    assert!(fresh.configure_from_file(config(), &bad, line()).is_err());
+    assert!(!fresh.is_configured());
+    let before = format!("{:?}", in_place.candidates());
+    assert!(in_place.load_models(&bad).is_err());
+    assert_eq!(format!("{:?}", in_place.candidates()), before);
+    assert!(in_place.load_models(&file).is_ok());
+}
