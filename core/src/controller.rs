@@ -51,7 +51,7 @@ use crate::dynamics::StateCovariance;
 use crate::input_feature::{FeatureModel, IdentityFeature, InputFeatureModel, Inversion};
 use crate::model_file::ModelFile;
 use crate::model_selection::{ModelSelector, SelectorConfig, Switch};
-use crate::path::Path;
+use crate::path::{Path, PathError};
 use crate::qp::DenseQp;
 use crate::smpc::{Plan, Smpc, SmpcConfig, SmpcError, SmpcInfo, SmpcInput, StageBounds};
 use crate::{Channel, Interval, Scalar, State, Twist};
@@ -575,6 +575,14 @@ impl<
     pub fn set_path(&mut self, path: Path<T, P>) {
         self.path = path;
         self.restart();
+    }
+
+    /// [`Controller::set_path`] with the path through `waypoints`, built in
+    /// place ([`Path::rebuild`]); on error nothing changes.
+    pub fn set_path_through(&mut self, waypoints: &[[T; 2]]) -> Result<(), PathError> {
+        self.path.rebuild(waypoints)?;
+        self.restart();
+        Ok(())
     }
 
     /// Starts the path again from its beginning.

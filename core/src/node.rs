@@ -646,9 +646,9 @@ impl<
         match kind {
             UploadKind::Path => {
                 let n = decode_path(data, &mut self.waypoints).map_err(|_| NackCode::BadContent)?;
-                let path = Path::new(&self.waypoints[..n]).map_err(|_| NackCode::BadContent)?;
-                self.controller.set_path(path);
-                Ok(())
+                self.controller
+                    .set_path_through(&self.waypoints[..n])
+                    .map_err(|_| NackCode::BadContent)
             }
             UploadKind::Model => {
                 let file = ModelFile::<T>::decode(data).map_err(|_| NackCode::BadContent)?;

@@ -306,6 +306,51 @@ fn hypot<T: Scalar>(dx: T, dy: T) -> T {
     }
 }
 
+/// The straight segments through `waypoints` (finite, at least two), each
+/// with the waypoint it ends at: consecutive waypoints closer together than
+/// a few rounding errors of their coordinates are merged, keeping the
+/// first; a length or arc length that overflows is `NonFinite`. Curvature
+/// is left at zero.
+fn pieces<T: Scalar>(
+    waypoints: &[[T; 2]],
+) -> impl Iterator<Item = Result<(Segment<T>, [T; 2]), PathError>> + '_ {
+    let merge_tol = T::of(8.0) * T::EPSILON;
+    let mut last = waypoints.first().copied().unwrap_or_default();
+    let mut s = T::ZERO;
+    waypoints.iter().skip(1).filter_map(move |&w| {
+        let (dx, dy) = (w[0] - last[0], w[1] - last[1]);
+        let length = hypot(dx, dy);
+        if !length.finite() {
+            return Some(Err(PathError::NonFinite));
+        }
+        let magnitude = last[0]
+            .abs()
+            .max(last[1].abs())
+            .max(w[0].abs())
+            .max(w[1].abs());
+        if length <= merge_tol * (T::ONE + magnitude) {
+            return None;
+        }
+        let segment = Segment {
+            start: last,
+            tangent: [dx / length, dy / length],
+            heading: atan2(dy, dx),
+            s0: s,
+            length,
+            k0: T::ZERO,
+            k1: T::ZERO,
+            r0: length,
+            r1: length,
+        };
+        s += length;
+        if !s.finite() {
+            return Some(Err(PathError::NonFinite));
+        }
+        last = w;
+        Some(Ok((segment, w)))
+    })
+}
+
 /// An arc-length-parametrised polyline through up to `N` waypoints.
 ///
 /// See the [module docs](self) for the curvature scheme and the panic
@@ -345,6 +390,15 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// an overflowing length, [`PathError::Degenerate`] when fewer than 2
     /// distinct points remain.
     pub fn new(waypoints: &[[T; 2]]) -> Result<Self, PathError> {
+        let mut path = Self::empty();
+        path.rebuild(waypoints)?;
+        Ok(path)
+    }
+
+    /// [`Path::new`] in place: the path through `waypoints` replaces this
+    /// one, with no path passing through the stack (a node's path upload on
+    /// a microcontroller). On error the path is unchanged.
+    pub fn rebuild(&mut self, waypoints: &[[T; 2]]) -> Result<(), PathError> {
         if waypoints.len() < 2 {
             return Err(PathError::TooFewPoints);
         }
@@ -354,53 +408,32 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         if waypoints.iter().any(|w| !(w[0].finite() && w[1].finite())) {
             return Err(PathError::NonFinite);
         }
-
-        let merge_tol = T::of(8.0) * T::EPSILON;
-        let mut segments: Vec<Segment<T>, N> = Vec::new();
-        let mut last = waypoints[0];
-        let mut s = T::ZERO;
-        for &w in &waypoints[1..] {
-            let (dx, dy) = (w[0] - last[0], w[1] - last[1]);
-            let length = hypot(dx, dy);
-            if !length.finite() {
-                return Err(PathError::NonFinite);
-            }
-            let magnitude = last[0]
-                .abs()
-                .max(last[1].abs())
-                .max(w[0].abs())
-                .max(w[1].abs());
-            if length <= merge_tol * (T::ONE + magnitude) {
-                continue;
-            }
-            let segment = Segment {
-                start: last,
-                tangent: [dx / length, dy / length],
-                heading: atan2(dy, dx),
-                s0: s,
-                length,
-                k0: T::ZERO,
-                k1: T::ZERO,
-                r0: length,
-                r1: length,
-            };
-            segments
-                .push(segment)
-                .map_err(|_| PathError::TooManyPoints)?;
-            s += length;
-            if !s.finite() {
-                return Err(PathError::NonFinite);
-            }
-            last = w;
+        // Every error first, so that one leaves the path as it was; the
+        // segments are then computed again, into place.
+        let mut count = 0usize;
+        for piece in pieces(waypoints) {
+            piece?;
+            count += 1;
         }
-        if segments.is_empty() {
+        if count == 0 {
             return Err(PathError::Degenerate);
         }
+        self.segments.clear();
+        let (mut end, mut length) = (waypoints[0], T::ZERO);
+        for (segment, to) in pieces(waypoints).flatten() {
+            // Room was checked: at most `N − 1` segments.
+            let _ = self.segments.push(segment);
+            end = to;
+            length = segment.s0 + segment.length;
+        }
+        self.end = end;
+        self.length = length;
 
         // Interior vertex i joins segments i-1 and i. Its hat reaches
         // `back` into segment i-1 and `ahead` into segment i and integrates
         // to the turning angle.
         let ratio = T::of(REACH_RATIO);
+        let segments = &mut self.segments;
         for i in 1..segments.len() {
             let (a, b) = (segments[i - 1], segments[i]);
             let cross = a.tangent[0] * b.tangent[1] - a.tangent[1] * b.tangent[0];
@@ -414,12 +447,7 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             segments[i].k0 = kappa;
             segments[i].r0 = ahead;
         }
-
-        Ok(Self {
-            segments,
-            end: last,
-            length: s,
-        })
+        Ok(())
     }
 
     /// Total arc length, m.

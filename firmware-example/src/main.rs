@@ -10,8 +10,9 @@
 //! configuration ([`infeat::node::preset::config_for`]). It follows a
 //! straight line until the host uploads a path.
 //!
-//! Semihosting prints, on QEMU's standard output, one calibration line at
-//! boot and a report line each time the node leaves [`Mode::Start`]:
+//! Semihosting prints, on QEMU's standard output, a calibration line and
+//! the boot's stack peak, then a report line (with the control loop's
+//! stack peak since boot) each time the node leaves [`Mode::Start`]:
 //!
 //! ```text
 //! infeat-firmware: calibration instructions=2000000 ticks=50000 cpu_hz=25000000
@@ -72,33 +73,18 @@ fn main() -> ! {
         cortex_m::peripheral::NVIC::unmask(board::UartRx::Uart0);
         cortex_m::peripheral::NVIC::unmask(board::UartRx::Uart1);
     }
-    let path = match Path::new(&[[0.0f32, 0.0], [100.0, 0.0]]) {
-        Ok(p) => p,
-        Err(_) => fail("default path"),
-    };
-    let Ok(file) = ModelFile::<f32>::decode(MODELS) else {
-        fail("the baked model file does not decode")
-    };
     // SAFETY: the only reference to NODE, taken once; it lives for the
     // program and no interrupt handler touches it.
     let node: &'static mut Node = unsafe { &mut *addr_of_mut!(NODE) };
-    if node
-        .configure_from_file(
-            NodeSettings::DEFAULT,
-            preset::config_for(&file),
-            &file,
-            path,
-        )
-        .is_err()
-    {
-        fail("controller configuration")
-    }
+    configure(node);
     // The stack the boot took (decoding the file, building the candidates,
     // configuring the node), apart from what the control steps take later.
     hprintln!(
         "infeat-firmware: configured stack_peak_bytes={}",
         stack::peak_bytes()
     );
+    // Paint again: the report's peak is the control loop's alone.
+    stack::paint();
 
     let mut clock = board::now_us;
     let mut tx = |bytes: &[u8]| uart.write_all(bytes);
@@ -134,6 +120,31 @@ fn main() -> ! {
         was_running = running;
         // Sleep until a byte or the next millisecond tick.
         cortex_m::asm::wfi();
+    }
+}
+
+/// Configures the node from the baked model file. Its own frame, not
+/// inlined: the decoded file and the path it holds for the while (about
+/// 30 kB) are given back before the control loop runs.
+#[inline(never)]
+fn configure(node: &mut Node) {
+    let path = match Path::new(&[[0.0f32, 0.0], [100.0, 0.0]]) {
+        Ok(p) => p,
+        Err(_) => fail("default path"),
+    };
+    let Ok(file) = ModelFile::<f32>::decode(MODELS) else {
+        fail("the baked model file does not decode")
+    };
+    if node
+        .configure_from_file(
+            NodeSettings::DEFAULT,
+            preset::config_for(&file),
+            &file,
+            path,
+        )
+        .is_err()
+    {
+        fail("controller configuration")
     }
 }
 

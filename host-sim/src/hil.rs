@@ -124,15 +124,18 @@ pub struct FirmwareFigures {
     pub instructions_per_step_p99: f64,
     /// Largest.
     pub instructions_per_step_max: f64,
-    /// Stack high-water mark.
+    /// Stack high-water mark, boot or control loop.
     pub stack_peak_bytes: u64,
     /// Code and read-only data (`.vector_table`, `.text`, `.rodata`, `.data`'s image).
     pub flash_bytes: u64,
     /// Statics (`.data`, `.bss`, `.uninit`).
     pub ram_bytes: u64,
     /// The stack peak when the node was configured at boot, before the
-    /// first control step (part of `stack_peak_bytes`).
+    /// first control step.
     pub stack_peak_boot_bytes: u64,
+    /// The stack peak of the control loop (uploads, steps, decoding) after
+    /// the boot.
+    pub stack_peak_run_bytes: u64,
     /// Instructions per nanosecond of virtual time the calibration loop
     /// measured (1 under `-icount shift=0`).
     pub calibration_instructions_per_ns: f64,
@@ -879,6 +882,8 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
             );
             let report = qemu.line("infeat-firmware: report", Duration::from_secs(30))?;
             let (flash, ram) = elf_sizes(&elf)?;
+            let boot_stack = field(&boot, "stack_peak_bytes")?;
+            let run_stack = field(&report, "stack_peak_bytes")?;
             let per_ns = instructions / ns;
             let mut instr: Vec<f64> = driven
                 .records
@@ -890,8 +895,9 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
                 instructions_per_step_p50: percentile(&mut instr, 0.50),
                 instructions_per_step_p99: percentile(&mut instr, 0.99),
                 instructions_per_step_max: percentile(&mut instr, 1.0),
-                stack_peak_bytes: field(&report, "stack_peak_bytes")?,
-                stack_peak_boot_bytes: field(&boot, "stack_peak_bytes")?,
+                stack_peak_bytes: boot_stack.max(run_stack),
+                stack_peak_boot_bytes: boot_stack,
+                stack_peak_run_bytes: run_stack,
                 flash_bytes: flash,
                 ram_bytes: ram,
                 calibration_instructions_per_ns: per_ns,

@@ -744,3 +744,36 @@ fn projection_gradients_follow_the_projection() {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(infeat_tests::proptest_config(128))]
+
+    /// Rebuilding a path in place gives what `Path::new` gives, and a
+    /// refused rebuild (too few points, a NaN, all points the same) leaves
+    /// the old path exactly as it was.
+    #[test]
+    fn rebuilding_in_place_is_new_and_errors_change_nothing(
+        points in prop::collection::vec((-50.0f64..50.0, -50.0f64..50.0), 2..40),
+        other in prop::collection::vec((-50.0f64..50.0, -50.0f64..50.0), 2..40),
+        how in 0usize..3,
+    ) {
+        let w: Vec<[f64; 2]> = points.iter().map(|&(x, y)| [x, y]).collect();
+        let v: Vec<[f64; 2]> = other.iter().map(|&(x, y)| [x, y]).collect();
+        let mut p = Path::<f64, 64>::new(&v).expect("path");
+        p.rebuild(&w).expect("rebuilds");
+        let fresh = Path::<f64, 64>::new(&w).expect("path");
+        prop_assert_eq!(format!("{p:?}"), format!("{fresh:?}"));
+        let bad: Vec<[f64; 2]> = match how {
+            0 => vec![w[0]],
+            1 => {
+                let mut b = v.clone();
+                let mid = b.len() / 2;
+                b[mid][1] = f64::NAN;
+                b
+            }
+            _ => vec![v[0]; 5],
+        };
+        prop_assert!(p.rebuild(&bad).is_err());
+        prop_assert_eq!(format!("{p:?}"), format!("{fresh:?}"));
+    }
+}
