@@ -126,7 +126,7 @@
 //! rows and their `LDLᵀ`, multipliers) live inside [`DenseQp`], which the
 //! caller owns: on a microcontroller a `static`, on the host a `Box`. Nothing
 //! allocates and nothing big is put on the stack. For `N = 60`, `M = 240` in
-//! `f64` the struct is about 230 kB (`f32`: half).
+//! `f64` the struct is about 224 kB (`f32`: half).
 //!
 //! The dense kernels (Cholesky, triangular solves, the `LDLᵀ` append and
 //! delete) are hand-written in the private `linalg` module because they must
@@ -461,12 +461,15 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
 
     n: usize,
     rows: usize,
-    /// Lower Cholesky factor of `H` (or `H + δI`).
-    chol: SMatrix<T, N, N>,
+    /// Both triangular factors in one square, since their triangles are
+    /// disjoint: on and below the diagonal the Cholesky factor `L` of `H`
+    /// (or `H + δI`); strictly above it the unit lower factor of
+    /// `M_W Mᵀ_W`, transposed (column `k` holds row `k` of that factor,
+    /// entries `0..k`). `linalg`'s kernels read and write only their own
+    /// triangle. (One `N × N` less: 14 kB of the `f32` controller.)
+    factors: SMatrix<T, N, N>,
     /// Column k: `m_k = L⁻¹ c_k` of working-set member k.
     wm: SMatrix<T, N, N>,
-    /// Unit lower factor of `M_W Mᵀ_W`, transposed (column k = row k of L).
-    lt: SMatrix<T, N, N>,
     diag: SVector<T, N>,
     lam: SVector<T, N>,
     lam_star: SVector<T, N>,
@@ -552,9 +555,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             soft: zeros(),
             n,
             rows,
-            chol: zeros(),
+            factors: zeros(),
             wm: zeros(),
-            lt: zeros(),
             diag: zeros(),
             lam: zeros(),
             lam_star: zeros(),
@@ -829,7 +831,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         if regularise
             || linalg::cholesky(
                 self.h.as_slice(),
-                self.chol.as_mut_slice(),
+                self.factors.as_mut_slice(),
                 n,
                 N,
                 T::ZERO,
@@ -844,7 +846,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             // A NaN anywhere in the lower triangle also lands here and fails again.
             if linalg::cholesky(
                 self.h.as_slice(),
-                self.chol.as_mut_slice(),
+                self.factors.as_mut_slice(),
                 n,
                 N,
                 delta,
@@ -955,7 +957,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             }
         }
         self.v.copy_from(&self.geff);
-        linalg::forward(self.chol.as_slice(), self.v.as_mut_slice(), n, N, 0);
+        linalg::forward(self.factors.as_slice(), self.v.as_mut_slice(), n, N, 0);
         for k in 0..self.wlen {
             let m = &self.wm.as_slice()[k * N..k * N + n];
             self.dw[k] =
@@ -980,7 +982,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             }
             0
         };
-        linalg::forward(self.chol.as_slice(), t, n, N, start);
+        linalg::forward(self.factors.as_slice(), t, n, N, start);
     }
 
     /// Tries to append constraint (id, side) with multiplier `lam0` to the
@@ -994,7 +996,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         for i in 0..k {
             self.tmp2[i] = linalg::dot(&self.wm.as_slice()[i * N..i * N + n], m);
         }
-        linalg::unit_forward_t(self.lt.as_slice(), self.tmp2.as_mut_slice(), k, N);
+        linalg::unit_forward_t(self.factors.as_slice(), self.tmp2.as_mut_slice(), k, N);
         let mut d_new = kjj;
         for i in 0..k {
             let lp = self.tmp2[i];
@@ -1010,12 +1012,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             d_new / kjj
         };
         if dependent {
-            linalg::unit_backward_t(self.lt.as_slice(), self.tmp2.as_mut_slice(), k, N);
+            linalg::unit_backward_t(self.factors.as_slice(), self.tmp2.as_mut_slice(), k, N);
             return Push::Dependent;
         }
         let dk = self.rhs(id, side) + linalg::dot(m, &self.v.as_slice()[..n]);
         self.wm.as_mut_slice()[k * N..k * N + n].copy_from_slice(m);
-        self.lt.as_mut_slice()[k * N..k * N + k].copy_from_slice(&self.tmp2.as_slice()[..k]);
+        self.factors.as_mut_slice()[k * N..k * N + k].copy_from_slice(&self.tmp2.as_slice()[..k]);
         self.diag[k] = d_new;
         self.w_id[k] = id;
         self.w_side[k] = side;
@@ -1041,7 +1043,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
         let (id, side) = (self.w_id[p], self.w_side[p]);
         linalg::ldl_delete(
-            self.lt.as_mut_slice(),
+            self.factors.as_mut_slice(),
             self.diag.as_mut_slice(),
             k,
             p,
@@ -1260,11 +1262,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             let m = &self.wm.as_slice()[i * N..i * N + n];
             self.work2[i] = -self.dw[i] - linalg::dot(m, &self.work.as_slice()[..n]);
         }
-        linalg::unit_forward_t(self.lt.as_slice(), self.work2.as_mut_slice(), k, N);
+        linalg::unit_forward_t(self.factors.as_slice(), self.work2.as_mut_slice(), k, N);
         for i in 0..k {
             self.work2[i] /= self.diag[i];
         }
-        linalg::unit_backward_t(self.lt.as_slice(), self.work2.as_mut_slice(), k, N);
+        linalg::unit_backward_t(self.factors.as_slice(), self.work2.as_mut_slice(), k, N);
         for i in 0..k {
             self.lam_star[i] += self.work2[i];
         }
@@ -1278,7 +1280,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         for k in 0..self.wlen {
             linalg::axpy(self.lam[k], &self.wm.as_slice()[k * N..k * N + n], t);
         }
-        linalg::backward(self.chol.as_slice(), self.tmp.as_mut_slice(), n, N);
+        linalg::backward(self.factors.as_slice(), self.tmp.as_mut_slice(), n, N);
         for i in 0..n {
             self.x[i] = -self.tmp[i];
         }
@@ -1656,11 +1658,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             for i in 0..k {
                 self.lam_star[i] = -self.dw[i];
             }
-            linalg::unit_forward_t(self.lt.as_slice(), self.lam_star.as_mut_slice(), k, N);
+            linalg::unit_forward_t(self.factors.as_slice(), self.lam_star.as_mut_slice(), k, N);
             for i in 0..k {
                 self.lam_star[i] /= self.diag[i];
             }
-            linalg::unit_backward_t(self.lt.as_slice(), self.lam_star.as_mut_slice(), k, N);
+            linalg::unit_backward_t(self.factors.as_slice(), self.lam_star.as_mut_slice(), k, N);
             // H + δI with a small δ is ill-conditioned, hence M_W too; and a
             // working set whose pivots spread widely has lost the digits that
             // `x` needs (the error of λ* grows with the pivot spread, which
