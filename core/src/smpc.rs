@@ -461,7 +461,7 @@ impl<T: Scalar, const H: usize> Rollout<T, H> {
 /// The SMPC and its workspace for horizon `H` (`Z = 2H` decision variables,
 /// `C = 3H` constraint rows; checked at compile time).
 ///
-/// About 300 kB in `f64` and half that in `f32` for `H = 30`; keep it in a
+/// About 200 kB in `f64` and half that in `f32` for `H = 30`; keep it in a
 /// `static` or on the heap of the host, never on a small stack.
 #[derive(Debug, Clone)]
 pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
@@ -473,15 +473,11 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     gw: SMatrix<T, H, H>,
     /// `∂θ_i/∂a_ω`.
     gth: SMatrix<T, H, H>,
-    /// Scratch for one residual family's Jacobian.
+    /// Scratch for one `H × H` block of a Hessian being built.
     scratch: SMatrix<T, H, H>,
-    /// Hessian of the terms fixed per sample.
-    h_fixed: SMatrix<T, Z, Z>,
-    /// Position Jacobians, then reused for the weighted position rows.
-    px: SMatrix<T, H, Z>,
-    py: SMatrix<T, H, Z>,
-    /// Contouring-error rows (unweighted), the lateral constraint rows.
-    jc: SMatrix<T, H, Z>,
+    /// Hessian of the terms fixed per sample: its speed and turn-rate
+    /// diagonal blocks (no fixed term couples the channels).
+    h_fixed: [SMatrix<T, H, H>; 2],
     z: SVector<T, Z>,
     trial: SVector<T, Z>,
     guess: Rollout<T, H>,
@@ -491,10 +487,6 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     /// Discrete channel gains `ξ⁺ = α ξ + β a` of this sample.
     alpha: [T; 2],
     beta: [T; 2],
-    /// Position Hessian blocks in the speed / heading steps.
-    xvv: SMatrix<T, H, H>,
-    xvt: SMatrix<T, H, H>,
-    xtt: SMatrix<T, H, H>,
     variance: [[T; H]; 2],
     /// Feature bounds of each stage at the current linearisation point.
     bounds: [[Interval<T>; 2]; H],
@@ -535,10 +527,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             gw: zeros(),
             gth: zeros(),
             scratch: zeros(),
-            h_fixed: zeros(),
-            px: zeros(),
-            py: zeros(),
-            jc: zeros(),
+            h_fixed: [zeros(), zeros()],
             z: zeros(),
             trial: zeros(),
             guess: Rollout::zeroed(),
@@ -546,9 +535,6 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             quantile: T::ZERO,
             alpha: [T::ZERO; 2],
             beta: [T::ZERO; 2],
-            xvv: zeros(),
-            xvt: zeros(),
-            xtt: zeros(),
             variance: [[T::ZERO; H]; 2],
             bounds: [[Interval::ZERO; 2]; H],
             joint: JointCovariance::zeroed(),
@@ -801,7 +787,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         // and jerk are finite differences, so `X` is pentadiagonal in state
         // space and the Hessian block is `Gᵀ X G`, applied with the filter
         // recursions in O(H²).
-        self.h_fixed.fill(T::ZERO);
+        for block in &mut self.h_fixed {
+            block.fill(T::ZERO);
+        }
         let wts = self.config.weights;
         let term = wts.terminal;
         let weight_at = |w: T, r: usize| if r + 1 == H { w * term } else { w };
@@ -831,8 +819,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             right_geometric(x, alpha, beta);
             let mut t = x.transpose();
             right_geometric(&mut t, alpha, beta);
-            let mut blk = self.h_fixed.fixed_view_mut::<H, H>(c * H, c * H);
-            blk += t;
+            self.h_fixed[c] += t;
         }
         // Heading rows: θ = θ̄ + G_θ δa_ω with G_θ = dt·L·G_ω.
         let x = &mut self.scratch;
@@ -846,14 +833,15 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         let mut t = x.transpose();
         right_strict_suffix(&mut t);
         right_geometric(&mut t, aw, bw);
-        let mut blk = self.h_fixed.fixed_view_mut::<H, H>(H, H);
-        blk += t;
+        self.h_fixed[1] += t;
         // Rounding leaves the blocks a hair off symmetric; the QP wants exact.
-        for r in 0..Z {
-            for c in 0..r {
-                let m = (self.h_fixed[(r, c)] + self.h_fixed[(c, r)]) * T::of(0.5);
-                self.h_fixed[(r, c)] = m;
-                self.h_fixed[(c, r)] = m;
+        for block in &mut self.h_fixed {
+            for r in 0..H {
+                for c in 0..r {
+                    let m = (block[(r, c)] + block[(c, r)]) * T::of(0.5);
+                    block[(r, c)] = m;
+                    block[(c, r)] = m;
+                }
             }
         }
     }
@@ -1075,29 +1063,38 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         // ∂p_{i+1} = ∂p_i + dt c_i ∂v_i + dt v_i c⊥_i ∂θ_i, with ∂v_0 = ∂θ_0 = 0.
         // Row 0 (state 1) does not depend on the features; the recursion
         // overwrites every other row.
-        self.px.row_mut(0).fill(T::ZERO);
-        self.py.row_mut(0).fill(T::ZERO);
-        for r in 0..H - 1 {
+        // Each row is needed once, for the contouring row `n·∂p` of its
+        // state (the lateral constraint row), so only the current row is
+        // kept.
+        let mut px = SVector::<T, Z>::zeros();
+        let mut py = SVector::<T, Z>::zeros();
+        for r in 0..H {
+            let [nx, ny] = self.guess.normal[r];
+            for j in 0..Z {
+                self.qp.a[(r, j)] = nx * px[j] + ny * py[j];
+            }
+            if r + 1 == H {
+                break;
+            }
             let st = self.guess.states[r];
             let (c, s) = (cos(st.pose.theta), sin(st.pose.theta));
             let v = st.twist.v;
             for j in 0..H {
                 let dv = self.gv[(r, j)];
                 let dth = self.gth[(r, j)];
-                self.px[(r + 1, j)] = self.px[(r, j)] + dt * c * dv;
-                self.py[(r + 1, j)] = self.py[(r, j)] + dt * s * dv;
-                self.px[(r + 1, H + j)] = self.px[(r, H + j)] - dt * v * s * dth;
-                self.py[(r + 1, H + j)] = self.py[(r, H + j)] + dt * v * c * dth;
+                px[j] += dt * c * dv;
+                py[j] += dt * s * dv;
+                px[H + j] -= dt * v * s * dth;
+                py[H + j] += dt * v * c * dth;
             }
         }
-        // Contouring rows n·∂p: the lateral constraint rows.
-        for r in 0..H {
-            let [nx, ny] = self.guess.normal[r];
-            for j in 0..Z {
-                self.jc[(r, j)] = nx * self.px[(r, j)] + ny * self.py[(r, j)];
-            }
+        self.qp.h.fill(T::ZERO);
+        for (c, block) in self.h_fixed.iter().enumerate() {
+            self.qp
+                .h
+                .fixed_view_mut::<H, H>(c * H, c * H)
+                .copy_from(block);
         }
-        self.qp.h.copy_from(&self.h_fixed);
         self.qp.g.fill(T::ZERO);
         self.add_position_terms();
         let g = &mut self.qp.g;
@@ -1158,11 +1155,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
 
         // Constraint rows: lateral, speed, turn rate after each step.
         let rho = self.config.limits.soft_penalty;
-        // The speed and turn-rate rows were written by `build_fixed`.
+        // The lateral rows were written above, the speed and turn-rate rows
+        // by `build_fixed`.
         for r in 0..H {
-            for j in 0..Z {
-                self.qp.a[(r, j)] = self.jc[(r, j)];
-            }
             let st = self.guess.states[r];
             let now = [self.guess.contouring[r], st.twist.v, st.twist.omega];
             for (k, &value) in now.iter().enumerate() {
@@ -1251,31 +1246,6 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             gu_v[k] = dot2(&bv[k], &q_suffix[k + 1]);
             gu_t[k] = dot2(&bt[k], &q_suffix[k + 1]);
         }
-        // Hessian in u: X_ab[k][k'] = b^a_k · T^b_k' (k ≤ k') or T^a_k · b^b_k'.
-        let (xvv, xvt, xtt) = (&mut self.xvv, &mut self.xvt, &mut self.xtt);
-        xvv.fill(T::ZERO);
-        xvt.fill(T::ZERO);
-        xtt.fill(T::ZERO);
-        for k in 0..H - 1 {
-            for kk in 0..H - 1 {
-                let (vv, vt, t2) = if k <= kk {
-                    (
-                        dot2(&bv[k], &tv[kk]),
-                        dot2(&bv[k], &tt[kk]),
-                        dot2(&bt[k], &tt[kk]),
-                    )
-                } else {
-                    (
-                        dot2(&tv[k], &bv[kk]),
-                        dot2(&tv[k], &bt[kk]),
-                        dot2(&tt[k], &bt[kk]),
-                    )
-                };
-                xvv[(k, kk)] = vv;
-                xvt[(k, kk)] = vt;
-                xtt[(k, kk)] = t2;
-            }
-        }
         // From u to the features: Gᵀ X G by the filters' recursions.
         let (av, bv_gain) = (self.alpha[0], self.beta[0]);
         let (aw, bw_gain) = (self.alpha[1], self.beta[1]);
@@ -1285,27 +1255,59 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             right_strict_suffix(x);
             right_geometric(x, aw, dt * bw_gain);
         };
-        // vv block: Gvᵀ X Gv.
-        to_v(xvv);
-        let mut t = xvv.transpose();
-        to_v(&mut t);
-        // vω block: Gvᵀ X Gθ, i.e. (Gθᵀ Xᵀ Gv)ᵀ.
-        to_w(xvt);
-        let mut u = xvt.transpose();
-        to_v(&mut u);
-        // ωω block: Gθᵀ X Gθ.
-        to_w(xtt);
-        let mut ww = xtt.transpose();
-        to_w(&mut ww);
-        let h = &mut self.qp.h;
-        for r in 0..H {
-            for c in 0..H {
-                let half = T::of(0.5);
-                h[(r, c)] += half * (t[(r, c)] + t[(c, r)]);
-                h[(H + r, H + c)] += half * (ww[(r, c)] + ww[(c, r)]);
-                // u = (Gvᵀ X Gθ)ᵀ: rows ω, columns v.
-                h[(H + r, c)] += u[(r, c)];
-                h[(c, H + r)] += u[(r, c)];
+        // Hessian in u, one block (vv, vω, ωω) at a time in `scratch`:
+        // X_ab[k][k'] = b^a_k · T^b_k' (k ≤ k') or T^a_k · b^b_k'.
+        let half = T::of(0.5);
+        for (a_is_v, b_is_v) in [(true, true), (true, false), (false, false)] {
+            let (ba, ta) = if a_is_v { (&bv, &tv) } else { (&bt, &tt) };
+            let (bb, tb) = if b_is_v { (&bv, &tv) } else { (&bt, &tt) };
+            let x = &mut self.scratch;
+            x.fill(T::ZERO);
+            for k in 0..H - 1 {
+                for kk in 0..H - 1 {
+                    x[(k, kk)] = if k <= kk {
+                        dot2(&ba[k], &tb[kk])
+                    } else {
+                        dot2(&ta[k], &bb[kk])
+                    };
+                }
+            }
+            let h = &mut self.qp.h;
+            match (a_is_v, b_is_v) {
+                // vv block: Gvᵀ X Gv.
+                (true, true) => {
+                    to_v(x);
+                    let mut t = x.transpose();
+                    to_v(&mut t);
+                    for r in 0..H {
+                        for c in 0..H {
+                            h[(r, c)] += half * (t[(r, c)] + t[(c, r)]);
+                        }
+                    }
+                }
+                // vω block: Gvᵀ X Gθ, i.e. (Gθᵀ Xᵀ Gv)ᵀ: rows ω, columns v.
+                (true, false) => {
+                    to_w(x);
+                    let mut u = x.transpose();
+                    to_v(&mut u);
+                    for r in 0..H {
+                        for c in 0..H {
+                            h[(H + r, c)] += u[(r, c)];
+                            h[(c, H + r)] += u[(r, c)];
+                        }
+                    }
+                }
+                // ωω block: Gθᵀ X Gθ.
+                _ => {
+                    to_w(x);
+                    let mut ww = x.transpose();
+                    to_w(&mut ww);
+                    for r in 0..H {
+                        for c in 0..H {
+                            h[(H + r, H + c)] += half * (ww[(r, c)] + ww[(c, r)]);
+                        }
+                    }
+                }
             }
         }
         // Gradient: Gᵀ g_u.
@@ -1671,16 +1673,43 @@ mod tests {
         };
         smpc.build_qp(&model, &input);
         let w = smpc.config.weights;
-        let mut h = smpc.h_fixed;
+        let mut h = SMatrix::<f64, 60, 60>::zeros();
+        for c in 0..2 {
+            h.fixed_view_mut::<30, 30>(30 * c, 30 * c)
+                .copy_from(&smpc.h_fixed[c]);
+        }
+        // The position Jacobians, by the kinematics' chain rule along the
+        // guess: ∂p_{i+1} = ∂p_i + dt (c_i ∂v_i, s_i ∂v_i) + dt v_i (−s_i, c_i) ∂θ_i.
+        let (mut px, mut py) = (
+            SMatrix::<f64, 30, 60>::zeros(),
+            SMatrix::<f64, 30, 60>::zeros(),
+        );
+        for r in 0..29 {
+            let st = smpc.guess.states[r];
+            let (c, s, v) = (st.pose.theta.cos(), st.pose.theta.sin(), st.twist.v);
+            for j in 0..30 {
+                let (dv, dth) = (smpc.gv[(r, j)], smpc.gth[(r, j)]);
+                px[(r + 1, j)] = px[(r, j)] + 0.1 * c * dv;
+                py[(r + 1, j)] = py[(r, j)] + 0.1 * s * dv;
+                px[(r + 1, 30 + j)] = px[(r, 30 + j)] - 0.1 * v * s * dth;
+                py[(r + 1, 30 + j)] = py[(r, 30 + j)] + 0.1 * v * c * dth;
+            }
+        }
         let mut g = SVector::<f64, 60>::zeros();
         for r in 0..30 {
             let [nx, ny] = smpc.guess.normal[r];
             let wt = if r == 29 { w.terminal } else { 1.0 };
             let [gx, gy] = smpc.guess.lag_gradient[r];
             let [hx, hy] = smpc.guess.heading_gradient[r];
-            let jc: SVector<f64, 60> = (smpc.px.row(r) * nx + smpc.py.row(r) * ny).transpose();
-            let jl: SVector<f64, 60> = (smpc.px.row(r) * gx + smpc.py.row(r) * gy).transpose();
-            let jh: SVector<f64, 60> = (smpc.px.row(r) * hx + smpc.py.row(r) * hy).transpose();
+            let jc: SVector<f64, 60> = (px.row(r) * nx + py.row(r) * ny).transpose();
+            let jl: SVector<f64, 60> = (px.row(r) * gx + py.row(r) * gy).transpose();
+            let jh: SVector<f64, 60> = (px.row(r) * hx + py.row(r) * hy).transpose();
+            // The QP's lateral rows are the contouring rows.
+            let row: SVector<f64, 60> = smpc.qp.a.row(r).transpose();
+            assert!(
+                (row - jc).amax() <= 1e-12 * jc.amax().max(1.0),
+                "lateral row {r}"
+            );
             let st = smpc.guess.states[r];
             let eh = wrap_angle(st.pose.theta - smpc.guess.path_heading[r]);
             h += jc * jc.transpose() * (w.contouring * wt)
@@ -1741,7 +1770,15 @@ mod tests {
             }
             dense += head * head.transpose() * (w.heading * wt);
         }
-        let dfix = (dense - smpc.h_fixed).amax();
+        // Only the channels' diagonal blocks are stored: the others must
+        // be zero in the dense reference.
+        let mut stored = SMatrix::<f64, 60, 60>::zeros();
+        for c in 0..2 {
+            stored
+                .fixed_view_mut::<30, 30>(30 * c, 30 * c)
+                .copy_from(&smpc.h_fixed[c]);
+        }
+        let dfix = (dense - stored).amax();
         assert!(
             dfix <= 1e-11 * dense.amax(),
             "fixed Hessian differs by {dfix} (scale {})",
