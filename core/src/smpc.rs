@@ -468,11 +468,11 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     config: SmpcConfig<T>,
     qp: DenseQp<T, Z, C>,
     /// `∂v_i/∂a_v` (row `i − 1` ↔ state `i`), fixed per sample.
-    gv: SMatrix<T, H, H>,
+    gv: Causal<T, H>,
     /// `∂ω_i/∂a_ω`.
-    gw: SMatrix<T, H, H>,
+    gw: Causal<T, H>,
     /// `∂θ_i/∂a_ω`.
-    gth: SMatrix<T, H, H>,
+    gth: Causal<T, H>,
     /// Scratch for one `H × H` block of a Hessian being built.
     scratch: SMatrix<T, H, H>,
     /// Hessian of the terms fixed per sample: its speed and turn-rate
@@ -523,9 +523,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         Self {
             config: SmpcConfig::zeroed(),
             qp: DenseQp::zeroed(),
-            gv: zeros(),
-            gw: zeros(),
-            gth: zeros(),
+            gv: Causal::zeroed(),
+            gw: Causal::zeroed(),
+            gth: Causal::zeroed(),
             scratch: zeros(),
             h_fixed: [zeros(), zeros()],
             z: zeros(),
@@ -756,30 +756,26 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let (alpha, beta) = model.channels[c].discrete(dt);
             self.alpha[c] = alpha;
             self.beta[c] = beta;
-            g.fill(T::ZERO);
             // Row r is state r+1: ∂ξ_{r+1}/∂a_j = α^{r−j} β for j ≤ r.
-            for j in 0..H {
-                let mut coef = beta;
-                for r in j..H {
-                    g[(r, j)] = coef;
-                    coef *= alpha;
-                }
+            let mut coef = beta;
+            for k in 0..H {
+                g.c[k] = coef;
+                coef *= alpha;
             }
         }
-        // θ_{i} = θ_0 + dt Σ_{l<i} ω_l with ω_0 fixed: row r (state r+1) sums ω rows < r.
-        self.gth.fill(T::ZERO);
-        for r in 1..H {
-            for j in 0..H {
-                self.gth[(r, j)] = self.gth[(r - 1, j)] + dt * self.gw[(r - 1, j)];
-            }
+        // θ_{i} = θ_0 + dt Σ_{l<i} ω_l with ω_0 fixed: row r (state r+1) sums
+        // ω rows < r, so lag k sums the turn-rate map's lags below k.
+        self.gth.c[0] = T::ZERO;
+        for k in 1..H {
+            self.gth.c[k] = self.gth.c[k - 1] + dt * self.gw.c[k - 1];
         }
 
         // Speed and turn-rate constraint rows are as fixed as the channels.
         self.qp.a.fill(T::ZERO);
         for r in 0..H {
-            for j in 0..H {
-                self.qp.a[(H + r, j)] = self.gv[(r, j)];
-                self.qp.a[(2 * H + r, H + j)] = self.gw[(r, j)];
+            for j in 0..=r {
+                self.qp.a[(H + r, j)] = self.gv.at(r, j);
+                self.qp.a[(2 * H + r, H + j)] = self.gw.at(r, j);
             }
         }
         // Every fixed term is a quadratic in one channel's states ξ_1..ξ_H
@@ -1080,8 +1076,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let (c, s) = (cos(st.pose.theta), sin(st.pose.theta));
             let v = st.twist.v;
             for j in 0..H {
-                let dv = self.gv[(r, j)];
-                let dth = self.gth[(r, j)];
+                let dv = self.gv.at(r, j);
+                let dth = self.gth.at(r, j);
                 px[j] += dt * c * dv;
                 py[j] += dt * s * dv;
                 px[H + j] -= dt * v * s * dth;
@@ -1135,14 +1131,16 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 y_acc[r] += jerk_w[r] - next;
             }
             // acc_r = w_f a_r + w_ξ ξ_r with ∂ξ_r/∂a = row r−1 of G.
-            let mut gb = g.fixed_rows_mut::<H>(c * H);
-            gb.axpy(ch.w_feature, &y_acc, T::ONE);
+            let gb = &mut g.as_mut_slice()[c * H..(c + 1) * H];
+            for (o, &y) in gb.iter_mut().zip(y_acc.iter()) {
+                *o += ch.w_feature * y;
+            }
             let mut shifted = SVector::<T, H>::zeros();
             for r in 0..H - 1 {
                 shifted[r] = y_acc[r + 1];
             }
-            gb.gemv_tr(ch.w_state, gm, &shifted, T::ONE);
-            gb.gemv_tr(T::ONE, gm, &y_track, T::ONE);
+            gm.add_transpose_times(ch.w_state, shifted.as_slice(), gb);
+            gm.add_transpose_times(T::ONE, y_track.as_slice(), gb);
         }
         let mut yh = SVector::<T, H>::zeros();
         for r in 0..H {
@@ -1150,8 +1148,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let e = wrap_angle(self.guess.states[r].pose.theta - self.guess.path_heading[r]);
             yh[r] = wts.heading * wt * e;
         }
-        let mut gw = g.fixed_rows_mut::<H>(H);
-        gw.gemv_tr(T::ONE, &self.gth, &yh, T::ONE);
+        self.gth
+            .add_transpose_times(T::ONE, yh.as_slice(), &mut g.as_mut_slice()[H..2 * H]);
 
         // Constraint rows: lateral, speed, turn rate after each step.
         let rho = self.config.limits.soft_penalty;
@@ -1311,10 +1309,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             }
         }
         // Gradient: Gᵀ g_u.
-        let mut gv_blk = self.qp.g.fixed_rows_mut::<H>(0);
-        gv_blk.gemv_tr(T::ONE, &self.gv, &gu_v, T::ONE);
-        let mut gw_blk = self.qp.g.fixed_rows_mut::<H>(H);
-        gw_blk.gemv_tr(T::ONE, &self.gth, &gu_t, T::ONE);
+        let g = self.qp.g.as_mut_slice();
+        self.gv
+            .add_transpose_times(T::ONE, gu_v.as_slice(), &mut g[..H]);
+        self.gth
+            .add_transpose_times(T::ONE, gu_t.as_slice(), &mut g[H..2 * H]);
     }
 
     /// True cost of a rollout (eq. 24–25) plus the exact penalty of the
@@ -1402,6 +1401,44 @@ fn sym2_apply<T: Scalar>(m: &[T; 3], b: &[T; 2]) -> [T; 2] {
 #[inline(always)]
 fn dot2<T: Scalar>(a: &[T; 2], b: &[T; 2]) -> T {
     a[0] * b[0] + a[1] * b[1]
+}
+
+/// A causal `H × H` map: lower-triangular Toeplitz, entry `(r, j)` is
+/// `c[r − j]` for `j ≤ r` and zero above the diagonal. The SMPC's maps from
+/// a channel's features to its states (and headings) are of this kind — a
+/// time-invariant filter along the horizon — so `H` numbers stand for the
+/// `H²` of a dense matrix (three of them were 10.8 kB of the `f32`
+/// controller).
+#[derive(Debug, Clone, Copy)]
+struct Causal<T, const H: usize> {
+    c: [T; H],
+}
+
+impl<T: Scalar, const H: usize> Causal<T, H> {
+    const fn zeroed() -> Self {
+        Causal { c: [T::ZERO; H] }
+    }
+
+    /// Entry `(r, j)`.
+    #[inline]
+    fn at(&self, r: usize, j: usize) -> T {
+        if j <= r {
+            self.c[r - j]
+        } else {
+            T::ZERO
+        }
+    }
+
+    /// `out += alpha · Gᵀ x` (`out` and `x` of length `H`).
+    fn add_transpose_times(&self, alpha: T, x: &[T], out: &mut [T]) {
+        for (j, o) in out.iter_mut().enumerate().take(H) {
+            let mut dot = T::ZERO;
+            for (r, &xr) in x.iter().enumerate().take(H).skip(j) {
+                dot += self.c[r - j] * xr;
+            }
+            *o += alpha * dot;
+        }
+    }
 }
 
 /// `x ← x·G` for the geometric filter `G[k][j] = α^{k−j} β` (`j ≤ k`),
@@ -1688,7 +1725,7 @@ mod tests {
             let st = smpc.guess.states[r];
             let (c, s, v) = (st.pose.theta.cos(), st.pose.theta.sin(), st.twist.v);
             for j in 0..30 {
-                let (dv, dth) = (smpc.gv[(r, j)], smpc.gth[(r, j)]);
+                let (dv, dth) = (smpc.gv.at(r, j), smpc.gth.at(r, j));
                 px[(r + 1, j)] = px[(r, j)] + 0.1 * c * dv;
                 py[(r + 1, j)] = py[(r, j)] + 0.1 * s * dv;
                 px[(r + 1, 30 + j)] = px[(r, 30 + j)] - 0.1 * v * s * dth;
@@ -1750,9 +1787,9 @@ mod tests {
                 let mut acc = SVector::<f64, 60>::zeros();
                 acc[c * 30 + r] = ch[c].w_feature;
                 for j in 0..30 {
-                    track[c * 30 + j] = g[(r, j)];
+                    track[c * 30 + j] = g.at(r, j);
                     if r > 0 {
-                        acc[c * 30 + j] += ch[c].w_state * g[(r - 1, j)];
+                        acc[c * 30 + j] += ch[c].w_state * g.at(r - 1, j);
                     }
                 }
                 let jerk = (acc - acc_prev) / 0.1;
@@ -1766,7 +1803,7 @@ mod tests {
             let wt = if r == 29 { w.terminal } else { 1.0 };
             let mut head = SVector::<f64, 60>::zeros();
             for j in 0..30 {
-                head[30 + j] = smpc.gth[(r, j)];
+                head[30 + j] = smpc.gth.at(r, j);
             }
             dense += head * head.transpose() * (w.heading * wt);
         }
