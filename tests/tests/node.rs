@@ -316,14 +316,7 @@ fn path_uploads_are_applied_whole_or_not_at_all() {
         last = bench.send_bytes(f);
     }
     assert!(is_ack(&last, id::UPLOAD_COMMIT), "{last:?}");
-    let expected = Path::<f64, 256>::new(
-        &points
-            .iter()
-            .map(|p| [f64::from(p[0] as f32), f64::from(p[1] as f32)])
-            .collect::<Vec<_>>(),
-    )
-    .expect("path")
-    .length();
+    let expected = uploaded_length(&points);
     assert_eq!(bench.node.controller().path().length(), expected);
 
     // A path of one point is refused whole.
@@ -334,6 +327,16 @@ fn path_uploads_are_applied_whole_or_not_at_all() {
     }
     assert_eq!(nack(&last), Some(NackCode::BadContent));
     assert_eq!(bench.node.controller().path().length(), expected);
+}
+
+/// The length of the path through `points` as an upload carries them
+/// (`f32` coordinates).
+fn uploaded_length(points: &[[f64; 2]]) -> f64 {
+    let sent: Vec<[f64; 2]> = points
+        .iter()
+        .map(|p| [f64::from(p[0] as f32), f64::from(p[1] as f32)])
+        .collect();
+    Path::<f64, 256>::new(&sent).expect("path").length()
 }
 
 /// A model file whose networks map everything to `value` (for tests).
@@ -704,14 +707,7 @@ fn uploads_and_configurations_travel_over_can() {
             [[f64::from(t.message), f64::from(t.transfer), 0.0]]
         );
     }
-    let expected = Path::<f64, 256>::new(
-        &points
-            .iter()
-            .map(|p| [f64::from(p[0] as f32), f64::from(p[1] as f32)])
-            .collect::<Vec<_>>(),
-    )
-    .expect("path")
-    .length();
+    let expected = uploaded_length(&points);
     assert_eq!(node.controller().path().length(), expected);
 
     // A configuration: refused out of range, applied whole when valid.
