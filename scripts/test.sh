@@ -35,14 +35,16 @@ if [ ${#need_apt[@]} -gt 0 ]; then
 fi
 command -v cmake >/dev/null 2>&1 || missing "cmake not found (the OSQP peer in the QP tests needs it)"
 command -v qemu-system-arm >/dev/null 2>&1 || missing "qemu-system-arm not found (the HIL test runs the firmware in it)"
-# The CAN check decodes the Rust encoder's frames with cantools.
+# The CAN check decodes the Rust encoder's frames with cantools; the QP
+# peer check solves the benchmark's problems with DAQP (numpy with it).
 if command -v python3 >/dev/null 2>&1; then
-    python3 -c "import cantools" 2>/dev/null \
-        || python3 -m pip install --quiet --disable-pip-version-check cantools >/dev/null 2>&1 \
-        || missing "pip could not install cantools"
+    python3 -c "import cantools, daqp, numpy" 2>/dev/null \
+        || python3 -m pip install --quiet --disable-pip-version-check cantools daqp numpy >/dev/null 2>&1 \
+        || missing "pip could not install cantools, daqp and numpy"
     python3 -c "import cantools" 2>/dev/null || missing "the Python package cantools is not importable"
+    python3 -c "import daqp, numpy" 2>/dev/null || missing "the Python packages daqp and numpy are not importable"
 else
-    missing "python3 not found (the CAN check decodes with cantools)"
+    missing "python3 not found (the CAN check decodes with cantools, the QP peer check runs DAQP)"
 fi
 
 step "cargo fmt --check"

@@ -6,6 +6,7 @@ use std::path::Path;
 use anyhow::Context;
 
 pub mod controller;
+pub mod daqp;
 pub mod qp;
 
 /// The `q` quantile (0..=1) of `xs` by nearest rank; sorts `xs`. NaN for

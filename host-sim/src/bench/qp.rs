@@ -98,6 +98,10 @@ pub struct QpData {
     pub x: Vec<f64>,
     /// Our objective including `c0`.
     pub objective: f64,
+    /// Our cold solve of this problem, median µs (set by the benchmark).
+    pub infeat_us: f64,
+    /// Our warm-started solve, median µs (set by the benchmark).
+    pub infeat_warm_us: f64,
 }
 
 // ---------------------------------------------------------------------------
@@ -194,6 +198,8 @@ impl Builder {
             shift,
             x: Vec::new(),
             objective: f64::NAN,
+            infeat_us: f64::NAN,
+            infeat_warm_us: f64::NAN,
         }
     }
 }
@@ -688,6 +694,8 @@ fn record(qp: &DenseQp<f64, 60, 90>, name: String) -> QpData {
         shift: false,
         x: copy.solution().iter().take(n).copied().collect(),
         objective: info.objective,
+        infeat_us: f64::NAN,
+        infeat_warm_us: f64::NAN,
     }
 }
 
@@ -1213,6 +1221,39 @@ pub struct Summary {
     pub active_constraints: (f64, usize),
     /// Problems a solver did not report solved.
     pub failures: BTreeMap<String, usize>,
+    /// Per family, against DAQP (`None` where DAQP is not installed).
+    pub daqp: Option<Vec<super::daqp::Family>>,
+}
+
+/// DAQP on the exported problems in `dir` (see [`super::daqp`]), against
+/// our objectives and times in `set`; `None` with the reason printed where
+/// DAQP is not installed (an error under `CI=true`).
+fn against_daqp(dir: &Path, set: &[QpData]) -> anyhow::Result<Option<Vec<super::daqp::Family>>> {
+    use super::daqp;
+    if let Some(why) = daqp::missing() {
+        if std::env::var("CI").is_ok_and(|v| v == "true") {
+            anyhow::bail!("{why} (required in CI)");
+        }
+        eprintln!("  DAQP skipped: {why}");
+        return Ok(None);
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let entries = daqp::solve_exported(&root, dir, REPEATS)?;
+    if entries.len() != set.len() {
+        anyhow::bail!(
+            "{} returned {} problems for {}",
+            daqp::SCRIPT,
+            entries.len(),
+            set.len()
+        );
+    }
+    let column = |f: fn(&QpData) -> f64| set.iter().map(f).collect::<Vec<_>>();
+    Ok(Some(daqp::compare(
+        &entries,
+        &column(|d| d.objective),
+        &column(|d| d.infeat_us),
+        &column(|d| d.infeat_warm_us),
+    )))
 }
 
 /// Runs the QP benchmark and writes `out/bench.json` (its `qp` section) and
@@ -1230,7 +1271,7 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
 /// [`run`] with `steps` samples of each closed loop.
 pub fn run_with(out: &Path, steps: usize) -> anyhow::Result<()> {
     let t = Instant::now();
-    let set = problem_set(steps)?;
+    let mut set = problem_set(steps)?;
     eprintln!("  QP set recorded in {:.1} s", t.elapsed().as_secs_f64());
     let forms: Vec<PeerForm> = set.iter().map(PeerForm::new).collect();
     eprintln!(
@@ -1311,7 +1352,9 @@ pub fn run_with(out: &Path, steps: usize) -> anyhow::Result<()> {
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
         .collect(),
+        daqp: None,
     };
+    let mut summary = summary;
 
     println!(
         "QP benchmark: {} problems, n = {NV}, median over the set, {REPEATS} runs per QP",
@@ -1356,10 +1399,43 @@ pub fn run_with(out: &Path, steps: usize) -> anyhow::Result<()> {
     println!("failures: {:?}", summary.failures);
 
     fs::create_dir_all(out.join("qp")).with_context(|| format!("creating {}", out.display()))?;
+    for (i, d) in set.iter_mut().enumerate() {
+        d.infeat_us = ours_cold.us[i];
+        d.infeat_warm_us = ours_warm.us[i];
+    }
     for (i, d) in set.iter().enumerate() {
         let path = out.join("qp").join(format!("{i:03}.json"));
         fs::write(&path, serde_json::to_string(d)?)
             .with_context(|| format!("writing {}", path.display()))?;
+    }
+    summary.daqp = against_daqp(&out.join("qp"), &set)?;
+    if let Some(families) = &summary.daqp {
+        println!(
+            "{:<18} {:>11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11} {:>11}",
+            "family vs DAQP",
+            "form",
+            "ours p50",
+            "ours p95",
+            "DAQP p50",
+            "DAQP p95",
+            "ratio",
+            "warm ratio",
+            "max gap"
+        );
+        for f in families {
+            println!(
+                "{:<18} {:>11} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.3} {:>11.3} {:>11.1e}",
+                f.family,
+                f.form,
+                f.infeat_us.p50,
+                f.infeat_us.p95,
+                f.daqp_us.p50,
+                f.daqp_us.p95,
+                f.ratio_vs_daqp,
+                f.warm_ratio_vs_daqp,
+                f.max_rel_objective_gap
+            );
+        }
     }
     let bench_path = out.join("bench.json");
     let mut root: serde_json::Value = fs::read_to_string(&bench_path)

@@ -1,0 +1,231 @@
+//! DAQP, the dual active-set solver a control engineer would compare a
+//! small dense MPC solver with, on the QPs `bench qp` exports: through
+//! `scripts/daqp_bench.py` (the Python package `daqp`), whose times are
+//! DAQP's own C-level setup and solve times.
+//!
+//! DAQP gets each problem in two forms (see the script): with one slack per
+//! ℓ1 soft row (exactly the benchmark's problem; the slacks make `H`
+//! singular, so DAQP regularises proximally) and with the rows as DAQP's
+//! own soft constraints (a quadratic price on violation: the same problem
+//! only where no soft row is violated at the optimum). A family is compared
+//! in the native form when every one of its problems there reaches the
+//! reference objective to 1e-6, else in the slack form; [`Family::form`]
+//! says which.
+
+use std::path::Path;
+use std::process::Command;
+
+use anyhow::{bail, Context};
+use serde::{Deserialize, Serialize};
+
+use super::percentile;
+
+/// The script, relative to the workspace root.
+pub const SCRIPT: &str = "scripts/daqp_bench.py";
+
+/// The relative objective gap within which DAQP's native soft form counts
+/// as the benchmark's problem.
+pub const SAME_PROBLEM_GAP: f64 = 1e-6;
+
+/// One solve as the script reports it.
+#[derive(Debug, Clone, Copy, Deserialize)]
+pub struct Solve {
+    /// DAQP's exit flag (1: optimal).
+    pub exitflag: i32,
+    /// Objective including the constant `c0`.
+    pub objective: f64,
+    /// Setup (factorisation) and solve, median µs.
+    pub us: f64,
+    /// The active-set iterations alone, median µs.
+    pub solve_us: f64,
+    /// Iterations.
+    pub iterations: u32,
+}
+
+/// The script's results for one problem.
+#[derive(Debug, Clone, Deserialize)]
+pub struct Entry {
+    /// The problem's name (`family/…`).
+    pub name: String,
+    /// Slack form, cold.
+    pub slack_cold: Solve,
+    /// Slack form, warm started.
+    pub slack_warm: Solve,
+    /// Native soft form, cold.
+    pub native_soft_cold: Solve,
+    /// Native soft form, warm started.
+    pub native_soft_warm: Solve,
+}
+
+/// Why DAQP cannot run here, if it cannot.
+pub fn missing() -> Option<String> {
+    match Command::new("python3")
+        .args(["-c", "import daqp, numpy"])
+        .output()
+    {
+        Ok(o) if o.status.success() => None,
+        Ok(_) => Some(
+            "the Python packages daqp and numpy are not installed (pip install daqp numpy)".into(),
+        ),
+        Err(_) => Some("python3 not found".into()),
+    }
+}
+
+/// Runs the script on the exported problems in `dir` (`NNN.json`), in
+/// file order, with `repeats` timed runs each.
+pub fn solve_exported(root: &Path, dir: &Path, repeats: usize) -> anyhow::Result<Vec<Entry>> {
+    let script = root.join(SCRIPT);
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(dir)
+        .arg(repeats.to_string())
+        .output()
+        .with_context(|| format!("running {}", script.display()))?;
+    if !out.status.success() {
+        bail!(
+            "{} failed: {}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    serde_json::from_slice(&out.stdout).with_context(|| format!("{}'s output", script.display()))
+}
+
+/// p50, p95 and max of a set of times (µs).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Spread {
+    /// Median.
+    pub p50: f64,
+    /// 95th percentile.
+    pub p95: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Spread {
+    /// Of `xs` (NaN for none).
+    pub fn of(xs: &[f64]) -> Self {
+        let mut v = xs.to_vec();
+        Spread {
+            p50: percentile(&mut v, 0.5),
+            p95: percentile(&mut v, 0.95),
+            max: percentile(&mut v, 1.0),
+        }
+    }
+}
+
+/// One family's comparison.
+#[derive(Debug, Clone, Serialize)]
+pub struct Family {
+    /// The family (`smpc`, `double_integrator`).
+    pub family: String,
+    /// Its problems.
+    pub problems: usize,
+    /// The form DAQP is compared in: `native_soft` or `slack`.
+    pub form: &'static str,
+    /// infeat cold, µs.
+    pub infeat_us: Spread,
+    /// infeat warm started along the sequence, µs.
+    pub infeat_warm_us: Spread,
+    /// DAQP cold (setup and solve), µs.
+    pub daqp_us: Spread,
+    /// DAQP warm started from the previous solution, µs.
+    pub daqp_warm_us: Spread,
+    /// DAQP's active-set iterations alone (no setup), cold, µs.
+    pub daqp_solve_only_us: Spread,
+    /// infeat cold p50 / DAQP cold p50.
+    pub ratio_vs_daqp: f64,
+    /// infeat warm p50 / DAQP warm p50.
+    pub warm_ratio_vs_daqp: f64,
+    /// Largest relative objective gap of DAQP (the form used, cold) to the
+    /// reference.
+    pub max_rel_objective_gap: f64,
+    /// The same for the other form (the native form's shows whether soft
+    /// rows are violated at the optima).
+    pub other_form_max_rel_objective_gap: f64,
+    /// Problems DAQP did not solve to optimality (exit flag ≠ 1) in the
+    /// form used.
+    pub failures: usize,
+}
+
+/// Per family (the name's part before `/`), infeat's times against
+/// DAQP's; `reference` is the objective each problem is measured against,
+/// `infeat` and `infeat_warm` infeat's times, all in the entries' order.
+pub fn compare(
+    entries: &[Entry],
+    reference: &[f64],
+    infeat: &[f64],
+    infeat_warm: &[f64],
+) -> Vec<Family> {
+    let rel_gap = |a: f64, b: f64| (a - b).abs() / b.abs().max(1.0);
+    let mut families: Vec<String> = Vec::new();
+    for e in entries {
+        let f = family_of(&e.name);
+        if !families.iter().any(|x| x == f) {
+            families.push(f.to_owned());
+        }
+    }
+    families
+        .into_iter()
+        .map(|family| {
+            let idx: Vec<usize> = (0..entries.len())
+                .filter(|&i| family_of(&entries[i].name) == family)
+                .collect();
+            let gap = |pick: Pick| {
+                idx.iter()
+                    .map(|&i| rel_gap(pick(&entries[i]).objective, reference[i]))
+                    .fold(0.0f64, f64::max)
+            };
+            let native_gap = gap(|e| &e.native_soft_cold);
+            let slack_gap = gap(|e| &e.slack_cold);
+            let native = native_gap <= SAME_PROBLEM_GAP;
+            let (cold, warm): (Pick, Pick) = if native {
+                (|e| &e.native_soft_cold, |e| &e.native_soft_warm)
+            } else {
+                (|e| &e.slack_cold, |e| &e.slack_warm)
+            };
+            let times = |pick: Pick, solve_only: bool| {
+                let v: Vec<f64> = idx
+                    .iter()
+                    .map(|&i| {
+                        let s = pick(&entries[i]);
+                        if solve_only {
+                            s.solve_us
+                        } else {
+                            s.us
+                        }
+                    })
+                    .collect();
+                Spread::of(&v)
+            };
+            let ours = |t: &[f64]| Spread::of(&idx.iter().map(|&i| t[i]).collect::<Vec<_>>());
+            let (infeat_us, infeat_warm_us) = (ours(infeat), ours(infeat_warm));
+            let (daqp_us, daqp_warm_us) = (times(cold, false), times(warm, false));
+            Family {
+                problems: idx.len(),
+                form: if native { "native_soft" } else { "slack" },
+                ratio_vs_daqp: infeat_us.p50 / daqp_us.p50,
+                warm_ratio_vs_daqp: infeat_warm_us.p50 / daqp_warm_us.p50,
+                infeat_us,
+                infeat_warm_us,
+                daqp_us,
+                daqp_warm_us,
+                daqp_solve_only_us: times(cold, true),
+                max_rel_objective_gap: if native { native_gap } else { slack_gap },
+                other_form_max_rel_objective_gap: if native { slack_gap } else { native_gap },
+                failures: idx
+                    .iter()
+                    .filter(|&&i| cold(&entries[i]).exitflag != 1)
+                    .count(),
+                family,
+            }
+        })
+        .collect()
+}
+
+/// One of an [`Entry`]'s solves.
+type Pick = fn(&Entry) -> &Solve;
+
+fn family_of(name: &str) -> &str {
+    name.split('/').next().unwrap_or(name)
+}
