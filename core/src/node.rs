@@ -28,6 +28,15 @@
 //!   content is valid. A path: the robot then follows it from its
 //!   beginning. A model file ([`crate::model_file`]): its models and
 //!   command limits replace the controller's, and the selection restarts.
+//!   Both are written into the controller in place.
+//! * The same requests arrive over CAN ([`Node::receive_can`]) as segmented
+//!   transfers of their serial payload
+//!   ([`crate::protocol::can_transfer`]), the state estimate and the mode
+//!   as the frames of `docs/infeat.dbc`.
+//! * On a microcontroller the node is a `static` initialised with the
+//!   `const` [`Node::unconfigured`] (all zero bits, so it sits in `.bss`)
+//!   and configured in place at boot with [`Node::configure_from_file`];
+//!   until then it refuses to start.
 
 use crate::controller::{
     CandidateModel, Controller, ControllerConfig, ControllerError, StepMode, StepReport,
