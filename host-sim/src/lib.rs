@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod closed_loop;
+pub mod compare;
 pub mod dataset;
 pub mod demo;
 pub mod hil;

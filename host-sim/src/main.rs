@@ -120,6 +120,13 @@ enum Command {
         #[arg(long)]
         models: Option<PathBuf>,
     },
+    /// Tabulate the runs of several output directories (demo or HIL) from
+    /// their summary.json, as a Markdown table on standard output.
+    Compare {
+        /// The directories, each with a summary.json.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+    },
     /// Run a benchmark and write its figures to `DIR/bench.json`.
     Bench {
         /// Which benchmark to run.
@@ -268,6 +275,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 })
                 .transpose()?;
             infeat_sim::node_server::serve(&listen, bytes.as_deref(), None)
+        }
+        Command::Compare { dirs } => {
+            let rows = infeat_sim::compare::rows(&dirs)?;
+            print!("{}", infeat_sim::compare::markdown(&rows));
+            Ok(())
         }
         Command::Bench { which, out } => match which {
             BenchKind::Qp => infeat_sim::bench::qp::run(&out),
