@@ -728,6 +728,16 @@ impl Excitation {
 /// excitation (see the [module docs](self)) and logs `samples + 1` measured
 /// rows. Deterministic in `config.seed`.
 pub fn generate(terrain: &Terrain, config: &GenerateConfig) -> Result<Log, DatasetError> {
+    generate_observed(terrain, config, None)
+}
+
+/// [`generate`], counting each sample on `progress` (a job of
+/// `config.samples + 1` steps).
+pub fn generate_observed(
+    terrain: &Terrain,
+    config: &GenerateConfig,
+    progress: Option<&crate::progress::Progress>,
+) -> Result<Log, DatasetError> {
     config.check()?;
     let (Some(v_limits), Some(omega_limits)) = (
         config.limits.interval(Channel::Speed),
@@ -759,6 +769,9 @@ pub fn generate(terrain: &Terrain, config: &GenerateConfig) -> Result<Log, Datas
             omega: omega_excitation.command(t, config.segment_s, &mut rng),
         };
         rows.push(LogRow::new(t, &plant.measure(), &command));
+        if let Some(p) = progress {
+            p.inc(|| format!("t = {t:.0} s"));
+        }
         if k < config.samples {
             let jitter = if config.dt_jitter > 0.0 {
                 rng.random_range(-config.dt_jitter..=config.dt_jitter)

@@ -28,9 +28,12 @@ use infeat::{Channel, Interval};
 use crate::closed_loop::{
     run, test_course, InitialConfidence, ModelSet, RunConfig, StepRecord, Variant,
 };
-use crate::dataset::{generate, ChannelData, CommandLimits, GenerateConfig, Log};
+use crate::dataset::{
+    generate, generate_observed, ChannelData, CommandLimits, GenerateConfig, Log,
+};
 use crate::model_file::{ModelFile, ScalarKind};
 use crate::plant::{MeasurementNoise, Terrain};
+use crate::progress::Progress;
 use crate::report::{
     analyse, lateral_svg, metrics_svg, multi_step_svg, posterior_svg, report_markdown, speed_svg,
     training_svg, trajectories_svg, write_run_csv, PlotRun, ReportInput, RunAnalysis, Summary,
@@ -104,20 +107,37 @@ pub fn train_config(epochs: Option<usize>, seed: u64) -> TrainConfig {
     }
 }
 
-/// Prints a line per network about ten times over its training.
-fn print_progress(r: &EpochReport) {
-    let every = (r.epochs / 10).max(1);
-    if r.epoch % every == 0 || r.epoch == r.epochs || r.epoch == 1 {
-        eprintln!(
-            "  {:<8} {:<7} epoch {:>4}/{:<4} train L1 {:.4}  validation L1 {:.4}",
-            format!("{:?}", r.channel),
-            r.role.to_string(),
-            r.epoch,
-            r.epochs,
-            r.train_loss,
-            r.validation_loss
-        );
-    }
+/// Trains with a progress bar (or plain lines) over every epoch of the
+/// four networks.
+fn train_with_progress(
+    what: &str,
+    log: &Log,
+    tc: &TrainConfig,
+) -> Result<crate::training::TrainedModels, crate::training::TrainError> {
+    let epochs = 2 * (tc.epochs + tc.inverse_epochs) as u64;
+    let progress = Progress::new(&format!("{what}: training"), epochs);
+    let report = |r: &EpochReport| {
+        progress.inc(|| {
+            format!(
+                "{:?} {} epoch {}/{}: train L1 {:.4}, validation L1 {:.4}",
+                r.channel, r.role, r.epoch, r.epochs, r.train_loss, r.validation_loss
+            )
+        })
+    };
+    train(log, tc, &report)
+}
+
+/// [`generate`] with a progress bar (or plain lines).
+fn generate_with_progress(
+    what: &str,
+    terrain: &Terrain,
+    gen: &GenerateConfig,
+) -> Result<Log, crate::dataset::DatasetError> {
+    let progress = Progress::new(
+        &format!("{what}: generating on the {} terrain", terrain.name),
+        gen.samples as u64 + 1,
+    );
+    generate_observed(terrain, gen, Some(&progress))
 }
 
 /// Prints an accuracy table (percentiles 50/75/95).
@@ -224,7 +244,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         "demo: generating {} training samples on the training terrain (seed {})",
         gen.samples, gen.seed
     );
-    let log = generate(&Terrain::training(), &gen)?;
+    let log = generate_with_progress("demo", &Terrain::training(), &gen)?;
     let held_out_cfg = GenerateConfig {
         samples: (config.samples / 5).max(200),
         seed: config.seed.wrapping_add(1_000_003),
@@ -254,7 +274,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
                 "demo: training the four networks ({} forward + {} inverse epochs per channel, batch {}, two threads)",
                 tc.epochs, tc.inverse_epochs, tc.batch_size
             );
-            let trained = train(&log, &tc, &print_progress)?;
+            let trained = train_with_progress("demo", &log, &tc)?;
             // The initial online models are fitted to the training log
             // (Sec. V) and travel in the model file.
             let models = ModelSet::new(trained.clone(), &log, gen.limits, Forgetting::default())?;
@@ -310,21 +330,31 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     let smpc = SmpcConfig::<f64>::default();
     let mut runs: Vec<VariantRun> = Vec::new();
     let t_loop = Instant::now();
+    let ablated: &[Variant] = if config.ablation {
+        &[Variant::Blr, Variant::BlrDnn, Variant::Mm]
+    } else {
+        &[]
+    };
+    let run_count = Variant::ALL.len() * config.repeats.max(1) + ablated.len();
+    let progress = Progress::new("demo: closed-loop runs", run_count as u64);
     for v in Variant::ALL {
         let t0 = Instant::now();
         let (records, names) = run_variant(&models, v, limits, &run_cfg)?;
         let analysis = analyse(v.name(), &records, &course, &smpc)?;
         let s = &analysis.summary;
-        eprintln!(
-            "demo: {:<7} {} in {:.1} s of robot time ({} steps, {:.2} s wall): lateral RMS {:.3} m, mean step cost {:.3}",
-            v.name(),
-            if s.completed { "finished" } else { "did NOT finish" },
-            s.time_s,
-            analysis.samples.len(),
-            t0.elapsed().as_secs_f64(),
-            s.lateral_rms_m,
-            s.step_cost_mean
-        );
+        progress.inc(|| {
+            format!(
+                "{} (plant seed {}) {} in {:.1} s of robot time ({} steps, {:.2} s wall): lateral RMS {:.3} m, mean step cost {:.3}",
+                v.name(),
+                run_cfg.seed,
+                if s.completed { "finished" } else { "did NOT finish" },
+                s.time_s,
+                analysis.samples.len(),
+                t0.elapsed().as_secs_f64(),
+                s.lateral_rms_m,
+                s.step_cost_mean
+            )
+        });
         runs.push(VariantRun {
             variant: v,
             records,
@@ -344,16 +374,15 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         let mut row = Vec::new();
         for v in Variant::ALL {
             let (records, _) = run_variant(&models, v, limits, &cfg)?;
-            row.push(analyse(v.name(), &records, &course, &smpc)?.summary);
+            let s = analyse(v.name(), &records, &course, &smpc)?.summary;
+            progress.inc(|| {
+                format!(
+                    "{} (plant seed {}): cumulative cost {:.1}",
+                    s.variant, cfg.seed, s.cumulative_cost
+                )
+            });
+            row.push(s);
         }
-        eprintln!(
-            "demo: plant seed {}: cumulative cost {}",
-            cfg.seed,
-            row.iter()
-                .map(|s| format!("{} {:.1}", s.variant, s.cumulative_cost))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
         per_seed.push(row);
     }
     // Ablation: the untempered batch posterior as the initial online models.
@@ -365,14 +394,16 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         InitialConfidence::Batch,
     )?;
     let mut ablation = Vec::new();
-    let ablated: &[Variant] = if config.ablation {
-        &[Variant::Blr, Variant::BlrDnn, Variant::Mm]
-    } else {
-        &[]
-    };
     for &v in ablated {
         let (records, _) = run_variant(&batch_models, v, limits, &run_cfg)?;
-        ablation.push(analyse(v.name(), &records, &course, &smpc)?.summary);
+        let s = analyse(v.name(), &records, &course, &smpc)?.summary;
+        progress.inc(|| {
+            format!(
+                "{} from the untempered batch posterior: cumulative cost {:.1}",
+                s.variant, s.cumulative_cost
+            )
+        });
+        ablation.push(s);
     }
     let loop_s = t_loop.elapsed().as_secs_f64();
 
@@ -1178,7 +1209,7 @@ pub fn train_job(job: &TrainJob) -> anyhow::Result<TrainOutcome> {
         "train: training the four networks ({} forward + {} inverse epochs per channel)",
         tc.epochs, tc.inverse_epochs
     );
-    let trained = train(&log, &tc, &print_progress)?;
+    let trained = train_with_progress("train", &log, &tc)?;
     let accuracy = trained.accuracy();
     print_accuracy("train: accuracy on the validation split", &accuracy);
     let models = ModelSet::new(trained, &log, limits, Forgetting::default())?;
@@ -1206,7 +1237,8 @@ pub fn generate_job(terrain: &str, samples: usize, seed: u64, out: &Path) -> any
             Terrain::PRESETS.join(", ")
         )
     })?;
-    let log = generate(
+    let log = generate_with_progress(
+        "generate",
         &t,
         &GenerateConfig {
             samples,

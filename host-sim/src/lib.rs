@@ -12,5 +12,6 @@ pub mod link;
 pub mod model_file;
 pub mod node_server;
 pub mod plant;
+pub mod progress;
 pub mod report;
 pub mod training;

@@ -89,14 +89,20 @@ fn compare_tabulates_what_the_summaries_say() {
 #[test]
 fn compare_errors_name_the_file_and_the_entry() {
     let missing = std::env::temp_dir().join(format!("infeat-compare-none-{}", std::process::id()));
-    let e = format!("{:#}", rows(std::slice::from_ref(&missing)).expect_err("missing"));
+    let e = format!(
+        "{:#}",
+        rows(std::slice::from_ref(&missing)).expect_err("missing")
+    );
     assert!(
         e.contains(&missing.join("summary.json").display().to_string()),
         "{e}"
     );
 
     let empty = dir("empty", json!({ "model_accuracy": {} }));
-    let e = format!("{:#}", rows(std::slice::from_ref(&empty)).expect_err("no runs"));
+    let e = format!(
+        "{:#}",
+        rows(std::slice::from_ref(&empty)).expect_err("no runs")
+    );
     assert!(e.contains("holds no run"), "{e}");
 
     let mut bad = serde_json::to_value(run("BLR", 0.01, 70.0, true)).expect("json");
@@ -105,7 +111,10 @@ fn compare_errors_name_the_file_and_the_entry() {
         "broken",
         json!({ "runs": [run("BLR", 0.01, 70.0, true), bad] }),
     );
-    let e = format!("{:#}", rows(std::slice::from_ref(&broken)).expect_err("bad entry"));
+    let e = format!(
+        "{:#}",
+        rows(std::slice::from_ref(&broken)).expect_err("bad entry")
+    );
     assert!(e.contains("`runs[1]`"), "{e}");
     for d in [empty, broken] {
         let _ = std::fs::remove_dir_all(d);
