@@ -18,13 +18,16 @@ bu_j]) s.t. lb <= x <= ub, bl_j <= a_j x <= bu_j for the hard rows. DAQP's
 own soft constraints price a violation quadratically, so the exact l1
 rows are written with one slack per soft row instead, as for Clarabel and
 OSQP: a_j x + s_j >= bl_j, a_j x - s_j <= bu_j, s_j >= 0, cost soft_j s_j.
-The slacks make H singular, so DAQP runs its automatic proximal
-regularisation (eps_prox < 0). `native_soft` gives DAQP the rows as its
-own soft constraints instead (see `native_form`): the same problem only
-where no soft row is violated at the optimum. DAQP is an active-set method: it stops at
-the exact solution of its working set, with its default primal and dual
-tolerances (1e-6), which meets the 1e-6 relative objective the comparison
-uses; no tolerance is loosened.
+The slacks make H singular, so DAQP runs proximal-point iterations:
+`eps_prox = -1` asks for them where H needs them, with weight 1. (With
+DAQP's usual 1e-6 the outer iterations stopped 7e-6 from the optimum on a
+slack-form SMPC problem, beyond the comparison's 1e-6; weight 1 reaches it
+to 1e-12 at the same time.) `native_soft` gives DAQP the rows as its own
+soft constraints instead (see `native_form`): the same problem only where
+no soft row is violated at the optimum. DAQP is an active-set method: it
+stops at the exact solution of its working set, to its default primal and
+dual tolerances, and no tolerance is loosened here. A non-finite objective
+(a failed solve) is written as null.
 """
 import json
 import os
@@ -129,7 +132,7 @@ def timed(problem, start, repeats):
     x, fval, flag, info = result
     return x, {
         "exitflag": int(flag),
-        "objective": float(fval),
+        "objective": float(fval) if np.isfinite(fval) else None,
         "us": statistics.median(times),
         "solve_us": statistics.median(solve_times),
         "iterations": int(info["iterations"]),
@@ -161,7 +164,8 @@ def main():
                 if mode == "warm" and previous is not None:
                     start = np.concatenate([shifted(previous, q), np.zeros(slacks)])
                 x, result = timed(problem, start, repeats)
-                result["objective"] += q["c0"]
+                if result["objective"] is not None:
+                    result["objective"] += q["c0"]
                 entry[f"{form}_{mode}"] = result
                 if form == "slack" and mode == "cold":
                     solution = list(x[: q["n"]])

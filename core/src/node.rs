@@ -120,7 +120,7 @@ pub struct NodeSettings {
     /// Sample times without a state estimate before the watchdog stops
     /// (default 3: 300 ms at 10 Hz).
     pub watchdog_samples: u8,
-    /// Period of the node's heartbeat, µs (default 1 s).
+    /// Period of the node's heartbeat, µs (default 1 s; 0: none).
     pub heartbeat_period_us: u64,
     /// Whether each command is followed by telemetry (default `true`).
     pub telemetry: bool,
@@ -475,9 +475,12 @@ impl<
             // Keep ramping down, one command per sample, until stopped.
             self.watchdog_stop(now, tx);
         }
-        let due = self
-            .last_heartbeat_us
-            .is_none_or(|t| now.saturating_sub(t) >= self.settings.heartbeat_period_us);
+        // A period of 0 (an unconfigured node's) sends none.
+        let period = self.settings.heartbeat_period_us;
+        let due = period > 0
+            && self
+                .last_heartbeat_us
+                .is_none_or(|t| now.saturating_sub(t) >= period);
         if due {
             self.last_heartbeat_us = Some(now);
             let hb = NodeHeartbeat {

@@ -555,6 +555,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         config.validate()?;
         self.config = config;
         self.reset();
+        // No uncertainty from the old configuration's last solve (what
+        // `Smpc::true_cost` tightens with before the next one).
+        self.sigma = [[T::ZERO; H]; 3];
+        self.variance = [[T::ZERO; H]; 2];
+        self.quantile = T::ZERO;
         Ok(())
     }
 

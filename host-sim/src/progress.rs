@@ -91,30 +91,37 @@ impl Progress {
     }
 
     /// One more step done; `message` (built only when shown) says what.
+    /// Steps beyond the total are counted but not shown.
     pub fn inc(&self, message: impl FnOnce() -> String) {
-        let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
         match &self.out {
             Output::Bar(bar) => {
-                bar.set_message(message());
-                bar.inc(1);
-                if done >= self.total {
+                let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+                if done <= self.total {
+                    bar.set_message(message());
+                    bar.inc(1);
+                }
+                if done == self.total {
                     bar.finish();
                 }
             }
             Output::Lines(sink) => {
+                // Counted under the sink's lock, so that lines from several
+                // threads come out in the order of their counts.
+                let Ok(mut w) = sink.lock() else {
+                    return;
+                };
+                let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
                 // A line each time the count crosses a tenth of the total.
                 let tenth = |d: u64| d.saturating_mul(10) / self.total.max(1);
-                if tenth(done) > tenth(done - 1) || done == self.total {
+                if done <= self.total && (tenth(done) > tenth(done - 1) || done == self.total) {
                     let pct = done.saturating_mul(100) / self.total.max(1);
-                    if let Ok(mut w) = sink.lock() {
-                        let _ = writeln!(
-                            w,
-                            "{} {done}/{} ({pct} %) {}",
-                            self.label,
-                            self.total,
-                            message()
-                        );
-                    }
+                    let _ = writeln!(
+                        w,
+                        "{} {done}/{} ({pct} %) {}",
+                        self.label,
+                        self.total,
+                        message()
+                    );
                 }
             }
         }
@@ -164,7 +171,7 @@ mod tests {
     }
 
     /// A line at every tenth of the job (every step of a short one), once
-    /// each even when two threads count, the last at 100 %.
+    /// each and in order even when two threads count, the last at 100 %.
     #[test]
     fn plain_lines_come_at_each_tenth() {
         for (total, threads, expected) in [
@@ -176,6 +183,19 @@ mod tests {
         ] {
             let lines = lines_for(total, threads);
             assert_eq!(lines.len(), expected, "total {total}: {lines:?}");
+            let counts: Vec<u64> = lines
+                .iter()
+                .map(|l| {
+                    l.split(['/', ' '])
+                        .nth(1)
+                        .and_then(|c| c.parse().ok())
+                        .expect("count")
+                })
+                .collect();
+            assert!(
+                counts.windows(2).all(|w| w[0] < w[1]),
+                "in order: {lines:?}"
+            );
             assert_eq!(
                 lines.last().map(String::as_str),
                 Some(format!("job {total}/{total} (100 %) step").as_str())

@@ -377,9 +377,10 @@ proptest! {
         prop_assert_eq!(HostMessage::decode(msg.id(), rx.payload()).expect("parses"), Some(msg));
     }
 
-    /// One flipped bit anywhere in a transfer's frames, or one frame lost:
-    /// the transfer fails, or (a bit of the last segment's padding) it
-    /// completes with the very payload sent. Never a wrong payload.
+    /// One flipped bit anywhere in a transfer's frames (header included),
+    /// or one frame lost: the transfer fails, or (a bit of the last
+    /// segment's padding) it completes with the very message sent. Never a
+    /// wrong payload, and never the payload as another message.
     #[test]
     fn damaged_transfers_never_deliver_a_wrong_payload(
         seed in any::<u64>(), len in 1usize..=MAX_CHUNK, which in any::<u64>(), bit in 0u32..64,
@@ -402,8 +403,9 @@ proptest! {
         }
         let (inputs, rx) = receive_all(&frames);
         for (i, input) in inputs.iter().enumerate() {
-            if let TransferInput::Complete { .. } = input {
+            if let TransferInput::Complete { message, transfer } = input {
                 prop_assert_eq!(rx.payload(), &payload[..n], "frame {} of {:?}", i, inputs);
+                prop_assert_eq!((*message, *transfer), (msg.id(), 3), "frame {} of {:?}", i, inputs);
             }
         }
         if lose {
@@ -440,14 +442,21 @@ fn transfer_refusals_name_their_reason() {
     let start = TRANSFER_START.encode(&[4.0, 0x41 as f64, 12.0, 0.0]);
     assert_eq!(rx.push(&start), TransferInput::Partial);
     let other = TRANSFER_DATA.encode(&[5.0, 0.0, 0.0]);
+    // The transfer in progress failed, once: its own later frames are
+    // dropped without another answer.
     assert_eq!(
         rx.push(&other),
         TransferInput::Failed {
             message: 0x41,
-            transfer: 5,
+            transfer: 4,
             code: NackCode::BadOffset
         }
     );
+    assert_eq!(
+        rx.push(&TRANSFER_DATA.encode(&[4.0, 0.0, 0.0])),
+        TransferInput::Partial
+    );
+    assert_eq!(rx.dropped, 1);
     // A new start drops the one in progress, and says so.
     rx.push(&start);
     rx.push(&start);

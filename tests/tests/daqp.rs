@@ -25,6 +25,7 @@ fn daqp_reaches_infeat_objectives_on_the_benchmark_qps() {
     for f in families {
         assert!(f["problems"].as_u64().expect("problems") >= 2, "{f}");
         assert_eq!(f["failures"], 0, "{f}");
+        assert_eq!(f["warm_failures"], 0, "{f}");
         // Both solvers are exact active-set methods: the same optimum to
         // well within the 1e-6 relative objective the comparison uses.
         let gap = f["max_rel_objective_gap"].as_f64().expect("gap");

@@ -755,6 +755,11 @@ fn an_unconfigured_node_refuses_to_start_until_configured() {
     let rx = bench.send(&HostMessage::Mode(Mode::Start));
     assert_eq!(nack(&rx), Some(NackCode::Unsupported), "{rx:?}");
     assert_eq!(bench.node.mode(), Mode::Stop);
+    // No heartbeat storm either: it has no heartbeat period yet.
+    for _ in 0..5 {
+        bench.now += 10_000;
+        assert!(bench.poll().is_empty());
+    }
     bench
         .node
         .configure(
@@ -790,7 +795,11 @@ fn model_files_are_loaded_in_place_as_by_value() {
     use infeat::model_file::ModelFile;
     let bytes = model_file_bytes(0.25);
     let file = ModelFile::<f64>::decode(&bytes).expect("decodes");
-    let candidates = file.candidates::<1>().expect("one").expect("valid");
+    // The reference is built the other way, by value: the learned pair
+    // adapting (what one candidate gets).
+    let candidates = [file
+        .learned_candidate(true, infeat::input_feature::Refinement::default())
+        .expect("valid")];
     let mut by_value = Box::new(Ctrl::new(config(), candidates, line()).expect("controller"));
     let mut in_place = Box::new(Ctrl::unconfigured());
     in_place

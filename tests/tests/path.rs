@@ -748,9 +748,10 @@ fn projection_gradients_follow_the_projection() {
 proptest! {
     #![proptest_config(infeat_tests::proptest_config(128))]
 
-    /// Rebuilding a path in place gives what `Path::new` gives, and a
-    /// refused rebuild (too few points, a NaN, all points the same) leaves
-    /// the old path exactly as it was.
+    /// Rebuilding in place over another path leaves nothing of the old one:
+    /// the result is the path a fresh `Path::new` builds (whose geometry
+    /// the tests above check); and a refused rebuild (too few points, a
+    /// NaN, all points the same) leaves the old path exactly as it was.
     #[test]
     fn rebuilding_in_place_is_new_and_errors_change_nothing(
         points in prop::collection::vec((-50.0f64..50.0, -50.0f64..50.0), 2..40),

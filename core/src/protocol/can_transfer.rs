@@ -2,17 +2,20 @@
 //! (uploads, configuration) carried over CAN as their serial payload.
 //!
 //! A transfer is one `TRANSFER_START` frame — a transfer id, the serial
-//! message id, the payload's length and its CRC-32 (ISO-HDLC, as the
-//! serial frames use) — then `TRANSFER_DATA` frames of six payload bytes
-//! each, numbered from 0, the last one padded with zeros. The receiver
-//! hands the payload out only when all of it is in and its CRC matches;
+//! message id, the payload's length and a CRC-32 (ISO-HDLC, as the serial
+//! frames use) over those four header bytes and the payload, so that a
+//! damaged message id or length is caught like a damaged payload — then
+//! `TRANSFER_DATA` frames of six payload bytes each, numbered from 0, the
+//! last one padded with zeros. The receiver hands the payload out only when
+//! all of it is in and its CRC matches;
 //! the node then treats it exactly like the serial frame of that message
 //! and answers `NODE_ACK` with the message id and the transfer id.
 //!
 //! The host counts transfer ids up (wrapping); a `TRANSFER_START` drops any
 //! transfer in progress, and a data frame of another transfer or out of
-//! order ends the transfer in progress with an error (once: the rest of
-//! that transfer's frames are dropped quietly). CAN keeps the order
+//! order ends the transfer in progress with an error, reported once for
+//! that transfer: the rest of its frames are dropped quietly. CAN keeps the
+//! order
 //! of one sender's frames, so a gap means a lost frame: the host sends the
 //! whole transfer again.
 //!
@@ -41,7 +44,7 @@
 
 use super::can::{CanFrame, MessageSpec, TRANSFER_DATA, TRANSFER_START};
 use super::message::{HostMessage, NackCode};
-use super::serial::crc32;
+use super::serial::CRC32;
 use super::wire::WireError;
 use super::MAX_PAYLOAD;
 
@@ -68,12 +71,23 @@ pub fn encode_transfer(
 }
 
 fn start_frame(transfer: u8, message: u8, payload: &[u8]) -> CanFrame {
+    let length = payload.len() as u16;
     TRANSFER_START.encode(&[
         f64::from(transfer),
         f64::from(message),
-        payload.len() as f64,
-        f64::from(crc32(payload)),
+        f64::from(length),
+        f64::from(transfer_crc(transfer, message, length, payload)),
     ])
+}
+
+/// The CRC-32 of a transfer: its header bytes (transfer id, message id,
+/// length little-endian) and then its payload.
+pub fn transfer_crc(transfer: u8, message: u8, length: u16, payload: &[u8]) -> u32 {
+    let [l0, l1] = length.to_le_bytes();
+    let mut digest = CRC32.digest();
+    digest.update(&[transfer, message, l0, l1]);
+    digest.update(payload);
+    digest.finalize()
 }
 
 fn data_frame(transfer: u8, index: u8, segment: &[u8]) -> CanFrame {
@@ -105,7 +119,8 @@ pub enum TransferInput {
     Failed {
         /// The serial message id (0 when no transfer was in progress).
         message: u8,
-        /// The transfer id of the frame.
+        /// The transfer that failed: the one in progress, or the frame's
+        /// when none was.
         transfer: u8,
         /// Why: [`NackCode::TooLarge`] (announced length),
         /// [`NackCode::BadOffset`] (a frame out of order, of another
@@ -214,7 +229,10 @@ impl TransferReceiver {
             return self.fail(0, transfer, NackCode::BadOffset);
         };
         if transfer != a.transfer || index != self.next {
-            return self.fail(a.message, transfer, NackCode::BadOffset);
+            // The transfer in progress is what failed (a frame of it was
+            // lost, or another one cut in): its own id, so that its
+            // remaining frames are dropped without another answer.
+            return self.fail(a.message, a.transfer, NackCode::BadOffset);
         }
         let raw = field(&TRANSFER_DATA, 2, frame).to_le_bytes();
         let n = SEGMENT_BYTES.min(a.length.saturating_sub(self.received));
@@ -236,7 +254,7 @@ impl TransferReceiver {
 
     fn finish(&mut self, a: Announced) -> TransferInput {
         self.announced = None;
-        if crc32(self.payload()) != a.crc {
+        if transfer_crc(a.transfer, a.message, a.length as u16, self.payload()) != a.crc {
             return self.fail(a.message, a.transfer, NackCode::BadChecksum);
         }
         TransferInput::Complete {

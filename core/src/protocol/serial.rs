@@ -16,7 +16,8 @@ use crc::{Crc, CRC_32_ISO_HDLC};
 use super::delimited::{Delimited, Pushed};
 use super::{HEADER_LEN, MAX_ENCODED, MAX_FRAME, MAX_PAYLOAD, PROTOCOL_VERSION};
 
-const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+/// The CRC of the protocol: CRC-32/ISO-HDLC.
+pub(crate) const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
 
 /// Bytes of the trailing CRC.
 pub const CRC_LEN: usize = 4;

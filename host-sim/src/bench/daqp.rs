@@ -32,8 +32,9 @@ pub const SAME_PROBLEM_GAP: f64 = 1e-6;
 pub struct Solve {
     /// DAQP's exit flag (1: optimal).
     pub exitflag: i32,
-    /// Objective including the constant `c0`.
-    pub objective: f64,
+    /// Objective including the constant `c0` (`None`: not finite, a
+    /// failed solve).
+    pub objective: Option<f64>,
     /// Setup (factorisation) and solve, median µs.
     pub us: f64,
     /// The active-set iterations alone, median µs.
@@ -144,8 +145,10 @@ pub struct Family {
     /// rows are violated at the optima).
     pub other_form_max_rel_objective_gap: f64,
     /// Problems DAQP did not solve to optimality (exit flag ≠ 1) in the
-    /// form used.
+    /// form used, cold.
     pub failures: usize,
+    /// The same, warm started.
+    pub warm_failures: usize,
 }
 
 /// Per family (the name's part before `/`), infeat's times against
@@ -171,10 +174,20 @@ pub fn compare(
             let idx: Vec<usize> = (0..entries.len())
                 .filter(|&i| family_of(&entries[i].name) == family)
                 .collect();
+            // A missing or non-finite objective is an infinite gap, never
+            // a zero one.
             let gap = |pick: Pick| {
                 idx.iter()
-                    .map(|&i| rel_gap(pick(&entries[i]).objective, reference[i]))
-                    .fold(0.0f64, f64::max)
+                    .map(|&i| match pick(&entries[i]).objective {
+                        Some(o) if o.is_finite() && reference[i].is_finite() => {
+                            rel_gap(o, reference[i])
+                        }
+                        _ => f64::INFINITY,
+                    })
+                    .fold(
+                        0.0f64,
+                        |m, g| if g.is_nan() { f64::INFINITY } else { m.max(g) },
+                    )
             };
             let native_gap = gap(|e| &e.native_soft_cold);
             let slack_gap = gap(|e| &e.slack_cold);
@@ -216,6 +229,10 @@ pub fn compare(
                 failures: idx
                     .iter()
                     .filter(|&&i| cold(&entries[i]).exitflag != 1)
+                    .count(),
+                warm_failures: idx
+                    .iter()
+                    .filter(|&&i| warm(&entries[i]).exitflag != 1)
                     .count(),
                 family,
             }
