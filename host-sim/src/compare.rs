@@ -3,8 +3,9 @@
 //!
 //! A demo's summary holds one run per variant (`runs`); a HIL summary holds
 //! the run through the node (`run`) and the same course in-process
-//! (`in_process`). Each becomes one row, labelled with its directory and,
-//! where a directory holds several, which run it is.
+//! (`in_process`). Each becomes one row of the demo report's table
+//! ([`crate::report::labelled_table`]), labelled with its directory and
+//! which run it is.
 //!
 //! ```
 //! # fn main() -> anyhow::Result<()> {
@@ -22,7 +23,7 @@
 //! let rows = infeat_sim::compare::rows(std::slice::from_ref(&dir))?;
 //! assert_eq!(rows.len(), 1);
 //! assert_eq!(rows[0].run.lateral_rms_m, 0.0126);
-//! assert!(infeat_sim::compare::markdown(&rows).contains("| MM (run) |"));
+//! assert!(infeat_sim::compare::markdown(&rows).contains(" · MM (run) | yes | 70.4 | 0.013 |"));
 //! # std::fs::remove_dir_all(&dir)?;
 //! # Ok(())
 //! # }
@@ -95,37 +96,12 @@ fn rows_of(dir: &Path) -> anyhow::Result<Vec<Row>> {
     Ok(out)
 }
 
-/// The rows as a Markdown table: completion, lap time, lateral error,
-/// cost, violations, the largest command steps and the step time.
+/// The rows as a Markdown table of every summary field (the demo's
+/// report table), each row labelled with its directory and run.
 pub fn markdown(rows: &[Row]) -> String {
-    let num = |x: f64, digits: usize| {
-        if x.is_finite() {
-            format!("{x:.digits$}")
-        } else {
-            "–".into()
-        }
-    };
-    let mut s = String::from(
-        "| run | variant | completed | lap time [s] | lateral RMS [m] | lateral max [m] \
-         | cumulative cost | violations | max Δv_cmd [m/s] | max Δω_cmd [rad/s] | step p50 [µs] |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|\n",
-    );
-    for r in rows {
-        let m = &r.run;
-        s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-            r.dir.display(),
-            r.label,
-            if m.completed { "yes" } else { "no" },
-            num(m.time_s, 1),
-            num(m.lateral_rms_m, 4),
-            num(m.lateral_max_m, 4),
-            num(m.cumulative_cost, 2),
-            m.constraint_violations,
-            num(m.max_command_step_v, 3),
-            num(m.max_command_step_omega, 3),
-            num(m.step_time_p50_us, 0),
-        ));
-    }
-    s
+    let labelled: Vec<(String, &RunSummary)> = rows
+        .iter()
+        .map(|r| (format!("{} · {}", r.dir.display(), r.label), &r.run))
+        .collect();
+    crate::report::labelled_table("run", &labelled)
 }

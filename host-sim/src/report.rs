@@ -1255,16 +1255,24 @@ fn num(x: f64, digits: usize) -> String {
     }
 }
 
-/// A Markdown table of every summary field per run.
+/// A Markdown table of every summary field per run, labelled by variant.
 pub fn comparison_table(runs: &[RunSummary]) -> String {
-    let mut s = String::from(
-        "| variant | completed | time (s) | lateral RMS (m) | lateral p95 (m) | lateral max (m) | step cost mean | cumulative cost | violations | M-RMSE v (m/s) | M-RMSZ v | M-RMSE ω (rad/s) | M-RMSZ ω | step p50 (µs) | step p95 (µs) | step max (µs) | max Δv_cmd (m/s) | max Δω_cmd (rad/s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    let labelled: Vec<(String, &RunSummary)> =
+        runs.iter().map(|r| (r.variant.clone(), r)).collect();
+    labelled_table("variant", &labelled)
+}
+
+/// A Markdown table of every summary field per run, the first column
+/// (headed `first`) holding each run's label.
+pub fn labelled_table(first: &str, runs: &[(String, &RunSummary)]) -> String {
+    let mut s = format!(
+        "| {first} | completed | time (s) | lateral RMS (m) | lateral p95 (m) | lateral max (m) | step cost mean | cumulative cost | violations | M-RMSE v (m/s) | M-RMSZ v | M-RMSE ω (rad/s) | M-RMSZ ω | step p50 (µs) | step p95 (µs) | step max (µs) | max Δv_cmd (m/s) | max Δω_cmd (rad/s) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    for r in runs {
+    for (label, r) in runs {
         let _ = writeln!(
             s,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            r.variant,
+            label,
             if r.completed { "yes" } else { "no" },
             num(r.time_s, 1),
             num(r.lateral_rms_m, 3),

@@ -64,20 +64,31 @@ fn compare_tabulates_what_the_summaries_say() {
     let md = markdown(&table);
     let lines: Vec<&str> = md.lines().collect();
     assert_eq!(lines.len(), 2 + 4, "{md}");
-    assert!(
-        lines[2].contains("| BLR | yes | 70.6 | 0.0168 | 0.0504 | 16.80 | 2 | 0.200 | – | 180 |"),
-        "{}",
-        lines[2]
+    // Every field of the summaries, in the demo report's table: lap time,
+    // lateral RMS / p95 / max, step cost, cumulative cost, violations,
+    // M-RMSE/M-RMSZ per channel, step times, the largest command steps
+    // (n/a where a figure is missing).
+    let demo_label = format!("{} · BLR", demo.display());
+    assert_eq!(
+        lines[2],
+        format!(
+            "| {demo_label} | yes | 70.6 | 0.017 | 0.034 | 0.050 | 0.030 | 16.8 | 2 | 0.0100 | 0.70 | 0.0100 | 0.80 | 180 | 220 | 900 | 0.200 | n/a |"
+        )
     );
     assert!(
-        lines[3].contains("| DNN | no | 61.7 | 0.0240 |"),
+        lines[3].contains(" · DNN | no | 61.7 | 0.024 |"),
         "{}",
         lines[3]
     );
     assert!(
-        lines[4].contains("| MM (run) | yes | 70.4 | 0.0126 |"),
+        lines[4].contains(" · MM (run) | yes | 70.4 | 0.013 |"),
         "{}",
         lines[4]
+    );
+    assert!(
+        lines[5].contains(" · MM (in_process) | yes |"),
+        "{}",
+        lines[5]
     );
     for d in [demo, hil] {
         let _ = std::fs::remove_dir_all(d);
