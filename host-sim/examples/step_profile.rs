@@ -20,7 +20,7 @@ use infeat::model_file::ModelFile;
 use infeat::node::preset;
 use infeat::path::Path;
 use infeat::{Pose, Scalar, State, Twist};
-use infeat_sim::closed_loop::test_course;
+use infeat_sim::closed_loop::{course_start, test_course};
 use infeat_sim::hil::FIRMWARE_MODELS;
 use infeat_sim::plant::{MeasurementNoise, Plant, Terrain};
 
@@ -41,16 +41,12 @@ fn run<T: Scalar>(steps: usize) -> anyhow::Result<usize> {
     let mut ctrl = Box::new(Mm2::<T>::unconfigured());
     ctrl.configure_from_file(preset::config_for(&file), &file, path)
         .map_err(|e| anyhow::anyhow!("controller: {e}"))?;
-    let heading = (course[1][1] - course[0][1]).atan2(course[1][0] - course[0][0]);
-    let start = State {
-        pose: Pose {
-            x: course[0][0],
-            y: course[0][1],
-            theta: heading,
-        },
-        twist: Twist::default(),
-    };
-    let mut plant = Plant::checked(Terrain::test(), start, MeasurementNoise::default(), 7)?;
+    let mut plant = Plant::checked(
+        Terrain::test(),
+        course_start(&course),
+        MeasurementNoise::default(),
+        7,
+    )?;
     let of = |x: f64| T::of(x);
     let mut done = 0;
     for _ in 0..steps {

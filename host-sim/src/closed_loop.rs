@@ -330,6 +330,25 @@ pub fn controller_config<T: Scalar, const M: usize>(
     )
 }
 
+/// Where a run on `course` starts: at rest on its first waypoint, heading
+/// towards the second (the origin, heading along x, for a course too short
+/// to say).
+pub fn course_start(course: &[[f64; 2]]) -> State<f64> {
+    let start = course.first().copied().unwrap_or([0.0, 0.0]);
+    let heading = match course.get(1) {
+        Some(p) => (p[1] - start[1]).atan2(p[0] - start[0]),
+        None => 0.0,
+    };
+    State {
+        pose: Pose {
+            x: start[0],
+            y: start[1],
+            theta: heading,
+        },
+        twist: Twist::default(),
+    }
+}
+
 /// The paper's test course: an 82 m loop — two 28.7 m straights joined by
 /// two half circles of 4 m radius — driven once, counter-clockwise, from
 /// the middle of the first straight.
@@ -470,19 +489,7 @@ pub fn run_with<T: Scalar, const M: usize>(
         SimController::<T, M>::new(config, cands, path).map_err(|e| anyhow::anyhow!("{e}"))?,
     );
 
-    let start = cfg.course.first().copied().unwrap_or([0.0, 0.0]);
-    let heading = match cfg.course.get(1) {
-        Some(p) => (p[1] - start[1]).atan2(p[0] - start[0]),
-        None => 0.0,
-    };
-    let initial = State {
-        pose: Pose {
-            x: start[0],
-            y: start[1],
-            theta: heading,
-        },
-        twist: Twist::default(),
-    };
+    let initial = course_start(&cfg.course);
     let mut plant = Plant::checked(cfg.terrain.clone(), initial, cfg.noise, cfg.seed)?;
     let mut log = Vec::with_capacity(cfg.max_steps.min(100_000));
     let mut previous: Option<(Twist<T>, [T; 2])> = None;

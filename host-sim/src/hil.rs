@@ -43,11 +43,11 @@ use infeat::protocol::slcan::{self, SlcanDecoder};
 use infeat::protocol::{encode_path, path_upload_len};
 use infeat::qp::QpStatus;
 use infeat::smpc::SmpcInfo;
-use infeat::{Pose, State, Twist};
+use infeat::Twist;
 use serde::Serialize;
 
 use crate::bench::percentile;
-use crate::closed_loop::{test_course, StepRecord};
+use crate::closed_loop::{course_start, test_course, StepRecord};
 use crate::link::HostLink;
 use crate::plant::{MeasurementNoise, Plant, Terrain};
 use crate::report::{analyse, RunSummary};
@@ -557,15 +557,7 @@ fn drive(
         request(t, &mut link, &start).context("starting the node")?;
     }
 
-    let heading = (course[1][1] - course[0][1]).atan2(course[1][0] - course[0][0]);
-    let initial = State {
-        pose: Pose {
-            x: course[0][0],
-            y: course[0][1],
-            theta: heading,
-        },
-        twist: Twist::default(),
-    };
+    let initial = course_start(course);
     let dt = 0.1;
     let mut plant = Plant::checked(Terrain::test(), initial, MeasurementNoise::default(), seed)?;
     let mut records = Vec::new();

@@ -445,11 +445,6 @@ impl CanReceiver {
         self.transfer.payload()
     }
 
-    /// Segmented transfers dropped by a new one before they completed.
-    pub fn abandoned_transfers(&self) -> u32 {
-        self.transfer.abandoned
-    }
-
     /// Takes one frame.
     pub fn push(&mut self, f: &CanFrame) -> CanInput {
         let narrow = |x: f64| x as f32;

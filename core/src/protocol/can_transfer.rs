@@ -29,15 +29,10 @@
 //! encode_transfer(&msg, 7, &mut |f: &CanFrame| frames.push(*f))?;
 //!
 //! let mut rx = TransferReceiver::new();
-//! let mut done = None;
-//! for f in &frames {
-//!     match rx.push(f) {
-//!         TransferInput::Complete { message, transfer } => done = Some((message, transfer)),
-//!         TransferInput::Partial => {}
-//!         other => panic!("{other:?}"),
-//!     }
-//! }
-//! assert_eq!(done, Some((msg.id(), 7)));
+//! let inputs: Vec<TransferInput> = frames.iter().map(|f| rx.push(f)).collect();
+//! let (last, before) = inputs.split_last().unwrap();
+//! assert!(before.iter().all(|i| *i == TransferInput::Partial));
+//! assert_eq!(*last, TransferInput::Complete { message: msg.id(), transfer: 7 });
 //! assert_eq!(HostMessage::decode(msg.id(), rx.payload())?, Some(msg));
 //! # Ok::<(), infeat::protocol::wire::WireError>(())
 //! ```
