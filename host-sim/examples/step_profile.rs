@@ -22,7 +22,7 @@ use infeat::path::Path;
 use infeat::{Pose, Scalar, State, Twist};
 use infeat_sim::closed_loop::{course_start, test_course};
 use infeat_sim::hil::FIRMWARE_MODELS;
-use infeat_sim::plant::{MeasurementNoise, Plant, Terrain};
+use infeat_sim::plant::{MeasurementNoise, Plant, Terrain, Vehicle};
 
 type Mm2<T> = Controller<T, 2, 20, 30, 60, 90, 256>;
 
@@ -42,6 +42,7 @@ fn run<T: Scalar>(steps: usize) -> anyhow::Result<usize> {
     ctrl.configure_from_file(preset::config_for(&file), &file, path)
         .map_err(|e| anyhow::anyhow!("controller: {e}"))?;
     let mut plant = Plant::checked(
+        Vehicle::default(),
         Terrain::test(),
         course_start(&course),
         MeasurementNoise::default(),

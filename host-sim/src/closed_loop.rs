@@ -23,7 +23,6 @@
 //! channels (for the paper's M-RMSE/M-RMSZ, eq. 26), the model posterior and
 //! the active candidate's online weights ([`StepRecord`]).
 
-use std::collections::VecDeque;
 use std::time::Instant;
 
 use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
@@ -37,7 +36,7 @@ use nalgebra::{Matrix2, Vector2};
 
 use crate::dataset::{ChannelData, CommandLimits, Log};
 use crate::model_file::ModelFile;
-use crate::plant::{MeasurementNoise, Plant, Terrain};
+use crate::plant::{MeasurementNoise, Plant, PlantConfig, Terrain, TerrainChange, Vehicle};
 use crate::training::{identity_blr_samples, TrainedModels};
 use infeat::model_file::OnlineRecord;
 
@@ -317,17 +316,7 @@ pub fn controller_config<T: Scalar, const M: usize>(
     noise: &MeasurementNoise,
 ) -> ControllerConfig<T, M> {
     // A tiny floor keeps the state covariance positive for noise-free runs.
-    let std = |s: f64| T::of(s.max(1e-4));
-    infeat::node::preset::config(
-        limits,
-        [
-            std(noise.position),
-            std(noise.position),
-            std(noise.heading),
-            std(noise.speed),
-            std(noise.turn_rate),
-        ],
-    )
+    infeat::node::preset::config(limits, noise.std().map(|s| T::of(s.max(1e-4))))
 }
 
 /// Where a run on `course` starts: at rest on its first waypoint, heading
@@ -405,9 +394,13 @@ pub struct StepRecord {
 /// Settings of one run.
 #[derive(Debug, Clone)]
 pub struct RunConfig {
-    /// Terrain the robot drives on.
+    /// The robot: drive model, geometry, loops, command latency.
+    pub vehicle: Vehicle,
+    /// Terrain the robot starts on.
     pub terrain: Terrain,
-    /// Sensor noise.
+    /// Where along the way the terrain changes (by distance driven).
+    pub terrain_changes: Vec<TerrainChange>,
+    /// The localisation's noise, outliers and dropouts.
     pub noise: MeasurementNoise,
     /// Course waypoints.
     pub course: Vec<[f64; 2]>,
@@ -417,38 +410,36 @@ pub struct RunConfig {
     pub seed: u64,
 }
 
-/// Departures of the simulated loop from the ideal one, for robustness
-/// tests. [`LoopOptions::default`] is the ideal loop the demo runs: every
-/// option off.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct LoopOptions {
-    /// Samples of command latency `d`: the command the controller computes
-    /// at sample `k` reaches the plant for the interval after sample `k + d`
-    /// (transport delay of a bus or a motor driver). The plant holds the
-    /// zero command over the first `d` intervals. The controller is not told:
-    /// it plans, and its online models learn, as if its commands took effect
-    /// at once. 0 (the default): the command acts over the interval that
-    /// follows its own sample.
-    pub command_latency: usize,
+impl RunConfig {
+    /// A run on `course` on one terrain of the plant `plant`, with its
+    /// vehicle and sensing.
+    pub fn on(
+        plant: &PlantConfig,
+        terrain: Terrain,
+        course: Vec<[f64; 2]>,
+        max_steps: usize,
+        seed: u64,
+    ) -> Self {
+        Self {
+            vehicle: plant.vehicle,
+            terrain,
+            terrain_changes: Vec::new(),
+            noise: plant.sensing,
+            course,
+            max_steps,
+            seed,
+        }
+    }
 }
 
 /// Runs `candidates` on the plant until the course is finished or
-/// `max_steps` pass, in scalar `T` (the models are cast from `f64`): the
-/// ideal loop, [`run_with`] and [`LoopOptions::default`].
+/// `max_steps` pass, in scalar `T` (the models are cast from `f64`). The
+/// controller is not told of the plant's latency: it plans, and its online
+/// models learn, as if its commands took effect at once.
 pub fn run<T: Scalar, const M: usize>(
     candidates: &[CandidateModel<f64>; M],
     limits: [Interval<f64>; 2],
     cfg: &RunConfig,
-) -> anyhow::Result<(Vec<StepRecord>, [CandidateModel<f64>; M])> {
-    run_with::<T, M>(candidates, limits, cfg, &LoopOptions::default())
-}
-
-/// [`run`] with the loop's departures from the ideal set by `options`.
-pub fn run_with<T: Scalar, const M: usize>(
-    candidates: &[CandidateModel<f64>; M],
-    limits: [Interval<f64>; 2],
-    cfg: &RunConfig,
-    options: &LoopOptions,
 ) -> anyhow::Result<(Vec<StepRecord>, [CandidateModel<f64>; M])> {
     let cast = |c: &CandidateModel<f64>| -> anyhow::Result<CandidateModel<T>> {
         let f = |m: &FeatureModel<f64>| {
@@ -490,12 +481,16 @@ pub fn run_with<T: Scalar, const M: usize>(
     );
 
     let initial = course_start(&cfg.course);
-    let mut plant = Plant::checked(cfg.terrain.clone(), initial, cfg.noise, cfg.seed)?;
+    let mut plant = Plant::checked(
+        cfg.vehicle,
+        cfg.terrain.clone(),
+        initial,
+        cfg.noise,
+        cfg.seed,
+    )?
+    .with_terrain_changes(&cfg.terrain_changes)?;
     let mut log = Vec::with_capacity(cfg.max_steps.min(100_000));
     let mut previous: Option<(Twist<T>, [T; 2])> = None;
-    // Commands on their way to the plant, oldest first.
-    let mut in_flight: VecDeque<Twist<f64>> =
-        std::iter::repeat_n(Twist::default(), options.command_latency).collect();
     for k in 0..cfg.max_steps {
         let truth = plant.state();
         let m = plant.measure();
@@ -561,12 +556,13 @@ pub fn run_with<T: Scalar, const M: usize>(
         if report.mode == StepMode::Finished {
             break;
         }
-        in_flight.push_back(Twist {
-            v: cmd[0].to_f64(),
-            omega: cmd[1].to_f64(),
-        });
-        let applied = in_flight.pop_front().unwrap_or_default();
-        plant.step(applied, dt);
+        plant.step(
+            Twist {
+                v: cmd[0].to_f64(),
+                omega: cmd[1].to_f64(),
+            },
+            dt,
+        );
     }
     // Hand the adapted online models back in f64 (for the next lap).
     let mut out = candidates.clone();

@@ -10,7 +10,7 @@
 //! columns are ignored; whitespace around fields is trimmed and lines
 //! starting with `#` are comments. Row `k` holds the state measured at `t_k`
 //! and the command sent at `t_k`, which the robot then applied until
-//! `t_{k+1}`. Reading rejects, naming the line: a missing column, a row with
+//! `t_{k+1}`; a sample the localisation lost is left out. Reading rejects, naming the line: a missing column, a row with
 //! another number of fields, a field that is not a number, a non-finite
 //! value, and a time stamp that does not increase strictly. Samples need not
 //! be evenly spaced: every finite difference uses its own interval.
@@ -20,6 +20,8 @@
 //! [`Log::transitions`] turns consecutive rows `k, k+1` into the rate
 //! `ξ'_k = (ξ_{k+1} − ξ_k) / (t_{k+1} − t_k)` under the command `u_k`;
 //! [`ChannelData`] keeps one channel's inputs `(v, ω, u)` and target `ξ'`.
+//! An interval more than [`Log::GAP_FACTOR`] times the median is a gap (lost
+//! samples) and gives no tuple.
 //!
 //! # Generating data
 //!
@@ -46,7 +48,8 @@
 //! assert_eq!(back, log);
 //!
 //! let speed = ChannelData::from_log(&log, Channel::Speed);
-//! assert_eq!(speed.samples.len(), 200);
+//! assert_eq!(speed.samples.len(), log.transitions().len());
+//! assert!(speed.samples.len() > 190); // less any gaps the localisation left
 //! # Ok::<(), infeat_sim::dataset::DatasetError>(())
 //! ```
 
@@ -59,7 +62,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::plant::{MeasurementNoise, Plant, PlantError, Terrain};
+use crate::plant::{MeasurementNoise, Plant, PlantError, Terrain, Vehicle};
 
 /// The CSV columns, in the order [`Log::write_csv_to`] writes them.
 pub const CSV_COLUMNS: [&str; 8] = ["t", "x", "y", "theta", "v", "omega", "v_cmd", "omega_cmd"];
@@ -427,16 +430,27 @@ impl Log {
     }
 
     /// One [`Transition`] per pair of consecutive rows, each with its own
-    /// interval.
+    /// interval, except across a gap: an interval more than
+    /// [`Log::GAP_FACTOR`] times the log's median is where samples were lost
+    /// (a localisation dropout), and the command logged before it need not
+    /// be the one that acted over it.
     pub fn transitions(&self) -> Vec<Transition> {
+        let mut intervals: Vec<f64> = self.rows.windows(2).map(|w| w[1].t - w[0].t).collect();
+        intervals.sort_unstable_by(f64::total_cmp);
+        let gap = intervals
+            .get(intervals.len() / 2)
+            .map_or(f64::INFINITY, |median| Self::GAP_FACTOR * median);
         self.rows
             .windows(2)
             .filter_map(|w| match w {
-                [a, b] => Some(Transition::between(a, b)),
+                [a, b] if b.t - a.t <= gap => Some(Transition::between(a, b)),
                 _ => None,
             })
             .collect()
     }
+
+    /// An interval this many times the median one is a gap in the log.
+    pub const GAP_FACTOR: f64 = 2.5;
 }
 
 /// Two consecutive samples as one finite-difference tuple: state and
@@ -588,16 +602,18 @@ pub struct GenerateConfig {
     pub segment_s: [f64; 2],
     /// Command limits; every command stays inside them.
     pub limits: CommandLimits,
-    /// Sensor noise added to the logged states.
+    /// Sensor noise added to the logged states (a dropout leaves its
+    /// samples out of the log, as a logger would).
     pub measurement_noise: MeasurementNoise,
-    /// RK4 substeps per sample.
-    pub substeps: usize,
+    /// The robot: drive model, geometry, loops, latency.
+    pub vehicle: Vehicle,
     /// Seed of the excitation and the plant's noise.
     pub seed: u64,
 }
 
 impl Default for GenerateConfig {
-    /// The paper's 25 042 samples at 10 Hz, default limits and sensor noise.
+    /// The paper's 25 042 samples at 10 Hz, default limits, the realistic
+    /// vehicle and sensing ([`Vehicle::default`], [`MeasurementNoise::default`]).
     fn default() -> Self {
         Self {
             samples: 25_042,
@@ -606,7 +622,7 @@ impl Default for GenerateConfig {
             segment_s: [0.5, 4.0],
             limits: CommandLimits::default(),
             measurement_noise: MeasurementNoise::default(),
-            substeps: Plant::DEFAULT_SUBSTEPS,
+            vehicle: Vehicle::default(),
             seed: 1,
         }
     }
@@ -726,7 +742,8 @@ impl Excitation {
 
 /// Drives a [`Plant`] on `terrain` from rest at the origin with random
 /// excitation (see the [module docs](self)) and logs `samples + 1` measured
-/// rows. Deterministic in `config.seed`.
+/// rows (driving on through a dropout, whose samples are not logged).
+/// Deterministic in `config.seed`.
 pub fn generate(terrain: &Terrain, config: &GenerateConfig) -> Result<Log, DatasetError> {
     generate_observed(terrain, config, None)
 }
@@ -752,27 +769,32 @@ pub fn generate_observed(
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let plant_seed = rng.random::<u64>();
     let mut plant = Plant::checked(
+        config.vehicle,
         terrain.clone(),
         State::default(),
         config.measurement_noise,
         plant_seed,
-    )?
-    .with_substeps(config.substeps);
+    )?;
     let mut v_excitation = Excitation::new(v_limits);
     let mut omega_excitation = Excitation::new(omega_limits);
 
     let mut rows = Vec::with_capacity(config.samples.saturating_add(1));
     let mut t = 0.0;
-    for k in 0..=config.samples {
+    // Until `samples + 1` rows are logged: a dropout's samples are driven
+    // but not logged.
+    while rows.len() <= config.samples {
         let command = Twist {
             v: v_excitation.command(t, config.segment_s, &mut rng),
             omega: omega_excitation.command(t, config.segment_s, &mut rng),
         };
-        rows.push(LogRow::new(t, &plant.measure(), &command));
-        if let Some(p) = progress {
-            p.inc(|| format!("t = {t:.0} s"));
+        let measured = plant.measure();
+        if measured.twist.v.is_finite() {
+            rows.push(LogRow::new(t, &measured, &command));
+            if let Some(p) = progress {
+                p.inc(|| format!("t = {t:.0} s"));
+            }
         }
-        if k < config.samples {
+        if rows.len() <= config.samples {
             let jitter = if config.dt_jitter > 0.0 {
                 rng.random_range(-config.dt_jitter..=config.dt_jitter)
             } else {

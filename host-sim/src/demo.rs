@@ -32,7 +32,7 @@ use crate::dataset::{
     generate, generate_observed, ChannelData, CommandLimits, GenerateConfig, Log,
 };
 use crate::model_file::{ModelFile, ScalarKind};
-use crate::plant::{MeasurementNoise, Terrain};
+use crate::plant::{PlantConfig, Terrain};
 use crate::progress::Progress;
 use crate::report::{
     analyse, lateral_svg, metrics_svg, multi_step_svg, posterior_svg, report_markdown, speed_svg,
@@ -65,6 +65,8 @@ pub struct DemoConfig {
     /// Also run BLR, BLR-DNN and MM from the untempered batch posterior
     /// (see [`crate::closed_loop::temper`]) and report the difference.
     pub ablation: bool,
+    /// The simulated robot ([`PlantConfig::default`]: the realistic one).
+    pub plant: PlantConfig,
 }
 
 impl Default for DemoConfig {
@@ -78,6 +80,7 @@ impl Default for DemoConfig {
             max_steps: 3000,
             repeats: 5,
             ablation: true,
+            plant: PlantConfig::default(),
         }
     }
 }
@@ -238,19 +241,22 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     let gen = GenerateConfig {
         samples: config.samples,
         seed: config.seed,
+        measurement_noise: config.plant.sensing,
+        vehicle: config.plant.vehicle,
         ..GenerateConfig::default()
     };
     eprintln!(
         "demo: generating {} training samples on the training terrain (seed {})",
         gen.samples, gen.seed
     );
-    let log = generate_with_progress("demo", &Terrain::training(), &gen)?;
+    let training_terrain = &config.plant.terrains.training;
+    let log = generate_with_progress("demo", training_terrain, &gen)?;
     let held_out_cfg = GenerateConfig {
         samples: (config.samples / 5).max(200),
         seed: config.seed.wrapping_add(1_000_003),
-        ..GenerateConfig::default()
+        ..gen.clone()
     };
-    let held_out = generate(&Terrain::training(), &held_out_cfg)?;
+    let held_out = generate(training_terrain, &held_out_cfg)?;
 
     // 2. The four networks: trained here, or from a model file.
     let t_train = Instant::now();
@@ -320,13 +326,13 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         infeat::path::Path::<f64, { crate::closed_loop::COURSE_POINTS }>::new(&course)
             .map_err(|e| anyhow::anyhow!("course: {e}"))?
             .length();
-    let run_cfg = RunConfig {
-        terrain: Terrain::test(),
-        noise: MeasurementNoise::default(),
-        course: course.clone(),
-        max_steps: config.max_steps,
-        seed: config.seed.wrapping_add(7),
-    };
+    let run_cfg = RunConfig::on(
+        &config.plant,
+        config.plant.terrains.test.clone(),
+        course.clone(),
+        config.max_steps,
+        config.seed.wrapping_add(7),
+    );
     let smpc = SmpcConfig::<f64>::default();
     let mut runs: Vec<VariantRun> = Vec::new();
     let t_loop = Instant::now();
@@ -598,7 +604,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
          absorb; the controller weights are the defaults of `SmpcConfig`, the same for every variant \
          and not tuned.",
         per_seed.len(),
-        terrain_contrast(&Terrain::training(), &run_cfg.terrain)
+        terrain_contrast(training_terrain, &run_cfg.terrain)
     ));
     let report = report_markdown(&ReportInput {
         setup,
@@ -1228,10 +1234,16 @@ pub fn train_job(job: &TrainJob) -> anyhow::Result<TrainOutcome> {
     })
 }
 
-/// Generates `samples` transitions on the named terrain preset and writes
-/// them as CSV to `out`.
-pub fn generate_job(terrain: &str, samples: usize, seed: u64, out: &Path) -> anyhow::Result<Log> {
-    let t = Terrain::preset(terrain).with_context(|| {
+/// Generates `samples` transitions on the named terrain preset of `plant`
+/// and writes them as CSV to `out`.
+pub fn generate_job(
+    plant: &PlantConfig,
+    terrain: &str,
+    samples: usize,
+    seed: u64,
+    out: &Path,
+) -> anyhow::Result<Log> {
+    let t = plant.terrains.get(terrain).with_context(|| {
         format!(
             "unknown terrain {terrain:?}; one of {}",
             Terrain::PRESETS.join(", ")
@@ -1239,10 +1251,12 @@ pub fn generate_job(terrain: &str, samples: usize, seed: u64, out: &Path) -> any
     })?;
     let log = generate_with_progress(
         "generate",
-        &t,
+        t,
         &GenerateConfig {
             samples,
             seed,
+            measurement_noise: plant.sensing,
+            vehicle: plant.vehicle,
             ..GenerateConfig::default()
         },
     )?;

@@ -49,7 +49,7 @@ use serde::Serialize;
 use crate::bench::percentile;
 use crate::closed_loop::{course_start, test_course, StepRecord};
 use crate::link::HostLink;
-use crate::plant::{MeasurementNoise, Plant, Terrain};
+use crate::plant::{Plant, PlantConfig};
 use crate::report::{analyse, RunSummary};
 
 /// Where the node runs.
@@ -96,6 +96,8 @@ pub struct HilConfig {
     pub max_steps: usize,
     /// Plant seed.
     pub seed: u64,
+    /// The plant (its `test` terrain is driven on).
+    pub plant: PlantConfig,
     /// `firmware-example/`.
     pub firmware_dir: PathBuf,
 }
@@ -109,6 +111,7 @@ impl HilConfig {
             out,
             max_steps: 3000,
             seed: 1,
+            plant: PlantConfig::default(),
             firmware_dir: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example"),
         }
     }
@@ -534,6 +537,7 @@ fn drive(
     t: &mut dyn Transport,
     over_can: bool,
     course: &[[f64; 2]],
+    plant: &PlantConfig,
     max_steps: usize,
     seed: u64,
 ) -> anyhow::Result<Driven> {
@@ -559,7 +563,13 @@ fn drive(
 
     let initial = course_start(course);
     let dt = 0.1;
-    let mut plant = Plant::checked(Terrain::test(), initial, MeasurementNoise::default(), seed)?;
+    let mut plant = Plant::checked(
+        plant.vehicle,
+        plant.terrains.test.clone(),
+        initial,
+        plant.sensing,
+        seed,
+    )?;
     let mut records = Vec::new();
     for k in 0..max_steps {
         let truth = plant.state();
@@ -863,7 +873,14 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
             eprintln!("hil: firmware up ({cal}); driving the course over the {link_name} link");
             let mut t = TcpTransport(stream, uart1.map(SlcanTcp::new));
             let t0 = Instant::now();
-            let driven = drive(&mut t, over_can, &course, cfg.max_steps, cfg.seed)?;
+            let driven = drive(
+                &mut t,
+                over_can,
+                &course,
+                &cfg.plant,
+                cfg.max_steps,
+                cfg.seed,
+            )?;
             if let Some(c) = t.can() {
                 write_candump(&cfg.out, c.candump())?;
             }
@@ -905,14 +922,21 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
             }
             let mut t = TcpTransport(stream, None);
             (
-                drive(&mut t, false, &course, cfg.max_steps, cfg.seed)?,
+                drive(&mut t, false, &course, &cfg.plant, cfg.max_steps, cfg.seed)?,
                 None,
             )
         }
     };
     eprintln!("hil: the same course in-process (f32) for the agreement check");
     let mut local = InProcess::new(over_can)?;
-    let reference = drive(&mut local, over_can, &course, cfg.max_steps, cfg.seed)?;
+    let reference = drive(
+        &mut local,
+        over_can,
+        &course,
+        &cfg.plant,
+        cfg.max_steps,
+        cfg.seed,
+    )?;
 
     let run = analyse("MM", &driven.records, &course, &smpc)?.summary;
     let in_process = analyse("MM", &reference.records, &course, &smpc)?.summary;

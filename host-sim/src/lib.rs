@@ -13,5 +13,6 @@ pub mod model_file;
 pub mod node_server;
 pub mod plant;
 pub mod progress;
+pub mod pure_pursuit;
 pub mod report;
 pub mod training;

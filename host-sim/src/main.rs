@@ -7,6 +7,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use infeat_sim::demo::{generate_job, run_demo, train_job, DemoConfig, TrainJob};
 use infeat_sim::model_file::ScalarKind;
+use infeat_sim::plant::PlantConfig;
 
 #[derive(Debug, Parser)]
 #[command(name = "infeat-sim", version, about = "Host simulator for infeat")]
@@ -47,7 +48,13 @@ enum Command {
         /// Skip the ablation runs from the untempered batch posterior.
         #[arg(long)]
         no_ablation: bool,
+        /// Plant file (TOML; `infeat-sim config` prints the defaults).
+        #[arg(long)]
+        plant: Option<PathBuf>,
     },
+    /// Print the plant's default parameters as TOML: the file `--plant`
+    /// takes, every key documented in the `plant` module.
+    Config,
     /// Train the four networks on a log (CSV with the header
     /// t,x,y,theta,v,omega,v_cmd,omega_cmd; extra columns are ignored),
     /// print their accuracy and write the versioned model file.
@@ -84,6 +91,9 @@ enum Command {
         /// The CSV file to write.
         #[arg(long)]
         out: PathBuf,
+        /// Plant file (TOML; `infeat-sim config` prints the defaults).
+        #[arg(long)]
+        plant: Option<PathBuf>,
     },
     /// Hardware in the loop: drive the test course with a node over the
     /// serial protocol in lockstep (the firmware in QEMU, or any node behind
@@ -107,6 +117,9 @@ enum Command {
         /// Plant seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Plant file (TOML; `infeat-sim config` prints the defaults).
+        #[arg(long)]
+        plant: Option<PathBuf>,
     },
     /// Run the device-side node on the host behind TCP, speaking exactly the
     /// firmware's serial protocol.
@@ -202,6 +215,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             max_steps,
             repeats,
             no_ablation,
+            plant,
         } => {
             run_demo(&DemoConfig {
                 out,
@@ -212,7 +226,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 max_steps,
                 repeats,
                 ablation: !no_ablation,
+                plant: PlantConfig::load_or_default(plant.as_deref())?,
             })?;
+            Ok(())
+        }
+        Command::Config => {
+            print!("{}", PlantConfig::default().to_toml()?);
             Ok(())
         }
         Command::Train {
@@ -239,13 +258,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             samples,
             seed,
             out,
+            plant,
         } => {
+            let plant = PlantConfig::load_or_default(plant.as_deref())?;
             let name = match terrain {
                 TerrainName::Training => "training",
                 TerrainName::Test => "test",
                 TerrainName::Snow => "snow",
             };
-            generate_job(name, samples, seed, &out)?;
+            generate_job(&plant, name, samples, seed, &out)?;
             Ok(())
         }
         Command::Hil {
@@ -254,8 +275,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             max_steps,
             seed,
+            plant,
         } => {
             let mut cfg = infeat_sim::hil::HilConfig::new(target, out.clone());
+            cfg.plant = PlantConfig::load_or_default(plant.as_deref())?;
             cfg.link = match link {
                 LinkKind::Serial => infeat_sim::hil::Link::Serial,
                 LinkKind::Can => infeat_sim::hil::Link::Can,

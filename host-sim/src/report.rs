@@ -308,7 +308,8 @@ pub fn max_command_step(records: &[StepRecord], command: impl Fn(&StepRecord) ->
 }
 
 /// `(M-RMSE_k, M-RMSZ_k)` of one channel's prediction made at sample `k`
-/// against the measured values (eq. 26); `None` without a later sample.
+/// against the measured values (eq. 26), skipping samples the localisation
+/// lost (not finite); `None` without a later finite sample.
 pub fn multi_step_error(
     prediction: &([f64; HORIZON], [f64; HORIZON]),
     measured: &[f64],
@@ -321,6 +322,9 @@ pub fn multi_step_error(
         else {
             break;
         };
+        if !y.is_finite() {
+            continue;
+        }
         let e = m - y;
         se += e * e;
         n += 1;

@@ -4,11 +4,12 @@
 //!
 //! The SMPC tests (`smpc.rs`) close the loop on a plant identical to the
 //! controller's internal model. Here the controller is the one the demo
-//! runs (`infeat_sim::closed_loop::run_with`, the paper's BLR variant:
+//! runs (`infeat_sim::closed_loop::run`, the paper's BLR variant:
 //! the identity input-feature pair with its online model started from the
 //! batch fit to training-terrain data, tempered as in the demo), driving the
-//! nonlinear host-sim plant (actuator saturation, dead band, Coulomb and
-//! viscous drag, channel coupling, process noise) around a short course: a
+//! nonlinear host-sim plant in its premise model (`Vehicle::premise`:
+//! actuator saturation, dead band, Coulomb and viscous drag, channel
+//! coupling, process noise) around a short course: a
 //! 6 m straight, a left half circle of 2.5 m radius, a 6 m straight back
 //! (about 20 m), from rest to a stop at its end.
 //!
@@ -25,9 +26,9 @@ use infeat::controller::CandidateModel;
 use infeat::input_feature::{FeatureModel, IdentityFeature};
 use infeat::smpc::SmpcConfig;
 use infeat::{Channel, Interval};
-use infeat_sim::closed_loop::{run_with, temper, LoopOptions, RunConfig, StepRecord};
+use infeat_sim::closed_loop::{run, temper, RunConfig, StepRecord};
 use infeat_sim::dataset::{generate, ChannelData, CommandLimits, GenerateConfig};
-use infeat_sim::plant::{MeasurementNoise, Terrain};
+use infeat_sim::plant::{MeasurementNoise, Terrain, Vehicle};
 use infeat_sim::report::{analyse, RunSummary};
 use infeat_sim::training::identity_blr_samples;
 use nalgebra::{Matrix2, Vector2};
@@ -54,6 +55,8 @@ fn blr_candidate(adapt: bool) -> CandidateModel<f64> {
         &GenerateConfig {
             samples: 3000,
             seed: 11,
+            vehicle: Vehicle::premise(),
+            measurement_noise: MeasurementNoise::quiet(),
             ..GenerateConfig::default()
         },
     )
@@ -101,23 +104,28 @@ fn drive(
     candidate: CandidateModel<f64>,
     terrain: Terrain,
     noise: MeasurementNoise,
-    options: LoopOptions,
+    latency_samples: usize,
     seed: u64,
 ) -> (Vec<StepRecord>, RunSummary) {
     let course = short_course();
     let cfg = RunConfig {
+        vehicle: Vehicle {
+            latency_samples,
+            ..Vehicle::premise()
+        },
         terrain,
+        terrain_changes: Vec::new(),
         noise,
         course: course.clone(),
         max_steps: 600,
         seed,
     };
-    let (records, _) = run_with::<f64, 1>(&[candidate], limits(), &cfg, &options).expect("runs");
+    let (records, _) = run::<f64, 1>(&[candidate], limits(), &cfg).expect("runs");
     let summary = analyse("BLR", &records, &course, &SmpcConfig::default())
         .expect("scored")
         .summary;
     eprintln!(
-        "{options:?} {} seed {seed}: completed {} in {:.1} s, lateral RMS {:.4} m, max {:.4} m, violations {}, \
+        "latency {latency_samples} {} seed {seed}: completed {} in {:.1} s, lateral RMS {:.4} m, max {:.4} m, violations {}, \
          max Δv_cmd {:.3} m/s, max Δω_cmd {:.3} rad/s, M-RMSE v {:.4}",
         cfg.terrain.name,
         summary.completed,
@@ -184,12 +192,18 @@ fn assert_bounds(
     candidate: &CandidateModel<f64>,
     terrain: &Terrain,
     noise: MeasurementNoise,
-    options: LoopOptions,
+    latency_samples: usize,
     [lateral_rms, lateral_max]: [f64; 2],
     violations: usize,
 ) {
     for seed in SEEDS {
-        let (_, s) = drive(candidate.clone(), terrain.clone(), noise, options, seed);
+        let (_, s) = drive(
+            candidate.clone(),
+            terrain.clone(),
+            noise,
+            latency_samples,
+            seed,
+        );
         assert!(s.completed, "seed {seed}: did not finish the course: {s:?}");
         assert!(
             s.lateral_rms_m <= lateral_rms,
@@ -224,7 +238,7 @@ fn mismatched_plant_frozen_model() {
         &blr_candidate(false),
         &sluggish(),
         MeasurementNoise::none(),
-        LoopOptions::default(),
+        0,
         [0.06, 0.15],
         0,
     );
@@ -243,7 +257,7 @@ fn mismatched_plant_adapting_model() {
         &blr_candidate(true),
         &sluggish(),
         MeasurementNoise::none(),
-        LoopOptions::default(),
+        0,
         [0.06, 0.15],
         0,
     );
@@ -268,7 +282,7 @@ fn one_sample_of_command_latency_frozen_model() {
         &blr_candidate(false),
         &Terrain::training(),
         MeasurementNoise::none(),
-        LoopOptions { command_latency: 1 },
+        1,
         [0.07, 0.2],
         0,
     );
@@ -299,7 +313,7 @@ fn one_sample_of_command_latency_adapting_model() {
         &blr_candidate(true),
         &Terrain::training(),
         MeasurementNoise::none(),
-        LoopOptions { command_latency: 1 },
+        1,
         [0.07, 0.2],
         0,
     );
@@ -323,12 +337,13 @@ fn noisy_measurements() {
         heading: 0.002,
         speed: 0.02,
         turn_rate: 0.02,
+        ..MeasurementNoise::none()
     };
     assert_bounds(
         &blr_candidate(true),
         &Terrain::training(),
         noise,
-        LoopOptions::default(),
+        0,
         [0.07, 0.2],
         0,
     );

@@ -12,7 +12,7 @@ use infeat_sim::demo::{
     train_job, DemoConfig, FrozenModelCheck, SpeedNoteInput, StraightSpeed, TrainJob,
 };
 use infeat_sim::model_file::{ModelFile, ScalarKind};
-use infeat_sim::plant::Terrain;
+use infeat_sim::plant::{PlantConfig, Terrain};
 use infeat_sim::report::{RunSummary, Summary};
 
 /// A fresh directory under the system's temporary directory.
@@ -48,6 +48,7 @@ fn tiny_demo_writes_every_output() {
         max_steps: 400,
         repeats: 2,
         ablation: false,
+        plant: PlantConfig::default(),
     };
     let outcome = run_demo(&config).expect("demo runs");
 
@@ -212,7 +213,7 @@ fn check_run(r: &RunSummary, max_steps: usize) {
 fn generate_then_train_writes_a_loadable_model_file() {
     let dir = temp_dir("train");
     let csv = dir.join("log.csv");
-    let log = generate_job("snow", 800, 5, &csv).expect("generate");
+    let log = generate_job(&PlantConfig::default(), "snow", 800, 5, &csv).expect("generate");
     assert_eq!(Log::read_csv(&csv).expect("reads back"), log);
     let header = std::fs::read_to_string(&csv).expect("csv");
     assert!(header.starts_with("t,x,y,theta,v,omega,v_cmd,omega_cmd"));
@@ -285,7 +286,7 @@ fn train_reports_bad_csv_with_its_line() {
     })
     .expect_err("missing column is rejected");
     assert!(format!("{err:#}").contains("omega_cmd"));
-    assert!(generate_job("mud", 10, 1, &dir.join("x.csv")).is_err());
+    assert!(generate_job(&PlantConfig::default(), "mud", 10, 1, &dir.join("x.csv")).is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -12,7 +12,7 @@ use infeat_sim::dataset::{
     generate, ChannelData, CommandLimits, DatasetError, GenerateConfig, Log, LogRow,
 };
 use infeat_sim::model_file::{file_len, FormatError, ModelFile, ModelFileError, ScalarKind};
-use infeat_sim::plant::{MeasurementNoise, Terrain};
+use infeat_sim::plant::{MeasurementNoise, Terrain, Vehicle};
 use infeat_sim::training::{train, NetworkRole, PairKind, TrainConfig, TrainError, TrainedModels};
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -29,11 +29,30 @@ fn train_config() -> TrainConfig {
     }
 }
 
+/// The skid-steer robot with the quiet estimator (3 mm/s, no outliers or
+/// dropouts) and no latency: the finite-difference targets of the default
+/// visual odometry (2 cm/s at 10 Hz, about 0.3 m/s² of noise) would hide the
+/// models' errors under the targets' own, and with a sample of latency the
+/// logged command is not the one that acted over its transition; these
+/// tests are about the training, the demo measures both effects.
+fn quiet_sensing() -> MeasurementNoise {
+    MeasurementNoise::quiet()
+}
+
+fn no_latency() -> Vehicle {
+    Vehicle {
+        latency_samples: 0,
+        ..Vehicle::default()
+    }
+}
+
 fn training_log() -> &'static Log {
     static LOG: OnceLock<Log> = OnceLock::new();
     LOG.get_or_init(|| {
         let config = GenerateConfig {
             samples: TRAIN_SAMPLES,
+            measurement_noise: quiet_sensing(),
+            vehicle: no_latency(),
             ..GenerateConfig::default()
         };
         generate(&Terrain::training(), &config).expect("training data")
@@ -48,6 +67,8 @@ fn held_out_log() -> &'static Log {
         let config = GenerateConfig {
             samples: 2000,
             seed: 4242,
+            measurement_noise: quiet_sensing(),
+            vehicle: no_latency(),
             ..GenerateConfig::default()
         };
         generate(&Terrain::training(), &config).expect("held-out data")
@@ -223,6 +244,7 @@ fn noise_free_finite_differences_track_the_plants_mean_rate() {
     let config = GenerateConfig {
         samples: 500,
         measurement_noise: MeasurementNoise::none(),
+        vehicle: Vehicle::premise(),
         dt: 0.01,
         ..GenerateConfig::default()
     };
@@ -237,14 +259,23 @@ fn noise_free_finite_differences_track_the_plants_mean_rate() {
 
 // ---------------------------------------------------------------- training
 
+/// The forward models against the best constant on held-out runs of the
+/// skid-steer robot. Bounds: p75 below 0.6× and p95 below 0.65× the
+/// constant's. Measured when chosen (seed 4242): speed 0.34× / 0.34×, turn
+/// rate 0.51× / 0.53×. On the premise plant the turn-rate model reached
+/// about 0.3× at p95; here the turn rate's acceleration also depends on the
+/// tracks' own speeds (the loops' state) and on the speed command through
+/// the torque limit, which the model's inputs `(v, ω, ω_cmd)` do not see.
 #[test]
 fn trained_forward_model_clearly_beats_a_constant_on_held_out_runs() {
     let accuracy = models().evaluate(held_out_log());
     for (name, a) in [("speed", accuracy.speed), ("turn rate", accuracy.turn_rate)] {
-        assert_eq!(a.samples, 2000);
+        // Every transition but those across a localisation dropout.
+        assert_eq!(a.samples, held_out_log().transitions().len());
+        assert!(a.samples > 1950);
         assert!(
-            a.forward.p75 < 0.5 * a.constant_predictor.p75
-                && a.forward.p95 < 0.3 * a.constant_predictor.p95,
+            a.forward.p75 < 0.6 * a.constant_predictor.p75
+                && a.forward.p95 < 0.65 * a.constant_predictor.p95,
             "{name}: forward {:?} vs constant {:?}",
             a.forward,
             a.constant_predictor
@@ -341,7 +372,8 @@ fn batch_regression_pairs_have_the_papers_regressors() {
     let trained = models().channel(Channel::Speed);
     let identity = trained.blr_samples(&data, PairKind::Identity);
     let learned = trained.blr_samples(&data, PairKind::Learned);
-    assert_eq!(identity.len(), TRAIN_SAMPLES);
+    assert_eq!(identity.len(), data.samples.len());
+    assert!(identity.len() > TRAIN_SAMPLES * 97 / 100);
     let s = data.samples[17];
     assert_eq!(identity[17], ([s.command, s.v], s.rate));
     assert_eq!(

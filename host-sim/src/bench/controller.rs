@@ -17,7 +17,7 @@ use serde_json::json;
 use super::{percentile, write_section};
 use crate::closed_loop::{run, test_course, ModelSet, RunConfig, SimController};
 use crate::dataset::{generate, GenerateConfig};
-use crate::plant::{MeasurementNoise, Terrain};
+use crate::plant::{PlantConfig, Terrain};
 use crate::training::{train, EpochReport, TrainConfig};
 
 /// Steps measured per scalar type.
@@ -49,13 +49,8 @@ pub fn run_bench(out: &Path) -> anyhow::Result<()> {
     let models = ModelSet::new(trained, &log, gen.limits, Forgetting::default())?;
     let limits = models.command_limits::<f64>()?;
     let candidates = [models.identity_candidate(), models.learned_candidate(true)];
-    let cfg = RunConfig {
-        terrain: Terrain::test(),
-        noise: MeasurementNoise::default(),
-        course: test_course(),
-        max_steps: 3000,
-        seed: 7,
-    };
+    let plant = PlantConfig::default();
+    let cfg = RunConfig::on(&plant, plant.terrains.test.clone(), test_course(), 3000, 7);
 
     let f64_section = measure::<f64>(&candidates, limits, &cfg, "f64")?;
     let f32_section = measure::<f32>(&candidates, limits, &cfg, "f32")?;

@@ -584,7 +584,7 @@ pub fn problem_set(steps: usize) -> anyhow::Result<Vec<QpData>> {
 fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
     use crate::closed_loop::{controller_config, test_course, SimController};
     use crate::dataset::{generate, ChannelData, GenerateConfig};
-    use crate::plant::{MeasurementNoise, Plant, Terrain};
+    use crate::plant::{MeasurementNoise, Plant, Terrain, Vehicle};
     use crate::training::identity_blr_samples;
     use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
     use infeat::controller::CandidateModel;
@@ -646,7 +646,7 @@ fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
         },
         twist: Twist::default(),
     };
-    let mut plant = Plant::checked(Terrain::test(), start, noise, 11)?;
+    let mut plant = Plant::checked(Vehicle::default(), Terrain::test(), start, noise, 11)?;
     for step in 0..steps {
         let measured = plant.measure();
         let mut pass = 0;
