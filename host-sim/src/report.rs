@@ -1483,6 +1483,9 @@ pub fn seeds_section(per_seed: &[Vec<RunSummary>]) -> String {
 /// Everything `report.md` says.
 #[derive(Debug, Clone)]
 pub struct ReportInput<'a> {
+    /// Further sections after the closed-loop comparison: title and
+    /// Markdown body.
+    pub sections: Vec<(String, String)>,
     /// What was run, as Markdown bullets.
     pub setup: Vec<String>,
     /// Accuracy on held-out data (the summary's).
@@ -1570,6 +1573,9 @@ pub fn report_markdown(input: &ReportInput<'_>) -> String {
         );
         s.push_str(&seeds_section(input.per_seed));
         s.push('\n');
+    }
+    for (title, body) in &input.sections {
+        let _ = write!(s, "## {title}\n\n{body}\n");
     }
     s.push_str("## Does it reproduce the paper's findings?\n\nOn the headline run:\n\n");
     s.push_str(&findings(input.runs, input.mm_learned_share));

@@ -154,8 +154,34 @@ fn tiny_demo_writes_every_output() {
         "M-RMSE",
         "BLR-DNN",
         "Over 2 plant seeds",
+        "## Against pure pursuit, fair in time",
+        "## Does adaptation help or hurt?",
+        "training → snow",
     ] {
         assert!(report.contains(needle), "report lacks {needle:?}");
+    }
+    // The anchors: every setting of the sweep on the plant seeds, each
+    // variant set against it; the adaptation checks: DNN and BLR-DNN on
+    // both seeds of three scenarios.
+    let anchors: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("anchors.json")).expect("anchors"))
+            .expect("anchors parse");
+    assert_eq!(anchors["sweep"].as_array().map(Vec::len), Some(36));
+    assert!(anchors["sweep"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .all(|s| s["laps"] == 2));
+    assert_eq!(anchors["comparisons"].as_array().map(Vec::len), Some(4));
+    let checks: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("adaptation.json")).expect("adaptation"),
+    )
+    .expect("adaptation parses");
+    let checks = checks.as_array().expect("a list");
+    assert_eq!(checks.len(), 3);
+    for c in checks {
+        assert_eq!(c["dnn"].as_array().map(Vec::len), Some(2), "{c}");
+        assert_eq!(c["blr_dnn"].as_array().map(Vec::len), Some(2), "{c}");
     }
     assert!(ModelFile::load(out.join("models.ifm")).is_ok());
     assert!(outcome.files.iter().all(|f| f.exists()));

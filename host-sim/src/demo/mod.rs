@@ -14,6 +14,12 @@
 //! Stage messages and training progress go to standard error; where the
 //! results went, to standard output.
 
+mod adaptation;
+mod anchors;
+
+pub use adaptation::{AdaptationCheck, Expectation};
+pub use anchors::{AnchorOutcome, FairComparison};
+
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -32,7 +38,7 @@ use crate::dataset::{
     generate, generate_observed, ChannelData, CommandLimits, GenerateConfig, Log,
 };
 use crate::model_file::{ModelFile, ScalarKind};
-use crate::plant::{PlantConfig, Terrain};
+use crate::plant::{DriveModel, PlantConfig, Terrain, TerrainChange};
 use crate::progress::Progress;
 use crate::report::{
     analyse, lateral_svg, metrics_svg, multi_step_svg, posterior_svg, report_markdown, speed_svg,
@@ -205,7 +211,7 @@ struct VariantRun {
     analysis: RunAnalysis,
 }
 
-fn run_variant(
+pub(crate) fn run_variant(
     models: &ModelSet,
     v: Variant,
     limits: [Interval<f64>; 2],
@@ -341,7 +347,9 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     } else {
         &[]
     };
-    let run_count = Variant::ALL.len() * config.repeats.max(1) + ablated.len();
+    let seeds = config.repeats.max(1);
+    // Two adaptation scenarios besides the test terrain, DNN and BLR-DNN.
+    let run_count = Variant::ALL.len() * seeds + ablated.len() + 2 * 2 * seeds;
     let progress = Progress::new("demo: closed-loop runs", run_count as u64);
     for v in Variant::ALL {
         let t0 = Instant::now();
@@ -368,9 +376,14 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             analysis,
         });
     }
+    let cap = smpc.speed_profile.v_max();
     let mut per_seed = vec![runs
         .iter()
         .map(|r| r.analysis.summary.clone())
+        .collect::<Vec<_>>()];
+    let mut straight = vec![runs
+        .iter()
+        .map(|r| straight_speed(&r.records, &r.analysis, cap))
         .collect::<Vec<_>>()];
     for r in 1..config.repeats.max(1) {
         let cfg = RunConfig {
@@ -378,9 +391,12 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             ..run_cfg.clone()
         };
         let mut row = Vec::new();
+        let mut speeds = Vec::new();
         for v in Variant::ALL {
             let (records, _) = run_variant(&models, v, limits, &cfg)?;
-            let s = analyse(v.name(), &records, &course, &smpc)?.summary;
+            let analysis = analyse(v.name(), &records, &course, &smpc)?;
+            speeds.push(straight_speed(&records, &analysis, cap));
+            let s = analysis.summary;
             progress.inc(|| {
                 format!(
                     "{} (plant seed {}): cumulative cost {:.1}",
@@ -390,6 +406,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             row.push(s);
         }
         per_seed.push(row);
+        straight.push(speeds);
     }
     // Ablation: the untempered batch posterior as the initial online models.
     let batch_models = ModelSet::with_confidence(
@@ -411,7 +428,60 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         });
         ablation.push(s);
     }
+    // Adaptation checks: where the learned model is right, and across a
+    // change of terrain halfway round.
+    let on_training = RunConfig {
+        terrain: training_terrain.clone(),
+        ..run_cfg.clone()
+    };
+    let changing = RunConfig {
+        terrain: training_terrain.clone(),
+        terrain_changes: vec![TerrainChange {
+            at_m: 0.5 * course_length,
+            terrain: config.plant.terrains.snow.clone(),
+        }],
+        ..run_cfg.clone()
+    };
+    let pick = |v: Variant| -> Vec<crate::report::RunSummary> {
+        per_seed
+            .iter()
+            .filter_map(|row| row.iter().find(|r| r.variant == v.name()).cloned())
+            .collect()
+    };
+    let checks = vec![
+        adaptation::check(
+            "training terrain (the learned model is right)",
+            Expectation::NoWorse,
+            &models,
+            &on_training,
+            seeds,
+            &progress,
+        )?,
+        AdaptationCheck {
+            scenario: "test terrain".into(),
+            expectation: Expectation::Better,
+            dnn: pick(Variant::Dnn),
+            blr_dnn: pick(Variant::BlrDnn),
+        },
+        adaptation::check(
+            &format!("training → snow at {:.0} m", 0.5 * course_length),
+            Expectation::Better,
+            &models,
+            &changing,
+            seeds,
+            &progress,
+        )?,
+    ];
     let loop_s = t_loop.elapsed().as_secs_f64();
+
+    // Anchors: pure pursuit on the same course, plant and seeds.
+    let t_anchor = Instant::now();
+    eprintln!(
+        "demo: sweeping pure pursuit ({} settings × {seeds} seeds)",
+        crate::pure_pursuit::LOOKAHEADS.len() * crate::pure_pursuit::SPEEDS.len()
+    );
+    let anchor = anchors::anchor_stage(&run_cfg, seeds, &per_seed, &straight, cap)?;
+    let anchor_s = t_anchor.elapsed().as_secs_f64();
 
     // 4. Files.
     for VariantRun {
@@ -582,14 +652,19 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             100.0 * threshold
         ),
         format!(
-            "Wall time: {total_s:.1} s in all ({train_s:.1} s networks, {loop_s:.1} s closed loop), this host."
+            "Wall time: {total_s:.1} s in all ({train_s:.1} s networks, {loop_s:.1} s closed loop, {anchor_s:.1} s pure pursuit), this host."
         ),
     ];
     let mut notes = vec![format!(
         "Samples whose command did not come from a fresh SMPC plan (fallback or stopping): {}. MM switched model {mm_switches} times.",
         non_optimal.join(", ")
     )];
-    notes.push(speed_note(&speed_note_input(&runs, &models, &smpc)));
+    notes.push(speed_note(&speed_note_input(
+        &runs,
+        &models,
+        &smpc,
+        &config.plant,
+    )));
     if !ablation.is_empty() {
         notes.push(ablation_note(
             &summaries,
@@ -606,7 +681,35 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         per_seed.len(),
         terrain_contrast(training_terrain, &run_cfg.terrain)
     ));
+    let sections = vec![
+        (
+            "Against pure pursuit, fair in time".to_owned(),
+            anchors::anchor_section(&anchor),
+        ),
+        (
+            "Does adaptation help or hurt?".to_owned(),
+            adaptation::adaptation_section(&checks),
+        ),
+    ];
+    for (name, value) in [
+        ("anchors.json", serde_json::to_value(&anchor)?),
+        ("adaptation.json", serde_json::to_value(&checks)?),
+    ] {
+        let p = out.join(name);
+        std::fs::write(&p, serde_json::to_string_pretty(&value)?)
+            .with_context(|| format!("writing {}", p.display()))?;
+        files.push(p);
+    }
+    file_notes.push((
+        "anchors.json".into(),
+        "the pure-pursuit sweep, its front and the fair-in-time comparison".into(),
+    ));
+    file_notes.push((
+        "adaptation.json".into(),
+        "DNN and BLR-DNN per seed in the three adaptation scenarios".into(),
+    ));
     let report = report_markdown(&ReportInput {
+        sections,
         setup,
         held_out: &accuracy,
         validation: validation.as_ref(),
@@ -635,6 +738,22 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         files,
         wall_s: total_s,
     })
+}
+
+/// Mean true speed of a run where the course's speed reference is at its
+/// cap `cap` (the straights); NaN without such a sample.
+fn straight_speed(records: &[StepRecord], analysis: &RunAnalysis, cap: f64) -> f64 {
+    let v: Vec<f64> = records
+        .iter()
+        .zip(&analysis.samples)
+        .filter(|(_, s)| s.speed_ref >= cap - 1e-9)
+        .map(|(r, _)| r.state.twist.v)
+        .collect();
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
 }
 
 /// One variant's speed on the straights of the headline run (the samples
@@ -698,6 +817,7 @@ fn speed_note_input(
     runs: &[VariantRun],
     models: &ModelSet,
     smpc: &SmpcConfig<f64>,
+    plant: &PlantConfig,
 ) -> SpeedNoteInput {
     let cap = smpc.speed_profile.v_max();
     let u_max = models.limits.v_max;
@@ -734,6 +854,10 @@ fn speed_note_input(
         .iter()
         .find(|r| r.variant == Variant::Dnn.name())
         .filter(|r| r.mean.is_finite())
+        // The terrains' true mean acceleration at a speed and command is a
+        // closed form of the premise model only; the skid-steer drive's
+        // depends on its tracks' state too.
+        .filter(|_| plant.vehicle.model == DriveModel::Premise)
         .map(|dnn| {
             let v = dnn.mean;
             let feature = models.learned[0].forward().forward(&[v, 0.0, u_max]);
@@ -753,8 +877,8 @@ fn speed_note_input(
                 command: u_max,
                 feature,
                 frozen_prediction: w[0] * feature + w[1] * v,
-                training_truth: rate(Terrain::training()),
-                test_truth: rate(Terrain::test()),
+                training_truth: rate(plant.terrains.training.clone()),
+                test_truth: rate(plant.terrains.test.clone()),
             }
         });
     // The adapted models at the end of the single-model adapting runs (MM's
