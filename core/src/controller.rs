@@ -105,6 +105,12 @@ pub struct ControllerConfig<T, const M: usize> {
     /// A finite measurement equal to the previous one for this many samples
     /// in a row counts as missing (`≥ 1`).
     pub stale_after: u8,
+    /// The online models learn each transition's rate clipped to this many
+    /// predictive standard deviations of their prediction (`0`: unclipped).
+    /// A localisation outlier then moves the weights no more than a
+    /// `clip`-σ sample, while a lasting change of the dynamics still moves
+    /// them, at a bounded rate, every sample.
+    pub innovation_clip: T,
 }
 
 impl<T: Scalar, const M: usize> ControllerConfig<T, M> {
@@ -125,6 +131,11 @@ impl<T: Scalar, const M: usize> ControllerConfig<T, M> {
         {
             return Err(ControllerError::InvalidConfig(
                 "measurement std must be finite and >= 0",
+            ));
+        }
+        if !(config.innovation_clip.finite() && config.innovation_clip >= T::ZERO) {
+            return Err(ControllerError::InvalidConfig(
+                "innovation clip must be finite and >= 0",
             ));
         }
         if !config.stop_rate.iter().all(|s| s.finite() && *s > T::ZERO) {
@@ -414,6 +425,7 @@ impl<
                 stop_rate: [T::ZERO; 2],
                 command_step: [T::ZERO; 2],
                 stale_after: 0,
+                innovation_clip: T::ZERO,
             },
             candidates: [const { CandidateModel::zeroed() }; M],
             selector: ModelSelector::zeroed(),
@@ -688,8 +700,14 @@ impl<
                     let lp = cand.online[c].log_predictive(&phi, rate[c]);
                     loglik[j] += lp;
                     if cand.adapt {
+                        let y = clip_innovation(
+                            &cand.online[c],
+                            &phi,
+                            rate[c],
+                            self.config.innovation_clip,
+                        );
                         // A rejected (non-finite) sample leaves the model as it was.
-                        let _ = cand.online[c].update(&phi, rate[c]);
+                        let _ = cand.online[c].update(&phi, y);
                     }
                 }
             }
@@ -916,4 +934,24 @@ impl<
             command: out,
         });
     }
+}
+
+/// `y` clipped to `clip` predictive standard deviations around `online`'s
+/// prediction at `phi` (`y` itself for `clip = 0` or a prediction that is
+/// not finite).
+fn clip_innovation<T: Scalar>(
+    online: &RecursiveBlr<T, 2>,
+    phi: &SVector<T, 2>,
+    y: T,
+    clip: T,
+) -> T {
+    if clip <= T::ZERO {
+        return y;
+    }
+    let p = online.predict(phi);
+    let bound = clip * crate::scalar::sqrt(p.variance);
+    if !(p.mean.finite() && bound.finite()) {
+        return y;
+    }
+    y.max(p.mean - bound).min(p.mean + bound)
 }

@@ -777,6 +777,10 @@ pub mod preset {
     /// measurement noise.
     pub const MEASUREMENT_STD: [f64; 5] = [0.01, 0.01, 0.002, 0.003, 0.003];
 
+    /// Predictive standard deviations the online models' targets are
+    /// clipped to ([`ControllerConfig::innovation_clip`]).
+    pub const INNOVATION_CLIP: f64 = 3.0;
+
     /// The configuration for `M` candidates with these command limits and
     /// measurement noise: the default SMPC and selection, a stop at 1 m/s²
     /// and 2 rad/s², steps of at most 0.2 m/s and 0.4 rad/s per sample, a
@@ -794,6 +798,7 @@ pub mod preset {
             stop_rate: [f(1.0), f(2.0)],
             command_step: [f(0.2), f(0.4)],
             stale_after: 3,
+            innovation_clip: f(INNOVATION_CLIP),
         }
     }
 

@@ -62,6 +62,7 @@ pub fn config() -> ControllerConfig<f64, 1> {
         stop_rate: STOP_RATE,
         command_step: COMMAND_STEP,
         stale_after: 3,
+        innovation_clip: 0.0,
     }
 }
 

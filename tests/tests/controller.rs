@@ -46,6 +46,7 @@ fn config<const M: usize>() -> ControllerConfig<f64, M> {
         stop_rate: [1.0, 2.0],
         command_step: [0.2, 0.4],
         stale_after: 3,
+        innovation_clip: 0.0,
     }
 }
 

@@ -66,6 +66,7 @@ fn controller_config<T: Scalar>() -> ControllerConfig<T, 1> {
         stop_rate: [T::of(1.0), T::of(2.0)],
         command_step: [T::of(0.2), T::of(0.4)],
         stale_after: 3,
+        innovation_clip: T::ZERO,
     }
 }
 

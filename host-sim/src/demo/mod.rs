@@ -612,6 +612,32 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             "Training data: {} samples at 10 Hz on the `training` terrain (random command segments within v_cmd ∈ [{}, {}] m/s, ω_cmd ∈ [{}, {}] rad/s, sensor noise), seed {}.",
             gen.samples, gen.limits.v_min, gen.limits.v_max, gen.limits.omega_min, gen.limits.omega_max, gen.seed
         ),
+        {
+            let (v, n) = (&config.plant.vehicle, &config.plant.sensing);
+            format!(
+                "Plant: the {} drive ({}), {} sample(s) of command latency the controller is not told of; localisation noise {} m, {} rad, {} m/s, {} rad/s with one sample in {:.0} an outlier of {} σ and one in {:.0} the start of a {}-sample dropout (every parameter: `infeat-sim config`).",
+                match v.model {
+                    DriveModel::SkidSteer => "skid-steer",
+                    DriveModel::Premise => "premise",
+                },
+                match v.model {
+                    DriveModel::SkidSteer => format!(
+                        "track width {} m, speed loops of gain {} /s limited to {} m/s² a track",
+                        v.track_width, v.loop_gain, v.torque_limit
+                    ),
+                    DriveModel::Premise => "each channel exactly of the method's form".to_owned(),
+                },
+                v.latency_samples,
+                n.position,
+                n.heading,
+                n.speed,
+                n.turn_rate,
+                1.0 / n.outlier_probability.max(1e-12),
+                n.outlier_scale,
+                1.0 / n.dropout_probability.max(1e-12),
+                n.dropout_samples
+            )
+        },
         format!(
             "Held-out data: {} samples on the same terrain, seed {}.",
             held_out_cfg.samples, held_out_cfg.seed
@@ -676,10 +702,10 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     notes.push(format!(
         "Caveats: a simulated plant, one course, {} plant seed(s); the simulated test terrain differs \
          from the training terrain by construction ({}), which is what the online adaptation has to \
-         absorb; the controller weights are the defaults of `SmpcConfig`, the same for every variant \
-         and not tuned.",
+         absorb, besides the drive's latency and unmodelled dynamics; the controller weights are \
+         the defaults of `SmpcConfig`, the same for every variant and not tuned.",
         per_seed.len(),
-        terrain_contrast(training_terrain, &run_cfg.terrain)
+        terrain_contrast_for(config.plant.vehicle.model, training_terrain, &run_cfg.terrain)
     ));
     let sections = vec![
         (
@@ -1173,6 +1199,36 @@ pub fn ablation_note(
         }
     );
     s
+}
+
+/// [`terrain_contrast`] for the premise model, the ground's parameters
+/// for the skid-steer drive.
+pub fn terrain_contrast_for(model: DriveModel, from: &Terrain, to: &Terrain) -> String {
+    if model == DriveModel::Premise {
+        return terrain_contrast(from, to);
+    }
+    let (f, t) = (&from.ground, &to.ground);
+    let parts: Vec<String> = [
+        ("traction", f.traction, t.traction),
+        ("slip speed (m/s)", f.slip_speed, t.slip_speed),
+        ("rolling resistance (m/s²)", f.rolling, t.rolling),
+        ("viscous resistance (1/s)", f.viscous, t.viscous),
+        ("scrub drag of turning", f.scrub, t.scrub),
+        (
+            "skid resistance to turning (m²/s²)",
+            f.skid_moment,
+            t.skid_moment,
+        ),
+    ]
+    .into_iter()
+    .filter(|(_, a, b)| (a - b).abs() > 1e-12)
+    .map(|(what, a, b)| format!("{} {what}: {a} → {b}", if b > a { "more" } else { "less" }))
+    .collect();
+    if parts.is_empty() {
+        "no difference in the ground".into()
+    } else {
+        parts.join(", ")
+    }
 }
 
 /// How the terrain `to` differs from `from`, parameter by parameter, in
