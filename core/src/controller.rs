@@ -47,7 +47,7 @@
 use nalgebra::SVector;
 
 use crate::blr::{BlrError, RecursiveBlr};
-use crate::dynamics::StateCovariance;
+use crate::dynamics::{ChannelLinear, StateCovariance, Unicycle};
 use crate::input_feature::{FeatureModel, IdentityFeature, InputFeatureModel, Inversion};
 use crate::model_file::ModelFile;
 use crate::model_selection::{ModelSelector, SelectorConfig, Switch};
@@ -111,7 +111,15 @@ pub struct ControllerConfig<T, const M: usize> {
     /// `clip`-σ sample, while a lasting change of the dynamics still moves
     /// them, at a bounded rate, every sample.
     pub innovation_clip: T,
+    /// Samples between sending a command and its taking effect (at most
+    /// [`MAX_COMMAND_LATENCY`]): the online models learn the transition
+    /// over each interval from the command that acted over it, the one sent
+    /// this many samples before, not from the one sent at its start.
+    pub command_latency: u8,
 }
+
+/// The largest [`ControllerConfig::command_latency`].
+pub const MAX_COMMAND_LATENCY: usize = 8;
 
 impl<T: Scalar, const M: usize> ControllerConfig<T, M> {
     /// Checks the fields the SMPC and the selector do not check themselves.
@@ -131,6 +139,11 @@ impl<T: Scalar, const M: usize> ControllerConfig<T, M> {
         {
             return Err(ControllerError::InvalidConfig(
                 "measurement std must be finite and >= 0",
+            ));
+        }
+        if usize::from(config.command_latency) > MAX_COMMAND_LATENCY {
+            return Err(ControllerError::InvalidConfig(
+                "command latency above the maximum",
             ));
         }
         if !(config.innovation_clip.finite() && config.innovation_clip >= T::ZERO) {
@@ -313,6 +326,9 @@ pub struct Controller<
     previous: Option<Previous<T>>,
     /// The last command sent, whatever the measurement was.
     last_command: Option<[T; 2]>,
+    /// The commands sent, newest first (`sent[0]` is `last_command`), as
+    /// far back as the latency reaches; zero before the first.
+    sent: [[T; 2]; MAX_COMMAND_LATENCY + 1],
     /// The last finite measurement and how many samples in a row repeated it.
     last_measured: Option<State<T>>,
     repeats: u8,
@@ -426,6 +442,7 @@ impl<
                 command_step: [T::ZERO; 2],
                 stale_after: 0,
                 innovation_clip: T::ZERO,
+                command_latency: 0,
             },
             candidates: [const { CandidateModel::zeroed() }; M],
             selector: ModelSelector::zeroed(),
@@ -433,6 +450,7 @@ impl<
             path: Path::empty(),
             previous: None,
             last_command: None,
+            sent: [[T::ZERO; 2]; MAX_COMMAND_LATENCY + 1],
             last_measured: None,
             repeats: 0,
             previous_rate: [T::ZERO; 2],
@@ -493,6 +511,7 @@ impl<
         self.path = path;
         self.previous = None;
         self.last_command = None;
+        self.sent = [[T::ZERO; 2]; MAX_COMMAND_LATENCY + 1];
         self.last_measured = None;
         self.repeats = 0;
         self.previous_rate = [T::ZERO; 2];
@@ -749,7 +768,9 @@ impl<
             return report;
         }
 
-        // 3: SMPC over the active model's features.
+        // 3: SMPC over the active model's features, from where the commands
+        // already on their way leave the robot when this one takes effect.
+        let (start, start_rate) = self.through_latency(measured);
         let cand = &self.candidates[self.selector.active()];
         let windows = CommandWindows {
             features: &cand.features,
@@ -758,11 +779,11 @@ impl<
             last: self.last_command_or(Some(measured)),
         };
         let input = SmpcInput {
-            state: *measured,
+            state: start,
             covariance: self.measurement_covariance(),
-            previous_rate: self.previous_rate,
+            previous_rate: start_rate,
             channels: [&cand.online[0], &cand.online[1]],
-            feature_bounds: windows.bounds(0, &measured.twist),
+            feature_bounds: windows.bounds(0, &start.twist),
             stage_bounds: Some(&windows),
             progress: self.progress,
         };
@@ -770,7 +791,7 @@ impl<
             Ok(info) => {
                 report.smpc = Some(info);
                 report.mode = StepMode::Optimal;
-                self.command_from_plan(Some(measured), &measured.twist, 0, &mut report);
+                self.command_from_plan(Some(measured), &start.twist, 0, &mut report);
             }
             Err(e) => {
                 report.smpc_error = Some(e);
@@ -778,6 +799,32 @@ impl<
             }
         }
         report
+    }
+
+    /// `measured` carried through the [`ControllerConfig::command_latency`]
+    /// commands already sent but not yet acting, oldest first, with the
+    /// active model's mean (the SMPC's own [`Unicycle`] model), and the
+    /// last of those samples' rates: where the robot will be, and how it
+    /// will be accelerating, when the next command takes effect. With no
+    /// latency, `measured` and the last transition's rate.
+    fn through_latency(&self, measured: &State<T>) -> (State<T>, [T; 2]) {
+        let d = usize::from(self.config.command_latency).min(MAX_COMMAND_LATENCY);
+        let cand = &self.candidates[self.selector.active()];
+        let model = Unicycle {
+            dt: self.config.smpc.dt,
+            channels: [0, 1].map(|c| ChannelLinear::from_weights(cand.online[c].weights())),
+        };
+        let (mut state, mut rate) = (*measured, self.previous_rate);
+        for pending in self.sent[..d].iter().rev() {
+            let a = [0, 1].map(|c| cand.features[c].feature(&state.twist, pending[c]));
+            let next = model.step(&state, a);
+            if !(next.twist.v.finite() && next.twist.omega.finite() && next.pose.x.finite()) {
+                return (*measured, self.previous_rate);
+            }
+            rate = [0, 1].map(|c| model.channels[c].rate(state.twist.get(Channel::ALL[c]), a[c]));
+            state = next;
+        }
+        (state, rate)
     }
 
     /// Whether `measured` is usable: finite, and not the same as the last
@@ -929,9 +976,13 @@ impl<
             omega: out[1],
         };
         self.last_command = Some(out);
+        self.sent.rotate_right(1);
+        self.sent[0] = out;
+        // The command that acts over the coming interval.
+        let acting = self.sent[usize::from(self.config.command_latency).min(MAX_COMMAND_LATENCY)];
         self.previous = measured.map(|m| Previous {
             twist: m.twist,
-            command: out,
+            command: acting,
         });
     }
 }

@@ -799,6 +799,7 @@ pub mod preset {
             command_step: [f(0.2), f(0.4)],
             stale_after: 3,
             innovation_clip: f(INNOVATION_CLIP),
+            command_latency: 0,
         }
     }
 

@@ -310,13 +310,18 @@ pub fn temper(
 }
 
 /// The controller configuration the simulator uses for `M` candidates
-/// ([`infeat::node::preset::config`], which the firmware shares).
+/// ([`infeat::node::preset::config`], which the firmware shares), told the
+/// sensing's noise and the drive's command latency, as a user who has
+/// calibrated both would tell it.
 pub fn controller_config<T: Scalar, const M: usize>(
     limits: [Interval<T>; 2],
     noise: &MeasurementNoise,
+    latency_samples: usize,
 ) -> ControllerConfig<T, M> {
     // A tiny floor keeps the state covariance positive for noise-free runs.
-    infeat::node::preset::config(limits, noise.std().map(|s| T::of(s.max(1e-4))))
+    let mut config = infeat::node::preset::config(limits, noise.std().map(|s| T::of(s.max(1e-4))));
+    config.command_latency = latency_samples.min(infeat::controller::MAX_COMMAND_LATENCY) as u8;
+    config
 }
 
 /// Where a run on `course` starts: at rest on its first waypoint, heading
@@ -434,8 +439,9 @@ impl RunConfig {
 
 /// Runs `candidates` on the plant until the course is finished or
 /// `max_steps` pass, in scalar `T` (the models are cast from `f64`). The
-/// controller is not told of the plant's latency: it plans, and its online
-/// models learn, as if its commands took effect at once.
+/// controller is told the drive's latency ([`controller_config`]): its
+/// online models learn each transition from the command that acted over
+/// it; it still plans as if its next command took effect at once.
 pub fn run<T: Scalar, const M: usize>(
     candidates: &[CandidateModel<f64>; M],
     limits: [Interval<f64>; 2],
@@ -474,7 +480,7 @@ pub fn run<T: Scalar, const M: usize>(
             hi: T::of(limits[1].hi),
         },
     ];
-    let config = controller_config::<T, M>(tl, &cfg.noise);
+    let config = controller_config::<T, M>(tl, &cfg.noise, cfg.vehicle.latency_samples);
     let dt = config.smpc.dt.to_f64();
     let mut ctrl = Box::new(
         SimController::<T, M>::new(config, cands, path).map_err(|e| anyhow::anyhow!("{e}"))?,

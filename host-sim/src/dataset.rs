@@ -449,6 +449,41 @@ impl Log {
             .collect()
     }
 
+    /// The log with each row's command replaced by the command that acted
+    /// over the interval after it on a drive with `latency` samples of
+    /// command latency: the one logged `latency` samples (median intervals)
+    /// earlier. A row without a logged command that far back, within half
+    /// an interval, is left out (the first `latency` rows, and rows just
+    /// after a gap). `latency = 0` returns the log as it is.
+    pub fn with_latency(&self, latency: usize) -> Result<Self, DatasetError> {
+        if latency == 0 {
+            return Ok(self.clone());
+        }
+        let mut intervals: Vec<f64> = self.rows.windows(2).map(|w| w[1].t - w[0].t).collect();
+        intervals.sort_unstable_by(f64::total_cmp);
+        let Some(&median) = intervals.get(intervals.len() / 2) else {
+            return Ok(self.clone());
+        };
+        let back = latency as f64 * median;
+        let mut rows = Vec::with_capacity(self.rows.len());
+        let mut j = 0;
+        for row in &self.rows {
+            let target = row.t - back;
+            while j + 1 < self.rows.len() && self.rows[j + 1].t <= target + 0.5 * median {
+                j += 1;
+            }
+            let source = &self.rows[j];
+            if (source.t - target).abs() <= 0.5 * median && source.t < row.t {
+                rows.push(LogRow {
+                    v_cmd: source.v_cmd,
+                    omega_cmd: source.omega_cmd,
+                    ..*row
+                });
+            }
+        }
+        Self::new(rows)
+    }
+
     /// An interval this many times the median one is a gap in the log.
     pub const GAP_FACTOR: f64 = 2.5;
 }

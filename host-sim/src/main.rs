@@ -75,6 +75,10 @@ enum Command {
         /// Seed of the split, initialisation and batch order.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// The robot's command latency in samples: each transition is
+        /// learned from the command logged this many samples before it.
+        #[arg(long, default_value_t = 0)]
+        latency_samples: usize,
     },
     /// Generate a log on the simulated robot and write it as CSV (the format
     /// `train` reads).
@@ -240,6 +244,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             scalar,
             epochs,
             seed,
+            latency_samples,
         } => {
             train_job(&TrainJob {
                 data,
@@ -250,6 +255,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 },
                 epochs,
                 seed,
+                latency_samples,
             })?;
             Ok(())
         }

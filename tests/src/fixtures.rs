@@ -63,6 +63,7 @@ pub fn config() -> ControllerConfig<f64, 1> {
         command_step: COMMAND_STEP,
         stale_after: 3,
         innovation_clip: 0.0,
+        command_latency: 0,
     }
 }
 

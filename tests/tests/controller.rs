@@ -47,6 +47,7 @@ fn config<const M: usize>() -> ControllerConfig<f64, M> {
         command_step: [0.2, 0.4],
         stale_after: 3,
         innovation_clip: 0.0,
+        command_latency: 0,
     }
 }
 

@@ -252,6 +252,7 @@ fn generate_then_train_writes_a_loadable_model_file() {
             scalar,
             epochs: Some(2),
             seed: 1,
+            latency_samples: 0,
         })
         .expect("train");
         assert_eq!(outcome.samples, 800);
@@ -294,6 +295,7 @@ fn train_reports_bad_csv_with_its_line() {
         scalar: ScalarKind::F64,
         epochs: Some(1),
         seed: 1,
+        latency_samples: 0,
     })
     .expect_err("bad CSV is rejected");
     let message = format!("{err:#}");
@@ -309,6 +311,7 @@ fn train_reports_bad_csv_with_its_line() {
         scalar: ScalarKind::F64,
         epochs: Some(1),
         seed: 1,
+        latency_samples: 0,
     })
     .expect_err("missing column is rejected");
     assert!(format!("{err:#}").contains("omega_cmd"));

@@ -67,6 +67,7 @@ fn controller_config<T: Scalar>() -> ControllerConfig<T, 1> {
         command_step: [T::of(0.2), T::of(0.4)],
         stale_after: 3,
         innovation_clip: T::ZERO,
+        command_latency: 0,
     }
 }
 

@@ -632,7 +632,7 @@ fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
     let noise = MeasurementNoise::default();
     let course = test_course();
     let path = Course::new(&course).map_err(|e| anyhow::anyhow!("course: {e}"))?;
-    let config = controller_config::<f64, 1>(limits, &noise);
+    let config = controller_config::<f64, 1>(limits, &noise, Vehicle::default().latency_samples);
     let dt = config.smpc.dt;
     let mut ctrl = Box::new(
         SimController::<f64, 1>::new(config, [candidate], path)

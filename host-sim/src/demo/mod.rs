@@ -256,13 +256,16 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         gen.samples, gen.seed
     );
     let training_terrain = &config.plant.terrains.training;
-    let log = generate_with_progress("demo", training_terrain, &gen)?;
+    // The networks and the initial online models learn each transition
+    // from the command that acted over it (the drive's latency back).
+    let latency = config.plant.vehicle.latency_samples;
+    let log = generate_with_progress("demo", training_terrain, &gen)?.with_latency(latency)?;
     let held_out_cfg = GenerateConfig {
         samples: (config.samples / 5).max(200),
         seed: config.seed.wrapping_add(1_000_003),
         ..gen.clone()
     };
-    let held_out = generate(training_terrain, &held_out_cfg)?;
+    let held_out = generate(training_terrain, &held_out_cfg)?.with_latency(latency)?;
 
     // 2. The four networks: trained here, or from a model file.
     let t_train = Instant::now();
@@ -1329,6 +1332,10 @@ pub struct TrainJob {
     pub epochs: Option<usize>,
     /// Seed of the split, initialisation and batch order.
     pub seed: u64,
+    /// Samples of command latency of the robot that logged the data: each
+    /// transition is learned from the command logged this many samples
+    /// before its start ([`Log::with_latency`]).
+    pub latency_samples: usize,
 }
 
 /// What [`train_job`] produced.
@@ -1378,8 +1385,10 @@ pub fn observed_limits(log: &Log) -> anyhow::Result<CommandLimits> {
 /// writes the model file.
 pub fn train_job(job: &TrainJob) -> anyhow::Result<TrainOutcome> {
     eprintln!("train: reading {}", job.data.display());
-    let log =
-        Log::read_csv(&job.data).with_context(|| format!("reading {}", job.data.display()))?;
+    let log = Log::read_csv(&job.data)
+        .with_context(|| format!("reading {}", job.data.display()))?
+        .with_latency(job.latency_samples)
+        .context("aligning the commands to the latency")?;
     let limits = observed_limits(&log)?;
     let tc = train_config(job.epochs, job.seed);
     eprintln!(
