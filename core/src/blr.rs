@@ -438,6 +438,25 @@ pub struct RecursiveBlr<T: Scalar, const D: usize> {
     inv_lambda_w: T,
     guards: Guards<T, D>,
     activity: GuardActivity,
+    anchor: Anchor<T, D>,
+}
+
+/// Where stabilised forgetting pulls the weights back to
+/// ([`RecursiveBlr::anchor_at_posterior`]): the anchor's information
+/// `ρ P_a⁻¹` and information mean `ρ P_a⁻¹ m_a`, or nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Anchor<T: Scalar, const D: usize> {
+    active: bool,
+    information: SMatrix<T, D, D>,
+    information_mean: SVector<T, D>,
+}
+
+impl<T: Scalar, const D: usize> Anchor<T, D> {
+    const NONE: Self = Self {
+        active: false,
+        information: crate::scalar::zeros(),
+        information_mean: crate::scalar::zeros(),
+    };
 }
 
 impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
@@ -460,6 +479,7 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
                 covariance_repaired: 0,
                 noise_floored: 0,
             },
+            anchor: Anchor::NONE,
         }
     }
 }
@@ -481,6 +501,7 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
             inv_lambda_w: T::ONE / forgetting.weights,
             guards,
             activity: GuardActivity::default(),
+            anchor: Anchor::NONE,
         })
     }
 
@@ -565,6 +586,7 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
             inv_lambda_w: T::ONE / forgetting.weights,
             guards,
             activity: GuardActivity::default(),
+            anchor: Anchor::NONE,
         })
     }
 
@@ -580,15 +602,21 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
             return Err(BlrError::NonFiniteSample);
         }
         let mut covariance = self.covariance;
-        let capped = self.inflate(&mut covariance);
+        let mut prior_mean = self.mean;
+        let capped = if self.anchor.active {
+            self.forget_towards_anchor(&mut covariance, &mut prior_mean)?;
+            false
+        } else {
+            self.inflate(&mut covariance)
+        };
         let a = self.forgetting.noise * self.a + T::of(0.5);
         let b_forgotten = self.forgetting.noise * self.b;
 
         let gain_unscaled = covariance * phi; // Pφ
         let innovation_variance = T::ONE + phi.dot(&gain_unscaled); // s
-        let innovation = y - phi.dot(&self.mean); // e
+        let innovation = y - phi.dot(&prior_mean); // e
         let gain = gain_unscaled / innovation_variance; // k
-        let mean = self.mean + gain * innovation;
+        let mean = prior_mean + gain * innovation;
         // P − s k kᵀ = P − (Pφ) kᵀ, upper triangle mirrored so P stays exactly symmetric.
         for j in 0..D {
             for i in 0..=j {
@@ -626,6 +654,61 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
         bump(&mut self.activity.covariance_repaired, repaired);
         bump(&mut self.activity.noise_floored, floored);
         Ok(())
+    }
+
+    /// Stabilised forgetting (Kulhavý and Zarrop): in information form,
+    /// `Λ ← λ_w Λ + (1 − λ_w) Λ_a` and `Λm ← λ_w Λm + (1 − λ_w) Λ_a m_a`, so
+    /// that without data the weights relax to the anchor's and `P` to
+    /// `P_a/ρ` instead of growing without bound.
+    fn forget_towards_anchor(
+        &self,
+        covariance: &mut SMatrix<T, D, D>,
+        mean: &mut SVector<T, D>,
+    ) -> Result<(), BlrError> {
+        let lambda = self.forgetting.weights;
+        let keep = T::ONE - lambda;
+        let information = covariance.try_inverse().ok_or(BlrError::Overflow)?;
+        let blended = information * lambda + self.anchor.information * keep;
+        let blended_mean = information * *mean * lambda + self.anchor.information_mean * keep;
+        let forgotten = blended.try_inverse().ok_or(BlrError::Overflow)?;
+        *covariance = symmetrised(&forgotten);
+        *mean = *covariance * blended_mean;
+        Ok(())
+    }
+
+    /// Anchors stabilised forgetting at the current posterior with strength
+    /// `ρ ∈ (0, 1]`: from the next update on, forgetting pulls the weights
+    /// back towards today's mean with `ρ` times today's information, instead
+    /// of only inflating `P`, so that weights a stretch without excitation
+    /// cannot move drift back to where the data put them. `ρ = 0` removes
+    /// the anchor.
+    ///
+    /// # Errors
+    /// [`BlrError::InvalidForgetting`] unless `ρ ∈ [0, 1]`;
+    /// [`BlrError::Overflow`] if `P` cannot be inverted.
+    pub fn anchor_at_posterior(&mut self, strength: T) -> Result<(), BlrError> {
+        if !(strength.finite() && strength >= T::ZERO && strength <= T::ONE) {
+            return Err(BlrError::InvalidForgetting);
+        }
+        if strength == T::ZERO {
+            self.anchor = Anchor::NONE;
+            return Ok(());
+        }
+        let information = self.covariance.try_inverse().ok_or(BlrError::Overflow)? * strength;
+        if !information.iter().all(|x| x.finite()) {
+            return Err(BlrError::Overflow);
+        }
+        self.anchor = Anchor {
+            active: true,
+            information_mean: information * self.mean,
+            information,
+        };
+        Ok(())
+    }
+
+    /// Whether forgetting is anchored ([`RecursiveBlr::anchor_at_posterior`]).
+    pub fn is_anchored(&self) -> bool {
+        self.anchor.active
     }
 
     /// Forgetting's inflation of `P` (guard 1). Returns whether a cap held
@@ -779,6 +862,11 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
         };
         let mut converted = RecursiveBlr::new(posterior, forgetting)?.with_guards(guards)?;
         converted.activity = self.activity;
+        converted.anchor = Anchor {
+            active: self.anchor.active,
+            information: self.anchor.information.map(to),
+            information_mean: self.anchor.information_mean.map(to),
+        };
         Ok(converted)
     }
 }

@@ -116,6 +116,12 @@ pub struct ControllerConfig<T, const M: usize> {
     /// over each interval from the command that acted over it, the one sent
     /// this many samples before, not from the one sent at its start.
     pub command_latency: u8,
+    /// Strength `ρ ∈ [0, 1]` of stabilised forgetting: each adapting
+    /// candidate's online models are anchored at their initial posterior
+    /// ([`RecursiveBlr::anchor_at_posterior`]) when the models are loaded,
+    /// so forgetting pulls their weights back towards it where the data do
+    /// not hold them (`0`: plain forgetting).
+    pub anchor_strength: T,
 }
 
 /// The largest [`ControllerConfig::command_latency`].
@@ -139,6 +145,14 @@ impl<T: Scalar, const M: usize> ControllerConfig<T, M> {
         {
             return Err(ControllerError::InvalidConfig(
                 "measurement std must be finite and >= 0",
+            ));
+        }
+        if !(config.anchor_strength.finite()
+            && config.anchor_strength >= T::ZERO
+            && config.anchor_strength <= T::ONE)
+        {
+            return Err(ControllerError::InvalidConfig(
+                "anchor strength must be in [0, 1]",
             ));
         }
         if usize::from(config.command_latency) > MAX_COMMAND_LATENCY {
@@ -443,6 +457,7 @@ impl<
                 stale_after: 0,
                 innovation_clip: T::ZERO,
                 command_latency: 0,
+                anchor_strength: T::ZERO,
             },
             candidates: [const { CandidateModel::zeroed() }; M],
             selector: ModelSelector::zeroed(),
@@ -503,6 +518,7 @@ impl<
         let selector =
             ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
         fill(&mut self.candidates)?;
+        anchor(&mut self.candidates, config.anchor_strength);
         self.smpc
             .set_config(config.smpc)
             .map_err(ControllerError::Smpc)?;
@@ -588,6 +604,7 @@ impl<
         let selector =
             ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
         fill(&mut self.candidates)?;
+        anchor(&mut self.candidates, config.anchor_strength);
         self.selector = selector;
         self.config = config;
         self.previous = None;
@@ -1005,4 +1022,15 @@ fn clip_innovation<T: Scalar>(
         return y;
     }
     y.max(p.mean - bound).min(p.mean + bound)
+}
+
+/// Anchors every adapting candidate's online models at their posterior
+/// with `strength`. A model whose `P` cannot be inverted stays unanchored:
+/// it still learns, with plain forgetting.
+fn anchor<T: Scalar, const M: usize>(candidates: &mut [CandidateModel<T>; M], strength: T) {
+    for cand in candidates.iter_mut().filter(|c| c.adapt) {
+        for online in &mut cand.online {
+            let _ = online.anchor_at_posterior(strength);
+        }
+    }
 }

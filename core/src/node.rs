@@ -778,8 +778,23 @@ pub mod preset {
     pub const MEASUREMENT_STD: [f64; 5] = [0.01, 0.01, 0.002, 0.003, 0.003];
 
     /// Predictive standard deviations the online models' targets are
-    /// clipped to ([`ControllerConfig::innovation_clip`]).
+    /// clipped to ([`ControllerConfig::innovation_clip`]). Measured on the
+    /// simulator's realistic plant before the latency-aware learning (5
+    /// seeds, BLR-DNN over DNN, lateral RMS / cumulative cost), unclipped
+    /// against 3σ: training terrain 1.06/1.12 and 1.06/1.09, test terrain
+    /// 1.61/1.04 and 1.63/1.05, sand → snow 0.99/1.17 and 1.02/1.10; kept
+    /// for the outliers of a visual-odometry estimate.
     pub const INNOVATION_CLIP: f64 = 3.0;
+
+    /// Strength of the online models' stabilised forgetting
+    /// ([`ControllerConfig::anchor_strength`]): off. Measured on the
+    /// simulator's realistic plant (5 seeds, BLR-DNN over DNN, lateral RMS
+    /// / cumulative cost) for ρ = 0, 0.1, 0.3, 1: training terrain
+    /// 0.87/1.02, 0.89/1.01, 0.95/1.03, 0.97/1.01; test terrain 1.28/0.98,
+    /// 1.28/1.02, 1.31/1.00, 1.31/0.98; sand → snow 0.60/0.94, 0.54/0.91,
+    /// 0.67/0.93, 0.85/0.98. No strength wins everywhere, so none is
+    /// imposed.
+    pub const ANCHOR_STRENGTH: f64 = 0.0;
 
     /// The configuration for `M` candidates with these command limits and
     /// measurement noise: the default SMPC and selection, a stop at 1 m/s²
@@ -800,6 +815,7 @@ pub mod preset {
             stale_after: 3,
             innovation_clip: f(INNOVATION_CLIP),
             command_latency: 0,
+            anchor_strength: f(ANCHOR_STRENGTH),
         }
     }
 

@@ -77,6 +77,23 @@ impl Variant {
     }
 }
 
+/// The forgetting of the online models the simulator builds (demo, `train`,
+/// benchmarks): `λ_w = λ_σ = 0.995`, memories of about 200 samples (20 s at
+/// 10 Hz). Measured on the realistic plant against the core's default
+/// `λ_w = 0.99` (5 seeds each, BLR-DNN over DNN, lateral RMS / cumulative
+/// cost): training terrain 0.81 / 1.01 with 0.99, 0.87 / 1.02 with 0.995,
+/// 1.00 / 1.04 with 0.999; test terrain 1.29 / 1.02, 1.28 / 0.98,
+/// 1.24 / 0.98; sand → snow halfway 0.81 / 1.11, 0.60 / 0.94, 0.93 / 1.01.
+/// A memory of 100 samples chases the noise of the finite-difference
+/// targets (2 cm/s at 10 Hz is about 0.3 m/s²); one of 1000 follows the
+/// terrain change too slowly.
+pub fn online_forgetting() -> Forgetting<f64> {
+    Forgetting {
+        weights: 0.995,
+        noise: 0.995,
+    }
+}
+
 /// How certain the initial online models are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum InitialConfidence {

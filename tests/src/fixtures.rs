@@ -64,6 +64,7 @@ pub fn config() -> ControllerConfig<f64, 1> {
         stale_after: 3,
         innovation_clip: 0.0,
         command_latency: 0,
+        anchor_strength: 0.0,
     }
 }
 

@@ -692,6 +692,97 @@ fn forgetting_without_excitation_stops_at_the_variance_cap() {
     assert!(blr.guard_activity().noise_floored > 0);
 }
 
+/// Stabilised forgetting against its information form written out here:
+/// `Λ ← λΛ + (1 − λ)ρΛ_a`, `η ← λη + (1 − λ)ρΛ_a m_a`, then `Λ += φφᵀ`,
+/// `η += φy`; the recursive model must hold `P = Λ⁻¹` and `m = Λ⁻¹η`
+/// after every sample of a random stream, and without excitation relax to
+/// the anchor: `m → m_a`, `P → P_a/ρ`.
+#[test]
+fn anchored_forgetting_matches_its_information_form_and_relaxes_to_the_anchor() {
+    let prior = NigPrior {
+        mean: Vector2::new(1.2, -0.4),
+        covariance: Matrix2::new(0.02, 0.005, 0.005, 0.03),
+        a: 20.0,
+        b: 2.0,
+    };
+    let forgetting = Forgetting {
+        weights: 0.98,
+        noise: 0.995,
+    };
+    let rho = 0.3;
+    let mut blr = RecursiveBlr::new(prior, forgetting).expect("blr");
+    assert!(!blr.is_anchored());
+    blr.anchor_at_posterior(rho).expect("anchored");
+    assert!(blr.is_anchored());
+    let anchor_info = prior.covariance.try_inverse().expect("invertible") * rho;
+    let anchor_eta = anchor_info * prior.mean;
+    let mut info = prior.covariance.try_inverse().expect("invertible");
+    let mut eta = info * prior.mean;
+    let mut rng = Rng::new(17);
+    for k in 0..400 {
+        let phi = Vector2::new(rng.range(-1.0, 1.0), rng.range(-0.5, 0.5));
+        let y = 0.7 * phi[0] - 1.1 * phi[1] + 0.1 * rng.normal();
+        blr.update(&phi, y).expect("sample");
+        info = info * forgetting.weights + anchor_info * (1.0 - forgetting.weights);
+        eta = eta * forgetting.weights + anchor_eta * (1.0 - forgetting.weights);
+        info += phi * phi.transpose();
+        eta += phi * y;
+        let p = info.try_inverse().expect("invertible");
+        let m = p * eta;
+        for i in 0..2 {
+            assert_close(blr.weights()[i], m[i], 1e-9, &format!("mean {i} at {k}"));
+            for j in 0..2 {
+                assert_close(
+                    blr.covariance_factor()[(i, j)],
+                    p[(i, j)],
+                    1e-9,
+                    &format!("P at {k}"),
+                );
+            }
+        }
+    }
+    // The data moved the weights towards (0.7, −1.1); without excitation
+    // they go back to the anchor's, and P to P_a/ρ.
+    assert!((blr.weights()[0] - prior.mean[0]).abs() > 0.2);
+    for _ in 0..3000 {
+        blr.update(&Vector2::zeros(), 0.0).expect("sample");
+    }
+    for i in 0..2 {
+        assert_close(blr.weights()[i], prior.mean[i], 1e-9, "relaxed mean");
+        for j in 0..2 {
+            assert_close(
+                blr.covariance_factor()[(i, j)],
+                prior.covariance[(i, j)] / rho,
+                1e-9,
+                "relaxed P",
+            );
+        }
+    }
+    // Plain forgetting keeps the weights where the data left them.
+    let mut plain = RecursiveBlr::new(prior, forgetting).expect("blr");
+    for _ in 0..50 {
+        plain.update(&Vector2::new(1.0, 0.0), 0.0).expect("sample");
+    }
+    let moved = plain.weights()[0];
+    for _ in 0..3000 {
+        plain.update(&Vector2::zeros(), 0.0).expect("sample");
+    }
+    assert_close(
+        plain.weights()[0],
+        moved,
+        1e-12,
+        "plain forgetting keeps the weights",
+    );
+    // Strength outside [0, 1] is refused; 0 removes the anchor; a cast keeps it.
+    assert_eq!(
+        blr.anchor_at_posterior(1.5),
+        Err(BlrError::InvalidForgetting)
+    );
+    assert!(blr.cast::<f32>().expect("cast").is_anchored());
+    blr.anchor_at_posterior(0.0).expect("removed");
+    assert!(!blr.is_anchored());
+}
+
 #[test]
 fn cast_round_trips_and_reports_overflow() {
     let prior = NigPrior {

@@ -48,6 +48,7 @@ fn config<const M: usize>() -> ControllerConfig<f64, M> {
         stale_after: 3,
         innovation_clip: 0.0,
         command_latency: 0,
+        anchor_strength: 0.0,
     }
 }
 

@@ -68,6 +68,7 @@ fn controller_config<T: Scalar>() -> ControllerConfig<T, 1> {
         stale_after: 3,
         innovation_clip: T::ZERO,
         command_latency: 0,
+        anchor_strength: T::ZERO,
     }
 }
 

@@ -10,7 +10,6 @@
 
 use std::path::Path;
 
-use infeat::blr::Forgetting;
 use infeat::Scalar;
 use serde_json::json;
 
@@ -46,7 +45,12 @@ pub fn run_bench(out: &Path) -> anyhow::Result<()> {
         }
     };
     let trained = train(&log, &tc, &progress)?;
-    let models = ModelSet::new(trained, &log, gen.limits, Forgetting::default())?;
+    let models = ModelSet::new(
+        trained,
+        &log,
+        gen.limits,
+        crate::closed_loop::online_forgetting(),
+    )?;
     let limits = models.command_limits::<f64>()?;
     let candidates = [models.identity_candidate(), models.learned_candidate(true)];
     let plant = PlantConfig::default();

@@ -586,7 +586,7 @@ fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
     use crate::dataset::{generate, ChannelData, GenerateConfig};
     use crate::plant::{MeasurementNoise, Plant, Terrain, Vehicle};
     use crate::training::identity_blr_samples;
-    use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
+    use infeat::blr::{NigPrior, RecursiveBlr};
     use infeat::controller::CandidateModel;
     use infeat::input_feature::{FeatureModel, IdentityFeature};
     use infeat::path::Path as Course;
@@ -609,7 +609,7 @@ fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
         let samples = identity_blr_samples(&ChannelData::from_log(&log, ch));
         online.push(RecursiveBlr::from_batch(
             prior,
-            Forgetting::default(),
+            crate::closed_loop::online_forgetting(),
             samples
                 .into_iter()
                 .map(|([a, b], y)| (Vector2::new(a, b), y)),

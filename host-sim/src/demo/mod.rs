@@ -14,8 +14,8 @@
 //! Stage messages and training progress go to standard error; where the
 //! results went, to standard output.
 
-mod adaptation;
-mod anchors;
+pub mod adaptation;
+pub mod anchors;
 
 pub use adaptation::{AdaptationCheck, Expectation};
 pub use anchors::{AnchorOutcome, FairComparison};
@@ -292,7 +292,12 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             let trained = train_with_progress("demo", &log, &tc)?;
             // The initial online models are fitted to the training log
             // (Sec. V) and travel in the model file.
-            let models = ModelSet::new(trained.clone(), &log, gen.limits, Forgetting::default())?;
+            let models = ModelSet::new(
+                trained.clone(),
+                &log,
+                gen.limits,
+                crate::closed_loop::online_forgetting(),
+            )?;
             let file = ModelFile::from_models(&models, ScalarKind::F64)?;
             let history: Vec<EpochReport> = trained
                 .speed
@@ -328,7 +333,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
 
     // 3. Closed loop on the test terrain.
     let (pairs, file_limits) = ModelSet::pairs_of(&file)?;
-    let forgetting = Forgetting::default();
+    let forgetting = crate::closed_loop::online_forgetting();
     let limits = models.command_limits::<f64>()?;
     let course = test_course();
     let course_length =
@@ -1407,7 +1412,12 @@ pub fn train_job(job: &TrainJob) -> anyhow::Result<TrainOutcome> {
     let trained = train_with_progress("train", &log, &tc)?;
     let accuracy = trained.accuracy();
     print_accuracy("train: accuracy on the validation split", &accuracy);
-    let models = ModelSet::new(trained, &log, limits, Forgetting::default())?;
+    let models = ModelSet::new(
+        trained,
+        &log,
+        limits,
+        crate::closed_loop::online_forgetting(),
+    )?;
     let file = ModelFile::from_models(&models, job.scalar)?;
     if let Some(dir) = job.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
