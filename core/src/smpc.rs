@@ -103,6 +103,8 @@ use crate::{Interval, Scalar, State, Twist};
 
 /// Weights of the SMPC cost (eq. 24–25). All must be finite and `≥ 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct CostWeights<T> {
     /// Contouring (lateral) error, 1/m².
     pub contouring: T,
@@ -191,20 +193,27 @@ impl<T: Scalar> SmpcConfig<T> {
 }
 
 impl<T: Scalar> Default for SmpcConfig<T> {
+    /// The paper's sizes (10 Hz, 3 re-linearisations) with cost weights
+    /// from a tune (`infeat-sim tune --scenario scenarios/tuning.toml`:
+    /// BLR-DNN on the simulator's realistic skid-steer plant, a 71 m
+    /// stadium that is not the demo's test course, three seeds; CMA-ES from
+    /// the first guesses contouring 20, heading 2, speed 2, turn rate 0.2,
+    /// acceleration 0.5, jerk 0.02, terminal 5, which lowered its objective
+    /// by 19 %, lateral RMS 2.50 → 1.37 cm), rounded to two figures.
     fn default() -> Self {
         let f = T::of;
         Self {
             dt: f(0.1),
             relinearisations: 3,
             weights: CostWeights {
-                contouring: f(20.0),
+                contouring: f(400.0),
                 lag: f(2.0),
-                heading: f(2.0),
-                speed: f(2.0),
-                turn_rate: f(0.2),
-                accel: [f(0.5), f(0.5)],
-                jerk: [f(0.02), f(0.02)],
-                terminal: f(5.0),
+                heading: f(0.66),
+                speed: f(12.0),
+                turn_rate: f(1.2),
+                accel: [f(0.12), f(0.12)],
+                jerk: [f(0.0036), f(0.0036)],
+                terminal: f(2.5),
             },
             limits: StateLimits {
                 lateral: f(0.75),

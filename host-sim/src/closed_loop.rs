@@ -31,6 +31,7 @@ use infeat::input_feature::{
     FeatureModel, IdentityFeature, InputFeatureModel, LearnedFeature, Refinement,
 };
 use infeat::path::Path;
+use infeat::smpc::{CostWeights, SmpcConfig};
 use infeat::{Channel, Interval, Pose, Scalar, State, Twist};
 use nalgebra::{Matrix2, Vector2};
 
@@ -379,6 +380,24 @@ pub fn test_course() -> Vec<[f64; 2]> {
     pts
 }
 
+/// A course for tuning, unlike the test course: a 71 m stadium — two 20 m
+/// straights joined by two half circles of 5 m radius — driven once,
+/// counter-clockwise, from the start of the first straight.
+pub fn tuning_course() -> Vec<[f64; 2]> {
+    let (length, r) = (20.0, 5.0);
+    let mut pts = vec![[0.0, 0.0], [length, 0.0]];
+    let arc = |cx: f64, cy: f64, from: f64, pts: &mut Vec<[f64; 2]>| {
+        for k in 1..=16 {
+            let a = from + std::f64::consts::PI * k as f64 / 16.0;
+            pts.push([cx + r * a.cos(), cy + r * a.sin()]);
+        }
+    };
+    arc(length, r, -std::f64::consts::FRAC_PI_2, &mut pts);
+    pts.push([0.0, 2.0 * r]);
+    arc(0.0, r, std::f64::consts::FRAC_PI_2, &mut pts);
+    pts
+}
+
 /// The plan's predictions of one channel along the horizon: entry `i` is
 /// the predicted mean and variance `i + 1` samples ahead (for the paper's
 /// M-RMSE and M-RMSZ, eq. 26).
@@ -430,6 +449,8 @@ pub struct RunConfig {
     pub max_steps: usize,
     /// Seed of the plant's noise.
     pub seed: u64,
+    /// The SMPC's cost weights.
+    pub weights: CostWeights<f64>,
 }
 
 impl RunConfig {
@@ -450,6 +471,7 @@ impl RunConfig {
             course,
             max_steps,
             seed,
+            weights: SmpcConfig::<f64>::default().weights,
         }
     }
 }
@@ -497,7 +519,18 @@ pub fn run<T: Scalar, const M: usize>(
             hi: T::of(limits[1].hi),
         },
     ];
-    let config = controller_config::<T, M>(tl, &cfg.noise, cfg.vehicle.latency_samples);
+    let mut config = controller_config::<T, M>(tl, &cfg.noise, cfg.vehicle.latency_samples);
+    let w = &cfg.weights;
+    config.smpc.weights = CostWeights {
+        contouring: T::of(w.contouring),
+        lag: T::of(w.lag),
+        heading: T::of(w.heading),
+        speed: T::of(w.speed),
+        turn_rate: T::of(w.turn_rate),
+        accel: w.accel.map(T::of),
+        jerk: w.jerk.map(T::of),
+        terminal: T::of(w.terminal),
+    };
     let dt = config.smpc.dt.to_f64();
     let mut ctrl = Box::new(
         SimController::<T, M>::new(config, cands, path).map_err(|e| anyhow::anyhow!("{e}"))?,

@@ -206,7 +206,8 @@ impl Transport for TcpTransport {
     }
 }
 
-type HostNode = PaperNode<f32, 2>;
+/// The node the host runs: the firmware's, in f32 with two candidates.
+pub type HostNode = PaperNode<f32, 2>;
 
 /// The preset node in-process, on a virtual clock.
 struct InProcess {
@@ -263,18 +264,27 @@ pub static FIRMWARE_MODELS: &[u8] = include_bytes!("../../firmware-example/model
 /// The node the firmware runs, built on the host from the model file
 /// `models` (the firmware's own: [`FIRMWARE_MODELS`]).
 pub fn preset_node(models: &[u8]) -> anyhow::Result<Box<HostNode>> {
+    preset_node_weighted(models, None)
+}
+
+/// [`preset_node`] with the SMPC's cost weights `weights` instead of the
+/// preset's.
+pub fn preset_node_weighted(
+    models: &[u8],
+    weights: Option<infeat::smpc::CostWeights<f32>>,
+) -> anyhow::Result<Box<HostNode>> {
     let path = Path::new(&[[0.0f32, 0.0], [100.0, 0.0]]).map_err(|e| anyhow::anyhow!("{e}"))?;
     let file = ModelFile::<f32>::decode(models).map_err(|e| anyhow::anyhow!("model file: {e}"))?;
     let candidates = file
         .candidates::<2>()
         .context("two candidates")?
         .map_err(|e| anyhow::anyhow!("model file: {e}"))?;
-    let ctrl = infeat::controller::PaperController::<f32, 2>::new(
-        preset::config_for(&file),
-        candidates,
-        path,
-    )
-    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut config = preset::config_for(&file);
+    if let Some(w) = weights {
+        config.smpc.weights = w;
+    }
+    let ctrl = infeat::controller::PaperController::<f32, 2>::new(config, candidates, path)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(Box::new(HostNode::new(ctrl, NodeSettings::default())))
 }
 

@@ -15,4 +15,6 @@ pub mod plant;
 pub mod progress;
 pub mod pure_pursuit;
 pub mod report;
+pub mod scenario;
 pub mod training;
+pub mod tune;

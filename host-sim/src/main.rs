@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use infeat_sim::demo::{generate_job, run_demo, train_job, DemoConfig, TrainJob};
 use infeat_sim::model_file::ScalarKind;
 use infeat_sim::plant::PlantConfig;
+use infeat_sim::scenario::WeightsFile;
 
 #[derive(Debug, Parser)]
 #[command(name = "infeat-sim", version, about = "Host simulator for infeat")]
@@ -51,10 +52,48 @@ enum Command {
         /// Plant file (TOML; `infeat-sim config` prints the defaults).
         #[arg(long)]
         plant: Option<PathBuf>,
+        /// SMPC weights file (TOML, as `tune` writes it).
+        #[arg(long)]
+        weights: Option<PathBuf>,
     },
     /// Print the plant's default parameters as TOML: the file `--plant`
     /// takes, every key documented in the `plant` module.
     Config,
+    /// Drive a scenario (TOML: course, terrain, plant, variant, seeds,
+    /// models) and write DIR/summary.json with one run per seed.
+    Run {
+        /// The scenario file.
+        #[arg(long)]
+        scenario: PathBuf,
+        /// SMPC weights file (TOML, as `tune` writes it).
+        #[arg(long)]
+        weights: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "out/run")]
+        out: PathBuf,
+    },
+    /// Tune the SMPC's cost weights on a scenario (CMA-ES) and write
+    /// DIR/weights.toml, DIR/tune.json and DIR/report.md.
+    Tune {
+        /// The scenario file (tune on a course that is not your test course).
+        #[arg(long)]
+        scenario: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out/tune")]
+        out: PathBuf,
+        /// Generations of the search.
+        #[arg(long, default_value_t = 8)]
+        generations: usize,
+        /// Candidates per generation (0: CMA-ES's default, 9).
+        #[arg(long, default_value_t = 0)]
+        population: usize,
+        /// Metres of lateral RMS one second of lap time is worth.
+        #[arg(long, default_value_t = 0.0005)]
+        time_weight: f64,
+        /// Seed of the search.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Train the four networks on a log (CSV with the header
     /// t,x,y,theta,v,omega,v_cmd,omega_cmd; extra columns are ignored),
     /// print their accuracy and write the versioned model file.
@@ -136,6 +175,9 @@ enum Command {
         /// can replace it by upload.
         #[arg(long)]
         models: Option<PathBuf>,
+        /// SMPC weights file (TOML, as `tune` writes it).
+        #[arg(long)]
+        weights: Option<PathBuf>,
     },
     /// Tabulate the runs of several output directories (demo or HIL) from
     /// their summary.json, as a Markdown table on standard output.
@@ -220,6 +262,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             repeats,
             no_ablation,
             plant,
+            weights,
         } => {
             run_demo(&DemoConfig {
                 out,
@@ -231,9 +274,33 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 repeats,
                 ablation: !no_ablation,
                 plant: PlantConfig::load_or_default(plant.as_deref())?,
+                weights: WeightsFile::load_or_default(weights.as_deref())?,
             })?;
             Ok(())
         }
+        Command::Run {
+            scenario,
+            weights,
+            out,
+        } => infeat_sim::tune::run_job(&scenario, weights.as_deref(), &out),
+        Command::Tune {
+            scenario,
+            out,
+            generations,
+            population,
+            time_weight,
+            seed,
+        } => infeat_sim::tune::tune_job(
+            &scenario,
+            &out,
+            &infeat_sim::tune::TuneConfig {
+                generations,
+                population,
+                time_weight,
+                seed,
+                ..infeat_sim::tune::TuneConfig::default()
+            },
+        ),
         Command::Config => {
             print!("{}", PlantConfig::default().to_toml()?);
             Ok(())
@@ -296,14 +363,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             eprintln!("hil: wrote {}", out.join("summary.json").display());
             Ok(())
         }
-        Command::Node { listen, models } => {
+        Command::Node {
+            listen,
+            models,
+            weights,
+        } => {
             let bytes = models
                 .map(|m| {
                     std::fs::read(&m)
                         .with_context(|| format!("reading the model file {}", m.display()))
                 })
                 .transpose()?;
-            infeat_sim::node_server::serve(&listen, bytes.as_deref(), None)
+            let weights = weights.map(|w| WeightsFile::load(&w)).transpose()?;
+            infeat_sim::node_server::serve_weighted(&listen, bytes.as_deref(), weights, None)
         }
         Command::Compare { dirs } => {
             let rows = infeat_sim::compare::rows(&dirs)?;

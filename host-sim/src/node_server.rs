@@ -8,7 +8,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
-use crate::hil::{preset_node, FIRMWARE_MODELS};
+use infeat::smpc::CostWeights;
+
+use crate::hil::{preset_node_weighted, HostNode, FIRMWARE_MODELS};
 
 /// Serves connections on `addr` until an error, each node starting from the
 /// model file `models` (`None`: the firmware's baked-in file);
@@ -18,9 +20,20 @@ pub fn serve(
     models: Option<&[u8]>,
     max_connections: Option<usize>,
 ) -> anyhow::Result<()> {
+    serve_weighted(addr, models, None, max_connections)
+}
+
+/// [`serve`] with the SMPC's cost weights set to `weights` (a file of
+/// `infeat-sim tune`) instead of the preset's.
+pub fn serve_weighted(
+    addr: &str,
+    models: Option<&[u8]>,
+    weights: Option<CostWeights<f64>>,
+    max_connections: Option<usize>,
+) -> anyhow::Result<()> {
     let listener = TcpListener::bind(addr).with_context(|| format!("listening on {addr}"))?;
     eprintln!("node: listening on {}", listener.local_addr()?);
-    serve_on(listener, models, max_connections)
+    serve_listener(listener, models, weights, max_connections)
 }
 
 /// [`serve`] on a bound listener.
@@ -29,14 +42,23 @@ pub fn serve_on(
     models: Option<&[u8]>,
     max_connections: Option<usize>,
 ) -> anyhow::Result<()> {
+    serve_listener(listener, models, None, max_connections)
+}
+
+fn serve_listener(
+    listener: TcpListener,
+    models: Option<&[u8]>,
+    weights: Option<CostWeights<f64>>,
+    max_connections: Option<usize>,
+) -> anyhow::Result<()> {
     let models = models.unwrap_or(FIRMWARE_MODELS);
     // Refuse a bad file before the first connection, not at it.
-    preset_node(models)?;
+    weighted_node(models, weights)?;
     for (served, stream) in listener.incoming().enumerate() {
         let stream = stream.context("accepting a connection")?;
         let peer = stream.peer_addr().ok();
         eprintln!("node: connection from {peer:?}");
-        if let Err(e) = session(stream, models) {
+        if let Err(e) = session(stream, models, weights) {
             eprintln!("node: connection from {peer:?} ended: {e:#}");
         }
         if max_connections.is_some_and(|m| served + 1 >= m) {
@@ -46,10 +68,34 @@ pub fn serve_on(
     Ok(())
 }
 
-fn session(mut stream: TcpStream, models: &[u8]) -> anyhow::Result<()> {
+/// The preset node, with `weights` for the SMPC's if given.
+fn weighted_node(
+    models: &[u8],
+    weights: Option<CostWeights<f64>>,
+) -> anyhow::Result<Box<HostNode>> {
+    preset_node_weighted(
+        models,
+        weights.map(|w| CostWeights {
+            contouring: w.contouring as f32,
+            lag: w.lag as f32,
+            heading: w.heading as f32,
+            speed: w.speed as f32,
+            turn_rate: w.turn_rate as f32,
+            accel: w.accel.map(|x| x as f32),
+            jerk: w.jerk.map(|x| x as f32),
+            terminal: w.terminal as f32,
+        }),
+    )
+}
+
+fn session(
+    mut stream: TcpStream,
+    models: &[u8],
+    weights: Option<CostWeights<f64>>,
+) -> anyhow::Result<()> {
     stream.set_nodelay(true)?;
     stream.set_read_timeout(Some(Duration::from_millis(1)))?;
-    let mut node = preset_node(models)?;
+    let mut node = weighted_node(models, weights)?;
     let boot = Instant::now();
     let mut clock = move || u64::try_from(boot.elapsed().as_micros()).unwrap_or(u64::MAX);
     let mut buf = [0u8; 4096];

@@ -119,6 +119,7 @@ fn drive(
         course: course.clone(),
         max_steps: 600,
         seed,
+        weights: SmpcConfig::default().weights,
     };
     let (records, _) = run::<f64, 1>(&[candidate], limits(), &cfg).expect("runs");
     let summary = analyse("BLR", &records, &course, &SmpcConfig::default())

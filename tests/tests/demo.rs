@@ -49,6 +49,7 @@ fn tiny_demo_writes_every_output() {
         repeats: 2,
         ablation: false,
         plant: PlantConfig::default(),
+        weights: infeat::smpc::SmpcConfig::default().weights,
     };
     let outcome = run_demo(&config).expect("demo runs");
 

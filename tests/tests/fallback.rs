@@ -316,7 +316,7 @@ fn capped_qp_iterates_are_used_only_within_the_feature_bounds() {
             },
             twist: Twist { v: 0.3, omega: 0.5 },
         };
-        for _ in 0..30 {
+        for _ in 0..60 {
             let r = ctrl.step(&s);
             let last = [r.command.v, r.command.omega];
             rejected +=

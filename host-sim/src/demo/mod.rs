@@ -73,6 +73,9 @@ pub struct DemoConfig {
     pub ablation: bool,
     /// The simulated robot ([`PlantConfig::default`]: the realistic one).
     pub plant: PlantConfig,
+    /// The SMPC's cost weights (the runs are scored with the default ones
+    /// either way).
+    pub weights: infeat::smpc::CostWeights<f64>,
 }
 
 impl Default for DemoConfig {
@@ -87,6 +90,7 @@ impl Default for DemoConfig {
             repeats: 5,
             ablation: true,
             plant: PlantConfig::default(),
+            weights: SmpcConfig::<f64>::default().weights,
         }
     }
 }
@@ -340,13 +344,16 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         infeat::path::Path::<f64, { crate::closed_loop::COURSE_POINTS }>::new(&course)
             .map_err(|e| anyhow::anyhow!("course: {e}"))?
             .length();
-    let run_cfg = RunConfig::on(
-        &config.plant,
-        config.plant.terrains.test.clone(),
-        course.clone(),
-        config.max_steps,
-        config.seed.wrapping_add(7),
-    );
+    let run_cfg = RunConfig {
+        weights: config.weights,
+        ..RunConfig::on(
+            &config.plant,
+            config.plant.terrains.test.clone(),
+            course.clone(),
+            config.max_steps,
+            config.seed.wrapping_add(7),
+        )
+    };
     let smpc = SmpcConfig::<f64>::default();
     let mut runs: Vec<VariantRun> = Vec::new();
     let t_loop = Instant::now();
@@ -1322,6 +1329,33 @@ fn print_comparison(runs: &[crate::report::RunSummary]) {
             r.max_command_step_omega
         );
     }
+}
+
+/// Generates `samples` on `plant`'s training terrain, aligns them to its
+/// latency, trains the four networks and fits both pair kinds' initial
+/// online models, as the demo does (progress on standard error).
+pub fn train_on_plant(
+    plant: &PlantConfig,
+    samples: usize,
+    epochs: Option<usize>,
+    seed: u64,
+) -> anyhow::Result<ModelSet> {
+    let gen = GenerateConfig {
+        samples,
+        seed,
+        measurement_noise: plant.sensing,
+        vehicle: plant.vehicle,
+        ..GenerateConfig::default()
+    };
+    let log = generate_with_progress("train", &plant.terrains.training, &gen)?
+        .with_latency(plant.vehicle.latency_samples)?;
+    let trained = train_with_progress("train", &log, &train_config(epochs, seed))?;
+    ModelSet::new(
+        trained,
+        &log,
+        gen.limits,
+        crate::closed_loop::online_forgetting(),
+    )
 }
 
 /// Settings of [`train_job`].
