@@ -718,9 +718,15 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         "Caveats: a simulated plant, one course, {} plant seed(s); the simulated test terrain differs \
          from the training terrain by construction ({}), which is what the online adaptation has to \
          absorb, besides the drive's latency and unmodelled dynamics; the controller weights are \
-         the defaults of `SmpcConfig`, the same for every variant and not tuned.",
+         {}, the same for every variant (every run is scored with the default weights).",
         per_seed.len(),
-        terrain_contrast_for(config.plant.vehicle.model, training_terrain, &run_cfg.terrain)
+        terrain_contrast_for(config.plant.vehicle.model, training_terrain, &run_cfg.terrain),
+        if config.weights == SmpcConfig::<f64>::default().weights {
+            "the defaults of `SmpcConfig`, tuned for BLR-DNN on `scenarios/tuning.toml` (another \
+             course, other seeds) and for no other variant"
+        } else {
+            "those of the `--weights` file"
+        }
     ));
     let sections = vec![
         (
