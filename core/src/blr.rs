@@ -603,12 +603,14 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
         }
         let mut covariance = self.covariance;
         let mut prior_mean = self.mean;
-        let capped = if self.anchor.active {
-            self.forget_towards_anchor(&mut covariance, &mut prior_mean)?;
-            false
-        } else {
-            self.inflate(&mut covariance)
-        };
+        // Anchored forgetting, or the plain inflation where there is no
+        // anchor or its inversions fail (a `P` too ill-conditioned to
+        // invert in this precision): the model keeps learning either way.
+        let anchored = self.anchor.active
+            && self
+                .forget_towards_anchor(&mut covariance, &mut prior_mean)
+                .is_ok();
+        let capped = !anchored && self.inflate(&mut covariance);
         let a = self.forgetting.noise * self.a + T::of(0.5);
         let b_forgotten = self.forgetting.noise * self.b;
 

@@ -117,10 +117,11 @@ pub struct ControllerConfig<T, const M: usize> {
     /// this many samples before, not from the one sent at its start.
     pub command_latency: u8,
     /// Strength `ρ ∈ [0, 1]` of stabilised forgetting: each adapting
-    /// candidate's online models are anchored at their initial posterior
-    /// ([`RecursiveBlr::anchor_at_posterior`]) when the models are loaded,
-    /// so forgetting pulls their weights back towards it where the data do
-    /// not hold them (`0`: plain forgetting).
+    /// candidate's online models are anchored at their posterior
+    /// ([`RecursiveBlr::anchor_at_posterior`]) when the models are loaded
+    /// (or the strength is changed by `set_config`), so forgetting pulls
+    /// their weights back towards it where the data do not hold them (`0`:
+    /// plain forgetting).
     pub anchor_strength: T,
 }
 
@@ -568,6 +569,15 @@ impl<
         self.smpc
             .set_config(config.smpc)
             .map_err(ControllerError::Smpc)?;
+        if config.anchor_strength != self.config.anchor_strength {
+            // Anchored afresh, at the posterior the models hold now.
+            anchor(&mut self.candidates, config.anchor_strength);
+        }
+        if config.command_latency != self.config.command_latency {
+            // The remembered transition's command belongs to the old
+            // latency.
+            self.previous = None;
+        }
         self.config = config;
         Ok(())
     }
@@ -787,7 +797,7 @@ impl<
 
         // 3: SMPC over the active model's features, from where the commands
         // already on their way leave the robot when this one takes effect.
-        let (start, start_rate) = self.through_latency(measured);
+        let (start, start_rate, start_covariance) = self.through_latency(measured);
         let cand = &self.candidates[self.selector.active()];
         let windows = CommandWindows {
             features: &cand.features,
@@ -797,7 +807,7 @@ impl<
         };
         let input = SmpcInput {
             state: start,
-            covariance: self.measurement_covariance(),
+            covariance: start_covariance,
             previous_rate: start_rate,
             channels: [&cand.online[0], &cand.online[1]],
             feature_bounds: windows.bounds(0, &start.twist),
@@ -820,28 +830,39 @@ impl<
 
     /// `measured` carried through the [`ControllerConfig::command_latency`]
     /// commands already sent but not yet acting, oldest first, with the
-    /// active model's mean (the SMPC's own [`Unicycle`] model), and the
-    /// last of those samples' rates: where the robot will be, and how it
-    /// will be accelerating, when the next command takes effect. With no
-    /// latency, `measured` and the last transition's rate.
-    fn through_latency(&self, measured: &State<T>) -> (State<T>, [T; 2]) {
+    /// active model (the SMPC's own [`Unicycle`] model: its mean, and the
+    /// covariance grown by each step's predictive variance), and the last
+    /// of those samples' rates: where the robot will be, how sure that is,
+    /// and how it will be accelerating, when the next command takes effect.
+    /// With no latency, `measured`, the measurement covariance and the last
+    /// transition's rate.
+    fn through_latency(&self, measured: &State<T>) -> (State<T>, [T; 2], StateCovariance<T>) {
         let d = usize::from(self.config.command_latency).min(MAX_COMMAND_LATENCY);
         let cand = &self.candidates[self.selector.active()];
         let model = Unicycle {
             dt: self.config.smpc.dt,
             channels: [0, 1].map(|c| ChannelLinear::from_weights(cand.online[c].weights())),
         };
-        let (mut state, mut rate) = (*measured, self.previous_rate);
+        let measured_only = (*measured, self.previous_rate, self.measurement_covariance());
+        let (mut state, mut rate, mut covariance) = measured_only;
         for pending in self.sent[..d].iter().rev() {
             let a = [0, 1].map(|c| cand.features[c].feature(&state.twist, pending[c]));
             let next = model.step(&state, a);
             if !(next.twist.v.finite() && next.twist.omega.finite() && next.pose.x.finite()) {
-                return (*measured, self.previous_rate);
+                return measured_only;
             }
+            let noise = [0, 1].map(|c| {
+                let phi = SVector::<T, 2>::new(a[c], state.twist.get(Channel::ALL[c]));
+                cand.online[c].predict(&phi).variance
+            });
+            model.propagate_covariance(&state, &mut covariance, noise);
             rate = [0, 1].map(|c| model.channels[c].rate(state.twist.get(Channel::ALL[c]), a[c]));
             state = next;
         }
-        (state, rate)
+        if !covariance.iter().all(|x| x.finite()) {
+            return measured_only;
+        }
+        (state, rate, covariance)
     }
 
     /// Whether `measured` is usable: finite, and not the same as the last
@@ -916,8 +937,13 @@ impl<
         };
         if let Some(predicted) = predicted {
             // A missing measurement tells nothing of the velocity: invert at
-            // the velocity the plan predicted for now.
-            let xi = measured.map_or(predicted, |m| m.twist);
+            // the velocity the plan predicted for now. With latency the
+            // command acts later, at the velocity the plan predicted for
+            // then, not at the one measured now.
+            let xi = match measured {
+                Some(m) if self.config.command_latency == 0 => m.twist,
+                _ => predicted,
+            };
             report.mode = StepMode::Fallback(age);
             self.command_from_plan(measured, &xi, usize::from(age), report);
         } else {

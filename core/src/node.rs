@@ -779,21 +779,23 @@ pub mod preset {
 
     /// Predictive standard deviations the online models' targets are
     /// clipped to ([`ControllerConfig::innovation_clip`]). Measured on the
-    /// simulator's realistic plant before the latency-aware learning (5
-    /// seeds, BLR-DNN over DNN, lateral RMS / cumulative cost), unclipped
-    /// against 3σ: training terrain 1.06/1.12 and 1.06/1.09, test terrain
-    /// 1.61/1.04 and 1.63/1.05, sand → snow 0.99/1.17 and 1.02/1.10; kept
-    /// for the outliers of a visual-odometry estimate.
+    /// simulator's realistic plant with the tuned weights (5 seeds, BLR-DNN
+    /// over DNN, lateral RMS / cumulative cost), unclipped against 3σ:
+    /// training terrain 0.92/0.97 and 0.90/0.99, test terrain 0.93/0.83 and
+    /// 0.93/0.83, sand → snow 0.98/1.13 and 0.77/0.89: the clip keeps the
+    /// visual odometry's outliers from throwing the models off across the
+    /// terrain change.
     pub const INNOVATION_CLIP: f64 = 3.0;
 
     /// Strength of the online models' stabilised forgetting
     /// ([`ControllerConfig::anchor_strength`]): off. Measured on the
-    /// simulator's realistic plant (5 seeds, BLR-DNN over DNN, lateral RMS
-    /// / cumulative cost) for ρ = 0, 0.1, 0.3, 1: training terrain
-    /// 0.87/1.02, 0.89/1.01, 0.95/1.03, 0.97/1.01; test terrain 1.28/0.98,
-    /// 1.28/1.02, 1.31/1.00, 1.31/0.98; sand → snow 0.60/0.94, 0.54/0.91,
-    /// 0.67/0.93, 0.85/0.98. No strength wins everywhere, so none is
-    /// imposed.
+    /// simulator's realistic plant with the tuned weights (5 seeds, BLR-DNN
+    /// over DNN, lateral RMS / cumulative cost) for ρ = 0, 0.1, 0.3, 1:
+    /// training terrain 0.90/0.99, 0.95/0.94, 0.96/1.02, 0.96/0.96; test
+    /// terrain 0.93/0.83, 0.94/0.86, 0.99/0.86, 0.93/0.84; sand → snow
+    /// 0.77/0.89, 0.72/0.68, 0.83/0.82, 0.82/0.79. ρ = 0.1 is better across
+    /// the terrain change and worse on the test terrain; no strength wins
+    /// everywhere, so none is imposed.
     pub const ANCHOR_STRENGTH: f64 = 0.0;
 
     /// The configuration for `M` candidates with these command limits and

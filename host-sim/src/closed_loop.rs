@@ -80,14 +80,14 @@ impl Variant {
 
 /// The forgetting of the online models the simulator builds (demo, `train`,
 /// benchmarks): `λ_w = λ_σ = 0.995`, memories of about 200 samples (20 s at
-/// 10 Hz). Measured on the realistic plant against the core's default
-/// `λ_w = 0.99` (5 seeds each, BLR-DNN over DNN, lateral RMS / cumulative
-/// cost): training terrain 0.81 / 1.01 with 0.99, 0.87 / 1.02 with 0.995,
-/// 1.00 / 1.04 with 0.999; test terrain 1.29 / 1.02, 1.28 / 0.98,
-/// 1.24 / 0.98; sand → snow halfway 0.81 / 1.11, 0.60 / 0.94, 0.93 / 1.01.
-/// A memory of 100 samples chases the noise of the finite-difference
-/// targets (2 cm/s at 10 Hz is about 0.3 m/s²); one of 1000 follows the
-/// terrain change too slowly.
+/// 10 Hz). Measured on the realistic plant with the tuned weights (5 seeds
+/// each, BLR-DNN over DNN, lateral RMS / cumulative cost) for λ_w = 0.99,
+/// 0.995, 0.999: training terrain 0.86/0.89, 0.90/0.99, 1.00/1.03; test
+/// terrain 0.90/0.80, 0.93/0.83, 1.05/0.93; sand → snow halfway 1.00/1.22,
+/// 0.77/0.89, 0.95/0.92. Only 0.995 meets the demo's three adaptation
+/// targets: a memory of 100 samples chases the noise of the finite-difference
+/// targets (2 cm/s at 10 Hz is about 0.3 m/s²) and loses on the terrain
+/// change; one of 1000 follows the change too slowly.
 pub fn online_forgetting() -> Forgetting<f64> {
     Forgetting {
         weights: 0.995,
@@ -399,8 +399,8 @@ pub fn tuning_course() -> Vec<[f64; 2]> {
 }
 
 /// The plan's predictions of one channel along the horizon: entry `i` is
-/// the predicted mean and variance `i + 1` samples ahead (for the paper's
-/// M-RMSE and M-RMSZ, eq. 26).
+/// the predicted mean and variance `plan_offset + i + 1` samples ahead (for
+/// the paper's M-RMSE and M-RMSZ, eq. 26; see [`StepRecord::plan_offset`]).
 pub type ChannelPrediction = ([f64; HORIZON], [f64; HORIZON]);
 
 /// One logged step of a closed-loop run.
@@ -418,6 +418,10 @@ pub struct StepRecord {
     pub step_us: f64,
     /// Wall time of the same step's network evaluations, replayed alone, µs.
     pub learned_us: f64,
+    /// Samples between this step and the plan's start: the command latency
+    /// the controller was told, through which it carries the state before
+    /// planning (0 without latency).
+    pub plan_offset: usize,
     /// Predicted speed means and variances along the horizon, when this
     /// step's SMPC made a plan ([`StepMode::Optimal`]).
     pub predicted_v: Option<ChannelPrediction>,
@@ -451,6 +455,9 @@ pub struct RunConfig {
     pub seed: u64,
     /// The SMPC's cost weights.
     pub weights: CostWeights<f64>,
+    /// The command latency the controller is told, samples (`None`: the
+    /// vehicle's own, as a user who has measured it would tell it).
+    pub told_latency: Option<usize>,
 }
 
 impl RunConfig {
@@ -472,6 +479,7 @@ impl RunConfig {
             max_steps,
             seed,
             weights: SmpcConfig::<f64>::default().weights,
+            told_latency: None,
         }
     }
 }
@@ -480,7 +488,7 @@ impl RunConfig {
 /// `max_steps` pass, in scalar `T` (the models are cast from `f64`). The
 /// controller is told the drive's latency ([`controller_config`]): its
 /// online models learn each transition from the command that acted over
-/// it; it still plans as if its next command took effect at once.
+/// it, and it plans from the state the commands in flight lead to.
 pub fn run<T: Scalar, const M: usize>(
     candidates: &[CandidateModel<f64>; M],
     limits: [Interval<f64>; 2],
@@ -519,7 +527,11 @@ pub fn run<T: Scalar, const M: usize>(
             hi: T::of(limits[1].hi),
         },
     ];
-    let mut config = controller_config::<T, M>(tl, &cfg.noise, cfg.vehicle.latency_samples);
+    let mut config = controller_config::<T, M>(
+        tl,
+        &cfg.noise,
+        cfg.told_latency.unwrap_or(cfg.vehicle.latency_samples),
+    );
     let w = &cfg.weights;
     config.smpc.weights = CostWeights {
         contouring: T::of(w.contouring),
@@ -587,6 +599,7 @@ pub fn run<T: Scalar, const M: usize>(
             report: report_f64(&report),
             step_us,
             learned_us,
+            plan_offset: usize::from(ctrl.config().command_latency),
             predicted_v: prediction(0),
             predicted_omega: prediction(1),
             posterior: ctrl

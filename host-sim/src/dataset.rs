@@ -20,8 +20,11 @@
 //! [`Log::transitions`] turns consecutive rows `k, k+1` into the rate
 //! `ξ'_k = (ξ_{k+1} − ξ_k) / (t_{k+1} − t_k)` under the command `u_k`;
 //! [`ChannelData`] keeps one channel's inputs `(v, ω, u)` and target `ξ'`.
-//! An interval more than [`Log::GAP_FACTOR`] times the median is a gap (lost
-//! samples) and gives no tuple.
+//! An interval more than [`Log::GAP_FACTOR`] times the median is a gap (two
+//! or more lost samples) and gives no tuple; a single lost sample (twice the
+//! median) is kept, as one finite difference over the longer interval under
+//! the command logged at its start (the factor leaves room for jittered
+//! logging, up to 1.9 times the nominal period).
 //!
 //! # Generating data
 //!
@@ -846,6 +849,51 @@ pub fn generate_observed(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn with_latency_takes_the_command_logged_that_many_samples_before() {
+        let row = |t: f64, u: f64| LogRow {
+            t,
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+            v: t,
+            omega: 0.0,
+            v_cmd: u,
+            omega_cmd: -u,
+        };
+        // Rows every 0.1 s with a gap of three lost samples after t = 0.3.
+        let times = [0.0, 0.1, 0.2, 0.3, 0.7, 0.8, 0.9];
+        let log = Log::new(times.iter().map(|&t| row(t, 10.0 * t)).collect()).expect("log");
+        assert_eq!(log.with_latency(0).expect("aligned"), log);
+        let aligned = log.with_latency(1).expect("aligned");
+        let got: Vec<(f64, f64, f64)> = aligned
+            .rows()
+            .iter()
+            .map(|r| (r.t, r.v_cmd, r.omega_cmd))
+            .collect();
+        // The first row has no command before it, nor has the row after the
+        // gap (t = 0.7: nothing was logged at 0.6); every other row takes
+        // the previous sample's command.
+        let want = [
+            (0.1, 0.0, -0.0),
+            (0.2, 1.0, -1.0),
+            (0.3, 2.0, -2.0),
+            (0.8, 7.0, -7.0),
+            (0.9, 8.0, -8.0),
+        ];
+        assert_eq!(got.len(), want.len(), "{got:?}");
+        for (g, w) in got.iter().zip(&want) {
+            assert!(
+                (g.0 - w.0).abs() < 1e-12 && (g.1 - w.1).abs() < 1e-9 && (g.2 - w.2).abs() < 1e-9,
+                "{got:?}"
+            );
+        }
+        // The states are the rows' own.
+        assert!(aligned.rows().iter().all(|r| (r.v - r.t).abs() < 1e-12));
+        // Across the gap (0.3 → 0.8) no transition is formed.
+        assert!(aligned.transitions().iter().all(|t| t.dt < 0.15));
+    }
 
     #[test]
     fn generated_commands_stay_within_limits_and_vary() {

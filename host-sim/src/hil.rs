@@ -612,6 +612,7 @@ fn drive(
             report,
             step_us: tele.map_or(f64::NAN, |t| f64::from(t.step_us)),
             learned_us: f64::NAN,
+            plan_offset: 0,
             predicted_v: None,
             predicted_omega: None,
             posterior: tele.map_or(Vec::new(), |t| {

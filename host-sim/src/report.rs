@@ -250,11 +250,11 @@ pub fn analyse(
             s.multi_step_v = r
                 .predicted_v
                 .as_ref()
-                .and_then(|p| multi_step_error(p, &measured_v, k));
+                .and_then(|p| multi_step_error(p, &measured_v, k + r.plan_offset));
             s.multi_step_omega = r
                 .predicted_omega
                 .as_ref()
-                .and_then(|p| multi_step_error(p, &measured_w, k));
+                .and_then(|p| multi_step_error(p, &measured_w, k + r.plan_offset));
         }
     }
 
@@ -307,7 +307,7 @@ pub fn max_command_step(records: &[StepRecord], command: impl Fn(&StepRecord) ->
         .unwrap_or(f64::NAN)
 }
 
-/// `(M-RMSE_k, M-RMSZ_k)` of one channel's prediction made at sample `k`
+/// `(M-RMSE_k, M-RMSZ_k)` of one channel's prediction starting at sample `k` (entry `i` predicts sample `k + i + 1`)
 /// against the measured values (eq. 26), skipping samples the localisation
 /// lost (not finite); `None` without a later finite sample.
 pub fn multi_step_error(

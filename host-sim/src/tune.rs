@@ -4,9 +4,12 @@
 //! The search is a small CMA-ES (Hansen, *The CMA Evolution Strategy: A
 //! Tutorial*, 2016: weighted recombination, cumulative step-size adaptation,
 //! rank-one and rank-μ covariance updates) over the logarithms of six
-//! factors on the default weights — contouring, heading, speed (with turn
-//! rate), acceleration, jerk (both channels each) and terminal — within
-//! `e^±3`. Written here rather than taken from the `cmaes` crate (0.2.2),
+//! factors on the first-guess weights [`BASE`] — contouring, heading, speed
+//! (with turn rate), acceleration, jerk (both channels each) and terminal —
+//! within `e^±4`, starting from the first guesses, so that a tune does not
+//! depend on what the defaults are today. A sample outside the box is
+//! driven at its projection onto the box, with a penalty of `10⁻³` per
+//! squared unit outside, and enters the search's updates where it was drawn. Written here rather than taken from the `cmaes` crate (0.2.2),
 //! which would bring a second nalgebra (0.33), rand (0.8), statrs and rayon
 //! into the build for a six-dimensional search; this one draws from the
 //! simulator's seeded ChaCha8 generator, so a tune is a deterministic
@@ -42,7 +45,19 @@ pub const FACTORS: [&str; DIM] = [
     "terminal",
 ];
 /// Bound on each log factor.
-pub const LOG_BOUND: f64 = 3.0;
+pub const LOG_BOUND: f64 = 4.0;
+
+/// The weights the search scales: the SMPC's first guesses, before any tune.
+pub const BASE: CostWeights<f64> = CostWeights {
+    contouring: 20.0,
+    lag: 2.0,
+    heading: 2.0,
+    speed: 2.0,
+    turn_rate: 0.2,
+    accel: [0.5, 0.5],
+    jerk: [0.02, 0.02],
+    terminal: 5.0,
+};
 
 /// Settings of a tune.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -72,12 +87,26 @@ impl Default for TuneConfig {
     }
 }
 
+/// The log factors of `w` on [`BASE`] (of the contouring, heading, speed,
+/// first acceleration, first jerk and terminal weights).
+pub fn factors_of(w: &CostWeights<f64>) -> [f64; DIM] {
+    let d = BASE;
+    [
+        (w.contouring / d.contouring).ln(),
+        (w.heading / d.heading).ln(),
+        (w.speed / d.speed).ln(),
+        (w.accel[0] / d.accel[0]).ln(),
+        (w.jerk[0] / d.jerk[0]).ln(),
+        (w.terminal / d.terminal).ln(),
+    ]
+}
+
 /// One evaluated candidate.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Evaluation {
     /// Generation (0 for the defaults).
     pub generation: usize,
-    /// The log factors on the default weights.
+    /// The log factors on [`BASE`] driven (within the box).
     pub log_factors: [f64; DIM],
     /// The weights driven.
     pub weights: CostWeights<f64>,
@@ -111,9 +140,9 @@ pub struct TuneOutcome {
     pub front: Vec<Evaluation>,
 }
 
-/// The default weights scaled by `e^x` per factor.
+/// [`BASE`] scaled by `e^x` per factor.
 pub fn weights_of(x: &[f64; DIM]) -> CostWeights<f64> {
-    let d = infeat::smpc::SmpcConfig::<f64>::default().weights;
+    let d = BASE;
     let f = x.map(f64::exp);
     CostWeights {
         contouring: d.contouring * f[0],
@@ -131,9 +160,10 @@ fn evaluate(
     prepared: &Prepared,
     config: &TuneConfig,
     generation: usize,
+    weights: CostWeights<f64>,
     x: [f64; DIM],
+    penalty: f64,
 ) -> anyhow::Result<Evaluation> {
-    let weights = weights_of(&x);
     let runs = prepared.drive(&weights)?;
     let n = runs.len().max(1) as f64;
     let completed = runs.iter().filter(|r| r.completed).count();
@@ -143,7 +173,8 @@ fn evaluate(
     let objective = lateral_rms_m
         + config.time_weight * time_s
         + (runs.len() - completed) as f64
-        + 0.01 * violations as f64;
+        + 0.01 * violations as f64
+        + penalty;
     Ok(Evaluation {
         generation,
         log_factors: x,
@@ -174,7 +205,17 @@ fn evaluate_all(
         chunk
             .iter()
             .map(|x| {
-                let e = evaluate(prepared, config, generation, *x)?;
+                let inside: [f64; DIM] =
+                    std::array::from_fn(|i| x[i].clamp(-LOG_BOUND, LOG_BOUND));
+                let outside: f64 = x.iter().zip(&inside).map(|(a, b)| (a - b) * (a - b)).sum();
+                let e = evaluate(
+                    prepared,
+                    config,
+                    generation,
+                    weights_of(&inside),
+                    inside,
+                    1e-3 * outside,
+                )?;
                 progress.inc(|| {
                     format!(
                         "generation {generation}: objective {:.5} (lateral RMS {:.4} m, lap {:.1} s, {}/{} laps)",
@@ -205,7 +246,7 @@ pub fn tune(prepared: &Prepared, config: &TuneConfig) -> anyhow::Result<TuneOutc
     };
     let mu = lambda / 2;
     let raw: Vec<f64> = (0..mu)
-        .map(|i| (mu as f64 + 0.5).ln() - ((i + 1) as f64).ln())
+        .map(|i| ((lambda as f64 + 1.0) / 2.0).ln() - ((i + 1) as f64).ln())
         .collect();
     let total: f64 = raw.iter().sum();
     let w: Vec<f64> = raw.iter().map(|r| r / total).collect();
@@ -218,9 +259,9 @@ pub fn tune(prepared: &Prepared, config: &TuneConfig) -> anyhow::Result<TuneOutc
     let chi_n = n.sqrt() * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n));
 
     let progress = Progress::new("tune", (1 + config.generations * lambda) as u64);
-    let default = evaluate_all(prepared, config, 0, &[[0.0; DIM]], &progress)?
-        .pop()
-        .ok_or_else(|| anyhow::anyhow!("no evaluation of the defaults"))?;
+    let defaults = infeat::smpc::SmpcConfig::<f64>::default().weights;
+    let default = evaluate(prepared, config, 0, defaults, factors_of(&defaults), 0.0)?;
+    progress.inc(|| format!("the defaults: objective {:.5}", default.objective));
     let mut evaluations = vec![default.clone()];
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut mean = SVector::<f64, DIM>::zeros();
@@ -232,20 +273,23 @@ pub fn tune(prepared: &Prepared, config: &TuneConfig) -> anyhow::Result<TuneOutc
         let d = eig.eigenvalues.map(|e| e.max(1e-20).sqrt());
         let b = eig.eigenvectors;
         let inv_sqrt = b * SMatrix::from_diagonal(&d.map(|x| 1.0 / x)) * b.transpose();
-        let xs: Vec<[f64; DIM]> = (0..lambda)
+        let xs: Vec<SVector<f64, DIM>> = (0..lambda)
             .map(|_| {
                 let z = SVector::<f64, DIM>::from_fn(|_, _| StandardNormal.sample(&mut rng));
-                let x = mean + (b * d.component_mul(&z)) * sigma;
-                std::array::from_fn(|i| x[i].clamp(-LOG_BOUND, LOG_BOUND))
+                mean + (b * d.component_mul(&z)) * sigma
             })
             .collect();
-        let mut gen = evaluate_all(prepared, config, g, &xs, &progress)?;
+        let drawn: Vec<[f64; DIM]> = xs.iter().map(|x| std::array::from_fn(|i| x[i])).collect();
+        let gen = evaluate_all(prepared, config, g, &drawn, &progress)?;
         evaluations.extend(gen.iter().cloned());
-        gen.sort_by(|a, b| a.objective.total_cmp(&b.objective));
+        // Ranked by objective; the updates use the points as drawn.
+        let mut order: Vec<usize> = (0..gen.len()).collect();
+        order.sort_by(|&a, &b| gen[a].objective.total_cmp(&gen[b].objective));
+        let ranked: Vec<SVector<f64, DIM>> = order.iter().map(|&i| xs[i]).collect();
         let old = mean;
         mean = SVector::zeros();
-        for (wi, e) in w.iter().zip(&gen) {
-            mean += SVector::from(e.log_factors) * *wi;
+        for (wi, x) in w.iter().zip(&ranked) {
+            mean += x * *wi;
         }
         let y_w = (mean - old) / sigma;
         p_sigma = p_sigma * (1.0 - c_sigma)
@@ -258,8 +302,8 @@ pub fn tune(prepared: &Prepared, config: &TuneConfig) -> anyhow::Result<TuneOutc
         };
         p_c = p_c * (1.0 - c_c) + y_w * (h_sigma * (c_c * (2.0 - c_c) * mu_eff).sqrt());
         let mut rank_mu = SMatrix::<f64, DIM, DIM>::zeros();
-        for (wi, e) in w.iter().zip(&gen) {
-            let y = (SVector::from(e.log_factors) - old) / sigma;
+        for (wi, x) in w.iter().zip(&ranked) {
+            let y = (x - old) / sigma;
             rank_mu += y * y.transpose() * *wi;
         }
         cov = cov * (1.0 - c_1 - c_mu)
@@ -309,8 +353,9 @@ pub fn front(evaluations: &[Evaluation]) -> Vec<Evaluation> {
 pub fn report(outcome: &TuneOutcome, scenario: &str) -> String {
     use std::fmt::Write as _;
     let mut s = format!(
-        "# infeat tune: {scenario}\n\nCMA-ES over the log factors of {} on the default weights, {} generations, seed {}; objective = mean lateral RMS + {} · mean lap time (+1 per lap not completed, +0.01 per violated sample), the same plant seeds for every candidate.\n\n",
+        "# infeat tune: {scenario}\n\nCMA-ES over the log factors of {} on the first-guess weights (within e^±{}), {} generations, seed {}; objective = mean lateral RMS + {} · mean lap time (+1 per lap not completed, +0.01 per violated sample), the same plant seeds for every candidate.\n\n",
         FACTORS.join(", "),
+        LOG_BOUND,
         outcome.config.generations,
         outcome.config.seed,
         outcome.config.time_weight
@@ -332,7 +377,7 @@ pub fn report(outcome: &TuneOutcome, scenario: &str) -> String {
                 .join(" · ")
         );
     };
-    s.push_str("| | generation | objective | lateral RMS (m) | lap time (s) | laps | factors (contouring · heading · speed · accel · jerk · terminal) |\n|---|---|---|---|---|---|---|\n");
+    s.push_str("| | generation | objective | lateral RMS (m) | lap time (s) | laps | factors on the first guesses (contouring · heading · speed · accel · jerk · terminal) |\n|---|---|---|---|---|---|---|\n");
     row(&mut s, "defaults", &outcome.default);
     row(&mut s, "best", &outcome.best);
     let _ = writeln!(

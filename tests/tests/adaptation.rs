@@ -135,6 +135,7 @@ fn adapting_a_right_model_never_makes_its_predictions_much_worse() {
             max_steps: 1200,
             seed,
             weights: infeat::smpc::SmpcConfig::default().weights,
+            told_latency: None,
         };
         let (records, _) = run::<f64, 1>(&[candidate(true)], limits, &cfg).expect("runs");
         let summary = analyse(

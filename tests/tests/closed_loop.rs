@@ -13,6 +13,11 @@
 //! 6 m straight, a left half circle of 2.5 m radius, a 6 m straight back
 //! (about 20 m), from rest to a stop at its end.
 //!
+//! The figures measured in the tests' docs date from the SMPC's first-guess
+//! weights, before the tuned defaults of issue 9, unless they say otherwise;
+//! the bounds hold with both (`cargo test --test closed_loop --
+//! --nocapture` prints today's figures).
+//!
 //! Every test states its bounds in its doc with the values measured when
 //! the bounds were chosen (plant seed, debug profile of the test suite; the
 //! runs are deterministic, so the margins cover other platforms' floating
@@ -105,6 +110,7 @@ fn drive(
     terrain: Terrain,
     noise: MeasurementNoise,
     latency_samples: usize,
+    told: bool,
     seed: u64,
 ) -> (Vec<StepRecord>, RunSummary) {
     let course = short_course();
@@ -120,13 +126,14 @@ fn drive(
         max_steps: 600,
         seed,
         weights: SmpcConfig::default().weights,
+        told_latency: (!told).then_some(0),
     };
     let (records, _) = run::<f64, 1>(&[candidate], limits(), &cfg).expect("runs");
     let summary = analyse("BLR", &records, &course, &SmpcConfig::default())
         .expect("scored")
         .summary;
     eprintln!(
-        "latency {latency_samples} {} seed {seed}: completed {} in {:.1} s, lateral RMS {:.4} m, max {:.4} m, violations {}, \
+        "latency {latency_samples} (told: {told}) {} seed {seed}: completed {} in {:.1} s, lateral RMS {:.4} m, max {:.4} m, violations {}, \
          max Δv_cmd {:.3} m/s, max Δω_cmd {:.3} rad/s, M-RMSE v {:.4}",
         cfg.terrain.name,
         summary.completed,
@@ -194,6 +201,7 @@ fn assert_bounds(
     terrain: &Terrain,
     noise: MeasurementNoise,
     latency_samples: usize,
+    told: bool,
     [lateral_rms, lateral_max]: [f64; 2],
     violations: usize,
 ) {
@@ -203,6 +211,7 @@ fn assert_bounds(
             terrain.clone(),
             noise,
             latency_samples,
+            told,
             seed,
         );
         assert!(s.completed, "seed {seed}: did not finish the course: {s:?}");
@@ -240,6 +249,7 @@ fn mismatched_plant_frozen_model() {
         &sluggish(),
         MeasurementNoise::none(),
         0,
+        true,
         [0.06, 0.15],
         0,
     );
@@ -259,14 +269,16 @@ fn mismatched_plant_adapting_model() {
         &sluggish(),
         MeasurementNoise::none(),
         0,
+        true,
         [0.06, 0.15],
         0,
     );
 }
 
-/// One sample of command latency with the online model frozen, on the
-/// training terrain (the terrain the models were fitted on, so the delay is
-/// the only departure besides the plant's nonlinearity).
+/// One sample of command latency the controller is *not* told of, with
+/// the online model frozen, on the training terrain (the terrain the
+/// models were fitted on, so the delay is the only departure besides the
+/// plant's nonlinearity).
 ///
 /// Bounds, per seed: completes the course, lateral RMS ≤ 0.07 m, max
 /// lateral ≤ 0.2 m, no constraint violation. Measured over plant seeds
@@ -278,19 +290,21 @@ fn mismatched_plant_adapting_model() {
 /// comparison, without the delay the same model gives lateral RMS
 /// 0.038–0.044 m and max 0.096–0.113 m.
 #[test]
-fn one_sample_of_command_latency_frozen_model() {
+fn one_sample_of_untold_command_latency_frozen_model() {
     assert_bounds(
         &blr_candidate(false),
         &Terrain::training(),
         MeasurementNoise::none(),
         1,
+        false,
         [0.07, 0.2],
         0,
     );
 }
 
-/// One sample of command latency with online adaptation (the BLR variant
-/// as the demo runs it), with the same bounds as the frozen model's test.
+/// One sample of command latency the controller is *not* told of, with
+/// online adaptation (the BLR variant), with the same bounds as the frozen
+/// model's test.
 ///
 /// A finding, measured before the controller limited each command step
 /// (`command_step`, 0.2 m/s and 0.4 rad/s per sample here), when this test
@@ -306,15 +320,51 @@ fn one_sample_of_command_latency_frozen_model() {
 /// 100–406 violated samples; the other six stay within lateral RMS 0.047 m,
 /// max 0.105 m, with 0–1 violations. With the step limit the chatter
 /// cannot build up and seeds 1–4 meet the bounds; the models still learn
-/// the delayed response as an immediate one (a latency-aware regressor is
-/// the fidelity issue's business).
+/// the delayed response as an immediate one; told the latency, they do not
+/// (the tests below).
 #[test]
-fn one_sample_of_command_latency_adapting_model() {
+fn one_sample_of_untold_command_latency_adapting_model() {
     assert_bounds(
         &blr_candidate(true),
         &Terrain::training(),
         MeasurementNoise::none(),
         1,
+        false,
+        [0.07, 0.2],
+        0,
+    );
+}
+
+/// One sample of command latency the controller is told of
+/// (`ControllerConfig::command_latency`): it learns each transition from
+/// the command that acted over it and plans from where the command in
+/// flight leads. Frozen model; the same bounds as when it is not told.
+/// Measured with the tuned weights over seeds 1–4, both models: lateral RMS
+/// 1.56–1.62 cm, largest `ω_cmd` step 0.15–0.24 rad/s; not told, 1.25–1.33
+/// cm but the largest `ω_cmd` step at the 0.4 rad/s step limit (the
+/// period-2 chatter the untold tests describe).
+#[test]
+fn one_sample_of_told_command_latency_frozen_model() {
+    assert_bounds(
+        &blr_candidate(false),
+        &Terrain::training(),
+        MeasurementNoise::none(),
+        1,
+        true,
+        [0.07, 0.2],
+        0,
+    );
+}
+
+/// The same, with online adaptation (the BLR variant).
+#[test]
+fn one_sample_of_told_command_latency_adapting_model() {
+    assert_bounds(
+        &blr_candidate(true),
+        &Terrain::training(),
+        MeasurementNoise::none(),
+        1,
+        true,
         [0.07, 0.2],
         0,
     );
@@ -345,6 +395,7 @@ fn noisy_measurements() {
         &Terrain::training(),
         noise,
         0,
+        true,
         [0.07, 0.2],
         0,
     );

@@ -612,23 +612,26 @@ proptest! {
 }
 
 /// The largest difference between the QP's gradient and central
-/// differences of the true cost over the passes of one sample, relative to
-/// the largest gradient entry of those passes (the gap is a share of the
-/// cost's terms, so it scales with the weights as they do).
+/// differences of the true cost over the passes of one sample, per unit of
+/// the turn-rate weight `w_ω` (the term the QP leaves out is proportional
+/// to it).
 fn gradient_gap<const P: usize>(path: &Path<f64, P>, input: &SmpcInput<'_, f64>) -> f64 {
-    let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
+    let config = SmpcConfig::default();
+    let mut smpc = Smpc30::<f64>::new(config).expect("config");
     let passes = observed_passes(&mut smpc, path, input);
     assert!(!passes.is_empty(), "no QP was built");
-    let (mut gap, mut scale) = (0.0_f64, 0.0_f64);
+    let mut gap = 0.0_f64;
     for pass in &passes {
         let fd = fd_gradient(&smpc, path, input, &pass.z, 1e-5);
         for k in 0..60 {
             gap = gap.max((pass.g[k] - fd[k]).abs());
-            scale = scale.max(pass.g[k].abs());
         }
     }
-    eprintln!("gradient gap {gap:.3e}, largest gradient entry {scale:.3e}");
-    gap / scale.max(1e-12)
+    eprintln!(
+        "gradient gap {gap:.3e} at w_ω = {}",
+        config.weights.turn_rate
+    );
+    gap / config.weights.turn_rate
 }
 
 /// On a path whose curvature varies, the turn-rate reference `v_ref·κ(s)`
@@ -636,10 +639,10 @@ fn gradient_gap<const P: usize>(path: &Path<f64, P>, input: &SmpcInput<'_, f64>)
 /// the term `−w_ω (ω − ω_ref)·v_ref κ'(s)·∂s/∂z`, which the QP, holding the
 /// references at the guess (a Gauss–Newton simplification, documented in
 /// the SMPC), leaves out; the speed reference adds a like term where it
-/// moves. The gap is bounded, relative to the largest gradient entry:
-/// measured 1.2e-5 on this sine path with the tuned default weights
-/// (6.3e-3 against 534; 1.2e-3 against about 30, 4e-5, with the first
-/// guesses); asserted ≤ 1e-4.
+/// moves. The gap is bounded per unit of `w_ω`: measured 6.3e-3 at the
+/// tuned `w_ω = 1.2` on this sine path (5.3e-3 per unit), 1.2e-3 at the
+/// first guess `w_ω = 0.2` (6e-3 per unit); asserted ≤ 0.025 per unit (the
+/// first guesses' bound of 5e-3).
 #[test]
 fn qp_gradient_gap_from_the_moving_turn_rate_reference_is_bounded() {
     let blr_v = known_model::<f64>(W_V, 0.01);
@@ -647,15 +650,15 @@ fn qp_gradient_gap_from_the_moving_turn_rate_reference_is_bounded() {
     let path = sine_path();
     let input = sine_input([&blr_v, &blr_w]);
     let gap = gradient_gap(&path, &input);
-    assert!(gap <= 1e-4, "relative gradient gap {gap:.3e}");
+    assert!(gap <= 0.025, "gradient gap per unit of w_ω {gap:.3e}");
 }
 
 /// The random-seed hunt's counterexample to the gradient property with the
 /// turn-rate term on (an arc of curvature 0.35 1/m entered 0.18 m off the
 /// path and 0.25 m/s fast): with the first-guess weights the third pass's
-/// gradient differed by 1.3e-3 on |g| = 0.3; with the tuned defaults the
-/// gap is 2.7e-8 against a largest entry of 45, within the same relative
-/// bound; with the turn-rate weight zero it is exact.
+/// gradient differed by 1.3e-3 (6.5e-3 per unit of `w_ω`); with the tuned
+/// defaults by 2.7e-8; within the same bound per unit of `w_ω`; with the
+/// turn-rate weight zero it is exact.
 #[test]
 fn qp_gradient_gap_regression_on_an_arc() {
     let case = ArcCase::new(
@@ -672,7 +675,7 @@ fn qp_gradient_gap_regression_on_an_arc() {
         [-0.3901832136603426, 0.3909927387620967],
     );
     let gap = gradient_gap(&case.path, &case.input());
-    assert!(gap <= 1e-4, "relative gradient gap {gap:.3e}");
+    assert!(gap <= 0.025, "gradient gap per unit of w_ω {gap:.3e}");
     let mut cfg = SmpcConfig::default();
     cfg.weights.turn_rate = 0.0;
     let exact = check_gradients(cfg, &case.path, &case.input(), case.p_max);

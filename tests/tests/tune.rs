@@ -36,7 +36,10 @@ fn a_short_tune_beats_the_defaults_and_its_weights_reproduce_it() {
     };
     let outcome = tune(&prepared, &config).expect("tunes");
     assert_eq!(outcome.evaluations.len(), 1 + 3 * 6);
-    assert_eq!(outcome.default.log_factors, [0.0; 6]);
+    assert_eq!(
+        outcome.default.weights,
+        infeat::smpc::SmpcConfig::default().weights
+    );
     eprintln!(
         "defaults: objective {:.5} (lateral RMS {:.4} m, {:.1} s); best: {:.5} ({:.4} m, {:.1} s), factors {:?}",
         outcome.default.objective,
@@ -55,7 +58,7 @@ fn a_short_tune_beats_the_defaults_and_its_weights_reproduce_it() {
         outcome.default.objective
     );
     // The search stays within its bounds and the best is one it evaluated.
-    for e in &outcome.evaluations {
+    for e in outcome.evaluations.iter().filter(|e| e.generation > 0) {
         assert!(e
             .log_factors
             .iter()

@@ -47,9 +47,13 @@ impl AdaptationCheck {
         [r(|s| s.lateral_rms_m), r(|s| s.cumulative_cost)]
     }
 
-    /// Whether the expectation holds for both figures.
+    /// Whether the expectation holds for both figures, with every BLR-DNN
+    /// lap completed.
     pub fn met(&self) -> bool {
         let [rms, cost] = self.ratios();
+        if !self.blr_dnn.iter().all(|r| r.completed) {
+            return false;
+        }
         match self.expectation {
             Expectation::NoWorse => {
                 rms <= 1.0 + NO_WORSE_TOLERANCE && cost <= 1.0 + NO_WORSE_TOLERANCE
@@ -115,14 +119,14 @@ pub fn adaptation_section(checks: &[AdaptationCheck]) -> String {
     let mut s = String::from(
         "DNN (learned pair, frozen online model) against BLR-DNN (the same pair, adapting), \
          means over the plant seeds:\n\n\
-         | scenario | DNN lateral RMS (m) | BLR-DNN lateral RMS (m) | DNN cum. cost | BLR-DNN cum. cost | ratios RMS / cost | BLR-DNN cheaper on | target | verdict |\n\
-         |---|---|---|---|---|---|---|---|---|\n",
+         | scenario | DNN lateral RMS (m) | BLR-DNN lateral RMS (m) | DNN cum. cost | BLR-DNN cum. cost | ratios RMS / cost | BLR-DNN cheaper on | laps done DNN / BLR-DNN | target | verdict |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
     );
     for c in checks {
         let [rms, cost] = c.ratios();
         let _ = writeln!(
             s,
-            "| {} | {:.4} | {:.4} | {:.1} | {:.1} | {rms:.2} / {cost:.2} | {}/{} seeds | {} | **{}** |",
+            "| {} | {:.4} | {:.4} | {:.1} | {:.1} | {rms:.2} / {cost:.2} | {}/{} seeds | {}/{} / {}/{} | {} | **{}** |",
             c.scenario,
             mean(&c.dnn, |r| r.lateral_rms_m),
             mean(&c.blr_dnn, |r| r.lateral_rms_m),
@@ -130,6 +134,10 @@ pub fn adaptation_section(checks: &[AdaptationCheck]) -> String {
             mean(&c.blr_dnn, |r| r.cumulative_cost),
             c.seeds_better(),
             c.dnn.len(),
+            c.dnn.iter().filter(|r| r.completed).count(),
+            c.dnn.len(),
+            c.blr_dnn.iter().filter(|r| r.completed).count(),
+            c.blr_dnn.len(),
             match c.expectation {
                 Expectation::NoWorse => format!("no worse (≤ {:.0} % above)", 100.0 * NO_WORSE_TOLERANCE),
                 Expectation::Better => "better in both".to_owned(),

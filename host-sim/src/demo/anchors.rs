@@ -152,19 +152,21 @@ pub fn anchor_section(outcome: &AnchorOutcome) -> String {
         );
     }
     if let Some(bd) = outcome.comparisons.iter().find(|c| c.variant == "BLR-DNN") {
-        let ratio_met = bd.ratio <= TARGET_RATIO;
+        let all_done = bd.completed == bd.laps;
+        // No pure pursuit lapping as fast: faster than all of them.
+        let ratio_met = all_done && (bd.ratio <= TARGET_RATIO || bd.best_pure_pursuit.is_none());
         let speed_err = (bd.straight_speed - outcome.reference_speed) / outcome.reference_speed;
-        let speed_met = speed_err.abs() <= STRAIGHT_SPEED_TOLERANCE;
+        let speed_met = all_done && speed_err.abs() <= STRAIGHT_SPEED_TOLERANCE;
         let _ = writeln!(
             s,
             "\nTargets: BLR-DNN's lateral RMS at most {TARGET_RATIO}× the best pure pursuit as fast — \
              **{}** ({}); mean speed on the straights within {:.0} % of the reference — **{}** \
              ({:+.1} %).",
             if ratio_met { "met" } else { "not met" },
-            if bd.ratio.is_finite() {
-                format!("{:.2}×", bd.ratio)
-            } else {
-                "no pure pursuit completed every lap as fast".to_owned()
+            match (all_done, bd.best_pure_pursuit.is_some()) {
+                (false, _) => format!("BLR-DNN completed {} of {} laps", bd.completed, bd.laps),
+                (true, true) => format!("{:.2}×", bd.ratio),
+                (true, false) => "faster than every pure pursuit that completed its laps".to_owned(),
             },
             100.0 * STRAIGHT_SPEED_TOLERANCE,
             if speed_met { "met" } else { "not met" },

@@ -627,32 +627,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             "Training data: {} samples at 10 Hz on the `training` terrain (random command segments within v_cmd ∈ [{}, {}] m/s, ω_cmd ∈ [{}, {}] rad/s, sensor noise), seed {}.",
             gen.samples, gen.limits.v_min, gen.limits.v_max, gen.limits.omega_min, gen.limits.omega_max, gen.seed
         ),
-        {
-            let (v, n) = (&config.plant.vehicle, &config.plant.sensing);
-            format!(
-                "Plant: the {} drive ({}), {} sample(s) of command latency the controller is not told of; localisation noise {} m, {} rad, {} m/s, {} rad/s with one sample in {:.0} an outlier of {} σ and one in {:.0} the start of a {}-sample dropout (every parameter: `infeat-sim config`).",
-                match v.model {
-                    DriveModel::SkidSteer => "skid-steer",
-                    DriveModel::Premise => "premise",
-                },
-                match v.model {
-                    DriveModel::SkidSteer => format!(
-                        "track width {} m, speed loops of gain {} /s limited to {} m/s² a track",
-                        v.track_width, v.loop_gain, v.torque_limit
-                    ),
-                    DriveModel::Premise => "each channel exactly of the method's form".to_owned(),
-                },
-                v.latency_samples,
-                n.position,
-                n.heading,
-                n.speed,
-                n.turn_rate,
-                1.0 / n.outlier_probability.max(1e-12),
-                n.outlier_scale,
-                1.0 / n.dropout_probability.max(1e-12),
-                n.dropout_samples
-            )
-        },
+        plant_line(&config.plant),
         format!(
             "Held-out data: {} samples on the same terrain, seed {}.",
             held_out_cfg.samples, held_out_cfg.seed
@@ -785,6 +760,40 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         files,
         wall_s: total_s,
     })
+}
+
+/// The report's line on the plant, every figure from `plant`.
+fn plant_line(plant: &PlantConfig) -> String {
+    let (v, n) = (&plant.vehicle, &plant.sensing);
+    let drive = match v.model {
+        DriveModel::SkidSteer => format!(
+            "the skid-steer drive (track width {} m, speed loops of gain {} /s limited to {} m/s² a track)",
+            v.track_width, v.loop_gain, v.torque_limit
+        ),
+        DriveModel::Premise => "the premise drive (each channel exactly of the method's form)".to_owned(),
+    };
+    let outliers = if n.outlier_probability > 0.0 {
+        format!(
+            "one sample in {:.0} an outlier of {} σ",
+            1.0 / n.outlier_probability,
+            n.outlier_scale
+        )
+    } else {
+        "no outliers".to_owned()
+    };
+    let dropouts = if n.dropout_probability > 0.0 && n.dropout_samples > 0 {
+        format!(
+            "one sample in {:.0} the start of a {}-sample dropout",
+            1.0 / n.dropout_probability,
+            n.dropout_samples
+        )
+    } else {
+        "no dropouts".to_owned()
+    };
+    format!(
+        "Plant: {drive}, {} sample(s) of command latency, which the controller is told (it learns each transition from the command that acted over it and plans from where the commands in flight lead); localisation noise {} m, {} rad, {} m/s, {} rad/s, {outliers}, {dropouts} (every parameter: `infeat-sim config`).",
+        v.latency_samples, n.position, n.heading, n.speed, n.turn_rate
+    )
 }
 
 /// Mean true speed of a run where the course's speed reference is at its
@@ -1510,5 +1519,11 @@ pub fn generate_job(
         log.len().saturating_sub(1),
         out.display()
     );
+    if plant.vehicle.latency_samples > 0 {
+        println!(
+            "generate: the simulated drive has {} sample(s) of command latency: train with --latency-samples {}",
+            plant.vehicle.latency_samples, plant.vehicle.latency_samples
+        );
+    }
     Ok(log)
 }

@@ -155,6 +155,7 @@ impl Plant {
     ) -> Result<Self, PlantError> {
         vehicle.validate()?;
         terrain.validate()?;
+        vehicle.check_stiffness(&terrain.ground, 0.1)?;
         measurement_noise.check()?;
         Ok(Self::new(
             vehicle,
@@ -173,6 +174,7 @@ impl Plant {
                 return Err(PlantError::InvalidTerrainChanges);
             }
             c.terrain.validate()?;
+            self.vehicle.check_stiffness(&c.terrain.ground, 0.1)?;
             last = c.at_m;
         }
         self.changes = changes.iter().cloned().collect();
@@ -268,7 +270,9 @@ impl Plant {
         let substeps = match self.vehicle.model {
             DriveModel::SkidSteer => {
                 let needed = (dt / self.vehicle.stable_substep(&self.terrain.ground)).ceil();
-                self.vehicle.substeps.max(needed.min(10_000.0) as usize)
+                self.vehicle
+                    .substeps
+                    .max(needed.min(Vehicle::MAX_SUBSTEPS as f64) as usize)
             }
             DriveModel::Premise => self.vehicle.substeps,
         }

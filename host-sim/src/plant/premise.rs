@@ -31,6 +31,7 @@ use super::PlantError;
 /// exists), with its slope vanishing only at the centre of the deadband and
 /// far into saturation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ChannelDynamics {
     /// `k`: share of actuator effort that becomes acceleration (inverse mass
     /// factor times grip), dimensionless.

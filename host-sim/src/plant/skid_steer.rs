@@ -135,25 +135,46 @@ impl Vehicle {
         if self.substeps == 0 || self.substeps > 1000 {
             return Err(PlantError::InvalidVehicle("substeps must be in 1..=1000"));
         }
-        if self.latency_samples > 100 {
+        if self.latency_samples > infeat::controller::MAX_COMMAND_LATENCY {
             return Err(PlantError::InvalidVehicle(
-                "latency_samples must be at most 100",
+                "latency_samples must be at most 8 (the controller's MAX_COMMAND_LATENCY)",
             ));
         }
         Ok(())
     }
 
-    /// The longest RK4 substep that stays stable on `ground`, s: the
-    /// fastest mode is a track's slip against the body, at a rate of
-    /// `(μg/2)/s₀ · (1/J + 2 + 2h²/r²) + K/J`; RK4 is stable to about
-    /// `2.78/rate`, of which a 10 % margin is kept.
+    /// The longest RK4 substep that stays stable on `ground`, s: a bound on
+    /// the fastest rate of the linearised dynamics, the sum of the slip of a
+    /// track against the body, `(μg/2)/s₀ · (1/J + 2 + 2h²/r²) + K/J`, the
+    /// skid resistance's `M₀ (1 + 2κ) / (ω₀ r²)` (up to 2 m/s) and the
+    /// Coulomb terms' `(c_r + c_t)/0.05` (up to 1 rad/s); RK4 is stable to
+    /// about `2.78/rate`, of which a 10 % margin is kept.
     pub fn stable_substep(&self, ground: &Ground) -> f64 {
         let h = 0.5 * self.track_width;
         let slope = 0.5 * ground.traction * GRAVITY / ground.slip_speed;
         let r2 = self.yaw_gyration * self.yaw_gyration;
         let rate = slope * (1.0 / self.track_inertia + 2.0 + 2.0 * h * h / r2)
-            + self.loop_gain / self.track_inertia;
+            + self.loop_gain / self.track_inertia
+            + ground.skid_moment * (1.0 + 2.0 * ground.skid_speed_gain)
+                / (ground.skid_smoothing * r2)
+            + (ground.rolling + ground.scrub) / COULOMB_SMOOTHING;
         2.5 / rate
+    }
+
+    /// Most RK4 substeps a sample may take.
+    pub const MAX_SUBSTEPS: usize = 10_000;
+
+    /// Checks that a sample of `dt` seconds on `ground` needs at most
+    /// [`Vehicle::MAX_SUBSTEPS`] substeps.
+    pub fn check_stiffness(&self, ground: &Ground, dt: f64) -> Result<(), PlantError> {
+        if self.model == DriveModel::SkidSteer
+            && dt / self.stable_substep(ground) > Self::MAX_SUBSTEPS as f64
+        {
+            return Err(PlantError::InvalidVehicle(
+                "the terrain's traction or skid curve is too steep to integrate (slip_speed or skid_smoothing too small)",
+            ));
+        }
+        Ok(())
     }
 
     /// The ideal differential-drive track speeds `[w*_l, w*_r]` for a
