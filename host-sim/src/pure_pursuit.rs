@@ -255,20 +255,12 @@ pub fn sweep(
 /// that completed every lap: none of them is both faster and more accurate
 /// than another. Sorted by lap time.
 pub fn front(settings: &[SettingSummary]) -> Vec<SettingSummary> {
-    let done: Vec<&SettingSummary> = settings.iter().filter(|s| s.completed == s.laps).collect();
-    let mut front: Vec<SettingSummary> = done
+    let done: Vec<SettingSummary> = settings
         .iter()
-        .filter(|a| {
-            !done.iter().any(|b| {
-                b.time_s <= a.time_s
-                    && b.lateral_rms_m <= a.lateral_rms_m
-                    && (b.time_s < a.time_s || b.lateral_rms_m < a.lateral_rms_m)
-            })
-        })
-        .map(|s| (*s).clone())
+        .filter(|s| s.completed == s.laps)
+        .cloned()
         .collect();
-    front.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
-    front
+    crate::report::time_accuracy_front(&done, |s| (s.time_s, s.lateral_rms_m))
 }
 
 /// The most accurate setting that completed every lap at a mean lap time

@@ -1505,6 +1505,25 @@ pub struct ReportInput<'a> {
     pub files: Vec<(String, String)>,
 }
 
+/// The items no other beats in both lap time and lateral RMS (as
+/// `(time_s, lateral_rms_m)` by `figures`), sorted by lap time: the front
+/// of lateral RMS against lap time.
+pub fn time_accuracy_front<T: Clone>(items: &[T], figures: impl Fn(&T) -> (f64, f64)) -> Vec<T> {
+    let mut front: Vec<T> = items
+        .iter()
+        .filter(|a| {
+            let (ta, ra) = figures(a);
+            !items.iter().any(|b| {
+                let (tb, rb) = figures(b);
+                tb <= ta && rb <= ra && (tb < ta || rb < ra)
+            })
+        })
+        .cloned()
+        .collect();
+    front.sort_by(|a, b| figures(a).0.total_cmp(&figures(b).0));
+    front
+}
+
 /// `report.md`.
 pub fn report_markdown(input: &ReportInput<'_>) -> String {
     let mut s = String::from("# infeat demo: learned input features in closed loop\n\n");

@@ -333,23 +333,17 @@ impl WeightsFile {
         let file: Self =
             toml::from_str(&text).with_context(|| format!("weights file {}", path.display()))?;
         let w = file.weights;
-        let all = [
-            w.contouring,
-            w.lag,
-            w.heading,
-            w.speed,
-            w.turn_rate,
-            w.accel[0],
-            w.accel[1],
-            w.jerk[0],
-            w.jerk[1],
-            w.terminal,
-        ];
-        anyhow::ensure!(
-            all.iter().all(|x| x.is_finite() && *x >= 0.0),
-            "weights file {}: every weight must be finite and ≥ 0",
-            path.display()
-        );
+        infeat::smpc::SmpcConfig {
+            weights: w,
+            ..infeat::smpc::SmpcConfig::default()
+        }
+        .validate()
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "weights file {}: {e:?} (every weight must be finite and ≥ 0)",
+                path.display()
+            )
+        })?;
         Ok(w)
     }
 

@@ -330,23 +330,12 @@ pub fn tune(prepared: &Prepared, config: &TuneConfig) -> anyhow::Result<TuneOutc
 /// The completed evaluations no other completed one beats in both lateral
 /// RMS and lap time, by lap time.
 pub fn front(evaluations: &[Evaluation]) -> Vec<Evaluation> {
-    let done: Vec<&Evaluation> = evaluations
+    let done: Vec<Evaluation> = evaluations
         .iter()
         .filter(|e| e.completed == e.laps)
+        .cloned()
         .collect();
-    let mut front: Vec<Evaluation> = done
-        .iter()
-        .filter(|a| {
-            !done.iter().any(|b| {
-                b.time_s <= a.time_s
-                    && b.lateral_rms_m <= a.lateral_rms_m
-                    && (b.time_s < a.time_s || b.lateral_rms_m < a.lateral_rms_m)
-            })
-        })
-        .map(|e| (*e).clone())
-        .collect();
-    front.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
-    front
+    crate::report::time_accuracy_front(&done, |e| (e.time_s, e.lateral_rms_m))
 }
 
 /// The tune's report as Markdown.
