@@ -340,7 +340,7 @@ impl WeightsFile {
         .validate()
         .map_err(|e| {
             anyhow::anyhow!(
-                "weights file {}: {e:?} (every weight must be finite and ≥ 0)",
+                "weights file {}: {e} (every weight must be finite and ≥ 0)",
                 path.display()
             )
         })?;
