@@ -772,10 +772,15 @@ pub mod preset {
     use crate::smpc::SmpcConfig;
     use crate::{Interval, Scalar};
 
-    /// Standard deviations of `[x, y, θ, v, ω]` of a visual-odometry-like
-    /// estimator (1 cm, 0.1°, 3 mm/s, 3 mrad/s): the simulator's default
-    /// measurement noise.
-    pub const MEASUREMENT_STD: [f64; 5] = [0.01, 0.01, 0.002, 0.003, 0.003];
+    /// Standard deviations of `[x, y, θ, v, ω]` of a stereo
+    /// visual-odometry estimator (1 cm, 0.3°, 2 cm/s, 0.02 rad/s): the
+    /// simulator's default measurement noise.
+    pub const MEASUREMENT_STD: [f64; 5] = [0.01, 0.01, 0.005, 0.02, 0.02];
+
+    /// Samples of command latency of the drive: one, the simulator's
+    /// default skid-steer robot, which the firmware example is driven
+    /// against. On a robot of yours, set its measured latency.
+    pub const COMMAND_LATENCY: u8 = 1;
 
     /// Predictive standard deviations the online models' targets are
     /// clipped to ([`ControllerConfig::innovation_clip`]). Measured on the
@@ -801,7 +806,8 @@ pub mod preset {
     /// The configuration for `M` candidates with these command limits and
     /// measurement noise: the default SMPC and selection, a stop at 1 m/s²
     /// and 2 rad/s², steps of at most 0.2 m/s and 0.4 rad/s per sample, a
-    /// frozen sensor noticed after 3 repeats.
+    /// frozen sensor noticed after 3 repeats, [`COMMAND_LATENCY`],
+    /// [`INNOVATION_CLIP`] and [`ANCHOR_STRENGTH`].
     pub fn config<T: Scalar, const M: usize>(
         command_limits: [Interval<T>; 2],
         measurement_std: [T; 5],
@@ -816,7 +822,7 @@ pub mod preset {
             command_step: [f(0.2), f(0.4)],
             stale_after: 3,
             innovation_clip: f(INNOVATION_CLIP),
-            command_latency: 0,
+            command_latency: COMMAND_LATENCY,
             anchor_strength: f(ANCHOR_STRENGTH),
         }
     }
