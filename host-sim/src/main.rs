@@ -60,7 +60,8 @@ enum Command {
     /// takes, every key documented in the `plant` module.
     Config,
     /// Drive a scenario (TOML: course, terrain, plant, variant, seeds,
-    /// models) and write DIR/summary.json with one run per seed.
+    /// models) and write DIR/summary.json, a CSV log per seed and the
+    /// trajectory, lateral-error and speed plots.
     Run {
         /// The scenario file.
         #[arg(long)]
@@ -282,7 +283,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             scenario,
             weights,
             out,
-        } => infeat_sim::tune::run_job(&scenario, weights.as_deref(), &out),
+        } => infeat_sim::tune::run_job(&scenario, weights.as_deref(), &out).map(|_| ()),
         Command::Tune {
             scenario,
             out,

@@ -255,11 +255,34 @@ pub struct Prepared {
     pub runs: Vec<RunConfig>,
 }
 
+/// One seed's run of a scenario: every step, its analysis and the names of
+/// the variant's candidates.
+#[derive(Debug, Clone)]
+pub struct LoggedRun {
+    /// The plant seed.
+    pub seed: u64,
+    /// Every step.
+    pub records: Vec<crate::closed_loop::StepRecord>,
+    /// Scored with the default weights.
+    pub analysis: crate::report::RunAnalysis,
+    /// The candidates' names (for the posterior columns).
+    pub candidates: Vec<&'static str>,
+}
+
 impl Prepared {
     /// Drives every seed with the SMPC weights `weights`; the summaries
     /// score every run with the default weights, so that runs with other
     /// weights stay comparable.
     pub fn drive(&self, weights: &CostWeights<f64>) -> anyhow::Result<Vec<RunSummary>> {
+        Ok(self
+            .drive_logged(weights)?
+            .into_iter()
+            .map(|r| r.analysis.summary)
+            .collect())
+    }
+
+    /// [`Prepared::drive`], keeping every run's steps.
+    pub fn drive_logged(&self, weights: &CostWeights<f64>) -> anyhow::Result<Vec<LoggedRun>> {
         let limits = self.models.command_limits::<f64>()?;
         let scoring = infeat::smpc::SmpcConfig::<f64>::default();
         self.runs
@@ -269,9 +292,15 @@ impl Prepared {
                     weights: *weights,
                     ..cfg.clone()
                 };
-                let (records, _) =
+                let (records, candidates) =
                     crate::demo::run_variant(&self.models, self.variant, limits, &cfg)?;
-                Ok(analyse(self.variant.name(), &records, &cfg.course, &scoring)?.summary)
+                let analysis = analyse(self.variant.name(), &records, &cfg.course, &scoring)?;
+                Ok(LoggedRun {
+                    seed: cfg.seed,
+                    records,
+                    analysis,
+                    candidates,
+                })
             })
             .collect()
     }

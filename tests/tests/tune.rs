@@ -137,3 +137,58 @@ fn scenario_errors_name_what_is_wrong() {
     .expect("parses");
     assert!(format!("{:#}", terrain.prepare().expect_err("no such terrain")).contains("mud"));
 }
+
+/// `run --scenario` from a file writes the demo's outputs for it: the
+/// summary, one CSV log per seed and the three plots, whose figures are
+/// those of driving the prepared scenario directly.
+#[test]
+fn run_writes_the_summary_logs_and_plots_of_a_scenario_file() {
+    let dir = std::env::temp_dir().join(format!("infeat-run-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let file = dir.join("small.toml");
+    std::fs::write(&file, SCENARIO.replace("seeds = [5]", "seeds = [5, 6]")).expect("write");
+    let out = dir.join("out");
+    let files = infeat_sim::tune::run_job(&file, None, &out).expect("runs");
+    for name in [
+        "summary.json",
+        "run_5.csv",
+        "run_6.csv",
+        "trajectories.svg",
+        "lateral_error.svg",
+        "speed.svg",
+    ] {
+        assert!(files.contains(&out.join(name)), "{name} not reported");
+        assert!(out.join(name).exists(), "{name} not written");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("read"))
+            .expect("parses");
+    assert_eq!(summary["scenario"], "small");
+    let runs = summary["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 2);
+    let scenario = Scenario::load(&file).expect("scenario");
+    let direct = scenario
+        .prepare()
+        .expect("prepared")
+        .drive(&infeat::smpc::SmpcConfig::default().weights)
+        .expect("drives");
+    for (json, run) in runs.iter().zip(&direct) {
+        assert_eq!(json["lateral_rms_m"].as_f64(), Some(run.lateral_rms_m));
+        assert_eq!(json["completed"].as_bool(), Some(run.completed));
+    }
+    let csv = std::fs::read_to_string(out.join("run_5.csv")).expect("csv");
+    assert!(
+        csv.starts_with("t,x,y,theta,v,omega"),
+        "{}",
+        &csv[..80.min(csv.len())]
+    );
+    assert!(csv.lines().count() > 100);
+    for svg in ["trajectories.svg", "lateral_error.svg", "speed.svg"] {
+        let text = std::fs::read_to_string(out.join(svg)).expect("svg");
+        assert!(
+            text.contains("<svg") && text.contains("BLR seed 6"),
+            "{svg}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
