@@ -46,7 +46,7 @@
 
 use nalgebra::SVector;
 
-use crate::blr::{BlrError, RecursiveBlr};
+use crate::blr::{BlrError, Predictive, RecursiveBlr};
 use crate::dynamics::{ChannelLinear, StateCovariance, Unicycle};
 use crate::input_feature::{FeatureModel, IdentityFeature, InputFeatureModel, Inversion};
 use crate::model_file::ModelFile;
@@ -743,15 +743,11 @@ impl<
                     let f = cand.features[c].feature(&prev.twist, prev.command[c]);
                     let phi = SVector::<T, 2>::new(f, xi_c);
                     regressors[j][c] = phi;
-                    let lp = cand.online[c].log_predictive(&phi, rate[c]);
-                    loglik[j] += lp;
+                    // One prediction serves the likelihood and the clip.
+                    let predictive = cand.online[c].predict(&phi);
+                    loglik[j] += predictive.log_density(rate[c]);
                     if cand.adapt {
-                        let y = clip_innovation(
-                            &cand.online[c],
-                            &phi,
-                            rate[c],
-                            self.config.innovation_clip,
-                        );
+                        let y = clip_innovation(&predictive, rate[c], self.config.innovation_clip);
                         // A rejected (non-finite) sample leaves the model as it was.
                         let _ = cand.online[c].update(&phi, y);
                     }
@@ -1030,19 +1026,13 @@ impl<
     }
 }
 
-/// `y` clipped to `clip` predictive standard deviations around `online`'s
-/// prediction at `phi` (`y` itself for `clip = 0` or a prediction that is
-/// not finite).
-fn clip_innovation<T: Scalar>(
-    online: &RecursiveBlr<T, 2>,
-    phi: &SVector<T, 2>,
-    y: T,
-    clip: T,
-) -> T {
+/// `y` clipped to `clip` predictive standard deviations around the
+/// prediction `p` (`y` itself for `clip = 0` or a prediction that is not
+/// finite).
+fn clip_innovation<T: Scalar>(p: &Predictive<T>, y: T, clip: T) -> T {
     if clip <= T::ZERO {
         return y;
     }
-    let p = online.predict(phi);
     let bound = clip * crate::scalar::sqrt(p.variance);
     if !(p.mean.finite() && bound.finite()) {
         return y;

@@ -126,6 +126,23 @@ pub struct CostWeights<T> {
     pub terminal: T,
 }
 
+impl<T: Scalar> CostWeights<T> {
+    /// The same weights in another scalar type (rounded to it).
+    pub fn cast<U: Scalar>(&self) -> CostWeights<U> {
+        let c = |x: T| U::of(x.to_f64());
+        CostWeights {
+            contouring: c(self.contouring),
+            lag: c(self.lag),
+            heading: c(self.heading),
+            speed: c(self.speed),
+            turn_rate: c(self.turn_rate),
+            accel: self.accel.map(c),
+            jerk: self.jerk.map(c),
+            terminal: c(self.terminal),
+        }
+    }
+}
+
 /// State constraints held with probability `≥ 1 − ε` (eq. 15–16).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateLimits<T> {

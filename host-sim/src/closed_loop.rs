@@ -532,17 +532,7 @@ pub fn run<T: Scalar, const M: usize>(
         &cfg.noise,
         cfg.told_latency.unwrap_or(cfg.vehicle.latency_samples),
     );
-    let w = &cfg.weights;
-    config.smpc.weights = CostWeights {
-        contouring: T::of(w.contouring),
-        lag: T::of(w.lag),
-        heading: T::of(w.heading),
-        speed: T::of(w.speed),
-        turn_rate: T::of(w.turn_rate),
-        accel: w.accel.map(T::of),
-        jerk: w.jerk.map(T::of),
-        terminal: T::of(w.terminal),
-    };
+    config.smpc.weights = cfg.weights.cast::<T>();
     let dt = config.smpc.dt.to_f64();
     let mut ctrl = Box::new(
         SimController::<T, M>::new(config, cands, path).map_err(|e| anyhow::anyhow!("{e}"))?,

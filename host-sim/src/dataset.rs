@@ -667,6 +667,18 @@ impl Default for GenerateConfig {
 }
 
 impl GenerateConfig {
+    /// The defaults with `samples` and `seed` on `plant`'s vehicle and
+    /// sensing (drive `plant`'s terrains with it).
+    pub fn on_plant(plant: &crate::plant::PlantConfig, samples: usize, seed: u64) -> Self {
+        Self {
+            samples,
+            seed,
+            measurement_noise: plant.sensing,
+            vehicle: plant.vehicle,
+            ..Self::default()
+        }
+    }
+
     fn check(&self) -> Result<(), DatasetError> {
         let [short, long] = self.segment_s;
         if !(self.dt.is_finite() && self.dt > 0.0) {

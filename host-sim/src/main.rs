@@ -283,7 +283,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             scenario,
             weights,
             out,
-        } => infeat_sim::tune::run_job(&scenario, weights.as_deref(), &out).map(|_| ()),
+        } => infeat_sim::scenario::run_job(&scenario, weights.as_deref(), &out).map(|_| ()),
         Command::Tune {
             scenario,
             out,

@@ -73,19 +73,7 @@ fn weighted_node(
     models: &[u8],
     weights: Option<CostWeights<f64>>,
 ) -> anyhow::Result<Box<HostNode>> {
-    preset_node_weighted(
-        models,
-        weights.map(|w| CostWeights {
-            contouring: w.contouring as f32,
-            lag: w.lag as f32,
-            heading: w.heading as f32,
-            speed: w.speed as f32,
-            turn_rate: w.turn_rate as f32,
-            accel: w.accel.map(|x| x as f32),
-            jerk: w.jerk.map(|x| x as f32),
-            terminal: w.terminal as f32,
-        }),
-    )
+    preset_node_weighted(models, weights.map(|w| w.cast::<f32>()))
 }
 
 fn session(

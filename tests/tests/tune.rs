@@ -148,7 +148,7 @@ fn run_writes_the_summary_logs_and_plots_of_a_scenario_file() {
     let file = dir.join("small.toml");
     std::fs::write(&file, SCENARIO.replace("seeds = [5]", "seeds = [5, 6]")).expect("write");
     let out = dir.join("out");
-    let files = infeat_sim::tune::run_job(&file, None, &out).expect("runs");
+    let files = infeat_sim::scenario::run_job(&file, None, &out).expect("runs");
     for name in [
         "summary.json",
         "run_5.csv",

@@ -248,13 +248,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     let mut files = Vec::new();
 
     // 1. Data on the training terrain, and a held-out log from another seed.
-    let gen = GenerateConfig {
-        samples: config.samples,
-        seed: config.seed,
-        measurement_noise: config.plant.sensing,
-        vehicle: config.plant.vehicle,
-        ..GenerateConfig::default()
-    };
+    let gen = GenerateConfig::on_plant(&config.plant, config.samples, config.seed);
     eprintln!(
         "demo: generating {} training samples on the training terrain (seed {})",
         gen.samples, gen.seed
@@ -888,15 +882,13 @@ fn speed_note_input(
                 .map(|(rec, _)| rec)
                 .collect();
             let n = straight.len();
-            let v = straight.iter().map(|x| x.state.twist.v);
             StraightSpeed {
                 variant: r.variant.name().to_owned(),
-                mean: if n == 0 {
-                    f64::NAN
-                } else {
-                    v.clone().sum::<f64>() / n as f64
-                },
-                max: v.fold(f64::NAN, f64::max),
+                mean: straight_speed(&r.records, &r.analysis, cap),
+                max: straight
+                    .iter()
+                    .map(|x| x.state.twist.v)
+                    .fold(f64::NAN, f64::max),
                 command_at_limit: straight
                     .iter()
                     .filter(|x| x.report.command.v >= u_max - 1e-3)
@@ -1355,13 +1347,7 @@ pub fn train_on_plant(
     epochs: Option<usize>,
     seed: u64,
 ) -> anyhow::Result<ModelSet> {
-    let gen = GenerateConfig {
-        samples,
-        seed,
-        measurement_noise: plant.sensing,
-        vehicle: plant.vehicle,
-        ..GenerateConfig::default()
-    };
+    let gen = GenerateConfig::on_plant(plant, samples, seed);
     let log = generate_with_progress("train", &plant.terrains.training, &gen)?
         .with_latency(plant.vehicle.latency_samples)?;
     let trained = train_with_progress("train", &log, &train_config(epochs, seed))?;
@@ -1500,13 +1486,7 @@ pub fn generate_job(
     let log = generate_with_progress(
         "generate",
         t,
-        &GenerateConfig {
-            samples,
-            seed,
-            measurement_noise: plant.sensing,
-            vehicle: plant.vehicle,
-            ..GenerateConfig::default()
-        },
+        &GenerateConfig::on_plant(plant, samples, seed),
     )?;
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
