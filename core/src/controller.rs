@@ -123,7 +123,57 @@ pub struct ControllerConfig<T, const M: usize> {
     /// their weights back towards it where the data do not hold them (`0`:
     /// plain forgetting).
     pub anchor_strength: T,
+    /// What the SMPC starts from after a model switch.
+    pub switch_handover: SwitchHandover,
+    /// Where the SMPC's feature bounds come from.
+    pub feature_bounds: FeatureBounds,
 }
+
+/// What the SMPC starts from after a model switch: the old plan's features
+/// belong to the old model, so they cannot be the new model's guess as
+/// they are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum SwitchHandover {
+    /// Carry the motion across: the old plan becomes the new model's guess
+    /// with the same predicted accelerations (each stage's feature solved
+    /// from `w_new · [ξ'^f, ξ] = w_old · [ξ'^f_old, ξ]`), and the jerk term
+    /// starts from the last transition's rate as the new model explains it.
+    #[default]
+    Carry,
+    /// The paper's implementation (Sec. V-A): forget the plan and assume
+    /// zero acceleration and jerk at the switch. The first plan after a
+    /// switch then starts from holding the velocity and its jerk term pulls
+    /// the first acceleration towards zero, which the paper observed as a
+    /// dip in speed.
+    AssumeRest,
+}
+
+/// Where the SMPC's feature bounds come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum FeatureBounds {
+    /// The features the active pair reaches with commands in each stage's
+    /// window around the last command, within the limits (see the
+    /// [module docs](self)): a plan never asks for a command the robot
+    /// does not accept.
+    #[default]
+    CommandAware,
+    /// No bound from the commands: the paper's formulation, where only the
+    /// states are constrained (eq. 15–16). A plan may ask for features no
+    /// command in the limits reaches; the inverse then saturates at a limit
+    /// and the robot falls behind the plan. Kept to measure what the
+    /// command-aware bounds are worth.
+    Unbounded,
+}
+
+/// The half-width of the feature box under [`FeatureBounds::Unbounded`]:
+/// far beyond any feature a ground robot reaches (units of the feature,
+/// m/s² or rad/s² for the identity pair), finite so that the QP's bounds
+/// stay numbers.
+pub const UNBOUNDED_FEATURE: f64 = 1e3;
 
 /// The largest [`ControllerConfig::command_latency`].
 pub const MAX_COMMAND_LATENCY: usize = 8;
@@ -459,6 +509,8 @@ impl<
                 innovation_clip: T::ZERO,
                 command_latency: 0,
                 anchor_strength: T::ZERO,
+                switch_handover: SwitchHandover::Carry,
+                feature_bounds: FeatureBounds::CommandAware,
             },
             candidates: [const { CandidateModel::zeroed() }; M],
             selector: ModelSelector::zeroed(),
@@ -729,6 +781,7 @@ impl<
         }
 
         // 1–2: learn the last transition, then select.
+        let mut assume_rest = false;
         if let Some(prev) = self.previous {
             let rate = [
                 (measured.twist.v - prev.twist.v) / dt,
@@ -757,7 +810,13 @@ impl<
             if let Some(sw) = self.selector.observe(&loglik) {
                 report.switched = Some(sw);
                 // The old plan's features belong to the other model.
-                self.smpc.reset();
+                match self.config.switch_handover {
+                    SwitchHandover::Carry => self.carry_plan(sw.from, sw.to),
+                    SwitchHandover::AssumeRest => {
+                        self.smpc.reset();
+                        assume_rest = true;
+                    }
+                }
             }
             // The first jerk term starts from the last transition's rate as
             // the (now active) online model explains it, not from the raw
@@ -793,7 +852,10 @@ impl<
 
         // 3: SMPC over the active model's features, from where the commands
         // already on their way leave the robot when this one takes effect.
-        let (start, start_rate, start_covariance) = self.through_latency(measured);
+        let (start, mut start_rate, start_covariance) = self.through_latency(measured);
+        if assume_rest {
+            start_rate = [T::ZERO; 2];
+        }
         let cand = &self.candidates[self.selector.active()];
         let windows = CommandWindows {
             features: &cand.features,
@@ -801,13 +863,29 @@ impl<
             step: self.config.command_step,
             last: self.last_command_or(Some(measured)),
         };
+        let (feature_bounds, stage_bounds) = match self.config.feature_bounds {
+            FeatureBounds::CommandAware => (
+                windows.bounds(0, &start.twist),
+                Some(&windows as &dyn StageBounds<T>),
+            ),
+            FeatureBounds::Unbounded => {
+                let wide = T::of(UNBOUNDED_FEATURE);
+                (
+                    [Interval {
+                        lo: -wide,
+                        hi: wide,
+                    }; 2],
+                    None,
+                )
+            }
+        };
         let input = SmpcInput {
             state: start,
             covariance: start_covariance,
             previous_rate: start_rate,
             channels: [&cand.online[0], &cand.online[1]],
-            feature_bounds: windows.bounds(0, &start.twist),
-            stage_bounds: Some(&windows),
+            feature_bounds,
+            stage_bounds,
             progress: self.progress,
         };
         match self.smpc.solve_observed(&self.path, &input, on_qp) {
@@ -822,6 +900,24 @@ impl<
             }
         }
         report
+    }
+
+    /// [`SwitchHandover::Carry`] from candidate `from` to `to`: the plan
+    /// in the new candidate's features, with the same predicted rates
+    /// under both candidates' current online models.
+    fn carry_plan(&mut self, from: usize, to: usize) {
+        let linear = |j: usize| {
+            self.candidates
+                .get(j)
+                .map(|cand| [0, 1].map(|c| ChannelLinear::from_weights(cand.online[c].weights())))
+        };
+        match (linear(from), linear(to)) {
+            (Some(old), Some(new)) => {
+                // On failure the plan is forgotten, as AssumeRest does.
+                let _ = self.smpc.carry_plan(old, new);
+            }
+            _ => self.smpc.reset(),
+        }
     }
 
     /// `measured` carried through the [`ControllerConfig::command_latency`]

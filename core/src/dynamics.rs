@@ -130,7 +130,13 @@ impl<T: Scalar> ChannelLinear<T> {
     /// The feature that holds `ξ` where it is (`ξ' = 0`), if the feature
     /// weight is not negligible.
     pub fn holding_feature(&self, xi: T) -> Option<T> {
-        (self.w_feature.abs() > T::EPSILON).then(|| -self.w_state * xi / self.w_feature)
+        self.feature_for_rate(xi, T::ZERO)
+    }
+
+    /// The feature that gives the rate `rate` at `ξ`, if the feature weight
+    /// is not negligible: the inverse of [`ChannelLinear::rate`].
+    pub fn feature_for_rate(&self, xi: T, rate: T) -> Option<T> {
+        (self.w_feature.abs() > T::EPSILON).then(|| (rate - self.w_state * xi) / self.w_feature)
     }
 }
 

@@ -33,6 +33,8 @@
 //!     innovation_clip: 3.0,
 //!     command_latency: 0,
 //!     anchor_strength: 0.0,
+//!     switch_handover: Default::default(),
+//!     feature_bounds: Default::default(),
 //! };
 //! let path = Path::<f64, 16>::new(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])?;
 //! // ~360 kB in f64: keep it on the heap of a host (a static on an MCU).

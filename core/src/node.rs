@@ -767,7 +767,7 @@ impl<
 /// share, so that their runs can be compared: one place for the stop ramp,
 /// the per-sample command step and the stale-measurement count.
 pub mod preset {
-    use crate::controller::ControllerConfig;
+    use crate::controller::{ControllerConfig, FeatureBounds, SwitchHandover};
     use crate::model_selection::SelectorConfig;
     use crate::smpc::SmpcConfig;
     use crate::{Interval, Scalar};
@@ -824,6 +824,8 @@ pub mod preset {
             innovation_clip: f(INNOVATION_CLIP),
             command_latency: COMMAND_LATENCY,
             anchor_strength: f(ANCHOR_STRENGTH),
+            switch_handover: SwitchHandover::Carry,
+            feature_bounds: FeatureBounds::CommandAware,
         }
     }
 

@@ -99,7 +99,7 @@ use crate::dynamics::{ChannelLinear, JointCovariance, StateCovariance, Unicycle}
 use crate::path::{Path, SpeedProfile};
 use crate::qp::{DenseQp, QpSettings, QpStatus};
 use crate::scalar::{cos, sin, sqrt, wrap_angle, zeros};
-use crate::{Interval, Scalar, State, Twist};
+use crate::{Channel, Interval, Scalar, State, Twist};
 
 /// Weights of the SMPC cost (eq. 24–25). All must be finite and `≥ 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -621,6 +621,41 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         self.has_plan = false;
         self.plan_age = 0;
         self.qp.clear_warm_start();
+    }
+
+    /// Re-expresses the plan in another model's features, keeping its
+    /// predicted motion: each stage's feature `a` becomes
+    /// `to[c].feature_for_rate(ξ, from[c].rate(ξ, a))` at the velocity `ξ`
+    /// the stage starts from, so the next solve's guess accelerates and
+    /// jerks as the old plan did (see
+    /// [`crate::controller::SwitchHandover::Carry`]). The QP's working set
+    /// is cleared (the bounds belong to the other model). Returns `false`,
+    /// and forgets the plan as [`Smpc::reset`] does, when there is no plan
+    /// or a carried feature is not finite.
+    ///
+    /// Stage 0 starts from the plan's own start, which the plan does not
+    /// keep; it is re-expressed at stage 1's start. The next guess never
+    /// uses it: it starts at least one stage later.
+    pub fn carry_plan(&mut self, from: [ChannelLinear<T>; 2], to: [ChannelLinear<T>; 2]) -> bool {
+        if !self.has_plan {
+            return false;
+        }
+        let mut carried = self.plan.features;
+        for (c, channel) in Channel::ALL.into_iter().enumerate() {
+            for (i, a) in carried[c].iter_mut().enumerate() {
+                let xi = self.plan.states[i.saturating_sub(1)].twist.get(channel);
+                match to[c].feature_for_rate(xi, from[c].rate(xi, *a)) {
+                    Some(f) if f.finite() => *a = f,
+                    _ => {
+                        self.reset();
+                        return false;
+                    }
+                }
+            }
+        }
+        self.plan.features = carried;
+        self.qp.clear_warm_start();
+        true
     }
 
     /// The true (nonlinear) cost of the feature plan `z` (layout as the

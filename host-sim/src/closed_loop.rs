@@ -26,11 +26,14 @@
 use std::time::Instant;
 
 use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
-use infeat::controller::{CandidateModel, Controller, ControllerConfig, StepMode, StepReport};
+use infeat::controller::{
+    CandidateModel, Controller, ControllerConfig, FeatureBounds, StepMode, StepReport,
+    SwitchHandover,
+};
 use infeat::input_feature::{
     FeatureModel, IdentityFeature, InputFeatureModel, LearnedFeature, Refinement,
 };
-use infeat::path::Path;
+use infeat::path::{Path, SpeedProfile};
 use infeat::smpc::{CostWeights, SmpcConfig};
 use infeat::{Channel, Interval, Pose, Scalar, State, Twist};
 use nalgebra::{Matrix2, Vector2};
@@ -342,6 +345,12 @@ pub fn controller_config<T: Scalar, const M: usize>(
     config
 }
 
+/// The length of `course` as the controller's path measures it (0 for a
+/// course the path does not take).
+pub fn course_length(course: &[[f64; 2]]) -> f64 {
+    Path::<f64, COURSE_POINTS>::new(course).map_or(0.0, |p| p.length())
+}
+
 /// Where a run on `course` starts: at rest on its first waypoint, heading
 /// towards the second (the origin, heading along x, for a course too short
 /// to say).
@@ -384,7 +393,12 @@ pub fn test_course() -> Vec<[f64; 2]> {
 /// straights joined by two half circles of 5 m radius — driven once,
 /// counter-clockwise, from the start of the first straight.
 pub fn tuning_course() -> Vec<[f64; 2]> {
-    let (length, r) = (20.0, 5.0);
+    stadium(20.0, 5.0)
+}
+
+/// Two straights of `length` joined by half circles of radius `r`, from
+/// the start of the first straight, counter-clockwise, not closed.
+fn stadium(length: f64, r: f64) -> Vec<[f64; 2]> {
     let mut pts = vec![[0.0, 0.0], [length, 0.0]];
     let arc = |cx: f64, cy: f64, from: f64, pts: &mut Vec<[f64; 2]>| {
         for k in 1..=16 {
@@ -396,6 +410,16 @@ pub fn tuning_course() -> Vec<[f64; 2]> {
     pts.push([0.0, 2.0 * r]);
     arc(0.0, r, std::f64::consts::FRAC_PI_2, &mut pts);
     pts
+}
+
+/// A course that drives the commands to their limits: a 76 m stadium of
+/// two 30 m straights joined by hairpins of 2.5 m radius, driven once,
+/// counter-clockwise, from the start of the first straight. With the
+/// speed reference raised to the speed limit, the straights ask for the
+/// top speed command and the hairpins for turn rates near the turn-rate
+/// limit, more on a terrain that slips.
+pub fn saturation_course() -> Vec<[f64; 2]> {
+    stadium(30.0, 2.5)
 }
 
 /// The plan's predictions of one channel along the horizon: entry `i` is
@@ -430,6 +454,9 @@ pub struct StepRecord {
     /// Posterior probability of each candidate after this step (eq. 17; it
     /// changes every selection period).
     pub posterior: Vec<f64>,
+    /// Distance the robot has driven, m (what terrain changes are
+    /// scheduled by).
+    pub travelled: f64,
     /// The active candidate's online model after this step's update, per
     /// channel (speed, turn rate): weights `[w_feature, w_state]` of eq. 19
     /// and the noise variance estimate `σ²`.
@@ -458,6 +485,12 @@ pub struct RunConfig {
     /// The command latency the controller is told, samples (`None`: the
     /// vehicle's own, as a user who has measured it would tell it).
     pub told_latency: Option<usize>,
+    /// What the SMPC starts from after a model switch.
+    pub switch_handover: SwitchHandover,
+    /// Where the SMPC's feature bounds come from.
+    pub feature_bounds: FeatureBounds,
+    /// The SMPC's speed reference (`None`: the default profile).
+    pub speed_profile: Option<SpeedProfile<f64>>,
 }
 
 impl RunConfig {
@@ -480,6 +513,21 @@ impl RunConfig {
             seed,
             weights: SmpcConfig::<f64>::default().weights,
             told_latency: None,
+            switch_handover: SwitchHandover::default(),
+            feature_bounds: FeatureBounds::default(),
+            speed_profile: None,
+        }
+    }
+}
+
+impl RunConfig {
+    /// The SMPC configuration a run is scored with: the default weights
+    /// (so that runs with other weights stay comparable) and the run's
+    /// speed reference.
+    pub fn scoring(&self) -> SmpcConfig<f64> {
+        SmpcConfig {
+            speed_profile: self.speed_profile.unwrap_or_default(),
+            ..SmpcConfig::default()
         }
     }
 }
@@ -533,6 +581,13 @@ pub fn run<T: Scalar, const M: usize>(
         cfg.told_latency.unwrap_or(cfg.vehicle.latency_samples),
     );
     config.smpc.weights = cfg.weights.cast::<T>();
+    config.switch_handover = cfg.switch_handover;
+    config.feature_bounds = cfg.feature_bounds;
+    if let Some(p) = cfg.speed_profile {
+        config.smpc.speed_profile =
+            SpeedProfile::new(T::of(p.v_max()), T::of(p.a_lat_max()), T::of(p.decel()))
+                .map_err(|e| anyhow::anyhow!("speed profile: {e}"))?;
+    }
     let dt = config.smpc.dt.to_f64();
     let mut ctrl = Box::new(
         SimController::<T, M>::new(config, cands, path).map_err(|e| anyhow::anyhow!("{e}"))?,
@@ -590,6 +645,7 @@ pub fn run<T: Scalar, const M: usize>(
             step_us,
             learned_us,
             plan_offset: usize::from(ctrl.config().command_latency),
+            travelled: plant.travelled(),
             predicted_v: prediction(0),
             predicted_omega: prediction(1),
             posterior: ctrl

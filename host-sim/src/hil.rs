@@ -613,6 +613,7 @@ fn drive(
             step_us: tele.map_or(f64::NAN, |t| f64::from(t.step_us)),
             learned_us: f64::NAN,
             plan_offset: 0,
+            travelled: plant.travelled(),
             predicted_v: None,
             predicted_omega: None,
             posterior: tele.map_or(Vec::new(), |t| {

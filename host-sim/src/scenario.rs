@@ -32,10 +32,14 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use infeat::controller::{FeatureBounds, SwitchHandover};
+use infeat::path::SpeedProfile;
 use infeat::smpc::CostWeights;
 use serde::{Deserialize, Serialize};
 
-use crate::closed_loop::{test_course, tuning_course, ModelSet, RunConfig, Variant};
+use crate::closed_loop::{
+    saturation_course, test_course, tuning_course, ModelSet, RunConfig, Variant,
+};
 use crate::model_file::ModelFile;
 use crate::plant::{PlantConfig, TerrainChange};
 use crate::report::{analyse, RunSummary};
@@ -44,7 +48,8 @@ use crate::report::{analyse, RunSummary};
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CourseSpec {
-    /// `"test"` (the demo's 82 m loop) or `"tuning"` (a 71 m stadium).
+    /// `"test"` (the demo's 82 m loop), `"tuning"` (a 71 m stadium) or
+    /// `"saturation"` (hairpins that drive the commands to their limits).
     pub preset: Option<String>,
     /// Waypoints `[x, y]`, m.
     pub waypoints: Option<Vec<[f64; 2]>>,
@@ -84,6 +89,49 @@ impl Default for TrainingSpec {
     }
 }
 
+/// The speed reference of the SMPC's path (see
+/// [`infeat::path::SpeedProfile`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedProfileSpec {
+    /// Top speed, m/s.
+    pub v_max: f64,
+    /// Largest lateral acceleration in bends, m/s².
+    pub a_lat_max: f64,
+    /// Braking ahead of bends, m/s².
+    pub decel: f64,
+}
+
+/// Controller settings a scenario may change from the defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// `"carry"` (default) or `"assume-rest"` (the paper's): what the SMPC
+    /// starts from after a model switch.
+    pub switch_handover: SwitchHandover,
+    /// `"command-aware"` (default) or `"unbounded"` (the paper's): where
+    /// the feature bounds come from.
+    pub feature_bounds: FeatureBounds,
+    /// The speed reference (default: 1.2 m/s, 0.6 m/s² lateral, 0.5 m/s²
+    /// braking).
+    pub speed_profile: Option<SpeedProfileSpec>,
+}
+
+impl ControllerSpec {
+    /// The speed profile, checked.
+    pub fn speed_profile(&self) -> anyhow::Result<Option<SpeedProfile<f64>>> {
+        self.speed_profile
+            .map(|p| {
+                SpeedProfile::new(p.v_max, p.a_lat_max, p.decel).map_err(|e| {
+                    anyhow::anyhow!(
+                        "`controller.speed_profile`: {e} (v_max, a_lat_max and decel must be finite and positive)"
+                    )
+                })
+            })
+            .transpose()
+    }
+}
+
 /// One scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -113,6 +161,9 @@ pub struct Scenario {
     /// Training when no model file is named.
     #[serde(default)]
     pub training: TrainingSpec,
+    /// Controller settings other than the defaults.
+    #[serde(default)]
+    pub controller: ControllerSpec,
     /// The directory relative paths are taken from (the file's).
     #[serde(skip)]
     pub base: PathBuf,
@@ -136,6 +187,7 @@ impl Scenario {
         let mut s: Self = toml::from_str(text).context("scenario")?;
         s.base = base.to_path_buf();
         s.variant()?;
+        s.controller.speed_profile()?;
         if s.seeds.is_empty() {
             anyhow::bail!("scenario: `seeds` must name at least one seed");
         }
@@ -178,7 +230,10 @@ impl Scenario {
             (Some(p), None, None) => match p.as_str() {
                 "test" => Ok(test_course()),
                 "tuning" => Ok(tuning_course()),
-                other => anyhow::bail!("`course.preset` {other:?} is not `test` or `tuning`"),
+                "saturation" => Ok(saturation_course()),
+                other => anyhow::bail!(
+                    "`course.preset` {other:?} is not `test`, `tuning` or `saturation`"
+                ),
             },
             (None, Some(w), None) => Ok(w.clone()),
             (None, None, Some(file)) => read_course_csv(&self.path(file)),
@@ -228,11 +283,15 @@ impl Scenario {
                 self.training.seed,
             )?,
         };
+        let speed_profile = self.controller.speed_profile()?;
         let runs = self
             .seeds
             .iter()
             .map(|&seed| RunConfig {
                 terrain_changes: changes.clone(),
+                switch_handover: self.controller.switch_handover,
+                feature_bounds: self.controller.feature_bounds,
+                speed_profile,
                 ..RunConfig::on(&plant, start.clone(), course.clone(), self.max_steps, seed)
             })
             .collect();
@@ -284,7 +343,6 @@ impl Prepared {
     /// [`Prepared::drive`], keeping every run's steps.
     pub fn drive_logged(&self, weights: &CostWeights<f64>) -> anyhow::Result<Vec<LoggedRun>> {
         let limits = self.models.command_limits::<f64>()?;
-        let scoring = infeat::smpc::SmpcConfig::<f64>::default();
         self.runs
             .iter()
             .map(|cfg| {
@@ -294,7 +352,7 @@ impl Prepared {
                 };
                 let (records, candidates) =
                     crate::demo::run_variant(&self.models, self.variant, limits, &cfg)?;
-                let analysis = analyse(self.variant.name(), &records, &cfg.course, &scoring)?;
+                let analysis = analyse(self.variant.name(), &records, &cfg.course, &cfg.scoring())?;
                 Ok(LoggedRun {
                     seed: cfg.seed,
                     records,

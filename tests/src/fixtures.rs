@@ -65,6 +65,8 @@ pub fn config() -> ControllerConfig<f64, 1> {
         innovation_clip: 0.0,
         command_latency: 0,
         anchor_strength: 0.0,
+        switch_handover: Default::default(),
+        feature_bounds: Default::default(),
     }
 }
 

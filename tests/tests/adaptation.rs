@@ -136,6 +136,9 @@ fn adapting_a_right_model_never_makes_its_predictions_much_worse() {
             seed,
             weights: infeat::smpc::SmpcConfig::default().weights,
             told_latency: None,
+            switch_handover: Default::default(),
+            feature_bounds: Default::default(),
+            speed_profile: None,
         };
         let (records, _) = run::<f64, 1>(&[candidate(true)], limits, &cfg).expect("runs");
         let summary = analyse(

@@ -127,6 +127,9 @@ fn drive(
         seed,
         weights: SmpcConfig::default().weights,
         told_latency: (!told).then_some(0),
+        switch_handover: Default::default(),
+        feature_bounds: Default::default(),
+        speed_profile: None,
     };
     let (records, _) = run::<f64, 1>(&[candidate], limits(), &cfg).expect("runs");
     let summary = analyse("BLR", &records, &course, &SmpcConfig::default())

@@ -49,6 +49,8 @@ fn config<const M: usize>() -> ControllerConfig<f64, M> {
         innovation_clip: 0.0,
         command_latency: 0,
         anchor_strength: 0.0,
+        switch_handover: Default::default(),
+        feature_bounds: Default::default(),
     }
 }
 

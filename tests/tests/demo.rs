@@ -144,6 +144,7 @@ fn tiny_demo_writes_every_output() {
         "multi_step.svg",
         "metrics.svg",
         "training.svg",
+        "switches.svg",
     ] {
         check_svg(&out.join(svg));
     }
@@ -158,9 +159,12 @@ fn tiny_demo_writes_every_output() {
         "## Against pure pursuit, fair in time",
         "## Does adaptation help or hurt?",
         "training → snow",
+        "## Beyond the paper: three terrains along one course",
+        "## Beyond the paper: a course that saturates the commands",
     ] {
         assert!(report.contains(needle), "report lacks {needle:?}");
     }
+    beyond_the_paper_follows_its_json(&out, &report);
     // The anchors: every setting of the sweep on the plant seeds, each
     // variant set against it; the adaptation checks: DNN and BLR-DNN on
     // both seeds of three scenarios.
@@ -199,6 +203,77 @@ fn tiny_demo_writes_every_output() {
     assert_eq!(reused.summary.runs.len(), 4);
     assert!(!out.join("reuse/training.svg").exists());
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// The stages beyond the paper: their JSON holds every seed's runs, and
+/// the report's figures are the ones the JSON implies.
+fn beyond_the_paper_follows_its_json(out: &Path, report: &str) {
+    let read = |name: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join(name)).expect(name)).expect(name)
+    };
+    let terrains = read("terrains.json");
+    let names: Vec<&str> = terrains["candidates"]
+        .as_array()
+        .expect("candidates")
+        .iter()
+        .filter_map(|c| c.as_str())
+        .collect();
+    assert_eq!(
+        names.len(),
+        4,
+        "identity and three terrain pairs: {names:?}"
+    );
+    let seeds = terrains["seeds"].as_array().expect("seeds");
+    assert_eq!(seeds.len(), 2);
+    let mut carried = 0;
+    for seed in seeds {
+        assert_eq!(seed["summaries"].as_array().map(Vec::len), Some(4));
+        for key in ["switches", "paper_switches"] {
+            for sw in seed[key].as_array().expect("switches") {
+                for end in ["from", "to"] {
+                    let n = sw[end].as_str().expect("a name");
+                    assert!(names.contains(&n), "{key}: {n} is no candidate");
+                }
+                let dip = sw["dip"].as_f64().expect("dip");
+                assert!(dip >= 0.0, "a dip is never negative: {sw}");
+            }
+        }
+        carried += seed["switches"].as_array().map_or(0, Vec::len);
+        // One response per terrain change the robot reached.
+        assert!(seed["changes"].as_array().map_or(0, Vec::len) <= 2);
+    }
+    let row = report
+        .lines()
+        .find(|l| l.starts_with("| MM-T | carried |"))
+        .expect("the handover table's carried row");
+    assert_eq!(
+        row.split('|').nth(3).map(str::trim),
+        Some(carried.to_string().as_str()),
+        "{row}"
+    );
+
+    let saturation = read("saturation.json");
+    let runs = saturation.as_array().expect("runs");
+    assert_eq!(runs.len(), 2 * 2 * 2, "two variants, two bounds, two seeds");
+    for r in runs {
+        for share in ["at_limit", "unreached"] {
+            for x in r["saturation"][share].as_array().expect("shares") {
+                let x = x.as_f64().expect("a share");
+                assert!((0.0..=1.0).contains(&x), "{share}: {x}");
+            }
+        }
+    }
+    let mean_cost = |variant: &str, aware: bool| {
+        let sel: Vec<f64> = runs
+            .iter()
+            .filter(|r| r["variant"] == variant && r["command_aware"] == aware)
+            .filter_map(|r| r["summary"]["cumulative_cost"].as_f64())
+            .collect();
+        sel.iter().sum::<f64>() / sel.len() as f64
+    };
+    let ratio = mean_cost("BLR-DNN", false) / mean_cost("BLR-DNN", true);
+    let line = format!("cumulative cost {ratio:.2}× those with them");
+    assert!(report.contains(&line), "report lacks {line:?}");
 }
 
 fn text_has(path: &Path, needle: &str) -> bool {

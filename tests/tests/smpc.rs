@@ -69,6 +69,8 @@ fn controller_config<T: Scalar>() -> ControllerConfig<T, 1> {
         innovation_clip: T::ZERO,
         command_latency: 0,
         anchor_strength: T::ZERO,
+        switch_handover: Default::default(),
+        feature_bounds: Default::default(),
     }
 }
 
@@ -919,4 +921,52 @@ fn the_final_merit_is_the_plans_merit_under_its_own_uncertainty() {
         with_penalty >= 2,
         "too few cases with a violated constraint: {with_penalty}"
     );
+}
+
+/// A plan carried to another model's features moves the robot as before:
+/// stepping each carried stage with the new model from the old plan's
+/// state before it gives the old plan's state after it (velocities; stage
+/// 0 starts from the plan's own start, which the plan does not keep).
+#[test]
+fn a_carried_plan_keeps_its_motion_under_the_new_model() {
+    let blr = [known_model::<f64>(W_V, 0.01), known_model::<f64>(W_W, 0.01)];
+    let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
+    let path = sine_path();
+    smpc.solve(&path, &sine_input([&blr[0], &blr[1]]))
+        .expect("solved");
+    let old = *smpc.plan().expect("a plan");
+    let from = [W_V, W_W].map(|w| ChannelLinear::new(w[0], w[1]));
+    let to = [ChannelLinear::new(0.7, -0.4), ChannelLinear::new(5.0, -2.5)];
+    assert!(smpc.carry_plan(from, to));
+    let carried = smpc.plan().expect("the plan is kept");
+    let model = Unicycle {
+        dt: SmpcConfig::<f64>::default().dt,
+        channels: to,
+    };
+    for i in 1..30 {
+        let next = model.step(
+            &old.states[i - 1],
+            [carried.features[0][i], carried.features[1][i]],
+        );
+        for (got, want) in [
+            (next.twist.v, old.states[i].twist.v),
+            (next.twist.omega, old.states[i].twist.omega),
+        ] {
+            assert!((got - want).abs() < 1e-9, "stage {i}: {got} vs {want}");
+        }
+    }
+    // The carried plan warm-starts the new model's next solve.
+    let new_blr = [
+        known_model::<f64>([0.7, -0.4], 0.01),
+        known_model::<f64>([5.0, -2.5], 0.01),
+    ];
+    let info = smpc
+        .solve(&path, &sine_input([&new_blr[0], &new_blr[1]]))
+        .expect("solved from the carried plan");
+    assert!(info.accepted > 0);
+
+    // A model whose feature does nothing cannot take the plan: forgotten.
+    let dead = [ChannelLinear::new(0.0, -1.0), ChannelLinear::new(5.0, -2.5)];
+    assert!(!smpc.carry_plan(to, dead));
+    assert!(smpc.plan().is_none());
 }

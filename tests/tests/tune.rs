@@ -110,6 +110,18 @@ fn scenario_errors_name_what_is_wrong() {
             "variant = \"BLR\"\nseeds = [1]\nspeed = 3\n[course]\npreset = \"test\"\n",
             "speed",
         ),
+        (
+            "variant = \"BLR\"\nseeds = [1]\n[course]\npreset = \"test\"\n[controller]\nfeature_bounds = \"none\"\n",
+            "feature_bounds",
+        ),
+        (
+            "variant = \"BLR\"\nseeds = [1]\n[course]\npreset = \"test\"\n[controller]\nswitch_handover = \"drop\"\n",
+            "switch_handover",
+        ),
+        (
+            "variant = \"BLR\"\nseeds = [1]\n[course]\npreset = \"test\"\n[controller.speed_profile]\nv_max = -1.0\na_lat_max = 1.0\ndecel = 1.0\n",
+            "speed_profile",
+        ),
     ];
     for (text, needle) in cases {
         let e = format!("{:#}", Scenario::from_toml_str(text, base).expect_err(text));
@@ -191,4 +203,26 @@ fn run_writes_the_summary_logs_and_plots_of_a_scenario_file() {
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Every scenario the repository ships parses, names a known course and
+/// checks its controller settings.
+#[test]
+fn the_shipped_scenarios_parse() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).expect("scenarios/") {
+        let path = entry.expect("entry").path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+            assert!(s.course_points().expect("course").len() > 10);
+            assert!(s.controller.speed_profile().is_ok());
+            seen += 1;
+        }
+    }
+    assert!(
+        seen >= 3,
+        "only {seen} scenarios found in {}",
+        dir.display()
+    );
 }

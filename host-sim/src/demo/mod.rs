@@ -16,6 +16,8 @@
 
 pub mod adaptation;
 pub mod anchors;
+pub mod saturation;
+pub mod terrains;
 
 pub use adaptation::{AdaptationCheck, Expectation};
 pub use anchors::{AnchorOutcome, FairComparison};
@@ -483,6 +485,11 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     ];
     let loop_s = t_loop.elapsed().as_secs_f64();
 
+    // Beyond the paper: three terrains along one course.
+    let t_beyond = Instant::now();
+    let beyond = beyond_the_paper(config, &models, &run_cfg, seeds)?;
+    let beyond_s = t_beyond.elapsed().as_secs_f64();
+
     // Anchors: pure pursuit on the same course, plant and seeds.
     let t_anchor = Instant::now();
     eprintln!(
@@ -562,6 +569,9 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             training_svg(&history),
             "training and validation loss per epoch of the four networks",
         ));
+    }
+    for (name, svg, what) in &beyond.svgs {
+        svgs.push((name, svg.clone(), what));
     }
     let mut file_notes: Vec<(String, String)> = Vec::new();
     for (name, svg, what) in &svgs {
@@ -662,7 +672,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             100.0 * threshold
         ),
         format!(
-            "Wall time: {total_s:.1} s in all ({train_s:.1} s networks, {loop_s:.1} s closed loop, {anchor_s:.1} s pure pursuit), this host."
+            "Wall time: {total_s:.1} s in all ({train_s:.1} s networks, {loop_s:.1} s closed loop, {beyond_s:.1} s beyond the paper, {anchor_s:.1} s pure pursuit), this host."
         ),
     ];
     let mut notes = vec![format!(
@@ -697,7 +707,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             "those of the `--weights` file"
         }
     ));
-    let sections = vec![
+    let mut sections = vec![
         (
             "Against pure pursuit, fair in time".to_owned(),
             anchors::anchor_section(&anchor),
@@ -707,10 +717,14 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
             adaptation::adaptation_section(&checks),
         ),
     ];
+    sections.extend(beyond.sections);
     for (name, value) in [
         ("anchors.json", serde_json::to_value(&anchor)?),
         ("adaptation.json", serde_json::to_value(&checks)?),
-    ] {
+    ]
+    .into_iter()
+    .chain(beyond.json)
+    {
         let p = out.join(name);
         std::fs::write(&p, serde_json::to_string_pretty(&value)?)
             .with_context(|| format!("writing {}", p.display()))?;
@@ -724,6 +738,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         "adaptation.json".into(),
         "DNN and BLR-DNN per seed in the three adaptation scenarios".into(),
     ));
+    file_notes.extend(beyond.json_notes);
     let report = report_markdown(&ReportInput {
         sections,
         setup,
@@ -753,6 +768,80 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         summary,
         files,
         wall_s: total_s,
+    })
+}
+
+/// What the stages beyond the paper add to the demo's outputs.
+struct Beyond {
+    /// Report sections: title and body.
+    sections: Vec<(String, String)>,
+    /// SVG files: name, contents, what they show.
+    svgs: Vec<(&'static str, String, &'static str)>,
+    /// JSON files: name and contents.
+    json: Vec<(&'static str, serde_json::Value)>,
+    /// What each JSON file holds.
+    json_notes: Vec<(String, String)>,
+}
+
+/// The stages beyond the paper: three terrains along one course (pairs
+/// trained on each, switches against the changes, the handover at a
+/// switch) and a course that saturates the commands.
+fn beyond_the_paper(
+    config: &DemoConfig,
+    sand: &ModelSet,
+    run_cfg: &RunConfig,
+    seeds: usize,
+) -> anyhow::Result<Beyond> {
+    eprintln!("demo: training a pair on each of the other two terrains");
+    let pairs = terrains::train_terrain_pairs(
+        &config.plant,
+        sand,
+        config.samples,
+        config.epochs,
+        config.seed,
+    )?;
+    let (three, plotted) = terrains::run_stage(&pairs, run_cfg, &config.plant, seeds)?;
+    let three_cfg = terrains::three_terrain_run(run_cfg, &config.plant);
+    let names: Vec<&str> = three.candidates.iter().map(String::as_str).collect();
+    let plot = PlotRun {
+        variant: "MM-T",
+        records: &plotted.records,
+        analysis: &plotted.analysis,
+        candidates: &names,
+    };
+    let threshold = SelectorConfig::<f64, 4>::default().threshold;
+    let saturated = saturation::run_stage(sand, run_cfg, &config.plant, seeds)?;
+    let saturation_cfg = saturation::saturation_run(run_cfg, &config.plant)?;
+    Ok(Beyond {
+        sections: vec![
+            (
+                "Beyond the paper: three terrains along one course".to_owned(),
+                terrains::section(&three, &three_cfg),
+            ),
+            (
+                "Beyond the paper: a course that saturates the commands".to_owned(),
+                saturation::section(&saturated, &saturation_cfg),
+            ),
+        ],
+        svgs: vec![(
+            "switches.svg",
+            posterior_svg(&plot, threshold),
+            "MM-T's posterior and active model against the terrain changes (first seed)",
+        )],
+        json: vec![
+            ("terrains.json", serde_json::to_value(&three)?),
+            ("saturation.json", serde_json::to_value(&saturated)?),
+        ],
+        json_notes: vec![
+            (
+                "terrains.json".into(),
+                "the three-terrain stage per seed: summaries, switches with their speed dips, the response to each terrain change".into(),
+            ),
+            (
+                "saturation.json".into(),
+                "the saturation course per variant, feature bounds and seed: summaries and the shares of commands at a limit".into(),
+            ),
+        ],
     })
 }
 
