@@ -1095,27 +1095,184 @@ mod tests {
         net
     }
 
+    /// The parameter blocks, for reporting and coverage.
+    const BLOCKS: [(&str, std::ops::Range<usize>); 8] = [
+        ("W1", W1..B1),
+        ("b1", B1..W2),
+        ("W2", W2..B2),
+        ("b2", B2..W3),
+        ("W3", W3..B3),
+        ("b3", B3..W4),
+        ("w4", W4..B4),
+        ("b4", B4..PARAMS),
+    ];
+
+    /// Inputs (standardised units) at which the gradients are checked.
+    const PROBES: [[f64; IN]; 3] = [[0.4, -1.1, 0.8], [-0.7, 0.3, -0.2], [1.2, 0.9, 1.5]];
+
+    /// The smallest `|pre-activation|` of the hidden units at `z`: a
+    /// central difference with step `h` is exact (up to rounding) only if no
+    /// ReLU changes side, which a step of `h` in one parameter cannot do
+    /// when this is much larger than `h` times the largest activation.
+    fn min_abs_preactivation(net: &Network, z: &[f64; IN]) -> f64 {
+        let p = &net.params[..];
+        let mut pre1 = [0.0; H];
+        dense(&p[W1..B1], &p[B1..W2], z, &mut pre1, false);
+        let a1 = pre1.map(|x| x.max(0.0));
+        let mut pre2 = [0.0; H];
+        dense(&p[W2..B2], &p[B2..W3], &a1, &mut pre2, false);
+        let a2 = pre2.map(|x| x.max(0.0));
+        let mut pre3 = [0.0; H];
+        dense(&p[W3..B3], &p[B3..W4], &a2, &mut pre3, false);
+        pre1.iter()
+            .chain(&pre2)
+            .chain(&pre3)
+            .fold(f64::INFINITY, |m, x| m.min(x.abs()))
+    }
+
+    /// Finite-difference step of both gradient tests.
+    const H_STEP: f64 = 1e-6;
+
+    /// `|numeric − analytic| ≤ 1e-7 · |analytic| + 1e-8`. With the ReLU
+    /// masks fixed the output is linear in any single parameter (each
+    /// appears once in the chain of layers), and so is the slope `∂y/∂z_u`
+    /// (it is multilinear in the weights and does not depend on the
+    /// biases), so a central difference is exact but for rounding: about
+    /// `ε·|y|/h ≈ 1e-16 · 3 / 1e-6 ≈ 3e-10` here. The bound is 30 times
+    /// that, while a wrong index, a missed ReLU mask or a factor error
+    /// shows as an error of the size of the entry itself (entries of
+    /// interest are 1e-3 to 1).
+    fn close(numeric: f64, analytic: f64) -> bool {
+        (numeric - analytic).abs() <= 1e-7 * analytic.abs() + 1e-8
+    }
+
+    /// In every block, at least half of the entries that can have a
+    /// gradient (`expected`) had a sizeable one at some probe, so the
+    /// tolerance above is tested against non-trivial values everywhere.
+    fn assert_every_block_covered(nonzero: &[bool], expected: impl Fn(usize) -> bool) {
+        for (name, range) in BLOCKS {
+            let candidates: Vec<usize> = range.filter(|&i| expected(i)).collect();
+            let covered = candidates
+                .iter()
+                .filter(|&&i| nonzero.get(i).copied().unwrap_or(false))
+                .count();
+            assert!(
+                covered * 2 >= candidates.len(),
+                "block {name}: only {covered} of {} entries had a gradient above 1e-3",
+                candidates.len()
+            );
+        }
+    }
+
+    /// The L1 loss's gradient, every one of the 941 parameters at three
+    /// inputs, with the error on either side of the target.
     #[test]
     fn gradient_matches_finite_differences() {
         let net = test_network(5);
-        let z = [0.4, -1.1, 0.8];
-        let target = -3.0; // far below, so the sign of the error is stable
-        let mut grad = vec![0.0; PARAMS];
-        net.backprop(&z, target, 1.0, &mut grad);
-        let h = 1e-6;
-        for i in [0, 7, B1 + 3, W2 + 45, B2 + 1, W3 + 399, B3 + 19, W4 + 5, B4] {
-            let mut plus = net.clone();
-            plus.params[i] += h;
-            let mut minus = net.clone();
-            minus.params[i] -= h;
-            let mut act = Activations::ZERO;
-            let numeric = (plus.pass(&z, &mut act) - minus.pass(&z, &mut act)) / (2.0 * h);
+        let weight = 0.37;
+        let mut nonzero = vec![false; PARAMS];
+        for z in PROBES {
             assert!(
-                (numeric - grad[i]).abs() < 1e-6,
-                "param {i}: numeric {numeric}, analytic {}",
-                grad[i]
+                min_abs_preactivation(&net, &z) > 1e-3,
+                "probe {z:?} near a kink"
             );
+            let mut act = Activations::ZERO;
+            let y = net.pass(&z, &mut act);
+            // Target above and below the output: both signs of the error.
+            for target in [y - 2.0, y + 1.5] {
+                let loss = |n: &Network| {
+                    let mut act = Activations::ZERO;
+                    weight * (n.pass(&z, &mut act) - target).abs()
+                };
+                let mut grad = vec![0.0; PARAMS];
+                let err = net.backprop(&z, target, weight, &mut grad);
+                assert!((err - (y - target).abs()).abs() < 1e-12);
+                for i in 0..PARAMS {
+                    let mut plus = net.clone();
+                    plus.params[i] += H_STEP;
+                    let mut minus = net.clone();
+                    minus.params[i] -= H_STEP;
+                    let numeric = (loss(&plus) - loss(&minus)) / (2.0 * H_STEP);
+                    assert!(
+                        close(numeric, grad[i]),
+                        "param {i}: numeric {numeric}, analytic {}",
+                        grad[i]
+                    );
+                    nonzero[i] |= grad[i].abs() > 1e-3;
+                }
+            }
         }
+        assert_every_block_covered(&nonzero, |_| true);
+    }
+
+    /// The monotonicity penalty: its slope against a finite difference in
+    /// the command input, and its parameter gradient (of
+    /// `weight · (margin − slope)` while active) against finite
+    /// differences of that slope, every parameter at three inputs; an
+    /// inactive penalty adds nothing.
+    #[test]
+    fn slope_penalty_gradient_matches_finite_differences() {
+        let net = test_network(11);
+        let weight = 0.6;
+        let mut nonzero = vec![false; PARAMS];
+        let slope_of = |n: &Network, z: &[f64; IN]| {
+            let mut scratch = vec![0.0; PARAMS];
+            // margin −∞: never active, so only the slope is computed.
+            n.backprop_slope_penalty(z, f64::NEG_INFINITY, weight, &mut scratch)
+        };
+        for z in PROBES {
+            assert!(
+                min_abs_preactivation(&net, &z) > 1e-3,
+                "probe {z:?} near a kink"
+            );
+            let slope = slope_of(&net, &z);
+            let output_at = |u: f64| {
+                let mut act = Activations::ZERO;
+                net.pass(&[z[0], z[1], u], &mut act)
+            };
+            let numeric_slope =
+                (output_at(z[2] + H_STEP) - output_at(z[2] - H_STEP)) / (2.0 * H_STEP);
+            assert!(
+                close(numeric_slope, slope),
+                "slope at {z:?}: numeric {numeric_slope}, analytic {slope}"
+            );
+
+            // Inactive (slope above the margin): the gradient is untouched.
+            let mut grad = vec![0.0; PARAMS];
+            let returned = net.backprop_slope_penalty(&z, slope - 1.0, weight, &mut grad);
+            assert_eq!(returned, slope);
+            assert!(grad.iter().all(|&g| g == 0.0));
+
+            // Active: the gradient of weight · (margin − slope).
+            let margin = slope + 1.0;
+            let returned = net.backprop_slope_penalty(&z, margin, weight, &mut grad);
+            assert_eq!(returned, slope);
+            for i in 0..PARAMS {
+                let mut plus = net.clone();
+                plus.params[i] += H_STEP;
+                let mut minus = net.clone();
+                minus.params[i] -= H_STEP;
+                let penalty = |n: &Network| weight * (margin - slope_of(n, &z));
+                let numeric = (penalty(&plus) - penalty(&minus)) / (2.0 * H_STEP);
+                assert!(
+                    close(numeric, grad[i]),
+                    "param {i}: numeric {numeric}, analytic {}",
+                    grad[i]
+                );
+                nonzero[i] |= grad[i].abs() > 1e-3;
+            }
+        }
+        // The slope depends neither on the biases nor on the first layer's
+        // weights of the other two inputs: their gradient is zero (checked
+        // above against the finite differences), so they are not required
+        // to be covered.
+        let is_bias = |i: usize| {
+            BLOCKS
+                .iter()
+                .any(|(n, r)| n.starts_with('b') && r.contains(&i))
+        };
+        let is_other_w1_input = |i: usize| (W1..B1).contains(&i) && (i - W1) % IN != 2;
+        assert_every_block_covered(&nonzero, |i| !is_bias(i) && !is_other_w1_input(i));
     }
 
     #[test]
