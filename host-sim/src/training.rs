@@ -214,6 +214,8 @@ pub enum TrainError {
         /// Which network.
         role: NetworkRole,
     },
+    /// The loss of [`train_network`]'s network became non-finite.
+    NetworkDiverged,
     /// The trained parameters did not make a core model.
     Export(MlpError),
     /// A training thread panicked.
@@ -234,6 +236,7 @@ impl fmt::Display for TrainError {
             Self::Diverged { channel, role } => {
                 write!(f, "training diverged ({channel:?} channel, {role} model)")
             }
+            Self::NetworkDiverged => write!(f, "training diverged"),
             Self::Export(e) => write!(f, "exporting the trained network failed: {e}"),
             Self::WorkerPanicked => write!(f, "a training thread panicked"),
         }
@@ -626,6 +629,107 @@ fn mean_abs_error(net: &Network, x: &[[f64; IN]], y: &[f64]) -> f64 {
     sum / x.len() as f64
 }
 
+/// Training and validation loss after one epoch of [`train_network`]
+/// (mean absolute errors in the target's units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochLosses {
+    /// Mean training loss over the epoch (while the weights moved).
+    pub train: f64,
+    /// Validation loss after the epoch.
+    pub validation: f64,
+}
+
+/// One network trained by [`train_network`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainedNetwork {
+    /// The parameters of the epoch with the lowest validation loss.
+    pub network: Network,
+    /// The network before the first step: the He-uniform initialisation
+    /// (zero biases) and the training split's standardisation, for a
+    /// reference trainer to start from.
+    pub initial: Network,
+    /// The epoch whose parameters [`network`](Self::network) holds, from 1.
+    pub best_epoch: usize,
+    /// The validation loss of [`network`](Self::network) (the lowest of
+    /// the history's).
+    pub validation_loss: f64,
+    /// One entry per epoch.
+    pub history: Vec<EpochLosses>,
+}
+
+/// Trains one network as [`train_channel`] trains a forward model, on a
+/// given split of `(input, target)` pairs in SI units: the training split's
+/// standardisation, `config.epochs` epochs of Adam on the L1 loss in
+/// batches of `config.batch_size` with cosine step decay from
+/// `config.learning_rate` to `config.final_learning_rate`, the
+/// monotonicity penalty on the third input when `config.monotone_weight`
+/// is positive, and the parameters of the epoch with the lowest validation
+/// loss kept. Initialisation and batch order come from `config.seed`;
+/// `inverse_epochs`, `validation_fraction` and `parallel` are not used. A
+/// non-finite pair is reported by its index in `train` followed by
+/// `validation`.
+///
+/// This is the trainer's core on its own, for comparing it with a
+/// reference implementation (`tests/tests/trainer_reference.rs`).
+pub fn train_network(
+    train: &[([f64; 3], f64)],
+    validation: &[([f64; 3], f64)],
+    config: &TrainConfig,
+) -> Result<TrainedNetwork, TrainError> {
+    config.check()?;
+    if train.is_empty() || validation.is_empty() {
+        return Err(TrainError::TooFewSamples {
+            got: train.len().min(validation.len()),
+            needed: 1,
+        });
+    }
+    if let Some(i) = train
+        .iter()
+        .chain(validation)
+        .position(|(x, y)| !(x.iter().all(|v| v.is_finite()) && y.is_finite()))
+    {
+        return Err(TrainError::NonFiniteSample(i));
+    }
+    let split = Split {
+        train_x: train.iter().map(|p| p.0).collect(),
+        train_y: train.iter().map(|p| p.1).collect(),
+        val_x: validation.iter().map(|p| p.0).collect(),
+        val_y: validation.iter().map(|p| p.1).collect(),
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let mut history = Vec::with_capacity(config.epochs);
+    let fitted = fit(
+        &split,
+        config.epochs,
+        config,
+        true,
+        &mut rng,
+        |_, tl, vl| {
+            history.push(EpochLosses {
+                train: tl,
+                validation: vl,
+            })
+        },
+    )
+    .map_err(|_| TrainError::NetworkDiverged)?;
+    Ok(TrainedNetwork {
+        network: fitted.best,
+        initial: fitted.initial,
+        best_epoch: fitted.best_epoch,
+        validation_loss: fitted.validation_loss,
+        history,
+    })
+}
+
+/// What [`fit`] returns.
+#[derive(Debug)]
+struct Fitted {
+    initial: Network,
+    best: Network,
+    best_epoch: usize,
+    validation_loss: f64,
+}
+
 /// Trains one network by Adam on the L1 loss with cosine step decay and
 /// keeps the parameters of the best validation epoch.
 fn fit(
@@ -635,9 +739,10 @@ fn fit(
     monotone: bool,
     rng: &mut ChaCha8Rng,
     mut on_epoch: impl FnMut(usize, f64, f64),
-) -> Result<Network, f64> {
+) -> Result<Fitted, f64> {
     let scaling = standardisation_of(&split.train_x, &split.train_y).map_err(|_| f64::NAN)?;
     let mut net = Network::initial(scaling, rng);
+    let initial = net.clone();
     let z: Vec<[f64; IN]> = split.train_x.iter().map(|x| net.standardise(x)).collect();
     let (out_mean, out_std) = (scaling.out_mean(), scaling.out_std());
     let t: Vec<f64> = split
@@ -653,7 +758,7 @@ fn fit(
     let mut order: Vec<usize> = (0..n).collect();
     let mut grad = vec![0.0; PARAMS];
     let mut adam = Adam::new();
-    let mut best = (f64::INFINITY, net.clone());
+    let mut best = (f64::INFINITY, net.clone(), 0);
     let mut step = 0usize;
     // The monotonicity penalty probes the whole command range seen in
     // training, not only the commands logged at each state.
@@ -698,10 +803,15 @@ fn fit(
         }
         on_epoch(epoch, train_loss, validation_loss);
         if validation_loss < best.0 {
-            best = (validation_loss, net.clone());
+            best = (validation_loss, net.clone(), epoch);
         }
     }
-    Ok(best.1)
+    Ok(Fitted {
+        initial,
+        best: best.1,
+        best_epoch: best.2,
+        validation_loss: best.0,
+    })
 }
 
 /// The 50th, 75th and 95th percentiles of a set of absolute errors.
@@ -966,7 +1076,8 @@ pub fn train_channel(
     .map_err(|_| TrainError::Diverged {
         channel,
         role: NetworkRole::Forward,
-    })?;
+    })?
+    .best;
     let forward_mlp = forward.to_feature_mlp()?;
 
     // D^f: the forward model's noise-free features on the same samples.
@@ -987,7 +1098,8 @@ pub fn train_channel(
     .map_err(|_| TrainError::Diverged {
         channel,
         role: NetworkRole::Inverse,
-    })?;
+    })?
+    .best;
     let inverse_mlp = inverse.to_feature_mlp()?;
 
     let validation: Vec<ChannelSample> = data
