@@ -33,15 +33,37 @@
 //!
 //! # Why a hand-written trainer
 //!
-//! The network has 941 parameters. candle (candle-core + candle-nn 0.11,
-//! CPU) took 25 minutes of wall time (11 minutes of CPU) to compile in the
-//! dev profile on this shared two-core machine, and it pays a tensor
-//! allocation per operation, which for batches of 64 × 20 values costs more
-//! than the arithmetic. A direct `f64` forward/backward pass over
-//! fixed-size layers with Adam is a few hundred lines without dependencies,
-//! trains all four networks in seconds, and computes in the very parameter
-//! layout the core uses, so the exported model reproduces the trainer's
-//! predictions to rounding (≤ 1e-12).
+//! The network has 941 parameters, and the trainer is checked against a
+//! reference: its gradients against finite differences (the L1 loss's and
+//! the monotonicity penalty's, every parameter; tests below), and the same
+//! network trained on the same data by candle (candle-core + candle-nn 0.9,
+//! CPU, f64) in `tests/tests/trainer_reference.rs`. There, on 8000
+//! training and 1999 validation samples of the speed channel (the default
+//! vehicle with the quiet estimator), the demo's settings and the
+//! penalty off, the validation L1 loss is 0.07379 m/s² for this trainer
+//! and 0.07253 m/s² for candle (ratio 1.017; over four seeds each
+//! 0.0730–0.0738 against 0.0717–0.0727, and candle started from this
+//! trainer's initialisation reached 0.0729–0.0740, so the gap is the
+//! initialisation scheme), against 0.2464 m/s² for predicting the training
+//! mean. It trained in 0.56 s, candle in 3.7 s (test profile, both
+//! libraries at opt-level 3, on the shared two-core machine at a load
+//! average of about 6): candle pays a tensor allocation per operation,
+//! which for batches of 32 × 20 values costs more than the arithmetic.
+//!
+//! Building candle is no longer the obstacle it was with 0.11, but not
+//! free either: a clean `cargo build -p infeat-tests --tests` (dev
+//! profile, which has candle as a dev-dependency) took 14 min 55 s of wall
+//! time (12.5 min of user CPU) on that machine with other builds running
+//! (load average about 4.5); in cargo's `--timings` report candle-core
+//! took 320 s, candle-nn 54 s, and the 55 units only candle needs (the
+//! `gemm` crates, `safetensors`, `zip`, …) 600 s of the 1712 s summed over
+//! all units. So candle stays a test-only dependency, and the trainer
+//! stays a direct `f64` forward/backward pass over fixed-size layers with
+//! Adam: a few hundred lines, the monotonicity penalty's gradient (a
+//! derivative of the slope `∂f/∂u`, which candle would have to
+//! differentiate a second time) as one more reverse pass, and the very
+//! parameter layout the core uses, so the exported model reproduces the
+//! trainer's predictions to rounding (≤ 1e-12).
 //!
 //! # Accuracy (Sec. IV-B)
 //!
