@@ -33,15 +33,37 @@
 //!
 //! # Why a hand-written trainer
 //!
-//! The network has 941 parameters. candle (candle-core + candle-nn 0.11,
-//! CPU) took 25 minutes of wall time (11 minutes of CPU) to compile in the
-//! dev profile on this shared two-core machine, and it pays a tensor
-//! allocation per operation, which for batches of 64 × 20 values costs more
-//! than the arithmetic. A direct `f64` forward/backward pass over
-//! fixed-size layers with Adam is a few hundred lines without dependencies,
-//! trains all four networks in seconds, and computes in the very parameter
-//! layout the core uses, so the exported model reproduces the trainer's
-//! predictions to rounding (≤ 1e-12).
+//! The network has 941 parameters, and the trainer is checked against a
+//! reference: its gradients against finite differences (the L1 loss's and
+//! the monotonicity penalty's, every parameter; tests below), and the same
+//! network trained on the same data by candle (candle-core + candle-nn 0.9,
+//! CPU, f64) in `tests/tests/trainer_reference.rs`. There, on 8000
+//! training and 1999 validation samples of the speed channel (the default
+//! vehicle with the quiet estimator), the demo's settings and the
+//! penalty off, the validation L1 loss is 0.07379 m/s² for this trainer
+//! and 0.07253 m/s² for candle (ratio 1.017; over four seeds each
+//! 0.0730–0.0738 against 0.0717–0.0727, and candle started from this
+//! trainer's initialisation reached 0.0729–0.0740, so the gap is the
+//! initialisation scheme), against 0.2464 m/s² for predicting the training
+//! mean. It trained in 0.56 s, candle in 3.7 s (test profile, both
+//! libraries at opt-level 3, on the shared two-core machine at a load
+//! average of about 6): candle pays a tensor allocation per operation,
+//! which for batches of 32 × 20 values costs more than the arithmetic.
+//!
+//! Building candle is no longer the obstacle it was with 0.11, but not
+//! free either: a clean `cargo build -p infeat-tests --tests` (dev
+//! profile, which has candle as a dev-dependency) took 14 min 55 s of wall
+//! time (12.5 min of user CPU) on that machine with other builds running
+//! (load average about 4.5); in cargo's `--timings` report candle-core
+//! took 320 s, candle-nn 54 s, and the 55 units only candle needs (the
+//! `gemm` crates, `safetensors`, `zip`, …) 600 s of the 1712 s summed over
+//! all units. So candle stays a test-only dependency, and the trainer
+//! stays a direct `f64` forward/backward pass over fixed-size layers with
+//! Adam: a few hundred lines, the monotonicity penalty's gradient (a
+//! derivative of the slope `∂f/∂u`, which candle would have to
+//! differentiate a second time) as one more reverse pass, and the very
+//! parameter layout the core uses, so the exported model reproduces the
+//! trainer's predictions to rounding (≤ 1e-12).
 //!
 //! # Accuracy (Sec. IV-B)
 //!
@@ -214,6 +236,8 @@ pub enum TrainError {
         /// Which network.
         role: NetworkRole,
     },
+    /// The loss of [`train_network`]'s network became non-finite.
+    NetworkDiverged,
     /// The trained parameters did not make a core model.
     Export(MlpError),
     /// A training thread panicked.
@@ -234,6 +258,7 @@ impl fmt::Display for TrainError {
             Self::Diverged { channel, role } => {
                 write!(f, "training diverged ({channel:?} channel, {role} model)")
             }
+            Self::NetworkDiverged => write!(f, "training diverged"),
             Self::Export(e) => write!(f, "exporting the trained network failed: {e}"),
             Self::WorkerPanicked => write!(f, "a training thread panicked"),
         }
@@ -626,6 +651,107 @@ fn mean_abs_error(net: &Network, x: &[[f64; IN]], y: &[f64]) -> f64 {
     sum / x.len() as f64
 }
 
+/// Training and validation loss after one epoch of [`train_network`]
+/// (mean absolute errors in the target's units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochLosses {
+    /// Mean training loss over the epoch (while the weights moved).
+    pub train: f64,
+    /// Validation loss after the epoch.
+    pub validation: f64,
+}
+
+/// One network trained by [`train_network`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainedNetwork {
+    /// The parameters of the epoch with the lowest validation loss.
+    pub network: Network,
+    /// The network before the first step: the He-uniform initialisation
+    /// (zero biases) and the training split's standardisation, for a
+    /// reference trainer to start from.
+    pub initial: Network,
+    /// The epoch whose parameters [`network`](Self::network) holds, from 1.
+    pub best_epoch: usize,
+    /// The validation loss of [`network`](Self::network) (the lowest of
+    /// the history's).
+    pub validation_loss: f64,
+    /// One entry per epoch.
+    pub history: Vec<EpochLosses>,
+}
+
+/// Trains one network as [`train_channel`] trains a forward model, on a
+/// given split of `(input, target)` pairs in SI units: the training split's
+/// standardisation, `config.epochs` epochs of Adam on the L1 loss in
+/// batches of `config.batch_size` with cosine step decay from
+/// `config.learning_rate` to `config.final_learning_rate`, the
+/// monotonicity penalty on the third input when `config.monotone_weight`
+/// is positive, and the parameters of the epoch with the lowest validation
+/// loss kept. Initialisation and batch order come from `config.seed`;
+/// `inverse_epochs`, `validation_fraction` and `parallel` are not used. A
+/// non-finite pair is reported by its index in `train` followed by
+/// `validation`.
+///
+/// This is the trainer's core on its own, for comparing it with a
+/// reference implementation (`tests/tests/trainer_reference.rs`).
+pub fn train_network(
+    train: &[([f64; 3], f64)],
+    validation: &[([f64; 3], f64)],
+    config: &TrainConfig,
+) -> Result<TrainedNetwork, TrainError> {
+    config.check()?;
+    if train.is_empty() || validation.is_empty() {
+        return Err(TrainError::TooFewSamples {
+            got: train.len().min(validation.len()),
+            needed: 1,
+        });
+    }
+    if let Some(i) = train
+        .iter()
+        .chain(validation)
+        .position(|(x, y)| !(x.iter().all(|v| v.is_finite()) && y.is_finite()))
+    {
+        return Err(TrainError::NonFiniteSample(i));
+    }
+    let split = Split {
+        train_x: train.iter().map(|p| p.0).collect(),
+        train_y: train.iter().map(|p| p.1).collect(),
+        val_x: validation.iter().map(|p| p.0).collect(),
+        val_y: validation.iter().map(|p| p.1).collect(),
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let mut history = Vec::with_capacity(config.epochs);
+    let fitted = fit(
+        &split,
+        config.epochs,
+        config,
+        true,
+        &mut rng,
+        |_, tl, vl| {
+            history.push(EpochLosses {
+                train: tl,
+                validation: vl,
+            })
+        },
+    )
+    .map_err(|_| TrainError::NetworkDiverged)?;
+    Ok(TrainedNetwork {
+        network: fitted.best,
+        initial: fitted.initial,
+        best_epoch: fitted.best_epoch,
+        validation_loss: fitted.validation_loss,
+        history,
+    })
+}
+
+/// What [`fit`] returns.
+#[derive(Debug)]
+struct Fitted {
+    initial: Network,
+    best: Network,
+    best_epoch: usize,
+    validation_loss: f64,
+}
+
 /// Trains one network by Adam on the L1 loss with cosine step decay and
 /// keeps the parameters of the best validation epoch.
 fn fit(
@@ -635,9 +761,10 @@ fn fit(
     monotone: bool,
     rng: &mut ChaCha8Rng,
     mut on_epoch: impl FnMut(usize, f64, f64),
-) -> Result<Network, f64> {
+) -> Result<Fitted, f64> {
     let scaling = standardisation_of(&split.train_x, &split.train_y).map_err(|_| f64::NAN)?;
     let mut net = Network::initial(scaling, rng);
+    let initial = net.clone();
     let z: Vec<[f64; IN]> = split.train_x.iter().map(|x| net.standardise(x)).collect();
     let (out_mean, out_std) = (scaling.out_mean(), scaling.out_std());
     let t: Vec<f64> = split
@@ -653,7 +780,7 @@ fn fit(
     let mut order: Vec<usize> = (0..n).collect();
     let mut grad = vec![0.0; PARAMS];
     let mut adam = Adam::new();
-    let mut best = (f64::INFINITY, net.clone());
+    let mut best = (f64::INFINITY, net.clone(), 0);
     let mut step = 0usize;
     // The monotonicity penalty probes the whole command range seen in
     // training, not only the commands logged at each state.
@@ -698,10 +825,15 @@ fn fit(
         }
         on_epoch(epoch, train_loss, validation_loss);
         if validation_loss < best.0 {
-            best = (validation_loss, net.clone());
+            best = (validation_loss, net.clone(), epoch);
         }
     }
-    Ok(best.1)
+    Ok(Fitted {
+        initial,
+        best: best.1,
+        best_epoch: best.2,
+        validation_loss: best.0,
+    })
 }
 
 /// The 50th, 75th and 95th percentiles of a set of absolute errors.
@@ -966,7 +1098,8 @@ pub fn train_channel(
     .map_err(|_| TrainError::Diverged {
         channel,
         role: NetworkRole::Forward,
-    })?;
+    })?
+    .best;
     let forward_mlp = forward.to_feature_mlp()?;
 
     // D^f: the forward model's noise-free features on the same samples.
@@ -987,7 +1120,8 @@ pub fn train_channel(
     .map_err(|_| TrainError::Diverged {
         channel,
         role: NetworkRole::Inverse,
-    })?;
+    })?
+    .best;
     let inverse_mlp = inverse.to_feature_mlp()?;
 
     let validation: Vec<ChannelSample> = data
@@ -1095,27 +1229,184 @@ mod tests {
         net
     }
 
+    /// The parameter blocks, for reporting and coverage.
+    const BLOCKS: [(&str, std::ops::Range<usize>); 8] = [
+        ("W1", W1..B1),
+        ("b1", B1..W2),
+        ("W2", W2..B2),
+        ("b2", B2..W3),
+        ("W3", W3..B3),
+        ("b3", B3..W4),
+        ("w4", W4..B4),
+        ("b4", B4..PARAMS),
+    ];
+
+    /// Inputs (standardised units) at which the gradients are checked.
+    const PROBES: [[f64; IN]; 3] = [[0.4, -1.1, 0.8], [-0.7, 0.3, -0.2], [1.2, 0.9, 1.5]];
+
+    /// The smallest `|pre-activation|` of the hidden units at `z`: a
+    /// central difference with step `h` is exact (up to rounding) only if no
+    /// ReLU changes side, which a step of `h` in one parameter cannot do
+    /// when this is much larger than `h` times the largest activation.
+    fn min_abs_preactivation(net: &Network, z: &[f64; IN]) -> f64 {
+        let p = &net.params[..];
+        let mut pre1 = [0.0; H];
+        dense(&p[W1..B1], &p[B1..W2], z, &mut pre1, false);
+        let a1 = pre1.map(|x| x.max(0.0));
+        let mut pre2 = [0.0; H];
+        dense(&p[W2..B2], &p[B2..W3], &a1, &mut pre2, false);
+        let a2 = pre2.map(|x| x.max(0.0));
+        let mut pre3 = [0.0; H];
+        dense(&p[W3..B3], &p[B3..W4], &a2, &mut pre3, false);
+        pre1.iter()
+            .chain(&pre2)
+            .chain(&pre3)
+            .fold(f64::INFINITY, |m, x| m.min(x.abs()))
+    }
+
+    /// Finite-difference step of both gradient tests.
+    const H_STEP: f64 = 1e-6;
+
+    /// `|numeric − analytic| ≤ 1e-7 · |analytic| + 1e-8`. With the ReLU
+    /// masks fixed the output is linear in any single parameter (each
+    /// appears once in the chain of layers), and so is the slope `∂y/∂z_u`
+    /// (it is multilinear in the weights and does not depend on the
+    /// biases), so a central difference is exact but for rounding: about
+    /// `ε·|y|/h ≈ 1e-16 · 3 / 1e-6 ≈ 3e-10` here. The bound is 30 times
+    /// that, while a wrong index, a missed ReLU mask or a factor error
+    /// shows as an error of the size of the entry itself (entries of
+    /// interest are 1e-3 to 1).
+    fn close(numeric: f64, analytic: f64) -> bool {
+        (numeric - analytic).abs() <= 1e-7 * analytic.abs() + 1e-8
+    }
+
+    /// In every block, at least half of the entries that can have a
+    /// gradient (`expected`) had a sizeable one at some probe, so the
+    /// tolerance above is tested against non-trivial values everywhere.
+    fn assert_every_block_covered(nonzero: &[bool], expected: impl Fn(usize) -> bool) {
+        for (name, range) in BLOCKS {
+            let candidates: Vec<usize> = range.filter(|&i| expected(i)).collect();
+            let covered = candidates
+                .iter()
+                .filter(|&&i| nonzero.get(i).copied().unwrap_or(false))
+                .count();
+            assert!(
+                covered * 2 >= candidates.len(),
+                "block {name}: only {covered} of {} entries had a gradient above 1e-3",
+                candidates.len()
+            );
+        }
+    }
+
+    /// The L1 loss's gradient, every one of the 941 parameters at three
+    /// inputs, with the error on either side of the target.
     #[test]
     fn gradient_matches_finite_differences() {
         let net = test_network(5);
-        let z = [0.4, -1.1, 0.8];
-        let target = -3.0; // far below, so the sign of the error is stable
-        let mut grad = vec![0.0; PARAMS];
-        net.backprop(&z, target, 1.0, &mut grad);
-        let h = 1e-6;
-        for i in [0, 7, B1 + 3, W2 + 45, B2 + 1, W3 + 399, B3 + 19, W4 + 5, B4] {
-            let mut plus = net.clone();
-            plus.params[i] += h;
-            let mut minus = net.clone();
-            minus.params[i] -= h;
-            let mut act = Activations::ZERO;
-            let numeric = (plus.pass(&z, &mut act) - minus.pass(&z, &mut act)) / (2.0 * h);
+        let weight = 0.37;
+        let mut nonzero = vec![false; PARAMS];
+        for z in PROBES {
             assert!(
-                (numeric - grad[i]).abs() < 1e-6,
-                "param {i}: numeric {numeric}, analytic {}",
-                grad[i]
+                min_abs_preactivation(&net, &z) > 1e-3,
+                "probe {z:?} near a kink"
             );
+            let mut act = Activations::ZERO;
+            let y = net.pass(&z, &mut act);
+            // Target above and below the output: both signs of the error.
+            for target in [y - 2.0, y + 1.5] {
+                let loss = |n: &Network| {
+                    let mut act = Activations::ZERO;
+                    weight * (n.pass(&z, &mut act) - target).abs()
+                };
+                let mut grad = vec![0.0; PARAMS];
+                let err = net.backprop(&z, target, weight, &mut grad);
+                assert!((err - (y - target).abs()).abs() < 1e-12);
+                for i in 0..PARAMS {
+                    let mut plus = net.clone();
+                    plus.params[i] += H_STEP;
+                    let mut minus = net.clone();
+                    minus.params[i] -= H_STEP;
+                    let numeric = (loss(&plus) - loss(&minus)) / (2.0 * H_STEP);
+                    assert!(
+                        close(numeric, grad[i]),
+                        "param {i}: numeric {numeric}, analytic {}",
+                        grad[i]
+                    );
+                    nonzero[i] |= grad[i].abs() > 1e-3;
+                }
+            }
         }
+        assert_every_block_covered(&nonzero, |_| true);
+    }
+
+    /// The monotonicity penalty: its slope against a finite difference in
+    /// the command input, and its parameter gradient (of
+    /// `weight · (margin − slope)` while active) against finite
+    /// differences of that slope, every parameter at three inputs; an
+    /// inactive penalty adds nothing.
+    #[test]
+    fn slope_penalty_gradient_matches_finite_differences() {
+        let net = test_network(11);
+        let weight = 0.6;
+        let mut nonzero = vec![false; PARAMS];
+        let slope_of = |n: &Network, z: &[f64; IN]| {
+            let mut scratch = vec![0.0; PARAMS];
+            // margin −∞: never active, so only the slope is computed.
+            n.backprop_slope_penalty(z, f64::NEG_INFINITY, weight, &mut scratch)
+        };
+        for z in PROBES {
+            assert!(
+                min_abs_preactivation(&net, &z) > 1e-3,
+                "probe {z:?} near a kink"
+            );
+            let slope = slope_of(&net, &z);
+            let output_at = |u: f64| {
+                let mut act = Activations::ZERO;
+                net.pass(&[z[0], z[1], u], &mut act)
+            };
+            let numeric_slope =
+                (output_at(z[2] + H_STEP) - output_at(z[2] - H_STEP)) / (2.0 * H_STEP);
+            assert!(
+                close(numeric_slope, slope),
+                "slope at {z:?}: numeric {numeric_slope}, analytic {slope}"
+            );
+
+            // Inactive (slope above the margin): the gradient is untouched.
+            let mut grad = vec![0.0; PARAMS];
+            let returned = net.backprop_slope_penalty(&z, slope - 1.0, weight, &mut grad);
+            assert_eq!(returned, slope);
+            assert!(grad.iter().all(|&g| g == 0.0));
+
+            // Active: the gradient of weight · (margin − slope).
+            let margin = slope + 1.0;
+            let returned = net.backprop_slope_penalty(&z, margin, weight, &mut grad);
+            assert_eq!(returned, slope);
+            for i in 0..PARAMS {
+                let mut plus = net.clone();
+                plus.params[i] += H_STEP;
+                let mut minus = net.clone();
+                minus.params[i] -= H_STEP;
+                let penalty = |n: &Network| weight * (margin - slope_of(n, &z));
+                let numeric = (penalty(&plus) - penalty(&minus)) / (2.0 * H_STEP);
+                assert!(
+                    close(numeric, grad[i]),
+                    "param {i}: numeric {numeric}, analytic {}",
+                    grad[i]
+                );
+                nonzero[i] |= grad[i].abs() > 1e-3;
+            }
+        }
+        // The slope depends neither on the biases nor on the first layer's
+        // weights of the other two inputs: their gradient is zero (checked
+        // above against the finite differences), so they are not required
+        // to be covered.
+        let is_bias = |i: usize| {
+            BLOCKS
+                .iter()
+                .any(|(n, r)| n.starts_with('b') && r.contains(&i))
+        };
+        let is_other_w1_input = |i: usize| (W1..B1).contains(&i) && (i - W1) % IN != 2;
+        assert_every_block_covered(&nonzero, |i| !is_bias(i) && !is_other_w1_input(i));
     }
 
     #[test]
