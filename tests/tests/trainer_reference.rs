@@ -343,14 +343,13 @@ fn hand_written_trainer_matches_candle() {
     }
 }
 
-/// The seed dependence quoted in the module docs: four seeds each for the
-/// hand-written trainer, candle from its own initialisation and candle from
-/// the hand-written trainer's initial parameters (about 25 s in the dev
-/// profile; `cargo test -p infeat-tests --test trainer_reference --
-/// --ignored --nocapture`).
+/// The agreement is no accident of one seed: on four seeds the
+/// hand-written trainer is within 5 % of candle from its own
+/// initialisation and of candle from the hand-written trainer's initial
+/// parameters (about 25 s in the dev profile; `--nocapture` prints the
+/// seed dependence quoted in the module docs).
 #[test]
-#[ignore = "measurement behind the module docs, not a check"]
-fn seed_dependence() {
+fn the_agreement_holds_on_every_seed() {
     let (train, validation) = dataset();
     for seed in 1..=4 {
         let config = TrainConfig {
@@ -371,5 +370,16 @@ fn seed_dependence() {
             "seed {seed}: hand-written {:.5}, candle {:.5}, candle from the hand-written initialisation {:.5}",
             hand.validation_loss, own.validation_loss, same.validation_loss
         );
+        for (what, reference) in [
+            ("candle", own.validation_loss),
+            ("candle from the same initialisation", same.validation_loss),
+        ] {
+            let ratio = hand.validation_loss / reference;
+            assert!(
+                (ratio - 1.0).abs() <= 0.05,
+                "seed {seed}: hand-written {} against {what} {reference}: ratio {ratio}",
+                hand.validation_loss
+            );
+        }
     }
 }
