@@ -483,6 +483,15 @@ pub fn section(stage: &ThreeTerrains, cfg: &RunConfig) -> String {
             .count(),
         cost(1) / blr_dnn,
     );
+    let per_run = |f: fn(&SeedRuns) -> usize| {
+        stage.seeds.iter().map(f).sum::<usize>() as f64 / n.max(1) as f64
+    };
+    let _ = writeln!(
+        s,
+        "MM-T switched {:.1} times per run on average (with the paper's handover {:.1}), for two terrain changes.",
+        per_run(|r| r.switches.len()),
+        per_run(|r| r.paper_switches.len()),
+    );
 
     s.push_str("\n**Switches against the terrain changes** (MM-T, every seed):\n\n| seed | change | crossed at (s) | first switch | delay (s) | delay to the terrain's own pair (s) |\n|---|---|---|---|---|---|\n");
     for seed in &stage.seeds {
