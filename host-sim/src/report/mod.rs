@@ -74,10 +74,13 @@ pub mod charts;
 pub mod plots;
 pub mod tables;
 
-pub use charts::{bar_grid, chart_grid, BarPanel, Chart, LegendPosition, Series};
+pub use charts::{
+    bar_grid, chart_grid, Band, Bar, BarPanel, Chart, HLine, LegendPosition, Series, SeriesKind,
+    VLine,
+};
 pub use plots::{
-    lateral_svg, metrics_svg, multi_step_svg, posterior_svg, speed_svg, training_svg,
-    trajectories_svg, variant_colour, PlotRun,
+    lateral_svg, metrics_svg, multi_step_svg, posterior_svg, speed_svg, switches_svg, training_svg,
+    trajectories_svg, variant_colour, PlotRun, TerrainMark,
 };
 pub use tables::{
     accuracy_table, comparison_table, findings, labelled_table, report_markdown, seeds_section,
