@@ -117,6 +117,9 @@ pub struct Chart {
     pub vlines: Vec<VLine>,
     /// Fixed y range (otherwise from the data).
     pub y_range: Option<(f64, f64)>,
+    /// Room left empty above the data for the legend, as a share of the
+    /// data's span (with the range from the data).
+    pub y_headroom: f64,
     /// When not empty, the y axis' ticks (otherwise a round step over the
     /// range), such as a probability's 0 to 1 on a range with headroom.
     pub y_ticks: Vec<f64>,
@@ -138,8 +141,6 @@ pub enum LegendPosition {
     /// Top right corner.
     #[default]
     TopRight,
-    /// Top left corner.
-    TopLeft,
     /// Middle of the plot (the empty inside of a loop).
     Centre,
     /// Bottom middle.
@@ -150,7 +151,6 @@ impl LegendPosition {
     fn plotters(self) -> SeriesLabelPosition {
         match self {
             Self::TopRight => SeriesLabelPosition::UpperRight,
-            Self::TopLeft => SeriesLabelPosition::UpperLeft,
             Self::Centre => SeriesLabelPosition::MiddleMiddle,
             Self::BottomCentre => SeriesLabelPosition::LowerMiddle,
         }
@@ -381,7 +381,10 @@ impl Chart {
         let y = match self.y_range {
             Some((lo, hi)) => padded(lo, hi, 0.0),
             None if !self.y_names.is_empty() => (-0.5, self.y_names.len() as f64 - 0.5),
-            None => padded(y0, y1, 0.05),
+            None => {
+                let (lo, hi) = padded(y0, y1, 0.05);
+                (lo, hi + self.y_headroom.max(0.0) * (hi - lo))
+            }
         };
         (x, y)
     }

@@ -133,7 +133,8 @@ pub fn speed_svg(runs: &[PlotRun<'_>]) -> String {
         x_label: "time (s)".into(),
         y_label: "ω (rad/s)".into(),
         series: time_series(runs, |x, _| x.state.twist.omega),
-        legend: LegendPosition::Centre,
+        // The turn rate fills the plot; the legend gets its own room.
+        y_headroom: 0.4,
         ..Chart::default()
     };
     let speed = Chart {
