@@ -825,7 +825,7 @@ fn beyond_the_paper(
         ],
         svgs: vec![(
             "switches.svg",
-            posterior_svg(&plot, threshold),
+            crate::report::switches_svg(&plot, &terrains::terrain_marks(&plotted.records, &three_cfg), threshold),
             "MM-T's posterior and active model against the terrain changes (first seed)",
         )],
         json: vec![

@@ -26,7 +26,7 @@ use crate::closed_loop::{run, ModelSet, RunConfig, StepRecord};
 use crate::dataset::GenerateConfig;
 use crate::plant::{PlantConfig, TerrainChange};
 use crate::progress::Progress;
-use crate::report::{analyse, RunAnalysis, RunSummary};
+use crate::report::{analyse, RunAnalysis, RunSummary, TerrainMark};
 
 /// How long after a switch its speed dip is looked for, s.
 pub const DIP_WINDOW_S: f64 = 3.0;
@@ -155,6 +155,10 @@ pub struct SeedRuns {
     pub blr_dnn_dips: Vec<f64>,
     /// MM-T's response to each terrain change.
     pub changes: Vec<ChangeResponse>,
+    /// MM-T's largest candidate posterior, averaged over its steps (a
+    /// selector that cannot tell its candidates apart stays near
+    /// `1 / candidates`).
+    pub mean_top_posterior: f64,
 }
 
 /// The whole stage.
@@ -247,6 +251,21 @@ pub fn dips_at(records: &[StepRecord], analysis: &RunAnalysis, places: &[SwitchE
         .iter()
         .filter_map(|e| records.iter().position(|r| r.travelled >= e.at_m))
         .map(|k| speed_dip(records, analysis, k))
+        .collect()
+}
+
+/// `cfg`'s terrain changes the run in `records` reached, as marks for a
+/// chart: the time the robot crossed each.
+pub fn terrain_marks(records: &[StepRecord], cfg: &RunConfig) -> Vec<TerrainMark> {
+    cfg.terrain_changes
+        .iter()
+        .filter_map(|c| {
+            let r = records.iter().find(|r| r.travelled >= c.at_m)?;
+            Some(TerrainMark {
+                t: r.t,
+                terrain: c.terrain.name.clone(),
+            })
+        })
         .collect()
 }
 
@@ -353,6 +372,10 @@ pub fn run_stage(
             summaries,
             changes: change_responses(&mm_t, &cfg, &switches_t),
             blr_dnn_dips: dips_at(&blr_dnn, &blr_dnn_analysis, &switches_t),
+            mean_top_posterior: mean(
+                mm_t.iter()
+                    .map(|r| r.posterior.iter().copied().fold(0.0, f64::max)),
+            ),
             switches: switches_t,
             paper_switches: switches(&paper, &paper_analysis, &names),
         });
@@ -488,9 +511,11 @@ pub fn section(stage: &ThreeTerrains, cfg: &RunConfig) -> String {
     };
     let _ = writeln!(
         s,
-        "MM-T switched {:.1} times per run on average (with the paper's handover {:.1}), for two terrain changes.",
+        "MM-T switched {:.1} times per run on average (with the paper's handover {:.1}), for two terrain changes; its largest posterior averaged {:.2} over the steps, against {:.2} for candidates it could not tell apart at all.",
         per_run(|r| r.switches.len()),
         per_run(|r| r.paper_switches.len()),
+        mean(stage.seeds.iter().map(|r| r.mean_top_posterior)),
+        1.0 / stage.candidates.len().max(1) as f64,
     );
 
     s.push_str("\n**Switches against the terrain changes** (MM-T, every seed):\n\n| seed | change | crossed at (s) | first switch | delay (s) | delay to the terrain's own pair (s) |\n|---|---|---|---|---|---|\n");

@@ -481,6 +481,7 @@ mod tests {
             step_us: 100.0,
             learned_us: 10.0,
             plan_offset: 0,
+            travelled: 0.5 * t,
             predicted_v: None,
             predicted_omega: None,
             posterior,
