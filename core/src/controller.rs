@@ -170,9 +170,10 @@ pub enum FeatureBounds {
 }
 
 /// The half-width of the feature box under [`FeatureBounds::Unbounded`]:
-/// far beyond any feature a ground robot reaches (units of the feature,
-/// m/s² or rad/s² for the identity pair), finite so that the QP's bounds
-/// stay numbers.
+/// far beyond any feature a ground robot reaches (in the feature's units:
+/// m/s or rad/s for the identity pair, whose feature is the command; a
+/// learned pair's are its training target's, m/s² or rad/s²), finite so
+/// that the QP's bounds stay numbers.
 pub const UNBOUNDED_FEATURE: f64 = 1e3;
 
 /// The largest [`ControllerConfig::command_latency`].
@@ -913,7 +914,8 @@ impl<
         };
         match (linear(from), linear(to)) {
             (Some(old), Some(new)) => {
-                // On failure the plan is forgotten, as AssumeRest does.
+                // On failure the plan is forgotten (as by `reset`); the
+                // jerk term still starts from the carried rate.
                 let _ = self.smpc.carry_plan(old, new);
             }
             _ => self.smpc.reset(),

@@ -691,6 +691,28 @@ pub fn run<T: Scalar, const M: usize>(
     Ok((log, out))
 }
 
+/// [`run`] for one to four candidates given as a list, returning the
+/// steps only.
+pub fn run_candidates(
+    candidates: Vec<CandidateModel<f64>>,
+    limits: [Interval<f64>; 2],
+    cfg: &RunConfig,
+) -> anyhow::Result<Vec<StepRecord>> {
+    fn fixed<const M: usize>(
+        c: Vec<CandidateModel<f64>>,
+    ) -> anyhow::Result<[CandidateModel<f64>; M]> {
+        c.try_into()
+            .map_err(|c: Vec<_>| anyhow::anyhow!("{M} candidates expected, got {}", c.len()))
+    }
+    Ok(match candidates.len() {
+        1 => run::<f64, 1>(&fixed(candidates)?, limits, cfg)?.0,
+        2 => run::<f64, 2>(&fixed(candidates)?, limits, cfg)?.0,
+        3 => run::<f64, 3>(&fixed(candidates)?, limits, cfg)?.0,
+        4 => run::<f64, 4>(&fixed(candidates)?, limits, cfg)?.0,
+        n => anyhow::bail!("1 to 4 candidates supported, got {n}"),
+    })
+}
+
 /// Replays, alone and timed, the network work the controller's step did:
 /// every learned candidate's feature of the last command (for its online
 /// model), then the active pair's reachable interval and inverse.

@@ -955,15 +955,28 @@ fn a_carried_plan_keeps_its_motion_under_the_new_model() {
             assert!((got - want).abs() < 1e-9, "stage {i}: {got} vs {want}");
         }
     }
-    // The carried plan warm-starts the new model's next solve.
+    // One sample on, where the old plan said the robot would be, the
+    // carried plan is the new model's first guess: a better one than
+    // holding the velocity, which a forgotten plan starts from.
     let new_blr = [
         known_model::<f64>([0.7, -0.4], 0.01),
         known_model::<f64>([5.0, -2.5], 0.01),
     ];
-    let info = smpc
-        .solve(&path, &sine_input([&new_blr[0], &new_blr[1]]))
+    let mut input = sine_input([&new_blr[0], &new_blr[1]]);
+    input.state = old.states[0];
+    input.progress = old.progress[0];
+    let mut cold = smpc.clone();
+    cold.reset();
+    let warm_info = smpc
+        .solve(&path, &input)
         .expect("solved from the carried plan");
-    assert!(info.accepted > 0);
+    let cold_info = cold.solve(&path, &input).expect("solved from holding");
+    assert!(
+        warm_info.merit_initial < 0.5 * cold_info.merit_initial,
+        "carried guess {} against holding {}",
+        warm_info.merit_initial,
+        cold_info.merit_initial
+    );
 
     // A model whose feature does nothing cannot take the plan: forgotten.
     let dead = [ChannelLinear::new(0.0, -1.0), ChannelLinear::new(5.0, -2.5)];

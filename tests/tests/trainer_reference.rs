@@ -376,7 +376,7 @@ fn the_agreement_holds_on_every_seed() {
         ] {
             let ratio = hand.validation_loss / reference;
             assert!(
-                (ratio - 1.0).abs() <= 0.05,
+                (1.0 / AGREEMENT..=AGREEMENT).contains(&ratio),
                 "seed {seed}: hand-written {} against {what} {reference}: ratio {ratio}",
                 hand.validation_loss
             );

@@ -205,8 +205,8 @@ fn run_writes_the_summary_logs_and_plots_of_a_scenario_file() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Every scenario the repository ships parses, names a known course and
-/// checks its controller settings.
+/// Every scenario the repository ships parses (its controller settings
+/// checked on loading) and names a course.
 #[test]
 fn the_shipped_scenarios_parse() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
@@ -216,7 +216,6 @@ fn the_shipped_scenarios_parse() {
         if path.extension().is_some_and(|e| e == "toml") {
             let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
             assert!(s.course_points().expect("course").len() > 10);
-            assert!(s.controller.speed_profile().is_ok());
             seen += 1;
         }
     }

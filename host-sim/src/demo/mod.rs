@@ -34,7 +34,7 @@ use infeat::smpc::SmpcConfig;
 use infeat::{Channel, Interval};
 
 use crate::closed_loop::{
-    run, test_course, InitialConfidence, ModelSet, RunConfig, StepRecord, Variant,
+    run_candidates, test_course, InitialConfidence, ModelSet, RunConfig, StepRecord, Variant,
 };
 use crate::dataset::{
     generate, generate_observed, ChannelData, CommandLimits, GenerateConfig, Log,
@@ -224,21 +224,7 @@ pub(crate) fn run_variant(
     cfg: &RunConfig,
 ) -> anyhow::Result<(Vec<StepRecord>, Vec<&'static str>)> {
     let (cands, names) = candidates_of(models, v);
-    let records = match cands.len() {
-        1 => {
-            let c: [CandidateModel<f64>; 1] = cands
-                .try_into()
-                .map_err(|_| anyhow::anyhow!("one candidate expected"))?;
-            run::<f64, 1>(&c, limits, cfg)?.0
-        }
-        _ => {
-            let c: [CandidateModel<f64>; 2] = cands
-                .try_into()
-                .map_err(|_| anyhow::anyhow!("two candidates expected"))?;
-            run::<f64, 2>(&c, limits, cfg)?.0
-        }
-    };
-    Ok((records, names))
+    Ok((run_candidates(cands, limits, cfg)?, names))
 }
 
 /// Runs the whole demo (see the [module docs](self)) and writes its files

@@ -44,8 +44,9 @@ pub struct Saturation {
     /// rate).
     pub at_limit: [f64; 2],
     /// Share of steps whose planned feature the inverse could not reach
-    /// within the limits (a residual above 1 % of the feature's scale),
-    /// per channel.
+    /// within the command limits (a residual above 1 % of the feature's
+    /// scale), per channel. The per-sample step limit, applied after the
+    /// inverse, is not counted here: `at_limit` and the commands show it.
     pub unreached: [f64; 2],
 }
 
@@ -147,10 +148,11 @@ fn mean<'a>(runs: impl Iterator<Item = &'a SaturationRun>, f: fn(&SaturationRun)
 /// The report's section; every sentence follows from `runs`' numbers.
 pub fn section(runs: &[SaturationRun], cfg: &RunConfig) -> String {
     let mut s = String::new();
-    let seeds = runs
-        .iter()
-        .filter(|r| r.variant == runs[0].variant && r.command_aware)
-        .count();
+    let seeds = runs.first().map_or(0, |first| {
+        runs.iter()
+            .filter(|r| r.variant == first.variant && r.command_aware)
+            .count()
+    });
     let profile = cfg.speed_profile.unwrap_or_default();
     let _ = writeln!(
         s,
@@ -161,7 +163,7 @@ pub fn section(runs: &[SaturationRun], cfg: &RunConfig) -> String {
         profile.v_max(),
         profile.a_lat_max(),
     );
-    s.push_str("| variant | feature bounds | lateral RMS (m) | lateral max (m) | violations | cumulative cost | time (s) | v at limit | ω at limit | ω plan unreached | completed |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| variant | feature bounds | lateral RMS (m) | lateral max (m) | violations | cumulative cost | time (s) | v at limit | ω at limit | ω plan beyond the limits | completed |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     let mut rows = Vec::new();
     for variant in ["BLR", "BLR-DNN"] {
         for aware in [true, false] {

@@ -19,10 +19,9 @@
 use std::fmt::Write as _;
 
 use infeat::controller::{CandidateModel, SwitchHandover};
-use infeat::Interval;
 use serde::Serialize;
 
-use crate::closed_loop::{run, ModelSet, RunConfig, StepRecord};
+use crate::closed_loop::{run_candidates, ModelSet, RunConfig, StepRecord};
 use crate::dataset::GenerateConfig;
 use crate::plant::{PlantConfig, TerrainChange};
 use crate::progress::Progress;
@@ -114,7 +113,7 @@ pub struct SwitchEvent {
     pub t: f64,
     /// Distance driven, m.
     pub at_m: f64,
-    /// The candidate switched from and to.
+    /// The candidate switched from.
     pub from: String,
     /// The candidate switched to.
     pub to: String,
@@ -136,8 +135,11 @@ pub struct ChangeResponse {
     /// The first switch after it (before the next change), if any.
     pub first_switch: Option<SwitchEvent>,
     /// Seconds from the change to the first switch onto the pair trained
-    /// on the terrain entered, if one came before the next change.
+    /// on the terrain entered, if one came before the next change (0 when
+    /// that pair was already active).
     pub delay_to_own_pair_s: Option<f64>,
+    /// The candidate active when the robot crossed the change.
+    pub active_at_change: String,
 }
 
 /// One seed's runs of the stage.
@@ -153,6 +155,8 @@ pub struct SeedRuns {
     pub paper_switches: Vec<SwitchEvent>,
     /// BLR-DNN's [`speed_dip`] where MM-T switched ([`dips_at`]).
     pub blr_dnn_dips: Vec<f64>,
+    /// BLR-DNN's [`speed_dip`] where MM-T (paper handover) switched.
+    pub blr_dnn_dips_paper: Vec<f64>,
     /// MM-T's response to each terrain change.
     pub changes: Vec<ChangeResponse>,
     /// MM-T's largest candidate posterior, averaged over its steps (a
@@ -177,27 +181,6 @@ pub struct PlottedRun {
     pub records: Vec<StepRecord>,
     /// Its analysis.
     pub analysis: RunAnalysis,
-}
-
-/// Drives `candidates` (one to four) on `cfg`.
-pub fn drive(
-    candidates: Vec<CandidateModel<f64>>,
-    limits: [Interval<f64>; 2],
-    cfg: &RunConfig,
-) -> anyhow::Result<Vec<StepRecord>> {
-    fn fixed<const M: usize>(
-        c: Vec<CandidateModel<f64>>,
-    ) -> anyhow::Result<[CandidateModel<f64>; M]> {
-        c.try_into()
-            .map_err(|c: Vec<_>| anyhow::anyhow!("{M} candidates expected, got {}", c.len()))
-    }
-    Ok(match candidates.len() {
-        1 => run::<f64, 1>(&fixed(candidates)?, limits, cfg)?.0,
-        2 => run::<f64, 2>(&fixed(candidates)?, limits, cfg)?.0,
-        3 => run::<f64, 3>(&fixed(candidates)?, limits, cfg)?.0,
-        4 => run::<f64, 4>(&fixed(candidates)?, limits, cfg)?.0,
-        n => anyhow::bail!("1 to 4 candidates supported, got {n}"),
-    })
 }
 
 /// How far the true speed falls further below the speed reference within
@@ -274,13 +257,17 @@ pub fn change_responses(
     records: &[StepRecord],
     cfg: &RunConfig,
     switches: &[SwitchEvent],
+    names: &[String],
 ) -> Vec<ChangeResponse> {
-    let crossed = |at_m: f64| records.iter().find(|r| r.travelled >= at_m).map(|r| r.t);
+    let crossing = |at_m: f64| records.iter().find(|r| r.travelled >= at_m);
+    let crossed = |at_m: f64| crossing(at_m).map(|r| r.t);
     cfg.terrain_changes
         .iter()
         .enumerate()
         .filter_map(|(k, change)| {
-            let t = crossed(change.at_m)?;
+            let at = crossing(change.at_m)?;
+            let t = at.t;
+            let active = names.get(at.report.active).cloned().unwrap_or_default();
             let until = cfg
                 .terrain_changes
                 .get(k + 1)
@@ -292,9 +279,15 @@ pub fn change_responses(
                 at_m: change.at_m,
                 t,
                 first_switch: within().next().cloned(),
-                delay_to_own_pair_s: within()
-                    .find(|s| s.to == change.terrain.name)
-                    .map(|s| s.t - t),
+                // Already on the terrain's pair when the ground changed: no wait.
+                delay_to_own_pair_s: if active == change.terrain.name {
+                    Some(0.0)
+                } else {
+                    within()
+                        .find(|s| s.to == change.terrain.name)
+                        .map(|s| s.t - t)
+                },
+                active_at_change: active,
             })
         })
         .collect()
@@ -350,7 +343,7 @@ pub fn run_stage(
         let mut summaries = Vec::new();
         let mut logs = Vec::new();
         for ((cands, run_cfg), variant) in runs.into_iter().zip(VARIANTS) {
-            let records = drive(cands, limits, run_cfg)?;
+            let records = run_candidates(cands, limits, run_cfg)?;
             let analysis = analyse(variant, &records, &run_cfg.course, &scoring)?;
             let s = analysis.summary.clone();
             progress.inc(|| {
@@ -367,17 +360,19 @@ pub fn run_stage(
             .try_into()
             .map_err(|_| anyhow::anyhow!("four runs expected"))?;
         let switches_t = switches(&mm_t, &mm_t_analysis, &names);
+        let paper_switches = switches(&paper, &paper_analysis, &names);
         out.push(SeedRuns {
             seed: cfg.seed,
             summaries,
-            changes: change_responses(&mm_t, &cfg, &switches_t),
+            changes: change_responses(&mm_t, &cfg, &switches_t, &names),
             blr_dnn_dips: dips_at(&blr_dnn, &blr_dnn_analysis, &switches_t),
+            blr_dnn_dips_paper: dips_at(&blr_dnn, &blr_dnn_analysis, &paper_switches),
             mean_top_posterior: mean(
                 mm_t.iter()
                     .map(|r| r.posterior.iter().copied().fold(0.0, f64::max)),
             ),
             switches: switches_t,
-            paper_switches: switches(&paper, &paper_analysis, &names),
+            paper_switches,
         });
         if plotted.is_none() {
             plotted = Some(PlottedRun {
@@ -424,7 +419,8 @@ impl ThreeTerrains {
     /// Mean and largest speed dip, and their count: over every switch of
     /// MM-T ([`Dips::Carried`]), of MM-T with the paper's handover
     /// ([`Dips::Paper`]), or of BLR-DNN where MM-T switched
-    /// ([`Dips::NoSwitch`]).
+    /// ([`Dips::NoSwitch`], [`Dips::NoSwitchPaper`]). Both figures are
+    /// NaN when nothing was measured.
     pub fn dips(&self, which: Dips) -> (f64, f64, usize) {
         let all: Vec<f64> = self
             .seeds
@@ -433,11 +429,12 @@ impl ThreeTerrains {
                 Dips::Carried => s.switches.iter().map(|e| e.dip).collect::<Vec<_>>(),
                 Dips::Paper => s.paper_switches.iter().map(|e| e.dip).collect(),
                 Dips::NoSwitch => s.blr_dnn_dips.clone(),
+                Dips::NoSwitchPaper => s.blr_dnn_dips_paper.clone(),
             })
             .collect();
         (
             mean(all.iter().copied()),
-            all.iter().copied().fold(0.0, f64::max),
+            all.iter().copied().reduce(f64::max).unwrap_or(f64::NAN),
             all.len(),
         )
     }
@@ -452,6 +449,8 @@ pub enum Dips {
     Paper,
     /// BLR-DNN's, where MM-T switched.
     NoSwitch,
+    /// BLR-DNN's, where MM-T (paper handover) switched.
+    NoSwitchPaper,
 }
 
 /// The report's section; every sentence follows from `stage`'s numbers.
@@ -511,9 +510,10 @@ pub fn section(stage: &ThreeTerrains, cfg: &RunConfig) -> String {
     };
     let _ = writeln!(
         s,
-        "MM-T switched {:.1} times per run on average (with the paper's handover {:.1}), for two terrain changes; its largest posterior averaged {:.2} over the steps, against {:.2} for candidates it could not tell apart at all.",
+        "\nMM-T switched {:.1} times per run on average (with the paper's handover {:.1}), for {} terrain changes; its largest posterior averaged {:.2} over the steps, against {:.2} for candidates it could not tell apart at all.",
         per_run(|r| r.switches.len()),
         per_run(|r| r.paper_switches.len()),
+        cfg.terrain_changes.len(),
         mean(stage.seeds.iter().map(|r| r.mean_top_posterior)),
         1.0 / stage.candidates.len().max(1) as f64,
     );
@@ -563,30 +563,71 @@ pub fn section(stage: &ThreeTerrains, cfg: &RunConfig) -> String {
         );
     }
 
+    let switches: usize = stage.seeds.iter().map(|r| r.switches.len()).sum();
+    let driven = stage.mean_of(2, |r| r.time_s) * n as f64;
+    if switches > 0 {
+        let interval = driven / switches as f64;
+        let others = stage.candidates.len().saturating_sub(1);
+        let _ = writeln!(
+            s,
+            "\nFor comparison: MM-T switched every {interval:.1} s on average; switching at that rate to one of the other {others} candidates at random would reach a given pair after about {others} × {interval:.1} = {:.0} s on average.",
+            others as f64 * interval
+        );
+    }
+
+    let fig = |x: f64| {
+        if x.is_finite() {
+            format!("{x:.3}")
+        } else {
+            "—".to_owned()
+        }
+    };
     let (dip_carry, max_carry, n_carry) = stage.dips(Dips::Carried);
     let (dip_paper, max_paper, n_paper) = stage.dips(Dips::Paper);
     let (dip_none, max_none, n_none) = stage.dips(Dips::NoSwitch);
+    let (dip_none_paper, max_none_paper, n_none_paper) = stage.dips(Dips::NoSwitchPaper);
     let _ = writeln!(
         s,
-        "\n**Speed at a switch.** A switch's dip is how much further the true speed falls below the course's speed reference within {DIP_WINDOW_S} s after the switch than it was at the switch, so that bends and the stop at the finish, which the reference asks for, do not count. BLR-DNN, which never switches, is measured at the places where MM-T switched.\n\n\
+        "\n**Speed at a switch.** A switch's dip is how much further the true speed falls below the course's speed reference within {DIP_WINDOW_S} s after the switch than it was at the switch, so that bends and the stop at the finish, which the reference asks for, do not count. BLR-DNN, which never switches, is measured at the places (distance driven) where each MM-T run switched.\n\n\
          | run | handover | dips measured | mean dip (m/s) | largest dip (m/s) | cumulative cost | time (s) |\n|---|---|---|---|---|---|---|\n\
-         | MM-T | carried | {n_carry} | {dip_carry:.3} | {max_carry:.3} | {mm_t:.1} | {:.1} |\n\
-         | MM-T (paper handover) | zero acceleration and jerk | {n_paper} | {dip_paper:.3} | {max_paper:.3} | {paper:.1} | {:.1} |\n\
-         | BLR-DNN | no switch | {n_none} | {dip_none:.3} | {max_none:.3} | {blr_dnn:.1} | {:.1} |\n",
+         | MM-T | carried | {n_carry} | {} | {} | {mm_t:.1} | {:.1} |\n\
+         | BLR-DNN, where MM-T switched | no switch | {n_none} | {} | {} | {blr_dnn:.1} | {:.1} |\n\
+         | MM-T (paper handover) | zero acceleration and jerk | {n_paper} | {} | {} | {paper:.1} | {:.1} |\n\
+         | BLR-DNN, where MM-T (paper handover) switched | no switch | {n_none_paper} | {} | {} | {blr_dnn:.1} | {:.1} |\n",
+        fig(dip_carry),
+        fig(max_carry),
         stage.mean_of(2, |r| r.time_s),
+        fig(dip_none),
+        fig(max_none),
+        stage.mean_of(0, |r| r.time_s),
+        fig(dip_paper),
+        fig(max_paper),
         stage.mean_of(3, |r| r.time_s),
+        fig(dip_none_paper),
+        fig(max_none_paper),
         stage.mean_of(0, |r| r.time_s),
     );
-    let verdict = if n_carry == 0 || n_paper == 0 {
-        "One of the two made no switch, so the dips cannot be compared.".to_owned()
+    // "Clearly more": half as much again, and a centimetre per second.
+    let clearly_more = |x: f64, baseline: f64| x > 1.5 * baseline + 0.01;
+    let verdict = if n_paper == 0 || n_none_paper == 0 || n_carry == 0 {
+        "MM-T or its paper-handover run made no switch (or BLR-DNN never reached its places), so the dips cannot be compared.".to_owned()
     } else {
-        let paper_dips = if dip_paper > 1.5 * dip_none + 0.01 {
-            format!("the paper's handover dips more than BLR-DNN does at the same places ({dip_paper:.3} against {dip_none:.3} m/s): the paper's dip reproduces")
+        let paper_dips = if clearly_more(dip_paper, dip_none_paper) {
+            format!("the paper's handover dips clearly more than BLR-DNN does at the same places ({dip_paper:.3} against {dip_none_paper:.3} m/s): the paper's dip reproduces")
+        } else if dip_paper > dip_none_paper {
+            format!("the paper's handover dips more than BLR-DNN does at the same places, but not clearly (by less than half as much again and 0.01 m/s: {dip_paper:.3} against {dip_none_paper:.3} m/s)")
         } else {
-            format!("the paper's handover dips no more than BLR-DNN does at the same places ({dip_paper:.3} against {dip_none:.3} m/s): the paper's dip does not reproduce on this plant and controller")
+            format!("the paper's handover dips no more than BLR-DNN does at the same places ({dip_paper:.3} against {dip_none_paper:.3} m/s): the paper's dip does not reproduce on this plant and controller")
+        };
+        let carried = if clearly_more(dip_carry, dip_none) {
+            "clearly more than"
+        } else if dip_carry > dip_none {
+            "more than, but not clearly more than,"
+        } else {
+            "no more than"
         };
         format!(
-            "At its switches, {paper_dips}. Carried, the mean dip is {dip_carry:.3} m/s. MM-T's cumulative cost is {:.2}× the paper handover's ({} of {n} seeds lower).",
+            "At its switches, {paper_dips}. Carried, MM-T dips {dip_carry:.3} m/s, {carried} BLR-DNN's {dip_none:.3} m/s at its places. MM-T's cumulative cost is {:.2}× the paper handover's ({} of {n} seeds lower).",
             mm_t / paper,
             stage
                 .seeds
