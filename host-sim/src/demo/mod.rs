@@ -227,6 +227,184 @@ pub(crate) fn run_variant(
     Ok((run_candidates(cands, limits, cfg)?, names))
 }
 
+/// The four networks and what the report says of them.
+struct Networks {
+    file: ModelFile,
+    models: ModelSet,
+    /// Accuracy on the training's validation split (trained here only).
+    validation: Option<ModelAccuracy>,
+    /// Every epoch of the four networks (trained here only).
+    history: Vec<EpochReport>,
+    /// Where the networks came from, for the report.
+    model_source: String,
+    train_s: f64,
+    /// Accuracy on the held-out log.
+    accuracy: ModelAccuracy,
+}
+
+/// The demo's stage 2: trains the four networks on `log` (or loads the
+/// model file `config.models`) and scores them on `held_out`.
+fn networks_stage(
+    config: &DemoConfig,
+    log: &Log,
+    gen: &GenerateConfig,
+    held_out: &Log,
+    held_out_cfg: &GenerateConfig,
+) -> anyhow::Result<Networks> {
+    let t_train = Instant::now();
+    let tc = train_config(config.epochs, config.seed);
+    let (file, models, validation, history, model_source) = match &config.models {
+        Some(path) => {
+            eprintln!("demo: loading the networks from {}", path.display());
+            let file = ModelFile::load(path)
+                .with_context(|| format!("loading the model file {}", path.display()))?;
+            let models = ModelSet::from_model_file(&file)?;
+            (
+                file,
+                models,
+                None,
+                Vec::new(),
+                format!("loaded from `{}`", path.display()),
+            )
+        }
+        None => {
+            eprintln!(
+                "demo: training the four networks ({} forward + {} inverse epochs per channel, batch {}, two threads)",
+                tc.epochs, tc.inverse_epochs, tc.batch_size
+            );
+            let trained = train_with_progress("demo", log, &tc)?;
+            // The initial online models are fitted to the training log
+            // (Sec. V) and travel in the model file.
+            let models = ModelSet::new(
+                trained.clone(),
+                log,
+                gen.limits,
+                crate::closed_loop::online_forgetting(),
+            )?;
+            let file = ModelFile::from_models(&models, ScalarKind::F64)?;
+            let history: Vec<EpochReport> = trained
+                .speed
+                .history
+                .iter()
+                .chain(&trained.turn_rate.history)
+                .copied()
+                .collect();
+            let src = format!(
+                "trained here: {} forward and {} inverse epochs per channel, batch {}, Adam {} → {}, 20 % validation split, seed {}",
+                tc.epochs, tc.inverse_epochs, tc.batch_size, tc.learning_rate, tc.final_learning_rate, tc.seed
+            );
+            (file, models, Some(trained.accuracy()), history, src)
+        }
+    };
+    let train_s = t_train.elapsed().as_secs_f64();
+    let accuracy = file_accuracy(&file, held_out);
+    if let Some(v) = &validation {
+        print_accuracy("demo: accuracy on the validation split", v);
+    }
+    print_accuracy(
+        &format!(
+            "demo: accuracy on {} held-out samples (training terrain, seed {})",
+            held_out.len().saturating_sub(1),
+            held_out_cfg.seed
+        ),
+        &accuracy,
+    );
+    Ok(Networks {
+        file,
+        models,
+        validation,
+        history,
+        model_source,
+        train_s,
+        accuracy,
+    })
+}
+
+/// What [`variant_runs`] drove.
+struct VariantRuns {
+    /// The first seed's runs, whole (logged and plotted).
+    runs: Vec<VariantRun>,
+    /// Every seed's summaries, one per variant.
+    per_seed: Vec<Vec<crate::report::RunSummary>>,
+    /// Every seed's mean speeds on the straights, one per variant.
+    straight: Vec<Vec<f64>>,
+}
+
+/// Every variant's runs on `run_cfg`'s course over `seeds` plant seeds from
+/// `run_cfg.seed`.
+fn variant_runs(
+    models: &ModelSet,
+    limits: [Interval<f64>; 2],
+    run_cfg: &RunConfig,
+    smpc: &SmpcConfig<f64>,
+    seeds: usize,
+    progress: &Progress,
+) -> anyhow::Result<VariantRuns> {
+    let cap = smpc.speed_profile.v_max();
+    let mut runs: Vec<VariantRun> = Vec::new();
+    for v in Variant::ALL {
+        let t0 = Instant::now();
+        let (records, names) = run_variant(models, v, limits, run_cfg)?;
+        let analysis = analyse(v.name(), &records, &run_cfg.course, smpc)?;
+        let s = &analysis.summary;
+        progress.inc(|| {
+            format!(
+                "{} (plant seed {}) {} in {:.1} s of robot time ({} steps, {:.2} s wall): lateral RMS {:.3} m, mean step cost {:.3}",
+                v.name(),
+                run_cfg.seed,
+                if s.completed { "finished" } else { "did NOT finish" },
+                s.time_s,
+                analysis.samples.len(),
+                t0.elapsed().as_secs_f64(),
+                s.lateral_rms_m,
+                s.step_cost_mean
+            )
+        });
+        runs.push(VariantRun {
+            variant: v,
+            records,
+            candidates: names,
+            analysis,
+        });
+    }
+    let mut per_seed = vec![runs
+        .iter()
+        .map(|r| r.analysis.summary.clone())
+        .collect::<Vec<_>>()];
+    let mut straight = vec![runs
+        .iter()
+        .map(|r| straight_speed(&r.records, &r.analysis, cap))
+        .collect::<Vec<_>>()];
+    for r in 1..seeds {
+        let cfg = RunConfig {
+            seed: run_cfg.seed.wrapping_add(r as u64),
+            ..run_cfg.clone()
+        };
+        let mut row = Vec::new();
+        let mut speeds = Vec::new();
+        for v in Variant::ALL {
+            let (records, _) = run_variant(models, v, limits, &cfg)?;
+            let analysis = analyse(v.name(), &records, &run_cfg.course, smpc)?;
+            speeds.push(straight_speed(&records, &analysis, cap));
+            let s = analysis.summary;
+            progress.inc(|| {
+                format!(
+                    "{} (plant seed {}): cumulative cost {:.1}",
+                    s.variant, cfg.seed, s.cumulative_cost
+                )
+            });
+            row.push(s);
+        }
+        per_seed.push(row);
+        straight.push(speeds);
+    }
+    Ok(VariantRuns {
+        runs,
+        per_seed,
+        straight,
+    })
+}
+
 /// Runs the whole demo (see the [module docs](self)) and writes its files
 /// into `config.out`.
 pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
@@ -254,64 +432,15 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     let held_out = generate(training_terrain, &held_out_cfg)?.with_latency(latency)?;
 
     // 2. The four networks: trained here, or from a model file.
-    let t_train = Instant::now();
-    let tc = train_config(config.epochs, config.seed);
-    let (file, models, validation, history, model_source) = match &config.models {
-        Some(path) => {
-            eprintln!("demo: loading the networks from {}", path.display());
-            let file = ModelFile::load(path)
-                .with_context(|| format!("loading the model file {}", path.display()))?;
-            let models = ModelSet::from_model_file(&file)?;
-            (
-                file,
-                models,
-                None,
-                Vec::new(),
-                format!("loaded from `{}`", path.display()),
-            )
-        }
-        None => {
-            eprintln!(
-                "demo: training the four networks ({} forward + {} inverse epochs per channel, batch {}, two threads)",
-                tc.epochs, tc.inverse_epochs, tc.batch_size
-            );
-            let trained = train_with_progress("demo", &log, &tc)?;
-            // The initial online models are fitted to the training log
-            // (Sec. V) and travel in the model file.
-            let models = ModelSet::new(
-                trained.clone(),
-                &log,
-                gen.limits,
-                crate::closed_loop::online_forgetting(),
-            )?;
-            let file = ModelFile::from_models(&models, ScalarKind::F64)?;
-            let history: Vec<EpochReport> = trained
-                .speed
-                .history
-                .iter()
-                .chain(&trained.turn_rate.history)
-                .copied()
-                .collect();
-            let src = format!(
-                "trained here: {} forward and {} inverse epochs per channel, batch {}, Adam {} → {}, 20 % validation split, seed {}",
-                tc.epochs, tc.inverse_epochs, tc.batch_size, tc.learning_rate, tc.final_learning_rate, tc.seed
-            );
-            (file, models, Some(trained.accuracy()), history, src)
-        }
-    };
-    let train_s = t_train.elapsed().as_secs_f64();
-    let accuracy = file_accuracy(&file, &held_out);
-    if let Some(v) = &validation {
-        print_accuracy("demo: accuracy on the validation split", v);
-    }
-    print_accuracy(
-        &format!(
-            "demo: accuracy on {} held-out samples (training terrain, seed {})",
-            held_out.len().saturating_sub(1),
-            held_out_cfg.seed
-        ),
-        &accuracy,
-    );
+    let Networks {
+        file,
+        models,
+        validation,
+        history,
+        model_source,
+        train_s,
+        accuracy,
+    } = networks_stage(config, &log, &gen, &held_out, &held_out_cfg)?;
     let models_path = out.join("models.ifm");
     file.save(&models_path)
         .with_context(|| format!("writing {}", models_path.display()))?;
@@ -337,7 +466,6 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
         )
     };
     let smpc = SmpcConfig::<f64>::default();
-    let mut runs: Vec<VariantRun> = Vec::new();
     let t_loop = Instant::now();
     let ablated: &[Variant] = if config.ablation {
         &[Variant::Blr, Variant::BlrDnn, Variant::Mm]
@@ -348,63 +476,12 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     // Two adaptation scenarios besides the test terrain, DNN and BLR-DNN.
     let run_count = Variant::ALL.len() * seeds + ablated.len() + 2 * 2 * seeds;
     let progress = Progress::new("demo: closed-loop runs", run_count as u64);
-    for v in Variant::ALL {
-        let t0 = Instant::now();
-        let (records, names) = run_variant(&models, v, limits, &run_cfg)?;
-        let analysis = analyse(v.name(), &records, &course, &smpc)?;
-        let s = &analysis.summary;
-        progress.inc(|| {
-            format!(
-                "{} (plant seed {}) {} in {:.1} s of robot time ({} steps, {:.2} s wall): lateral RMS {:.3} m, mean step cost {:.3}",
-                v.name(),
-                run_cfg.seed,
-                if s.completed { "finished" } else { "did NOT finish" },
-                s.time_s,
-                analysis.samples.len(),
-                t0.elapsed().as_secs_f64(),
-                s.lateral_rms_m,
-                s.step_cost_mean
-            )
-        });
-        runs.push(VariantRun {
-            variant: v,
-            records,
-            candidates: names,
-            analysis,
-        });
-    }
     let cap = smpc.speed_profile.v_max();
-    let mut per_seed = vec![runs
-        .iter()
-        .map(|r| r.analysis.summary.clone())
-        .collect::<Vec<_>>()];
-    let mut straight = vec![runs
-        .iter()
-        .map(|r| straight_speed(&r.records, &r.analysis, cap))
-        .collect::<Vec<_>>()];
-    for r in 1..config.repeats.max(1) {
-        let cfg = RunConfig {
-            seed: run_cfg.seed.wrapping_add(r as u64),
-            ..run_cfg.clone()
-        };
-        let mut row = Vec::new();
-        let mut speeds = Vec::new();
-        for v in Variant::ALL {
-            let (records, _) = run_variant(&models, v, limits, &cfg)?;
-            let analysis = analyse(v.name(), &records, &course, &smpc)?;
-            speeds.push(straight_speed(&records, &analysis, cap));
-            let s = analysis.summary;
-            progress.inc(|| {
-                format!(
-                    "{} (plant seed {}): cumulative cost {:.1}",
-                    s.variant, cfg.seed, s.cumulative_cost
-                )
-            });
-            row.push(s);
-        }
-        per_seed.push(row);
-        straight.push(speeds);
-    }
+    let VariantRuns {
+        runs,
+        per_seed,
+        straight,
+    } = variant_runs(&models, limits, &run_cfg, &smpc, seeds, &progress)?;
     // Ablation: the untempered batch posterior as the initial online models.
     let batch_models = ModelSet::with_confidence(
         pairs,
