@@ -41,8 +41,8 @@
 //! training and 1999 validation samples of the speed channel (the default
 //! vehicle with the quiet estimator), the demo's settings and the
 //! penalty off, the validation L1 loss is 0.07379 m/s² for this trainer
-//! and 0.07253 m/s² for candle (ratio 1.017; over four seeds each
-//! 0.0730–0.0738 against 0.0717–0.0727, and candle started from this
+//! and 0.07138 m/s² for candle (ratio 1.034; over four seeds each
+//! 0.0730–0.0738 against 0.0714–0.0731, and candle started from this
 //! trainer's initialisation reached 0.0729–0.0740, so the gap is the
 //! initialisation scheme), against 0.2464 m/s² for predicting the training
 //! mean. It trained in 0.56 s, candle in 3.7 s (test profile, both

@@ -39,9 +39,9 @@
 //! CPU generator cannot be seeded. That is the honest comparison (same
 //! architecture and data, independent implementations), and measuring
 //! showed it is not too seed-dependent: over four seeds each, the
-//! hand-written trainer reached 0.0730–0.0738 m/s², candle 0.0717–0.0727;
+//! hand-written trainer reached 0.0730–0.0738 m/s², candle 0.0714–0.0731;
 //! started from the hand-written trainer's initial parameters candle
-//! reached 0.0729–0.0740, so the ≈ 1.5 % that candle is ahead comes from
+//! reached 0.0729–0.0740, so the ≈ 2 % that candle is ahead comes from
 //! its initialisation, not from the training.
 //!
 //! Deterministic: fixed seeds, and candle's small CPU matrix products run
@@ -56,6 +56,7 @@ use infeat_sim::dataset::{generate, ChannelData, GenerateConfig};
 use infeat_sim::demo;
 use infeat_sim::plant::{MeasurementNoise, PlantConfig};
 use infeat_sim::training::{train_network, TrainConfig};
+use infeat_tests::Rng;
 
 /// One `(input, target)` pair in SI units.
 type Pair = ([f64; 3], f64);
@@ -69,42 +70,12 @@ const AGREEMENT: f64 = 1.05;
 /// Both must be at most this share of the training-mean predictor's loss.
 const FAR_BELOW_TRIVIAL: f64 = 0.5;
 
-/// The test's own seeded generator (splitmix64), for the split, candle's
-/// initialisation and candle's batch order.
-#[derive(Debug)]
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)`.
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-
-    /// Standard normal (Box–Muller).
-    fn normal(&mut self) -> f64 {
-        let u1 = 1.0 - self.unit();
-        let u2 = self.unit();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-
-    /// Fisher–Yates.
-    fn shuffle<T>(&mut self, v: &mut [T]) {
-        for i in (1..v.len()).rev() {
-            let j = ((self.unit() * (i + 1) as f64) as usize).min(i);
-            v.swap(i, j);
-        }
+/// Fisher–Yates with the suite's seeded generator, for the split and
+/// candle's batch order.
+fn shuffle<T>(rng: &mut Rng, v: &mut [T]) {
+    for i in (1..v.len()).rev() {
+        let j = ((rng.uniform() * (i + 1) as f64) as usize).min(i);
+        v.swap(i, j);
     }
 }
 
@@ -122,7 +93,7 @@ fn dataset() -> (Vec<Pair>, Vec<Pair>) {
         .expect("aligns to the latency");
     let data = ChannelData::from_log(&log, Channel::Speed);
     let mut pairs: Vec<Pair> = data.samples.iter().map(|s| (s.inputs(), s.rate)).collect();
-    SplitMix(7).shuffle(&mut pairs);
+    shuffle(&mut Rng::new(7), &mut pairs);
     let train = pairs.split_off(pairs.len() / 5);
     (train, pairs)
 }
@@ -172,7 +143,7 @@ fn train_with_candle(
     initial: Option<&[f64]>,
 ) -> candle_core::Result<CandleResult> {
     let dev = Device::Cpu;
-    let mut rng = SplitMix(seed);
+    let mut rng = Rng::new(seed);
     let stats: [(f64, f64); 3] =
         std::array::from_fn(|k| mean_std(&train.iter().map(|p| p.0[k]).collect::<Vec<_>>()));
     let (out_mean, out_std) = mean_std(&train.iter().map(|p| p.1).collect::<Vec<_>>());
@@ -213,7 +184,7 @@ fn train_with_candle(
                 let std = (2.0 / fan_in as f64).sqrt();
                 let bound = 1.0 / (fan_in as f64).sqrt();
                 let w = (0..fan_in * fan_out).map(|_| std * rng.normal()).collect();
-                let b = (0..fan_out).map(|_| rng.uniform(-bound, bound)).collect();
+                let b = (0..fan_out).map(|_| rng.range(-bound, bound)).collect();
                 (w, b)
             }
         };
@@ -254,7 +225,7 @@ fn train_with_candle(
     let mut step = 0usize;
     let mut best = (f64::INFINITY, 0);
     for epoch in 1..=config.epochs {
-        rng.shuffle(&mut order);
+        shuffle(&mut rng, &mut order);
         for chunk in order.chunks(batch) {
             let index = Tensor::new(chunk, &dev)?;
             let x = train_x.index_select(&index, 0)?;
