@@ -528,9 +528,12 @@ pub fn section(stage: &ThreeTerrains, cfg: &RunConfig) -> String {
                 ),
                 None => ("none before the next change".to_owned(), "—".to_owned()),
             };
-            let own = c
-                .delay_to_own_pair_s
-                .map_or("never".to_owned(), |d| format!("{d:.1}"));
+            let own = if c.active_at_change == c.terrain {
+                "0 (already active)".to_owned()
+            } else {
+                c.delay_to_own_pair_s
+                    .map_or("never".to_owned(), |d| format!("{d:.1}"))
+            };
             let _ = writeln!(
                 s,
                 "| {} | → {} at {:.0} m | {:.1} | {first} | {delay} | {own} |",
