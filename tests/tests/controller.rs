@@ -275,3 +275,51 @@ fn a_controller_configured_in_place_drives_as_a_new_one() {
         .expect("configures");
     assert_eq!(commands_of(&mut ctrl, 80), expected);
 }
+
+/// The true cost of the SMPC's first guess (`merit_initial`) at the step
+/// where the controller of
+/// `selects_the_candidate_that_explains_the_measurements` switches, with
+/// `handover`.
+fn merit_at_switch(handover: infeat::controller::SwitchHandover) -> f64 {
+    // Same inputs, other gains: the two candidates' features differ by a
+    // factor, so an old plan's features mean another motion to the new one.
+    let cands = [
+        candidate([1.0, -1.0], [1.5, -1.5], false),
+        candidate(TRUE_V, TRUE_W, false),
+    ];
+    let mut cfg = config::<2>();
+    cfg.switch_handover = handover;
+    let mut ctrl =
+        Controller::<f64, 2, 20, 30, 60, 90, 256>::new(cfg, cands, line()).expect("controller");
+    let m = plant();
+    let mut s = State {
+        pose: Pose {
+            x: 0.0,
+            y: 0.2,
+            theta: 0.0,
+        },
+        twist: Twist::default(),
+    };
+    for _ in 0..120 {
+        let r = ctrl.step(&s);
+        if r.switched.is_some() {
+            return r.smpc.expect("the switch step solves").merit_initial;
+        }
+        s = m.step(&s, [r.command.v, r.command.omega]);
+    }
+    panic!("no switch in 120 steps");
+}
+
+/// Carried across the switch, the old plan is a better first guess for the
+/// new model than the paper's start from rest (holding the velocity with
+/// zero acceleration and jerk): the robot is accelerating when it comes.
+#[test]
+fn a_carried_handover_starts_the_new_model_from_the_motion_under_way() {
+    use infeat::controller::SwitchHandover;
+    let carried = merit_at_switch(SwitchHandover::Carry);
+    let at_rest = merit_at_switch(SwitchHandover::AssumeRest);
+    assert!(
+        carried < at_rest,
+        "carried guess {carried} against the start from rest {at_rest}"
+    );
+}
