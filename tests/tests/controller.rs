@@ -71,27 +71,38 @@ fn plant() -> Unicycle<f64> {
     }
 }
 
-/// Candidate 0 has the wrong dynamics (half the gain), candidate 1 the true
-/// ones; the selector, fed by the controller, must switch to 1 at its first
-/// evaluations and stay there.
-#[test]
-fn selects_the_candidate_that_explains_the_measurements() {
-    let cands = [
+/// Candidate 0 with the wrong dynamics (half the gain), candidate 1 with
+/// the true ones: the same inputs with other gains, so that the two
+/// candidates' features for one motion differ by a factor.
+fn wrong_then_true() -> [CandidateModel<f64>; 2] {
+    [
         candidate([1.0, -1.0], [1.5, -1.5], false),
         candidate(TRUE_V, TRUE_W, false),
-    ];
-    let mut ctrl = Controller::<f64, 2, 20, 30, 60, 90, 256>::new(config(), cands, line())
-        .expect("controller");
-    let m = plant();
-    let mut rng = Rng::new(5);
-    let mut s = State {
+    ]
+}
+
+/// At rest, 0.2 m to the side of the line.
+fn offset_start() -> State<f64> {
+    State {
         pose: Pose {
             x: 0.0,
             y: 0.2,
             theta: 0.0,
         },
         twist: Twist::default(),
-    };
+    }
+}
+
+/// The selector, fed by the controller, must switch from the wrong
+/// candidate to the true one at its first evaluations and stay there.
+#[test]
+fn selects_the_candidate_that_explains_the_measurements() {
+    let mut ctrl =
+        Controller::<f64, 2, 20, 30, 60, 90, 256>::new(config(), wrong_then_true(), line())
+            .expect("controller");
+    let m = plant();
+    let mut rng = Rng::new(5);
+    let mut s = offset_start();
     let mut switches = 0;
     let mut first_switch = None;
     for k in 0..120 {
@@ -281,25 +292,12 @@ fn a_controller_configured_in_place_drives_as_a_new_one() {
 /// `selects_the_candidate_that_explains_the_measurements` switches, with
 /// `handover`.
 fn merit_at_switch(handover: infeat::controller::SwitchHandover) -> f64 {
-    // Same inputs, other gains: the two candidates' features differ by a
-    // factor, so an old plan's features mean another motion to the new one.
-    let cands = [
-        candidate([1.0, -1.0], [1.5, -1.5], false),
-        candidate(TRUE_V, TRUE_W, false),
-    ];
     let mut cfg = config::<2>();
     cfg.switch_handover = handover;
-    let mut ctrl =
-        Controller::<f64, 2, 20, 30, 60, 90, 256>::new(cfg, cands, line()).expect("controller");
+    let mut ctrl = Controller::<f64, 2, 20, 30, 60, 90, 256>::new(cfg, wrong_then_true(), line())
+        .expect("controller");
     let m = plant();
-    let mut s = State {
-        pose: Pose {
-            x: 0.0,
-            y: 0.2,
-            theta: 0.0,
-        },
-        twist: Twist::default(),
-    };
+    let mut s = offset_start();
     for _ in 0..120 {
         let r = ctrl.step(&s);
         if r.switched.is_some() {

@@ -136,15 +136,6 @@ pub fn run_stage(
     Ok(out)
 }
 
-fn mean<'a>(runs: impl Iterator<Item = &'a SaturationRun>, f: fn(&SaturationRun) -> f64) -> f64 {
-    let (sum, n) = runs.fold((0.0, 0usize), |(s, n), r| (s + f(r), n + 1));
-    if n == 0 {
-        f64::NAN
-    } else {
-        sum / n as f64
-    }
-}
-
 /// The report's section; every sentence follows from `runs`' numbers.
 pub fn section(runs: &[SaturationRun], cfg: &RunConfig) -> String {
     let mut s = String::new();
@@ -171,7 +162,7 @@ pub fn section(runs: &[SaturationRun], cfg: &RunConfig) -> String {
                 runs.iter()
                     .filter(move |r| r.variant == variant && r.command_aware == aware)
             };
-            let m = |f: fn(&SaturationRun) -> f64| mean(sel(), f);
+            let m = |f: fn(&SaturationRun) -> f64| super::terrains::mean(sel().map(f));
             let row = (
                 variant,
                 aware,

@@ -237,13 +237,18 @@ pub fn dips_at(records: &[StepRecord], analysis: &RunAnalysis, places: &[SwitchE
         .collect()
 }
 
+/// The first step at or past `at_m` metres driven.
+fn crossing(records: &[StepRecord], at_m: f64) -> Option<&StepRecord> {
+    records.iter().find(|r| r.travelled >= at_m)
+}
+
 /// `cfg`'s terrain changes the run in `records` reached, as marks for a
 /// chart: the time the robot crossed each.
 pub fn terrain_marks(records: &[StepRecord], cfg: &RunConfig) -> Vec<TerrainMark> {
     cfg.terrain_changes
         .iter()
         .filter_map(|c| {
-            let r = records.iter().find(|r| r.travelled >= c.at_m)?;
+            let r = crossing(records, c.at_m)?;
             Some(TerrainMark {
                 t: r.t,
                 terrain: c.terrain.name.clone(),
@@ -259,7 +264,7 @@ pub fn change_responses(
     switches: &[SwitchEvent],
     names: &[String],
 ) -> Vec<ChangeResponse> {
-    let crossing = |at_m: f64| records.iter().find(|r| r.travelled >= at_m);
+    let crossing = |at_m: f64| crossing(records, at_m);
     let crossed = |at_m: f64| crossing(at_m).map(|r| r.t);
     cfg.terrain_changes
         .iter()
@@ -391,7 +396,9 @@ pub fn run_stage(
     ))
 }
 
-fn mean(xs: impl IntoIterator<Item = f64>) -> f64 {
+/// The mean of `xs`; NaN when there are none, so that a missing figure
+/// shows as missing rather than as 0.
+pub(crate) fn mean(xs: impl IntoIterator<Item = f64>) -> f64 {
     let (sum, n) = xs
         .into_iter()
         .fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
