@@ -20,8 +20,9 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// The main job: generate training data, train the four networks, report
-    /// their accuracy, run BLR, DNN, BLR-DNN and MM on the test course and
-    /// write report.md, SVG plots, per-run CSV logs and summary.json.
+    /// their accuracy, run BLR, DNN, BLR-DNN and MM on the test course, the
+    /// three-terrain and saturation stages, and write report.md, SVG plots,
+    /// per-run CSV logs and the JSON figures.
     Demo {
         /// Output directory.
         #[arg(long, default_value = "out/demo")]
