@@ -723,6 +723,17 @@ proptest! {
         warm_start_matches_cold(seed, n, m)?;
     }
 
+    /// A re-solve that keeps the factor of an unchanged `H` (the SMPC's
+    /// later re-linearisations) reaches what a fresh solve of the new data
+    /// reaches, for positive definite and semidefinite `H` alike.
+    #[test]
+    fn a_solve_keeping_the_hessian_matches_a_fresh_solve(
+        seed in any::<u64>(), n in 1usize..=40, m in 0usize..=100, rank in 0usize..=40,
+        semidefinite in any::<bool>(),
+    ) {
+        same_hessian_case(seed, n, m, semidefinite.then_some(rank.min(n.saturating_sub(1))))?;
+    }
+
     /// Data with a NaN anywhere gives NumericalFailure, never a panic.
     #[test]
     fn nan_anywhere_is_a_numerical_failure(
@@ -805,6 +816,54 @@ fn warm_start_matches_cold(seed: u64, n: usize, m: usize) -> Result<(), TestCase
         "objective {} vs {}",
         c.objective,
         w.objective
+    );
+    Ok(())
+}
+
+/// The body of `a_solve_keeping_the_hessian_matches_a_fresh_solve`: a
+/// first problem is solved, then `g`, `A` and every bound are replaced by
+/// those of a second problem with the same `H` and solved with
+/// `solve_same_hessian`; a fresh solver solves the second problem from
+/// scratch. Both meet the KKT conditions and agree on the objective.
+fn same_hessian_case(
+    seed: u64,
+    n: usize,
+    m: usize,
+    rank: Option<usize>,
+) -> Result<(), TestCaseError> {
+    let shape = Shape { rank, ..MIXED };
+    let first = random_problem(seed, n, m, shape);
+    let mut second = random_problem(seed ^ 0x005E_ED0F_5A4E, n, m, shape);
+    second.h = first.h.clone();
+    let mut qp: Box<DenseQp<f64, 40, 100>> = Box::default();
+    load(&first, &mut qp);
+    let info = qp.solve(&QpSettings::default());
+    prop_assume!(info.status == QpStatus::Optimal);
+    load(&second, &mut qp);
+    let kept = {
+        let info = qp.solve_same_hessian(&QpSettings::default());
+        outcome(&qp, info)
+    };
+    let fresh = solve_with::<f64, 40, 100>(&second);
+    prop_assert_eq!(kept.status, fresh.status);
+    if fresh.status != QpStatus::Optimal {
+        return Ok(());
+    }
+    let primal_tol = QpSettings::<f64>::default().infeasibility_tolerance;
+    for (what, o) in [("kept", &kept), ("fresh", &fresh)] {
+        let k = kkt(&second, o);
+        prop_assert!(
+            k.primal <= primal_tol && k.dual.max(k.complementarity).max(k.stationarity) <= 1e-8,
+            "{}: KKT {:?}",
+            what,
+            k
+        );
+    }
+    prop_assert!(
+        rel_gap(kept.objective, fresh.objective) <= 1e-8,
+        "objective kept {} against fresh {}",
+        kept.objective,
+        fresh.objective
     );
     Ok(())
 }

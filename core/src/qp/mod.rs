@@ -490,6 +490,10 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     dependence_residual: T,
     /// `prox / max(1, max H_ii)`.
     prox_relative: T,
+    /// `factors` holds the Cholesky factor of `h + prox·I` for the current
+    /// `n`: set by a successful factorisation, cleared by a failed one and
+    /// by a change of size. [`DenseQp::solve_same_hessian`] reuses it.
+    hessian_factored: bool,
     tmp: SVector<T, N>,
     tmp2: SVector<T, N>,
     work: SVector<T, N>,
@@ -571,6 +575,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             prox: T::ZERO,
             dependence_residual: T::ZERO,
             prox_relative: T::ZERO,
+            hessian_factored: false,
             tmp: zeros(),
             tmp2: zeros(),
             work: zeros(),
@@ -601,6 +606,9 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
         if n != self.n || rows != self.rows {
             self.clear_warm_start();
+        }
+        if n != self.n {
+            self.hessian_factored = false;
         }
         self.n = n;
         self.rows = rows;
@@ -697,6 +705,20 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
 
     /// Solves the problem. Never panics; see [`QpStatus`] for the outcomes.
     pub fn solve(&mut self, settings: &QpSettings<T>) -> QpInfo<T> {
+        self.solve_factoring(settings, true)
+    }
+
+    /// [`solve`](Self::solve) for a caller that has changed `g`, `A`, and
+    /// the bounds since the last solve but not `H` (nor `n`): the Cholesky
+    /// factor of `H`, a third to a half of a solve at the SMPC's sizes, is
+    /// kept. Where there is no factor to keep (the last factorisation
+    /// failed, or the size changed) it factors, as `solve` does. Changing
+    /// `H` and calling this solves with the old `H`: the caller's contract.
+    pub fn solve_same_hessian(&mut self, settings: &QpSettings<T>) -> QpInfo<T> {
+        self.solve_factoring(settings, !self.hessian_factored)
+    }
+
+    fn solve_factoring(&mut self, settings: &QpSettings<T>, refactor: bool) -> QpInfo<T> {
         let mut info = QpInfo {
             status: QpStatus::NumericalFailure,
             iterations: 0,
@@ -719,7 +741,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             }
             return info;
         }
-        if !self.factor(settings, false) {
+        let ready = if refactor {
+            self.factor(settings, false)
+        } else {
+            self.measure_rows()
+        };
+        if !ready {
             self.clear_outputs();
             self.clear_warm_start();
             return info;
@@ -805,7 +832,13 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
 
     /// [`Self::factor`] with the proximal weight `relative · max(1, max H_ii)`.
     fn factor_with(&mut self, settings: &QpSettings<T>, regularise: bool, relative: T) -> bool {
-        let (n, rows) = (self.n, self.rows);
+        self.hessian_factored = self.factor_hessian(settings, regularise, relative);
+        self.hessian_factored && self.measure_rows()
+    }
+
+    /// The Cholesky factor of [`Self::factor_with`], without the rows.
+    fn factor_hessian(&mut self, settings: &QpSettings<T>, regularise: bool, relative: T) -> bool {
+        let n = self.n;
         let mut max_diag = T::ZERO;
         for i in 0..n {
             let d = self.h[(i, i)];
@@ -859,6 +892,13 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             self.prox = delta;
             self.prox_relative = relative;
         }
+        true
+    }
+
+    /// Row norms and the scales violations are compared with. `false` on
+    /// a row that is not finite.
+    fn measure_rows(&mut self) -> bool {
+        let (n, rows) = (self.n, self.rows);
         // Row norms, column by column so the loop runs down contiguous memory.
         let nrm = &mut self.scale_row.as_mut_slice()[..rows];
         nrm.fill(T::ZERO);
