@@ -433,6 +433,11 @@ pub struct SmpcInfo<T> {
     pub passes: u8,
     /// Passes whose step the line search accepted.
     pub accepted: u8,
+    /// Bit `k` set: pass `k`'s QP found its warm-started working set (the
+    /// last sample's, shifted, for pass 0; the pass before's after it)
+    /// already optimal, one active-set iteration per proximal round.
+    /// Passes from the eighth on are not recorded.
+    pub warm_start_held: u8,
     /// True cost (merit) of the warm start.
     pub merit_initial: T,
     /// True cost (merit) of the returned plan, under the uncertainty
@@ -753,6 +758,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             qp_iterations: 0,
             passes: 0,
             accepted: 0,
+            warm_start_held: 0,
             merit_initial: T::ZERO,
             merit_final: T::ZERO,
             max_violation: T::ZERO,
@@ -783,6 +789,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             };
             info.qp_status = qi.status;
             info.qp_iterations += u32::from(qi.iterations);
+            if qi.status == QpStatus::Optimal && qi.iterations == qi.proximal_rounds && pass < 8 {
+                info.warm_start_held |= 1 << pass;
+            }
             let usable = match qi.status {
                 QpStatus::Optimal => self.qp.solution().iter().all(|x| x.finite()),
                 // The dual iterate is primal feasible only by chance.

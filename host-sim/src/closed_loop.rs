@@ -770,6 +770,7 @@ fn report_f64<T: Scalar>(r: &StepReport<T>) -> StepReport<f64> {
             qp_iterations: i.qp_iterations,
             passes: i.passes,
             accepted: i.accepted,
+            warm_start_held: i.warm_start_held,
             merit_initial: f(i.merit_initial),
             merit_final: f(i.merit_final),
             max_violation: f(i.max_violation),

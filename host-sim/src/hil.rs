@@ -697,6 +697,7 @@ fn report_of(c: &CommandMsg, t: Option<&Telemetry>) -> StepReport<f64> {
         qp_iterations: u32::from(t.qp_iterations),
         passes: 0,
         accepted: 0,
+        warm_start_held: 0,
         merit_initial: f64::NAN,
         merit_final: f64::NAN,
         max_violation: f64::NAN,

@@ -59,18 +59,30 @@ pub fn run_bench(out: &Path) -> anyhow::Result<()> {
     let f64_section = measure::<f64>(&candidates, limits, &cfg, "f64")?;
     let f32_section = measure::<f32>(&candidates, limits, &cfg, "f32")?;
     println!(
-        "{:<8} {:>10} {:>10} {:>10} {:>14} {:>12}",
-        "scalar", "p50 µs", "p99 µs", "max µs", "learned p50", "state bytes"
+        "{:<8} {:>10} {:>10} {:>10} {:>14} {:>12} {:>11} {:>18}",
+        "scalar",
+        "p50 µs",
+        "p99 µs",
+        "max µs",
+        "learned p50",
+        "state bytes",
+        "warm held",
+        "load before/after"
     );
+    let num = |s: &serde_json::Value, k: &str| s[k].as_f64().unwrap_or(f64::NAN);
     for s in [&f64_section, &f32_section] {
         println!(
-            "{:<8} {:>10.1} {:>10.1} {:>10.1} {:>14.2} {:>12}",
+            "{:<8} {:>10.1} {:>10.1} {:>10.1} {:>14.2} {:>12} {:>4.0} %/{:>3.0} % {:>8.2}/{:.2}",
             s["scalar"].as_str().unwrap_or("?"),
-            s["step_us_p50"].as_f64().unwrap_or(f64::NAN),
-            s["step_us_p99"].as_f64().unwrap_or(f64::NAN),
-            s["step_us_max"].as_f64().unwrap_or(f64::NAN),
-            s["learned_us_p50"].as_f64().unwrap_or(f64::NAN),
-            s["state_bytes"].as_u64().unwrap_or(0)
+            num(s, "step_us_p50"),
+            num(s, "step_us_p99"),
+            num(s, "step_us_max"),
+            num(s, "learned_us_p50"),
+            s["state_bytes"].as_u64().unwrap_or(0),
+            100.0 * num(s, "warm_start_held_first_pass"),
+            100.0 * num(s, "warm_start_held_later_passes"),
+            s["load_average_before"][0].as_f64().unwrap_or(f64::NAN),
+            s["load_average_after"][0].as_f64().unwrap_or(f64::NAN),
         );
     }
     write_section(out, "controller", f64_section)?;
@@ -80,6 +92,14 @@ pub fn run_bench(out: &Path) -> anyhow::Result<()> {
         out.join("bench.json").display()
     );
     Ok(())
+}
+
+/// The machine's 1, 5 and 15 minute load averages (`/proc/loadavg`), to
+/// read beside the times; `null` where there is no such file.
+fn load_average() -> Option<[f64; 3]> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let mut it = text.split_whitespace().map(|x| x.parse::<f64>().ok());
+    Some([it.next()??, it.next()??, it.next()??])
 }
 
 fn measure<T: Scalar>(
@@ -92,6 +112,10 @@ fn measure<T: Scalar>(
     let mut step_us = Vec::new();
     let mut learned_us = Vec::new();
     let (mut laps, mut optimal, mut switches, mut qp_iterations) = (0usize, 0usize, 0usize, 0u64);
+    // [held, solved] for pass 0 (warm from the last sample, shifted) and
+    // the passes after it (warm from the pass before).
+    let (mut first_pass, mut later_passes) = ([0u64; 2], [0u64; 2]);
+    let load_before = load_average();
     while step_us.len() < MIN_STEPS {
         let lap_cfg = RunConfig {
             seed: cfg.seed + laps as u64,
@@ -106,6 +130,18 @@ fn measure<T: Scalar>(
             optimal += usize::from(r.report.mode == infeat::controller::StepMode::Optimal);
             switches += usize::from(r.report.switched.is_some());
             qp_iterations += r.report.smpc.map_or(0, |i| u64::from(i.qp_iterations));
+            if let Some(i) = r.report.smpc {
+                for pass in 0..i.passes.min(8) {
+                    let held = u64::from(i.warm_start_held >> pass & 1);
+                    let tally = if pass == 0 {
+                        &mut first_pass
+                    } else {
+                        &mut later_passes
+                    };
+                    tally[0] += held;
+                    tally[1] += 1;
+                }
+            }
         }
         eprintln!(
             "bench controller ({scalar}): lap {laps}, {} steps so far",
@@ -113,7 +149,12 @@ fn measure<T: Scalar>(
         );
     }
     let n = step_us.len();
+    let share = |t: [u64; 2]| t[0] as f64 / t[1].max(1) as f64;
     Ok(json!({
+        "load_average_before": load_before,
+        "load_average_after": load_average(),
+        "warm_start_held_first_pass": share(first_pass),
+        "warm_start_held_later_passes": share(later_passes),
         "horizon": crate::closed_loop::HORIZON,
         "relinearisations": infeat::smpc::SmpcConfig::<T>::default().relinearisations,
         "steps": n,
