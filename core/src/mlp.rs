@@ -397,21 +397,15 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
     /// layer `k` (0 = first). Shared by both passes so they compute the same
     /// value bit for bit.
     #[inline(always)]
-    fn pass(&self, x: &[T; IN], mut on_layer: impl FnMut(usize, &SVector<T, WIDTH>)) -> T {
+    fn pass(&self, x: &[T; IN], mut on_layer: impl FnMut(usize, &[T; WIDTH])) -> T {
         let z = self.scaling.standardise(x);
-        let mut h = self.b_first;
-        h.gemv(T::ONE, &self.w_first, &z, T::ONE);
-        relu(&mut h);
+        let mut h = dense_relu(&self.w_first, z.as_slice(), &self.b_first);
         on_layer(0, &h);
-        let mut next = SVector::<T, WIDTH>::zeros();
         for (k, (w, b)) in self.w_inner.iter().zip(self.b_inner.iter()).enumerate() {
-            next.copy_from(b);
-            next.gemv(T::ONE, w, &h, T::ONE);
-            relu(&mut next);
-            on_layer(k + 1, &next);
-            core::mem::swap(&mut h, &mut next);
+            h = dense_relu(w, &h, b);
+            on_layer(k + 1, &h);
         }
-        let y = self.w_out.dot(&h) + self.b_out;
+        let y = self.w_out.dot(&SVector::from(h)) + self.b_out;
         self.scaling.out_mean + self.scaling.out_std * y
     }
 
@@ -472,14 +466,33 @@ fn visit_layer_mut<T: Scalar, const O: usize, const I: usize>(
     b.iter_mut().for_each(f);
 }
 
-/// ReLU in place. Written as "negative → 0" so that NaN propagates.
+/// `relu(W x + b)`, column by column into accumulators that stay in
+/// registers where the target has enough (the Cortex-M4F's 32
+/// single-precision registers hold a 20-wide layer): nalgebra's `gemv`
+/// loads and stores the output once per column. These layers are where
+/// the SMPC's command-aware bounds spend their time (two forward passes
+/// per stage, channel and re-linearisation). The sums run in `gemv`'s order
+/// (bias, then column 0, 1, …), so the values are the same to the bit.
+/// ReLU is "negative → 0" rather than `max`, so that NaN propagates.
 #[inline(always)]
-fn relu<T: Scalar, const N: usize>(h: &mut SVector<T, N>) {
-    for v in h.iter_mut() {
-        if *v < T::ZERO {
-            *v = T::ZERO;
+fn dense_relu<T: Scalar, const O: usize, const I: usize>(
+    w: &SMatrix<T, O, I>,
+    x: &[T],
+    b: &SVector<T, O>,
+) -> [T; O] {
+    let mut acc = [T::ZERO; O];
+    acc.copy_from_slice(b.as_slice());
+    for (col, &xj) in w.as_slice().chunks_exact(O).zip(x) {
+        for (a, &wij) in acc.iter_mut().zip(col) {
+            *a += wij * xj;
         }
     }
+    for a in &mut acc {
+        if *a < T::ZERO {
+            *a = T::ZERO;
+        }
+    }
+    acc
 }
 
 #[inline(always)]
