@@ -35,9 +35,17 @@ fn daqp_reaches_infeat_objectives_on_the_benchmark_qps() {
             assert!(r.is_finite() && r > 0.0, "{key} {r}");
         }
     }
-    // The SMPC's soft rows are not violated at its optima, so DAQP's own
-    // soft form is the same problem there.
-    assert_eq!(families[0]["form"], "native_soft");
+    // The SMPC's soft rows are rarely violated at its optima (on 1 of the
+    // full benchmark's 300 problems, 1 of this run's 6), so DAQP's own soft
+    // form is the same problem on most of them, and is the form they are
+    // compared in there.
+    let native = families[0]["native_soft_problems"].as_u64().expect("count");
+    let problems = families[0]["problems"].as_u64().expect("problems");
+    assert!(
+        2 * native > problems,
+        "native form on {native} of {problems}"
+    );
+    assert_ne!(families[0]["form"], "slack");
     let first: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("qp/000.json")).expect("000.json"))
             .expect("JSON");

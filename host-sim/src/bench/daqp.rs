@@ -7,10 +7,14 @@
 //! ℓ1 soft row (exactly the benchmark's problem; the slacks make `H`
 //! singular, so DAQP regularises proximally) and with the rows as DAQP's
 //! own soft constraints (a quadratic price on violation: the same problem
-//! only where no soft row is violated at the optimum). A family is compared
-//! in the native form when every one of its problems there reaches the
-//! reference objective to 1e-6, else in the slack form; [`Family::form`]
-//! says which.
+//! only where no soft row is violated at the optimum). Each problem is
+//! compared in the native form where that reaches the reference objective
+//! to 1e-6 ([`SAME_PROBLEM_GAP`]: it is then the benchmark's problem, and
+//! the form a DAQP user would pick), else in the slack form;
+//! [`Family::native_soft_problems`] counts the first kind. On the SMPC's
+//! QPs the slack form is 20 times slower than the native one (93 against 2
+//! iterations at the median), so comparing a whole family in it because of
+//! one problem with a violated soft row would flatter infeat.
 
 use std::path::Path;
 use std::process::Command;
@@ -122,8 +126,12 @@ pub struct Family {
     pub family: String,
     /// Its problems.
     pub problems: usize,
-    /// The form DAQP is compared in: `native_soft` or `slack`.
+    /// The form DAQP is compared in: `native_soft` (every problem),
+    /// `slack` (none in the native form) or `mixed`.
     pub form: &'static str,
+    /// Problems compared in DAQP's native soft form (the same problem
+    /// there); the others in the slack form.
+    pub native_soft_problems: usize,
     /// infeat cold, µs.
     pub infeat_us: Spread,
     /// infeat warm started along the sequence, µs.
@@ -138,12 +146,14 @@ pub struct Family {
     pub ratio_vs_daqp: f64,
     /// infeat warm p50 / DAQP warm p50.
     pub warm_ratio_vs_daqp: f64,
-    /// Largest relative objective gap of DAQP (the form used, cold) to the
-    /// reference.
+    /// Largest relative objective gap of DAQP (the form used for each
+    /// problem, cold) to the reference.
     pub max_rel_objective_gap: f64,
-    /// The same for the other form (the native form's shows whether soft
-    /// rows are violated at the optima).
-    pub other_form_max_rel_objective_gap: f64,
+    /// The same in the slack form on every problem.
+    pub slack_max_rel_objective_gap: f64,
+    /// The same in the native soft form on every problem (above 1e-6
+    /// where a soft row is violated at the optimum).
+    pub native_soft_max_rel_objective_gap: f64,
     /// Problems DAQP did not solve to optimality (exit flag ≠ 1) in the
     /// form used, cold.
     pub failures: usize,
@@ -176,31 +186,41 @@ pub fn compare(
                 .collect();
             // A missing or non-finite objective is an infinite gap, never
             // a zero one.
-            let gap = |pick: Pick| {
-                idx.iter()
-                    .map(|&i| match pick(&entries[i]).objective {
-                        Some(o) if o.is_finite() && reference[i].is_finite() => {
-                            rel_gap(o, reference[i])
-                        }
-                        _ => f64::INFINITY,
-                    })
-                    .fold(
-                        0.0f64,
-                        |m, g| if g.is_nan() { f64::INFINITY } else { m.max(g) },
-                    )
+            let gap_of = |i: usize, pick: Pick| match pick(&entries[i]).objective {
+                Some(o) if o.is_finite() && reference[i].is_finite() => {
+                    let g = rel_gap(o, reference[i]);
+                    if g.is_nan() {
+                        f64::INFINITY
+                    } else {
+                        g
+                    }
+                }
+                _ => f64::INFINITY,
             };
-            let native_gap = gap(|e| &e.native_soft_cold);
-            let slack_gap = gap(|e| &e.slack_cold);
-            let native = native_gap <= SAME_PROBLEM_GAP;
-            let (cold, warm): (Pick, Pick) = if native {
-                (|e| &e.native_soft_cold, |e| &e.native_soft_warm)
-            } else {
-                (|e| &e.slack_cold, |e| &e.slack_warm)
-            };
-            let times = |pick: Pick, solve_only: bool| {
+            let max_gap = |pick: Pick| idx.iter().map(|&i| gap_of(i, pick)).fold(0.0, f64::max);
+            // Per problem: the native form where it is the same problem.
+            let forms: Vec<(Pick, Pick)> = idx
+                .iter()
+                .map(|&i| {
+                    let native: (Pick, Pick) = (|e| &e.native_soft_cold, |e| &e.native_soft_warm);
+                    let slack: (Pick, Pick) = (|e| &e.slack_cold, |e| &e.slack_warm);
+                    if gap_of(i, native.0) <= SAME_PROBLEM_GAP {
+                        native
+                    } else {
+                        slack
+                    }
+                })
+                .collect();
+            let native = idx
+                .iter()
+                .filter(|&&i| gap_of(i, |e| &e.native_soft_cold) <= SAME_PROBLEM_GAP)
+                .count();
+            let times = |warm: bool, solve_only: bool| {
                 let v: Vec<f64> = idx
                     .iter()
-                    .map(|&i| {
+                    .zip(&forms)
+                    .map(|(&i, &(cold, warm_pick))| {
+                        let pick = if warm { warm_pick } else { cold };
                         let s = pick(&entries[i]);
                         if solve_only {
                             s.solve_us
@@ -213,27 +233,40 @@ pub fn compare(
             };
             let ours = |t: &[f64]| Spread::of(&idx.iter().map(|&i| t[i]).collect::<Vec<_>>());
             let (infeat_us, infeat_warm_us) = (ours(infeat), ours(infeat_warm));
-            let (daqp_us, daqp_warm_us) = (times(cold, false), times(warm, false));
+            let (daqp_us, daqp_warm_us) = (times(false, false), times(true, false));
+            let failed = |warm: bool| {
+                idx.iter()
+                    .zip(&forms)
+                    .filter(|(&i, &(cold, warm_pick))| {
+                        let pick = if warm { warm_pick } else { cold };
+                        pick(&entries[i]).exitflag != 1
+                    })
+                    .count()
+            };
             Family {
                 problems: idx.len(),
-                form: if native { "native_soft" } else { "slack" },
+                form: match native {
+                    0 => "slack",
+                    n if n == idx.len() => "native_soft",
+                    _ => "mixed",
+                },
+                native_soft_problems: native,
                 ratio_vs_daqp: infeat_us.p50 / daqp_us.p50,
                 warm_ratio_vs_daqp: infeat_warm_us.p50 / daqp_warm_us.p50,
                 infeat_us,
                 infeat_warm_us,
                 daqp_us,
                 daqp_warm_us,
-                daqp_solve_only_us: times(cold, true),
-                max_rel_objective_gap: if native { native_gap } else { slack_gap },
-                other_form_max_rel_objective_gap: if native { slack_gap } else { native_gap },
-                failures: idx
+                daqp_solve_only_us: times(false, true),
+                max_rel_objective_gap: idx
                     .iter()
-                    .filter(|&&i| cold(&entries[i]).exitflag != 1)
-                    .count(),
-                warm_failures: idx
-                    .iter()
-                    .filter(|&&i| warm(&entries[i]).exitflag != 1)
-                    .count(),
+                    .zip(&forms)
+                    .map(|(&i, &(cold, _))| gap_of(i, cold))
+                    .fold(0.0, f64::max),
+                slack_max_rel_objective_gap: max_gap(|e| &e.slack_cold),
+                native_soft_max_rel_objective_gap: max_gap(|e| &e.native_soft_cold),
+                failures: failed(false),
+                warm_failures: failed(true),
                 family,
             }
         })

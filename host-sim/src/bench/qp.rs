@@ -1423,10 +1423,11 @@ pub fn run_with(out: &Path, steps: usize) -> anyhow::Result<()> {
             "max gap"
         );
         for f in families {
+            let form = format!("native {}/{}", f.native_soft_problems, f.problems);
             println!(
                 "{:<18} {:>11} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.3} {:>11.3} {:>11.1e}",
                 f.family,
-                f.form,
+                form,
                 f.infeat_us.p50,
                 f.infeat_us.p95,
                 f.daqp_us.p50,
