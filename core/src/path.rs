@@ -510,7 +510,11 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// The path point at progress `s`, clamped to `[0, length]`.
     pub fn point_at(&self, s: T) -> PathPoint<T> {
         let s = self.clamp_progress(s);
-        let seg = self.segment(self.segment_index(s));
+        self.point_on(&self.segment(self.segment_index(s)), s)
+    }
+
+    /// The point at the clamped progress `s` of `seg`, the segment holding it.
+    fn point_on(&self, seg: &Segment<T>, s: T) -> PathPoint<T> {
         let u = if s >= self.length {
             seg.length
         } else {
@@ -531,8 +535,11 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     pub fn errors_at(&self, p: [T; 2], s: T) -> ContouringErrors<T> {
         let s = self.clamp_progress(s);
         let seg = self.segment(self.segment_index(s));
-        let r = self.point_at(s);
-        let t = seg.tangent;
+        Self::errors_against(p, &self.point_on(&seg, s), seg.tangent)
+    }
+
+    /// The errors of `p` against the path point `r` on a segment of tangent `t`.
+    fn errors_against(p: [T; 2], r: &PathPoint<T>, t: [T; 2]) -> ContouringErrors<T> {
         let n = [-t[1], t[0]];
         let d = [p[0] - r.x, p[1] - r.y];
         let contouring = n[0] * d[0] + n[1] * d[1];
@@ -616,8 +623,11 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     }
 
     fn projection_at(&self, p: [T; 2], s: T, pinned: bool) -> Projection<T> {
-        let point = self.point_at(s);
-        let e = self.errors_at(p, point.s);
+        // One segment lookup for the point and its errors.
+        let s = self.clamp_progress(s);
+        let seg = self.segment(self.segment_index(s));
+        let point = self.point_on(&seg, s);
+        let e = Self::errors_against(p, &point, seg.tangent);
         Projection {
             s: point.s,
             point,

@@ -171,9 +171,29 @@ pub fn powf<T: Scalar>(x: T, e: T) -> T {
 }
 
 /// Wraps an angle to `(-π, π]`.
+///
+/// The SMPC wraps differences of two wrapped angles (a heading against the
+/// path's), which lie within a turn or so of the range: those are returned
+/// as they are or moved by one `2π`, exactly, where `atan2(sin a, cos a)`
+/// rounds three times and cost a tenth of the controller's instructions
+/// per step (it was called about 700 times per step). Anything further out
+/// (or NaN) takes that general form.
 #[inline]
 pub fn wrap_angle<T: Scalar>(a: T) -> T {
-    atan2(sin(a), cos(a))
+    let pi = T::of(core::f64::consts::PI);
+    let two_pi = T::of(core::f64::consts::TAU);
+    let w = if a > pi {
+        a - two_pi
+    } else if a <= -pi {
+        a + two_pi
+    } else {
+        return a;
+    };
+    if w > -pi && w <= pi {
+        w
+    } else {
+        atan2(sin(a), cos(a))
+    }
 }
 
 /// An `R × C` matrix of `value`, in a `const` context (the blank state of
@@ -204,5 +224,36 @@ mod tests {
             assert!((atan2(x as f32, 1.0) as f64 - atan2(x, 1.0)).abs() <= 1e-6);
         }
         assert!((wrap_angle(3.0 * core::f64::consts::PI) - core::f64::consts::PI).abs() < 1e-12);
+    }
+
+    /// The fast paths against the general form, over several turns either
+    /// way and at the ends of the range.
+    #[test]
+    fn wrapping_matches_the_general_form() {
+        use core::f64::consts::PI;
+        let general = |a: f64| atan2(sin(a), cos(a));
+        for k in -4000..=4000 {
+            let a = k as f64 * 0.0025 * PI;
+            let w = wrap_angle(a);
+            assert!(w > -PI && w <= PI, "{a} -> {w}");
+            let d = (w - general(a)).abs();
+            // Equal but where both sit at ±π, the same angle.
+            assert!(
+                d <= 1e-12 || (d - 2.0 * PI).abs() <= 1e-12,
+                "{a}: {w} vs {}",
+                general(a)
+            );
+            let w32 = wrap_angle(a as f32);
+            let d32 = (w32 as f64 - w).abs();
+            assert!(
+                d32 <= 2e-5 || (d32 - 2.0 * PI).abs() <= 2e-5,
+                "f32 {a}: {w32} vs {w}"
+            );
+        }
+        assert_eq!(wrap_angle(PI), PI);
+        assert_eq!(wrap_angle(-PI), PI);
+        assert_eq!(wrap_angle(0.5), 0.5);
+        assert!(wrap_angle(f64::NAN).is_nan());
+        assert!(wrap_angle(f64::INFINITY).is_nan());
     }
 }

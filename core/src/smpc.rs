@@ -872,7 +872,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         }
 
         // Speed and turn-rate constraint rows are as fixed as the channels.
-        self.qp.a.fill(T::ZERO);
+        self.qp.a.as_mut_slice().fill(T::ZERO);
         for r in 0..H {
             for j in 0..=r {
                 self.qp.a[(H + r, j)] = self.gv.at(r, j);
@@ -886,14 +886,14 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         // recursions in O(H²). No fixed term couples the channels: the
         // blocks go on the QP Hessian's diagonal, where the first pass adds
         // the position terms.
-        self.qp.h.fill(T::ZERO);
+        self.qp.h.as_mut_slice().fill(T::ZERO);
         let wts = self.config.weights;
         let term = wts.terminal;
         let weight_at = |w: T, r: usize| if r + 1 == H { w * term } else { w };
         for c in 0..2 {
             let w_track = if c == 0 { wts.speed } else { wts.turn_rate };
             let x = &mut self.scratch;
-            x.fill(T::ZERO);
+            x.as_mut_slice().fill(T::ZERO);
             for r in 0..H {
                 x[(r, r)] += weight_at(w_track, r);
             }
@@ -921,7 +921,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         }
         // Heading rows: θ = θ̄ + G_θ δa_ω with G_θ = dt·L·G_ω.
         let x = &mut self.scratch;
-        x.fill(T::ZERO);
+        x.as_mut_slice().fill(T::ZERO);
         for r in 0..H {
             x[(r, r)] = weight_at(wts.heading, r);
         }
@@ -1375,7 +1375,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let (ba, ta) = if a_is_v { (&bv, &tv) } else { (&bt, &tt) };
             let (bb, tb) = if b_is_v { (&bv, &tv) } else { (&bt, &tt) };
             let x = &mut self.scratch;
-            x.fill(T::ZERO);
+            x.as_mut_slice().fill(T::ZERO);
             for k in 0..H - 1 {
                 for kk in 0..H - 1 {
                     x[(k, kk)] = if k <= kk {
