@@ -13,9 +13,12 @@
 //! ```
 //!
 //! The instructions per step are the collected total over the steps it
-//! prints; `f32` runs the microcontroller's scalar on the host.
+//! prints; `f32` runs the microcontroller's scalar on the host. A third
+//! argument `unbounded` drops the command-aware feature bounds
+//! (`FeatureBounds::Unbounded`, the paper's formulation), to see what they
+//! cost.
 
-use infeat::controller::{Controller, StepReport};
+use infeat::controller::{Controller, ControllerConfig, FeatureBounds, StepReport};
 use infeat::model_file::ModelFile;
 use infeat::node::preset;
 use infeat::path::Path;
@@ -32,14 +35,18 @@ fn controller_step<T: Scalar>(ctrl: &mut Mm2<T>, measured: &State<T>) -> StepRep
     ctrl.step(measured)
 }
 
-fn run<T: Scalar>(steps: usize) -> anyhow::Result<usize> {
+fn run<T: Scalar>(steps: usize, bounds: FeatureBounds) -> anyhow::Result<usize> {
     let file = ModelFile::<T>::decode(FIRMWARE_MODELS)
         .map_err(|e| anyhow::anyhow!("firmware-example/models.ifm: {e}"))?;
     let course = test_course();
     let waypoints: Vec<[T; 2]> = course.iter().map(|p| [T::of(p[0]), T::of(p[1])]).collect();
     let path = Path::new(&waypoints).map_err(|e| anyhow::anyhow!("course: {e:?}"))?;
     let mut ctrl = Box::new(Mm2::<T>::unconfigured());
-    ctrl.configure_from_file(preset::config_for(&file), &file, path)
+    let config = ControllerConfig {
+        feature_bounds: bounds,
+        ..preset::config_for(&file)
+    };
+    ctrl.configure_from_file(config, &file, path)
         .map_err(|e| anyhow::anyhow!("controller: {e}"))?;
     let mut plant = Plant::checked(
         Vehicle::default(),
@@ -83,11 +90,16 @@ fn main() -> anyhow::Result<()> {
             .map_err(|_| anyhow::anyhow!("steps: not a number: {s}"))?,
         None => 300,
     };
+    let bounds = match args.next().as_deref() {
+        None | Some("command-aware") => FeatureBounds::CommandAware,
+        Some("unbounded") => FeatureBounds::Unbounded,
+        Some(other) => anyhow::bail!("bounds: command-aware or unbounded, not {other}"),
+    };
     let done = match scalar.as_str() {
-        "f64" => run::<f64>(steps)?,
-        "f32" => run::<f32>(steps)?,
+        "f64" => run::<f64>(steps, bounds)?,
+        "f32" => run::<f32>(steps, bounds)?,
         other => anyhow::bail!("scalar: f64 or f32, not {other}"),
     };
-    println!("step_profile: {done} steps in {scalar}");
+    println!("step_profile: {done} steps in {scalar}, feature bounds {bounds:?}");
     Ok(())
 }
