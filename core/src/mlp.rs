@@ -83,6 +83,7 @@
 //! # Ok::<(), infeat::mlp::MlpError>(())
 //! ```
 
+use crate::scalar::zeros;
 use crate::Scalar;
 use core::fmt;
 use nalgebra::{SMatrix, SVector};
@@ -168,7 +169,7 @@ impl<T: Scalar, const IN: usize> Standardisation<T, IN> {
     }
 
     /// No scaling: zero means, unit standard deviations.
-    pub fn identity() -> Self {
+    pub const fn identity() -> Self {
         Self {
             in_mean: [T::ZERO; IN],
             in_std: [T::ONE; IN],
@@ -247,13 +248,14 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
     /// Number of parameters (weights and biases, not the standardisation).
     pub const PARAMS: usize = WIDTH * IN + WIDTH + INNER * (WIDTH * WIDTH + WIDTH) + WIDTH + 1;
 
-    fn zeroed(scaling: Standardisation<T, IN>) -> Self {
+    /// All parameters zero, with `scaling`.
+    pub(crate) const fn zeroed(scaling: Standardisation<T, IN>) -> Self {
         Self {
-            w_first: SMatrix::zeros(),
-            b_first: SVector::zeros(),
-            w_inner: [SMatrix::zeros(); INNER],
-            b_inner: [SVector::zeros(); INNER],
-            w_out: SVector::zeros(),
+            w_first: zeros(),
+            b_first: zeros(),
+            w_inner: [zeros(); INNER],
+            b_inner: [zeros(); INNER],
+            w_out: zeros(),
             b_out: T::ZERO,
             scaling,
         }

@@ -58,6 +58,7 @@ use crate::controller::CandidateModel;
 use crate::input_feature::{FeatureModel, IdentityFeature, LearnedFeature, Refinement};
 use crate::mlp::{FeatureMlp, MlpError, Standardisation};
 use crate::protocol::serial::crc32;
+use crate::scalar::zeros;
 use crate::{Channel, Interval, Scalar};
 
 /// The file's magic bytes.
@@ -560,6 +561,67 @@ impl<T: Scalar> ModelFile<T> {
 
     /// Reads and checks a file (see the [module docs](self)).
     pub fn decode(bytes: &[u8]) -> Result<Self, ModelFileError> {
+        let mut file = Self::empty();
+        file.decode_into(bytes)?;
+        Ok(file)
+    }
+
+    /// A placeholder, not a usable file: zero networks with identity
+    /// standardisation, limits `[0, 0]` and zero online models. The target
+    /// of [`ModelFile::decode_into`]; `const`, so that a `static` can hold
+    /// it.
+    pub const fn empty() -> Self {
+        const fn channel<T: Scalar>() -> ChannelRecord<T> {
+            ChannelRecord {
+                forward: FeatureMlp::zeroed(Standardisation::identity()),
+                inverse: FeatureMlp::zeroed(Standardisation::identity()),
+                limits: Interval {
+                    lo: T::ZERO,
+                    hi: T::ZERO,
+                },
+            }
+        }
+        const fn online<T: Scalar>() -> OnlineRecord<T> {
+            OnlineRecord {
+                prior: NigPrior {
+                    mean: zeros(),
+                    covariance: zeros(),
+                    a: T::ONE,
+                    b: T::ONE,
+                },
+                forgetting: Forgetting {
+                    weights: T::ONE,
+                    noise: T::ONE,
+                },
+                guards: Guards {
+                    max_variance: zeros(),
+                    min_b: T::ZERO,
+                },
+            }
+        }
+        ModelFile {
+            scalar: ScalarKind::F32,
+            channels: [channel(), channel()],
+            identity: [online(), online()],
+            learned: [online(), online()],
+        }
+    }
+
+    /// [`ModelFile::decode`] into `self`, in place: a microcontroller's
+    /// boot decodes its baked file without a second file (15 kB in `f32`)
+    /// and the networks' temporaries passing through the stack (the boot's
+    /// stack peak was 109 kB, 46 kB of it in `decode`'s frame). The records
+    /// are read twice, first only to check every value, then to write them,
+    /// so that on error `self` is unchanged.
+    pub fn decode_into(&mut self, bytes: &[u8]) -> Result<(), ModelFileError> {
+        let (scalar, body) = Self::checked_body(bytes)?;
+        Self::read_records(scalar, body, None)?;
+        self.scalar = scalar;
+        Self::read_records(scalar, body, Some(self))
+    }
+
+    /// The header and CRC checks: the precision and the checked body.
+    fn checked_body(bytes: &[u8]) -> Result<(ScalarKind, &[u8]), ModelFileError> {
         let len = bytes.len();
         let (Some(header), true) = (bytes.get(..HEADER_LEN), len >= HEADER_LEN + CRC_LEN) else {
             return Err(ModelFileError::TooShort { len });
@@ -602,75 +664,97 @@ impl<T: Scalar> ModelFile<T> {
         if *reserved != 0 {
             return Err(ModelFileError::BadRecord { index: 0 });
         }
+        Ok((scalar, body))
+    }
+
+    /// Reads the records of a checked body; with `out`, writes them there.
+    fn read_records(
+        scalar: ScalarKind,
+        body: &[u8],
+        mut out: Option<&mut Self>,
+    ) -> Result<(), ModelFileError> {
         let mut r = Reader {
             bytes: body,
             pos: HEADER_LEN,
             scalar,
         };
-        let speed = Self::channel_record(&mut r, Channel::Speed)?;
-        let turn_rate = Self::channel_record(&mut r, Channel::TurnRate)?;
-        let mut online = |index: usize, pair: PairKind, channel: Channel| {
-            let id = [
-                match pair {
-                    PairKind::Identity => 0,
-                    PairKind::Learned => 1,
-                },
-                channel.index() as u8,
-                0,
-                0,
-            ];
-            if r.take(RECORD_PREFIX) != Some(&id[..]) {
-                return Err(ModelFileError::BadRecord { index });
-            }
-            let mut v = [T::ZERO; ONLINE_SCALARS];
-            for x in &mut v {
-                *x = r.scalar();
-            }
-            let record = OnlineRecord {
-                prior: NigPrior {
-                    mean: Vector2::new(v[0], v[1]),
-                    covariance: Matrix2::new(v[2], v[3], v[3], v[4]),
-                    a: v[5],
-                    b: v[6],
-                },
-                forgetting: Forgetting {
-                    weights: v[7],
-                    noise: v[8],
-                },
-                guards: Guards {
-                    max_variance: Vector2::new(v[9], v[10]),
-                    min_b: v[11],
-                },
-            };
-            record
-                .blr()
-                .map_err(|error| ModelFileError::InvalidOnlineModel {
-                    pair,
-                    channel,
-                    error,
-                })?;
-            Ok(record)
-        };
-        let identity = [
-            online(2, PairKind::Identity, Channel::Speed)?,
-            online(3, PairKind::Identity, Channel::TurnRate)?,
+        for channel in [Channel::Speed, Channel::TurnRate] {
+            let slot = out.as_deref_mut().map(|f| &mut f.channels[channel.index()]);
+            Self::channel_record(&mut r, channel, slot)?;
+        }
+        let online = [
+            (2, PairKind::Identity, Channel::Speed),
+            (3, PairKind::Identity, Channel::TurnRate),
+            (4, PairKind::Learned, Channel::Speed),
+            (5, PairKind::Learned, Channel::TurnRate),
         ];
-        let learned = [
-            online(4, PairKind::Learned, Channel::Speed)?,
-            online(5, PairKind::Learned, Channel::TurnRate)?,
-        ];
-        Ok(ModelFile {
-            scalar,
-            channels: [speed, turn_rate],
-            identity,
-            learned,
-        })
+        for (index, pair, channel) in online {
+            let record = Self::online_record(&mut r, index, pair, channel)?;
+            if let Some(f) = out.as_deref_mut() {
+                let slots = match pair {
+                    PairKind::Identity => &mut f.identity,
+                    PairKind::Learned => &mut f.learned,
+                };
+                slots[channel.index()] = record;
+            }
+        }
+        Ok(())
     }
 
+    fn online_record(
+        r: &mut Reader<'_>,
+        index: usize,
+        pair: PairKind,
+        channel: Channel,
+    ) -> Result<OnlineRecord<T>, ModelFileError> {
+        let id = [
+            match pair {
+                PairKind::Identity => 0,
+                PairKind::Learned => 1,
+            },
+            channel.index() as u8,
+            0,
+            0,
+        ];
+        if r.take(RECORD_PREFIX) != Some(&id[..]) {
+            return Err(ModelFileError::BadRecord { index });
+        }
+        let mut v = [T::ZERO; ONLINE_SCALARS];
+        for x in &mut v {
+            *x = r.scalar();
+        }
+        let record = OnlineRecord {
+            prior: NigPrior {
+                mean: Vector2::new(v[0], v[1]),
+                covariance: Matrix2::new(v[2], v[3], v[3], v[4]),
+                a: v[5],
+                b: v[6],
+            },
+            forgetting: Forgetting {
+                weights: v[7],
+                noise: v[8],
+            },
+            guards: Guards {
+                max_variance: Vector2::new(v[9], v[10]),
+                min_b: v[11],
+            },
+        };
+        record
+            .blr()
+            .map_err(|error| ModelFileError::InvalidOnlineModel {
+                pair,
+                channel,
+                error,
+            })?;
+        Ok(record)
+    }
+
+    /// One channel's record, checked; with `out`, written there.
     fn channel_record(
         r: &mut Reader<'_>,
         channel: Channel,
-    ) -> Result<ChannelRecord<T>, ModelFileError> {
+        mut out: Option<&mut ChannelRecord<T>>,
+    ) -> Result<(), ModelFileError> {
         let index = channel.index();
         if r.take(RECORD_PREFIX) != Some(&[index as u8, 0, 0, 0][..]) {
             return Err(ModelFileError::BadRecord { index });
@@ -678,7 +762,8 @@ impl<T: Scalar> ModelFile<T> {
         let lo = r.scalar();
         let hi = r.scalar();
         let limits = Interval::new(lo, hi).ok_or(ModelFileError::InvalidLimits(channel))?;
-        let mut network = |role| {
+        let mut params = [T::ZERO; PARAMS];
+        for role in [NetworkRole::Forward, NetworkRole::Inverse] {
             let invalid = |error| ModelFileError::InvalidNetwork {
                 channel,
                 role,
@@ -689,18 +774,25 @@ impl<T: Scalar> ModelFile<T> {
             let (out_mean, out_std) = (r.scalar(), r.scalar());
             let scaling =
                 Standardisation::new(in_mean, in_std, out_mean, out_std).map_err(invalid)?;
-            let mut params = [T::ZERO; PARAMS];
             for p in &mut params {
                 *p = r.scalar();
             }
-            FeatureMlp::from_params(&params, scaling).map_err(invalid)
-        };
-        let forward = network(NetworkRole::Forward)?;
-        let inverse = network(NetworkRole::Inverse)?;
-        Ok(ChannelRecord {
-            forward,
-            inverse,
-            limits,
-        })
+            // The check `FeatureMlp::from_params` makes, with its error.
+            if let Some(index) = params.iter().position(|p| !p.finite()) {
+                return Err(invalid(MlpError::NonFinite { index }));
+            }
+            if let Some(rec) = out.as_deref_mut() {
+                let net = match role {
+                    NetworkRole::Forward => &mut rec.forward,
+                    NetworkRole::Inverse => &mut rec.inverse,
+                };
+                net.load_params(&params).map_err(invalid)?;
+                net.set_scaling(scaling);
+            }
+        }
+        if let Some(rec) = out {
+            rec.limits = limits;
+        }
+        Ok(())
     }
 }

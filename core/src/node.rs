@@ -662,11 +662,26 @@ impl<
                     .set_path_through(&self.waypoints[..n])
                     .map_err(|_| NackCode::BadContent)
             }
-            UploadKind::Model => {
-                let file = ModelFile::<T>::decode(data).map_err(|_| NackCode::BadContent)?;
-                self.apply_models(&file)
-            }
+            UploadKind::Model => Self::load_model_upload(&mut self.controller, data),
         }
+    }
+
+    /// A model upload's commit: its own frame, not inlined, so that the
+    /// decoded file (15 kB in `f32`) is on the stack only while a model
+    /// upload commits, not at every path commit.
+    #[inline(never)]
+    fn load_model_upload(
+        controller: &mut Controller<T, M, W, H, Z, C, P>,
+        data: &[u8],
+    ) -> Result<(), NackCode> {
+        let mut file = ModelFile::<T>::empty();
+        file.decode_into(data).map_err(|_| NackCode::BadContent)?;
+        if M != 1 && M != 2 {
+            return Err(NackCode::Unsupported);
+        }
+        controller
+            .load_models(&file)
+            .map_err(|_| NackCode::BadContent)
     }
 
     /// Puts a model file's models and command limits into the controller

@@ -132,9 +132,12 @@ fn configure(node: &mut Node) {
         Ok(p) => p,
         Err(_) => fail("default path"),
     };
-    let Ok(file) = ModelFile::<f32>::decode(MODELS) else {
+    // Decoded in place: `decode` would return a second file through its
+    // frame.
+    let mut file = ModelFile::<f32>::empty();
+    if file.decode_into(MODELS).is_err() {
         fail("the baked model file does not decode")
-    };
+    }
     if node
         .configure_from_file(
             NodeSettings::DEFAULT,

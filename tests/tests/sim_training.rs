@@ -586,6 +586,46 @@ fn model_file_rejects_damaged_files_with_clear_errors() {
     );
 }
 
+/// Decoding in place gives what `decode` gives; a file refused late (a NaN
+/// in the last parameter of the turn-rate channel's inverse network,
+/// behind a valid checksum) leaves the target as it was, where writing as
+/// it reads would have left the speed channel's networks in it.
+#[test]
+fn a_file_decoded_in_place_is_whole_or_untouched() {
+    type Format = infeat::model_file::ModelFile<f64>;
+    let bytes = model_file(ScalarKind::F32).to_bytes().expect("encodes");
+    let whole = Format::decode(&bytes).expect("decodes");
+    let mut target = Format::empty();
+    target.decode_into(&bytes).expect("decodes in place");
+    assert_eq!(target, whole);
+
+    let mut late = bytes.clone();
+    let body = late.len() - 4;
+    // Header 12, a channel record 4 + 2·4 + 2·(8 + 941)·4 = 7604 bytes.
+    let last_param = 12 + 2 * 7604 - 4;
+    late[last_param..last_param + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    let crc = crc32(&late[..body]);
+    late[body..].copy_from_slice(&crc.to_le_bytes());
+    let mut untouched = Format::empty();
+    let e = untouched.decode_into(&late).expect_err("NaN");
+    assert!(
+        matches!(
+            e,
+            FormatError::InvalidNetwork {
+                channel: Channel::TurnRate,
+                role: NetworkRole::Inverse,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(untouched, Format::empty());
+    // And a decoded file stays what it was.
+    let mut kept = whole.clone();
+    assert!(kept.decode_into(&late).is_err());
+    assert_eq!(kept, whole);
+}
+
 /// The file carries the initial online models: a node needs nothing else.
 /// They survive the trip (f64 exactly), a version-1 file (networks only) is
 /// refused with an error that says what to do, and an invalid online model
