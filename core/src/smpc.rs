@@ -100,6 +100,11 @@
 //! only the step's curvature is older. It saves two of the three `60 × 60`
 //! factorisations and the position Hessian's rebuild: 15 % of the
 //! controller's instructions per step (`step_profile`, 3.38 M → 2.88 M).
+//! Where the first pass's guess was poor its curvature can be far from a
+//! later pass's, and that pass's QP then wandered for up to 180
+//! iterations (the slowest step doubled, 0.8 → 1.6 ms): a later pass gets
+//! [`KEPT_HESSIAN_ITERATIONS`] on the kept Hessian, then re-linearises the
+//! Hessian too and solves afresh ([`SmpcInfo::hessian_refreshes`]).
 //! Measured on 20 plant seeds of the test course, the closed loop is no
 //! worse: BLR-DNN's median cumulative cost 116.8 → 116.5 and lateral RMS
 //! 11.2 → 11.1 mm; MM's 120.6 → 117.6 and 11.8 → 10.9 mm.
@@ -438,6 +443,10 @@ pub struct SmpcInfo<T> {
     /// already optimal, one active-set iteration per proximal round.
     /// Passes from the eighth on are not recorded.
     pub warm_start_held: u8,
+    /// Later passes whose QP did not settle within
+    /// [`KEPT_HESSIAN_ITERATIONS`] on the first pass's Hessian and was
+    /// solved again on a fresh one.
+    pub hessian_refreshes: u8,
     /// True cost (merit) of the warm start.
     pub merit_initial: T,
     /// True cost (merit) of the returned plan, under the uncertainty
@@ -515,7 +524,7 @@ impl<T: Scalar, const H: usize> Rollout<T, H> {
 /// The SMPC and its workspace for horizon `H` (`Z = 2H` decision variables,
 /// `C = 3H` constraint rows; checked at compile time).
 ///
-/// About 200 kB in `f64` and half that in `f32` for `H = 30`; keep it in a
+/// About 160 kB in `f64` and half that in `f32` for `H = 30`; keep it in a
 /// `static` or on the heap of the host, never on a small stack.
 #[derive(Debug, Clone)]
 pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
@@ -548,6 +557,13 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     /// Samples since the plan was made (0: made at the last solve).
     plan_age: u8,
 }
+
+/// Active-set iterations a later pass's QP gets with the first pass's
+/// Hessian before the pass re-linearises the Hessian as well. Most such
+/// solves need one to three; where the first pass's guess was poor they
+/// took up to 180 (a step of 1.7 ms against 0.8 ms with a fresh Hessian in
+/// every pass), which the cap turns into one fresh solve.
+pub const KEPT_HESSIAN_ITERATIONS: u16 = 20;
 
 /// The paper's horizon: 30 steps of both channels.
 pub type Smpc30<T> = Smpc<T, 30, 60, 90>;
@@ -759,6 +775,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             passes: 0,
             accepted: 0,
             warm_start_held: 0,
+            hessian_refreshes: 0,
             merit_initial: T::ZERO,
             merit_final: T::ZERO,
             max_violation: T::ZERO,
@@ -785,7 +802,26 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let qi = if first {
                 self.qp.solve(&self.config.qp)
             } else {
-                self.qp.solve_same_hessian(&self.config.qp)
+                let settings = self.config.qp;
+                let capped = QpSettings {
+                    max_iterations: settings.max_iterations.min(KEPT_HESSIAN_ITERATIONS),
+                    ..settings
+                };
+                let kept = self.qp.solve_same_hessian(&capped);
+                if kept.status == QpStatus::IterationLimit
+                    && settings.max_iterations > capped.max_iterations
+                {
+                    // The first pass's curvature is too far from this
+                    // one's: re-linearise the Hessian too.
+                    info.qp_iterations += u32::from(kept.iterations);
+                    info.hessian_refreshes += 1;
+                    self.build_fixed(&model);
+                    self.build_qp(&model, input, true);
+                    on_qp(&self.qp);
+                    self.qp.solve(&settings)
+                } else {
+                    kept
+                }
             };
             info.qp_status = qi.status;
             info.qp_iterations += u32::from(qi.iterations);

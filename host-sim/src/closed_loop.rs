@@ -771,6 +771,7 @@ fn report_f64<T: Scalar>(r: &StepReport<T>) -> StepReport<f64> {
             passes: i.passes,
             accepted: i.accepted,
             warm_start_held: i.warm_start_held,
+            hessian_refreshes: i.hessian_refreshes,
             merit_initial: f(i.merit_initial),
             merit_final: f(i.merit_final),
             max_violation: f(i.max_violation),

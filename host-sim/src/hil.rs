@@ -698,6 +698,7 @@ fn report_of(c: &CommandMsg, t: Option<&Telemetry>) -> StepReport<f64> {
         passes: 0,
         accepted: 0,
         warm_start_held: 0,
+        hessian_refreshes: 0,
         merit_initial: f64::NAN,
         merit_final: f64::NAN,
         max_violation: f64::NAN,

@@ -115,8 +115,11 @@
 //! last stage first (a stage-`k` row then has its nonzeros at the end)
 //! makes appending it cost about `(2k + 2)²/2` instead of `n²/2`.
 //! On the host (`infeat-sim bench qp`, 400 condensed MPC QPs with `n = 60`
-//! and 150–180 rows) a warm-started solve takes a median of about 80 µs and
-//! one iteration, a cold one about 270 µs and 31 iterations.
+//! and 90–180 rows) a warm-started solve takes a median of about 20 µs and
+//! one iteration, a cold one about 25 µs and 3. DAQP's C code takes about
+//! 125 µs on the same SMPC problems, 5 µs of it in its iterations: its
+//! setup forms `M = C L⁻ᵀ` for every row, which is what building `M` row by
+//! row as constraints enter saves.
 //!
 //! # Data, sizes and memory
 //!

@@ -115,6 +115,7 @@ fn measure<T: Scalar>(
     // [held, solved] for pass 0 (warm from the last sample, shifted) and
     // the passes after it (warm from the pass before).
     let (mut first_pass, mut later_passes) = ([0u64; 2], [0u64; 2]);
+    let mut refreshes = 0u64;
     let load_before = load_average();
     while step_us.len() < MIN_STEPS {
         let lap_cfg = RunConfig {
@@ -131,6 +132,7 @@ fn measure<T: Scalar>(
             switches += usize::from(r.report.switched.is_some());
             qp_iterations += r.report.smpc.map_or(0, |i| u64::from(i.qp_iterations));
             if let Some(i) = r.report.smpc {
+                refreshes += u64::from(i.hessian_refreshes);
                 for pass in 0..i.passes.min(8) {
                     let held = u64::from(i.warm_start_held >> pass & 1);
                     let tally = if pass == 0 {
@@ -155,6 +157,7 @@ fn measure<T: Scalar>(
         "load_average_after": load_average(),
         "warm_start_held_first_pass": share(first_pass),
         "warm_start_held_later_passes": share(later_passes),
+        "hessian_refreshes_per_later_pass": share([refreshes, later_passes[1]]),
         "horizon": crate::closed_loop::HORIZON,
         "relinearisations": infeat::smpc::SmpcConfig::<T>::default().relinearisations,
         "steps": n,
