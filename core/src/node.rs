@@ -676,11 +676,19 @@ impl<
     ) -> Result<(), NackCode> {
         let mut file = ModelFile::<T>::empty();
         file.decode_into(data).map_err(|_| NackCode::BadContent)?;
+        Self::put_models(controller, &file)
+    }
+
+    /// The body of [`Node::apply_models`].
+    fn put_models(
+        controller: &mut Controller<T, M, W, H, Z, C, P>,
+        file: &ModelFile<T>,
+    ) -> Result<(), NackCode> {
         if M != 1 && M != 2 {
             return Err(NackCode::Unsupported);
         }
         controller
-            .load_models(&file)
+            .load_models(file)
             .map_err(|_| NackCode::BadContent)
     }
 
@@ -689,12 +697,7 @@ impl<
     /// or nothing. This is what a model upload does once the file is
     /// complete and checked.
     pub fn apply_models(&mut self, file: &ModelFile<T>) -> Result<(), NackCode> {
-        if M != 1 && M != 2 {
-            return Err(NackCode::Unsupported);
-        }
-        self.controller
-            .load_models(file)
-            .map_err(|_| NackCode::BadContent)
+        Self::put_models(&mut self.controller, file)
     }
 
     fn telemetry(&self, report: &StepReport<T>, answers: u16, step_us: u64) -> Telemetry {

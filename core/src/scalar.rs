@@ -177,7 +177,8 @@ pub fn powf<T: Scalar>(x: T, e: T) -> T {
 /// as they are or moved by one `2π`, exactly, where `atan2(sin a, cos a)`
 /// rounds three times and cost a tenth of the controller's instructions
 /// per step (it was called about 700 times per step). Anything further out
-/// (or NaN) takes that general form.
+/// takes that general form, moved to `π` where it rounds to `−π`; NaN stays
+/// NaN.
 #[inline]
 pub fn wrap_angle<T: Scalar>(a: T) -> T {
     let pi = T::of(core::f64::consts::PI);
@@ -190,9 +191,13 @@ pub fn wrap_angle<T: Scalar>(a: T) -> T {
         return a;
     };
     if w > -pi && w <= pi {
-        w
+        return w;
+    }
+    let r = atan2(sin(a), cos(a));
+    if r <= -pi {
+        r + two_pi
     } else {
-        atan2(sin(a), cos(a))
+        r
     }
 }
 
@@ -249,6 +254,13 @@ mod tests {
                 d32 <= 2e-5 || (d32 - 2.0 * PI).abs() <= 2e-5,
                 "f32 {a}: {w32} vs {w}"
             );
+        }
+        // Far out, `atan2(sin a, cos a)` rounds to −π here.
+        assert_eq!(wrap_angle(29.0 * PI), PI);
+        for k in [-1001, -161, -29, 29, 161, 1001] {
+            let (w, w32) = (wrap_angle(k as f64 * PI), wrap_angle(k as f32 * PI as f32));
+            assert!(w > -PI && w <= PI, "{k}π -> {w}");
+            assert!(w32 > -PI as f32 && w32 <= PI as f32, "{k}π -> {w32}");
         }
         assert_eq!(wrap_angle(PI), PI);
         assert_eq!(wrap_angle(-PI), PI);

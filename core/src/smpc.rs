@@ -99,15 +99,17 @@
 //! fixed point of the passes is a KKT point of the same problem, since
 //! only the step's curvature is older. It saves two of the three `60 × 60`
 //! factorisations and the position Hessian's rebuild: 15 % of the
-//! controller's instructions per step (`step_profile`, 3.38 M → 2.88 M).
-//! Where the first pass's guess was poor its curvature can be far from a
-//! later pass's, and that pass's QP then wandered for up to 180
-//! iterations (the slowest step doubled, 0.8 → 1.6 ms): a later pass gets
-//! [`KEPT_HESSIAN_ITERATIONS`] on the kept Hessian, then re-linearises the
-//! Hessian too and solves afresh ([`SmpcInfo::hessian_refreshes`]).
-//! Measured on 20 plant seeds of the test course, the closed loop is no
-//! worse: BLR-DNN's median cumulative cost 116.8 → 116.5 and lateral RMS
-//! 11.2 → 11.1 mm; MM's 120.6 → 117.6 and 11.8 → 10.9 mm.
+//! controller's instructions per step when it was made (`step_profile`,
+//! 3.38 M → 2.88 M). Where the first pass's guess was poor its curvature
+//! can be far from a later pass's, and that pass's QP then wandered for up
+//! to 180 iterations (the slowest step doubled, 0.8 → 1.7 ms): a later pass
+//! gets [`KEPT_HESSIAN_ITERATIONS`] on the kept Hessian, then re-linearises
+//! the Hessian too and solves afresh ([`SmpcInfo::hessian_refreshes`]; 11
+//! of the 605 later passes of `step_profile`'s 300 steps). Measured on 20
+//! plant seeds of the test course against a fresh Hessian in every pass,
+//! the closed loop is no worse: BLR-DNN's median cumulative cost 116.8 →
+//! 116.5 and lateral RMS 11.2 → 10.8 mm; MM's 120.6 → 120.4 and 11.8 →
+//! 11.5 mm.
 //!
 //! The feature bounds, by contrast, are evaluated anew after every accepted
 //! pass, at the accepted plan: a plan whose bounds were taken at the
@@ -441,10 +443,10 @@ pub struct SmpcInfo<T> {
     /// Bit `k` set: pass `k`'s QP found its warm-started working set (the
     /// last sample's, shifted, for pass 0; the pass before's after it)
     /// already optimal, one active-set iteration per proximal round.
-    /// Passes from the eighth on are not recorded.
+    /// Passes from the ninth (index 8) on are not recorded.
     pub warm_start_held: u8,
     /// Later passes whose QP did not settle within
-    /// [`KEPT_HESSIAN_ITERATIONS`] on the first pass's Hessian and was
+    /// [`KEPT_HESSIAN_ITERATIONS`] on the sample's kept Hessian and was
     /// solved again on a fresh one.
     pub hessian_refreshes: u8,
     /// True cost (merit) of the warm start.
@@ -464,7 +466,8 @@ pub struct SmpcInfo<T> {
 pub struct TrueCost<T> {
     /// The smooth part, eq. 24–25: `½ Σ` of the weighted squared tracking,
     /// heading, acceleration and jerk residuals of the mean rollout. The
-    /// QP of each pass is its Gauss–Newton model.
+    /// first pass's QP is its Gauss–Newton model; the later passes keep
+    /// that curvature with their own gradient (see the module docs).
     pub cost: T,
     /// The exact `ℓ1` penalty of the tightened constraints,
     /// `soft_penalty · Σ violation` (non-smooth where a constraint is at
@@ -561,8 +564,8 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
 /// Active-set iterations a later pass's QP gets with the first pass's
 /// Hessian before the pass re-linearises the Hessian as well. Most such
 /// solves need one to three; where the first pass's guess was poor they
-/// took up to 180 (a step of 1.7 ms against 0.8 ms with a fresh Hessian in
-/// every pass), which the cap turns into one fresh solve.
+/// took up to 180 (a step of up to 1.7 ms against 0.8 ms with a fresh
+/// Hessian in every pass), which the cap turns into one fresh solve.
 pub const KEPT_HESSIAN_ITERATIONS: u16 = 20;
 
 /// The paper's horizon: 30 steps of both channels.
@@ -743,8 +746,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         self.solve_observed(path, input, |_| {})
     }
 
-    /// [`Smpc::solve`], showing each pass's QP to `on_qp` just before it is
-    /// solved (data and warm start loaded): how the benchmark records the
+    /// [`Smpc::solve`], showing each QP to `on_qp` just before it is solved
+    /// (data and warm start loaded): one per pass, and a second for a pass
+    /// whose QP on the kept Hessian was capped and is solved again on a
+    /// fresh one (see the module docs). How the benchmark records the
     /// SMPC's own QPs. Costs nothing when the closure does nothing.
     pub fn solve_observed<const P: usize>(
         &mut self,

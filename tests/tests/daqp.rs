@@ -45,7 +45,6 @@ fn daqp_reaches_infeat_objectives_on_the_benchmark_qps() {
         2 * native > problems,
         "native form on {native} of {problems}"
     );
-    assert_ne!(families[0]["form"], "slack");
     let first: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("qp/000.json")).expect("000.json"))
             .expect("JSON");

@@ -865,6 +865,43 @@ fn same_hessian_case(
         kept.objective,
         fresh.objective
     );
+    // The factor is the one kept: with `h` overwritten (against the
+    // contract, to see it) the solution is still the first `H`'s.
+    let mut other = second.clone();
+    for v in &mut other.h {
+        *v *= 3.0;
+    }
+    load(&other, &mut qp);
+    let stale = {
+        let info = qp.solve_same_hessian(&QpSettings::default());
+        outcome(&qp, info)
+    };
+    prop_assert_eq!(stale.status, QpStatus::Optimal);
+    let k = kkt(&second, &stale);
+    prop_assert!(
+        k.primal <= primal_tol && k.dual.max(k.complementarity).max(k.stationarity) <= 1e-8,
+        "stale: KKT {:?} against the kept H",
+        k
+    );
+    // A change of size refactors.
+    if n >= 2 {
+        let smaller = random_problem(seed ^ 0x0000_512E, n - 1, m, shape);
+        load(&smaller, &mut qp);
+        let resized = {
+            let info = qp.solve_same_hessian(&QpSettings::default());
+            outcome(&qp, info)
+        };
+        let fresh = solve_with::<f64, 40, 100>(&smaller);
+        prop_assert_eq!(resized.status, fresh.status);
+        if fresh.status == QpStatus::Optimal {
+            prop_assert!(
+                rel_gap(resized.objective, fresh.objective) <= 1e-8,
+                "resized {} against fresh {}",
+                resized.objective,
+                fresh.objective
+            );
+        }
+    }
     Ok(())
 }
 

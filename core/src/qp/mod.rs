@@ -716,7 +716,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// factor of `H`, a third to a half of a solve at the SMPC's sizes, is
     /// kept. Where there is no factor to keep (the last factorisation
     /// failed, or the size changed) it factors, as `solve` does. Changing
-    /// `H` and calling this solves with the old `H`: the caller's contract.
+    /// `H` and calling this solves with the old `H`: the caller's contract
+    /// (the reported objective is evaluated with the `H` given, though).
+    /// The factor keeps its proximal weight too: where the last solve
+    /// regularised (a semidefinite `H`, or the check of an infeasibility
+    /// proof on `H + δI`), this one runs proximal rounds from that weight,
+    /// which reach the same solution as a fresh solve's.
     pub fn solve_same_hessian(&mut self, settings: &QpSettings<T>) -> QpInfo<T> {
         self.solve_factoring(settings, !self.hessian_factored)
     }

@@ -566,8 +566,10 @@ pub fn unicycle(steps: usize, qp: &mut Solver, out: &mut Vec<QpData>) -> anyhow:
     Ok(())
 }
 
-/// The QP set: `steps` samples of each closed loop (the SMPC's three
-/// passes per sample all recorded).
+/// The QP set: `steps` samples of each closed loop, every QP the SMPC
+/// solves, named `smpc/STEP.K` in the order solved: one per pass, three
+/// passes per sample, and one more wherever a later pass's QP on the kept
+/// Hessian was capped and solved again on a fresh one (K then reaches 3).
 pub fn problem_set(steps: usize) -> anyhow::Result<Vec<QpData>> {
     let mut qp: Box<Solver> = Box::default();
     let mut out = Vec::new();
@@ -649,10 +651,10 @@ fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
     let mut plant = Plant::checked(Vehicle::default(), Terrain::test(), start, noise, 11)?;
     for step in 0..steps {
         let measured = plant.measure();
-        let mut pass = 0;
+        let mut solved = 0usize;
         let report = ctrl.step_observed(&measured, |qp| {
-            out.push(record(qp, format!("smpc/{step:03}.{pass}")));
-            pass += 1;
+            out.push(record(qp, format!("smpc/{step:03}.{solved}")));
+            solved += 1;
         });
         plant.step(
             Twist {
@@ -1411,7 +1413,7 @@ pub fn run_with(out: &Path, steps: usize) -> anyhow::Result<()> {
     summary.daqp = against_daqp(&out.join("qp"), &set)?;
     if let Some(families) = &summary.daqp {
         println!(
-            "{:<18} {:>11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11} {:>11}",
+            "{:<18} {:>14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11} {:>11}",
             "family vs DAQP",
             "form",
             "ours p50",
@@ -1425,7 +1427,7 @@ pub fn run_with(out: &Path, steps: usize) -> anyhow::Result<()> {
         for f in families {
             let form = format!("native {}/{}", f.native_soft_problems, f.problems);
             println!(
-                "{:<18} {:>11} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.3} {:>11.3} {:>11.1e}",
+                "{:<18} {:>14} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.3} {:>11.3} {:>11.1e}",
                 f.family,
                 form,
                 f.infeat_us.p50,
