@@ -105,7 +105,7 @@
 //! to 180 iterations (the slowest step doubled, 0.8 → 1.7 ms): a later pass
 //! gets [`KEPT_HESSIAN_ITERATIONS`] on the kept Hessian, then re-linearises
 //! the Hessian too and solves afresh ([`SmpcInfo::hessian_refreshes`]; 11
-//! of the 605 later passes of `step_profile`'s 300 steps). Measured on 20
+//! of the 594 later passes of `step_profile`'s 300 steps). Measured on 20
 //! plant seeds of the test course against a fresh Hessian in every pass,
 //! the closed loop is no worse: BLR-DNN's median cumulative cost 116.8 →
 //! 116.5 and lateral RMS 11.2 → 10.8 mm; MM's 120.6 → 120.4 and 11.8 →
