@@ -820,7 +820,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                     // one's: re-linearise the Hessian too.
                     info.qp_iterations += u32::from(kept.iterations);
                     info.hessian_refreshes += 1;
-                    self.build_fixed(&model);
+                    self.fixed_hessian();
                     self.build_qp(&model, input, true);
                     on_qp(&self.qp);
                     self.qp.solve(&settings)
@@ -920,6 +920,14 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 self.qp.a[(2 * H + r, H + j)] = self.gw.at(r, j);
             }
         }
+        self.fixed_hessian();
+    }
+
+    /// The fixed terms' Hessian blocks, written over the QP's `H` (the
+    /// maps of [`Self::build_fixed`] must be current): what a sample's first
+    /// pass starts from, and a refreshed later pass again.
+    fn fixed_hessian(&mut self) {
+        let dt = self.config.dt;
         // Every fixed term is a quadratic in one channel's states ξ_1..ξ_H
         // (or the headings θ_1..θ_H): tracking is diagonal, acceleration
         // and jerk are finite differences, so `X` is pentadiagonal in state

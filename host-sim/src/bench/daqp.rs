@@ -199,22 +199,17 @@ pub fn compare(
             };
             let max_gap = |pick: Pick| idx.iter().map(|&i| gap_of(i, pick)).fold(0.0, f64::max);
             // Per problem: the native form where it is the same problem.
-            let forms: Vec<(Pick, Pick)> = idx
+            const NATIVE: (Pick, Pick) = (|e| &e.native_soft_cold, |e| &e.native_soft_warm);
+            const SLACK: (Pick, Pick) = (|e| &e.slack_cold, |e| &e.slack_warm);
+            let same: Vec<bool> = idx
                 .iter()
-                .map(|&i| {
-                    let native: (Pick, Pick) = (|e| &e.native_soft_cold, |e| &e.native_soft_warm);
-                    let slack: (Pick, Pick) = (|e| &e.slack_cold, |e| &e.slack_warm);
-                    if gap_of(i, native.0) <= SAME_PROBLEM_GAP {
-                        native
-                    } else {
-                        slack
-                    }
-                })
+                .map(|&i| gap_of(i, NATIVE.0) <= SAME_PROBLEM_GAP)
                 .collect();
-            let native = idx
+            let forms: Vec<(Pick, Pick)> = same
                 .iter()
-                .filter(|&&i| gap_of(i, |e| &e.native_soft_cold) <= SAME_PROBLEM_GAP)
-                .count();
+                .map(|&native| if native { NATIVE } else { SLACK })
+                .collect();
+            let native = same.iter().filter(|&&n| n).count();
             let times = |warm: bool, solve_only: bool| {
                 let v: Vec<f64> = idx
                     .iter()
