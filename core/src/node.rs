@@ -29,6 +29,15 @@
 //!   beginning. A model file ([`crate::model_file`]): its models and
 //!   command limits replace the controller's, and the selection restarts.
 //!   Both are written into the controller in place.
+//! * Authentication ([`Node::set_upload_key`]): a node with a pre-shared
+//!   upload key applies a path, model or configuration upload only with
+//!   an [`AuthenticatedCommit`] whose tag matches
+//!   ([`crate::protocol::auth`]) and whose counter is above the last
+//!   accepted one; it refuses a plain commit and the plain configuration
+//!   message ([`NackCode::Unauthenticated`]), a wrong tag (the same code)
+//!   and a replay ([`NackCode::Replayed`]), counts each in [`NodeStats`],
+//!   and changes nothing in the controller. Mode, heartbeat and state
+//!   estimates are never authenticated: a stop must always get through.
 //! * The same requests arrive over CAN ([`Node::receive_can`]) as segmented
 //!   transfers of their serial payload
 //!   ([`crate::protocol::can_transfer`]), the state estimate and the mode
@@ -43,10 +52,11 @@ use crate::controller::{
 };
 use crate::model_file::{file_len, ModelFile, ScalarKind};
 use crate::path::Path;
+use crate::protocol::auth::{AuthError, Authenticator, KEY_LEN, TAG_LEN};
 use crate::protocol::can::{encode_node_message, CanFrame, CanInput, CanReceiver};
 use crate::protocol::message::{
-    command_flags, health, Ack, CommandMsg, HostMessage, Mode, Nack, NackCode, NodeConfig,
-    NodeHeartbeat, NodeMessage, StateEstimate, Telemetry, UploadKind, Variant,
+    command_flags, health, Ack, AuthenticatedCommit, CommandMsg, HostMessage, Mode, Nack, NackCode,
+    NodeConfig, NodeHeartbeat, NodeMessage, StateEstimate, Telemetry, UploadKind, Variant,
     MAX_TELEMETRY_MODELS,
 };
 use crate::protocol::serial::{encode_frame, FrameDecoder};
@@ -161,6 +171,15 @@ pub struct NodeStats {
     pub watchdog_trips: u32,
     /// Heartbeats received from the host.
     pub host_heartbeats: u32,
+    /// With an upload key set: plain commits and plain configuration
+    /// messages refused ([`NackCode::Unauthenticated`]).
+    pub auth_missing: u32,
+    /// With an upload key set: authenticated commits whose tag did not
+    /// match ([`NackCode::Unauthenticated`]).
+    pub auth_bad_tag: u32,
+    /// With an upload key set: authenticated commits with a matching tag
+    /// and a counter not above the last accepted ([`NackCode::Replayed`]).
+    pub auth_replayed: u32,
 }
 
 impl NodeStats {
@@ -174,6 +193,9 @@ impl NodeStats {
         bad_payloads: 0,
         watchdog_trips: 0,
         host_heartbeats: 0,
+        auth_missing: 0,
+        auth_bad_tag: 0,
+        auth_replayed: 0,
     };
 }
 
@@ -195,6 +217,8 @@ pub struct Node<
     settings: NodeSettings,
     decoder: FrameDecoder,
     upload: Upload<U>,
+    /// The upload key and replay counter (all zero bits without a key).
+    auth: Authenticator,
     waypoints: [[T; 2]; P],
     mode: Mode,
     watchdog_tripped: bool,
@@ -267,6 +291,7 @@ impl<
             },
             decoder: FrameDecoder::new(),
             upload: Upload::new(),
+            auth: Authenticator::new(),
             waypoints: [[T::ZERO; 2]; P],
             mode: Mode::Stop,
             watchdog_tripped: false,
@@ -311,6 +336,36 @@ impl<
         self.controller.configure_from_file(config, file, path)?;
         self.settings = settings;
         Ok(())
+    }
+
+    /// Sets the pre-shared upload key (`None`: none) and the counter of the
+    /// last upload accepted under it (the next must be above it).
+    ///
+    /// With a key, path, model and configuration uploads are applied only
+    /// with an authenticated commit ([`crate::protocol::auth`]); plain
+    /// commits and the plain configuration message are refused. Without
+    /// one (the default), plain uploads work as they always have and an
+    /// authenticated commit is refused with [`NackCode::Unsupported`].
+    ///
+    /// The counter protects against replay only as long as it is not
+    /// forgotten: a board that keeps its key across reboots must persist
+    /// [`Node::upload_counter`] after every accepted upload (e.g. in
+    /// flash) and pass it back here at boot; a node that boots with 0 again
+    /// takes every upload recorded since the key was set. The node does
+    /// not store anything itself.
+    pub fn set_upload_key(&mut self, key: Option<[u8; KEY_LEN]>, last_counter: u32) {
+        self.auth.set_key(key, last_counter);
+    }
+
+    /// Whether an upload key is set.
+    pub fn upload_key_set(&self) -> bool {
+        self.auth.is_keyed()
+    }
+
+    /// The counter of the last accepted authenticated upload (or the one
+    /// [`Node::set_upload_key`] set): what a board persists.
+    pub fn upload_counter(&self) -> u32 {
+        self.auth.last_counter()
     }
 
     /// The controller.
@@ -552,10 +607,13 @@ impl<
                 return;
             }
             HostMessage::Mode(m) => self.on_mode(*m, clock.now_us()),
-            HostMessage::Config(c) => self.on_config(c),
+            HostMessage::Config(c) => self.on_plain_config(c),
             HostMessage::UploadBegin(b) => self.upload.begin(b),
             HostMessage::UploadChunk(c) => self.upload.chunk(c),
-            HostMessage::UploadCommit(c) => self.on_commit(c.kind),
+            HostMessage::UploadCommit(c) => self.on_commit(c.kind, None),
+            HostMessage::AuthenticatedCommit(AuthenticatedCommit { kind, counter, tag }) => {
+                self.on_commit(*kind, Some((*counter, tag)))
+            }
         };
         match result {
             Ok(()) => self.send(&NodeMessage::Ack(Ack { id, seq }), tx),
@@ -617,6 +675,17 @@ impl<
         Ok(())
     }
 
+    /// The configuration message: with an upload key, configuration comes
+    /// only as an authenticated upload, so that it cannot go around the
+    /// key.
+    fn on_plain_config(&mut self, c: &NodeConfig) -> Result<(), NackCode> {
+        if self.auth.is_keyed() {
+            self.stats.auth_missing = self.stats.auth_missing.saturating_add(1);
+            return Err(NackCode::Unauthenticated);
+        }
+        self.on_config(c)
+    }
+
     fn on_config(&mut self, c: &NodeConfig) -> Result<(), NackCode> {
         let interval = |v: [f32; 2]| {
             Interval::new(T::of(f64::from(v[0])), T::of(f64::from(v[1]))).ok_or(NackCode::BadConfig)
@@ -653,17 +722,42 @@ impl<
         Ok(())
     }
 
-    fn on_commit(&mut self, kind: UploadKind) -> Result<(), NackCode> {
+    /// Ends the upload: checked whole (length, CRC), then authenticated
+    /// (before anything of it is decoded), then applied; the replay
+    /// counter moves only once it is applied.
+    fn on_commit(
+        &mut self,
+        kind: UploadKind,
+        proof: Option<(u32, &[u8; TAG_LEN])>,
+    ) -> Result<(), NackCode> {
         let data = self.upload.commit(kind)?;
+        if let Err(e) = self.auth.check(kind, proof, data) {
+            let count = match e {
+                AuthError::Missing => &mut self.stats.auth_missing,
+                AuthError::BadTag => &mut self.stats.auth_bad_tag,
+                AuthError::Replayed => &mut self.stats.auth_replayed,
+                AuthError::NoKey => return Err(e.nack_code()),
+            };
+            *count = count.saturating_add(1);
+            return Err(e.nack_code());
+        }
         match kind {
             UploadKind::Path => {
                 let n = decode_path(data, &mut self.waypoints).map_err(|_| NackCode::BadContent)?;
                 self.controller
                     .set_path_through(&self.waypoints[..n])
-                    .map_err(|_| NackCode::BadContent)
+                    .map_err(|_| NackCode::BadContent)?;
             }
-            UploadKind::Model => Self::load_model_upload(&mut self.controller, data),
+            UploadKind::Model => Self::load_model_upload(&mut self.controller, data)?,
+            UploadKind::Config => {
+                let c = NodeConfig::decode(data).map_err(|_| NackCode::BadContent)?;
+                self.on_config(&c)?;
+            }
         }
+        if let Some((counter, _)) = proof {
+            self.auth.accept(counter);
+        }
+        Ok(())
     }
 
     /// A model upload's commit: its own frame, not inlined, so that the

@@ -2,12 +2,15 @@
 //! running sequence number (or, for the CAN link, as segmented transfers
 //! with a running transfer id) and decodes what the node sends back. Used by
 //! the TCP node server's tests, the hardware-in-the-loop driver and the
-//! end-to-end tests.
+//! end-to-end tests. Uploads go plain or, to a node with an upload key,
+//! authenticated ([`infeat::protocol::auth`]).
 
+use infeat::protocol::auth::{self, KEY_LEN};
 use infeat::protocol::can::CanFrame;
 use infeat::protocol::can_transfer::encode_transfer;
 use infeat::protocol::message::{
-    HostMessage, NodeMessage, UploadBegin, UploadChunk, UploadCommit, UploadKind,
+    AuthenticatedCommit, HostMessage, NodeConfig, NodeMessage, UploadBegin, UploadChunk,
+    UploadCommit, UploadKind,
 };
 use infeat::protocol::serial::{crc32, encode_frame, DecoderStats, FrameDecoder};
 use infeat::protocol::{MAX_CHUNK, MAX_ENCODED, MAX_PAYLOAD};
@@ -32,8 +35,13 @@ pub struct CanTransfer {
     pub frames: Vec<CanFrame>,
 }
 
-/// The messages of a whole upload: begin, chunks, commit.
-fn upload_messages(kind: UploadKind, data: &[u8]) -> Vec<HostMessage<'_>> {
+/// The messages of a whole upload: begin, chunks, commit (authenticated
+/// with `(key, counter)` if given).
+fn upload_messages<'a>(
+    kind: UploadKind,
+    data: &'a [u8],
+    auth: Option<(&[u8; KEY_LEN], u32)>,
+) -> Vec<HostMessage<'a>> {
     let mut msgs = vec![HostMessage::UploadBegin(UploadBegin {
         kind,
         length: u32::try_from(data.len()).unwrap_or(u32::MAX),
@@ -45,8 +53,45 @@ fn upload_messages(kind: UploadKind, data: &[u8]) -> Vec<HostMessage<'_>> {
             data: chunk,
         }));
     }
-    msgs.push(HostMessage::UploadCommit(UploadCommit { kind }));
+    msgs.push(match auth {
+        None => HostMessage::UploadCommit(UploadCommit { kind }),
+        Some((key, counter)) => HostMessage::AuthenticatedCommit(AuthenticatedCommit {
+            kind,
+            counter,
+            tag: auth::tag(key, kind, counter, data).expect("an upload's length fits a u32"),
+        }),
+    });
     msgs
+}
+
+/// The content of a [`UploadKind::Config`] upload: the configuration
+/// message's payload.
+pub fn config_content(config: &NodeConfig) -> Vec<u8> {
+    let mut out = vec![0u8; NodeConfig::LEN];
+    let n = config
+        .encode(&mut out)
+        .expect("NodeConfig::LEN bytes hold one");
+    out.truncate(n);
+    out
+}
+
+/// An upload key from its text form: 64 hexadecimal digits (32 bytes),
+/// surrounding whitespace ignored, as in a key file.
+pub fn parse_upload_key(text: &str) -> anyhow::Result<[u8; KEY_LEN]> {
+    let hex = text.trim();
+    anyhow::ensure!(
+        hex.len() == 2 * KEY_LEN && hex.is_ascii(),
+        "an upload key is {} hexadecimal digits, not {} characters",
+        2 * KEY_LEN,
+        hex.chars().count()
+    );
+    let mut key = [0u8; KEY_LEN];
+    for (i, b) in key.iter_mut().enumerate() {
+        let digits = &hex[2 * i..2 * i + 2];
+        *b = u8::from_str_radix(digits, 16)
+            .map_err(|_| anyhow::anyhow!("not hexadecimal: {digits:?}"))?;
+    }
+    Ok(key)
 }
 
 /// The host side of one link (the serial protocol, and the segmented
@@ -89,7 +134,23 @@ impl HostLink {
 
     /// The frames of a whole upload: begin, chunks, commit.
     pub fn upload(&mut self, kind: UploadKind, data: &[u8]) -> Vec<Vec<u8>> {
-        upload_messages(kind, data)
+        upload_messages(kind, data, None)
+            .iter()
+            .map(|m| self.frame(m))
+            .collect()
+    }
+
+    /// The frames of a whole upload authenticated under `key` with
+    /// `counter` (above the last one the node accepted): begin, chunks, and
+    /// the authenticated commit.
+    pub fn upload_authenticated(
+        &mut self,
+        kind: UploadKind,
+        data: &[u8],
+        key: &[u8; KEY_LEN],
+        counter: u32,
+    ) -> Vec<Vec<u8>> {
+        upload_messages(kind, data, Some((key, counter)))
             .iter()
             .map(|m| self.frame(m))
             .collect()
@@ -108,8 +169,22 @@ impl HostLink {
     /// A whole upload as CAN transfers (begin, chunks, commit), each with
     /// its message id and transfer id.
     pub fn can_upload(&mut self, kind: UploadKind, data: &[u8]) -> Vec<CanTransfer> {
-        upload_messages(kind, data)
-            .iter()
+        self.can_transfers(&upload_messages(kind, data, None))
+    }
+
+    /// [`HostLink::upload_authenticated`] as CAN transfers.
+    pub fn can_upload_authenticated(
+        &mut self,
+        kind: UploadKind,
+        data: &[u8],
+        key: &[u8; KEY_LEN],
+        counter: u32,
+    ) -> Vec<CanTransfer> {
+        self.can_transfers(&upload_messages(kind, data, Some((key, counter))))
+    }
+
+    fn can_transfers(&mut self, msgs: &[HostMessage<'_>]) -> Vec<CanTransfer> {
+        msgs.iter()
             .map(|m| CanTransfer {
                 message: m.id(),
                 transfer: self.transfer,

@@ -4,9 +4,9 @@
 //! when complete and checksummed.
 
 use infeat::protocol::message::{
-    Ack, CommandMsg, HostHeartbeat, HostMessage, Mode, Nack, NackCode, NodeConfig, NodeHeartbeat,
-    NodeMessage, StateEstimate, Telemetry, UploadBegin, UploadChunk, UploadCommit, UploadKind,
-    Variant,
+    Ack, AuthenticatedCommit, CommandMsg, HostHeartbeat, HostMessage, Mode, Nack, NackCode,
+    NodeConfig, NodeHeartbeat, NodeMessage, StateEstimate, Telemetry, UploadBegin, UploadChunk,
+    UploadCommit, UploadKind, Variant,
 };
 use infeat::protocol::serial::{crc32, encode_frame, FrameDecoder, FrameError, FrameHeader};
 use infeat::protocol::upload::Upload;
@@ -44,6 +44,14 @@ fn any_f32() -> impl Strategy<Value = f32> {
     any::<f32>().prop_filter("not NaN", |v| !v.is_nan())
 }
 
+fn upload_kind() -> impl Strategy<Value = UploadKind> {
+    prop_oneof![
+        Just(UploadKind::Path),
+        Just(UploadKind::Model),
+        Just(UploadKind::Config)
+    ]
+}
+
 fn host_message() -> impl Strategy<Value = HostMessage<'static>> {
     prop_oneof![
         (
@@ -60,24 +68,13 @@ fn host_message() -> impl Strategy<Value = HostMessage<'static>> {
                     std
                 })
             ),
-        (prop::bool::ANY, any::<u32>(), any::<u32>()).prop_map(|(m, length, crc)| {
-            HostMessage::UploadBegin(UploadBegin {
-                kind: if m {
-                    UploadKind::Model
-                } else {
-                    UploadKind::Path
-                },
-                length,
-                crc,
-            })
+        (upload_kind(), any::<u32>(), any::<u32>()).prop_map(|(kind, length, crc)| {
+            HostMessage::UploadBegin(UploadBegin { kind, length, crc })
         }),
-        (prop::bool::ANY).prop_map(|m| HostMessage::UploadCommit(UploadCommit {
-            kind: if m {
-                UploadKind::Model
-            } else {
-                UploadKind::Path
-            },
-        })),
+        upload_kind().prop_map(|kind| HostMessage::UploadCommit(UploadCommit { kind })),
+        (upload_kind(), any::<u32>(), any::<[u8; 32]>()).prop_map(|(kind, counter, tag)| {
+            HostMessage::AuthenticatedCommit(AuthenticatedCommit { kind, counter, tag })
+        }),
         (
             prop::array::uniform8(any_f32()),
             prop::array::uniform10(any_f32()),
@@ -113,6 +110,8 @@ fn node_message() -> impl Strategy<Value = NodeMessage> {
         NackCode::BadConfig,
         NackCode::Unsupported,
         NackCode::TooLarge,
+        NackCode::Unauthenticated,
+        NackCode::Replayed,
     ];
     prop_oneof![
         (any_f32(), any_f32(), any::<u16>(), any::<u8>()).prop_map(|(v, omega, answers, flags)| {
@@ -149,7 +148,7 @@ fn node_message() -> impl Strategy<Value = NodeMessage> {
                 }
             ),
         (any::<u8>(), any::<u16>()).prop_map(|(id, seq)| NodeMessage::Ack(Ack { id, seq })),
-        (any::<u8>(), any::<u16>(), 0usize..9).prop_map(move |(id, seq, c)| {
+        (any::<u8>(), any::<u16>(), 0..codes.len()).prop_map(move |(id, seq, c)| {
             NodeMessage::Nack(Nack {
                 id,
                 seq,

@@ -14,6 +14,8 @@ pub mod id {
     pub const UPLOAD_CHUNK: u8 = 0x11;
     /// [`super::UploadCommit`].
     pub const UPLOAD_COMMIT: u8 = 0x12;
+    /// [`super::AuthenticatedCommit`].
+    pub const UPLOAD_COMMIT_AUTH: u8 = 0x13;
     /// [`super::NodeConfig`].
     pub const CONFIG: u8 = 0x20;
     /// [`super::Mode`].
@@ -55,20 +57,29 @@ pub enum UploadKind {
     Path,
     /// A model file (see `infeat-sim`'s `model_file`).
     Model,
+    /// A configuration: exactly the payload of the [`NodeConfig`] message
+    /// ([`NodeConfig::LEN`] bytes), applied as that message is. Its own
+    /// kind so that a configuration can be authenticated like the others
+    /// ([`super::auth`]).
+    Config,
 }
 
 impl UploadKind {
-    fn code(self) -> u8 {
+    /// The byte on the wire (and in the authentication tag's input).
+    pub fn code(self) -> u8 {
         match self {
             UploadKind::Path => 1,
             UploadKind::Model => 2,
+            UploadKind::Config => 3,
         }
     }
 
-    fn from_code(c: u8) -> Result<Self, WireError> {
+    /// The kind of a byte on the wire.
+    pub fn from_code(c: u8) -> Result<Self, WireError> {
         match c {
             1 => Ok(UploadKind::Path),
             2 => Ok(UploadKind::Model),
+            3 => Ok(UploadKind::Config),
             _ => Err(WireError::BadValue("kind")),
         }
     }
@@ -100,6 +111,21 @@ pub struct UploadChunk<'a> {
 pub struct UploadCommit {
     /// What was uploaded (must match the begin).
     pub kind: UploadKind,
+}
+
+/// [`UploadCommit`] with the proof that the holder of the node's upload
+/// key sent this upload ([`super::auth`]): the node applies it only if
+/// `tag` is the HMAC-SHA256 of the upload under its key and `counter` is
+/// above the last one it accepted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AuthenticatedCommit {
+    /// What was uploaded (must match the begin).
+    pub kind: UploadKind,
+    /// The replay counter: greater than that of every upload the node
+    /// accepted before.
+    pub counter: u32,
+    /// [`super::auth::tag`] of the kind, the counter and the content.
+    pub tag: [u8; super::auth::TAG_LEN],
 }
 
 /// Which variant of the method the node runs.
@@ -155,6 +181,51 @@ pub struct NodeConfig {
     pub variant: Variant,
 }
 
+impl NodeConfig {
+    /// Bytes of its payload (and of a [`UploadKind::Config`] upload).
+    pub const LEN: usize = 75;
+
+    /// Parses exactly [`NodeConfig::LEN`] bytes.
+    pub fn decode(bytes: &[u8]) -> Result<Self, WireError> {
+        let mut r = Reader::new(bytes);
+        let c = Self::read(&mut r)?;
+        r.finish()?;
+        Ok(c)
+    }
+
+    /// Writes the payload into `out`; returns its length
+    /// ([`NodeConfig::LEN`]).
+    pub fn encode(&self, out: &mut [u8]) -> Result<usize, WireError> {
+        let mut w = Writer::new(out);
+        self.write(&mut w)?;
+        Ok(w.len())
+    }
+
+    fn read(r: &mut Reader<'_>) -> Result<Self, WireError> {
+        Ok(NodeConfig {
+            speed_limits: f32s(r)?,
+            turn_rate_limits: f32s(r)?,
+            command_step: f32s(r)?,
+            stop_rate: f32s(r)?,
+            weights: f32s(r)?,
+            stale_after: r.u8()?,
+            watchdog_samples: r.u8()?,
+            variant: Variant::from_code(r.u8()?)?,
+        })
+    }
+
+    fn write(&self, w: &mut Writer<'_>) -> Result<(), WireError> {
+        put_f32s(w, &self.speed_limits)?;
+        put_f32s(w, &self.turn_rate_limits)?;
+        put_f32s(w, &self.command_step)?;
+        put_f32s(w, &self.stop_rate)?;
+        put_f32s(w, &self.weights)?;
+        w.u8(self.stale_after)?;
+        w.u8(self.watchdog_samples)?;
+        w.u8(self.variant.code())
+    }
+}
+
 /// The node's mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
@@ -204,6 +275,8 @@ pub enum HostMessage<'a> {
     UploadChunk(UploadChunk<'a>),
     /// Ends an upload.
     UploadCommit(UploadCommit),
+    /// Ends an upload, authenticated.
+    AuthenticatedCommit(AuthenticatedCommit),
     /// New configuration.
     Config(NodeConfig),
     /// New mode.
@@ -290,6 +363,12 @@ pub enum NackCode {
     Unsupported,
     /// The upload is larger than the node can hold.
     TooLarge,
+    /// The node has an upload key and the request is not authenticated by
+    /// it: no tag (a plain commit or configuration), or a tag that does
+    /// not match.
+    Unauthenticated,
+    /// The tag matches but the counter is not above the last accepted one.
+    Replayed,
 }
 
 impl NackCode {
@@ -305,6 +384,8 @@ impl NackCode {
             NackCode::BadConfig => 7,
             NackCode::Unsupported => 8,
             NackCode::TooLarge => 9,
+            NackCode::Unauthenticated => 10,
+            NackCode::Replayed => 11,
         }
     }
 
@@ -320,6 +401,8 @@ impl NackCode {
             7 => NackCode::BadConfig,
             8 => NackCode::Unsupported,
             9 => NackCode::TooLarge,
+            10 => NackCode::Unauthenticated,
+            11 => NackCode::Replayed,
             _ => return Err(WireError::BadValue("code")),
         })
     }
@@ -405,6 +488,7 @@ impl<'a> HostMessage<'a> {
             HostMessage::UploadBegin(_) => id::UPLOAD_BEGIN,
             HostMessage::UploadChunk(_) => id::UPLOAD_CHUNK,
             HostMessage::UploadCommit(_) => id::UPLOAD_COMMIT,
+            HostMessage::AuthenticatedCommit(_) => id::UPLOAD_COMMIT_AUTH,
             HostMessage::Config(_) => id::CONFIG,
             HostMessage::Mode(_) => id::MODE,
             HostMessage::Heartbeat(_) => id::HOST_HEARTBEAT,
@@ -448,16 +532,14 @@ impl<'a> HostMessage<'a> {
             id::UPLOAD_COMMIT => HostMessage::UploadCommit(UploadCommit {
                 kind: UploadKind::from_code(r.u8()?)?,
             }),
-            id::CONFIG => HostMessage::Config(NodeConfig {
-                speed_limits: f32s(&mut r)?,
-                turn_rate_limits: f32s(&mut r)?,
-                command_step: f32s(&mut r)?,
-                stop_rate: f32s(&mut r)?,
-                weights: f32s(&mut r)?,
-                stale_after: r.u8()?,
-                watchdog_samples: r.u8()?,
-                variant: Variant::from_code(r.u8()?)?,
-            }),
+            id::UPLOAD_COMMIT_AUTH => {
+                let kind = UploadKind::from_code(r.u8()?)?;
+                let counter = r.u32()?;
+                let tag = <[u8; super::auth::TAG_LEN]>::try_from(r.bytes(super::auth::TAG_LEN)?)
+                    .map_err(|_| WireError::TooShort)?;
+                HostMessage::AuthenticatedCommit(AuthenticatedCommit { kind, counter, tag })
+            }
+            id::CONFIG => HostMessage::Config(NodeConfig::read(&mut r)?),
             id::MODE => HostMessage::Mode(Mode::from_code(r.u8()?)?),
             id::HOST_HEARTBEAT => HostMessage::Heartbeat(HostHeartbeat {
                 uptime_ms: r.u32()?,
@@ -497,16 +579,12 @@ impl<'a> HostMessage<'a> {
                 w.bytes(c.data)?;
             }
             HostMessage::UploadCommit(c) => w.u8(c.kind.code())?,
-            HostMessage::Config(c) => {
-                put_f32s(&mut w, &c.speed_limits)?;
-                put_f32s(&mut w, &c.turn_rate_limits)?;
-                put_f32s(&mut w, &c.command_step)?;
-                put_f32s(&mut w, &c.stop_rate)?;
-                put_f32s(&mut w, &c.weights)?;
-                w.u8(c.stale_after)?;
-                w.u8(c.watchdog_samples)?;
-                w.u8(c.variant.code())?;
+            HostMessage::AuthenticatedCommit(c) => {
+                w.u8(c.kind.code())?;
+                w.u32(c.counter)?;
+                w.bytes(&c.tag)?;
             }
+            HostMessage::Config(c) => c.write(&mut w)?,
             HostMessage::Mode(m) => w.u8(m.code())?,
             HostMessage::Heartbeat(h) => w.u32(h.uptime_ms)?,
         }

@@ -5,7 +5,9 @@
 //! * [`message`]: the messages and their fixed little-endian payloads;
 //! * [`serial`]: COBS framing with a CRC-32, and the resynchronising
 //!   decoder;
-//! * [`upload`]: chunked, checksummed uploads applied only when complete;
+//! * [`upload`]: chunked, checksummed uploads applied only when complete,
+//!   and [`auth`]: their optional authentication (HMAC-SHA256 under a
+//!   pre-shared key, with a counter against replay);
 //! * [`can`]: the CAN frames of `docs/infeat.dbc` (scaled integer signals),
 //!   [`can_transfer`]: the other host messages (uploads, configuration) as
 //!   segmented transfers of their serial payload, and [`slcan`]: CAN frames
@@ -15,7 +17,8 @@
 //!
 //! Untrusted bytes enter only through [`serial::FrameDecoder::push`] and
 //! the `decode` functions of [`message`]; both check every length before
-//! reading, and nothing in this module panics or allocates on any input.
+//! reading, and nothing in this module panics or allocates on any input
+//! ([`auth`]'s tag check included).
 //!
 //! # Example
 //!
@@ -47,6 +50,7 @@
 //! # Ok::<(), infeat::protocol::wire::WireError>(())
 //! ```
 
+pub mod auth;
 pub mod can;
 pub mod can_transfer;
 pub mod delimited;
