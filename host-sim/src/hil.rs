@@ -680,7 +680,7 @@ fn answer(
 }
 
 /// The step report the demo's scoring reads, from what the wire carries.
-fn report_of(c: &CommandMsg, t: Option<&Telemetry>) -> StepReport<f64> {
+pub(crate) fn report_of(c: &CommandMsg, t: Option<&Telemetry>) -> StepReport<f64> {
     let mode = match c.flags & command_flags::STEP_MODE_MASK {
         0 => StepMode::Optimal,
         1 => StepMode::Fallback(1),

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod closed_loop;
 pub mod compare;
 pub mod dataset;
+pub mod faults;
 pub mod demo;
 pub mod hil;
 pub mod link;

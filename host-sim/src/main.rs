@@ -188,6 +188,30 @@ enum Command {
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
     },
+    /// Fault injection: the firmware's node driven around a course over the
+    /// serial protocol and the CAN link while frames are lost or corrupted,
+    /// garbage floods the line, estimates are duplicated, late, reordered,
+    /// wrong or frozen, the host goes silent, the plant changes, and uploads
+    /// and configurations are bad. Writes DIR/faults.json and DIR/faults.md;
+    /// exits with 1 when a scenario breaks a rule.
+    Faults {
+        /// Output directory.
+        #[arg(long, default_value = "out/faults")]
+        out: PathBuf,
+        /// Step limit of each scenario (10 Hz; a lap of the test course
+        /// takes about 700, 1 800 with the motors cut to 40 %).
+        #[arg(long, default_value_t = 3000)]
+        max_steps: usize,
+        /// Seed of the plant and of the faults.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Plant file (TOML; `infeat-sim config` prints the defaults).
+        #[arg(long)]
+        plant: Option<PathBuf>,
+        /// Run only the scenarios whose names contain this (repeatable).
+        #[arg(long)]
+        only: Vec<String>,
+    },
     /// Run a benchmark and write its figures to `DIR/bench.json`.
     Bench {
         /// Which benchmark to run.
@@ -382,6 +406,34 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Compare { dirs } => {
             let rows = infeat_sim::compare::rows(&dirs)?;
             print!("{}", infeat_sim::compare::markdown(&rows));
+            Ok(())
+        }
+        Command::Faults {
+            out,
+            max_steps,
+            seed,
+            plant,
+            only,
+        } => {
+            let mut cfg = infeat_sim::faults::FaultsConfig::new(out.clone());
+            cfg.plant = PlantConfig::load_or_default(plant.as_deref())?;
+            cfg.max_steps = max_steps;
+            cfg.seed = seed;
+            cfg.only = only;
+            let report = infeat_sim::faults::run_faults(&cfg)?;
+            print!("{}", infeat_sim::faults::markdown(&report));
+            eprintln!("faults: wrote {}", out.join("faults.json").display());
+            let broken = report
+                .scenarios
+                .iter()
+                .filter(|e| !e.broken_rules.is_empty())
+                .count();
+            if broken > 0 {
+                anyhow::bail!(
+                    "{broken} of {} scenarios broke a rule",
+                    report.scenarios.len()
+                );
+            }
             Ok(())
         }
         Command::Bench { which, out } => match which {

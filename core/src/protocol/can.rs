@@ -329,11 +329,16 @@ pub fn encode_mode(mode: Mode) -> CanFrame {
     MODE.encode(&[f64::from(mode.code())])
 }
 
-/// The command frame.
+/// The command frame. Speed and turn rate are rounded toward zero to the
+/// signal's 1 mm/s and 1 mrad/s, not to the nearest: a command at a limit
+/// (1.599 986 m/s, say) must not arrive beyond it (1.600). Limits that
+/// hold zero (as the controlled stop's zero command needs) hold every
+/// command so rounded.
 pub fn encode_command(c: &CommandMsg) -> CanFrame {
+    let toward_zero = |x: f32, s: &Signal| libm::trunc(f64::from(x) / s.scale) * s.scale;
     COMMAND.encode(&[
-        f64::from(c.v),
-        f64::from(c.omega),
+        toward_zero(c.v, &COMMAND.signals[0]),
+        toward_zero(c.omega, &COMMAND.signals[1]),
         f64::from(c.answers),
         f64::from(c.flags),
     ])
