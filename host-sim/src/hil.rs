@@ -48,6 +48,8 @@ use serde::Serialize;
 
 use crate::bench::percentile;
 use crate::closed_loop::{course_start, test_course, StepRecord};
+use crate::faults::link::Wire;
+use crate::faults::scenarios::LinkFaults;
 use crate::link::HostLink;
 use crate::plant::{Plant, PlantConfig};
 use crate::report::{analyse, RunSummary};
@@ -100,6 +102,11 @@ pub struct HilConfig {
     pub plant: PlantConfig,
     /// `firmware-example/`.
     pub firmware_dir: PathBuf,
+    /// Random bytes sent ahead of each state estimate, in bursts each
+    /// ended by the link's delimiter (0: none;
+    /// [`crate::faults::scenarios::LINE_RATE_BYTES`]: a 115 200 baud line
+    /// full).
+    pub flood_bytes: usize,
 }
 
 impl HilConfig {
@@ -113,6 +120,7 @@ impl HilConfig {
             seed: 1,
             plant: PlantConfig::default(),
             firmware_dir: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example"),
+            flood_bytes: 0,
         }
     }
 }
@@ -157,6 +165,17 @@ pub struct HilSummary {
     pub in_process: RunSummary,
     /// `run.lateral_rms_m / in_process.lateral_rms_m`.
     pub lateral_rms_ratio: f64,
+    /// Garbage bytes sent ahead of each state estimate.
+    pub flood_bytes_per_sample: usize,
+    /// State estimates no command answered within 5 s (the drive then held
+    /// its last command).
+    pub steps_missed: usize,
+    /// Commands whose step, as the node timed it (`step_us` of its
+    /// telemetry, from the estimate's arrival to the command), took longer
+    /// than the 100 ms sample.
+    pub steps_late: usize,
+    /// The longest step the node timed, µs.
+    pub step_us_max: f64,
     /// The firmware's figures (QEMU only).
     #[serde(flatten)]
     pub firmware: Option<FirmwareFigures>,
@@ -218,6 +237,8 @@ struct InProcess {
     can: bool,
     pending_can: Vec<CanFrame>,
     log: String,
+    /// Reads the garbage of a flood as the firmware reads its UART1.
+    slcan: SlcanDecoder,
 }
 
 impl InProcess {
@@ -229,11 +250,24 @@ impl InProcess {
             can,
             pending_can: Vec::new(),
             log: String::new(),
+            slcan: SlcanDecoder::new(),
         })
     }
 }
 
 impl CanLink for InProcess {
+    fn send_raw(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        // Through an SLCAN decoder, as the firmware reads its UART1.
+        let frames: Vec<CanFrame> = bytes.iter().filter_map(|&c| self.slcan.push(c)).collect();
+        let now = self.now_us;
+        for f in &frames {
+            let out = &mut self.pending_can;
+            self.node
+                .receive_can(f, &mut || now, &mut |g: &CanFrame| out.push(*g));
+        }
+        Ok(())
+    }
+
     fn send(&mut self, frames: &[CanFrame], t: f64) -> anyhow::Result<()> {
         let now = self.now_us;
         for f in frames {
@@ -330,6 +364,8 @@ impl Transport for InProcess {
 /// A CAN link to a node: frames out, frames in, and a candump log.
 trait CanLink {
     fn send(&mut self, frames: &[CanFrame], t: f64) -> anyhow::Result<()>;
+    /// Sends bytes that are no frames (garbage) on the SLCAN line.
+    fn send_raw(&mut self, bytes: &[u8]) -> anyhow::Result<()>;
     /// Frames the node sent, waiting up to `timeout` for at least one.
     fn recv(&mut self, timeout: Duration, t: f64) -> anyhow::Result<Vec<CanFrame>>;
     /// The traffic so far in candump format.
@@ -369,6 +405,12 @@ impl SlcanTcp {
 }
 
 impl CanLink for SlcanTcp {
+    fn send_raw(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+        self.stream
+            .write_all(bytes)
+            .context("writing SLCAN to the node")
+    }
+
     fn send(&mut self, frames: &[CanFrame], t: f64) -> anyhow::Result<()> {
         let mut bytes = Vec::new();
         for f in frames {
@@ -468,6 +510,8 @@ fn answer_can(
 /// What one lockstep course produced.
 struct Driven {
     records: Vec<StepRecord>,
+    /// Estimates no command answered.
+    missed: usize,
 }
 
 const LINK_TIMEOUT: Duration = Duration::from_secs(20);
@@ -550,8 +594,17 @@ fn drive(
     plant: &PlantConfig,
     max_steps: usize,
     seed: u64,
+    flood_bytes: usize,
 ) -> anyhow::Result<Driven> {
     let mut link = HostLink::new();
+    let mut flood = Wire::new(LinkFaults::default(), seed ^ 0xf100d);
+    let mut missed = 0;
+    let mut held = CommandMsg {
+        v: 0.0,
+        omega: 0.0,
+        answers: 0,
+        flags: 0,
+    };
     let mut data = vec![0u8; path_upload_len(course.len())];
     encode_path(course, &mut data).map_err(|e| anyhow::anyhow!("course: {e}"))?;
     let mut can_requests = CanRequests { modes: 0 };
@@ -590,19 +643,36 @@ fn drive(
             twist: [m.twist.v as f32, m.twist.omega as f32],
             std: None,
         };
-        let (seq, (cmd, tele)) = if over_can {
+        let (cmd, tele) = if over_can {
             let seq = k as u16;
             let c = t.can().context("no CAN link to the node")?;
-            (seq, answer_can(c, &estimate, seq, k as f64 * dt)?)
+            if flood_bytes > 0 {
+                c.send_raw(&flood.garbage(flood_bytes, b'\r'))?;
+            }
+            answer_can(c, &estimate, seq, k as f64 * dt)?
         } else {
             let seq = link.next_seq();
+            if flood_bytes > 0 {
+                t.send(&flood.garbage(flood_bytes, 0x00))?;
+            }
             t.send(&link.frame(&HostMessage::State(estimate)))?;
-            (seq, answer(t, &mut link, seq)?)
+            answer(t, &mut link, seq)?
         };
-        // Lockstep: a command that does not come is an error, not a skip.
-        let Some(cmd) = cmd else {
-            bail!("no command for state {seq} within {LINK_TIMEOUT:?} (step {k})");
+        // A command that does not come is counted; the drive holds the
+        // last one.
+        let cmd = match cmd {
+            Some(c) => c,
+            None => {
+                missed += 1;
+                if missed > 10 {
+                    bail!(
+                        "no command for 10 state estimates within {LINK_TIMEOUT:?} each (step {k})"
+                    );
+                }
+                held
+            }
         };
+        held = cmd;
         let report = report_of(&cmd, tele.as_ref());
         let finished = report.mode == StepMode::Finished;
         records.push(StepRecord {
@@ -653,7 +723,7 @@ fn drive(
         let stop = link.frame(&HostMessage::Mode(Mode::Stop));
         request(t, &mut link, &stop).context("stopping the node")?;
     }
-    Ok(Driven { records })
+    Ok(Driven { records, missed })
 }
 
 /// Reads until the command and the telemetry answering `seq` are in.
@@ -894,6 +964,7 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
                 &cfg.plant,
                 cfg.max_steps,
                 cfg.seed,
+                cfg.flood_bytes,
             )?;
             if let Some(c) = t.can() {
                 write_candump(&cfg.out, c.candump())?;
@@ -936,7 +1007,15 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
             }
             let mut t = TcpTransport(stream, None);
             (
-                drive(&mut t, false, &course, &cfg.plant, cfg.max_steps, cfg.seed)?,
+                drive(
+                    &mut t,
+                    false,
+                    &course,
+                    &cfg.plant,
+                    cfg.max_steps,
+                    cfg.seed,
+                    cfg.flood_bytes,
+                )?,
                 None,
             )
         }
@@ -950,6 +1029,7 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
         &cfg.plant,
         cfg.max_steps,
         cfg.seed,
+        cfg.flood_bytes,
     )?;
 
     let run = analyse("MM", &driven.records, &course, &smpc)?.summary;
@@ -961,6 +1041,14 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
         },
         link: link_name.into(),
         lateral_rms_ratio: run.lateral_rms_m / in_process.lateral_rms_m,
+        flood_bytes_per_sample: cfg.flood_bytes,
+        steps_missed: driven.missed,
+        steps_late: driven
+            .records
+            .iter()
+            .filter(|r| r.step_us > 100_000.0)
+            .count(),
+        step_us_max: driven.records.iter().map(|r| r.step_us).fold(0.0, f64::max),
         run,
         in_process,
         firmware,

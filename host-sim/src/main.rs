@@ -165,6 +165,11 @@ enum Command {
         /// Plant file (TOML; `infeat-sim config` prints the defaults).
         #[arg(long)]
         plant: Option<PathBuf>,
+        /// Random bytes sent ahead of each state estimate, in bursts ended
+        /// by the link's delimiter (1152: a 115 200 baud line full; the
+        /// summary counts the steps missed and late).
+        #[arg(long, default_value_t = 0)]
+        flood: usize,
     },
     /// Run the device-side node on the host behind TCP, speaking exactly the
     /// firmware's serial protocol.
@@ -375,8 +380,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             max_steps,
             seed,
             plant,
+            flood,
         } => {
             let mut cfg = infeat_sim::hil::HilConfig::new(target, out.clone());
+            cfg.flood_bytes = flood;
             cfg.plant = PlantConfig::load_or_default(plant.as_deref())?;
             cfg.link = match link {
                 LinkKind::Serial => infeat_sim::hil::Link::Serial,

@@ -146,3 +146,23 @@ fn the_firmware_in_qemu_drives_the_course_over_can() {
         assert!(seen.contains(&m.id), "no {} frame in can.log", m.name);
     }
 }
+
+#[test]
+fn the_firmware_keeps_its_deadline_while_garbage_floods_the_link() {
+    if !infeat_tests::tool_present(qemu_missing()) {
+        return;
+    }
+    let out = out_dir("qemu-flood");
+    let mut cfg = HilConfig::new(Target::Qemu, out.clone());
+    cfg.max_steps = STEPS;
+    cfg.flood_bytes = infeat_sim::faults::scenarios::LINE_RATE_BYTES;
+    let s = run_hil(&cfg).expect("HIL in QEMU under a flood");
+    assert_eq!(s.flood_bytes_per_sample, 1152);
+    // Every estimate answered, every step inside its 100 ms sample.
+    assert_eq!((s.steps_missed, s.steps_late), (0, 0), "{s:?}");
+    assert!(s.step_us_max > 0.0 && s.step_us_max < 100_000.0);
+    // The garbage changed nothing the node did: the in-process node got
+    // the same bytes.
+    assert_agrees(&s);
+    assert_eq!(s.lateral_rms_ratio, 1.0);
+}

@@ -21,7 +21,7 @@
 //! A scenario runs under `catch_unwind`: a panic anywhere in the node is
 //! counted in `panics`, not a crash of the run.
 
-mod link;
+pub(crate) mod link;
 pub mod scenarios;
 
 use std::collections::VecDeque;
