@@ -58,6 +58,8 @@ const DT: f64 = 0.1;
 const RECOVERED_SAMPLES: usize = 10;
 /// Lateral error within which a sample counts as on the path, m.
 const RECOVERED_LATERAL_M: f64 = 0.25;
+/// A stop not recovered from this long after it ended breaks the rules, s.
+pub const UNRECOVERED_AFTER_S: f64 = 10.0;
 
 /// A run of the table.
 #[derive(Debug, Clone)]
@@ -173,6 +175,9 @@ pub struct FaultEntry {
     /// on the path (within 0.25 m) for 10 samples, s (`null`: no
     /// disturbance to recover from, or never recovered — see `broken_rules`).
     pub recovery_s: Option<f64>,
+    /// Controlled stops the scenario did not schedule that the node did
+    /// not recover from within [`UNRECOVERED_AFTER_S`].
+    pub unrecovered_stops: usize,
     /// Time driven, s.
     pub time_s: f64,
     /// Progress along the course at the end, m, and the course's length.
@@ -247,6 +252,9 @@ impl Rules {
         }
         if scenario.disturbance.is_some() && e.recovery_s.is_none() && e.panics == 0 {
             broken.push("did not recover".into());
+        }
+        if e.unrecovered_stops > 0 {
+            broken.push(format!("{} stops not recovered from", e.unrecovered_stops));
         }
         if self.require_completion && !e.completed {
             broken.push("did not finish the course".into());
@@ -960,6 +968,7 @@ fn run_scenario(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEntry> 
                 safe_stops: 0,
                 stop_due: s.stop_due,
                 recovery_s: None,
+                unrecovered_stops: 0,
                 time_s: 0.0,
                 progress_m: [0.0, 0.0],
                 commands_applied: 0,
@@ -1202,9 +1211,26 @@ fn score(
         was = now;
     }
     write_log(&x.log, records, flags, &lateral)?;
-    let recovery_s = s
-        .disturbance
-        .and_then(|w| recovery(records, flags, &lateral, w));
+    // A scheduled disturbance counts from its end; a stop the scenario did
+    // not schedule (a watchdog trip under lost frames) from the stop's end,
+    // the slowest of them.
+    let (recovery_s, unrecovered_stops) = match s.disturbance {
+        Some(w) => (recovery(records, flags, &lateral, w), 0),
+        None => {
+            let mut worst: Option<f64> = None;
+            let mut unrecovered = 0;
+            for w in stop_episodes(records, flags) {
+                let end = records.last().map_or(0.0, |r| r.t);
+                match recovery(records, flags, &lateral, w) {
+                    Some(r) => worst = Some(worst.map_or(r, |x| x.max(r))),
+                    // A run cut short may end before the recovery could.
+                    None if end - w.to_s > UNRECOVERED_AFTER_S => unrecovered += 1,
+                    None => {}
+                }
+            }
+            (worst, unrecovered)
+        }
+    };
     let requests = x.requests.map(|r| RequestOutcome {
         bad_sent: r.bad_sent,
         refused: r.refused,
@@ -1228,6 +1254,7 @@ fn score(
         safe_stops,
         stop_due: s.stop_due,
         recovery_s,
+        unrecovered_stops,
         time_s: records.last().map_or(0.0, |r| r.t),
         progress_m: [
             analysis.samples.last().map_or(0.0, |m| m.progress),
@@ -1281,4 +1308,33 @@ fn write_log(
     }
     w.flush()?;
     Ok(())
+}
+
+/// The spans over which the drive held a stopping command (the fallback's
+/// stop ramp or the watchdog's).
+fn stop_episodes(records: &[StepRecord], flags: &[u8]) -> Vec<Window> {
+    let stopping =
+        |f: u8| f & command_flags::STEP_MODE_MASK == 2 || f & command_flags::WATCHDOG != 0;
+    let mut out = Vec::new();
+    let mut from = None;
+    for (r, &f) in records.iter().zip(flags) {
+        match (from, stopping(f)) {
+            (None, true) => from = Some(r.t),
+            (Some(t0), false) => {
+                out.push(Window {
+                    from_s: t0,
+                    to_s: r.t,
+                });
+                from = None;
+            }
+            _ => {}
+        }
+    }
+    if let (Some(t0), Some(last)) = (from, records.last()) {
+        out.push(Window {
+            from_s: t0,
+            to_s: last.t,
+        });
+    }
+    out
 }
