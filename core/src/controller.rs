@@ -232,7 +232,12 @@ impl<T: Scalar, const M: usize> ControllerConfig<T, M> {
             ));
         }
         let dt = config.smpc.dt;
-        if (0..2).any(|c| config.stop_rate[c] * dt > config.command_step[c]) {
+        if config
+            .stop_rate
+            .iter()
+            .zip(&config.command_step)
+            .any(|(&rate, &step)| rate * dt > step)
+        {
             return Err(ControllerError::InvalidConfig(
                 "the stop ramp (stop_rate * dt) must not exceed command_step",
             ));
@@ -908,9 +913,11 @@ impl<
     /// under both candidates' current online models.
     fn carry_plan(&mut self, from: usize, to: usize) {
         let linear = |j: usize| {
-            self.candidates
-                .get(j)
-                .map(|cand| [0, 1].map(|c| ChannelLinear::from_weights(cand.online[c].weights())))
+            self.candidates.get(j).map(|cand| {
+                core::array::from_fn(|c: usize| {
+                    ChannelLinear::from_weights(cand.online[c].weights())
+                })
+            })
         };
         match (linear(from), linear(to)) {
             (Some(old), Some(new)) => {
@@ -935,22 +942,27 @@ impl<
         let cand = &self.candidates[self.selector.active()];
         let model = Unicycle {
             dt: self.config.smpc.dt,
-            channels: [0, 1].map(|c| ChannelLinear::from_weights(cand.online[c].weights())),
+            channels: core::array::from_fn(|c: usize| {
+                ChannelLinear::from_weights(cand.online[c].weights())
+            }),
         };
         let measured_only = (*measured, self.previous_rate, self.measurement_covariance());
         let (mut state, mut rate, mut covariance) = measured_only;
         for pending in self.sent[..d].iter().rev() {
-            let a = [0, 1].map(|c| cand.features[c].feature(&state.twist, pending[c]));
+            let a =
+                core::array::from_fn(|c: usize| cand.features[c].feature(&state.twist, pending[c]));
             let next = model.step(&state, a);
             if !(next.twist.v.finite() && next.twist.omega.finite() && next.pose.x.finite()) {
                 return measured_only;
             }
-            let noise = [0, 1].map(|c| {
+            let noise = core::array::from_fn(|c: usize| {
                 let phi = SVector::<T, 2>::new(a[c], state.twist.get(Channel::ALL[c]));
                 cand.online[c].predict(&phi).variance
             });
             model.propagate_covariance(&state, &mut covariance, noise);
-            rate = [0, 1].map(|c| model.channels[c].rate(state.twist.get(Channel::ALL[c]), a[c]));
+            rate = core::array::from_fn(|c: usize| {
+                model.channels[c].rate(state.twist.get(Channel::ALL[c]), a[c])
+            });
             state = next;
         }
         if !covariance.iter().all(|x| x.finite()) {
@@ -1010,10 +1022,12 @@ impl<
         };
         let cand = &self.candidates[self.selector.active()];
         let mut cmd = [T::ZERO; 2];
-        for c in Channel::ALL.map(Channel::index) {
+        // Channels 0 (speed) and 1 (turn rate), enumerated so that the
+        // optimiser can bound the index.
+        for (c, slot) in cmd.iter_mut().enumerate() {
             let a = plan.features[c][index.min(H - 1)];
             let inv: Inversion<T> = cand.features[c].command(xi, a, &self.config.command_limits[c]);
-            cmd[c] = self.config.command_limits[c].clamp(inv.command);
+            *slot = self.config.command_limits[c].clamp(inv.command);
             report.features[c] = a;
             report.inversion_residual[c] = inv.residual;
         }
@@ -1026,7 +1040,7 @@ impl<
     fn fallback(&mut self, measured: Option<&State<T>>, report: &mut StepReport<T>) {
         let age = self.smpc.plan_age();
         let predicted = match self.smpc.plan() {
-            Some(plan) if age >= 1 => Some(plan.states[usize::from(age) - 1].twist),
+            Some(plan) if age >= 1 => plan.states.get(usize::from(age) - 1).map(|s| s.twist),
             _ => None,
         };
         if let Some(predicted) = predicted {

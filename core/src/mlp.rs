@@ -56,11 +56,38 @@
 //! # Panics and non-finite values
 //!
 //! Nothing here panics. Construction rejects non-finite parameters and invalid
-//! standardisation, so a constructed model only holds finite values. The
-//! forward pass does not check its input: a NaN input gives a NaN output,
-//! an infinite input an unspecified (possibly non-finite) output, and very
-//! large inputs may overflow; callers that take untrusted inputs check them
-//! first (as [`crate::input_feature::LearnedFeature`] does).
+//! standardisation, so a constructed model only holds finite values.
+//!
+//! # Inputs outside the training range
+//!
+//! The forward pass neither checks nor clamps its input; the policy is what
+//! the arithmetic gives, and it is this (`tests/tests/robustness.rs` holds
+//! the network to it in `f64` and `f32`):
+//!
+//! * **Finite inputs far from the training data** are extrapolated
+//!   linearly. The network is piecewise affine; beyond the last ReLU
+//!   crossing along a ray it is one affine piece, so the output grows at
+//!   most linearly with the input and its gradient is that piece's slope.
+//!   Nothing saturates: keeping the inputs where the model is trusted is
+//!   the caller's part (with its default command-aware feature bounds the
+//!   controller plans only features the command limits reach, and
+//!   [`crate::input_feature::LearnedFeature`] inverts only within the
+//!   limits). In `f32`, inputs up to `1e30` give finite
+//!   outputs with the paper's network sizes and weights of order one.
+//! * **Tiny inputs** (down to subnormals) are the origin up to rounding.
+//! * **A finite input large enough to overflow a layer** (near `T::MAX`,
+//!   after standardisation and the weights' sums) gives an unspecified
+//!   non-finite or finite output: `±∞`, or NaN where `+∞` and `−∞` meet in
+//!   a sum. It is never a panic.
+//! * **NaN in any input gives NaN** (the value and the gradient pass's
+//!   value): the ReLU is "negative → 0", not `max`, so NaN propagates, and
+//!   `0 · NaN` is NaN.
+//! * **An infinite input** gives an unspecified output (finite where the
+//!   ReLUs cut every infinite pre-activation off, otherwise `±∞` or NaN).
+//!
+//! Callers that take untrusted inputs check them first and check the
+//! output's finiteness (as [`crate::input_feature::LearnedFeature`] does: a
+//! non-finite feature fails the inversion to the safe command).
 //!
 //! # Example
 //!

@@ -58,7 +58,6 @@
 //! # Ok::<(), infeat::model_selection::SelectorError>(())
 //! ```
 
-use core::cmp::Ordering;
 use core::fmt;
 
 use crate::scalar::{self, Scalar};
@@ -295,7 +294,10 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
 
     /// Index of the active candidate.
     pub fn active(&self) -> usize {
-        self.active
+        // Always below `M` (`initial` is checked, a switch picks an index
+        // of the posterior); the `min` lets the optimiser see it, so that
+        // indexing the candidates with it cannot panic.
+        self.active.min(M.saturating_sub(1))
     }
 
     /// Posterior probabilities from the last evaluation (the prior before the
@@ -346,24 +348,36 @@ fn normalised<T: Scalar, const M: usize>(scores: &[T; M]) -> [T; M] {
 }
 
 /// Median of finite values (mean of the two middle ones for an even count);
-/// `empty` if there are none. Selection on a stack copy, `O(W)`.
+/// `empty` if there are none. Insertion sort on a stack copy: `W` is a
+/// window of tens of samples, and the sort indexes only below the length it
+/// has checked, where `select_nth_unstable` brought its own panic paths
+/// into the control step (see docs/CAPACITIES.md). The values are finite,
+/// so the middle ones are the same whatever the algorithm.
 fn median<T: Scalar, const W: usize>(values: &[T], empty: T) -> T {
     let mut buffer = [T::ZERO; W];
     let Some(work) = buffer.get_mut(..values.len()) else {
         return empty;
     };
     work.copy_from_slice(values);
-    let n = work.len();
-    if n == 0 {
-        return empty;
+    for i in 1..work.len() {
+        let mut j = i;
+        while j > 0 && work[j - 1] > work[j] {
+            work.swap(j - 1, j);
+            j -= 1;
+        }
     }
-    let order = |x: &T, y: &T| x.partial_cmp(y).unwrap_or(Ordering::Equal);
-    let (lower, &mut upper_middle, _) = work.select_nth_unstable_by(n / 2, order);
+    let n = work.len();
+    let Some(&upper_middle) = work.get(n / 2) else {
+        return empty;
+    };
     if n % 2 == 1 {
         return upper_middle;
     }
-    let lower_middle = lower.iter().copied().fold(-T::MAX, |m, x| m.max(x));
-    (lower_middle + upper_middle) * T::of(0.5)
+    // `n ≥ 2` here: even and not empty.
+    match work.get(n / 2 - 1) {
+        Some(&lower_middle) => (lower_middle + upper_middle) * T::of(0.5),
+        None => upper_middle,
+    }
 }
 
 #[cfg(test)]

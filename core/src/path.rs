@@ -433,7 +433,9 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         // `back` into segment i-1 and `ahead` into segment i and integrates
         // to the turning angle.
         let ratio = T::of(REACH_RATIO);
-        let segments = &mut self.segments;
+        // One slice for the whole loop: its length is then known and the
+        // indices below are proven in bounds.
+        let segments = self.segments.as_mut_slice();
         for i in 1..segments.len() {
             let (a, b) = (segments[i - 1], segments[i]);
             let cross = a.tangent[0] * b.tangent[1] - a.tangent[1] * b.tangent[0];

@@ -364,7 +364,7 @@ impl core::fmt::Display for SmpcError {
 impl core::error::Error for SmpcError {}
 
 /// What the SMPC is given at one sample.
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct SmpcInput<'a, T: Scalar> {
     /// Measured (estimated) state.
     pub state: State<T>,
@@ -387,11 +387,33 @@ pub struct SmpcInput<'a, T: Scalar> {
     pub progress: T,
 }
 
+// By hand: `StageBounds` has no `Debug` supertrait (see there).
+impl<T: Scalar> core::fmt::Debug for SmpcInput<'_, T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("SmpcInput")
+            .field("state", &self.state)
+            .field("covariance", &self.covariance)
+            .field("previous_rate", &self.previous_rate)
+            .field("channels", &self.channels)
+            .field("feature_bounds", &self.feature_bounds)
+            .field(
+                "stage_bounds",
+                &self.stage_bounds.map(|_| "dyn StageBounds"),
+            )
+            .field("progress", &self.progress)
+            .finish()
+    }
+}
+
 /// Bounds on the input features of one stage, given the velocity the stage
 /// starts from: what a caller with command limits and feature models
 /// supplies (see [`SmpcInput::stage_bounds`]). An interval that is not
 /// finite or is empty is replaced by [`SmpcInput::feature_bounds`].
-pub trait StageBounds<T: Scalar>: core::fmt::Debug {
+///
+/// No `Debug` supertrait: it would put a `Debug::fmt` in every
+/// `dyn StageBounds` vtable, and with it float formatting and its panics
+/// into the firmware's control step (the `panic-never` check).
+pub trait StageBounds<T: Scalar> {
     /// `[speed, turn rate]` feature bounds of stage `stage` starting at `xi`.
     fn bounds(&self, stage: usize, xi: &Twist<T>) -> [Interval<T>; 2];
 }
@@ -894,7 +916,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// does not depend on the linearisation point.
     fn build_fixed(&mut self, model: &Unicycle<T>) {
         let dt = self.config.dt;
-        for (c, g) in [(0usize, &mut self.gv), (1, &mut self.gw)] {
+        // A range, not an array of pairs: the optimiser then sees `c < 2`.
+        for c in 0..2 {
+            let g = if c == 0 { &mut self.gv } else { &mut self.gw };
             let (alpha, beta) = model.channels[c].discrete(dt);
             self.alpha[c] = alpha;
             self.beta[c] = beta;
@@ -985,7 +1009,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         // Rounding leaves the blocks a hair off symmetric; the QP wants exact.
         let h = &mut self.qp.h;
         for base in [0, H] {
-            for r in base..base + H {
+            // `Z = 2H` (`SIZES_MATCH`); the `min` shows the
+            // optimiser that the indices stay inside `h`.
+            for r in base..(base + H).min(Z) {
                 for c in base..r {
                     let m = (h[(r, c)] + h[(c, r)]) * T::of(0.5);
                     h[(r, c)] = m;
@@ -1161,7 +1187,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// (not the Student-t quantile itself, which is per scale).
     fn tightened(&self, k: usize, i: usize) -> (T, T) {
         let l = &self.config.limits;
-        let m = self.quantile * self.sigma[k][i];
+        // `k < 3` and `i < H` at both callers; a stray index reads σ = 0.
+        let sigma = self.sigma.get(k).and_then(|s| s.get(i)).copied();
+        let m = self.quantile * sigma.unwrap_or(T::ZERO);
         let (lo, hi) = match k {
             0 => (-l.lateral + m, l.lateral - m),
             1 => (l.speed.lo + m, l.speed.hi - m),
@@ -1591,8 +1619,10 @@ impl<T: Scalar, const H: usize> Causal<T, H> {
     fn add_transpose_times(&self, alpha: T, x: &[T], out: &mut [T]) {
         for (j, o) in out.iter_mut().enumerate().take(H) {
             let mut dot = T::ZERO;
-            for (r, &xr) in x.iter().enumerate().take(H).skip(j) {
-                dot += self.c[r - j] * xr;
+            // Row r = j + t of column j holds c[t]: the same terms in the
+            // same order as indexing c[r - j], without the index.
+            for (&ct, &xr) in self.c.iter().zip(x.iter().take(H).skip(j)) {
+                dot += ct * xr;
             }
             *o += alpha * dot;
         }

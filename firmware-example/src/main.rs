@@ -23,6 +23,8 @@
 #![no_main]
 
 mod board;
+#[cfg(feature = "panic-never")]
+mod panic_never;
 mod stack;
 
 use core::ptr::addr_of_mut;
@@ -184,6 +186,7 @@ unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
     fail("hard fault")
 }
 
+#[cfg(not(feature = "panic-never"))]
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
     hprintln!("infeat-firmware: panic {}", info);

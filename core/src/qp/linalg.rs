@@ -57,7 +57,8 @@ pub(crate) fn axpy<T: Scalar>(alpha: T, x: &[T], y: &mut [T]) {
 /// Cholesky factor `H = L Lᵀ` of the leading `n × n` block of `h`, read from
 /// its lower triangle, with `shift` added to the diagonal. Writes the lower
 /// triangle of `l` (the strict upper triangle is not touched and not read
-/// later). Fails when a pivot is not above `pivot_min` (or is NaN).
+/// later). Fails when a pivot is not above `pivot_min` (or is NaN), and when
+/// the slices are shorter than the contract.
 pub(crate) fn cholesky<T: Scalar>(
     h: &[T],
     l: &mut [T],
@@ -68,8 +69,13 @@ pub(crate) fn cholesky<T: Scalar>(
 ) -> Result<(), ()> {
     for j in 0..n {
         let col = j * ld;
-        l[col + j..col + n].copy_from_slice(&h[col + j..col + n]);
-        l[col + j] += shift;
+        let (Some(dst), Some(src)) = (l.get_mut(col + j..col + n), h.get(col + j..col + n)) else {
+            return Err(());
+        };
+        dst.copy_from_slice(src);
+        if let Some(d) = dst.first_mut() {
+            *d += shift;
+        }
     }
     // Right-looking, two columns at a time: the trailing update then reads
     // and writes each target column once per pair instead of once per
@@ -83,17 +89,30 @@ pub(crate) fn cholesky<T: Scalar>(
         // Column k+1 first takes column k's update alone, then pivots.
         let (ck, ck1) = (k * ld, (k + 1) * ld);
         {
-            let (left, right) = l.split_at_mut(ck1);
-            let f = left[ck + k + 1];
-            axpy(-f, &left[ck + k + 1..ck + n], &mut right[k + 1..n]);
+            let (left, right) = l.split_at_mut_checked(ck1).ok_or(())?;
+            let (Some(&f), Some(src), Some(dst)) = (
+                left.get(ck + k + 1),
+                left.get(ck + k + 1..ck + n),
+                right.get_mut(k + 1..n),
+            ) else {
+                return Err(());
+            };
+            axpy(-f, src, dst);
         }
         pivot_column(l, k + 1, n, ld, pivot_min)?;
         for j in k + 2..n {
             let cj = j * ld;
-            let (left, right) = l.split_at_mut(cj);
-            let (f0, f1) = (left[ck + j], left[ck1 + j]);
-            let (c0, c1) = (&left[ck + j..ck + n], &left[ck1 + j..ck1 + n]);
-            for ((y, &a), &b) in right[j..n].iter_mut().zip(c0).zip(c1) {
+            let (left, right) = l.split_at_mut_checked(cj).ok_or(())?;
+            let (Some(&f0), Some(&f1), Some(c0), Some(c1), Some(dst)) = (
+                left.get(ck + j),
+                left.get(ck1 + j),
+                left.get(ck + j..ck + n),
+                left.get(ck1 + j..ck1 + n),
+                right.get_mut(j..n),
+            ) else {
+                return Err(());
+            };
+            for ((y, &a), &b) in dst.iter_mut().zip(c0).zip(c1) {
                 *y -= f0 * a + f1 * b;
             }
         }
@@ -113,14 +132,18 @@ fn pivot_column<T: Scalar>(
     pivot_min: T,
 ) -> Result<(), ()> {
     let ck = k * ld;
-    let d = l[ck + k];
+    // The pivot and the rest of its column, one slice.
+    let Some((pivot, rest)) = l.get_mut(ck + k..ck + n).and_then(|c| c.split_first_mut()) else {
+        return Err(());
+    };
+    let d = *pivot;
     if !above(d, pivot_min) {
         return Err(());
     }
     let s = sqrt(d);
-    l[ck + k] = s;
+    *pivot = s;
     let inv = T::ONE / s;
-    for v in &mut l[ck + k + 1..ck + n] {
+    for v in rest {
         *v *= inv;
     }
     Ok(())
@@ -128,45 +151,78 @@ fn pivot_column<T: Scalar>(
 
 /// Solves `L y = b` in place (`y` holds `b` on entry) for the lower factor of
 /// [`cholesky`]; entries of `b` before `start` must be zero and are skipped.
+/// (Slices shorter than the contract end the solve early.)
 pub(crate) fn forward<T: Scalar>(l: &[T], y: &mut [T], n: usize, ld: usize, start: usize) {
     for j in start..n {
         let cj = j * ld;
-        let yj = y[j] / l[cj + j];
-        y[j] = yj;
-        if yj != T::ZERO {
-            axpy(-yj, &l[cj + j + 1..cj + n], &mut y[j + 1..n]);
+        let (Some(&d), Some(col), Some((yj, rest))) = (
+            l.get(cj + j),
+            l.get(cj + j + 1..cj + n),
+            y.get_mut(j..n).and_then(|t| t.split_first_mut()),
+        ) else {
+            return;
+        };
+        *yj /= d;
+        if *yj != T::ZERO {
+            axpy(-*yj, col, rest);
         }
     }
 }
 
-/// Solves `Lᵀ x = b` in place (`x` holds `b` on entry).
+/// Solves `Lᵀ x = b` in place (`x` holds `b` on entry). (Slices shorter
+/// than the contract end the solve early.)
 pub(crate) fn backward<T: Scalar>(l: &[T], x: &mut [T], n: usize, ld: usize) {
     for j in (0..n).rev() {
         let cj = j * ld;
-        let s = dot(&l[cj + j + 1..cj + n], &x[j + 1..n]);
-        x[j] = (x[j] - s) / l[cj + j];
+        let (Some(&d), Some(col), Some((xj, rest))) = (
+            l.get(cj + j),
+            l.get(cj + j + 1..cj + n),
+            x.get_mut(j..n).and_then(|t| t.split_first_mut()),
+        ) else {
+            return;
+        };
+        let s = dot(col, rest);
+        *xj = (*xj - s) / d;
     }
 }
 
 /// Forward substitution with the unit lower factor of the working-set
 /// `LDLᵀ`, stored transposed: column `i` of `lt` holds row `i` of `L`
 /// (entries `0..i`). Solves `L y = b` in place for the first `k` entries.
+/// (Slices shorter than the contract end the solve early.)
 pub(crate) fn unit_forward_t<T: Scalar>(lt: &[T], y: &mut [T], k: usize, ld: usize) {
     for i in 1..k {
         let ci = i * ld;
-        let s = dot(&lt[ci..ci + i], &y[..i]);
-        y[i] -= s;
+        let (Some(col), Some((done, rest))) = (
+            lt.get(ci..ci + i),
+            y.get_mut(..k).map(|t| t.split_at_mut(i.min(k))),
+        ) else {
+            return;
+        };
+        let Some(yi) = rest.first_mut() else {
+            return;
+        };
+        *yi -= dot(col, done);
     }
 }
 
 /// Back substitution `Lᵀ x = b` in place with the same transposed storage:
 /// column `t` of `lt` is column `t` of `Lᵀ`, so the update is an axpy.
+/// (Slices shorter than the contract end the solve early.)
 pub(crate) fn unit_backward_t<T: Scalar>(lt: &[T], x: &mut [T], k: usize, ld: usize) {
     for t in (1..k).rev() {
         let ct = t * ld;
-        let xt = x[t];
+        let (Some(col), Some((head, rest))) = (
+            lt.get(ct..ct + t),
+            x.get_mut(..k).map(|v| v.split_at_mut(t.min(k))),
+        ) else {
+            return;
+        };
+        let Some(&xt) = rest.first() else {
+            return;
+        };
         if xt != T::ZERO {
-            axpy(-xt, &lt[ct..ct + t], &mut x[..t]);
+            axpy(-xt, col, head);
         }
     }
 }
@@ -175,7 +231,8 @@ pub(crate) fn unit_backward_t<T: Scalar>(lt: &[T], x: &mut [T], k: usize, ld: us
 /// (transposed storage) and restores a factorisation of the remaining
 /// matrix with a rank-one update of the trailing block (Gill, Golub, Murray
 /// and Saunders' method C1, arranged row by row so it walks the stored
-/// columns). `z` and `beta` need `k - p - 1` entries each.
+/// columns). `z` and `beta` need `k - p - 1` entries each. (Slices shorter
+/// than the contract end the update early.)
 pub(crate) fn ldl_delete<T: Scalar>(
     lt: &mut [T],
     diag: &mut [T],
@@ -191,37 +248,66 @@ pub(crate) fn ldl_delete<T: Scalar>(
     let tail = k - 1 - p;
     // Column p of L below the diagonal sits in row p of the stored transpose.
     for (r, zr) in (p + 1..k).zip(z.iter_mut()) {
-        *zr = lt[r * ld + p];
+        let Some(&v) = lt.get(r * ld + p) else {
+            return;
+        };
+        *zr = v;
     }
-    let mut alpha = diag[p];
+    let Some(&alpha0) = diag.get(p) else {
+        return;
+    };
+    let mut alpha = alpha0;
     // Close the gap: stored column c (> p) loses entry p and moves to c - 1.
     for c in p + 1..k {
         let src = c * ld;
         let dst = (c - 1) * ld;
-        for i in 0..p {
-            lt[dst + i] = lt[src + i];
+        // Entries 0..p stay, p + 1..c move down one; `dst + c - 1 ≤ src`.
+        let Some(span) = lt.get_mut(dst..src + c) else {
+            return;
+        };
+        let (to, from) = span.split_at_mut(ld.min(span.len()));
+        for (t, f) in to.iter_mut().zip(from.iter()).take(p) {
+            *t = *f;
         }
-        for i in p..c - 1 {
-            lt[dst + i] = lt[src + i + 1];
+        for (t, f) in to.iter_mut().zip(from.iter().skip(1)).take(c - 1).skip(p) {
+            *t = *f;
         }
-        diag[c - 1] = diag[c];
+        let Some(&d) = diag.get(c) else {
+            return;
+        };
+        if let Some(slot) = diag.get_mut(c - 1) {
+            *slot = d;
+        }
     }
     // Rank-one update of the trailing block with alpha · z zᵀ.
     for r in 0..tail {
         let row = p + r;
         let cr = row * ld;
-        let mut zr = z[r];
-        for j in 0..r {
-            let e = &mut lt[cr + p + j];
-            zr -= z[j] * *e;
-            *e += beta[j] * zr;
+        let (Some(row_entries), Some((zs, z_rest)), Some(b)) = (
+            lt.get_mut(cr + p..cr + p + r),
+            z.get_mut(..tail).map(|v| v.split_at_mut(r.min(tail))),
+            beta.get(..r),
+        ) else {
+            return;
+        };
+        let Some(z_r) = z_rest.first_mut() else {
+            return;
+        };
+        let mut zr = *z_r;
+        for ((e, &zj), &bj) in row_entries.iter_mut().zip(zs.iter()).zip(b) {
+            zr -= zj * *e;
+            *e += bj * zr;
         }
         // z[r] now becomes the pivot value of this row for later rows.
-        z[r] = zr;
-        let d_old = diag[row];
+        *z_r = zr;
+        let (Some(&d_old), Some(b_r)) = (diag.get(row), beta.get_mut(r)) else {
+            return;
+        };
         let d_new = d_old + alpha * zr * zr;
-        beta[r] = zr * alpha / d_new;
+        *b_r = zr * alpha / d_new;
         alpha = d_old * alpha / d_new;
-        diag[row] = d_new;
+        if let Some(slot) = diag.get_mut(row) {
+            *slot = d_new;
+        }
     }
 }

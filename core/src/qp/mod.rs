@@ -534,6 +534,14 @@ fn unbounded<T: Scalar>(b: T) -> bool {
     b >= T::MAX || b <= -T::MAX
 }
 
+/// The leading `n` entries of column `k` of column-major storage with
+/// leading dimension `ld`; empty outside `s` (the callers keep `k < N` and
+/// `n ≤ N`, so that never happens: it is what keeps panics out).
+#[inline]
+fn col<T>(s: &[T], ld: usize, k: usize, n: usize) -> &[T] {
+    s.get(k * ld..k * ld + n).unwrap_or_default()
+}
+
 impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// A problem of full size `N × M` with all data zero, bounds infinite and
     /// an empty working set.
@@ -595,6 +603,21 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             entry_bounds: [0; N],
             entry_rows: [0; M],
         }
+    }
+
+    /// `(n, rows)`, which [`Self::set_dims`] keeps within `(N, M)`: the
+    /// `min` shows the optimiser so, and every loop up to them indexes
+    /// the fixed-size storage without a bounds check that could panic.
+    #[inline]
+    fn dims(&self) -> (usize, usize) {
+        (self.n.min(N), self.rows.min(M))
+    }
+
+    /// Members of the working set, at most `N` (`push` refuses more than
+    /// `n`), for the same reason as [`Self::dims`].
+    #[inline]
+    fn members(&self) -> usize {
+        self.wlen.min(N)
     }
 
     /// Uses the leading `n` variables and `rows` general rows. Changing the
@@ -673,10 +696,10 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             let e = above.max(below);
             worst = if is_nan(e) { T::MAX } else { worst.max(e) };
         };
-        for i in 0..self.n {
+        for i in 0..self.dims().0 {
             note(self.x[i], self.lb[i], self.ub[i]);
         }
-        for j in 0..self.rows {
+        for j in 0..self.dims().1 {
             if self.soft[j] == T::ZERO {
                 note(self.ax[j], self.bl[j], self.bu[j]);
             }
@@ -787,6 +810,15 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 Err(stop) => stop,
             };
         }
+        // The loop checks the constraints outside the working set; the
+        // members it takes as met. Where `|g|` dwarfs the bounds, `x =
+        // -L⁻ᵀ(v + Mᵀλ)` cancels terms of size `|g|` and a member can end
+        // far outside (a bound at 1e12 with `g = -1e24` came out 5.6e7
+        // beyond it, the f64 rounding of 1e24): that is no `Optimal`.
+        if matches!(stop, Stop::Optimal) && self.members_violated(settings.infeasibility_tolerance)
+        {
+            stop = Stop::Failure;
+        }
         info.status = match stop {
             Stop::Optimal => QpStatus::Optimal,
             Stop::Limit => QpStatus::IterationLimit,
@@ -809,14 +841,14 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// (factorisation, row norms, objective).
     fn check_data(&self) -> Result<(), QpStatus> {
         let mut infeasible = false;
-        for i in 0..self.n {
+        for i in 0..self.dims().0 {
             let (l, u) = (self.lb[i], self.ub[i]);
             if is_nan(l) || is_nan(u) {
                 return Err(QpStatus::NumericalFailure);
             }
             infeasible |= l > u || l >= T::MAX || u <= -T::MAX;
         }
-        for j in 0..self.rows {
+        for j in 0..self.dims().1 {
             let (l, u, r) = (self.bl[j], self.bu[j], self.soft[j]);
             if is_nan(l) || is_nan(u) || !r.finite() || r < T::ZERO {
                 return Err(QpStatus::NumericalFailure);
@@ -846,7 +878,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
 
     /// The Cholesky factor of [`Self::factor_with`], without the rows.
     fn factor_hessian(&mut self, settings: &QpSettings<T>, regularise: bool, relative: T) -> bool {
-        let n = self.n;
+        let n = self.dims().0;
         let mut max_diag = T::ZERO;
         for i in 0..n {
             let d = self.h[(i, i)];
@@ -906,13 +938,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Row norms and the scales violations are compared with. `false` on
     /// a row that is not finite.
     fn measure_rows(&mut self) -> bool {
-        let (n, rows) = (self.n, self.rows);
+        let (n, rows) = self.dims();
         // Row norms, column by column so the loop runs down contiguous memory.
         let nrm = &mut self.scale_row.as_mut_slice()[..rows];
         nrm.fill(T::ZERO);
         for c in 0..n {
-            let col = &self.a.as_slice()[c * M..c * M + rows];
-            for (s, &a) in nrm.iter_mut().zip(col) {
+            for (s, &a) in nrm.iter_mut().zip(col(self.a.as_slice(), M, c, rows)) {
                 *s += a * a;
             }
         }
@@ -937,7 +968,10 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     }
 
     fn is_equality_row(&self, j: usize) -> bool {
-        self.bl[j] == self.bu[j] && self.soft[j] == T::ZERO
+        matches!(
+            (self.bl.get(j), self.bu.get(j), self.soft.get(j)),
+            (Some(l), Some(u), Some(r)) if l == u && *r == T::ZERO
+        )
     }
 
     /// The bound `e` of member (id, side) written as `cᵀx ≤ e`.
@@ -948,10 +982,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 Side::Upper | Side::Equal => self.ub[id],
             }
         } else {
-            let j = id - N;
+            // Row ids are below `N + M`; a stray one reads 0.
+            let row = |v: &SVector<T, M>| v.get(id - N).copied().unwrap_or(T::ZERO);
             match side {
-                Side::Lower => -self.bl[j],
-                Side::Upper | Side::Equal => self.bu[j],
+                Side::Lower => -row(&self.bl),
+                Side::Upper | Side::Equal => row(&self.bu),
             }
         }
     }
@@ -966,7 +1001,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             };
             T::ONE.max(b.abs())
         } else {
-            self.scale_row[id - N]
+            self.scale_row.get(id - N).copied().unwrap_or(T::ONE)
         }
     }
 
@@ -974,22 +1009,22 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         if id < N {
             T::ZERO
         } else {
-            self.soft[id - N]
+            self.soft.get(id - N).copied().unwrap_or(T::ZERO)
         }
     }
 
     fn set_activity(&mut self, id: usize, a: Activity) {
         if id < N {
             self.ws.bounds[id] = a;
-        } else {
-            self.ws.rows[id - N] = a;
+        } else if let Some(r) = self.ws.rows.get_mut(id - N) {
+            *r = a;
         }
     }
 
     /// `geff = glin + Σ_penalised σ ρ a_j`, `v = L⁻¹ geff`, and the members'
     /// `d_k`. `glin` is `g`, or `g − δ x_prev` in proximal rounds.
     fn refresh_linear_term(&mut self) {
-        let (n, rows) = (self.n, self.rows);
+        let (n, rows) = self.dims();
         for i in 0..n {
             self.geff[i] = self.g[i] - self.prox * self.x_prev[i];
         }
@@ -1006,8 +1041,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
         self.v.copy_from(&self.geff);
         linalg::forward(self.factors.as_slice(), self.v.as_mut_slice(), n, N, 0);
-        for k in 0..self.wlen {
-            let m = &self.wm.as_slice()[k * N..k * N + n];
+        for k in 0..self.members() {
+            let m = col(self.wm.as_slice(), N, k, n);
             self.dw[k] =
                 self.rhs(self.w_id[k], self.w_side[k]) + linalg::dot(m, &self.v.as_slice()[..n]);
         }
@@ -1016,7 +1051,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// `tmp = L⁻¹ c` for constraint (id, side). Returns the index of the first
     /// possibly nonzero entry.
     fn constraint_row(&mut self, id: usize, side: Side) {
-        let n = self.n;
+        let n = self.dims().0;
         let sigma: T = side.sign();
         let t = self.tmp.as_mut_slice();
         t.fill(T::ZERO);
@@ -1025,8 +1060,9 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             id
         } else {
             let j = id - N;
+            let a = self.a.as_slice();
             for (c, tc) in t.iter_mut().enumerate().take(n) {
-                *tc = sigma * self.a.as_slice()[c * M + j];
+                *tc = sigma * a.get(c * M + j).copied().unwrap_or(T::ZERO);
             }
             0
         };
@@ -1036,13 +1072,13 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Tries to append constraint (id, side) with multiplier `lam0` to the
     /// working set.
     fn push(&mut self, id: usize, side: Side, lam0: T, pivot_tol: T) -> Push {
-        let (n, k) = (self.n, self.wlen);
+        let (n, k) = (self.dims().0, self.members());
         self.constraint_row(id, side);
         let m = &self.tmp.as_slice()[..n];
         let kjj = linalg::dot(m, m);
         // tmp2 = M_W m, then the forward solve gives l' = D l.
         for i in 0..k {
-            self.tmp2[i] = linalg::dot(&self.wm.as_slice()[i * N..i * N + n], m);
+            self.tmp2[i] = linalg::dot(col(self.wm.as_slice(), N, i, n), m);
         }
         linalg::unit_forward_t(self.factors.as_slice(), self.tmp2.as_mut_slice(), k, N);
         let mut d_new = kjj;
@@ -1064,8 +1100,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             return Push::Dependent;
         }
         let dk = self.rhs(id, side) + linalg::dot(m, &self.v.as_slice()[..n]);
-        self.wm.as_mut_slice()[k * N..k * N + n].copy_from_slice(m);
-        self.factors.as_mut_slice()[k * N..k * N + k].copy_from_slice(&self.tmp2.as_slice()[..k]);
+        if let Some(dst) = self.wm.as_mut_slice().get_mut(k * N..k * N + n) {
+            dst.copy_from_slice(m);
+        }
+        if let Some(dst) = self.factors.as_mut_slice().get_mut(k * N..k * N + k) {
+            dst.copy_from_slice(&self.tmp2.as_slice()[..k]);
+        }
         self.diag[k] = d_new;
         self.w_id[k] = id;
         self.w_side[k] = side;
@@ -1085,7 +1125,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Removes member `p`; its multiplier has reached zero (`Exit::Inactive`)
     /// or its price (`Exit::Penalised`).
     fn remove(&mut self, p: usize, exit: Exit) {
-        let k = self.wlen;
+        let k = self.members();
         if p >= k {
             return;
         }
@@ -1099,8 +1139,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             self.work.as_mut_slice(),
             self.work2.as_mut_slice(),
         );
-        let wm = self.wm.as_mut_slice();
-        wm.copy_within((p + 1) * N..k * N, p * N);
+        // Columns p + 1..k move down one.
+        if let Some(span) = self.wm.as_mut_slice().get_mut(p * N..k * N) {
+            if N <= span.len() {
+                span.copy_within(N.., 0);
+            }
+        }
         for i in p..k - 1 {
             self.w_id[i] = self.w_id[i + 1];
             self.w_side[i] = self.w_side[i + 1];
@@ -1126,7 +1170,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
 
     /// Puts equalities, then the warm-start guess, into the working set.
     fn build_working_set(&mut self, settings: &QpSettings<T>) -> Result<(), Stop> {
-        let (n, rows) = (self.n, self.rows);
+        let (n, rows) = self.dims();
         let tol = settings.pivot_tolerance;
         // Penalised guesses first: they only shift the linear term.
         for j in 0..rows {
@@ -1211,7 +1255,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// `ε^(1/3)`, where the rounds lose the digits the tolerances need) and
     /// the working set is rebuilt on the new factor.
     fn proximal_loop(&mut self, settings: &QpSettings<T>, info: &mut QpInfo<T>) -> Stop {
-        let n = self.n;
+        let n = self.dims().0;
         let floor = powf(T::EPSILON, T::of(1.0 / 3.0)).min(settings.regularization);
         let mut last_step = T::MAX;
         loop {
@@ -1260,7 +1304,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             debug_assert!(restored && self.prox == prox);
             return false;
         }
-        for k in 0..self.wlen {
+        for k in 0..self.members() {
             let (id, side) = (self.w_id[k], self.w_side[k]);
             let a = match side {
                 Side::Upper => Activity::Upper,
@@ -1287,7 +1331,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// 6e-8 relative in the objective; refined, by 4e-12.
     fn pivots_spread(&self, k: usize) -> bool {
         let (mut lo, mut hi) = (T::MAX, T::ZERO);
-        for d in &self.diag.as_slice()[..k] {
+        for d in self.diag.iter().take(k) {
             let d = d.abs();
             lo = lo.min(d);
             hi = hi.max(d);
@@ -1300,14 +1344,14 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// it does not inherit the squared conditioning of `M_W M_Wᵀ`; it is
     /// also the violation of the working-set constraints at the resulting `x`.
     fn refine_lam_star(&mut self) {
-        let (n, k) = (self.n, self.wlen);
+        let (n, k) = (self.dims().0, self.members());
         let u = &mut self.work.as_mut_slice()[..n];
         u.fill(T::ZERO);
         for i in 0..k {
-            linalg::axpy(self.lam_star[i], &self.wm.as_slice()[i * N..i * N + n], u);
+            linalg::axpy(self.lam_star[i], col(self.wm.as_slice(), N, i, n), u);
         }
         for i in 0..k {
-            let m = &self.wm.as_slice()[i * N..i * N + n];
+            let m = col(self.wm.as_slice(), N, i, n);
             self.work2[i] = -self.dw[i] - linalg::dot(m, &self.work.as_slice()[..n]);
         }
         linalg::unit_forward_t(self.factors.as_slice(), self.work2.as_mut_slice(), k, N);
@@ -1322,11 +1366,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
 
     /// `x = -L⁻ᵀ (v + M_Wᵀ λ)` and `A x`.
     fn primal_from_dual(&mut self) {
-        let (n, rows) = (self.n, self.rows);
+        let (n, rows) = self.dims();
+        let members = self.members();
         let t = &mut self.tmp.as_mut_slice()[..n];
         t.copy_from_slice(&self.v.as_slice()[..n]);
-        for k in 0..self.wlen {
-            linalg::axpy(self.lam[k], &self.wm.as_slice()[k * N..k * N + n], t);
+        for k in 0..members {
+            linalg::axpy(self.lam[k], col(self.wm.as_slice(), N, k, n), t);
         }
         linalg::backward(self.factors.as_slice(), self.tmp.as_mut_slice(), n, N);
         for i in 0..n {
@@ -1337,7 +1382,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         for c in 0..n {
             let xc = self.x[c];
             if xc != T::ZERO {
-                linalg::axpy(xc, &self.a.as_slice()[c * M..c * M + rows], ax);
+                linalg::axpy(xc, col(self.a.as_slice(), M, c, rows), ax);
             }
         }
     }
@@ -1347,7 +1392,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     fn most_violated(&self, tol: T) -> Option<Entering<T>> {
         let mut best: Option<Entering<T>> = None;
         let mut best_measure = T::ZERO;
-        for i in 0..self.n {
+        for i in 0..self.dims().0 {
             if self.ws.bounds[i] != Activity::Inactive || self.skip_bounds[i] {
                 continue;
             }
@@ -1373,7 +1418,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 });
             }
         }
-        for j in 0..self.rows {
+        for j in 0..self.dims().1 {
             if self.skip_rows[j] {
                 continue;
             }
@@ -1412,6 +1457,37 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         best
     }
 
+    /// Whether a hard member of the working set is violated by more than
+    /// `tol` times its scale (relative like the other tolerances) at the
+    /// current `x` and `A x`.
+    fn members_violated(&self, tol: T) -> bool {
+        let (n, rows) = self.dims();
+        (0..self.members()).any(|k| {
+            let (id, side) = (self.w_id[k], self.w_side[k]);
+            let value = if id < n {
+                self.x[id]
+            } else if id >= N && id - N < rows {
+                if self.soft[id - N] > T::ZERO {
+                    return false;
+                }
+                self.ax[id - N]
+            } else {
+                return false;
+            };
+            let bound = match side {
+                Side::Lower => -self.rhs(id, side),
+                Side::Upper | Side::Equal => self.rhs(id, side),
+            };
+            let excess = match side {
+                Side::Lower => bound - value,
+                Side::Upper => value - bound,
+                Side::Equal => (value - bound).abs(),
+            };
+            // NaN compares false: such an `x` fails elsewhere.
+            excess > tol * self.scale_of(id, side)
+        })
+    }
+
     /// Lets every set-aside constraint compete again.
     fn clear_set_aside(&mut self) {
         self.skip_bounds = [false; N];
@@ -1424,27 +1500,32 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         if id < N {
             self.entry_bounds[id]
         } else {
-            self.entry_rows[id - N]
+            self.entry_rows.get(id - N).copied().unwrap_or(0)
         }
     }
 
     fn count_entry(&mut self, id: usize) {
         let c = if id < N {
-            &mut self.entry_bounds[id]
+            self.entry_bounds.get_mut(id)
         } else {
-            &mut self.entry_rows[id - N]
+            self.entry_rows.get_mut(id - N)
         };
-        *c = c.saturating_add(1);
+        if let Some(c) = c {
+            *c = c.saturating_add(1);
+        }
     }
 
     /// Leaves `enter` out for the rest of the solve (`check_skipped` looks at
     /// it again at the end).
     fn skip(&mut self, enter: &Entering<T>) {
         self.set_aside = true;
-        if enter.id < N {
-            self.skip_bounds[enter.id] = true;
+        let skipped = if enter.id < N {
+            self.skip_bounds.get_mut(enter.id)
         } else {
-            self.skip_rows[enter.id - N] = true;
+            self.skip_rows.get_mut(enter.id - N)
+        };
+        if let Some(s) = skipped {
+            *s = true;
         }
         if enter.dir < T::ZERO {
             // Back to paying the price it paid before.
@@ -1461,7 +1542,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// `Optimal` unless a constraint left out as noise ended up violated by
     /// more than the infeasibility tolerance.
     fn check_skipped(&self, tol: T) -> Stop {
-        for i in 0..self.n {
+        for i in 0..self.dims().0 {
             if self.skip_bounds[i] {
                 let (lo, hi, x) = (self.lb[i], self.ub[i], self.x[i]);
                 let viol = (lo - x).max(x - hi);
@@ -1470,7 +1551,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 }
             }
         }
-        for j in 0..self.rows {
+        for j in 0..self.dims().1 {
             if self.skip_rows[j] && self.soft[j] == T::ZERO {
                 let r = self.ax[j];
                 let mut viol = T::ZERO;
@@ -1499,7 +1580,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         last_swap: &mut SwapMemory,
         primal_tolerance: T,
     ) -> Result<bool, Stop> {
-        let k = self.wlen;
+        let k = self.members();
         // A barely violated constraint that depends on the working set and
         // keeps coming back sits on a degenerate vertex: acting on it only
         // trades one rounding error for another, and such trades can cycle
@@ -1585,7 +1666,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             (Some((i, _)), Some((entered, removed))) => {
                 !own_blocks
                     && removed == (enter.id, enter.side)
-                    && (self.w_id[i], self.w_side[i]) == entered
+                    && self.w_id.get(i).copied().zip(self.w_side.get(i).copied()) == Some(entered)
             }
             _ => false,
         };
@@ -1650,9 +1731,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             }
             return Ok(false);
         }
-        if let Some((i, exit)) = blocker {
+        // `i < k ≤ N`: the filter only shows the optimiser so.
+        if let Some((i, exit)) = blocker.filter(|&(i, _)| i < N) {
             if exit == Exit::Inactive {
-                self.lam[i] = T::ZERO;
+                if let Some(l) = self.lam.get_mut(i) {
+                    *l = T::ZERO;
+                }
             }
             *last_swap = Some(((enter.id, enter.side), (self.w_id[i], self.w_side[i])));
             self.remove(i, exit);
@@ -1702,7 +1786,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 }
             }
             // λ* of the equality-constrained dual subproblem on W.
-            let k = self.wlen;
+            let k = self.members();
             for i in 0..k {
                 self.lam_star[i] = -self.dw[i];
             }
@@ -1756,7 +1840,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                     }
                 }
             }
-            match blocker {
+            // `p < k ≤ N`: the filter only shows the optimiser so.
+            match blocker.filter(|&(p, _)| p < N) {
                 Some((p, exit)) => {
                     let t = t_best.max(T::ZERO);
                     for i in 0..k {
@@ -1813,16 +1898,16 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
 
     /// Multipliers, objective and working-set record of the final iterate.
     fn finish(&mut self, info: &mut QpInfo<T>) {
-        let (n, rows) = (self.n, self.rows);
+        let (n, rows) = self.dims();
         self.row_y.fill(T::ZERO);
         self.bound_z.fill(T::ZERO);
-        for k in 0..self.wlen {
+        for k in 0..self.members() {
             let (id, side) = (self.w_id[k], self.w_side[k]);
             let y = side.sign::<T>() * self.lam[k];
             if id < N {
                 self.bound_z[id] = y;
-            } else {
-                self.row_y[id - N] = y;
+            } else if let Some(r) = self.row_y.get_mut(id - N) {
+                *r = y;
             }
             if side == Side::Equal && self.lam[k] < T::ZERO {
                 self.set_activity(id, Activity::Lower);
@@ -1850,8 +1935,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
         // ½ xᵀHx + gᵀx with the full H as given.
         for c in 0..n {
-            let col = &self.h.as_slice()[c * N..c * N + n];
-            let hx = linalg::dot(col, &self.x.as_slice()[..n]);
+            let hx = linalg::dot(col(self.h.as_slice(), N, c, n), &self.x.as_slice()[..n]);
             obj += self.x[c] * (T::of(0.5) * hx + self.g[c]);
         }
         info.active = u16::try_from(self.wlen).unwrap_or(u16::MAX);
