@@ -191,7 +191,29 @@ impl Scenario {
         if s.seeds.is_empty() {
             anyhow::bail!("scenario: `seeds` must name at least one seed");
         }
+        s.check_values()?;
         Ok(s)
+    }
+
+    /// The checks of values TOML can spell (`nan`, `inf`) but no run can
+    /// use (the `toml_config` fuzz target's property): finite distances
+    /// and waypoints, a positive step count. Terrain names are the plant
+    /// file's, checked by [`Scenario::prepare`].
+    fn check_values(&self) -> anyhow::Result<()> {
+        for (i, c) in self.terrain_changes.iter().enumerate() {
+            anyhow::ensure!(
+                c.at_m.is_finite() && c.at_m >= 0.0,
+                "scenario: `terrain_changes[{i}].at_m` must be finite and >= 0, not {}",
+                c.at_m
+            );
+        }
+        if let Some(w) = &self.course.waypoints {
+            if let Some(i) = w.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+                anyhow::bail!("scenario: `course.waypoints[{i}]` is not finite");
+            }
+        }
+        anyhow::ensure!(self.max_steps > 0, "scenario: `max_steps` must be > 0");
+        Ok(())
     }
 
     /// Reads a scenario file.

@@ -195,15 +195,66 @@ fn write_seed_corpus() {
     }
 }
 
-/// The seeds are valid inputs of their targets.
+/// The node's seeds drive the controller: the node bodies check its
+/// commands, so their inputs must make some.
 #[test]
-fn seeds_pass() {
-    for (target, name, bytes) in fuzz::seeds() {
-        let (_, body) = TARGETS
-            .iter()
-            .find(|(t, _)| *t == target)
-            .expect("a seed of a known target");
-        let ran = std::panic::catch_unwind(|| body(&bytes));
-        assert!(ran.is_ok(), "{target} failed on its seed {name}");
+fn node_seeds_step_the_controller() {
+    let stream = corpus("node_bytes")
+        .into_iter()
+        .find(|(p, _)| p.ends_with("seed-messages"))
+        .expect("the node_bytes seed of host messages");
+    let s = fuzz::node_bytes_stats(&stream.1);
+    assert!(s.steps >= 3 && s.nacks == 0, "{s:?}");
+    let mut most = 0;
+    for (_, bytes) in corpus("node_messages") {
+        most = most.max(fuzz::node_messages_stats(&bytes).steps);
+    }
+    assert!(most >= 3, "no node_messages input steps the controller");
+}
+
+/// Runs one body on one file: `INFEAT_FUZZ_TARGET=<target>
+/// INFEAT_FUZZ_INPUT=<file> cargo test -p infeat-tests --test fuzz_smoke
+/// -- --ignored reproduce --nocapture` (a fuzzer's artifact, on stable).
+#[test]
+#[ignore = "runs the input named by INFEAT_FUZZ_INPUT"]
+fn reproduce() {
+    let target = std::env::var("INFEAT_FUZZ_TARGET").expect("INFEAT_FUZZ_TARGET");
+    let input = std::env::var("INFEAT_FUZZ_INPUT").expect("INFEAT_FUZZ_INPUT");
+    let (_, body) = TARGETS
+        .iter()
+        .find(|(t, _)| *t == target)
+        .expect("a known target");
+    body(&std::fs::read(&input).expect("the input reads"));
+}
+
+/// Scenario values TOML spells but no run can use are refused when the
+/// file is read, not when a run trips over them (the `toml_config`
+/// property; each is also in the corpus as `regress-scenario-*`).
+#[test]
+fn scenarios_refuse_values_no_run_can_use() {
+    let base = Path::new(".");
+    let head = "variant = \"BLR\"\nseeds = [1]\n";
+    for (text, needle) in [
+        (
+            format!("{head}[course]\npreset = \"test\"\n[[terrain_changes]]\nat_m = nan\nterrain = \"snow\"\n"),
+            "at_m",
+        ),
+        (
+            format!("{head}[course]\npreset = \"test\"\n[[terrain_changes]]\nat_m = -inf\nterrain = \"snow\"\n"),
+            "at_m",
+        ),
+        (
+            format!("{head}[course]\nwaypoints = [[0.0, 0.0], [inf, 1.0]]\n"),
+            "waypoints[1]",
+        ),
+        (
+            format!("{head}max_steps = 0\n[course]\npreset = \"test\"\n"),
+            "max_steps",
+        ),
+    ] {
+        let e = infeat_sim::scenario::Scenario::from_toml_str(&text, base)
+            .expect_err(&text);
+        assert!(format!("{e:#}").contains(needle), "{text}: {e:#}");
+        fuzz::toml_config(text.as_bytes());
     }
 }

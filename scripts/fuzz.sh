@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Runs every cargo-fuzz target in turn, one fuzzer at a time (one process,
+# one core), each for SECONDS (default 600), on its committed corpus
+# fuzz/corpus/<target>/ (new inputs are added there; minimise afterwards
+# with `cargo +nightly fuzz cmin <target>`). Crashes go to
+# fuzz/artifacts/<target>/; each run's log to $FUZZ_LOGS (default
+# /tmp/fuzz-logs)/<target>.log, whose last lines are libFuzzer's final
+# stats.
+#
+#   scripts/fuzz.sh [SECONDS] [TARGET...]
+#
+# Needs a nightly toolchain and cargo-fuzz (`cargo install cargo-fuzz`).
+set -euo pipefail
+
+secs="${1:-600}"
+shift || true
+root="$(cd "$(dirname "$0")/.." && pwd)"
+logs="${FUZZ_LOGS:-/tmp/fuzz-logs}"
+mkdir -p "$logs"
+cd "$root/fuzz"
+
+if [ "$#" -gt 0 ]; then
+    targets=("$@")
+else
+    mapfile -t targets < <(cargo +nightly fuzz list)
+fi
+
+cargo +nightly fuzz build -O
+failed=()
+for t in "${targets[@]}"; do
+    echo "== $t: ${secs} s, log $logs/$t.log"
+    mkdir -p "corpus/$t"
+    if cargo +nightly fuzz run -O "$t" "corpus/$t" -- \
+        -max_total_time="$secs" -print_final_stats=1 >"$logs/$t.log" 2>&1; then
+        tail -n 12 "$logs/$t.log" | grep -E '^(stat::|Done|#)' || true
+    else
+        echo "!! $t failed: see $logs/$t.log and fuzz/artifacts/$t/"
+        failed+=("$t")
+    fi
+done
+if [ "${#failed[@]}" -gt 0 ]; then
+    echo "failed: ${failed[*]}"
+    exit 1
+fi
