@@ -604,13 +604,14 @@ fn the_node_steers_over_can_as_the_linked_in_controller() {
             },
         };
         let r = direct.step(&as_state);
-        // The command travels in mm/s and mrad/s.
+        // The command travels in whole mm/s and mrad/s: within one unit
+        // (rounded to the nearest or toward zero, `can::encode_command`).
         assert!(
-            (v - r.command.v).abs() <= 0.5e-3 + 1e-9,
+            (v - r.command.v).abs() <= 1e-3 + 1e-9,
             "sample {k}: {v} vs {}",
             r.command.v
         );
-        assert!((omega - r.command.omega).abs() <= 0.5e-3 + 1e-9);
+        assert!((omega - r.command.omega).abs() <= 1e-3 + 1e-9);
         s = m.step(&s, [v, omega]);
         now += DT_US;
     }
