@@ -75,7 +75,7 @@ fn every_fault_scenario_keeps_the_rules_and_strikes() {
     assert_eq!((r.unchanged, r.good_accepted), (true, Some(true)));
     let config = entry(all, "config-out-of-range");
     let r = config.requests.as_ref().expect("requests");
-    assert_eq!((r.bad_sent, r.refused, r.unchanged), (6, 6, true));
+    assert_eq!((r.bad_sent, r.refused, r.unchanged), (9, 9, true));
     assert_eq!(r.good_accepted, Some(true));
     let can_crc = entry(all, "can-model-upload-bad-checksum");
     let r = can_crc.requests.as_ref().expect("requests");

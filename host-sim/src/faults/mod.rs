@@ -680,6 +680,17 @@ fn bad_configs(good: &NodeConfig) -> Vec<NodeConfig> {
     let mut c = *good;
     c.watchdog_samples = 0;
     v.push(c);
+    // Beyond the commands the model file's networks were trained on.
+    let mut c = *good;
+    c.speed_limits[1] *= 10.0;
+    v.push(c);
+    let mut c = *good;
+    c.turn_rate_limits[0] *= 10.0;
+    v.push(c);
+    // Limits without zero: the controlled stop could not be commanded.
+    let mut c = *good;
+    c.speed_limits[0] = 0.3;
+    v.push(c);
     v
 }
 

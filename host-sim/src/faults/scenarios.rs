@@ -126,8 +126,10 @@ pub enum Request {
         at_s: f64,
     },
     /// Configurations out of range at `at_s`, one per sample: reversed
-    /// and oversized command limits, a NaN weight, a negative command
-    /// step, a stop ramp beyond the command step, a zero watchdog.
+    /// and infinite command limits, a NaN weight, a negative command
+    /// step, a stop ramp beyond the command step, a zero watchdog, speed
+    /// and turn-rate limits ten times the model file's, speed limits
+    /// without zero; then a good one.
     ConfigOutOfRange {
         /// When, s.
         at_s: f64,
@@ -335,7 +337,7 @@ pub fn table() -> Vec<Scenario> {
         },
         Scenario {
             name: "config-out-of-range",
-            summary: "six configurations out of range from 5 s",
+            summary: "nine configurations out of range from 5 s, then a good one",
             request: Request::ConfigOutOfRange { at_s: 5.0 },
             ..CLEAN
         },
