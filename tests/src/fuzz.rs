@@ -12,7 +12,7 @@
 //! | body | checks |
 //! | --- | --- |
 //! | [`serial_frame`] | payloads ≤ `MAX_PAYLOAD`; an accepted frame re-encodes to its bytes; stats add up; a valid frame after garbage and a delimiter is decoded |
-//! | [`slcan`] | a decoded frame is well formed, re-encodes to its line and decodes to itself; stats add up; resynchronises at `\r` |
+//! | [`slcan()`] | a decoded frame is well formed, re-encodes to its line and decodes to itself; stats add up; resynchronises at `\r` |
 //! | [`can_transfer`] | a transfer handed out matches its announced length and CRC; a valid transfer interleaved with other frames arrives intact |
 //! | [`model_file`] | `decode` errors or gives a file that encodes back to the same bytes; `decode_into` leaves its target untouched on error; the host's reader agrees |
 //! | [`upload`] | `Upload` agrees with a reference model and never hands out data whose length or CRC differ from the begin's |
@@ -607,8 +607,10 @@ impl Limits {
 }
 
 /// Commands that followed a change of the command limits which left the
-/// last command more than a step outside them (see
-/// [`Observer::command`]): the controller's known issue, counted.
+/// last command more than a step outside them: the controller's known
+/// issue (a command can then keep only one of its two promises, within
+/// the limits or within a step of the last), counted rather than failed
+/// unless `INFEAT_FUZZ_STRICT=1`.
 pub static LIMIT_CHANGE_COMMANDS: AtomicU32 = AtomicU32::new(0);
 
 /// Whether the known issue of [`LIMIT_CHANGE_COMMANDS`] fails the body
@@ -1710,7 +1712,7 @@ pub fn seeds() -> Vec<(&'static str, String, Vec<u8>)> {
             (steps, bytes)
         })
         .collect();
-    best.sort_by(|a, b| b.0.cmp(&a.0));
+    best.sort_by_key(|b| std::cmp::Reverse(b.0));
     for (i, (_, bytes)) in best.into_iter().take(3).enumerate() {
         out.push(("node_messages", format!("steps{i}"), bytes));
     }
@@ -1800,8 +1802,11 @@ pub fn seeds() -> Vec<(&'static str, String, Vec<u8>)> {
     out
 }
 
+/// A fuzz target's body.
+pub type Body = fn(&[u8]);
+
 /// Every body, by target name (what `fuzz/fuzz_targets/<name>.rs` calls).
-pub const TARGETS: [(&str, fn(&[u8])); 10] = [
+pub const TARGETS: [(&str, Body); 10] = [
     ("serial_frame", serial_frame),
     ("slcan", slcan),
     ("can_transfer", can_transfer),

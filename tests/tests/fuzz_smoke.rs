@@ -101,11 +101,13 @@ fn mutate(rng: &mut Rng, base: &[u8], other: &[u8]) -> Vec<u8> {
 /// bodies (the node's, steps of the paper's SMPC) get fewer and shorter.
 fn budget(target: &str) -> (u32, usize) {
     match target {
-        "node_messages" | "node_bytes" => (12, 600),
-        "node_config" => (12, 80),
-        "model_file" => (24, 64),
-        "toml_config" | "csv_import" => (200, 400),
-        _ => (300, 600),
+        "node_messages" => (300, 2000),
+        "node_bytes" => (600, 2000),
+        "node_config" => (600, 80),
+        "model_file" => (2000, 64),
+        "toml_config" | "csv_import" => (3000, 400),
+        "upload" => (3000, 600),
+        _ => (20_000, 600),
     }
 }
 
