@@ -27,6 +27,7 @@ use std::sync::OnceLock;
 
 use arbitrary::{Arbitrary, Unstructured};
 use infeat::model_file::{file_len, ModelFile, ScalarKind};
+use infeat::protocol::auth::KEY_LEN;
 use infeat::protocol::can::{
     self, CanFrame, CanReceiver, COMMAND, NODE_ACK, NODE_HEARTBEAT, TELEMETRY, TELEMETRY_PATH,
     TRANSFER_DATA, TRANSFER_START,
@@ -35,8 +36,8 @@ use infeat::protocol::can_transfer::{
     encode_transfer, transfer_crc, TransferInput, TransferReceiver,
 };
 use infeat::protocol::message::{
-    id, HostHeartbeat, HostMessage, Mode, NackCode, NodeConfig, NodeMessage, StateEstimate,
-    UploadBegin, UploadChunk, UploadCommit, UploadKind, Variant,
+    id, AuthenticatedCommit, HostHeartbeat, HostMessage, Mode, NackCode, NodeConfig, NodeMessage,
+    StateEstimate, UploadBegin, UploadChunk, UploadCommit, UploadKind, Variant,
 };
 use infeat::protocol::serial::{crc32, encode_frame, FrameDecoder};
 use infeat::protocol::slcan::{self, SlcanDecoder, MAX_LINE};
@@ -848,16 +849,23 @@ impl Harness {
         );
     }
 
+    /// Commands that answered a state estimate (not sent from a poll).
+    fn state_commands(&self) -> u32 {
+        self.seen.commands - self.poll_commands
+    }
+
     /// The node's counts against what was seen.
     fn check_stats(&self) {
         let s = self.node.stats();
         assert_eq!(s.commands, self.seen.commands, "commands counted: {s:?}");
         assert_eq!(s.nacks, self.seen.nacks, "nacks counted: {s:?}");
         assert!(s.steps <= s.states, "steps ≤ states: {s:?}");
-        assert_eq!(
-            s.commands,
-            s.states + self.poll_commands,
-            "one command per state, the rest from the watchdog: {s:?}"
+        // A state is answered with one command, or dropped unanswered (a
+        // duplicate or overtaken one); the other commands are the
+        // watchdog's.
+        assert!(
+            self.state_commands() <= s.states,
+            "at most one command per state, the rest from the watchdog: {s:?}"
         );
         let d = self.node.decoder_stats();
         assert!(
@@ -945,6 +953,21 @@ enum Damage {
     NoCommit,
 }
 
+/// How an upload is committed.
+#[derive(Debug, Clone, Copy, Arbitrary)]
+enum AuthOp {
+    /// A plain commit.
+    Plain,
+    /// Authenticated with the node's key and the next counter.
+    Right,
+    /// Authenticated with a counter further ahead.
+    Jump(u16),
+    /// Authenticated with another key.
+    WrongKey,
+    /// Authenticated with a counter not above the last accepted one.
+    Replay(u8),
+}
+
 /// How a state estimate relates to the simulated robot.
 #[derive(Debug, Clone, Copy, Arbitrary)]
 enum StateKind {
@@ -988,12 +1011,26 @@ enum NodeOp {
         can: bool,
         points: Vec<(i8, i8)>,
         damage: Damage,
+        auth: AuthOp,
     },
     /// The firmware's model file with other command limits (in 1/16 of
     /// the firmware's), over serial.
     Model {
         limits: [i8; 4],
         damage: Damage,
+        auth: AuthOp,
+    },
+    /// A configuration as an upload (the preset's, scaled).
+    ConfigUpload {
+        can: bool,
+        step: [i8; 2],
+        damage: Damage,
+        auth: AuthOp,
+    },
+    /// Sets the node's upload key (or none) and its last counter.
+    SetKey {
+        key: Option<u8>,
+        counter: u16,
     },
     Heartbeat {
         can: bool,
@@ -1019,6 +1056,8 @@ enum NodeOp {
 struct HostSide {
     seq: u16,
     transfer: u8,
+    /// The node's upload key, as the host knows it.
+    key: Option<[u8; KEY_LEN]>,
     /// Mode requests sent over CAN: the node answers them with this count
     /// as the sequence number.
     can_modes: u16,
@@ -1030,6 +1069,8 @@ struct HostSide {
     expected: Vec<(u8, u16)>,
     /// Whether an unmatched answer may come (raw bytes were sent).
     raw: bool,
+    /// State estimates sent (each newer than the last).
+    states: u32,
     /// Raw bytes were sent since the last frame: the next frame starts
     /// with a delimiter, as a host flushes a peer's decoder.
     flush: bool,
@@ -1149,8 +1190,23 @@ impl HostSide {
         s
     }
 
-    /// An upload of `bytes` as `kind`, damaged as asked.
-    fn upload(&mut self, h: &mut Harness, can: bool, kind: UploadKind, bytes: &[u8], d: Damage) {
+    /// An upload of `bytes` as `kind`, damaged as asked, committed plainly
+    /// or with an authenticated commit as `auth` says.
+    ///
+    /// Checks: the node acks a commit only when it is authenticated
+    /// exactly as the node's key asks (plain without a key; with a key,
+    /// the right tag and a counter above the last accepted one, which the
+    /// node then holds); otherwise its replay counter stays.
+    #[allow(clippy::too_many_arguments)]
+    fn upload(
+        &mut self,
+        h: &mut Harness,
+        can: bool,
+        kind: UploadKind,
+        bytes: &[u8],
+        d: Damage,
+        auth: AuthOp,
+    ) {
         let mut content = bytes.to_vec();
         let mut crc = crc32(&content);
         match d {
@@ -1190,11 +1246,61 @@ impl HostSide {
             (Damage::WrongKind, _) => UploadKind::Path,
             (_, k) => k,
         };
-        self.send(
-            h,
-            can,
-            &HostMessage::UploadCommit(UploadCommit { kind: commit_kind }),
-        );
+        let last = h.node.upload_counter();
+        let keyed = h.node.upload_key_set();
+        let key = self.key.unwrap_or([0x11; KEY_LEN]);
+        let (commit, legit) = match auth {
+            AuthOp::Plain => (
+                HostMessage::UploadCommit(UploadCommit { kind: commit_kind }),
+                !keyed,
+            ),
+            AuthOp::Right | AuthOp::Jump(_) | AuthOp::WrongKey | AuthOp::Replay(_) => {
+                let (counter, fresh) = match auth {
+                    AuthOp::Right => (last.wrapping_add(1), last < u32::MAX),
+                    AuthOp::Jump(k) => {
+                        let c = last.saturating_add(u32::from(k) + 1);
+                        (c, c > last)
+                    }
+                    AuthOp::Replay(k) => (last.saturating_sub(u32::from(k)), false),
+                    _ => (last.wrapping_add(1), last < u32::MAX),
+                };
+                let mut key = key;
+                if matches!(auth, AuthOp::WrongKey) {
+                    key[0] ^= 1;
+                }
+                let tag =
+                    infeat::protocol::auth::tag(&key, commit_kind, counter, bytes).expect("a tag");
+                let msg = HostMessage::AuthenticatedCommit(AuthenticatedCommit {
+                    kind: commit_kind,
+                    counter,
+                    tag,
+                });
+                (msg, keyed && fresh && !matches!(auth, AuthOp::WrongKey))
+            }
+        };
+        let replies = h.seen.replies.len();
+        self.send(h, can, &commit);
+        let reply = h.seen.replies.get(replies).copied();
+        match reply {
+            Some((_, _, None)) => {
+                assert!(legit, "the node applied a commit not authenticated as its key asks: {auth:?}, keyed {keyed}");
+                if let HostMessage::AuthenticatedCommit(c) = commit {
+                    assert_eq!(
+                        h.node.upload_counter(),
+                        c.counter,
+                        "the accepted counter is held"
+                    );
+                }
+            }
+            Some((_, _, Some(_))) => {
+                assert_eq!(
+                    h.node.upload_counter(),
+                    last,
+                    "a refused commit leaves the counter"
+                )
+            }
+            None => panic!("no reply to a commit"),
+        }
     }
 
     /// Every reply the node sent so far answers the requests in order.
@@ -1287,6 +1393,7 @@ pub fn node_messages_stats(data: &[u8]) -> infeat::node::NodeStats {
                 host.drive(h.seen.last_command, dt);
                 h.advance(u64::from(dt_ms) * 1000);
                 let s = host.state(kind, std && !can);
+                host.states += 1;
                 host.send(&mut h, can, &HostMessage::State(s));
             }
             NodeOp::Mode { can, mode } => {
@@ -1346,6 +1453,7 @@ pub fn node_messages_stats(data: &[u8]) -> infeat::node::NodeStats {
                 can,
                 points,
                 damage,
+                auth,
             } => {
                 let pts: Vec<[f32; 2]> = points
                     .iter()
@@ -1356,9 +1464,13 @@ pub fn node_messages_stats(data: &[u8]) -> infeat::node::NodeStats {
                 let n = encode_path(&pts, &mut bytes).expect("paths encode");
                 // Over CAN a transfer carries one chunk: keep it short.
                 let bytes = &bytes[..n];
-                host.upload(&mut h, can, UploadKind::Path, bytes, damage);
+                host.upload(&mut h, can, UploadKind::Path, bytes, damage, auth);
             }
-            NodeOp::Model { limits, damage } => {
+            NodeOp::Model {
+                limits,
+                damage,
+                auth,
+            } => {
                 let mut file = models.clone();
                 let l = file.command_limits();
                 let scale = |x: f32, k: i8| x * (1.0 + f32::from(k) / 16.0);
@@ -1372,7 +1484,41 @@ pub fn node_messages_stats(data: &[u8]) -> infeat::node::NodeStats {
                     // Limits out of order: the original file, damaged.
                     Err(_) => FIRMWARE_MODELS.to_vec(),
                 };
-                host.upload(&mut h, false, UploadKind::Model, &bytes, damage);
+                host.upload(&mut h, false, UploadKind::Model, &bytes, damage, auth);
+            }
+            NodeOp::ConfigUpload {
+                can,
+                step,
+                damage,
+                auth,
+            } => {
+                let mut c = preset_config(&h.node);
+                for (s, k) in c.command_step.iter_mut().zip(step) {
+                    *s *= 1.0 + f32::from(k) / 64.0;
+                }
+                let mut bytes = [0u8; MAX_PAYLOAD];
+                let n = c.encode(&mut bytes).expect("a configuration encodes");
+                let before = *h.node.controller().config();
+                let replies = h.seen.replies.len();
+                host.upload(&mut h, can, UploadKind::Config, &bytes[..n], damage, auth);
+                let acked = h.seen.replies[replies..].last().is_some_and(|r| {
+                    r.0 != id::UPLOAD_BEGIN && r.0 != id::UPLOAD_CHUNK && r.2.is_none()
+                });
+                if acked {
+                    assert!(
+                        config_applied(&h.node, &c),
+                        "an acked configuration upload is applied"
+                    );
+                } else {
+                    assert!(
+                        format!("{:?}", h.node.controller().config()) == format!("{before:?}"),
+                        "a refused configuration upload changes nothing"
+                    );
+                }
+            }
+            NodeOp::SetKey { key, counter } => {
+                host.key = key.map(|k| [k; KEY_LEN]);
+                h.node.set_upload_key(host.key, u32::from(counter));
             }
             NodeOp::Heartbeat { can, ms } => {
                 host.send(
@@ -1404,6 +1550,10 @@ pub fn node_messages_stats(data: &[u8]) -> infeat::node::NodeStats {
     h.advance(1_000_000);
     h.check_stats();
     host.check_replies(&h);
+    if !host.raw {
+        // Every estimate is newer than the last: each is answered.
+        assert_eq!(h.state_commands(), host.states, "one command per state");
+    }
     *h.node.stats()
 }
 
