@@ -88,7 +88,10 @@ impl<T: Scalar> CandidateModel<T> {
 pub struct ControllerConfig<T, const M: usize> {
     /// The SMPC (its `dt` is the sample time).
     pub smpc: SmpcConfig<T>,
-    /// Limits of `[v_cmd, ω_cmd]`.
+    /// Limits of `[v_cmd, ω_cmd]`. They hold zero (the controlled stop's
+    /// command), and a change of them ([`Controller::set_config`], a model
+    /// file) must hold the last command, so that the next command can keep
+    /// both them and `command_step`.
     pub command_limits: [Interval<T>; 2],
     /// Online model selection.
     pub selection: SelectorConfig<T, M>,
@@ -187,6 +190,12 @@ impl<T: Scalar, const M: usize> ControllerConfig<T, M> {
             if Interval::new(l.lo, l.hi).is_none() {
                 return Err(ControllerError::InvalidConfig(
                     "command limits must be finite intervals",
+                ));
+            }
+            // The controlled stop commands zero.
+            if !l.contains(T::ZERO) {
+                return Err(ControllerError::InvalidConfig(
+                    "command limits must hold zero (the controlled stop's command)",
                 ));
             }
         }
@@ -619,6 +628,7 @@ impl<
     /// selection.
     pub fn set_config(&mut self, config: ControllerConfig<T, M>) -> Result<(), ControllerError> {
         config.validate()?;
+        self.check_limits_hold_last(&config.command_limits)?;
         config.smpc.validate().map_err(ControllerError::Smpc)?;
         if config.selection != self.config.selection {
             self.selector =
@@ -669,6 +679,7 @@ impl<
         let mut config = self.config;
         config.command_limits = command_limits;
         config.validate()?;
+        self.check_limits_hold_last(&config.command_limits)?;
         let selector =
             ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
         fill(&mut self.candidates)?;
@@ -678,6 +689,20 @@ impl<
         self.previous = None;
         self.smpc.reset();
         Ok(())
+    }
+
+    /// New limits must hold the last command: the next command must lie
+    /// both within them and within `command_step` of the last, which an
+    /// interval leaving the last command outside may not allow. Narrow the
+    /// limits as the robot slows, or stop first (the stop ramp ends at
+    /// zero, which every valid limits hold).
+    fn check_limits_hold_last(&self, limits: &[Interval<T>; 2]) -> Result<(), ControllerError> {
+        match self.last_command {
+            Some(last) if !(limits[0].contains(last[0]) && limits[1].contains(last[1])) => Err(
+                ControllerError::InvalidConfig("command limits must hold the last command"),
+            ),
+            _ => Ok(()),
+        }
     }
 
     /// Turns the online learning of every candidate on or off.

@@ -18,6 +18,15 @@
 //!   than `watchdog_samples` sample times, the node ramps the command to
 //!   zero at the configured deceleration, one command per sample time, and
 //!   stays stopped until the next start.
+//! * A state estimate whose sequence number is not newer than the newest
+//!   taken since the last start (a duplicate, or one a later estimate
+//!   overtook) is dropped unanswered and counted
+//!   ([`NodeStats::stale_states`]); it does not feed the watchdog. A start
+//!   and a watchdog trip forget the newest, for a host that restarted.
+//! * A configuration may narrow the command limits of the models in use
+//!   (the model file's: the commands their networks were trained on),
+//!   never widen them; the limits must hold zero and, while driving, the
+//!   last command ([`ControllerConfig::command_limits`]).
 //! * A start after [`Mode::Stop`] follows the path from its beginning; after
 //!   [`Mode::Hold`] or the watchdog it resumes from where the robot is.
 //! * Heartbeat: one [`NodeHeartbeat`] per `heartbeat_period_us`.
@@ -98,10 +107,15 @@ impl<F: FnMut(&[u8])> Transmit for Serial<F> {
         let Ok(n) = msg.encode(&mut payload) else {
             return;
         };
-        let Ok(len) = encode_frame(msg.id(), seq, &payload[..n], &mut frame) else {
+        let Some(body) = payload.get(..n) else {
             return;
         };
-        (self.0)(&frame[..len]);
+        let Ok(len) = encode_frame(msg.id(), seq, body, &mut frame) else {
+            return;
+        };
+        if let Some(bytes) = frame.get(..len) {
+            (self.0)(bytes);
+        }
     }
 }
 
@@ -157,6 +171,10 @@ impl Default for NodeSettings {
 pub struct NodeStats {
     /// State estimates received.
     pub states: u32,
+    /// Of them dropped unanswered as not newer than the newest taken (a
+    /// duplicate, or one overtaken on the way): sequence numbers compared
+    /// modulo 2¹⁶, as RFC 1982 compares serial numbers.
+    pub stale_states: u32,
     /// Controller steps that planned ([`Controller::step`]).
     pub steps: u32,
     /// Commands sent.
@@ -186,6 +204,7 @@ impl NodeStats {
     /// Nothing counted yet.
     pub const ZERO: Self = NodeStats {
         states: 0,
+        stale_states: 0,
         steps: 0,
         commands: 0,
         nacks: 0,
@@ -236,6 +255,14 @@ pub struct Node<
     state_link: Link,
     /// Requests received over CAN (they carry no sequence number).
     can_requests: u16,
+    /// The sequence number of the newest state estimate taken since the
+    /// last start: an estimate not newer (a duplicate, or one overtaken on
+    /// the way) is dropped.
+    newest_state: Option<u16>,
+    /// The command limits of the models in use (the model file's, the
+    /// commands their networks were trained on): a configuration may narrow
+    /// them, never widen them.
+    trained_limits: [Interval<T>; 2],
     stats: NodeStats,
 }
 
@@ -265,6 +292,7 @@ impl<
         let mut node = Self::unconfigured();
         node.controller = controller;
         node.settings = settings;
+        node.trained_limits = node.controller.config().command_limits;
         node
     }
 
@@ -305,6 +333,11 @@ impl<
             can: CanReceiver::new(),
             state_link: Link::Serial,
             can_requests: 0,
+            newest_state: None,
+            trained_limits: [Interval {
+                lo: T::ZERO,
+                hi: T::ZERO,
+            }; 2],
             stats: NodeStats::ZERO,
         }
     }
@@ -321,6 +354,7 @@ impl<
     ) -> Result<(), ControllerError> {
         self.controller.configure(config, candidates, path)?;
         self.settings = settings;
+        self.trained_limits = self.controller.config().command_limits;
         Ok(())
     }
 
@@ -335,6 +369,7 @@ impl<
     ) -> Result<(), ControllerError> {
         self.controller.configure_from_file(config, file, path)?;
         self.settings = settings;
+        self.trained_limits = self.controller.config().command_limits;
         Ok(())
     }
 
@@ -409,12 +444,11 @@ impl<
             // The payload lives in the decoder, which the handler cannot
             // borrow while it changes the node: copy it out (≤ 240 bytes).
             let mut payload = [0u8; MAX_PAYLOAD];
-            let n = header.len.min(MAX_PAYLOAD);
-            payload[..n].copy_from_slice(&self.decoder.payload()[..n]);
+            let n = copy_into(&mut payload, self.decoder.payload());
             self.dispatch(
                 header.id,
                 header.seq,
-                &payload[..n],
+                payload.get(..n).unwrap_or_default(),
                 Link::Serial,
                 clock,
                 tx,
@@ -485,11 +519,10 @@ impl<
             }
             CanInput::Transfer { message, transfer } => {
                 let mut payload = [0u8; MAX_PAYLOAD];
-                let p = self.can.transfer_payload();
-                let n = p.len().min(MAX_PAYLOAD);
-                payload[..n].copy_from_slice(&p[..n]);
+                let n = copy_into(&mut payload, self.can.transfer_payload());
                 let seq = u16::from(transfer);
-                self.dispatch(message, seq, &payload[..n], Link::Can, clock, tx);
+                let payload = payload.get(..n).unwrap_or_default();
+                self.dispatch(message, seq, payload, Link::Can, clock, tx);
             }
             CanInput::TransferFailed {
                 message,
@@ -519,6 +552,8 @@ impl<
                 let limit = dt_us.saturating_mul(u64::from(self.settings.watchdog_samples));
                 if now.saturating_sub(at) > limit {
                     self.watchdog_tripped = true;
+                    // The host may come back restarted, numbering afresh.
+                    self.newest_state = None;
                     self.stats.watchdog_trips = self.stats.watchdog_trips.saturating_add(1);
                     self.watchdog_stop(now, tx);
                 }
@@ -630,6 +665,17 @@ impl<
     ) {
         let t0 = clock.now_us();
         self.stats.states = self.stats.states.saturating_add(1);
+        // Not newer than the newest: acting on it would move the robot on
+        // an old position (and learn a transition backwards in time), and
+        // it must not feed the watchdog either.
+        if self
+            .newest_state
+            .is_some_and(|n| seq.wrapping_sub(n) == 0 || seq.wrapping_sub(n) >= 0x8000)
+        {
+            self.stats.stale_states = self.stats.stale_states.saturating_add(1);
+            return;
+        }
+        self.newest_state = Some(seq);
         self.last_state = Some((seq, t0));
         let of = |v: f32| T::of(f64::from(v));
         let state = State {
@@ -670,6 +716,8 @@ impl<
         }
         if m == Mode::Start {
             self.watchdog_tripped = false;
+            // A host that restarted numbers its frames afresh.
+            self.newest_state = None;
         }
         self.mode = m;
         Ok(())
@@ -696,6 +744,13 @@ impl<
         }
         let mut config: ControllerConfig<T, M> = *self.controller.config();
         config.command_limits = [interval(c.speed_limits)?, interval(c.turn_rate_limits)?];
+        // Beyond the trained commands the networks extrapolate.
+        let within = |l: &Interval<T>, t: &Interval<T>| t.lo <= l.lo && l.hi <= t.hi;
+        if !(within(&config.command_limits[0], &self.trained_limits[0])
+            && within(&config.command_limits[1], &self.trained_limits[1]))
+        {
+            return Err(NackCode::BadConfig);
+        }
         config.command_step = c.command_step.map(of);
         config.stop_rate = c.stop_rate.map(of);
         let w = c.weights.map(of);
@@ -748,7 +803,10 @@ impl<
                     .set_path_through(&self.waypoints[..n])
                     .map_err(|_| NackCode::BadContent)?;
             }
-            UploadKind::Model => Self::load_model_upload(&mut self.controller, data)?,
+            UploadKind::Model => {
+                Self::load_model_upload(&mut self.controller, data)?;
+                self.trained_limits = self.controller.config().command_limits;
+            }
             UploadKind::Config => {
                 let c = NodeConfig::decode(data).map_err(|_| NackCode::BadContent)?;
                 self.on_config(&c)?;
@@ -791,7 +849,9 @@ impl<
     /// or nothing. This is what a model upload does once the file is
     /// complete and checked.
     pub fn apply_models(&mut self, file: &ModelFile<T>) -> Result<(), NackCode> {
-        Self::put_models(&mut self.controller, file)
+        Self::put_models(&mut self.controller, file)?;
+        self.trained_limits = self.controller.config().command_limits;
+        Ok(())
     }
 
     fn telemetry(&self, report: &StepReport<T>, answers: u16, step_us: u64) -> Telemetry {
@@ -873,6 +933,17 @@ impl<
         tx.send(self.tx_seq, msg);
         self.tx_seq = self.tx_seq.wrapping_add(1);
     }
+}
+
+/// Copies as much of `from` as `to` holds; the count copied. (Written so
+/// that no length can panic.)
+fn copy_into(to: &mut [u8], from: &[u8]) -> usize {
+    let mut n = 0;
+    for (t, f) in to.iter_mut().zip(from) {
+        *t = *f;
+        n += 1;
+    }
+    n
 }
 
 /// The controller configuration the firmware example and the simulator

@@ -98,11 +98,14 @@ fn path_data() -> Vec<u8> {
     path_bytes(&points)
 }
 
+/// Within the limits of the fixture's controller and of
+/// [`model_file_bytes`]' file (a configuration may narrow the models'
+/// limits, not widen them).
 fn valid_config() -> NodeConfig {
     let w = config().smpc.weights;
     NodeConfig {
-        speed_limits: [-0.4, 1.5],
-        turn_rate_limits: [-1.0, 1.0],
+        speed_limits: [-0.4, 1.3],
+        turn_rate_limits: [-0.9, 0.9],
         command_step: [0.15, 0.3],
         stop_rate: [1.0, 2.0],
         weights: [
@@ -310,13 +313,13 @@ fn authenticated_uploads_are_applied_over_serial() {
         Ok(())
     );
     let c = node.controller().config();
-    assert_eq!(c.command_limits[0].hi, f64::from(1.5f32));
+    assert_eq!(c.command_limits[0].hi, f64::from(1.3f32));
     assert_eq!(c.stale_after, 4);
     assert!(!node.controller().candidates()[0].adapt, "variant Fixed");
     assert_eq!(node.upload_counter(), 10);
     let before = snapshot(&node);
     let faster = NodeConfig {
-        speed_limits: [-0.4, 1.6],
+        speed_limits: [-0.4, 1.4],
         ..valid_config()
     };
     let frames = link.upload_authenticated(UploadKind::Config, &config_content(&faster), &KEY, 11);
@@ -360,7 +363,7 @@ fn authenticated_uploads_are_applied_over_can() {
     }
     assert_eq!(
         node.controller().config().command_limits[0].hi,
-        f64::from(1.5f32)
+        f64::from(1.3f32)
     );
 
     let model = model_file_bytes(0.25);
@@ -664,7 +667,7 @@ fn without_a_key_plain_uploads_work_and_tags_are_refused() {
     );
     assert_eq!(
         node.controller().config().command_limits[0].hi,
-        f64::from(1.5f32)
+        f64::from(1.3f32)
     );
     let frames = [link.frame(&HostMessage::Config(valid_config()))];
     let rx = send(&mut node, &mut link, &frames);

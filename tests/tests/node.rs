@@ -499,6 +499,118 @@ fn configurations_are_validated_and_applied_whole() {
     );
 }
 
+/// A configuration may narrow the models' command limits, never widen
+/// them (beyond the trained commands the networks extrapolate), and limits
+/// must hold zero (the stop's command) and, while driving, the last
+/// command.
+#[test]
+fn configurations_keep_the_limits_within_the_models_and_the_last_command() {
+    let mut bench = Bench::new();
+    let trained = bench.node.controller().config().command_limits;
+    let (v, w) = (trained[0], trained[1]);
+    let before = *bench.node.controller().config();
+    for bad in [
+        NodeConfig {
+            speed_limits: [v.lo as f32, (v.hi + 0.1) as f32],
+            ..valid_config()
+        },
+        NodeConfig {
+            turn_rate_limits: [(w.lo - 0.1) as f32, w.hi as f32],
+            ..valid_config()
+        },
+        NodeConfig {
+            speed_limits: [0.2, 1.0],
+            ..valid_config()
+        },
+    ] {
+        let rx = bench.send(&HostMessage::Config(bad));
+        assert_eq!(nack(&rx), Some(NackCode::BadConfig), "{bad:?}");
+        assert_eq!(*bench.node.controller().config(), before);
+    }
+    // Driving at about 1 m/s, limits below the last command are refused,
+    // limits that hold it are taken.
+    assert!(is_ack(
+        &bench.send(&HostMessage::Mode(Mode::Start)),
+        id::MODE
+    ));
+    let (_, sent) = drive(&mut bench, State::default(), 30, None);
+    let last = sent.last().expect("commands").v;
+    assert!(last > 0.5, "driving: {last}");
+    let rx = bench.send(&HostMessage::Config(NodeConfig {
+        speed_limits: [-0.4, last - 0.1],
+        ..valid_config()
+    }));
+    assert_eq!(nack(&rx), Some(NackCode::BadConfig));
+    let rx = bench.send(&HostMessage::Config(NodeConfig {
+        speed_limits: [-0.4, last + 0.01],
+        ..valid_config()
+    }));
+    assert!(is_ack(&rx, id::CONFIG), "{rx:?}");
+}
+
+/// A duplicated estimate, and one overtaken by a newer one, are dropped
+/// unanswered and counted; they do not feed the watchdog; a start forgets
+/// the numbering, for a host that restarted.
+#[test]
+fn stale_estimates_are_dropped_unanswered() {
+    let mut bench = Bench::new();
+    assert!(is_ack(
+        &bench.send(&HostMessage::Mode(Mode::Start)),
+        id::MODE
+    ));
+    let s = State::default();
+    let old = bench
+        .link
+        .frame(&HostMessage::State(estimate(&s, bench.now)));
+    let newer = bench
+        .link
+        .frame(&HostMessage::State(estimate(&s, bench.now)));
+    assert_eq!(commands(&bench.send_bytes(&newer)).len(), 1);
+    // The same frame again, then the older one it overtook.
+    assert!(commands(&bench.send_bytes(&newer)).is_empty());
+    assert!(commands(&bench.send_bytes(&old)).is_empty());
+    assert_eq!(bench.node.stats().stale_states, 2);
+    assert_eq!(bench.node.stats().steps, 1);
+    // Replayed stale frames do not keep the watchdog quiet.
+    for _ in 0..5 {
+        bench.now += DT_US;
+        let answered = commands(&bench.send_bytes(&newer));
+        if bench.node.watchdog_tripped() {
+            // The trip forgets the numbering: the replay is answered, by the
+            // stop, with the watchdog's flag the host needs to see.
+            assert!(answered
+                .iter()
+                .all(|c| c.flags & command_flags::WATCHDOG != 0 && c.v.abs() < 1e-6));
+        } else {
+            assert!(answered.is_empty());
+        }
+        bench.poll();
+    }
+    assert!(bench.node.watchdog_tripped());
+    // A restarted host numbers from 0 again: after its start it is heard.
+    let mut fresh = HostLink::new();
+    let start = fresh.frame(&HostMessage::Mode(Mode::Start));
+    assert!(is_ack(&bench.send_bytes(&start), id::MODE));
+    let first = fresh.frame(&HostMessage::State(estimate(&s, bench.now)));
+    assert_eq!(commands(&bench.send_bytes(&first)).len(), 1);
+    // Sequence numbers compare modulo 2^16: 0 follows 65 535.
+    let mut near_wrap = HostLink::new();
+    for _ in 0..u16::MAX {
+        let _ = near_wrap.frame(&HostMessage::Mode(Mode::Start));
+    }
+    assert!(is_ack(
+        &bench.send_bytes(&near_wrap.frame(&HostMessage::Mode(Mode::Start))),
+        id::MODE
+    ));
+    let at_max = near_wrap.frame(&HostMessage::State(estimate(&s, bench.now)));
+    let wrapped = near_wrap.frame(&HostMessage::State(estimate(&s, bench.now)));
+    assert_eq!(commands(&bench.send_bytes(&at_max)).len(), 1);
+    assert_eq!(commands(&bench.send_bytes(&wrapped)).len(), 1);
+    // The duplicate, the overtaken one, and four replays before the trip
+    // (the watchdog waits 3 samples and trips on the poll after the 4th).
+    assert_eq!(bench.node.stats().stale_states, 6);
+}
+
 /// Up to 2 000 bytes of line noise before every estimate: every estimate is
 /// still answered, the course is driven as without noise, and the noise is
 /// counted, never acted on.

@@ -437,6 +437,15 @@ impl Bench {
         }
     }
 
+    /// Sends frames through the wire's faults, now.
+    fn pass_all(&mut self, frames: Vec<Vec<u8>>) {
+        for f in frames {
+            let mut bytes = Vec::new();
+            self.up.pass(&f, &mut bytes);
+            self.queue(bytes, 0);
+        }
+    }
+
     /// Sends `msg` on a clean wire, now.
     fn send_clean(&mut self, msg: &HostMessage<'_>) {
         for f in self.frames_of(msg) {
@@ -815,20 +824,19 @@ fn estimate_of(
         std: None,
     };
     match s.estimate {
+        // The draws happen in the guards, once per estimate.
         EstimateFault::Outliers {
             probability,
             jump_m,
-        } => {
-            if b.up.chance() < probability {
-                let a = b.up.angle();
-                e.pose[0] += (jump_m * a.cos()) as f32;
-                e.pose[1] += (jump_m * a.sin()) as f32;
-            }
+        } if b.up.chance() < probability => {
+            let a = b.up.angle();
+            e.pose[0] += (jump_m * a.cos()) as f32;
+            e.pose[1] += (jump_m * a.sin()) as f32;
         }
-        EstimateFault::NotANumber { probability, burst } => {
-            if burst.contains(t) || b.up.chance() < probability {
-                e.pose[0] = f32::NAN;
-            }
+        EstimateFault::NotANumber { probability, burst }
+            if burst.contains(t) || b.up.chance() < probability =>
+        {
+            e.pose[0] = f32::NAN;
         }
         EstimateFault::Frozen(w) => {
             if w.contains(t) {
@@ -853,7 +861,7 @@ fn send_estimate(
     b: &mut Bench,
     s: &Scenario,
     e: StateEstimate,
-    held_back: &mut Option<StateEstimate>,
+    held_back: &mut Option<Vec<Vec<u8>>>,
 ) {
     let msg = HostMessage::State(e);
     match s.estimate {
@@ -875,13 +883,16 @@ fn send_estimate(
             b.send(&msg, if late { delay_ms * 1000 } else { 0 });
         }
         EstimateFault::Reordered(p) => {
+            // Framed now, numbered now: held back, it arrives after a newer
+            // frame, as a link that reorders delivers it.
+            let frames = b.frames_of(&msg);
             if let Some(h) = held_back.take() {
-                b.send(&msg, 0);
-                b.send(&HostMessage::State(h), 0);
+                b.pass_all(frames);
+                b.pass_all(h);
             } else if b.up.chance() < p {
-                *held_back = Some(e);
+                *held_back = Some(frames);
             } else {
-                b.send(&msg, 0);
+                b.pass_all(frames);
             }
         }
         _ => b.send(&msg, 0),
@@ -1050,7 +1061,7 @@ fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEntry> {
     let mut flags: Vec<u8> = Vec::new();
     let mut applied: Option<CommandMsg> = None;
     let mut commands_applied = 0;
-    let mut held_back: Option<StateEstimate> = None;
+    let mut held_back: Option<Vec<Vec<u8>>> = None;
     let mut frozen: Option<StateEstimate> = None;
     let mut finished = false;
     for k in 0..cfg.max_steps {
