@@ -22,7 +22,6 @@
 //! | [`node_bytes`] | the node fed arbitrary bytes, time advancing: every frame it sends is valid, every command finite, within the limits and the per-sample step, stats consistent |
 //! | [`node_messages`] | the same on valid host messages built with `arbitrary` (states of a simulated robot, modes, configurations, path and model uploads, heartbeats, CAN frames, garbage), plus one answer per request |
 
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::OnceLock;
 
 use arbitrary::{Arbitrary, Unstructured};
@@ -607,68 +606,32 @@ impl Limits {
     }
 }
 
-/// Commands that followed a change of the command limits which left the
-/// last command more than a step outside them: the controller's known
-/// issue (a command can then keep only one of its two promises, within
-/// the limits or within a step of the last), counted rather than failed
-/// unless `INFEAT_FUZZ_STRICT=1`.
-pub static LIMIT_CHANGE_COMMANDS: AtomicU32 = AtomicU32::new(0);
-
-/// Whether the known issue of [`LIMIT_CHANGE_COMMANDS`] fails the body
-/// (`INFEAT_FUZZ_STRICT=1`), as it will once the controller is fixed.
-fn strict() -> bool {
-    static STRICT: OnceLock<bool> = OnceLock::new();
-    *STRICT.get_or_init(|| std::env::var("INFEAT_FUZZ_STRICT").is_ok_and(|v| v == "1"))
-}
-
 impl Observer {
     /// A command `[v, ω]` (quantised by `q` on CAN), checked against the
     /// limits and the step from the last command: the controller's promise
     /// (`core/src/controller.rs`) that every command is within the limits
-    /// and within `command_step` of the last one.
-    ///
-    /// Known issue (not in a file of the fuzzing's): when the limits change
-    /// (a `NodeConfig`, a model upload) so that the last command lies more
-    /// than a step outside them, no command keeps both promises, and the
-    /// controller's step window is empty (`command_window` assumes the last
-    /// command within the limits): it then sends either the limit nearest
-    /// the proposal (a jump) or the last command moved by one step (outside
-    /// the new limits). Unless `INFEAT_FUZZ_STRICT=1`, such a command is
-    /// only checked to keep one of the two promises, and counted in
-    /// [`LIMIT_CHANGE_COMMANDS`].
+    /// and within `command_step` of the last one. (Both can hold only if a
+    /// change of the limits keeps the last command inside them, which the
+    /// controller requires since 2b6a079.)
     fn command(&mut self, cmd: [f32; 2], limits: &Limits, q: f32) {
         self.commands += 1;
         for c in 0..2 {
             let x = cmd[c];
             assert!(x.is_finite(), "command {cmd:?} not finite");
             let tol = q + 1e-6 * limits.hi[c].abs().max(limits.lo[c].abs()).max(1.0);
-            let within = x >= limits.lo[c] - tol && x <= limits.hi[c] + tol;
-            let (stepped, empty_window) = match self.last_command {
-                Some(last) => {
-                    let step = (x - last[c]).abs();
-                    let slack = q + self.last_q + 1e-5 * last[c].abs().max(1.0);
-                    let allowed = limits.step[c] + slack;
-                    let l = last[c];
-                    let empty = l < limits.lo[c] - allowed || l > limits.hi[c] + allowed;
-                    (step <= allowed, empty)
-                }
-                None => (true, false),
-            };
-            if empty_window && !strict() {
-                LIMIT_CHANGE_COMMANDS.fetch_add(1, Ordering::Relaxed);
-                assert!(
-                    within || stepped,
-                    "command {cmd:?} after {:?} under {limits:?}: neither within the limits nor a step away",
-                    self.last_command
-                );
-                continue;
-            }
-            assert!(within, "command {cmd:?} outside the limits {limits:?}");
             assert!(
-                stepped,
-                "command {cmd:?} after {:?}: a step beyond {}",
-                self.last_command, limits.step[c]
+                x >= limits.lo[c] - tol && x <= limits.hi[c] + tol,
+                "command {cmd:?} outside the limits {limits:?}"
             );
+            if let Some(last) = self.last_command {
+                let step = (x - last[c]).abs();
+                let slack = q + self.last_q + 1e-5 * last[c].abs().max(1.0);
+                assert!(
+                    step <= limits.step[c] + slack,
+                    "command {cmd:?} after {last:?}: a step of {step} beyond {}",
+                    limits.step[c]
+                );
+            }
         }
         self.last_command = Some(cmd);
         self.last_q = q;
