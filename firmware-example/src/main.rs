@@ -17,7 +17,7 @@
 //! ```text
 //! infeat-firmware: calibration instructions=2000000 ticks=50000 cpu_hz=25000000
 //! infeat-firmware: configured stack_peak_bytes=...
-//! infeat-firmware: report steps=812 stack_peak_bytes=... stack_capacity_bytes=...
+//! infeat-firmware: report steps=812 stack_peak_bytes=... stack_capacity_bytes=... sample_busy_max_us=...
 //! ```
 #![no_std]
 #![no_main]
@@ -97,7 +97,12 @@ fn main() -> ! {
     };
     let mut slcan_rx = SlcanDecoder::new();
     let mut was_running = false;
+    // The time the loop is awake between two commands (decoding whatever
+    // arrived, garbage included, and the step), and its largest: the load
+    // of a sample, which must stay below the sample time.
+    let (mut busy_us, mut busy_max_us, mut commands) = (0u64, 0u64, 0u32);
     loop {
+        let woke = board::now_us();
         while let Some(b) = uart.read() {
             node.receive(&[b], &mut clock, &mut tx);
         }
@@ -110,13 +115,24 @@ fn main() -> ! {
             Link::Serial => node.poll(&mut clock, &mut tx),
             Link::Can => node.poll_can(&mut clock, &mut tx_can),
         }
+        busy_us += board::now_us().saturating_sub(woke);
+        if node.stats().commands != commands {
+            commands = node.stats().commands;
+            busy_max_us = busy_max_us.max(busy_us);
+            busy_us = 0;
+        }
         let running = node.mode() == Mode::Start;
+        if !running {
+            // Uploads and configuration between runs are not a sample's.
+            busy_us = 0;
+        }
         if was_running && !running {
             hprintln!(
-                "infeat-firmware: report steps={} stack_peak_bytes={} stack_capacity_bytes={}",
+                "infeat-firmware: report steps={} stack_peak_bytes={} stack_capacity_bytes={} sample_busy_max_us={}",
                 node.stats().steps,
                 stack::peak_bytes(),
-                stack::capacity_bytes()
+                stack::capacity_bytes(),
+                busy_max_us
             );
         }
         was_running = running;

@@ -150,6 +150,10 @@ pub struct FirmwareFigures {
     /// Instructions per nanosecond of virtual time the calibration loop
     /// measured (1 under `-icount shift=0`).
     pub calibration_instructions_per_ns: f64,
+    /// The longest time the firmware's loop was awake between two commands
+    /// (decoding all that arrived, garbage included, and the step), µs: a
+    /// sample's load, which must stay below the 100 ms sample.
+    pub sample_busy_max_us: u64,
 }
 
 /// `summary.json` of a HIL run.
@@ -176,6 +180,9 @@ pub struct HilSummary {
     pub steps_late: usize,
     /// The longest step the node timed, µs.
     pub step_us_max: f64,
+    /// Commands that carried the watchdog's flag (the node had gone
+    /// without an estimate for longer than its watchdog allows).
+    pub watchdog_commands: usize,
     /// The firmware's figures (QEMU only).
     #[serde(flatten)]
     pub firmware: Option<FirmwareFigures>,
@@ -290,6 +297,17 @@ impl CanLink for InProcess {
     fn candump(&self) -> &str {
         &self.log
     }
+}
+
+/// The watchdog of a flood run: 3 s at 10 Hz (see [`drive`]).
+const FLOOD_WATCHDOG_SAMPLES: u8 = 30;
+
+/// The firmware's controller configuration ([`preset::config_for`] of its
+/// model file).
+fn preset_config() -> anyhow::Result<infeat::controller::ControllerConfig<f32, 2>> {
+    let file = ModelFile::<f32>::decode(FIRMWARE_MODELS)
+        .map_err(|e| anyhow::anyhow!("the firmware's model file: {e}"))?;
+    Ok(preset::config_for(&file))
 }
 
 /// The model file the firmware bakes in.
@@ -512,6 +530,8 @@ struct Driven {
     records: Vec<StepRecord>,
     /// Estimates no command answered.
     missed: usize,
+    /// Commands that carried the watchdog's flag.
+    watchdog: usize,
 }
 
 const LINK_TIMEOUT: Duration = Duration::from_secs(20);
@@ -599,6 +619,7 @@ fn drive(
     let mut link = HostLink::new();
     let mut flood = Wire::new(LinkFaults::default(), seed ^ 0xf100d);
     let mut missed = 0;
+    let mut watchdog = 0;
     let mut held = CommandMsg {
         v: 0.0,
         omega: 0.0,
@@ -608,17 +629,40 @@ fn drive(
     let mut data = vec![0u8; path_upload_len(course.len())];
     encode_path(course, &mut data).map_err(|e| anyhow::anyhow!("course: {e}"))?;
     let mut can_requests = CanRequests { modes: 0 };
+    // QEMU hands the firmware one byte per turn of its main loop, at the
+    // host's pace rather than the line's, and the firmware's clock runs in
+    // real time while it sleeps: on a loaded host a flood's bytes can take
+    // longer than the 300 ms watchdog. The flood run widens it to 3 s, so
+    // that it measures the firmware's deadline, not the host's pace.
+    let widened = match flood_bytes {
+        0 => None,
+        _ => Some(crate::faults::node_config_of(
+            &preset_config()?,
+            FLOOD_WATCHDOG_SAMPLES,
+        )),
+    };
     if over_can {
         let c = t.can().context("no CAN link to the node")?;
         can_requests
             .upload(c, &mut link, UploadKind::Path, &data)
             .context("uploading the course over CAN")?;
+        if let Some(w) = &widened {
+            let transfer = link.next_transfer();
+            let x = link.transfer(&HostMessage::Config(*w));
+            let id = HostMessage::Config(*w).id();
+            request_can(c, &x, id, u16::from(transfer))
+                .context("widening the watchdog over CAN")?;
+        }
         can_requests
             .mode(c, Mode::Start)
             .context("starting the node over CAN")?;
     } else {
         for frame in link.upload(UploadKind::Path, &data) {
             request(t, &mut link, &frame).context("uploading the course")?;
+        }
+        if let Some(w) = &widened {
+            let frame = link.frame(&HostMessage::Config(*w));
+            request(t, &mut link, &frame).context("widening the watchdog")?;
         }
         let start = link.frame(&HostMessage::Mode(Mode::Start));
         request(t, &mut link, &start).context("starting the node")?;
@@ -673,6 +717,7 @@ fn drive(
             }
         };
         held = cmd;
+        watchdog += usize::from(cmd.flags & command_flags::WATCHDOG != 0);
         let report = report_of(&cmd, tele.as_ref());
         let finished = report.mode == StepMode::Finished;
         records.push(StepRecord {
@@ -723,7 +768,11 @@ fn drive(
         let stop = link.frame(&HostMessage::Mode(Mode::Stop));
         request(t, &mut link, &stop).context("stopping the node")?;
     }
-    Ok(Driven { records, missed })
+    Ok(Driven {
+        records,
+        missed,
+        watchdog,
+    })
 }
 
 /// Reads until the command and the telemetry answering `seq` are in.
@@ -995,6 +1044,7 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
                 flash_bytes: flash,
                 ram_bytes: ram,
                 calibration_instructions_per_ns: per_ns,
+                sample_busy_max_us: field(&report, "sample_busy_max_us")?,
             };
             (driven, Some(fw))
         }
@@ -1043,6 +1093,7 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
         lateral_rms_ratio: run.lateral_rms_m / in_process.lateral_rms_m,
         flood_bytes_per_sample: cfg.flood_bytes,
         steps_missed: driven.missed,
+        watchdog_commands: driven.watchdog,
         steps_late: driven
             .records
             .iter()

@@ -156,6 +156,11 @@ impl HostLink {
             .collect()
     }
 
+    /// The transfer id the next CAN transfer gets.
+    pub fn next_transfer(&self) -> u8 {
+        self.transfer
+    }
+
     /// The CAN frames of `msg` as a segmented transfer with the next
     /// transfer id.
     pub fn transfer(&mut self, msg: &HostMessage<'_>) -> Vec<CanFrame> {

@@ -158,9 +158,18 @@ fn the_firmware_keeps_its_deadline_while_garbage_floods_the_link() {
     cfg.flood_bytes = infeat_sim::faults::scenarios::LINE_RATE_BYTES;
     let s = run_hil(&cfg).expect("HIL in QEMU under a flood");
     assert_eq!(s.flood_bytes_per_sample, 1152);
-    // Every estimate answered, every step inside its 100 ms sample.
+    // Every estimate answered, every step inside its 100 ms sample, and
+    // the (widened, 3 s) watchdog never tripped.
     assert_eq!((s.steps_missed, s.steps_late), (0, 0), "{s:?}");
+    assert_eq!(s.watchdog_commands, 0, "{s:?}");
     assert!(s.step_us_max > 0.0 && s.step_us_max < 100_000.0);
+    // The firmware's loop, decoding the garbage and stepping, was awake
+    // for less than a sample between any two commands.
+    let fw = s.firmware.as_ref().expect("firmware figures");
+    assert!(
+        fw.sample_busy_max_us > 0 && fw.sample_busy_max_us < 100_000,
+        "{fw:?}"
+    );
     // The garbage changed nothing the node did: the in-process node got
     // the same bytes.
     assert_agrees(&s);

@@ -643,7 +643,7 @@ fn upload_messages(kind: UploadKind, data: &[u8], crc_xor: u32) -> Vec<HostMessa
 }
 
 /// The node's configuration message for `c`.
-fn node_config_of(c: &ControllerConfig<f32, 2>, watchdog_samples: u8) -> NodeConfig {
+pub(crate) fn node_config_of(c: &ControllerConfig<f32, 2>, watchdog_samples: u8) -> NodeConfig {
     let w = &c.smpc.weights;
     NodeConfig {
         speed_limits: [c.command_limits[0].lo, c.command_limits[0].hi],
