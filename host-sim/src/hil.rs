@@ -50,7 +50,7 @@ use crate::bench::percentile;
 use crate::closed_loop::{course_start, test_course, StepRecord};
 use crate::faults::link::Wire;
 use crate::faults::scenarios::LinkFaults;
-use crate::link::HostLink;
+use crate::link::{config_content, HostLink};
 use crate::plant::{Plant, PlantConfig};
 use crate::report::{analyse, RunSummary};
 
@@ -107,6 +107,9 @@ pub struct HilConfig {
     /// [`crate::faults::scenarios::LINE_RATE_BYTES`]: a 115 200 baud line
     /// full).
     pub flood_bytes: usize,
+    /// The node's pre-shared upload key, if it has one: the course (and a
+    /// flood run's configuration) go up as authenticated uploads.
+    pub upload_key: Option<[u8; 32]>,
 }
 
 impl HilConfig {
@@ -121,6 +124,7 @@ impl HilConfig {
             plant: PlantConfig::default(),
             firmware_dir: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example"),
             flood_bytes: 0,
+            upload_key: None,
         }
     }
 }
@@ -585,14 +589,12 @@ struct CanRequests {
 }
 
 impl CanRequests {
-    fn upload(
-        &mut self,
+    /// Sends each transfer and waits for its `NODE_ACK`.
+    fn transfers(
         c: &mut dyn CanLink,
-        link: &mut HostLink,
-        kind: UploadKind,
-        data: &[u8],
+        transfers: &[crate::link::CanTransfer],
     ) -> anyhow::Result<()> {
-        for x in link.can_upload(kind, data) {
+        for x in transfers {
             request_can(c, &x.frames, x.message, u16::from(x.transfer))?;
         }
         Ok(())
@@ -611,11 +613,11 @@ fn drive(
     t: &mut dyn Transport,
     over_can: bool,
     course: &[[f64; 2]],
-    plant: &PlantConfig,
-    max_steps: usize,
-    seed: u64,
-    flood_bytes: usize,
+    cfg: &HilConfig,
+    upload_key: Option<&[u8; 32]>,
 ) -> anyhow::Result<Driven> {
+    let (plant, max_steps, seed, flood_bytes) =
+        (&cfg.plant, cfg.max_steps, cfg.seed, cfg.flood_bytes);
     let mut link = HostLink::new();
     let mut flood = Wire::new(LinkFaults::default(), seed ^ 0xf100d);
     let mut missed = 0;
@@ -641,28 +643,64 @@ fn drive(
             FLOOD_WATCHDOG_SAMPLES,
         )),
     };
+    // Under a key, uploads are authenticated with a counter that grows
+    // from run to run: the Unix time in seconds.
+    let counter = u32::try_from(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs()),
+    )
+    .unwrap_or(u32::MAX - 1);
     if over_can {
         let c = t.can().context("no CAN link to the node")?;
-        can_requests
-            .upload(c, &mut link, UploadKind::Path, &data)
-            .context("uploading the course over CAN")?;
+        let transfers = match upload_key {
+            Some(key) => link.can_upload_authenticated(UploadKind::Path, &data, key, counter),
+            None => link.can_upload(UploadKind::Path, &data),
+        };
+        CanRequests::transfers(c, &transfers).context("uploading the course over CAN")?;
         if let Some(w) = &widened {
-            let transfer = link.next_transfer();
-            let x = link.transfer(&HostMessage::Config(*w));
-            let id = HostMessage::Config(*w).id();
-            request_can(c, &x, id, u16::from(transfer))
-                .context("widening the watchdog over CAN")?;
+            let transfers = match upload_key {
+                Some(key) => link.can_upload_authenticated(
+                    UploadKind::Config,
+                    &config_content(w),
+                    key,
+                    counter + 1,
+                ),
+                None => {
+                    let transfer = link.next_transfer();
+                    vec![crate::link::CanTransfer {
+                        message: HostMessage::Config(*w).id(),
+                        transfer,
+                        frames: link.transfer(&HostMessage::Config(*w)),
+                    }]
+                }
+            };
+            CanRequests::transfers(c, &transfers).context("widening the watchdog over CAN")?;
         }
         can_requests
             .mode(c, Mode::Start)
             .context("starting the node over CAN")?;
     } else {
-        for frame in link.upload(UploadKind::Path, &data) {
+        let frames = match upload_key {
+            Some(key) => link.upload_authenticated(UploadKind::Path, &data, key, counter),
+            None => link.upload(UploadKind::Path, &data),
+        };
+        for frame in frames {
             request(t, &mut link, &frame).context("uploading the course")?;
         }
         if let Some(w) = &widened {
-            let frame = link.frame(&HostMessage::Config(*w));
-            request(t, &mut link, &frame).context("widening the watchdog")?;
+            let frames = match upload_key {
+                Some(key) => link.upload_authenticated(
+                    UploadKind::Config,
+                    &config_content(w),
+                    key,
+                    counter + 1,
+                ),
+                None => vec![link.frame(&HostMessage::Config(*w))],
+            };
+            for frame in frames {
+                request(t, &mut link, &frame).context("widening the watchdog")?;
+            }
         }
         let start = link.frame(&HostMessage::Mode(Mode::Start));
         request(t, &mut link, &start).context("starting the node")?;
@@ -1006,15 +1044,7 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
             eprintln!("hil: firmware up ({cal}); driving the course over the {link_name} link");
             let mut t = TcpTransport(stream, uart1.map(SlcanTcp::new));
             let t0 = Instant::now();
-            let driven = drive(
-                &mut t,
-                over_can,
-                &course,
-                &cfg.plant,
-                cfg.max_steps,
-                cfg.seed,
-                cfg.flood_bytes,
-            )?;
+            let driven = drive(&mut t, over_can, &course, cfg, cfg.upload_key.as_ref())?;
             if let Some(c) = t.can() {
                 write_candump(&cfg.out, c.candump())?;
             }
@@ -1057,30 +1087,14 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
             }
             let mut t = TcpTransport(stream, None);
             (
-                drive(
-                    &mut t,
-                    false,
-                    &course,
-                    &cfg.plant,
-                    cfg.max_steps,
-                    cfg.seed,
-                    cfg.flood_bytes,
-                )?,
+                drive(&mut t, false, &course, cfg, cfg.upload_key.as_ref())?,
                 None,
             )
         }
     };
     eprintln!("hil: the same course in-process (f32) for the agreement check");
     let mut local = InProcess::new(over_can)?;
-    let reference = drive(
-        &mut local,
-        over_can,
-        &course,
-        &cfg.plant,
-        cfg.max_steps,
-        cfg.seed,
-        cfg.flood_bytes,
-    )?;
+    let reference = drive(&mut local, over_can, &course, cfg, None)?;
 
     let run = analyse("MM", &driven.records, &course, &smpc)?.summary;
     let in_process = analyse("MM", &reference.records, &course, &smpc)?.summary;

@@ -170,6 +170,11 @@ enum Command {
         /// summary counts the steps missed and late).
         #[arg(long, default_value_t = 0)]
         flood: usize,
+        /// The node's upload key: a file of 64 hexadecimal digits (32
+        /// bytes). The course goes up as an authenticated upload
+        /// (docs/PROTOCOL.md), its counter the Unix time in seconds.
+        #[arg(long)]
+        upload_key: Option<PathBuf>,
     },
     /// Run the device-side node on the host behind TCP, speaking exactly the
     /// firmware's serial protocol.
@@ -185,6 +190,13 @@ enum Command {
         /// SMPC weights file (TOML, as `tune` writes it).
         #[arg(long)]
         weights: Option<PathBuf>,
+        /// An upload key: a file of 64 hexadecimal digits (32 bytes). Path,
+        /// model and configuration uploads are then applied only when
+        /// authenticated under it (docs/PROTOCOL.md), and the plain
+        /// configuration message is refused. The counter of the last upload
+        /// carries over between connections, not across restarts.
+        #[arg(long)]
+        upload_key: Option<PathBuf>,
     },
     /// Tabulate the runs of several output directories (demo or HIL) from
     /// their summary.json, as a Markdown table on standard output.
@@ -381,9 +393,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             seed,
             plant,
             flood,
+            upload_key,
         } => {
             let mut cfg = infeat_sim::hil::HilConfig::new(target, out.clone());
             cfg.flood_bytes = flood;
+            cfg.upload_key = upload_key.as_deref().map(read_upload_key).transpose()?;
             cfg.plant = PlantConfig::load_or_default(plant.as_deref())?;
             cfg.link = match link {
                 LinkKind::Serial => infeat_sim::hil::Link::Serial,
@@ -400,7 +414,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             listen,
             models,
             weights,
+            upload_key,
         } => {
+            let key = upload_key.as_deref().map(read_upload_key).transpose()?;
             let bytes = models
                 .map(|m| {
                     std::fs::read(&m)
@@ -408,7 +424,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 })
                 .transpose()?;
             let weights = weights.map(|w| WeightsFile::load(&w)).transpose()?;
-            infeat_sim::node_server::serve_weighted(&listen, bytes.as_deref(), weights, None)
+            infeat_sim::node_server::serve_weighted(&listen, bytes.as_deref(), weights, key, None)
         }
         Command::Compare { dirs } => {
             let rows = infeat_sim::compare::rows(&dirs)?;
@@ -448,4 +464,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             BenchKind::Controller => infeat_sim::bench::controller::run_bench(&out),
         },
     }
+}
+
+/// Reads an upload key file (64 hexadecimal digits).
+fn read_upload_key(path: &std::path::Path) -> anyhow::Result<[u8; 32]> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the upload key {}", path.display()))?;
+    infeat_sim::link::parse_upload_key(&text)
+        .with_context(|| format!("the upload key {}", path.display()))
 }

@@ -175,3 +175,24 @@ fn the_firmware_keeps_its_deadline_while_garbage_floods_the_link() {
     assert_agrees(&s);
     assert_eq!(s.lateral_rms_ratio, 1.0);
 }
+
+#[test]
+fn a_node_with_an_upload_key_takes_only_authenticated_courses() {
+    let key = [0x5a; 32];
+    let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = listener.local_addr().expect("address");
+    let server = std::thread::spawn(move || {
+        infeat_sim::node_server::serve_on_with_key(listener, key, Some(2))
+    });
+    // Without the key the course is refused, and nothing is driven.
+    let mut cfg = HilConfig::new(Target::Tcp(addr.to_string()), out_dir("tcp-nokey"));
+    cfg.max_steps = STEPS;
+    let err = run_hil(&cfg).expect_err("a plain upload to a keyed node");
+    assert!(format!("{err:#}").contains("Unauthenticated"), "{err:#}");
+    // With it, the course goes up authenticated and is driven as before.
+    cfg.out = out_dir("tcp-key");
+    cfg.upload_key = Some(key);
+    let s = run_hil(&cfg).expect("HIL with the key");
+    assert_agrees(&s);
+    server.join().expect("server thread").expect("server");
+}
