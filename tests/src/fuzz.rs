@@ -20,7 +20,7 @@
 //! | [`toml_config`] | plant and scenario TOML error cleanly or give a checked configuration that survives a round trip |
 //! | [`csv_import`] | `Log::read_csv_from` errors cleanly or gives finite rows with increasing time that survive a round trip |
 //! | [`node_bytes`] | the node fed arbitrary bytes, time advancing: every frame it sends is valid, every command finite, within the limits and the per-sample step, stats consistent |
-//! | [`node_messages`] | the same on valid host messages built with `arbitrary` (states of a simulated robot, modes, configurations, path and model uploads, heartbeats, CAN frames, garbage), plus one answer per request |
+//! | [`node_messages`] | the same on valid host messages built with `arbitrary` (states of a simulated robot, modes, configurations, path, model and configuration uploads, plain or authenticated with right or wrong keys and counters, heartbeats, CAN frames, garbage), plus one answer per request in order, a commit acked only when authenticated as the node's key asks, an acked configuration applied and a refused one without effect |
 
 use std::sync::OnceLock;
 
