@@ -22,7 +22,9 @@
 //!   taken since the last start (a duplicate, or one a later estimate
 //!   overtook) is dropped unanswered and counted
 //!   ([`NodeStats::stale_states`]); it does not feed the watchdog. A start
-//!   and a watchdog trip forget the newest, for a host that restarted.
+//!   (from stop or hold, or after the watchdog), a watchdog trip, and,
+//!   stopped or holding, a watchdog's span without an estimate forget the
+//!   newest, for a host that restarted.
 //! * A configuration may narrow the command limits of the models in use
 //!   (the model file's: the commands their networks were trained on),
 //!   never widen them; the limits must hold zero and, while driving, the
@@ -397,8 +399,9 @@ impl<
         self.auth.is_keyed()
     }
 
-    /// The counter of the last accepted authenticated upload (or the one
-    /// [`Node::set_upload_key`] set): what a board persists.
+    /// The counter of the last authentic upload, applied or refused for
+    /// its content (or the one [`Node::set_upload_key`] set): what a board
+    /// persists.
     pub fn upload_counter(&self) -> u32 {
         self.auth.last_counter()
     }
@@ -468,12 +471,8 @@ impl<
         tx: &mut impl Transmit,
     ) {
         match HostMessage::decode(id, payload) {
-            Ok(Some(msg)) => {
-                if matches!(msg, HostMessage::State(_)) {
-                    self.state_link = link;
-                }
-                self.handle(seq, &msg, clock, tx);
-            }
+            Ok(Some(HostMessage::State(s))) => self.on_state(seq, &s, link, clock, tx),
+            Ok(Some(msg)) => self.handle(seq, &msg, clock, tx),
             Ok(None) => {
                 self.stats.unknown_ids = self.stats.unknown_ids.saturating_add(1);
                 self.nack(id, seq, NackCode::UnknownId, tx);
@@ -504,10 +503,7 @@ impl<
     ) {
         let tx = &mut Can(tx);
         match self.can.push(frame) {
-            CanInput::State(s, seq) => {
-                self.state_link = Link::Can;
-                self.on_state(seq, &s, clock, tx);
-            }
+            CanInput::State(s, seq) => self.on_state(seq, &s, Link::Can, clock, tx),
             CanInput::Mode(m) => {
                 let seq = self.can_requests;
                 self.can_requests = self.can_requests.wrapping_add(1);
@@ -633,7 +629,10 @@ impl<
         let id = msg.id();
         let result = match msg {
             HostMessage::State(s) => {
-                self.on_state(seq, s, clock, tx);
+                // Estimates come through `dispatch` and the CAN receiver,
+                // which know their link; this arm keeps the match whole.
+                let link = self.state_link;
+                self.on_state(seq, s, link, clock, tx);
                 return;
             }
             HostMessage::Heartbeat(_) => {
@@ -660,11 +659,26 @@ impl<
         &mut self,
         seq: u16,
         s: &StateEstimate,
+        link: Link,
         clock: &mut impl Clock,
         tx: &mut impl Transmit,
     ) {
         let t0 = clock.now_us();
         self.stats.states = self.stats.states.saturating_add(1);
+        // Stopped or holding, silence for a watchdog's span (a host that
+        // restarted meanwhile) forgets the numbering, as the watchdog's trip
+        // does while driving. Not while driving: a stuck host replaying its
+        // last frame must not feed the watchdog.
+        let span = self
+            .sample_us()
+            .saturating_mul(u64::from(self.settings.watchdog_samples));
+        if self.mode != Mode::Start
+            && self
+                .last_state
+                .is_some_and(|(_, at)| t0.saturating_sub(at) > span)
+        {
+            self.newest_state = None;
+        }
         // Not newer than the newest: acting on it would move the robot on
         // an old position (and learn a transition backwards in time), and
         // it must not feed the watchdog either.
@@ -677,6 +691,9 @@ impl<
         }
         self.newest_state = Some(seq);
         self.last_state = Some((seq, t0));
+        // Where the watchdog's and the heartbeat's messages go: the link
+        // of the last estimate taken, not of a dropped one.
+        self.state_link = link;
         let of = |v: f32| T::of(f64::from(v));
         let state = State {
             pose: Pose {
@@ -714,10 +731,14 @@ impl<
             }
             self.last_state = Some((self.last_state.map_or(0, |(s, _)| s), now));
         }
+        if m == Mode::Start && (self.mode != Mode::Start || self.watchdog_tripped) {
+            // A host that restarted numbers its frames afresh. (A start
+            // while driving changes nothing: a repeated one must not
+            // readmit an estimate that was overtaken.)
+            self.newest_state = None;
+        }
         if m == Mode::Start {
             self.watchdog_tripped = false;
-            // A host that restarted numbers its frames afresh.
-            self.newest_state = None;
         }
         self.mode = m;
         Ok(())
@@ -778,8 +799,10 @@ impl<
     }
 
     /// Ends the upload: checked whole (length, CRC), then authenticated
-    /// (before anything of it is decoded), then applied; the replay
-    /// counter moves only once it is applied.
+    /// (before anything of it is decoded), then applied. An authentic
+    /// upload uses up its counter at once, applied or not: one refused for
+    /// the moment (limits that do not hold the last command, say) must not
+    /// stay valid for a recorder to replay later, when it would apply.
     fn on_commit(
         &mut self,
         kind: UploadKind,
@@ -796,6 +819,9 @@ impl<
             *count = count.saturating_add(1);
             return Err(e.nack_code());
         }
+        if let Some((counter, _)) = proof {
+            self.auth.accept(counter);
+        }
         match kind {
             UploadKind::Path => {
                 let n = decode_path(data, &mut self.waypoints).map_err(|_| NackCode::BadContent)?;
@@ -811,9 +837,6 @@ impl<
                 let c = NodeConfig::decode(data).map_err(|_| NackCode::BadContent)?;
                 self.on_config(&c)?;
             }
-        }
-        if let Some((counter, _)) = proof {
-            self.auth.accept(counter);
         }
         Ok(())
     }

@@ -568,13 +568,16 @@ fn forged_uploads_are_refused_counted_and_change_nothing() {
     assert_eq!(node.upload_counter(), 6);
 }
 
-/// The counter moves only when an upload is applied: an authentic upload
-/// whose content is refused leaves it, so its counter can be used again.
-/// A node rebooted with the persisted counter refuses what came before.
+/// An authentic upload uses up its counter whether it is applied or
+/// refused for its content (a refused one must not stay replayable); a
+/// forgery moves nothing. A node rebooted with the persisted counter
+/// refuses what came before.
 #[test]
-fn the_counter_moves_only_when_an_upload_is_applied() {
+fn an_authentic_upload_uses_up_its_counter_applied_or_not() {
     let mut node = node(Some(KEY));
     let mut link = HostLink::new();
+    // Authentic, refused for its content: its counter is used up all the
+    // same, so that nobody can replay it later.
     let one_point = path_bytes(&[[1.0, 1.0]]);
     let frames = link.upload_authenticated(UploadKind::Path, &one_point, &KEY, 1);
     let before = snapshot(&node);
@@ -584,19 +587,24 @@ fn the_counter_moves_only_when_an_upload_is_applied() {
         Err(NackCode::BadContent)
     );
     assert_eq!(snapshot(&node), before);
-    assert_eq!(node.upload_counter(), 0);
+    assert_eq!(node.upload_counter(), 1);
+    assert_eq!(
+        answer(&send(&mut node, &mut link, &frames), id::UPLOAD_COMMIT_AUTH),
+        Err(NackCode::Replayed),
+        "the refused upload replayed"
+    );
 
     let bad = NodeConfig {
         speed_limits: [1.0, -1.0],
         ..valid_config()
     };
-    let frames = link.upload_authenticated(UploadKind::Config, &config_content(&bad), &KEY, 1);
+    let frames = link.upload_authenticated(UploadKind::Config, &config_content(&bad), &KEY, 2);
     let rx = send(&mut node, &mut link, &frames);
     assert_eq!(
         answer(&rx, id::UPLOAD_COMMIT_AUTH),
         Err(NackCode::BadConfig)
     );
-    let frames = link.upload_authenticated(UploadKind::Config, &[0u8; 10], &KEY, 1);
+    let frames = link.upload_authenticated(UploadKind::Config, &[0u8; 10], &KEY, 3);
     let rx = send(&mut node, &mut link, &frames);
     assert_eq!(
         answer(&rx, id::UPLOAD_COMMIT_AUTH),
@@ -604,15 +612,23 @@ fn the_counter_moves_only_when_an_upload_is_applied() {
         "not a configuration"
     );
     assert_eq!(snapshot(&node), before);
-    assert_eq!(node.upload_counter(), 0);
+    assert_eq!(node.upload_counter(), 3);
+    // A forgery moves nothing.
+    let mut forged = link.upload_authenticated(UploadKind::Path, &path_data(), &[9u8; 32], 50);
+    let rx = send(&mut node, &mut link, &std::mem::take(&mut forged));
+    assert_eq!(
+        answer(&rx, id::UPLOAD_COMMIT_AUTH),
+        Err(NackCode::Unauthenticated)
+    );
+    assert_eq!(node.upload_counter(), 3);
 
     let path = path_data();
-    let frames = link.upload_authenticated(UploadKind::Path, &path, &KEY, 1);
+    let frames = link.upload_authenticated(UploadKind::Path, &path, &KEY, 4);
     assert_eq!(
         answer(&send(&mut node, &mut link, &frames), id::UPLOAD_COMMIT_AUTH),
         Ok(())
     );
-    assert_eq!(node.upload_counter(), 1);
+    assert_eq!(node.upload_counter(), 4);
 
     // A reboot: the board hands the persisted counter back.
     let mut rebooted = self::node(None);
@@ -620,7 +636,7 @@ fn the_counter_moves_only_when_an_upload_is_applied() {
     assert!(rebooted.upload_key_set());
     let rx = send(&mut rebooted, &mut link, &frames);
     assert_eq!(answer(&rx, id::UPLOAD_COMMIT_AUTH), Err(NackCode::Replayed));
-    assert_eq!(rebooted.upload_counter(), 1);
+    assert_eq!(rebooted.upload_counter(), 4);
 
     // At u32::MAX nothing is above: the key is used up.
     rebooted.set_upload_key(Some(KEY), u32::MAX - 1);

@@ -593,22 +593,59 @@ fn stale_estimates_are_dropped_unanswered() {
     assert!(is_ack(&bench.send_bytes(&start), id::MODE));
     let first = fresh.frame(&HostMessage::State(estimate(&s, bench.now)));
     assert_eq!(commands(&bench.send_bytes(&first)).len(), 1);
-    // Sequence numbers compare modulo 2^16: 0 follows 65 535.
-    let mut near_wrap = HostLink::new();
-    for _ in 0..u16::MAX {
-        let _ = near_wrap.frame(&HostMessage::Mode(Mode::Start));
-    }
-    assert!(is_ack(
-        &bench.send_bytes(&near_wrap.frame(&HostMessage::Mode(Mode::Start))),
-        id::MODE
-    ));
-    let at_max = near_wrap.frame(&HostMessage::State(estimate(&s, bench.now)));
-    let wrapped = near_wrap.frame(&HostMessage::State(estimate(&s, bench.now)));
-    assert_eq!(commands(&bench.send_bytes(&at_max)).len(), 1);
-    assert_eq!(commands(&bench.send_bytes(&wrapped)).len(), 1);
     // The duplicate, the overtaken one, and four replays before the trip
     // (the watchdog waits 3 samples and trips on the poll after the 4th).
     assert_eq!(bench.node.stats().stale_states, 6);
+    // Sequence numbers compare modulo 2^16: 65 535 follows 65 534, and 0
+    // follows 65 535, and 65 535 replayed after 0 is older.
+    let mut near_wrap = HostLink::new();
+    for _ in 0..u16::MAX - 3 {
+        let _ = near_wrap.frame(&HostMessage::Mode(Mode::Start));
+    }
+    // A start while driving keeps the numbering (a repeated start must not
+    // readmit an overtaken estimate); one from hold forgets it.
+    let hold = near_wrap.frame(&HostMessage::Mode(Mode::Hold));
+    assert!(is_ack(&bench.send_bytes(&hold), id::MODE));
+    let start = near_wrap.frame(&HostMessage::Mode(Mode::Start));
+    assert!(is_ack(&bench.send_bytes(&start), id::MODE));
+    let frames: Vec<Vec<u8>> = (0..3)
+        .map(|_| near_wrap.frame(&HostMessage::State(estimate(&s, bench.now))))
+        .collect();
+    assert_eq!(near_wrap.next_seq(), 1, "the three are 65 534, 65 535, 0");
+    for f in &frames {
+        assert_eq!(commands(&bench.send_bytes(f)).len(), 1);
+    }
+    assert!(commands(&bench.send_bytes(&frames[1])).is_empty());
+    assert_eq!(bench.node.stats().stale_states, 7);
+}
+
+/// A host restarted while the node holds is heard once it has been silent
+/// for a watchdog's span, in any mode: its numbering from 0 is not locked
+/// out as older.
+#[test]
+fn a_host_restarted_while_the_node_holds_is_heard() {
+    let mut bench = Bench::new();
+    let s = State::default();
+    assert!(is_ack(
+        &bench.send(&HostMessage::Mode(Mode::Start)),
+        id::MODE
+    ));
+    for _ in 0..50 {
+        bench.state(&s);
+        bench.now += DT_US;
+    }
+    assert!(is_ack(
+        &bench.send(&HostMessage::Mode(Mode::Hold)),
+        id::MODE
+    ));
+    let mut fresh = HostLink::new();
+    // At once, 0 is older than the old host's newest: dropped.
+    let f = fresh.frame(&HostMessage::State(estimate(&s, bench.now)));
+    assert!(commands(&bench.send_bytes(&f)).is_empty());
+    // After a watchdog's span of silence, heard (the stop's command).
+    bench.now += 4 * DT_US;
+    let f = fresh.frame(&HostMessage::State(estimate(&s, bench.now)));
+    assert_eq!(commands(&bench.send_bytes(&f)).len(), 1);
 }
 
 /// Up to 2 000 bytes of line noise before every estimate: every estimate is
