@@ -1,0 +1,189 @@
+//! The host's requests of a scenario: bad uploads and configurations, and
+//! the good one after them, framed ahead and sent on their samples.
+
+use std::collections::VecDeque;
+
+use infeat::controller::ControllerConfig;
+use infeat::protocol::message::{
+    HostMessage, NackCode, NodeConfig, UploadBegin, UploadChunk, UploadCommit, UploadKind, Variant,
+};
+use infeat::protocol::serial::crc32;
+use infeat::protocol::MAX_CHUNK;
+
+use crate::hil::FIRMWARE_MODELS;
+
+use super::bench::Bench;
+use super::scenarios::{Request, Scenario};
+use super::DT;
+
+/// The messages of a whole upload, with the announced CRC changed by
+/// `crc_xor` (0: the right one).
+pub(super) fn upload_messages(kind: UploadKind, data: &[u8], crc_xor: u32) -> Vec<HostMessage<'_>> {
+    let mut msgs = vec![HostMessage::UploadBegin(UploadBegin {
+        kind,
+        length: u32::try_from(data.len()).unwrap_or(u32::MAX),
+        crc: crc32(data) ^ crc_xor,
+    })];
+    for (i, chunk) in data.chunks(MAX_CHUNK).enumerate() {
+        msgs.push(HostMessage::UploadChunk(UploadChunk {
+            offset: u32::try_from(i * MAX_CHUNK).unwrap_or(u32::MAX),
+            data: chunk,
+        }));
+    }
+    msgs.push(HostMessage::UploadCommit(UploadCommit { kind }));
+    msgs
+}
+
+/// The node's configuration message for `c`.
+pub(crate) fn node_config_of(c: &ControllerConfig<f32, 2>, watchdog_samples: u8) -> NodeConfig {
+    let w = &c.smpc.weights;
+    NodeConfig {
+        speed_limits: [c.command_limits[0].lo, c.command_limits[0].hi],
+        turn_rate_limits: [c.command_limits[1].lo, c.command_limits[1].hi],
+        command_step: c.command_step,
+        stop_rate: c.stop_rate,
+        weights: [
+            w.contouring,
+            w.lag,
+            w.heading,
+            w.speed,
+            w.turn_rate,
+            w.accel[0],
+            w.accel[1],
+            w.jerk[0],
+            w.jerk[1],
+            w.terminal,
+        ],
+        stale_after: c.stale_after,
+        watchdog_samples,
+        variant: Variant::AsBuilt,
+    }
+}
+
+/// The configurations of [`Request::ConfigOutOfRange`].
+pub(super) fn bad_configs(good: &NodeConfig) -> Vec<NodeConfig> {
+    let mut v = Vec::new();
+    let mut c = *good;
+    c.speed_limits = [c.speed_limits[1], c.speed_limits[0]];
+    v.push(c);
+    let mut c = *good;
+    c.speed_limits[1] = f32::INFINITY;
+    v.push(c);
+    let mut c = *good;
+    c.weights[0] = f32::NAN;
+    v.push(c);
+    let mut c = *good;
+    c.command_step[0] = -0.2;
+    v.push(c);
+    let mut c = *good;
+    c.stop_rate = [50.0, 50.0];
+    v.push(c);
+    let mut c = *good;
+    c.watchdog_samples = 0;
+    v.push(c);
+    // Beyond the commands the model file's networks were trained on.
+    let mut c = *good;
+    c.speed_limits[1] *= 10.0;
+    v.push(c);
+    let mut c = *good;
+    c.turn_rate_limits[0] *= 10.0;
+    v.push(c);
+    // Limits without zero: the controlled stop could not be commanded.
+    let mut c = *good;
+    c.speed_limits[0] = 0.3;
+    v.push(c);
+    v
+}
+
+/// A request being made over the samples of a run: its frames, each with
+/// the sample it goes out at, and what came back.
+pub(super) struct RequestPlan {
+    pub(super) pending: VecDeque<(usize, Vec<u8>)>,
+    /// The message whose answers count: the commit, or the configuration.
+    pub(super) answered_id: u8,
+    pub(super) expected: NackCode,
+    /// Bad commits or configurations sent; the good one, if any, follows.
+    pub(super) bad_sent: usize,
+    pub(super) good_sent: bool,
+    /// Answers to `answered_id` heard so far.
+    pub(super) answers: usize,
+    pub(super) refused: usize,
+    pub(super) good_accepted: Option<bool>,
+    /// The first sample of the good request: the node may change from
+    /// there on.
+    pub(super) good_from: usize,
+}
+
+/// Chunks a host sends per sample: about what a 115 200 baud line carries
+/// beside the estimates.
+pub(super) const CHUNKS_PER_SAMPLE: usize = 4;
+
+/// Frames the scenario's request, on the samples it goes out at.
+pub(super) fn plan_requests(
+    s: &Scenario,
+    b: &mut Bench,
+    config: &ControllerConfig<f32, 2>,
+) -> anyhow::Result<Option<RequestPlan>> {
+    let sample = |at_s: f64| (at_s / DT).round() as usize;
+    let mut plan = RequestPlan {
+        pending: VecDeque::new(),
+        answered_id: HostMessage::UploadCommit(UploadCommit {
+            kind: UploadKind::Model,
+        })
+        .id(),
+        expected: NackCode::BadChecksum,
+        bad_sent: 0,
+        good_sent: false,
+        answers: 0,
+        refused: 0,
+        good_accepted: None,
+        good_from: usize::MAX,
+    };
+    pub(super) fn put(b: &mut Bench, plan: &mut RequestPlan, at: usize, msgs: &[HostMessage<'_>]) {
+        for (i, m) in msgs.iter().enumerate() {
+            for f in b.frames_of(m) {
+                plan.pending.push_back((at + i / CHUNKS_PER_SAMPLE, f));
+            }
+        }
+    }
+    match s.request {
+        Request::None => return Ok(None),
+        Request::ModelUploadCutOff { at_s } => {
+            let msgs = upload_messages(UploadKind::Model, FIRMWARE_MODELS, 0);
+            let half = msgs.len() / 2;
+            put(b, &mut plan, sample(at_s), &msgs[..half]);
+            plan.good_from = sample(at_s + 5.0);
+            let at = plan.good_from;
+            put(b, &mut plan, at, &msgs);
+            plan.good_sent = true;
+        }
+        Request::ModelUploadBadChecksum { at_s } => {
+            let msgs = upload_messages(UploadKind::Model, FIRMWARE_MODELS, 1);
+            put(b, &mut plan, sample(at_s), &msgs);
+            plan.bad_sent = 1;
+        }
+        Request::ConfigOutOfRange { at_s } => {
+            let good = node_config_of(config, b.node_settings_watchdog());
+            plan.answered_id = HostMessage::Config(good).id();
+            plan.expected = NackCode::BadConfig;
+            let bad = bad_configs(&good);
+            for (i, c) in bad.iter().enumerate() {
+                put(b, &mut plan, sample(at_s) + i, &[HostMessage::Config(*c)]);
+            }
+            plan.bad_sent = bad.len();
+            // The good configuration after them, which must be taken.
+            plan.good_from = sample(at_s) + bad.len() + 1;
+            let at = plan.good_from;
+            put(b, &mut plan, at, &[HostMessage::Config(good)]);
+            plan.good_sent = true;
+        }
+    }
+    Ok(Some(plan))
+}
+
+impl Bench {
+    /// The watchdog the preset node runs with.
+    pub(super) fn node_settings_watchdog(&self) -> u8 {
+        infeat::node::NodeSettings::DEFAULT.watchdog_samples
+    }
+}
