@@ -55,7 +55,37 @@ fn every_fault_scenario_keeps_the_rules_and_strikes() {
         // The flood costs no command.
         assert_eq!(e.commands, base.commands, "{name}");
     }
-    assert!(entry(all, "estimates-duplicated").node.states > base.node.states);
+    // Every fault of the estimates struck, and the node dropped the
+    // duplicated, overtaken and late ones.
+    for name in [
+        "estimates-duplicated",
+        "estimates-delayed",
+        "estimates-reordered",
+        "localisation-outliers",
+        "localisation-nan",
+        "sensor-frozen",
+        "terrain-change",
+        "actuator-saturation",
+    ] {
+        assert!(entry(all, name).faults_injected > 0, "{name}");
+    }
+    for name in [
+        "estimates-duplicated",
+        "estimates-delayed",
+        "estimates-reordered",
+    ] {
+        let e = entry(all, name);
+        assert!(e.node.stale_states > 0, "{name}: {e:?}");
+        assert!(e.node.stale_states as usize <= e.faults_injected, "{name}");
+    }
+    assert_eq!(base.node.stale_states, 0);
+    // The motors cut to 40 % slow the robot; the paths are other courses.
+    let weak = entry(all, "actuator-saturation");
+    assert!(weak.progress_m[0] < 0.8 * base.progress_m[0], "{weak:?}");
+    for name in ["path-hairpin", "path-self-crossing"] {
+        let e = entry(all, name);
+        assert!((e.progress_m[1] - base.progress_m[1]).abs() > 1.0, "{name}");
+    }
     for name in ["host-lost-1s", "can-host-lost-1s"] {
         let e = entry(all, name);
         assert_eq!(e.node.watchdog_trips, 1, "{name}");
@@ -72,7 +102,8 @@ fn every_fault_scenario_keeps_the_rules_and_strikes() {
     assert_eq!((r.bad_sent, r.refused, r.unchanged), (1, 1, true));
     let cut = entry(all, "model-upload-cut-off");
     let r = cut.requests.as_ref().expect("requests");
-    assert_eq!((r.unchanged, r.good_accepted), (true, Some(true)));
+    assert_eq!((r.bad_sent, r.refused, r.unchanged), (1, 1, true));
+    assert_eq!(r.good_accepted, Some(true));
     let config = entry(all, "config-out-of-range");
     let r = config.requests.as_ref().expect("requests");
     assert_eq!((r.bad_sent, r.refused, r.unchanged), (9, 9, true));

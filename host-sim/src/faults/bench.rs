@@ -40,6 +40,8 @@ pub(super) struct Bench {
     /// Every command the node sent, in order.
     pub(super) sent: Vec<CommandMsg>,
     pub(super) heard: Vec<Heard>,
+    /// Faults the scenario put into estimates, requests and the plant.
+    pub(super) injected: usize,
 }
 
 impl Bench {
@@ -57,6 +59,7 @@ impl Bench {
             host_slcan: SlcanDecoder::new(),
             sent: Vec::new(),
             heard: Vec::new(),
+            injected: 0,
         })
     }
 
@@ -215,6 +218,11 @@ impl Bench {
             bad_payloads: s.bad_payloads,
             unknown_ids: s.unknown_ids,
             watchdog_trips: s.watchdog_trips,
+            stale_states: s.stale_states,
+            auth_refused: s
+                .auth_missing
+                .saturating_add(s.auth_bad_tag)
+                .saturating_add(s.auth_replayed),
             frames_rejected: self
                 .node
                 .decoder_stats()

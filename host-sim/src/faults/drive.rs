@@ -81,6 +81,7 @@ pub(super) fn estimate_of(
             probability,
             jump_m,
         } if b.up.chance() < probability => {
+            b.injected += 1;
             let a = b.up.angle();
             e.pose[0] += (jump_m * a.cos()) as f32;
             e.pose[1] += (jump_m * a.sin()) as f32;
@@ -88,11 +89,13 @@ pub(super) fn estimate_of(
         EstimateFault::NotANumber { probability, burst }
             if burst.contains(t) || b.up.chance() < probability =>
         {
+            b.injected += 1;
             e.pose[0] = f32::NAN;
         }
         EstimateFault::Frozen(w) => {
             if w.contains(t) {
                 if let Some(f) = frozen {
+                    b.injected += 1;
                     // A frozen estimator still publishes, with fresh stamps.
                     return StateEstimate {
                         stamp_us: e.stamp_us,
@@ -119,6 +122,7 @@ pub(super) fn send_estimate(
     match s.estimate {
         EstimateFault::Duplicated(p) => {
             let twice = b.up.chance() < p;
+            b.injected += usize::from(twice);
             for f in b.frames_of(&msg) {
                 for _ in 0..(1 + usize::from(twice)) {
                     let mut out = Vec::new();
@@ -132,6 +136,7 @@ pub(super) fn send_estimate(
             delay_ms,
         } => {
             let late = b.up.chance() < probability;
+            b.injected += usize::from(late);
             b.send(&msg, if late { delay_ms * 1000 } else { 0 });
         }
         EstimateFault::Reordered(p) => {
@@ -142,6 +147,7 @@ pub(super) fn send_estimate(
                 b.pass_all(frames);
                 b.pass_all(h);
             } else if b.up.chance() < p {
+                b.injected += 1;
                 *held_back = Some(frames);
             } else {
                 b.pass_all(frames);
@@ -218,6 +224,7 @@ pub(super) fn run_scenario(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<F
                 commands_applied: 0,
                 frames_dropped: 0,
                 bits_flipped: 0,
+                faults_injected: 0,
                 node: NodeCounts {
                     states: 0,
                     steps: 0,
@@ -225,6 +232,8 @@ pub(super) fn run_scenario(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<F
                     bad_payloads: 0,
                     unknown_ids: 0,
                     watchdog_trips: 0,
+                    stale_states: 0,
+                    auth_refused: 0,
                     frames_rejected: 0,
                 },
                 requests: None,
@@ -260,6 +269,7 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
     let mut vehicle = cfg.plant.vehicle;
     if let PlantFault::TorqueLimit(f) = s.plant {
         vehicle.torque_limit *= f;
+        b.injected += 1;
     }
     let mut plant = Plant::checked(
         vehicle,
@@ -297,6 +307,7 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
                     .get(terrain)
                     .with_context(|| format!("no terrain {terrain:?} in the plant file"))?;
                 plant.set_terrain(ground.clone());
+                b.injected += 1;
             }
         }
         let truth = plant.state();

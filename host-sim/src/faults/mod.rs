@@ -123,6 +123,10 @@ pub struct NodeCounts {
     pub unknown_ids: u32,
     /// Watchdog stops.
     pub watchdog_trips: u32,
+    /// Estimates dropped as not newer than the newest.
+    pub stale_states: u32,
+    /// Uploads refused for their authentication.
+    pub auth_refused: u32,
     /// Frames or SLCAN lines the link's decoder rejected.
     pub frames_rejected: u32,
 }
@@ -172,10 +176,13 @@ pub struct FaultEntry {
     pub progress_m: [f64; 2],
     /// Commands that reached the drive.
     pub commands_applied: usize,
-    /// Frames lost and bits flipped on the link, both ways.
+    /// Frames lost on the link, both ways.
     pub frames_dropped: usize,
-    /// Bits flipped.
+    /// Bits flipped on the link, both ways.
     pub bits_flipped: usize,
+    /// Estimates the scenario duplicated, delayed, reordered, moved, made
+    /// NaN or froze, and changes it made to the plant.
+    pub faults_injected: usize,
     /// The node's counts.
     pub node: NodeCounts,
     /// The requests' outcome, for the scenarios that make requests.

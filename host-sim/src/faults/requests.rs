@@ -10,6 +10,9 @@ use infeat::protocol::message::{
 use infeat::protocol::serial::crc32;
 use infeat::protocol::MAX_CHUNK;
 
+use infeat::mlp::FeatureMlp;
+use infeat::model_file::{file_len, ModelFile, ScalarKind};
+
 use crate::hil::FIRMWARE_MODELS;
 
 use super::bench::Bench;
@@ -149,16 +152,22 @@ pub(super) fn plan_requests(
     match s.request {
         Request::None => return Ok(None),
         Request::ModelUploadCutOff { at_s } => {
-            let msgs = upload_messages(UploadKind::Model, FIRMWARE_MODELS, 0);
+            let models = other_models()?;
+            let msgs = upload_messages(UploadKind::Model, &models, 0);
+            // Half the chunks, then the commit: the upload is short.
             let half = msgs.len() / 2;
-            put(b, &mut plan, sample(at_s), &msgs[..half]);
+            let mut cut: Vec<HostMessage<'_>> = msgs[..half].to_vec();
+            cut.extend(msgs.last().copied());
+            put(b, &mut plan, sample(at_s), &cut);
+            plan.bad_sent = 1;
             plan.good_from = sample(at_s + 5.0);
             let at = plan.good_from;
             put(b, &mut plan, at, &msgs);
             plan.good_sent = true;
         }
         Request::ModelUploadBadChecksum { at_s } => {
-            let msgs = upload_messages(UploadKind::Model, FIRMWARE_MODELS, 1);
+            let models = other_models()?;
+            let msgs = upload_messages(UploadKind::Model, &models, 1);
             put(b, &mut plan, sample(at_s), &msgs);
             plan.bad_sent = 1;
         }
@@ -186,4 +195,27 @@ impl Bench {
     pub(super) fn node_settings_watchdog(&self) -> u8 {
         infeat::node::NodeSettings::DEFAULT.watchdog_samples
     }
+}
+
+/// The firmware's model file with one weight changed (the speed channel's
+/// forward output bias, by 10⁻³): an upload that is wrongly applied shows
+/// in the node's networks, which the firmware's own file would not.
+fn other_models() -> anyhow::Result<Vec<u8>> {
+    let mut file = ModelFile::<f32>::decode(FIRMWARE_MODELS)
+        .map_err(|e| anyhow::anyhow!("the firmware's model file: {e}"))?;
+    let net = &mut file.channels[0].forward;
+    let mut params = vec![0.0f32; FeatureMlp::<f32>::PARAMS];
+    net.write_params(&mut params)
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    if let Some(bias) = params.last_mut() {
+        *bias += 1e-3;
+    }
+    net.load_params(&params)
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let mut out = vec![0u8; file_len(ScalarKind::F32)];
+    let n = file
+        .encode(&mut out)
+        .map_err(|e| anyhow::anyhow!("encoding the model file: {e}"))?;
+    out.truncate(n);
+    Ok(out)
 }

@@ -114,8 +114,8 @@ pub enum PlantFault {
 pub enum Request {
     /// None.
     None,
-    /// A model upload stops after half its chunks at `at_s`; the host
-    /// uploads the whole file again 5 s later.
+    /// A model upload is committed after half its chunks at `at_s` (and
+    /// refused as short); the host uploads the whole file 5 s later.
     ModelUploadCutOff {
         /// When, s.
         at_s: f64,
@@ -325,7 +325,8 @@ pub fn table() -> Vec<Scenario> {
         },
         Scenario {
             name: "model-upload-cut-off",
-            summary: "a model upload stops halfway at 5 s; the whole file again at 10 s",
+            summary:
+                "a model upload committed after half its chunks at 5 s; another file whole at 10 s",
             request: Request::ModelUploadCutOff { at_s: 5.0 },
             ..CLEAN
         },

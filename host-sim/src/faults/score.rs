@@ -123,8 +123,13 @@ pub(super) fn score(
                 let end = records.last().map_or(0.0, |r| r.t);
                 match recovery(records, flags, &lateral, w) {
                     Some(r) => worst = Some(worst.map_or(r, |x| x.max(r))),
-                    // A run cut short may end before the recovery could.
-                    None if end - w.to_s > UNRECOVERED_AFTER_S => unrecovered += 1,
+                    // A run cut short may end before the recovery could; a
+                    // stop still on at the end counts from its start.
+                    None if end - if w.to_s >= end { w.from_s } else { w.to_s }
+                        > UNRECOVERED_AFTER_S =>
+                    {
+                        unrecovered += 1
+                    }
                     None => {}
                 }
             }
@@ -163,6 +168,7 @@ pub(super) fn score(
         commands_applied: x.commands_applied,
         frames_dropped: b.up.dropped + b.down.dropped,
         bits_flipped: b.up.flipped + b.down.flipped,
+        faults_injected: b.injected,
         node: b.counts(),
         requests,
         broken_rules: Vec::new(),
