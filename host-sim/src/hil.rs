@@ -175,7 +175,8 @@ pub struct HilSummary {
     pub lateral_rms_ratio: f64,
     /// Garbage bytes sent ahead of each state estimate.
     pub flood_bytes_per_sample: usize,
-    /// State estimates no command answered within 5 s (the drive then held
+    /// State estimates no command answered within the link's 20 s timeout
+    /// (the drive then held
     /// its last command).
     pub steps_missed: usize,
     /// Commands whose step, as the node timed it (`step_us` of its
@@ -746,7 +747,7 @@ fn drive(
             Some(c) => c,
             None => {
                 missed += 1;
-                if missed > 10 {
+                if missed >= 10 {
                     bail!(
                         "no command for 10 state estimates within {LINK_TIMEOUT:?} each (step {k})"
                     );

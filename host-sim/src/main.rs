@@ -172,7 +172,10 @@ enum Command {
         flood: usize,
         /// The node's upload key: a file of 64 hexadecimal digits (32
         /// bytes). The course goes up as an authenticated upload
-        /// (docs/PROTOCOL.md), its counter the Unix time in seconds.
+        /// (docs/PROTOCOL.md), its counter the Unix time in seconds (so at
+        /// most one run per 2 s against the same node). For `--target
+        /// tcp:` (a node started with `--upload-key`): the firmware example
+        /// holds no key and refuses authenticated uploads.
         #[arg(long)]
         upload_key: Option<PathBuf>,
     },
