@@ -1159,7 +1159,8 @@ impl HostSide {
     /// Checks: the node acks a commit only when it is authenticated
     /// exactly as the node's key asks (plain without a key; with a key,
     /// the right tag and a counter above the last accepted one, which the
-    /// node then holds); otherwise its replay counter stays.
+    /// node then holds); a commit not so authenticated leaves the replay
+    /// counter as it was.
     #[allow(clippy::too_many_arguments)]
     fn upload(
         &mut self,
@@ -1256,11 +1257,17 @@ impl HostSide {
                 }
             }
             Some((_, _, Some(_))) => {
-                assert_eq!(
-                    h.node.upload_counter(),
-                    last,
-                    "a refused commit leaves the counter"
-                )
+                // An authentic commit uses up its counter even when its
+                // content is refused (ff0bd3b); anything else leaves it.
+                let now = h.node.upload_counter();
+                let used = match commit {
+                    HostMessage::AuthenticatedCommit(c) => legit && now == c.counter,
+                    _ => false,
+                };
+                assert!(
+                    now == last || used,
+                    "a refused commit moved the counter {last} -> {now} ({auth:?})"
+                );
             }
             None => panic!("no reply to a commit"),
         }
@@ -1752,7 +1759,8 @@ pub fn seeds() -> Vec<(&'static str, String, Vec<u8>)> {
     let frames: Vec<Vec<u8>> = msgs
         .iter()
         .enumerate()
-        .map(|(i, m)| host_frame(m, i as u16))
+        // Numbered after the node body's own opening frames.
+        .map(|(i, m)| host_frame(m, 1000 + i as u16))
         .collect();
     for (i, f) in frames.iter().enumerate() {
         out.push(("serial_frame", format!("msg{i}"), f.clone()));
@@ -1899,7 +1907,9 @@ pub fn seeds() -> Vec<(&'static str, String, Vec<u8>)> {
     // The node's byte stream: chunks of (control, length, bytes), each a
     // frame, 100 ms apart, polled.
     let mut stream = Vec::new();
-    for f in frames.iter().chain(&frames[1..3]) {
+    // Then three more estimates, newer (the node drops one not newer).
+    let more: Vec<Vec<u8>> = (0..3).map(|k| host_frame(&msgs[1], 1100 + k)).collect();
+    for f in frames.iter().chain(&more) {
         for piece in f.chunks(255) {
             stream.push(0x80 | 10);
             stream.push(piece.len() as u8);
