@@ -56,10 +56,11 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "firmware: fmt, clippy (warnings denied), release build, link-time panic freedom"
 if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
     (cd firmware-example && cargo fmt -- --check && cargo clippy --release -- -D warnings && cargo build --release)
-    # Link-time panic freedom: these binaries' panic handler calls a symbol
-    # defined nowhere, so they link only if no panic path is reachable
-    # (docs/CAPACITIES.md says what each one covers).
-    (cd firmware-example && cargo build --release --features panic-never --bin panic-never-step --bin panic-never-parsers)
+    # Link-time panic freedom: with this feature the panic handler calls a
+    # symbol defined nowhere, so each binary — the whole firmware, the
+    # control step, the parsers, the decoders — links only if no panic path
+    # is reachable in it (docs/CAPACITIES.md).
+    (cd firmware-example && cargo build --release --features panic-never)
 else
     missing "target thumbv7em-none-eabihf is not installed: cannot build the firmware"
 fi

@@ -93,7 +93,7 @@ fn main() -> ! {
     let mut tx_can = |frame: &CanFrame| {
         let mut line = [0u8; slcan::MAX_LINE + 1];
         let n = slcan::encode(frame, &mut line);
-        can_uart.write_all(&line[..n]);
+        can_uart.write_all(line.get(..n).unwrap_or(&line));
     };
     let mut slcan_rx = SlcanDecoder::new();
     let mut was_running = false;

@@ -193,28 +193,65 @@ impl FrameDecoder {
     }
 
     fn decode(&mut self, len: usize) -> Result<FrameHeader, FrameError> {
-        let raw = &mut self.input.bytes_mut()[..len];
-        let n = cobs::decode_in_place(raw).map_err(|_| FrameError::Cobs)?;
+        let raw = self
+            .input
+            .bytes_mut()
+            .get_mut(..len)
+            .ok_or(FrameError::Oversize)?;
+        let n = cobs_decode_in_place(raw)?;
         if n > MAX_FRAME {
             return Err(FrameError::Oversize);
         }
-        if n < HEADER_LEN + CRC_LEN {
+        let frame = raw.get(..n).ok_or(FrameError::Cobs)?;
+        let (body, crc) = frame
+            .split_last_chunk::<CRC_LEN>()
+            .ok_or(FrameError::TooShort)?;
+        let Some((&[version, id, s0, s1], _)) = body.split_first_chunk::<HEADER_LEN>() else {
             return Err(FrameError::TooShort);
-        }
-        let body = n - CRC_LEN;
-        let mut crc = [0u8; CRC_LEN];
-        crc.copy_from_slice(&raw[body..n]);
-        if crc32(&raw[..body]) != u32::from_le_bytes(crc) {
+        };
+        if crc32(body) != u32::from_le_bytes(*crc) {
             return Err(FrameError::Crc);
         }
-        if raw[0] != PROTOCOL_VERSION {
-            return Err(FrameError::Version(raw[0]));
+        if version != PROTOCOL_VERSION {
+            return Err(FrameError::Version(version));
         }
-        self.payload = (HEADER_LEN, body - HEADER_LEN);
+        let payload_len = body.len() - HEADER_LEN;
+        self.payload = (HEADER_LEN, payload_len);
         Ok(FrameHeader {
-            id: raw[1],
-            seq: u16::from_le_bytes([raw[2], raw[3]]),
-            len: body - HEADER_LEN,
+            id,
+            seq: u16::from_le_bytes([s0, s1]),
+            len: payload_len,
         })
     }
+}
+
+/// COBS-decodes `buf` (a frame without its delimiter) in place; the
+/// decoded length. Written here rather than taken from the `cobs` crate,
+/// whose decoder keeps a bounds check the optimiser cannot remove: the
+/// decoder must link with no panic path (`panic-never-decoder`). Every
+/// read is at or after the write it feeds, so decoding in place is sound.
+fn cobs_decode_in_place(buf: &mut [u8]) -> Result<usize, FrameError> {
+    let (mut read, mut write) = (0, 0);
+    while let Some(&code) = buf.get(read) {
+        if code == 0 {
+            return Err(FrameError::Cobs);
+        }
+        read += 1;
+        for _ in 1..code {
+            let b = *buf.get(read).ok_or(FrameError::Cobs)?;
+            if b == 0 {
+                return Err(FrameError::Cobs);
+            }
+            *buf.get_mut(write).ok_or(FrameError::Cobs)? = b;
+            read += 1;
+            write += 1;
+        }
+        // A code below 0xFF stands for a zero after its run, unless the
+        // run ends the frame.
+        if code != 0xFF && read < buf.len() {
+            *buf.get_mut(write).ok_or(FrameError::Cobs)? = 0;
+            write += 1;
+        }
+    }
+    Ok(write)
 }

@@ -27,12 +27,20 @@ pub fn encode(frame: &CanFrame, out: &mut [u8; MAX_LINE + 1]) -> usize {
     out[3] = HEX[usize::from(id & 0xF)];
     out[4] = HEX[usize::from(len)];
     let mut n = 5;
-    for &b in &frame.data[..usize::from(len)] {
-        out[n] = HEX[usize::from(b >> 4)];
-        out[n + 1] = HEX[usize::from(b & 0xF)];
+    // Pairs of the fixed-size line, so that no index can be out of range.
+    for (&b, pair) in frame
+        .data
+        .iter()
+        .take(usize::from(len))
+        .zip(out[5..MAX_LINE].chunks_exact_mut(2))
+    {
+        pair[0] = HEX[usize::from(b >> 4)];
+        pair[1] = HEX[usize::from(b & 0xF)];
         n += 2;
     }
-    out[n] = b'\r';
+    if let Some(end) = out.get_mut(n) {
+        *end = b'\r';
+    }
     n + 1
 }
 
@@ -87,7 +95,7 @@ impl SlcanDecoder {
             }
             Pushed::Ended(len) => len,
         };
-        match parse(&self.line.bytes()[..len]) {
+        match parse(self.line.bytes().get(..len).unwrap_or_default()) {
             Ok(f) => {
                 self.stats.frames = self.stats.frames.saturating_add(1);
                 Some(f)
