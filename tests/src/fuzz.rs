@@ -1748,8 +1748,8 @@ fn sample_messages(node: &HostNode) -> Vec<HostMessage<'static>> {
 /// frames of every host message, their SLCAN lines, the firmware's model
 /// file, the preset configuration, the default plant TOML and the
 /// scenarios, a CSV log written by `Log::write_csv_to`) and a few
-/// structured inputs. `fuzz_smoke`'s ignored `write_seed_corpus` writes
-/// them to `fuzz/corpus/<target>/seed-<name>`.
+/// structured inputs. `cargo run -p infeat-tests --example fuzz_tool --
+/// write-seeds` writes them to `fuzz/corpus/<target>/seed-<name>`.
 pub fn seeds() -> Vec<(&'static str, String, Vec<u8>)> {
     let node = fresh_node();
     let msgs = sample_messages(&node);

@@ -183,20 +183,6 @@ smoke!(
     node_messages,
 );
 
-/// Writes the seed corpus (`fuzz::seeds`) into `fuzz/corpus/`: run with
-/// `cargo test -p infeat-tests --test fuzz_smoke -- --ignored
-/// write_seed_corpus` after a format change, then minimise with
-/// `cargo fuzz cmin`.
-#[test]
-#[ignore = "writes the seed corpus"]
-fn write_seed_corpus() {
-    for (target, name, bytes) in fuzz::seeds() {
-        let dir = corpus_dir(target);
-        std::fs::create_dir_all(&dir).expect("creates the corpus directory");
-        std::fs::write(dir.join(format!("seed-{name}")), bytes).expect("writes a seed");
-    }
-}
-
 /// The node's seeds drive the controller: the node bodies check its
 /// commands, so their inputs must make some.
 #[test]
@@ -212,21 +198,6 @@ fn node_seeds_step_the_controller() {
         most = most.max(fuzz::node_messages_stats(&bytes).steps);
     }
     assert!(most >= 3, "no node_messages input steps the controller");
-}
-
-/// Runs one body on one file: `INFEAT_FUZZ_TARGET=<target>
-/// INFEAT_FUZZ_INPUT=<file> cargo test -p infeat-tests --test fuzz_smoke
-/// -- --ignored reproduce --nocapture` (a fuzzer's artifact, on stable).
-#[test]
-#[ignore = "runs the input named by INFEAT_FUZZ_INPUT"]
-fn reproduce() {
-    let target = std::env::var("INFEAT_FUZZ_TARGET").expect("INFEAT_FUZZ_TARGET");
-    let input = std::env::var("INFEAT_FUZZ_INPUT").expect("INFEAT_FUZZ_INPUT");
-    let (_, body) = TARGETS
-        .iter()
-        .find(|(t, _)| *t == target)
-        .expect("a known target");
-    body(&std::fs::read(&input).expect("the input reads"));
 }
 
 /// Scenario values TOML spells but no run can use are refused when the
