@@ -406,6 +406,24 @@ impl<
         self.auth.last_counter()
     }
 
+    /// The configuration message that sets the node as it is (in `f32`,
+    /// the variant as built): a host's starting point for a change.
+    pub fn config_message(&self) -> NodeConfig {
+        let c = self.controller.config();
+        let f = |x: T| x.to_f64() as f32;
+        let [v, w] = c.command_limits;
+        NodeConfig {
+            speed_limits: [f(v.lo), f(v.hi)],
+            turn_rate_limits: [f(w.lo), f(w.hi)],
+            command_step: c.command_step.map(f),
+            stop_rate: c.stop_rate.map(f),
+            weights: c.smpc.weights.to_array().map(f),
+            stale_after: c.stale_after,
+            watchdog_samples: self.settings.watchdog_samples,
+            variant: Variant::AsBuilt,
+        }
+    }
+
     /// The controller.
     pub fn controller(&self) -> &Controller<T, M, W, H, Z, C, P> {
         &self.controller
@@ -774,17 +792,7 @@ impl<
         }
         config.command_step = c.command_step.map(of);
         config.stop_rate = c.stop_rate.map(of);
-        let w = c.weights.map(of);
-        config.smpc.weights = CostWeights {
-            contouring: w[0],
-            lag: w[1],
-            heading: w[2],
-            speed: w[3],
-            turn_rate: w[4],
-            accel: [w[5], w[6]],
-            jerk: [w[7], w[8]],
-            terminal: w[9],
-        };
+        config.smpc.weights = CostWeights::from_array(c.weights.map(of));
         config.stale_after = c.stale_after;
         self.controller
             .set_config(config)

@@ -153,6 +153,39 @@ pub struct CostWeights<T> {
 }
 
 impl<T: Scalar> CostWeights<T> {
+    /// The weights in the order of the configuration message
+    /// (`docs/PROTOCOL.md`): contouring, lag, heading, speed, turn rate,
+    /// acceleration `[v, ω]`, jerk `[v, ω]`, terminal.
+    pub fn to_array(&self) -> [T; 10] {
+        [
+            self.contouring,
+            self.lag,
+            self.heading,
+            self.speed,
+            self.turn_rate,
+            self.accel[0],
+            self.accel[1],
+            self.jerk[0],
+            self.jerk[1],
+            self.terminal,
+        ]
+    }
+
+    /// The weights from [`CostWeights::to_array`]'s order.
+    pub fn from_array(w: [T; 10]) -> Self {
+        let [contouring, lag, heading, speed, turn_rate, a_v, a_w, j_v, j_w, terminal] = w;
+        CostWeights {
+            contouring,
+            lag,
+            heading,
+            speed,
+            turn_rate,
+            accel: [a_v, a_w],
+            jerk: [j_v, j_w],
+            terminal,
+        }
+    }
+
     /// The same weights in another scalar type (rounded to it).
     pub fn cast<U: Scalar>(&self) -> CostWeights<U> {
         let c = |x: T| U::of(x.to_f64());
@@ -285,22 +318,8 @@ impl<T: Scalar> Default for SmpcConfig<T> {
 impl<T: Scalar> SmpcConfig<T> {
     /// Checks every field; `Err` names the first bad one.
     pub fn validate(&self) -> Result<(), SmpcError> {
-        let w = &self.weights;
         let nonneg = |x: T| x.finite() && x >= T::ZERO;
-        let ok_w = [
-            w.contouring,
-            w.lag,
-            w.heading,
-            w.speed,
-            w.turn_rate,
-            w.accel[0],
-            w.accel[1],
-            w.jerk[0],
-            w.jerk[1],
-            w.terminal,
-        ]
-        .iter()
-        .all(|&x| nonneg(x));
+        let ok_w = self.weights.to_array().iter().all(|&x| nonneg(x));
         if !ok_w {
             return Err(SmpcError::InvalidConfig("weights must be finite and >= 0"));
         }

@@ -307,14 +307,6 @@ impl CanLink for InProcess {
 /// The watchdog of a flood run: 3 s at 10 Hz (see [`drive`]).
 const FLOOD_WATCHDOG_SAMPLES: u8 = 30;
 
-/// The firmware's controller configuration ([`preset::config_for`] of its
-/// model file).
-fn preset_config() -> anyhow::Result<infeat::controller::ControllerConfig<f32, 2>> {
-    let file = ModelFile::<f32>::decode(FIRMWARE_MODELS)
-        .map_err(|e| anyhow::anyhow!("the firmware's model file: {e}"))?;
-    Ok(preset::config_for(&file))
-}
-
 /// The model file the firmware bakes in.
 pub static FIRMWARE_MODELS: &[u8] = include_bytes!("../../firmware-example/models.ifm");
 
@@ -639,10 +631,10 @@ fn drive(
     // that it measures the firmware's deadline, not the host's pace.
     let widened = match flood_bytes {
         0 => None,
-        _ => Some(crate::faults::node_config_of(
-            &preset_config()?,
-            FLOOD_WATCHDOG_SAMPLES,
-        )),
+        _ => Some(infeat::protocol::message::NodeConfig {
+            watchdog_samples: FLOOD_WATCHDOG_SAMPLES,
+            ..preset_node(FIRMWARE_MODELS)?.config_message()
+        }),
     };
     // Under a key, uploads are authenticated with a counter that grows
     // from run to run: the Unix time in seconds.

@@ -85,3 +85,39 @@ pub fn plant() -> Unicycle<f64> {
         ],
     }
 }
+
+/// A model file whose networks map everything to `value` (every
+/// parameter zero but the output bias), with command limits
+/// `[-0.4, 1.4]` and `[-0.9, 0.9]`: an upload that differs from a
+/// fixture's models in every network.
+pub fn constant_model_file(value: f64) -> Vec<u8> {
+    use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
+    use infeat::mlp::{FeatureMlp, Standardisation};
+    use infeat::model_file::{ModelFile, OnlineRecord, ScalarKind};
+    use infeat::Interval;
+    let mut params = vec![0.0; 941];
+    params[940] = value; // the output bias
+    let net = FeatureMlp::from_params(&params, Standardisation::identity()).expect("network");
+    let channel = |lo: f64, hi: f64| infeat::model_file::ChannelRecord {
+        forward: net.clone(),
+        inverse: net.clone(),
+        limits: Interval::new(lo, hi).expect("limits"),
+    };
+    let prior = NigPrior {
+        mean: nalgebra::Vector2::new(1.0, 0.0),
+        covariance: nalgebra::Matrix2::identity(),
+        a: 2.0,
+        b: 0.1,
+    };
+    let online = OnlineRecord::of(&RecursiveBlr::new(prior, Forgetting::default()).expect("prior"));
+    let file = ModelFile {
+        scalar: ScalarKind::F32,
+        channels: [channel(-0.4, 1.4), channel(-0.9, 0.9)],
+        identity: [online; 2],
+        learned: [online; 2],
+    };
+    let mut out = vec![0u8; infeat::model_file::file_len(ScalarKind::F32)];
+    let n = file.encode(&mut out).expect("encodes");
+    out.truncate(n);
+    out
+}

@@ -1285,29 +1285,7 @@ impl HostSide {
 
 /// The preset configuration as a `NodeConfig`.
 fn preset_config(node: &HostNode) -> NodeConfig {
-    let c = node.controller().config();
-    let w = c.smpc.weights;
-    NodeConfig {
-        speed_limits: [c.command_limits[0].lo, c.command_limits[0].hi],
-        turn_rate_limits: [c.command_limits[1].lo, c.command_limits[1].hi],
-        command_step: c.command_step,
-        stop_rate: c.stop_rate,
-        weights: [
-            w.contouring,
-            w.lag,
-            w.heading,
-            w.speed,
-            w.turn_rate,
-            w.accel[0],
-            w.accel[1],
-            w.jerk[0],
-            w.jerk[1],
-            w.terminal,
-        ],
-        stale_after: c.stale_after,
-        watchdog_samples: 3,
-        variant: Variant::AsBuilt,
-    }
+    node.config_message()
 }
 
 /// Whether the node's configuration is `c` (what an acked `NodeConfig`

@@ -16,7 +16,7 @@ use infeat::protocol::message::{
 use infeat::protocol::serial::{crc32, encode_frame};
 use infeat::protocol::{encode_path, path_upload_len, MAX_CHUNK, MAX_ENCODED};
 use infeat_sim::link::{config_content, parse_upload_key, HostLink, Received};
-use infeat_tests::fixtures::{config, identity_candidate, line, Ctrl};
+use infeat_tests::fixtures::{config, constant_model_file, identity_candidate, line, Ctrl};
 use proptest::prelude::*;
 
 type TestNode = Node<f64, 1, 20, 30, 60, 90, 256, PAPER_UPLOAD_BYTES>;
@@ -99,7 +99,7 @@ fn path_data() -> Vec<u8> {
 }
 
 /// Within the limits of the fixture's controller and of
-/// [`model_file_bytes`]' file (a configuration may narrow the models'
+/// [`constant_model_file`]'s file (a configuration may narrow the models'
 /// limits, not widen them).
 fn valid_config() -> NodeConfig {
     let w = config().smpc.weights;
@@ -108,57 +108,11 @@ fn valid_config() -> NodeConfig {
         turn_rate_limits: [-0.9, 0.9],
         command_step: [0.15, 0.3],
         stop_rate: [1.0, 2.0],
-        weights: [
-            w.contouring,
-            w.lag,
-            w.heading,
-            w.speed,
-            w.turn_rate,
-            w.accel[0],
-            w.accel[1],
-            w.jerk[0],
-            w.jerk[1],
-            w.terminal,
-        ]
-        .map(|v| v as f32),
+        weights: w.to_array().map(|v| v as f32),
         stale_after: 4,
         watchdog_samples: 5,
         variant: Variant::Fixed,
     }
-}
-
-/// A model file whose networks map everything to `value` (as in the node
-/// tests).
-fn model_file_bytes(value: f64) -> Vec<u8> {
-    use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
-    use infeat::mlp::{FeatureMlp, Standardisation};
-    use infeat::model_file::{ModelFile, OnlineRecord, ScalarKind};
-    use infeat::Interval;
-    let mut params = vec![0.0; 941];
-    params[940] = value;
-    let net = FeatureMlp::from_params(&params, Standardisation::identity()).expect("network");
-    let channel = |lo: f64, hi: f64| infeat::model_file::ChannelRecord {
-        forward: net.clone(),
-        inverse: net.clone(),
-        limits: Interval::new(lo, hi).expect("limits"),
-    };
-    let prior = NigPrior {
-        mean: nalgebra::Vector2::new(1.0, 0.0),
-        covariance: nalgebra::Matrix2::identity(),
-        a: 2.0,
-        b: 0.1,
-    };
-    let online = OnlineRecord::of(&RecursiveBlr::new(prior, Forgetting::default()).expect("prior"));
-    let file = ModelFile {
-        scalar: ScalarKind::F32,
-        channels: [channel(-0.4, 1.4), channel(-0.9, 0.9)],
-        identity: [online; 2],
-        learned: [online; 2],
-    };
-    let mut out = vec![0u8; infeat::model_file::file_len(ScalarKind::F32)];
-    let n = file.encode(&mut out).expect("encodes");
-    out.truncate(n);
-    out
 }
 
 fn learned(node: &TestNode) -> bool {
@@ -292,7 +246,7 @@ fn authenticated_uploads_are_applied_over_serial() {
     // The snapshot the refusal tests compare does see an upload.
     assert_ne!(snapshot(&node), before);
 
-    let frames = link.upload_authenticated(UploadKind::Model, &model_file_bytes(0.25), &KEY, 2);
+    let frames = link.upload_authenticated(UploadKind::Model, &constant_model_file(0.25), &KEY, 2);
     assert_eq!(
         answer(&send(&mut node, &mut link, &frames), id::UPLOAD_COMMIT_AUTH),
         Ok(())
@@ -366,7 +320,7 @@ fn authenticated_uploads_are_applied_over_can() {
         f64::from(1.3f32)
     );
 
-    let model = model_file_bytes(0.25);
+    let model = constant_model_file(0.25);
     let transfers = link.can_upload_authenticated(UploadKind::Model, &model, &KEY, 3);
     assert_eq!(transfers.len(), 2 + 66);
     for t in &transfers {

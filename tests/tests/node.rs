@@ -13,7 +13,9 @@ use infeat::protocol::message::{
 use infeat::protocol::{encode_path, path_upload_len};
 use infeat::{Pose, State, Twist};
 use infeat_sim::link::{HostLink, Received};
-use infeat_tests::fixtures::{config, identity_candidate, line, plant, Ctrl, DT, STOP_RATE};
+use infeat_tests::fixtures::{
+    config, constant_model_file, identity_candidate, line, plant, Ctrl, DT, STOP_RATE,
+};
 use infeat_tests::Rng;
 
 type TestNode = Node<f64, 1, 20, 30, 60, 90, 256, PAPER_UPLOAD_BYTES>;
@@ -339,46 +341,13 @@ fn uploaded_length(points: &[[f64; 2]]) -> f64 {
     Path::<f64, 256>::new(&sent).expect("path").length()
 }
 
-/// A model file whose networks map everything to `value` (for tests).
-fn model_file_bytes(value: f64) -> Vec<u8> {
-    use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
-    use infeat::mlp::{FeatureMlp, Standardisation};
-    use infeat::model_file::{ModelFile, OnlineRecord, ScalarKind};
-    use infeat::Interval;
-    let mut params = vec![0.0; 941];
-    params[940] = value; // the output bias
-    let net = FeatureMlp::from_params(&params, Standardisation::identity()).expect("network");
-    let channel = |lo: f64, hi: f64| infeat::model_file::ChannelRecord {
-        forward: net.clone(),
-        inverse: net.clone(),
-        limits: Interval::new(lo, hi).expect("limits"),
-    };
-    let prior = NigPrior {
-        mean: nalgebra::Vector2::new(1.0, 0.0),
-        covariance: nalgebra::Matrix2::identity(),
-        a: 2.0,
-        b: 0.1,
-    };
-    let online = OnlineRecord::of(&RecursiveBlr::new(prior, Forgetting::default()).expect("prior"));
-    let file = ModelFile {
-        scalar: ScalarKind::F32,
-        channels: [channel(-0.4, 1.4), channel(-0.9, 0.9)],
-        identity: [online; 2],
-        learned: [online; 2],
-    };
-    let mut out = vec![0u8; infeat::model_file::file_len(ScalarKind::F32)];
-    let n = file.encode(&mut out).expect("encodes");
-    out.truncate(n);
-    out
-}
-
 /// A model upload replaces the models and the command limits when it is
 /// whole and valid; a corrupt or cut-off one changes nothing.
 #[test]
 fn model_uploads_are_applied_whole_or_not_at_all() {
     use infeat::input_feature::FeatureModel;
     let mut bench = Bench::new();
-    let data = model_file_bytes(0.25);
+    let data = constant_model_file(0.25);
     let identity = |b: &Bench| {
         matches!(
             b.node.controller().candidates()[0].features[0],
@@ -428,19 +397,7 @@ fn valid_config() -> NodeConfig {
         turn_rate_limits: [-1.0, 1.0],
         command_step: [0.15, 0.3],
         stop_rate: [1.0, 2.0],
-        weights: [
-            w.contouring,
-            w.lag,
-            w.heading,
-            w.speed,
-            w.turn_rate,
-            w.accel[0],
-            w.accel[1],
-            w.jerk[0],
-            w.jerk[1],
-            w.terminal,
-        ]
-        .map(|v| v as f32),
+        weights: w.to_array().map(|v| v as f32),
         stale_after: 4,
         watchdog_samples: 5,
         variant: Variant::Fixed,
@@ -881,7 +838,7 @@ fn uploads_and_configurations_travel_over_can() {
 
     // A whole model file: 66 chunks, every one acked, the learned pair in.
     use infeat::input_feature::FeatureModel;
-    let transfers = link.can_upload(UploadKind::Model, &model_file_bytes(0.25));
+    let transfers = link.can_upload(UploadKind::Model, &constant_model_file(0.25));
     assert_eq!(transfers.len(), 2 + 66);
     for t in &transfers {
         let answers = send_can(&mut node, &t.frames);
@@ -943,7 +900,7 @@ fn an_unconfigured_node_refuses_to_start_until_configured() {
 #[test]
 fn model_files_are_loaded_in_place_as_by_value() {
     use infeat::model_file::ModelFile;
-    let bytes = model_file_bytes(0.25);
+    let bytes = constant_model_file(0.25);
     let file = ModelFile::<f64>::decode(&bytes).expect("decodes");
     // The reference is built the other way, by value: the learned pair
     // adapting (what one candidate gets).

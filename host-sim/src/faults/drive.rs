@@ -157,6 +157,18 @@ pub(super) fn send_estimate(
     }
 }
 
+/// A tick of the bench, and what the host heard in it taken in.
+fn listen(
+    b: &mut Bench,
+    applied: &mut Option<CommandMsg>,
+    applied_count: &mut usize,
+    plan: Option<&mut RequestPlan>,
+) {
+    b.tick();
+    let heard = std::mem::take(&mut b.heard);
+    absorb(&heard, applied, applied_count, plan);
+}
+
 /// Takes what the host heard: the last command reaches the drive, and the
 /// answers to the scenario's request are scored.
 pub(super) fn absorb(
@@ -285,7 +297,7 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
         v: f64::from(config.command_step[0]),
         omega: f64::from(config.command_step[1]),
     };
-    let mut requests = plan_requests(s, &mut b, &config)?;
+    let mut requests = plan_requests(s, &mut b)?;
     let before = b.fingerprint();
     let mut unchanged = true;
 
@@ -334,10 +346,8 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
                 b.flood(flood - flood / 2);
             }
         }
-        b.tick();
-        let heard = std::mem::take(&mut b.heard);
-        absorb(
-            &heard,
+        listen(
+            &mut b,
             &mut applied,
             &mut commands_applied,
             requests.as_mut(),
@@ -381,10 +391,8 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
         );
         for j in 1..(DT_US / TICK_US) {
             b.now_us = k as u64 * DT_US + j * TICK_US;
-            b.tick();
-            let heard = std::mem::take(&mut b.heard);
-            absorb(
-                &heard,
+            listen(
+                &mut b,
                 &mut applied,
                 &mut commands_applied,
                 requests.as_mut(),

@@ -38,7 +38,6 @@ use crate::plant::PlantConfig;
 
 pub use drive::course_of;
 use drive::run_scenario;
-pub(crate) use requests::node_config_of;
 pub use rules::Rules;
 use scenarios::{LinkKind, Scenario};
 

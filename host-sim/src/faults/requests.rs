@@ -3,9 +3,8 @@
 
 use std::collections::VecDeque;
 
-use infeat::controller::ControllerConfig;
 use infeat::protocol::message::{
-    HostMessage, NackCode, NodeConfig, UploadBegin, UploadChunk, UploadCommit, UploadKind, Variant,
+    HostMessage, NackCode, NodeConfig, UploadBegin, UploadChunk, UploadCommit, UploadKind,
 };
 use infeat::protocol::serial::crc32;
 use infeat::protocol::MAX_CHUNK;
@@ -35,32 +34,6 @@ pub(super) fn upload_messages(kind: UploadKind, data: &[u8], crc_xor: u32) -> Ve
     }
     msgs.push(HostMessage::UploadCommit(UploadCommit { kind }));
     msgs
-}
-
-/// The node's configuration message for `c`.
-pub(crate) fn node_config_of(c: &ControllerConfig<f32, 2>, watchdog_samples: u8) -> NodeConfig {
-    let w = &c.smpc.weights;
-    NodeConfig {
-        speed_limits: [c.command_limits[0].lo, c.command_limits[0].hi],
-        turn_rate_limits: [c.command_limits[1].lo, c.command_limits[1].hi],
-        command_step: c.command_step,
-        stop_rate: c.stop_rate,
-        weights: [
-            w.contouring,
-            w.lag,
-            w.heading,
-            w.speed,
-            w.turn_rate,
-            w.accel[0],
-            w.accel[1],
-            w.jerk[0],
-            w.jerk[1],
-            w.terminal,
-        ],
-        stale_after: c.stale_after,
-        watchdog_samples,
-        variant: Variant::AsBuilt,
-    }
 }
 
 /// The configurations of [`Request::ConfigOutOfRange`].
@@ -122,11 +95,7 @@ pub(super) struct RequestPlan {
 pub(super) const CHUNKS_PER_SAMPLE: usize = 4;
 
 /// Frames the scenario's request, on the samples it goes out at.
-pub(super) fn plan_requests(
-    s: &Scenario,
-    b: &mut Bench,
-    config: &ControllerConfig<f32, 2>,
-) -> anyhow::Result<Option<RequestPlan>> {
+pub(super) fn plan_requests(s: &Scenario, b: &mut Bench) -> anyhow::Result<Option<RequestPlan>> {
     let sample = |at_s: f64| (at_s / DT).round() as usize;
     let mut plan = RequestPlan {
         pending: VecDeque::new(),
@@ -172,7 +141,7 @@ pub(super) fn plan_requests(
             plan.bad_sent = 1;
         }
         Request::ConfigOutOfRange { at_s } => {
-            let good = node_config_of(config, b.node_settings_watchdog());
+            let good = b.node.config_message();
             plan.answered_id = HostMessage::Config(good).id();
             plan.expected = NackCode::BadConfig;
             let bad = bad_configs(&good);
@@ -188,13 +157,6 @@ pub(super) fn plan_requests(
         }
     }
     Ok(Some(plan))
-}
-
-impl Bench {
-    /// The watchdog the preset node runs with.
-    pub(super) fn node_settings_watchdog(&self) -> u8 {
-        infeat::node::NodeSettings::DEFAULT.watchdog_samples
-    }
 }
 
 /// The firmware's model file with one weight changed (the speed channel's
