@@ -14,7 +14,7 @@
 //! refused).
 
 use infeat::blr::{BlrError, Forgetting, NigPrior, RecursiveBlr};
-use infeat::controller::{Controller, ControllerError, PaperController, StepReport};
+use infeat::controller::{Controller, PaperController, StepReport};
 use infeat::mlp::{FeatureMlp, Standardisation};
 use infeat::model_file::ModelFile;
 use infeat::node::preset;
@@ -566,7 +566,8 @@ fn state(x: f32, y: f32, theta: f32, v: f32, omega: f32) -> State<f32> {
     }
 }
 
-/// A finite command within the limits, whatever the step made of it.
+/// A finite command within the limits and within `command_step` of the
+/// one before (`last`, which it then becomes), whatever the step made of it.
 fn assert_command_ok<
     const M: usize,
     const W: usize,
@@ -577,9 +578,26 @@ fn assert_command_ok<
 >(
     ctrl: &Controller<f32, M, W, H, Z, C, P>,
     r: &StepReport<f32>,
+    last: &mut Option<[f32; 2]>,
     what: &str,
 ) {
     let limits = ctrl.config().command_limits;
+    let step = ctrl.config().command_step;
+    let u = [r.command.v, r.command.omega];
+    if let Some(l) = *last {
+        for c in 0..2 {
+            // The window is `last ± step`, rounded once each way.
+            let slack = f32::EPSILON * (l[c].abs() + step[c]);
+            assert!(
+                (u[c] - l[c]).abs() <= step[c] + slack,
+                "{what}: channel {c} moved {} -> {} beyond the step {}",
+                l[c],
+                u[c],
+                step[c]
+            );
+        }
+    }
+    *last = Some(u);
     for (c, (u, lim)) in [r.command.v, r.command.omega]
         .iter()
         .zip(limits)
@@ -617,37 +635,41 @@ fn controller_huge_and_subnormal_states_give_commands_within_limits() {
         ("infinite", state(3.0, 0.0, 0.0, f32::INFINITY, 0.0)),
         ("nominal again", state(3.0, 0.1, 0.05, 0.8, 0.1)),
     ];
+    let mut last = None;
     for (what, s) in cases {
         let r = ctrl.step(&s);
-        assert_command_ok(&ctrl, &r, what);
+        assert_command_ok(&ctrl, &r, &mut last, what);
     }
     // A run of huge measurements, then back: still within limits.
     for k in 0..5 {
         let r = ctrl.step(&state(1e30, 1e30, 1e30, 1e30, 1e30 * (k as f32 - 2.0)));
-        assert_command_ok(&ctrl, &r, "huge run");
+        assert_command_ok(&ctrl, &r, &mut last, "huge run");
     }
     for k in 0..5 {
         let r = ctrl.step(&state(3.0 + 0.1 * k as f32, 0.1, 0.0, 0.8, 0.0));
-        assert_command_ok(&ctrl, &r, "recovery");
+        assert_command_ok(&ctrl, &r, &mut last, "recovery");
     }
 }
 
 #[test]
-fn controller_extreme_configurations_are_refused_or_safe() {
+fn controller_extreme_configurations_are_taken_and_stay_safe() {
     let base = firmware_controller();
+    // Every case is a valid configuration (each is taken, measured), and
+    // the controller stays safe under it: finite commands within the limits
+    // and the step.
     let run = |config: infeat::controller::ControllerConfig<f32, 2>, what: &str| {
         let mut ctrl = firmware_controller();
         match ctrl.set_config(config) {
-            Err(ControllerError::InvalidConfig(_)) | Err(ControllerError::Smpc(_)) => {}
-            Err(e) => panic!("{what}: unexpected error {e:?}"),
+            Err(e) => panic!("{what}: refused ({e:?}), expected taken"),
             Ok(()) => {
+                let mut last = None;
                 for k in 0..4 {
                     let s = state(0.5 * k as f32, 0.0, 0.0, 0.5, 0.0);
                     let r = ctrl.step(&s);
-                    assert_command_ok(&ctrl, &r, what);
+                    assert_command_ok(&ctrl, &r, &mut last, what);
                 }
                 let r = ctrl.step(&state(1e30, 0.0, 0.0, 1e30, 0.0));
-                assert_command_ok(&ctrl, &r, what);
+                assert_command_ok(&ctrl, &r, &mut last, what);
             }
         }
     };
