@@ -37,7 +37,7 @@ pub struct CanTransfer {
 
 /// The messages of a whole upload: begin, chunks, commit (authenticated
 /// with `(key, counter)` if given).
-fn upload_messages<'a>(
+pub(crate) fn upload_messages<'a>(
     kind: UploadKind,
     data: &'a [u8],
     auth: Option<(&[u8; KEY_LEN], u32)>,

@@ -3,11 +3,7 @@
 
 use std::collections::VecDeque;
 
-use infeat::protocol::message::{
-    HostMessage, NackCode, NodeConfig, UploadBegin, UploadChunk, UploadCommit, UploadKind,
-};
-use infeat::protocol::serial::crc32;
-use infeat::protocol::MAX_CHUNK;
+use infeat::protocol::message::{HostMessage, NackCode, NodeConfig, UploadCommit, UploadKind};
 
 use infeat::mlp::FeatureMlp;
 use infeat::model_file::{file_len, ModelFile, ScalarKind};
@@ -18,21 +14,13 @@ use super::bench::Bench;
 use super::scenarios::{Request, Scenario};
 use super::DT;
 
-/// The messages of a whole upload, with the announced CRC changed by
-/// `crc_xor` (0: the right one).
+/// The messages of a whole plain upload ([`crate::link::upload_messages`]),
+/// with the announced CRC changed by `crc_xor` (0: the right one).
 pub(super) fn upload_messages(kind: UploadKind, data: &[u8], crc_xor: u32) -> Vec<HostMessage<'_>> {
-    let mut msgs = vec![HostMessage::UploadBegin(UploadBegin {
-        kind,
-        length: u32::try_from(data.len()).unwrap_or(u32::MAX),
-        crc: crc32(data) ^ crc_xor,
-    })];
-    for (i, chunk) in data.chunks(MAX_CHUNK).enumerate() {
-        msgs.push(HostMessage::UploadChunk(UploadChunk {
-            offset: u32::try_from(i * MAX_CHUNK).unwrap_or(u32::MAX),
-            data: chunk,
-        }));
+    let mut msgs = crate::link::upload_messages(kind, data, None);
+    if let Some(HostMessage::UploadBegin(begin)) = msgs.first_mut() {
+        begin.crc ^= crc_xor;
     }
-    msgs.push(HostMessage::UploadCommit(UploadCommit { kind }));
     msgs
 }
 
