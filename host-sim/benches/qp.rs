@@ -6,7 +6,9 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use infeat::qp::{QpSettings, WorkingSet};
-use infeat_sim::bench::qp::{load, problem_set, shift_working_set, PeerForm, Solver, MAXROWS, NV};
+use infeat_sim::experiments::bench::qp::{
+    load, problem_set, shift_working_set, PeerForm, Solver, MAXROWS, NV,
+};
 
 fn qp(c: &mut Criterion) {
     let set = problem_set(8).expect("QP set");
@@ -50,10 +52,18 @@ fn qp(c: &mut Criterion) {
         })
     });
     group.bench_function("clarabel", |b| {
-        b.iter(|| black_box(infeat_sim::bench::qp::clarabel_objectives(&forms, 1e-6)))
+        b.iter(|| {
+            black_box(infeat_sim::experiments::bench::qp::clarabel_objectives(
+                &forms, 1e-6,
+            ))
+        })
     });
     group.bench_function("osqp_cold", |b| {
-        b.iter(|| black_box(infeat_sim::bench::qp::osqp_cold_objectives(&forms)))
+        b.iter(|| {
+            black_box(infeat_sim::experiments::bench::qp::osqp_cold_objectives(
+                &forms,
+            ))
+        })
     });
     group.finish();
 }

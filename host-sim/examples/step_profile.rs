@@ -23,9 +23,9 @@ use infeat::model_file::ModelFile;
 use infeat::node::preset;
 use infeat::path::Path;
 use infeat::{Pose, Scalar, State, Twist};
-use infeat_sim::closed_loop::{course_start, test_course};
-use infeat_sim::hil::FIRMWARE_MODELS;
-use infeat_sim::plant::{MeasurementNoise, Plant, Terrain, Vehicle};
+use infeat_sim::wire::hil::FIRMWARE_MODELS;
+use infeat_sim::world::course::{course_start, test_course};
+use infeat_sim::world::plant::{MeasurementNoise, Plant, Terrain, Vehicle};
 
 type Mm2<T> = Controller<T, 2, 20, 30, 60, 90, 256>;
 

@@ -1,21 +1,15 @@
-//! Host simulator for infeat: the robot plant, data generation and CSV
-//! import, training, the paper's experiments, benchmarks and plots.
+//! Host simulator for infeat: the robot plant, data generation and import,
+//! training, closed-loop runs, the wire to a node or the firmware, the
+//! experiments, and their reports.
+//!
+//! The modules are layers, each importing only those below it:
+//! [`world`] → [`learning`] → [`running`] → [`wire`] → [`experiments`] →
+//! [`report`]; the `infeat-sim` binary is the command line over them.
 #![deny(missing_docs)]
 
-pub mod bench;
-pub mod closed_loop;
-pub mod compare;
-pub mod dataset;
-pub mod demo;
-pub mod faults;
-pub mod hil;
-pub mod link;
-pub mod model_file;
-pub mod node_server;
-pub mod plant;
-pub mod progress;
-pub mod pure_pursuit;
+pub mod experiments;
+pub mod learning;
 pub mod report;
-pub mod scenario;
-pub mod training;
-pub mod tune;
+pub mod running;
+pub mod wire;
+pub mod world;

@@ -3,14 +3,15 @@
 //! headline metrics and training losses, each an SVG document drawn with
 //! [`super::charts`].
 
-use crate::closed_loop::StepRecord;
-use crate::training::{EpochReport, NetworkRole};
+use crate::learning::training::{EpochReport, NetworkRole};
+use crate::running::closed_loop::StepRecord;
 
 use super::charts::{
     bar_grid, chart_grid, Band, Bar, BarPanel, Chart, HLine, LegendPosition, Series, SeriesKind,
     VLine,
 };
-use super::{RunAnalysis, RunSummary, SampleMetrics};
+
+use crate::running::metrics::{RunAnalysis, RunSummary, SampleMetrics};
 
 /// Colour of a variant in every plot.
 pub fn variant_colour(variant: &str) -> &'static str {

@@ -4,9 +4,10 @@
 
 use std::fmt::Write as _;
 
-use crate::training::{ModelAccuracy, Percentiles};
+use crate::learning::training::{ModelAccuracy, Percentiles};
 
-use super::{format_value, RunSummary};
+use super::format_value;
+use crate::running::metrics::RunSummary;
 
 /// The paper's Sec. IV-B percentiles (50/75/95), speed then turn rate:
 /// forward, inverse, round trip.

@@ -1,0 +1,150 @@
+//! The demo's adaptation checks: does the online adaptation (BLR-DNN) help
+//! or hurt against the frozen learned model (DNN), where the learned model
+//! is right (the training terrain), where it is not (the test terrain) and
+//! across a terrain change mid-course?
+
+use std::fmt::Write as _;
+
+use serde::Serialize;
+
+use crate::learning::model_set::ModelSet;
+use crate::running::closed_loop::{RunConfig, Variant};
+use crate::running::metrics::{analyse, RunSummary};
+use crate::world::progress::Progress;
+
+/// "No worse" on the training terrain: within this share of DNN.
+pub const NO_WORSE_TOLERANCE: f64 = 0.05;
+
+/// What a scenario asks of BLR-DNN against DNN.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Expectation {
+    /// Lateral RMS and cumulative cost within [`NO_WORSE_TOLERANCE`] of DNN's.
+    NoWorse,
+    /// Lower lateral RMS and lower cumulative cost than DNN's.
+    Better,
+}
+
+/// One scenario's DNN and BLR-DNN runs over the seeds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AdaptationCheck {
+    /// What was driven.
+    pub scenario: String,
+    /// What BLR-DNN must do.
+    pub expectation: Expectation,
+    /// DNN's runs, one per seed.
+    pub dnn: Vec<RunSummary>,
+    /// BLR-DNN's runs, the same seeds.
+    pub blr_dnn: Vec<RunSummary>,
+}
+
+fn mean(runs: &[RunSummary], f: fn(&RunSummary) -> f64) -> f64 {
+    runs.iter().map(f).sum::<f64>() / runs.len().max(1) as f64
+}
+
+impl AdaptationCheck {
+    /// BLR-DNN's mean over DNN's mean of lateral RMS and of cumulative cost.
+    pub fn ratios(&self) -> [f64; 2] {
+        let r = |f: fn(&RunSummary) -> f64| mean(&self.blr_dnn, f) / mean(&self.dnn, f);
+        [r(|s| s.lateral_rms_m), r(|s| s.cumulative_cost)]
+    }
+
+    /// Whether the expectation holds for both figures, with every BLR-DNN
+    /// lap completed.
+    pub fn met(&self) -> bool {
+        let [rms, cost] = self.ratios();
+        if !self.blr_dnn.iter().all(|r| r.completed) {
+            return false;
+        }
+        match self.expectation {
+            Expectation::NoWorse => {
+                rms <= 1.0 + NO_WORSE_TOLERANCE && cost <= 1.0 + NO_WORSE_TOLERANCE
+            }
+            Expectation::Better => rms < 1.0 && cost < 1.0,
+        }
+    }
+
+    /// Seeds on which BLR-DNN's cumulative cost is below DNN's.
+    pub fn seeds_better(&self) -> usize {
+        self.dnn
+            .iter()
+            .zip(&self.blr_dnn)
+            .filter(|(d, b)| b.cumulative_cost < d.cumulative_cost)
+            .count()
+    }
+}
+
+/// Runs DNN and BLR-DNN on `cfg` over `seeds` plant seeds from `cfg.seed`.
+pub fn check(
+    scenario: &str,
+    expectation: Expectation,
+    models: &ModelSet,
+    cfg: &RunConfig,
+    seeds: usize,
+    progress: &Progress,
+) -> anyhow::Result<AdaptationCheck> {
+    let limits = models.command_limits::<f64>()?;
+    let smpc = infeat::smpc::SmpcConfig::<f64>::default();
+    let mut runs = [Vec::new(), Vec::new()];
+    for i in 0..seeds.max(1) as u64 {
+        let cfg = RunConfig {
+            seed: cfg.seed.wrapping_add(i),
+            ..cfg.clone()
+        };
+        for (v, out) in [Variant::Dnn, Variant::BlrDnn]
+            .into_iter()
+            .zip(runs.iter_mut())
+        {
+            let (records, _) = crate::running::closed_loop::run_variant(models, v, limits, &cfg)?;
+            let s = analyse(v.name(), &records, &cfg.course, &smpc)?.summary;
+            progress.inc(|| {
+                format!(
+                    "{scenario}: {} (plant seed {}) lateral RMS {:.3} m, cumulative cost {:.1}",
+                    s.variant, cfg.seed, s.lateral_rms_m, s.cumulative_cost
+                )
+            });
+            out.push(s);
+        }
+    }
+    let [dnn, blr_dnn] = runs;
+    Ok(AdaptationCheck {
+        scenario: scenario.to_owned(),
+        expectation,
+        dnn,
+        blr_dnn,
+    })
+}
+
+/// The report's section on the checks; every verdict follows from the
+/// checks' numbers.
+pub fn adaptation_section(checks: &[AdaptationCheck]) -> String {
+    let mut s = String::from(
+        "DNN (learned pair, frozen online model) against BLR-DNN (the same pair, adapting), \
+         means over the plant seeds:\n\n\
+         | scenario | DNN lateral RMS (m) | BLR-DNN lateral RMS (m) | DNN cum. cost | BLR-DNN cum. cost | ratios RMS / cost | BLR-DNN cheaper on | laps done DNN / BLR-DNN | target | verdict |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for c in checks {
+        let [rms, cost] = c.ratios();
+        let _ = writeln!(
+            s,
+            "| {} | {:.4} | {:.4} | {:.1} | {:.1} | {rms:.2} / {cost:.2} | {}/{} seeds | {}/{} / {}/{} | {} | **{}** |",
+            c.scenario,
+            mean(&c.dnn, |r| r.lateral_rms_m),
+            mean(&c.blr_dnn, |r| r.lateral_rms_m),
+            mean(&c.dnn, |r| r.cumulative_cost),
+            mean(&c.blr_dnn, |r| r.cumulative_cost),
+            c.seeds_better(),
+            c.dnn.len(),
+            c.dnn.iter().filter(|r| r.completed).count(),
+            c.dnn.len(),
+            c.blr_dnn.iter().filter(|r| r.completed).count(),
+            c.blr_dnn.len(),
+            match c.expectation {
+                Expectation::NoWorse => format!("no worse (≤ {:.0} % above)", 100.0 * NO_WORSE_TOLERANCE),
+                Expectation::Better => "better in both".to_owned(),
+            },
+            if c.met() { "met" } else { "not met" }
+        );
+    }
+    s
+}
