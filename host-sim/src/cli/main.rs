@@ -329,9 +329,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             scenario,
             weights,
             out,
-        } => {
-            infeat_sim::running::scenario::run_job(&scenario, weights.as_deref(), &out).map(|_| ())
-        }
+        } => infeat_sim::report::run::run_job(&scenario, weights.as_deref(), &out).map(|_| ()),
         Command::Tune {
             scenario,
             out,

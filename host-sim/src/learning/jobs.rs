@@ -31,8 +31,6 @@ pub fn train_config(epochs: Option<usize>, seed: u64) -> TrainConfig {
 }
 
 /// Trains with a progress bar (or plain lines) over every epoch of the
-
-/// Trains with a progress bar (or plain lines) over every epoch of the
 /// four networks.
 pub fn train_with_progress(
     what: &str,

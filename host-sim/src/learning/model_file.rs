@@ -40,11 +40,14 @@ use std::fmt;
 use std::io;
 use std::path::Path;
 
+use infeat::blr::RecursiveBlr;
+use infeat::input_feature::{LearnedFeature, Refinement};
 use infeat::model_file::{self as format, ChannelRecord, OnlineRecord};
 pub use infeat::model_file::{file_len, ModelFileError as FormatError, ScalarKind, VERSION};
 use infeat::Channel;
 
 use crate::learning::model_set::ModelSet;
+use crate::world::dataset::CommandLimits;
 
 /// One channel's pair and command limits.
 pub type ChannelModel = ChannelRecord<f64>;
@@ -181,5 +184,48 @@ impl ModelFile {
     /// Reads and checks a file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ModelFileError> {
         Self::from_bytes(&std::fs::read(path)?)
+    }
+}
+
+/// A model set is read from a model file here, beside the file's format,
+/// so that the model set knows nothing of files.
+impl ModelSet {
+    /// Everything a model file holds: the learned pairs, the command limits
+    /// and both pair kinds' initial online models (no log needed).
+    pub fn from_model_file(file: &ModelFile) -> anyhow::Result<Self> {
+        let (learned, limits) = Self::pairs_of(file)?;
+        let blr = |r: &OnlineRecord<f64>| {
+            r.blr()
+                .map_err(|e| anyhow::anyhow!("model file, initial online model: {e}"))
+        };
+        let pair = |rs: &[OnlineRecord<f64>; 2]| -> anyhow::Result<[RecursiveBlr<f64, 2>; 2]> {
+            Ok([blr(&rs[0])?, blr(&rs[1])?])
+        };
+        Ok(Self {
+            learned,
+            identity_online: pair(&file.identity_online)?,
+            learned_online: pair(&file.learned_online)?,
+            limits,
+        })
+    }
+
+    /// A model file's learned pairs (speed, turn rate) and command limits.
+    pub fn pairs_of(file: &ModelFile) -> anyhow::Result<([LearnedFeature<f64>; 2], CommandLimits)> {
+        let pair = |ch| {
+            file.channel(ch)
+                .learned_feature::<f64>(Refinement::default())
+                .map_err(|e| anyhow::anyhow!("model file, {ch:?} channel: {e}"))
+        };
+        let (speed, turn) = (
+            file.channel(Channel::Speed).limits,
+            file.channel(Channel::TurnRate).limits,
+        );
+        let limits = CommandLimits {
+            v_min: speed.lo,
+            v_max: speed.hi,
+            omega_min: turn.lo,
+            omega_max: turn.hi,
+        };
+        Ok(([pair(Channel::Speed)?, pair(Channel::TurnRate)?], limits))
     }
 }

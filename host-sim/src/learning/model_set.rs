@@ -4,12 +4,10 @@
 
 use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
 use infeat::controller::CandidateModel;
-use infeat::input_feature::{FeatureModel, IdentityFeature, LearnedFeature, Refinement};
-use infeat::model_file::OnlineRecord;
+use infeat::input_feature::{FeatureModel, IdentityFeature, LearnedFeature};
 use infeat::{Channel, Interval, Scalar};
 use nalgebra::{Matrix2, Vector2};
 
-use crate::learning::model_file::ModelFile;
 use crate::learning::training::{identity_blr_samples, TrainedModels};
 use crate::world::dataset::{ChannelData, CommandLimits, Log};
 
@@ -71,45 +69,6 @@ impl ModelSet {
             limits,
             forgetting,
         )
-    }
-
-    /// Everything a model file holds: the learned pairs, the command limits
-    /// and both pair kinds' initial online models (no log needed).
-    pub fn from_model_file(file: &ModelFile) -> anyhow::Result<Self> {
-        let (learned, limits) = Self::pairs_of(file)?;
-        let blr = |r: &OnlineRecord<f64>| {
-            r.blr()
-                .map_err(|e| anyhow::anyhow!("model file, initial online model: {e}"))
-        };
-        let pair = |rs: &[OnlineRecord<f64>; 2]| -> anyhow::Result<[RecursiveBlr<f64, 2>; 2]> {
-            Ok([blr(&rs[0])?, blr(&rs[1])?])
-        };
-        Ok(Self {
-            learned,
-            identity_online: pair(&file.identity_online)?,
-            learned_online: pair(&file.learned_online)?,
-            limits,
-        })
-    }
-
-    /// A model file's learned pairs (speed, turn rate) and command limits.
-    pub fn pairs_of(file: &ModelFile) -> anyhow::Result<([LearnedFeature<f64>; 2], CommandLimits)> {
-        let pair = |ch| {
-            file.channel(ch)
-                .learned_feature::<f64>(Refinement::default())
-                .map_err(|e| anyhow::anyhow!("model file, {ch:?} channel: {e}"))
-        };
-        let (speed, turn) = (
-            file.channel(Channel::Speed).limits,
-            file.channel(Channel::TurnRate).limits,
-        );
-        let limits = CommandLimits {
-            v_min: speed.lo,
-            v_max: speed.hi,
-            omega_min: turn.lo,
-            omega_max: turn.hi,
-        };
-        Ok(([pair(Channel::Speed)?, pair(Channel::TurnRate)?], limits))
     }
 
     /// Both pair kinds' online models for the learned pairs `learned`

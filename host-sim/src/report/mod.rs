@@ -19,6 +19,7 @@ use crate::running::metrics::{mode_name, RunAnalysis};
 pub mod charts;
 pub mod compare;
 pub mod plots;
+pub mod run;
 pub mod tables;
 
 pub use charts::{
