@@ -42,7 +42,7 @@ use infeat::protocol::serial::{crc32, encode_frame, FrameDecoder};
 use infeat::protocol::slcan::{self, SlcanDecoder, MAX_LINE};
 use infeat::protocol::upload::Upload;
 use infeat::protocol::{encode_path, MAX_CHUNK, MAX_ENCODED, MAX_PAYLOAD};
-use infeat_sim::hil::{preset_node, HostNode, FIRMWARE_MODELS};
+use infeat_sim::wire::hil::{preset_node, HostNode, FIRMWARE_MODELS};
 
 // ---------------------------------------------------------------------------
 // Serial frames
@@ -383,7 +383,7 @@ fn check_model_bytes(bytes: &[u8]) {
     }
 
     // The host's reader and writer.
-    match infeat_sim::model_file::ModelFile::from_bytes(bytes) {
+    match infeat_sim::learning::model_file::ModelFile::from_bytes(bytes) {
         Ok(f) => {
             assert!(wide.is_ok(), "the host accepts what the core refuses");
             assert_eq!(f.to_bytes().expect("writes").as_slice(), bytes);
@@ -1607,8 +1607,8 @@ pub fn toml_config(data: &[u8]) {
 }
 
 fn check_toml(text: &str) {
-    use infeat_sim::plant::PlantConfig;
-    use infeat_sim::scenario::Scenario;
+    use infeat_sim::running::scenario::Scenario;
+    use infeat_sim::world::plant::PlantConfig;
     if let Ok(c) = PlantConfig::from_toml_str(text) {
         assert!(c.validate().is_ok(), "a parsed plant validates");
         let again = c.to_toml().expect("a parsed plant serialises");
@@ -1652,7 +1652,7 @@ fn check_toml(text: &str) {
 /// finite with strictly increasing time, which `write_csv_to` writes and
 /// `read_csv_from` reads back equal.
 pub fn csv_import(data: &[u8]) {
-    use infeat_sim::dataset::Log;
+    use infeat_sim::world::dataset::Log;
     let Ok(log) = Log::read_csv_from(data) else {
         return;
     };
@@ -1845,7 +1845,7 @@ pub fn seeds() -> Vec<(&'static str, String, Vec<u8>)> {
     out.push(("node_config", "prefix".into(), payload[..8].to_vec()));
 
     // TOML: the default plant (`infeat-sim config`) and the scenarios.
-    let plant = infeat_sim::plant::PlantConfig::default()
+    let plant = infeat_sim::world::plant::PlantConfig::default()
         .to_toml()
         .expect("the default plant serialises");
     out.push(("toml_config", "plant-default".into(), plant.into_bytes()));
@@ -1867,12 +1867,15 @@ pub fn seeds() -> Vec<(&'static str, String, Vec<u8>)> {
     }
 
     // CSV: a short generated log as `Log::write_csv_to` writes it.
-    let config = infeat_sim::dataset::GenerateConfig {
+    let config = infeat_sim::world::dataset::GenerateConfig {
         samples: 20,
         ..Default::default()
     };
-    let log = infeat_sim::dataset::generate(&infeat_sim::plant::Terrain::training(), &config)
-        .expect("a log generates");
+    let log = infeat_sim::world::dataset::generate(
+        &infeat_sim::world::plant::Terrain::training(),
+        &config,
+    )
+    .expect("a log generates");
     let mut csv = Vec::new();
     log.write_csv_to(&mut csv).expect("writes");
     out.push(("csv_import", "generated".into(), csv));

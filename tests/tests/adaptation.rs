@@ -15,10 +15,12 @@ use infeat::blr::{NigPrior, RecursiveBlr};
 use infeat::controller::CandidateModel;
 use infeat::input_feature::{FeatureModel, IdentityFeature};
 use infeat::{Channel, Interval};
-use infeat_sim::closed_loop::{online_forgetting, run, test_course, RunConfig, StepRecord};
-use infeat_sim::dataset::CommandLimits;
-use infeat_sim::plant::{ChannelDynamics, MeasurementNoise, Terrain, Vehicle};
-use infeat_sim::report::analyse;
+use infeat_sim::learning::model_set::online_forgetting;
+use infeat_sim::running::closed_loop::{run, RunConfig, StepRecord};
+use infeat_sim::running::metrics::analyse;
+use infeat_sim::world::course::test_course;
+use infeat_sim::world::dataset::CommandLimits;
+use infeat_sim::world::plant::{ChannelDynamics, MeasurementNoise, Terrain, Vehicle};
 use nalgebra::{Matrix2, Vector2};
 
 /// `ξ' = g·(u − ξ) − b·ξ + η` per channel: `gain` 1, `A/s = g`.

@@ -15,7 +15,7 @@ use infeat::protocol::message::{
 };
 use infeat::protocol::serial::{crc32, encode_frame};
 use infeat::protocol::{encode_path, path_upload_len, MAX_CHUNK, MAX_ENCODED};
-use infeat_sim::link::{config_content, parse_upload_key, HostLink, Received};
+use infeat_sim::wire::link::{config_content, parse_upload_key, HostLink, Received};
 use infeat_tests::fixtures::{config, constant_model_file, identity_candidate, line, Ctrl};
 use proptest::prelude::*;
 

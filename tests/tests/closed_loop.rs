@@ -4,7 +4,7 @@
 //!
 //! The SMPC tests (`smpc.rs`) close the loop on a plant identical to the
 //! controller's internal model. Here the controller is the one the demo
-//! runs (`infeat_sim::closed_loop::run`, the paper's BLR variant:
+//! runs (`infeat_sim::running::closed_loop::run`, the paper's BLR variant:
 //! the identity input-feature pair with its online model started from the
 //! batch fit to training-terrain data, tempered as in the demo), driving the
 //! nonlinear host-sim plant in its premise model (`Vehicle::premise`:
@@ -31,11 +31,12 @@ use infeat::controller::CandidateModel;
 use infeat::input_feature::{FeatureModel, IdentityFeature};
 use infeat::smpc::SmpcConfig;
 use infeat::{Channel, Interval};
-use infeat_sim::closed_loop::{run, temper, RunConfig, StepRecord};
-use infeat_sim::dataset::{generate, ChannelData, CommandLimits, GenerateConfig};
-use infeat_sim::plant::{MeasurementNoise, Terrain, Vehicle};
-use infeat_sim::report::{analyse, RunSummary};
-use infeat_sim::training::identity_blr_samples;
+use infeat_sim::learning::model_set::temper;
+use infeat_sim::learning::training::identity_blr_samples;
+use infeat_sim::running::closed_loop::{run, RunConfig, StepRecord};
+use infeat_sim::running::metrics::{analyse, RunSummary};
+use infeat_sim::world::dataset::{generate, ChannelData, CommandLimits, GenerateConfig};
+use infeat_sim::world::plant::{MeasurementNoise, Terrain, Vehicle};
 use nalgebra::{Matrix2, Vector2};
 
 /// The short test course (see the module docs).
@@ -52,7 +53,7 @@ fn short_course() -> Vec<[f64; 2]> {
 
 /// The identity candidate (the paper's BLR) with its online models fitted
 /// to 3000 samples of the training terrain and tempered to the default
-/// forgetting's memory, as [`infeat_sim::closed_loop::ModelSet`] fits them
+/// forgetting's memory, as [`infeat_sim::learning::model_set::ModelSet`] fits them
 /// (same weak prior).
 fn blr_candidate(adapt: bool) -> CandidateModel<f64> {
     let log = generate(

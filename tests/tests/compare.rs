@@ -1,8 +1,8 @@
 //! `infeat-sim compare`: the table that the runs' `summary.json` files
 //! imply, and errors that name the file and the entry.
 
-use infeat_sim::compare::{markdown, rows};
-use infeat_sim::report::RunSummary;
+use infeat_sim::report::compare::{markdown, rows};
+use infeat_sim::running::metrics::RunSummary;
 use serde_json::json;
 
 fn run(variant: &str, lateral_rms_m: f64, time_s: f64, completed: bool) -> RunSummary {

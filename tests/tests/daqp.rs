@@ -3,7 +3,7 @@
 //! in the form the comparison uses it reaches infeat's objectives, and the
 //! benchmark writes the per-family comparison and each problem's times.
 
-use infeat_sim::bench::daqp;
+use infeat_sim::experiments::bench::daqp;
 
 #[test]
 fn daqp_reaches_infeat_objectives_on_the_benchmark_qps() {
@@ -12,7 +12,7 @@ fn daqp_reaches_infeat_objectives_on_the_benchmark_qps() {
     }
     let out = std::env::temp_dir().join(format!("infeat-daqp-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    infeat_sim::bench::qp::run_with(&out, 2).expect("bench qp");
+    infeat_sim::experiments::bench::qp::run_with(&out, 2).expect("bench qp");
     let bench: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).expect("bench.json"))
             .expect("JSON");

@@ -6,14 +6,15 @@
 use std::path::{Path, PathBuf};
 
 use infeat::blr::Forgetting;
-use infeat_sim::dataset::{generate, GenerateConfig, Log};
-use infeat_sim::demo::{
-    ablation_note, generate_job, observed_limits, run_demo, speed_note, terrain_contrast,
-    train_job, DemoConfig, FrozenModelCheck, SpeedNoteInput, StraightSpeed, TrainJob,
+use infeat_sim::experiments::demo::{
+    ablation_note, run_demo, speed_note, terrain_contrast, DemoConfig, FrozenModelCheck,
+    SpeedNoteInput, StraightSpeed,
 };
-use infeat_sim::model_file::{ModelFile, ScalarKind};
-use infeat_sim::plant::{PlantConfig, Terrain};
-use infeat_sim::report::{RunSummary, Summary};
+use infeat_sim::learning::jobs::{generate_job, observed_limits, train_job, TrainJob};
+use infeat_sim::learning::model_file::{ModelFile, ScalarKind};
+use infeat_sim::running::metrics::{RunSummary, Summary};
+use infeat_sim::world::dataset::{generate, GenerateConfig, Log};
+use infeat_sim::world::plant::{PlantConfig, Terrain};
 
 /// A fresh directory under the system's temporary directory.
 fn temp_dir(name: &str) -> PathBuf {

@@ -3,7 +3,7 @@
 //! rules must hold in each, and each fault must have left its mark on the
 //! node's counts (a scenario that exercised nothing would pass vacuously).
 
-use infeat_sim::faults::{run_faults, FaultEntry, FaultsConfig};
+use infeat_sim::experiments::faults::{run_faults, FaultEntry, FaultsConfig};
 
 fn entry<'a>(all: &'a [FaultEntry], name: &str) -> &'a FaultEntry {
     all.iter()

@@ -225,7 +225,7 @@ fn scenarios_refuse_values_no_run_can_use() {
             "max_steps",
         ),
     ] {
-        let e = infeat_sim::scenario::Scenario::from_toml_str(&text, base)
+        let e = infeat_sim::running::scenario::Scenario::from_toml_str(&text, base)
             .expect_err(&text);
         assert!(format!("{e:#}").contains(needle), "{text}: {e:#}");
         fuzz::toml_config(text.as_bytes());

@@ -9,7 +9,7 @@
 use std::net::TcpListener;
 use std::process::Command;
 
-use infeat_sim::hil::{run_hil, HilConfig, HilSummary, Target};
+use infeat_sim::wire::hil::{run_hil, HilConfig, HilSummary, Target};
 
 const STEPS: usize = 150;
 
@@ -39,8 +39,9 @@ fn assert_agrees(s: &HilSummary) {
 fn a_node_behind_tcp_drives_the_course_as_in_process() {
     let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
     let addr = listener.local_addr().expect("address");
-    let server =
-        std::thread::spawn(move || infeat_sim::node_server::serve_on(listener, None, Some(1)));
+    let server = std::thread::spawn(move || {
+        infeat_sim::wire::node_server::serve_on(listener, None, Some(1))
+    });
     let out = out_dir("tcp");
     let mut cfg = HilConfig::new(Target::Tcp(addr.to_string()), out.clone());
     cfg.max_steps = STEPS;
@@ -109,7 +110,7 @@ fn the_firmware_in_qemu_drives_the_course_over_can() {
     let out = out_dir("qemu-can");
     let mut cfg = HilConfig::new(Target::Qemu, out.clone());
     cfg.max_steps = STEPS;
-    cfg.link = infeat_sim::hil::Link::Can;
+    cfg.link = infeat_sim::wire::hil::Link::Can;
     let s = run_hil(&cfg).expect("HIL in QEMU over CAN");
     assert_eq!(s.link, "can");
     assert_agrees(&s);
@@ -155,7 +156,7 @@ fn the_firmware_keeps_its_deadline_while_garbage_floods_the_link() {
     let out = out_dir("qemu-flood");
     let mut cfg = HilConfig::new(Target::Qemu, out.clone());
     cfg.max_steps = STEPS;
-    cfg.flood_bytes = infeat_sim::faults::scenarios::LINE_RATE_BYTES;
+    cfg.flood_bytes = infeat_sim::experiments::faults::scenarios::LINE_RATE_BYTES;
     let s = run_hil(&cfg).expect("HIL in QEMU under a flood");
     assert_eq!(s.flood_bytes_per_sample, 1152);
     // Every estimate answered, every step inside its 100 ms sample, and
@@ -182,7 +183,7 @@ fn a_node_with_an_upload_key_takes_only_authenticated_courses() {
     let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
     let addr = listener.local_addr().expect("address");
     let server = std::thread::spawn(move || {
-        infeat_sim::node_server::serve_on_with_key(listener, key, Some(2))
+        infeat_sim::wire::node_server::serve_on_with_key(listener, key, Some(2))
     });
     // Without the key the course is refused, and nothing is driven.
     let mut cfg = HilConfig::new(Target::Tcp(addr.to_string()), out_dir("tcp-nokey"));

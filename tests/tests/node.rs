@@ -12,7 +12,7 @@ use infeat::protocol::message::{
 };
 use infeat::protocol::{encode_path, path_upload_len};
 use infeat::{Pose, State, Twist};
-use infeat_sim::link::{HostLink, Received};
+use infeat_sim::wire::link::{HostLink, Received};
 use infeat_tests::fixtures::{
     config, constant_model_file, identity_candidate, line, plant, Ctrl, DT, STOP_RATE,
 };

@@ -21,7 +21,7 @@ use infeat::node::preset;
 use infeat::path::Path;
 use infeat::qp::{DenseQp, QpInfo, QpSettings, QpStatus};
 use infeat::{Interval, Pose, Scalar, State, Twist};
-use infeat_sim::hil::FIRMWARE_MODELS;
+use infeat_sim::wire::hil::FIRMWARE_MODELS;
 use infeat_tests::Rng;
 use nalgebra::{SMatrix, SVector};
 

@@ -7,13 +7,17 @@ use std::sync::OnceLock;
 use infeat::blr::{Forgetting, NigPrior};
 use infeat::input_feature::{InputFeatureModel, InversionStatus, Refinement};
 use infeat::{Channel, Twist};
-use infeat_sim::closed_loop::ModelSet;
-use infeat_sim::dataset::{
+use infeat_sim::learning::model_file::{
+    file_len, FormatError, ModelFile, ModelFileError, ScalarKind,
+};
+use infeat_sim::learning::model_set::ModelSet;
+use infeat_sim::learning::training::{
+    train, NetworkRole, PairKind, TrainConfig, TrainError, TrainedModels,
+};
+use infeat_sim::world::dataset::{
     generate, ChannelData, CommandLimits, DatasetError, GenerateConfig, Log, LogRow,
 };
-use infeat_sim::model_file::{file_len, FormatError, ModelFile, ModelFileError, ScalarKind};
-use infeat_sim::plant::{MeasurementNoise, Terrain, Vehicle};
-use infeat_sim::training::{train, NetworkRole, PairKind, TrainConfig, TrainError, TrainedModels};
+use infeat_sim::world::plant::{MeasurementNoise, Terrain, Vehicle};
 use nalgebra::Vector2;
 use proptest::prelude::*;
 

@@ -1,10 +1,10 @@
-//! The hand-written trainer ([`infeat_sim::training`]) against a reference
+//! The hand-written trainer ([`infeat_sim::learning::training`]) against a reference
 //! implementation: the same network trained on the same data by candle
 //! (`candle-nn` 0.9 on the CPU) reaches the same validation loss within
 //! 5 %.
 //!
 //! **Data.** As the simulator makes them ([`GenerateConfig::on_plant`],
-//! [`Log::with_latency`](infeat_sim::dataset::Log::with_latency), as
+//! [`Log::with_latency`](infeat_sim::world::dataset::Log::with_latency), as
 //! `demo::train_on_plant` does): 10 000 samples of random excitation on the
 //! training terrain with the default vehicle (skid-steer, one sample of
 //! command latency, the commands aligned back to the transitions they acted
@@ -22,7 +22,7 @@
 //! inputs and the target standardised by the training split's means and
 //! (population) standard deviations; L1 loss, mean over the batch; Adam
 //! with β = (0.9, 0.999), ε = 1e-8 (candle: `AdamW` with weight decay 0,
-//! which is Adam); the demo's settings ([`demo::train_config`]): batches of
+//! which is Adam); the demo's settings ([`jobs::train_config`]): batches of
 //! 32, a fresh shuffle every epoch, 60 epochs, the step size set before
 //! every step on the same cosine from 3e-3 to 3e-5; after every epoch the
 //! validation loss (mean absolute error in m/s² on the validation split)
@@ -52,10 +52,10 @@ use std::time::Instant;
 use candle_core::{Device, Tensor, Var};
 use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW};
 use infeat::Channel;
-use infeat_sim::dataset::{generate, ChannelData, GenerateConfig};
-use infeat_sim::demo;
-use infeat_sim::plant::{MeasurementNoise, PlantConfig};
-use infeat_sim::training::{train_network, TrainConfig};
+use infeat_sim::learning::jobs;
+use infeat_sim::learning::training::{train_network, TrainConfig};
+use infeat_sim::world::dataset::{generate, ChannelData, GenerateConfig};
+use infeat_sim::world::plant::{MeasurementNoise, PlantConfig};
 use infeat_tests::Rng;
 
 /// One `(input, target)` pair in SI units.
@@ -262,7 +262,7 @@ fn hand_written_trainer_matches_candle() {
     assert!(train.len() > 7000 && validation.len() > 1800);
     let config = TrainConfig {
         monotone_weight: 0.0,
-        ..demo::train_config(None, 1)
+        ..jobs::train_config(None, 1)
     };
     assert_eq!((config.epochs, config.batch_size), (60, 32));
 
@@ -325,7 +325,7 @@ fn the_agreement_holds_on_every_seed() {
     for seed in 1..=4 {
         let config = TrainConfig {
             monotone_weight: 0.0,
-            ..demo::train_config(None, seed)
+            ..jobs::train_config(None, seed)
         };
         let hand = train_network(&train, &validation, &config).expect("hand-written trainer");
         let own = train_with_candle(&train, &validation, &config, seed, None).expect("candle");

@@ -4,8 +4,8 @@
 
 use std::path::Path;
 
-use infeat_sim::scenario::{Scenario, WeightsFile};
-use infeat_sim::tune::{front, tune, weights_of, TuneConfig};
+use infeat_sim::experiments::tune::{front, tune, weights_of, TuneConfig};
+use infeat_sim::running::scenario::{Scenario, WeightsFile};
 
 /// A 14 m L-shaped course, the identity pair (BLR), one seed, models from a
 /// small training run.
@@ -62,7 +62,7 @@ fn a_short_tune_beats_the_defaults_and_its_weights_reproduce_it() {
         assert!(e
             .log_factors
             .iter()
-            .all(|x| x.abs() <= infeat_sim::tune::LOG_BOUND));
+            .all(|x| x.abs() <= infeat_sim::experiments::tune::LOG_BOUND));
         assert_eq!(e.weights, weights_of(&e.log_factors));
     }
     assert!(outcome.evaluations.contains(&outcome.best));
@@ -160,7 +160,7 @@ fn run_writes_the_summary_logs_and_plots_of_a_scenario_file() {
     let file = dir.join("small.toml");
     std::fs::write(&file, SCENARIO.replace("seeds = [5]", "seeds = [5, 6]")).expect("write");
     let out = dir.join("out");
-    let files = infeat_sim::scenario::run_job(&file, None, &out).expect("runs");
+    let files = infeat_sim::report::run::run_job(&file, None, &out).expect("runs");
     for name in [
         "summary.json",
         "run_5.csv",
