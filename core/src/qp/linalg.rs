@@ -25,6 +25,20 @@ pub(crate) fn above<T: PartialOrd>(a: T, b: T) -> bool {
     matches!(a.partial_cmp(&b), Some(core::cmp::Ordering::Greater))
 }
 
+/// `true` when `x` is NaN.
+#[inline]
+pub(crate) fn is_nan<T: Scalar>(x: T) -> bool {
+    x.partial_cmp(&x).is_none()
+}
+
+/// The leading `n` entries of column `k` of column-major storage with
+/// leading dimension `ld`; empty outside `s` (the callers keep `k < N` and
+/// `n ≤ N`, so that never happens: it is what keeps panics out).
+#[inline]
+pub(crate) fn col<T>(s: &[T], ld: usize, k: usize, n: usize) -> &[T] {
+    s.get(k * ld..k * ld + n).unwrap_or_default()
+}
+
 /// `Σ a_i b_i` over the common length.
 #[inline]
 pub(crate) fn dot<T: Scalar>(a: &[T], b: &[T]) -> T {

@@ -1,0 +1,235 @@
+//! [`DenseQp`]: the problem data and the whole solver workspace in one
+//! caller-owned struct of fixed capacity, the sizes in use, and the working
+//! set kept between solves for a warm start.
+
+use nalgebra::{SMatrix, SVector};
+
+use super::types::{QpError, Side, WorkingSet};
+use crate::scalar::{filled, zeros, Scalar};
+
+/// A dense convex QP of at most `N` variables and `M` general rows, with its
+/// solver workspace. See the [module docs](crate::qp) for the problem and method.
+///
+/// Fill the public data (only the leading `n × n`, `rows × n` blocks are
+/// read), call [`solve`](Self::solve), read [`solution`](Self::solution).
+/// Constraint ids in the working set: simple bound `i` is `i`, row `j` is
+/// `N + j`.
+#[derive(Debug, Clone)]
+pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
+    /// Hessian `H` (symmetric, positive definite; see the module docs for
+    /// semidefinite ones).
+    pub h: SMatrix<T, N, N>,
+    /// Linear term `g`.
+    pub g: SVector<T, N>,
+    /// General rows `A` (only the first `rows` are used).
+    pub a: SMatrix<T, M, N>,
+    /// Lower row bounds (`-∞` or `-T::MAX`: none).
+    pub bl: SVector<T, M>,
+    /// Upper row bounds (`+∞` or `T::MAX`: none).
+    pub bu: SVector<T, M>,
+    /// Lower simple bounds (hard).
+    pub lb: SVector<T, N>,
+    /// Upper simple bounds (hard).
+    pub ub: SVector<T, N>,
+    /// Per-row price: `0` = hard row, `ρ > 0` = soft row with penalty
+    /// `ρ · violation`.
+    pub soft: SVector<T, M>,
+
+    pub(super) n: usize,
+    pub(super) rows: usize,
+    /// Both triangular factors in one square, since their triangles are
+    /// disjoint: on and below the diagonal the Cholesky factor `L` of `H`
+    /// (or `H + δI`); strictly above it the unit lower factor of
+    /// `M_W Mᵀ_W`, transposed (column `k` holds row `k` of that factor,
+    /// entries `0..k`). `linalg`'s kernels read and write only their own
+    /// triangle. (One `N × N` less: 14 kB of the `f32` controller.)
+    pub(super) factors: SMatrix<T, N, N>,
+    /// Column k: `m_k = L⁻¹ c_k` of working-set member k.
+    pub(super) wm: SMatrix<T, N, N>,
+    pub(super) diag: SVector<T, N>,
+    pub(super) lam: SVector<T, N>,
+    pub(super) lam_star: SVector<T, N>,
+    /// `d_k = e_k + m_kᵀ v` per member.
+    pub(super) dw: SVector<T, N>,
+    pub(super) w_id: [usize; N],
+    pub(super) w_side: [Side; N],
+    pub(super) wlen: usize,
+    /// `g` shifted by the penalised soft rows (and the proximal term).
+    pub(super) geff: SVector<T, N>,
+    /// `L⁻¹ geff`.
+    pub(super) v: SVector<T, N>,
+    pub(super) x: SVector<T, N>,
+    pub(super) x_prev: SVector<T, N>,
+    pub(super) prox: T,
+    /// Squared residual of the last row `push` tested, relative to its
+    /// squared norm (`0` when it could not be tested).
+    pub(super) dependence_residual: T,
+    /// `prox / max(1, max H_ii)`.
+    pub(super) prox_relative: T,
+    /// `factors` holds the Cholesky factor of `h + prox·I` for the current
+    /// `n`: set by a successful factorisation, cleared by a failed one and
+    /// by a change of size. [`DenseQp::solve_same_hessian`] reuses it.
+    pub(super) hessian_factored: bool,
+    pub(super) tmp: SVector<T, N>,
+    pub(super) tmp2: SVector<T, N>,
+    pub(super) work: SVector<T, N>,
+    pub(super) work2: SVector<T, N>,
+    pub(super) ax: SVector<T, M>,
+    pub(super) inv_norm: SVector<T, M>,
+    pub(super) scale_row: SVector<T, M>,
+    pub(super) row_y: SVector<T, M>,
+    pub(super) bound_z: SVector<T, N>,
+    pub(super) ws: WorkingSet<N, M>,
+    /// Constraints whose only infeasibility proof was below the noise floor.
+    pub(super) skip_bounds: [bool; N],
+    pub(super) skip_rows: [bool; M],
+    /// Whether any constraint is set aside (the vertex is degenerate).
+    pub(super) set_aside: bool,
+    /// Times each constraint was picked to enter in this solve.
+    pub(super) entry_bounds: [u8; N],
+    pub(super) entry_rows: [u8; M],
+}
+
+impl<T: Scalar, const N: usize, const M: usize> Default for DenseQp<T, N, M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// `true` when `b` stands for "no bound" on that side.
+#[inline]
+pub(super) fn unbounded<T: Scalar>(b: T) -> bool {
+    b >= T::MAX || b <= -T::MAX
+}
+
+impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
+    /// A problem of full size `N × M` with all data zero, bounds infinite and
+    /// an empty working set.
+    pub const fn new() -> Self {
+        Self::blank([T::MIN, T::MAX], N, M)
+    }
+
+    /// All zero bits, bounds included, and no size: the blank QP of an
+    /// unconfigured controller, which a `static` keeps in `.bss` (the SMPC
+    /// sets the sizes and every bound before each solve).
+    pub(crate) const fn zeroed() -> Self {
+        Self::blank([T::ZERO; 2], 0, 0)
+    }
+
+    /// Zero data, every bound `[lo, hi]`, sizes `n × rows`, an empty
+    /// working set.
+    const fn blank([lo, hi]: [T; 2], n: usize, rows: usize) -> Self {
+        DenseQp {
+            h: zeros(),
+            g: zeros(),
+            a: zeros(),
+            bl: filled(lo),
+            bu: filled(hi),
+            lb: filled(lo),
+            ub: filled(hi),
+            soft: zeros(),
+            n,
+            rows,
+            factors: zeros(),
+            wm: zeros(),
+            diag: zeros(),
+            lam: zeros(),
+            lam_star: zeros(),
+            dw: zeros(),
+            w_id: [0; N],
+            w_side: [Side::Lower; N],
+            wlen: 0,
+            geff: zeros(),
+            v: zeros(),
+            x: zeros(),
+            x_prev: zeros(),
+            prox: T::ZERO,
+            dependence_residual: T::ZERO,
+            prox_relative: T::ZERO,
+            hessian_factored: false,
+            tmp: zeros(),
+            tmp2: zeros(),
+            work: zeros(),
+            work2: zeros(),
+            ax: zeros(),
+            inv_norm: zeros(),
+            scale_row: zeros(),
+            row_y: zeros(),
+            bound_z: zeros(),
+            ws: WorkingSet::new(),
+            skip_bounds: [false; N],
+            skip_rows: [false; M],
+            set_aside: false,
+            entry_bounds: [0; N],
+            entry_rows: [0; M],
+        }
+    }
+
+    /// `(n, rows)`, which [`Self::set_dims`] keeps within `(N, M)`: the
+    /// `min` shows the optimiser so, and every loop up to them indexes
+    /// the fixed-size storage without a bounds check that could panic.
+    #[inline]
+    pub(super) fn dims(&self) -> (usize, usize) {
+        (self.n.min(N), self.rows.min(M))
+    }
+
+    /// Members of the working set, at most `N` (`push` refuses more than
+    /// `n`), for the same reason as [`Self::dims`].
+    #[inline]
+    pub(super) fn members(&self) -> usize {
+        self.wlen.min(N)
+    }
+
+    /// Uses the leading `n` variables and `rows` general rows. Changing the
+    /// sizes clears the warm start. Sizes beyond the capacity are refused and
+    /// leave the problem unchanged.
+    pub fn set_dims(&mut self, n: usize, rows: usize) -> Result<(), QpError> {
+        if n > N || rows > M {
+            return Err(QpError::DimensionTooLarge);
+        }
+        if n == 0 {
+            return Err(QpError::NoVariables);
+        }
+        if n != self.n || rows != self.rows {
+            self.clear_warm_start();
+        }
+        if n != self.n {
+            self.hessian_factored = false;
+        }
+        self.n = n;
+        self.rows = rows;
+        Ok(())
+    }
+
+    /// Number of variables in use.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Number of general rows in use.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Forgets the working set: the next solve starts cold.
+    pub fn clear_warm_start(&mut self) {
+        self.ws = WorkingSet::new();
+    }
+
+    /// The working set after the last solve (the next warm start).
+    pub fn working_set(&self) -> &WorkingSet<N, M> {
+        &self.ws
+    }
+
+    /// The working set, for a caller that shifts it along the horizon.
+    pub fn working_set_mut(&mut self) -> &mut WorkingSet<N, M> {
+        &mut self.ws
+    }
+
+    /// Replaces the warm-start guess. Entries that make no sense for the data
+    /// at solve time (a penalised hard row, a side without a bound, dependent
+    /// constraints) are dropped then.
+    pub fn set_working_set(&mut self, ws: &WorkingSet<N, M>) {
+        self.ws = *ws;
+    }
+}
