@@ -1,0 +1,94 @@
+//! The horizon's causal maps and the recursions that apply them. A
+//! channel's features act on its states through a time-invariant filter
+//! along the horizon, so the condensing keeps `H` coefficients per map and
+//! applies them by `O(H²)` recursions instead of dense `H × H` products.
+
+use nalgebra::SMatrix;
+
+use crate::Scalar;
+
+/// A causal `H × H` map: lower-triangular Toeplitz, entry `(r, j)` is
+/// `c[r − j]` for `j ≤ r` and zero above the diagonal. The SMPC's maps from
+/// a channel's features to its states (and headings) are of this kind — a
+/// time-invariant filter along the horizon — so `H` numbers stand for the
+/// `H²` of a dense matrix (three of them were 10.8 kB of the `f32`
+/// controller).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Causal<T, const H: usize> {
+    pub(super) c: [T; H],
+}
+
+impl<T: Scalar, const H: usize> Causal<T, H> {
+    pub(super) const fn zeroed() -> Self {
+        Causal { c: [T::ZERO; H] }
+    }
+
+    /// Entry `(r, j)`.
+    #[inline]
+    pub(super) fn at(&self, r: usize, j: usize) -> T {
+        if j <= r {
+            self.c[r - j]
+        } else {
+            T::ZERO
+        }
+    }
+
+    /// `out += alpha · Gᵀ x` (`out` and `x` of length `H`).
+    pub(super) fn add_transpose_times(&self, alpha: T, x: &[T], out: &mut [T]) {
+        for (j, o) in out.iter_mut().enumerate().take(H) {
+            let mut dot = T::ZERO;
+            // Row r = j + t of column j holds c[t]: the same terms in the
+            // same order as indexing c[r - j], without the index.
+            for (&ct, &xr) in self.c.iter().zip(x.iter().take(H).skip(j)) {
+                dot += ct * xr;
+            }
+            *o += alpha * dot;
+        }
+    }
+}
+
+/// `x ← x·G` for the geometric filter `G[k][j] = α^{k−j} β` (`j ≤ k`),
+/// the map from one channel's features to its states: a backward
+/// recursion over columns instead of a matrix product.
+pub(super) fn right_geometric<T: Scalar, const H: usize>(
+    x: &mut SMatrix<T, H, H>,
+    alpha: T,
+    beta: T,
+) {
+    let mut acc = [T::ZERO; H];
+    for col in x.as_mut_slice().chunks_exact_mut(H).rev() {
+        for (a, c) in acc.iter_mut().zip(col.iter_mut()) {
+            *a = *a * alpha + *c;
+            *c = beta * *a;
+        }
+    }
+}
+
+/// `x ← x·L` for the strict running sum `L[k][q] = 1` (`q < k`): column `q`
+/// becomes the sum of the columns after it.
+pub(super) fn right_strict_suffix<T: Scalar, const H: usize>(x: &mut SMatrix<T, H, H>) {
+    let mut acc = [T::ZERO; H];
+    for col in x.as_mut_slice().chunks_exact_mut(H).rev() {
+        for (a, c) in acc.iter_mut().zip(col.iter_mut()) {
+            let old = *c;
+            *c = *a;
+            *a += old;
+        }
+    }
+}
+
+/// `x += w·d dᵀ` for a sparse row `d` given as `(index, value)` pairs;
+/// indices outside `x` (the measured state before the horizon) are dropped.
+pub(super) fn add_sparse_outer<T: Scalar, const H: usize>(
+    x: &mut SMatrix<T, H, H>,
+    w: T,
+    d: &[(usize, T)],
+) {
+    for &(i, di) in d {
+        for &(j, dj) in d {
+            if let Some(e) = x.get_mut((i, j)) {
+                *e += w * di * dj;
+            }
+        }
+    }
+}

@@ -1,0 +1,241 @@
+//! One sample's solve, and the controller's construction and configuration.
+//! A sample runs the re-linearisation passes: each condenses a QP about the
+//! guess, solves it and backtracks on the true cost before moving the guess.
+//! The passes after the first keep the first pass's Hessian and refresh it
+//! only when their QP does not settle within [`KEPT_HESSIAN_ITERATIONS`].
+
+use super::config::{SmpcConfig, SmpcError};
+use super::interface::{input_is_finite, SmpcInput};
+use super::workspace::{Rollout, Smpc};
+use crate::dynamics::{ChannelLinear, Unicycle};
+use crate::path::Path;
+use crate::qp::{DenseQp, QpSettings, QpStatus};
+use crate::Scalar;
+
+/// How one sample's optimisation went.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmpcInfo<T> {
+    /// Status of the last QP solved.
+    pub qp_status: QpStatus,
+    /// QP iterations over all passes.
+    pub qp_iterations: u32,
+    /// Passes whose QP was solved.
+    pub passes: u8,
+    /// Passes whose step the line search accepted.
+    pub accepted: u8,
+    /// Bit `k` set: pass `k`'s QP found its warm-started working set (the
+    /// last sample's, shifted, for pass 0; the pass before's after it)
+    /// already optimal, one active-set iteration per proximal round.
+    /// Passes from the ninth (index 8) on are not recorded.
+    pub warm_start_held: u8,
+    /// Later passes whose QP did not settle within
+    /// [`KEPT_HESSIAN_ITERATIONS`] on the sample's kept Hessian and was
+    /// solved again on a fresh one.
+    pub hessian_refreshes: u8,
+    /// True cost (merit) of the warm start.
+    pub merit_initial: T,
+    /// True cost (merit) of the returned plan, under the uncertainty
+    /// propagated along it. Each accepted step lowered the cost under the
+    /// uncertainty of its pass; since the tightening then moves with the
+    /// plan, this may differ from `merit_initial` either way.
+    pub merit_final: T,
+    /// Largest predicted violation of a tightened constraint along the plan.
+    pub max_violation: T,
+}
+
+/// Active-set iterations a later pass's QP gets with the first pass's
+/// Hessian before the pass re-linearises the Hessian as well. Most such
+/// solves need one to three; where the first pass's guess was poor they
+/// took up to 180 (a step of up to 1.7 ms against 0.8 ms with a fresh
+/// Hessian in every pass), which the cap turns into one fresh solve.
+pub const KEPT_HESSIAN_ITERATIONS: u16 = 20;
+
+impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
+    /// A controller with the given configuration (validated) and no plan.
+    pub fn new(config: SmpcConfig<T>) -> Result<Self, SmpcError> {
+        let mut smpc = Self::zeroed();
+        smpc.set_config(config)?;
+        Ok(smpc)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SmpcConfig<T> {
+        &self.config
+    }
+
+    /// Replaces the configuration (validated; on error nothing changes)
+    /// and forgets the plan, which the old weights and limits made.
+    pub fn set_config(&mut self, config: SmpcConfig<T>) -> Result<(), SmpcError> {
+        config.validate()?;
+        self.config = config;
+        self.reset();
+        // No uncertainty from the old configuration's last solve (what
+        // `Smpc::true_cost` tightens with before the next one).
+        self.sigma = [[T::ZERO; H]; 3];
+        self.variance = [[T::ZERO; H]; 2];
+        self.quantile = T::ZERO;
+        Ok(())
+    }
+
+    /// Solves one sample: re-linearises `relinearisations` times about the
+    /// shifted previous plan (or a plan holding the current velocities) and
+    /// returns how it went; the plan is then in [`Smpc::plan`].
+    ///
+    /// A pass counts only if its QP is solved: `Optimal`, or stopped at the
+    /// iteration cap with an iterate that meets every hard constraint (the
+    /// feature bounds) within the QP's primal tolerance. If the first pass
+    /// fails, the sample fails ([`SmpcError::Solver`]) and the previous
+    /// plan is kept, one sample older; a later pass's failure keeps the
+    /// plan of the passes before it.
+    pub fn solve<const P: usize>(
+        &mut self,
+        path: &Path<T, P>,
+        input: &SmpcInput<'_, T>,
+    ) -> Result<SmpcInfo<T>, SmpcError> {
+        self.solve_observed(path, input, |_| {})
+    }
+
+    /// [`Smpc::solve`], showing each QP to `on_qp` just before it is solved
+    /// (data and warm start loaded): one per pass, and a second for a pass
+    /// whose QP on the kept Hessian was capped and is solved again on a
+    /// fresh one (see the module docs). How the benchmark records the
+    /// SMPC's own QPs. Costs nothing when the closure does nothing.
+    pub fn solve_observed<const P: usize>(
+        &mut self,
+        path: &Path<T, P>,
+        input: &SmpcInput<'_, T>,
+        mut on_qp: impl FnMut(&DenseQp<T, Z, C>),
+    ) -> Result<SmpcInfo<T>, SmpcError> {
+        if !input_is_finite(input) {
+            self.skip_sample();
+            return Err(SmpcError::InvalidInput);
+        }
+        let dt = self.config.dt;
+        let w = [input.channels[0].weights(), input.channels[1].weights()];
+        let model = Unicycle {
+            dt,
+            channels: [
+                ChannelLinear::from_weights(w[0]),
+                ChannelLinear::from_weights(w[1]),
+            ],
+        };
+        self.quantile = self.quantile_for(input);
+        self.build_fixed(&model);
+        self.initial_guess(&model, input);
+
+        let mut info = SmpcInfo {
+            qp_status: QpStatus::Optimal,
+            qp_iterations: 0,
+            passes: 0,
+            accepted: 0,
+            warm_start_held: 0,
+            hessian_refreshes: 0,
+            merit_initial: T::ZERO,
+            merit_final: T::ZERO,
+            max_violation: T::ZERO,
+        };
+        let mut merit = T::ZERO;
+        for pass in 0..self.config.relinearisations {
+            // The guess rollout is current: either fresh (pass 0) or the
+            // accepted candidate of the previous pass.
+            if pass == 0 {
+                let z = self.z;
+                let mut r = Rollout::default();
+                self.rollout(&model, path, input, &z, &mut r);
+                self.guess = r;
+                self.update_bounds(&model, path, input);
+                self.propagate_uncertainty(&model, input);
+                merit = self.merit(&self.guess, input);
+                info.merit_initial = merit;
+            }
+            // The Hessian is the first pass's, kept (with its factor) by
+            // the passes after it: see the module docs.
+            let first = pass == 0;
+            self.build_qp(&model, input, first);
+            on_qp(&self.qp);
+            let qi = if first {
+                self.qp.solve(&self.config.qp)
+            } else {
+                let settings = self.config.qp;
+                let capped = QpSettings {
+                    max_iterations: settings.max_iterations.min(KEPT_HESSIAN_ITERATIONS),
+                    ..settings
+                };
+                let kept = self.qp.solve_same_hessian(&capped);
+                if kept.status == QpStatus::IterationLimit
+                    && settings.max_iterations > capped.max_iterations
+                {
+                    // The first pass's curvature is too far from this
+                    // one's: re-linearise the Hessian too.
+                    info.qp_iterations += u32::from(kept.iterations);
+                    info.hessian_refreshes += 1;
+                    self.fixed_hessian();
+                    self.build_qp(&model, input, true);
+                    on_qp(&self.qp);
+                    self.qp.solve(&settings)
+                } else {
+                    kept
+                }
+            };
+            info.qp_status = qi.status;
+            info.qp_iterations += u32::from(qi.iterations);
+            if qi.status == QpStatus::Optimal && qi.iterations == qi.proximal_rounds && pass < 8 {
+                info.warm_start_held |= 1 << pass;
+            }
+            let usable = match qi.status {
+                QpStatus::Optimal => self.qp.solution().iter().all(|x| x.finite()),
+                // The dual iterate is primal feasible only by chance.
+                QpStatus::IterationLimit => {
+                    self.qp.hard_violation() <= self.config.qp.primal_tolerance
+                }
+                QpStatus::Infeasible | QpStatus::NumericalFailure => false,
+            };
+            if !usable {
+                if pass == 0 {
+                    // Nothing of this sample is usable: keep the old plan,
+                    // aged, and let the caller fall back on it.
+                    self.skip_sample();
+                    return Err(SmpcError::Solver(qi.status));
+                }
+                break;
+            }
+            info.passes += 1;
+            // Backtracking on the true cost: plain Gauss–Newton steps can
+            // overshoot where the kinematics bend.
+            let mut t = T::ONE;
+            let mut accepted = false;
+            for _ in 0..4 {
+                let step = self.qp.solution();
+                for k in 0..Z {
+                    self.trial[k] = self.z[k] + t * step[k];
+                }
+                let trial = self.trial;
+                let mut cand = Rollout::default();
+                self.rollout(&model, path, input, &trial, &mut cand);
+                let m = self.merit(&cand, input);
+                if m <= merit {
+                    self.z = trial;
+                    self.guess = cand;
+                    merit = m;
+                    accepted = true;
+                    break;
+                }
+                t *= T::of(0.5);
+            }
+            if !accepted {
+                break;
+            }
+            info.accepted += 1;
+            self.update_bounds(&model, path, input);
+            self.propagate_uncertainty(&model, input);
+            // The tightening moved with the plan: the next pass's trials are
+            // compared with the accepted plan's cost under the same
+            // uncertainty, not the one it was accepted under.
+            merit = self.merit(&self.guess, input);
+        }
+        info.merit_final = merit;
+        info.max_violation = self.max_violation(&self.guess);
+        self.store_plan();
+        Ok(info)
+    }
+}
