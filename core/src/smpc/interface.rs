@@ -94,6 +94,8 @@ impl<T: Scalar, const H: usize> Default for Plan<T, H> {
     }
 }
 
+/// Whether the measured state, its covariance, the last rate, the progress
+/// and the fixed feature bounds are finite (the bounds also non-empty).
 pub(super) fn input_is_finite<T: Scalar>(input: &SmpcInput<'_, T>) -> bool {
     let valid = |b: &Interval<T>| b.lo.finite() && b.hi.finite() && b.lo <= b.hi;
     input.state.is_finite()
