@@ -81,7 +81,9 @@
 #![deny(missing_docs)]
 
 pub mod blr;
+mod candidate;
 pub mod chance;
+mod checksum;
 pub mod controller;
 pub mod dynamics;
 pub mod input_feature;

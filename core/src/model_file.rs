@@ -39,8 +39,7 @@
 //!
 //! A version-2 file is therefore exactly 15 432 bytes in `f32` and 30 824
 //! bytes in `f64`. Version 1 (networks only) is refused with
-//! [`ModelFileError::UnsupportedVersion`]: its online models came from the
-//! training log at run time.
+//! [`ModelFileError::UnsupportedVersion`].
 //!
 //! # Checks
 //!
@@ -54,10 +53,10 @@
 use nalgebra::{Matrix2, Vector2};
 
 use crate::blr::{BlrError, Forgetting, Guards, NigPrior, RecursiveBlr};
-use crate::controller::CandidateModel;
+use crate::candidate::CandidateModel;
+use crate::checksum::crc32;
 use crate::input_feature::{FeatureModel, IdentityFeature, LearnedFeature, Refinement};
 use crate::mlp::{FeatureMlp, MlpError, Standardisation};
-use crate::protocol::serial::crc32;
 use crate::scalar::zeros;
 use crate::{Channel, Interval, Scalar};
 

@@ -11,22 +11,14 @@
 //! step again at the next delimiter; every rejected frame is counted in
 //! [`DecoderStats`]. Nothing here panics or allocates, whatever the bytes.
 
-use crc::{Crc, CRC_32_ISO_HDLC};
-
 use super::delimited::{Delimited, Pushed};
 use super::{HEADER_LEN, MAX_ENCODED, MAX_FRAME, MAX_PAYLOAD, PROTOCOL_VERSION};
 
-/// The CRC of the protocol: CRC-32/ISO-HDLC.
-pub(crate) const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+pub use crate::checksum::crc32;
+pub(crate) use crate::checksum::CRC32;
 
 /// Bytes of the trailing CRC.
 pub const CRC_LEN: usize = 4;
-
-/// The CRC-32/ISO-HDLC of `bytes` (zlib's `crc32`), as frames and uploads
-/// carry it.
-pub fn crc32(bytes: &[u8]) -> u32 {
-    CRC32.checksum(bytes)
-}
 
 /// Why a frame could not be written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,0 +1,34 @@
+//! A candidate model: one input-feature model pair per channel, each with
+//! its own online model. The controller selects among candidates and a
+//! model file carries them, so they live below both.
+
+use crate::blr::RecursiveBlr;
+use crate::input_feature::{FeatureModel, IdentityFeature};
+use crate::Scalar;
+
+/// One candidate model: an input-feature model pair per channel with its
+/// own online model per channel.
+#[derive(Debug, Clone)]
+pub struct CandidateModel<T: Scalar> {
+    /// Speed and turn-rate input-feature model pairs.
+    pub features: [FeatureModel<T>; 2],
+    /// Speed and turn-rate online models (regressor `[ξ'^f, ξ]`).
+    pub online: [RecursiveBlr<T, 2>; 2],
+    /// Whether the online models learn (`false`: the paper's DNN variant).
+    pub adapt: bool,
+}
+
+impl<T: Scalar> CandidateModel<T> {
+    /// No model (identity features, zero online models); the blank state of
+    /// an unconfigured controller.
+    pub(crate) const fn zeroed() -> Self {
+        CandidateModel {
+            features: [
+                FeatureModel::Identity(IdentityFeature),
+                FeatureModel::Identity(IdentityFeature),
+            ],
+            online: [RecursiveBlr::zeroed(), RecursiveBlr::zeroed()],
+            adapt: false,
+        }
+    }
+}

@@ -1,0 +1,123 @@
+//! The online model update: every transition is scored by every
+//! candidate's predictive density and then learned by every candidate that
+//! adapts, active or not (Sec. III-B).
+
+use nalgebra::SVector;
+
+use crate::blr::Predictive;
+use crate::candidate::CandidateModel;
+use crate::dynamics::ChannelLinear;
+use crate::input_feature::InputFeatureModel;
+use crate::{Channel, Scalar, State, Twist};
+
+/// The start of the transition the online models learn next: the last
+/// usable measurement's velocity and the command that acts after it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Previous<T> {
+    pub(super) twist: Twist<T>,
+    pub(super) command: [T; 2],
+}
+
+/// A transition as the candidates saw it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Transition<T, const M: usize> {
+    /// The observed rate `(ξ_k − ξ_{k−1})/dt` per channel.
+    pub(super) rate: [T; 2],
+    /// Each candidate's log predictive density of it.
+    pub(super) log_likelihood: [T; M],
+    /// Each candidate's regressors `[ξ'^f, ξ]` per channel.
+    pub(super) regressors: [[SVector<T, 2>; 2]; M],
+}
+
+/// Scores the transition from `prev` to `measured` under every candidate
+/// and lets every adapting candidate learn it, its rate clipped to
+/// `innovation_clip` predictive standard deviations.
+pub(super) fn learn<T: Scalar, const M: usize>(
+    candidates: &mut [CandidateModel<T>; M],
+    prev: &Previous<T>,
+    measured: &State<T>,
+    dt: T,
+    innovation_clip: T,
+) -> Transition<T, M> {
+    let rate = [
+        (measured.twist.v - prev.twist.v) / dt,
+        (measured.twist.omega - prev.twist.omega) / dt,
+    ];
+    let mut log_likelihood = [T::ZERO; M];
+    let mut regressors = [[SVector::<T, 2>::zeros(); 2]; M];
+    for (j, cand) in candidates.iter_mut().enumerate() {
+        for ch in Channel::ALL {
+            let c = ch.index();
+            let xi_c = prev.twist.get(ch);
+            let f = cand.features[c].feature(&prev.twist, prev.command[c]);
+            let phi = SVector::<T, 2>::new(f, xi_c);
+            regressors[j][c] = phi;
+            // One prediction serves the likelihood and the clip.
+            let predictive = cand.online[c].predict(&phi);
+            log_likelihood[j] += predictive.log_density(rate[c]);
+            if cand.adapt {
+                let y = clip_innovation(&predictive, rate[c], innovation_clip);
+                // A rejected (non-finite) sample leaves the model as it was.
+                let _ = cand.online[c].update(&phi, y);
+            }
+        }
+    }
+    Transition {
+        rate,
+        log_likelihood,
+        regressors,
+    }
+}
+
+/// The transition's rate as `cand`'s online models explain it from its
+/// `regressors` (the observed `rate` where that is not finite): what the
+/// first jerk term starts from. 2 cm/s of speed noise at 10 Hz is
+/// ~0.3 m/s² on `Δv/dt`, which the jerk weight would otherwise chase from
+/// sample to sample.
+pub(super) fn explained_rate<T: Scalar>(
+    cand: &CandidateModel<T>,
+    regressors: &[SVector<T, 2>; 2],
+    rate: &[T; 2],
+) -> [T; 2] {
+    core::array::from_fn(|c| {
+        let estimate = cand.online[c].weights().dot(&regressors[c]);
+        if estimate.finite() {
+            estimate
+        } else {
+            rate[c]
+        }
+    })
+}
+
+/// `cand`'s online models as the linear channel models of the dynamics.
+pub(super) fn channel_models<T: Scalar>(cand: &CandidateModel<T>) -> [ChannelLinear<T>; 2] {
+    core::array::from_fn(|c: usize| ChannelLinear::from_weights(cand.online[c].weights()))
+}
+
+/// `y` clipped to `clip` predictive standard deviations around the
+/// prediction `p` (`y` itself for `clip = 0` or a prediction that is not
+/// finite).
+fn clip_innovation<T: Scalar>(p: &Predictive<T>, y: T, clip: T) -> T {
+    if clip <= T::ZERO {
+        return y;
+    }
+    let bound = clip * crate::scalar::sqrt(p.variance);
+    if !(p.mean.finite() && bound.finite()) {
+        return y;
+    }
+    y.max(p.mean - bound).min(p.mean + bound)
+}
+
+/// Anchors every adapting candidate's online models at their posterior
+/// with `strength`. A model whose `P` cannot be inverted stays unanchored:
+/// it still learns, with plain forgetting.
+pub(super) fn anchor<T: Scalar, const M: usize>(
+    candidates: &mut [CandidateModel<T>; M],
+    strength: T,
+) {
+    for cand in candidates.iter_mut().filter(|c| c.adapt) {
+        for online in &mut cand.online {
+            let _ = online.anchor_at_posterior(strength);
+        }
+    }
+}
