@@ -455,7 +455,8 @@ impl<
                     }
                 }
             }
-            // As the (now active) online model explains it.
+            // The first jerk term starts from the last transition's rate as
+            // the (now active) online model explains it.
             let active = self.selector.active();
             self.previous_rate = learning::explained_rate(
                 &self.candidates[active],
@@ -550,6 +551,7 @@ impl<
         }
     }
 
+    /// Whether `measured` is usable: finite and not frozen.
     fn freshness(&mut self, measured: &State<T>) -> MeasurementStatus {
         let stale_after = self.config.stale_after;
         fallback::freshness(
