@@ -37,9 +37,11 @@
 //!     feature_bounds: Default::default(),
 //! };
 //! let path = Path::<f64, 16>::new(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])?;
-//! // ~360 kB in f64: keep it on the heap of a host (a static on an MCU).
+//! // About 195 kB in f64: keep it on the heap of a host (a static on an MCU).
 //! let mut controller = Box::new(Controller::<f64, 1, 20, 30, 60, 90, 16>::new(config, [candidate], path)?);
 //!
+//! assert!(core::mem::size_of_val(&*controller) < 200_000);
+//! 
 //! let measured = State { pose: Pose { x: 0.0, y: 0.3, theta: 0.0 }, twist: Twist::default() };
 //! let step = controller.step(&measured);
 //! assert_eq!(step.mode, StepMode::Optimal);
