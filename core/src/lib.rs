@@ -41,7 +41,7 @@
 //! let mut controller = Box::new(Controller::<f64, 1, 20, 30, 60, 90, 16>::new(config, [candidate], path)?);
 //!
 //! assert!(core::mem::size_of_val(&*controller) < 200_000);
-//! 
+//!
 //! let measured = State { pose: Pose { x: 0.0, y: 0.3, theta: 0.0 }, twist: Twist::default() };
 //! let step = controller.step(&measured);
 //! assert_eq!(step.mode, StepMode::Optimal);
