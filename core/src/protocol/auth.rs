@@ -33,10 +33,12 @@ use sha2::Sha256;
 use super::message::{NackCode, UploadKind};
 use super::wire::WireError;
 
+/// Bytes of a tag (a whole HMAC-SHA256, not truncated): the width of the
+/// message field that carries it.
+pub use super::message::TAG_LEN;
+
 /// Bytes of an upload key.
 pub const KEY_LEN: usize = 32;
-/// Bytes of a tag (a whole HMAC-SHA256, not truncated).
-pub const TAG_LEN: usize = 32;
 /// The first bytes under every tag: the scheme and its version.
 pub const DOMAIN: &[u8; 16] = b"infeat-upload-v1";
 
@@ -135,8 +137,8 @@ impl AuthError {
 /// The node's side: its key, if it has one, and the counter of the last
 /// upload it accepted.
 ///
-/// Without a key every upload without a tag passes (the protocol as it was
-/// before authentication). With one, only an upload whose tag matches and
+/// Without a key every upload without a tag passes (the protocol without
+/// authentication). With one, only an upload whose tag matches and
 /// whose counter is above [`Authenticator::last_counter`] passes, and
 /// [`Authenticator::accept`] moves the counter once the upload is applied.
 ///

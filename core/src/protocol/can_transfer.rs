@@ -37,7 +37,7 @@
 //! # Ok::<(), infeat::protocol::wire::WireError>(())
 //! ```
 
-use super::can::{CanFrame, MessageSpec, TRANSFER_DATA, TRANSFER_START};
+use super::can_frame::{CanFrame, MessageSpec, TRANSFER_DATA, TRANSFER_START};
 use super::message::{HostMessage, NackCode};
 use super::serial::CRC32;
 use super::wire::WireError;

@@ -37,6 +37,10 @@ pub mod id {
 /// Largest number of candidate models telemetry reports.
 pub const MAX_TELEMETRY_MODELS: usize = 4;
 
+/// Bytes of the tag an [`AuthenticatedCommit`] carries: a whole
+/// HMAC-SHA256, not truncated ([`super::auth`] computes and checks it).
+pub const TAG_LEN: usize = 32;
+
 /// A state estimate from the robot's localisation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateEstimate {
@@ -125,7 +129,7 @@ pub struct AuthenticatedCommit {
     /// accepted before.
     pub counter: u32,
     /// [`super::auth::tag`] of the kind, the counter and the content.
-    pub tag: [u8; super::auth::TAG_LEN],
+    pub tag: [u8; TAG_LEN],
 }
 
 /// Which variant of the method the node runs.
@@ -535,7 +539,7 @@ impl<'a> HostMessage<'a> {
             id::UPLOAD_COMMIT_AUTH => {
                 let kind = UploadKind::from_code(r.u8()?)?;
                 let counter = r.u32()?;
-                let tag = <[u8; super::auth::TAG_LEN]>::try_from(r.bytes(super::auth::TAG_LEN)?)
+                let tag = <[u8; TAG_LEN]>::try_from(r.bytes(TAG_LEN)?)
                     .map_err(|_| WireError::TooShort)?;
                 HostMessage::AuthenticatedCommit(AuthenticatedCommit { kind, counter, tag })
             }

@@ -52,6 +52,7 @@
 
 pub mod auth;
 pub mod can;
+mod can_frame;
 pub mod can_transfer;
 pub mod delimited;
 pub mod message;
