@@ -71,6 +71,7 @@
 //! | [`model_file`] | the trained models and initial online models in one checked file |
 //! | [`protocol`] | the serial protocol (`docs/PROTOCOL.md`), the CAN frames (`docs/infeat.dbc`), SLCAN, uploads |
 //! | [`node`] | the device-side application: messages in, a step per estimate, commands out, watchdog, heartbeat |
+//! | [`preset`] | the reference robot: the configuration and model file the firmware example ships with |
 //!
 //! Everything is generic over [`Scalar`] (`f32` on the MCU, `f64` on the
 //! host); transcendental math is routed through [`scalar`] so both targets
@@ -90,6 +91,7 @@ pub mod model_file;
 pub mod model_selection;
 pub mod node;
 pub mod path;
+pub mod preset;
 pub mod protocol;
 pub mod qp;
 pub mod scalar;

@@ -6,9 +6,10 @@
 //!
 //! The controller is the paper's MM over two candidates — the identity pair
 //! (BLR) and the learned pair (BLR-DNN), both adapting online — from the
-//! model file baked in at build time (`models.ifm`), with the simulator's
-//! configuration ([`infeat::node::preset::config_for`]). It follows a
-//! straight line until the host uploads a path.
+//! reference robot's model file baked in at build time
+//! ([`infeat::preset::MODEL_FILE`]), with its configuration
+//! ([`infeat::preset::config_for`]). It follows a straight line until the
+//! host uploads a path.
 //!
 //! Semihosting prints, on QEMU's standard output, a calibration line and
 //! the boot's stack peak, then a report line (with the control loop's
@@ -33,18 +34,14 @@ use cortex_m_rt::{entry, exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, hprintln};
 
 use infeat::model_file::ModelFile;
-use infeat::node::{preset, Link, NodeSettings, PaperNode};
+use infeat::node::{Link, NodeSettings, PaperNode};
 use infeat::path::Path;
+use infeat::preset;
 use infeat::protocol::can::CanFrame;
 use infeat::protocol::message::Mode;
 use infeat::protocol::slcan::{self, SlcanDecoder};
 
 type Node = PaperNode<f32, 2>;
-
-/// The model file baked in at build time (`f32`, version 2): trained by
-/// `infeat-sim train --scalar f32` on 25 042 samples of the training
-/// terrain (see the README); an upload replaces it at run time.
-static MODELS: &[u8] = include_bytes!("../models.ifm");
 
 /// The node, controller and workspaces included, in `.bss`: built at
 /// compile time, configured in place at boot (no copy through the stack).
@@ -153,7 +150,7 @@ fn configure(node: &mut Node) {
     // Decoded in place: `decode` would return a second file through its
     // frame.
     let mut file = ModelFile::<f32>::empty();
-    if file.decode_into(MODELS).is_err() {
+    if file.decode_into(preset::MODEL_FILE).is_err() {
         fail("the baked model file does not decode")
     }
     if node

@@ -1,6 +1,6 @@
 //! Instructions per controller step, the figure that repeats on a noisy
 //! machine: the firmware's controller (MM over the identity and the learned
-//! pair of `firmware-example/models.ifm`, H = 30, 3 re-linearisations, the
+//! pair of `core/presets/models.ifm`, H = 30, 3 re-linearisations, the
 //! node's configuration) drives the test course on the test terrain in
 //! closed loop, every step through one function that callgrind counts
 //! alone:
@@ -37,7 +37,7 @@ fn controller_step<T: Scalar>(ctrl: &mut Mm2<T>, measured: &State<T>) -> StepRep
 
 fn run<T: Scalar>(steps: usize, bounds: FeatureBounds) -> anyhow::Result<usize> {
     let file = ModelFile::<T>::decode(FIRMWARE_MODELS)
-        .map_err(|e| anyhow::anyhow!("firmware-example/models.ifm: {e}"))?;
+        .map_err(|e| anyhow::anyhow!("core/presets/models.ifm: {e}"))?;
     let course = test_course();
     let waypoints: Vec<[T; 2]> = course.iter().map(|p| [T::of(p[0]), T::of(p[1])]).collect();
     let path = Path::new(&waypoints).map_err(|e| anyhow::anyhow!("course: {e:?}"))?;

@@ -308,7 +308,7 @@ impl CanLink for InProcess {
 const FLOOD_WATCHDOG_SAMPLES: u8 = 30;
 
 /// The model file the firmware bakes in.
-pub static FIRMWARE_MODELS: &[u8] = include_bytes!("../../firmware-example/models.ifm");
+pub static FIRMWARE_MODELS: &[u8] = infeat::preset::MODEL_FILE;
 
 /// The node the firmware runs, built on the host from the model file
 /// `models` (the firmware's own: [`FIRMWARE_MODELS`]).

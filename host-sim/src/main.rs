@@ -186,7 +186,7 @@ enum Command {
         #[arg(long)]
         listen: String,
         /// The model file to start with (f32, version 2; default: the one
-        /// the firmware bakes in, firmware-example/models.ifm). The host
+        /// the firmware bakes in, core/presets/models.ifm). The host
         /// can replace it by upload.
         #[arg(long)]
         models: Option<PathBuf>,

@@ -1,0 +1,196 @@
+//! What changes the controller: uploads (a path, a model file, a
+//! configuration) applied when complete, checked and, with an upload key,
+//! authentic; and the plain configuration message.
+
+use super::setup::Node;
+use crate::controller::{Controller, ControllerConfig};
+use crate::model_file::ModelFile;
+use crate::protocol::auth::{AuthError, KEY_LEN, TAG_LEN};
+use crate::protocol::decode_path;
+use crate::protocol::message::{NackCode, NodeConfig, UploadKind, Variant};
+use crate::smpc::CostWeights;
+use crate::{Interval, Scalar};
+
+impl<
+        T: Scalar,
+        const M: usize,
+        const W: usize,
+        const H: usize,
+        const Z: usize,
+        const C: usize,
+        const P: usize,
+        const U: usize,
+    > Node<T, M, W, H, Z, C, P, U>
+{
+    /// Sets the pre-shared upload key (`None`: none) and the counter of the
+    /// last upload accepted under it (the next must be above it).
+    ///
+    /// With a key, path, model and configuration uploads are applied only
+    /// with an authenticated commit ([`crate::protocol::auth`]); plain
+    /// commits and the plain configuration message are refused. Without
+    /// one (the default), plain uploads are applied and an
+    /// authenticated commit is refused with [`NackCode::Unsupported`].
+    ///
+    /// The counter protects against replay only as long as it is not
+    /// forgotten: a board that keeps its key across reboots must persist
+    /// [`Node::upload_counter`] after every accepted upload (e.g. in
+    /// flash) and pass it back here at boot; a node that boots with 0 again
+    /// takes every upload recorded since the key was set. The node does
+    /// not store anything itself.
+    pub fn set_upload_key(&mut self, key: Option<[u8; KEY_LEN]>, last_counter: u32) {
+        self.auth.set_key(key, last_counter);
+    }
+
+    /// Whether an upload key is set.
+    pub fn upload_key_set(&self) -> bool {
+        self.auth.is_keyed()
+    }
+
+    /// The counter of the last authentic upload, applied or refused for
+    /// its content (or the one [`Node::set_upload_key`] set): what a board
+    /// persists.
+    pub fn upload_counter(&self) -> u32 {
+        self.auth.last_counter()
+    }
+
+    /// The configuration message that sets the node as it is (in `f32`,
+    /// the variant as built): a host's starting point for a change.
+    pub fn config_message(&self) -> NodeConfig {
+        let c = self.controller.config();
+        let f = |x: T| x.to_f64() as f32;
+        let [v, w] = c.command_limits;
+        NodeConfig {
+            speed_limits: [f(v.lo), f(v.hi)],
+            turn_rate_limits: [f(w.lo), f(w.hi)],
+            command_step: c.command_step.map(f),
+            stop_rate: c.stop_rate.map(f),
+            weights: c.smpc.weights.to_array().map(f),
+            stale_after: c.stale_after,
+            watchdog_samples: self.settings.watchdog_samples,
+            variant: Variant::AsBuilt,
+        }
+    }
+
+    /// The configuration message: with an upload key, configuration comes
+    /// only as an authenticated upload, so that it cannot go around the
+    /// key.
+    pub(super) fn on_plain_config(&mut self, c: &NodeConfig) -> Result<(), NackCode> {
+        if self.auth.is_keyed() {
+            self.stats.auth_missing = self.stats.auth_missing.saturating_add(1);
+            return Err(NackCode::Unauthenticated);
+        }
+        self.on_config(c)
+    }
+
+    fn on_config(&mut self, c: &NodeConfig) -> Result<(), NackCode> {
+        let interval = |v: [f32; 2]| {
+            Interval::new(T::of(f64::from(v[0])), T::of(f64::from(v[1]))).ok_or(NackCode::BadConfig)
+        };
+        let of = |v: f32| T::of(f64::from(v));
+        if c.watchdog_samples == 0 {
+            return Err(NackCode::BadConfig);
+        }
+        let mut config: ControllerConfig<T, M> = *self.controller.config();
+        config.command_limits = [interval(c.speed_limits)?, interval(c.turn_rate_limits)?];
+        // Beyond the trained commands the networks extrapolate.
+        let within = |l: &Interval<T>, t: &Interval<T>| t.lo <= l.lo && l.hi <= t.hi;
+        if !(within(&config.command_limits[0], &self.trained_limits[0])
+            && within(&config.command_limits[1], &self.trained_limits[1]))
+        {
+            return Err(NackCode::BadConfig);
+        }
+        config.command_step = c.command_step.map(of);
+        config.stop_rate = c.stop_rate.map(of);
+        config.smpc.weights = CostWeights::from_array(c.weights.map(of));
+        config.stale_after = c.stale_after;
+        self.controller
+            .set_config(config)
+            .map_err(|_| NackCode::BadConfig)?;
+        self.settings.watchdog_samples = c.watchdog_samples;
+        match c.variant {
+            Variant::AsBuilt => {}
+            Variant::Fixed => self.controller.set_adaptation(false),
+            Variant::Adaptive => self.controller.set_adaptation(true),
+        }
+        Ok(())
+    }
+
+    /// Ends the upload: checked whole (length, CRC), then authenticated
+    /// (before anything of it is decoded), then applied. An authentic
+    /// upload uses up its counter at once, applied or not: one refused for
+    /// the moment (limits that do not hold the last command, say) must not
+    /// stay valid for a recorder to replay later, when it would apply.
+    pub(super) fn on_commit(
+        &mut self,
+        kind: UploadKind,
+        proof: Option<(u32, &[u8; TAG_LEN])>,
+    ) -> Result<(), NackCode> {
+        let data = self.upload.commit(kind)?;
+        if let Err(e) = self.auth.check(kind, proof, data) {
+            let count = match e {
+                AuthError::Missing => &mut self.stats.auth_missing,
+                AuthError::BadTag => &mut self.stats.auth_bad_tag,
+                AuthError::Replayed => &mut self.stats.auth_replayed,
+                AuthError::NoKey => return Err(e.nack_code()),
+            };
+            *count = count.saturating_add(1);
+            return Err(e.nack_code());
+        }
+        if let Some((counter, _)) = proof {
+            self.auth.accept(counter);
+        }
+        match kind {
+            UploadKind::Path => {
+                let n = decode_path(data, &mut self.waypoints).map_err(|_| NackCode::BadContent)?;
+                self.controller
+                    .set_path_through(&self.waypoints[..n])
+                    .map_err(|_| NackCode::BadContent)?;
+            }
+            UploadKind::Model => {
+                Self::load_model_upload(&mut self.controller, data)?;
+                self.trained_limits = self.controller.config().command_limits;
+            }
+            UploadKind::Config => {
+                let c = NodeConfig::decode(data).map_err(|_| NackCode::BadContent)?;
+                self.on_config(&c)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// A model upload's commit: its own frame, not inlined, so that the
+    /// decoded file (15 kB in `f32`) is on the stack only while a model
+    /// upload commits, not at every path commit.
+    #[inline(never)]
+    fn load_model_upload(
+        controller: &mut Controller<T, M, W, H, Z, C, P>,
+        data: &[u8],
+    ) -> Result<(), NackCode> {
+        let mut file = ModelFile::<T>::empty();
+        file.decode_into(data).map_err(|_| NackCode::BadContent)?;
+        Self::put_models(controller, &file)
+    }
+
+    /// The body of [`Node::apply_models`].
+    fn put_models(
+        controller: &mut Controller<T, M, W, H, Z, C, P>,
+        file: &ModelFile<T>,
+    ) -> Result<(), NackCode> {
+        if M != 1 && M != 2 {
+            return Err(NackCode::Unsupported);
+        }
+        controller
+            .load_models(file)
+            .map_err(|_| NackCode::BadContent)
+    }
+
+    /// Puts a model file's models and command limits into the controller
+    /// (see [`ModelFile::candidates`] for which candidates `M` gets), all
+    /// or nothing. This is what a model upload does once the file is
+    /// complete and checked.
+    pub fn apply_models(&mut self, file: &ModelFile<T>) -> Result<(), NackCode> {
+        Self::put_models(&mut self.controller, file)?;
+        self.trained_limits = self.controller.config().command_limits;
+        Ok(())
+    }
+}

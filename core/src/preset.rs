@@ -1,0 +1,74 @@
+//! The reference robot: the controller configuration and the model file
+//! the firmware example ships with. The host simulator's default plant (its
+//! skid-steer drive and its measurement noise) matches it, so that a
+//! simulated run and a firmware run can be compared; every crate names the
+//! same numbers here.
+//!
+//! One place for the stop ramp, the per-sample command step, the
+//! stale-measurement count and the baked model file ([`MODEL_FILE`]). On a
+//! robot of yours, start from [`config`] and set what you measured.
+
+use crate::controller::{ControllerConfig, FeatureBounds, SwitchHandover};
+use crate::model_file::ModelFile;
+use crate::model_selection::SelectorConfig;
+use crate::smpc::SmpcConfig;
+use crate::{Interval, Scalar};
+
+/// The reference robot's model file (`presets/models.ifm` in this crate;
+/// `f32`, version 2): trained by `infeat-sim train --scalar f32` on 25 042
+/// samples of the training terrain. The firmware example bakes it in and
+/// the host simulator's HIL runs the same; an upload replaces it at run
+/// time.
+pub const MODEL_FILE: &[u8] = include_bytes!("../presets/models.ifm");
+
+/// Standard deviations of `[x, y, θ, v, ω]` of a stereo visual-odometry
+/// estimator (1 cm, 0.3°, 2 cm/s, 0.02 rad/s): the reference robot's
+/// measurement noise.
+pub const MEASUREMENT_STD: [f64; 5] = [0.01, 0.01, 0.005, 0.02, 0.02];
+
+/// Samples of command latency of the reference robot's skid-steer drive:
+/// one. On a robot of yours, set its measured latency.
+pub const COMMAND_LATENCY: u8 = 1;
+
+/// Predictive standard deviations the online models' targets are clipped
+/// to ([`ControllerConfig::innovation_clip`]): the clip keeps the visual
+/// odometry's outliers from throwing the models off across a terrain
+/// change (the measurements behind 3σ: docs/DECISIONS.md).
+pub const INNOVATION_CLIP: f64 = 3.0;
+
+/// Strength of the online models' stabilised forgetting
+/// ([`ControllerConfig::anchor_strength`]): off. No strength measured wins
+/// on every terrain, so none is imposed (docs/DECISIONS.md).
+pub const ANCHOR_STRENGTH: f64 = 0.0;
+
+/// The configuration for `M` candidates with these command limits and
+/// measurement noise: the default SMPC and selection, a stop at 1 m/s²
+/// and 2 rad/s², steps of at most 0.2 m/s and 0.4 rad/s per sample, a
+/// frozen sensor noticed after 3 repeats, [`COMMAND_LATENCY`],
+/// [`INNOVATION_CLIP`] and [`ANCHOR_STRENGTH`].
+pub fn config<T: Scalar, const M: usize>(
+    command_limits: [Interval<T>; 2],
+    measurement_std: [T; 5],
+) -> ControllerConfig<T, M> {
+    let f = T::of;
+    ControllerConfig {
+        smpc: SmpcConfig::default(),
+        command_limits,
+        selection: SelectorConfig::default(),
+        measurement_std,
+        stop_rate: [f(1.0), f(2.0)],
+        command_step: [f(0.2), f(0.4)],
+        stale_after: 3,
+        innovation_clip: f(INNOVATION_CLIP),
+        command_latency: COMMAND_LATENCY,
+        anchor_strength: f(ANCHOR_STRENGTH),
+        switch_handover: SwitchHandover::Carry,
+        feature_bounds: FeatureBounds::CommandAware,
+    }
+}
+
+/// [`config`] with a model file's command limits and [`MEASUREMENT_STD`]:
+/// what the firmware runs.
+pub fn config_for<T: Scalar, const M: usize>(file: &ModelFile<T>) -> ControllerConfig<T, M> {
+    config(file.command_limits(), MEASUREMENT_STD.map(T::of))
+}
