@@ -11,8 +11,9 @@ pub struct NodeStats {
     /// duplicate, or one overtaken on the way): sequence numbers compared
     /// modulo 2¹⁶, as RFC 1982 compares serial numbers.
     pub stale_states: u32,
-    /// Controller steps that planned
-    /// ([`Controller::step`](crate::controller::Controller::step)).
+    /// Controller steps that planned ([`Controller::step`]).
+    ///
+    /// [`Controller::step`]: crate::controller::Controller::step
     pub steps: u32,
     /// Commands sent.
     pub commands: u32,
@@ -27,13 +28,19 @@ pub struct NodeStats {
     /// Heartbeats received from the host.
     pub host_heartbeats: u32,
     /// With an upload key set: plain commits and plain configuration
-    /// messages refused ([`NackCode::Unauthenticated`](crate::protocol::message::NackCode::Unauthenticated)).
+    /// messages refused ([`NackCode::Unauthenticated`]).
+    ///
+    /// [`NackCode::Unauthenticated`]: crate::protocol::message::NackCode::Unauthenticated
     pub auth_missing: u32,
     /// With an upload key set: authenticated commits whose tag did not
-    /// match ([`NackCode::Unauthenticated`](crate::protocol::message::NackCode::Unauthenticated)).
+    /// match ([`NackCode::Unauthenticated`]).
+    ///
+    /// [`NackCode::Unauthenticated`]: crate::protocol::message::NackCode::Unauthenticated
     pub auth_bad_tag: u32,
     /// With an upload key set: authenticated commits with a matching tag
-    /// and a counter not above the last accepted ([`NackCode::Replayed`](crate::protocol::message::NackCode::Replayed)).
+    /// and a counter not above the last accepted ([`NackCode::Replayed`]).
+    ///
+    /// [`NackCode::Replayed`]: crate::protocol::message::NackCode::Replayed
     pub auth_replayed: u32,
 }
 
