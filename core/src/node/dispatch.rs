@@ -46,7 +46,7 @@ impl<
 
     /// Decodes the payload of serial message `id` and handles it, or
     /// answers why it cannot.
-    pub(super) fn dispatch(
+    fn dispatch(
         &mut self,
         id: u8,
         seq: u16,
@@ -114,7 +114,7 @@ impl<
         }
     }
 
-    pub(super) fn handle(
+    fn handle(
         &mut self,
         seq: u16,
         msg: &HostMessage<'_>,
