@@ -19,7 +19,7 @@ use infeat_sim::learning::model_set::online_forgetting;
 use infeat_sim::running::closed_loop::{run, RunConfig, StepRecord};
 use infeat_sim::running::metrics::analyse;
 use infeat_sim::world::course::test_course;
-use infeat_sim::world::dataset::CommandLimits;
+use infeat_sim::world::dataset::{channel_limits, DEFAULT_COMMAND_LIMITS};
 use infeat_sim::world::plant::{ChannelDynamics, MeasurementNoise, Terrain, Vehicle};
 use nalgebra::{Matrix2, Vector2};
 
@@ -118,10 +118,10 @@ fn adapting_a_right_model_never_makes_its_predictions_much_worse() {
         turn_rate: linear(GAINS[1].0, GAINS[1].1),
         ..Terrain::test()
     };
-    let l = CommandLimits::default();
+    let l = DEFAULT_COMMAND_LIMITS;
     let limits: [Interval<f64>; 2] = [
-        l.interval(Channel::Speed).expect("speed"),
-        l.interval(Channel::TurnRate).expect("turn rate"),
+        channel_limits(&l, Channel::Speed).expect("speed"),
+        channel_limits(&l, Channel::TurnRate).expect("turn rate"),
     ];
     let dt = 0.1;
     for seed in [1, 2, 3] {

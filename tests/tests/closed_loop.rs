@@ -35,7 +35,9 @@ use infeat_sim::learning::model_set::temper;
 use infeat_sim::learning::training::identity_blr_samples;
 use infeat_sim::running::closed_loop::{run, RunConfig, StepRecord};
 use infeat_sim::running::metrics::{analyse, RunSummary};
-use infeat_sim::world::dataset::{generate, ChannelData, CommandLimits, GenerateConfig};
+use infeat_sim::world::dataset::{
+    channel_limits, generate, ChannelData, GenerateConfig, DEFAULT_COMMAND_LIMITS,
+};
 use infeat_sim::world::plant::{MeasurementNoise, Terrain, Vehicle};
 use nalgebra::{Matrix2, Vector2};
 
@@ -97,10 +99,10 @@ fn blr_candidate(adapt: bool) -> CandidateModel<f64> {
 }
 
 fn limits() -> [Interval<f64>; 2] {
-    let l = CommandLimits::default();
+    let l = DEFAULT_COMMAND_LIMITS;
     [
-        l.interval(Channel::Speed).expect("speed limits"),
-        l.interval(Channel::TurnRate).expect("turn-rate limits"),
+        channel_limits(&l, Channel::Speed).expect("speed limits"),
+        channel_limits(&l, Channel::TurnRate).expect("turn-rate limits"),
     ]
 }
 

@@ -337,8 +337,8 @@ fn generate_then_train_writes_a_loadable_model_file() {
         let limits = observed_limits(&log).expect("limits");
         assert_eq!(outcome.limits, limits);
         let tol = if scalar == ScalarKind::F32 { 1e-6 } else { 0.0 };
-        assert!((file.speed.limits.hi - limits.v_max).abs() <= tol);
-        assert!((file.turn_rate.limits.lo - limits.omega_min).abs() <= tol);
+        assert!((file.speed.limits.hi - limits[0].hi).abs() <= tol);
+        assert!((file.turn_rate.limits.lo - limits[1].lo).abs() <= tol);
         assert!(outcome.accuracy.speed.forward.p50.is_finite());
     }
     let _ = std::fs::remove_dir_all(&dir);

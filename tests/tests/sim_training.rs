@@ -15,7 +15,8 @@ use infeat_sim::learning::training::{
     train, NetworkRole, PairKind, TrainConfig, TrainError, TrainedModels,
 };
 use infeat_sim::world::dataset::{
-    generate, ChannelData, CommandLimits, DatasetError, GenerateConfig, Log, LogRow,
+    channel_limits, generate, ChannelData, DatasetError, GenerateConfig, Log, LogRow,
+    DEFAULT_COMMAND_LIMITS,
 };
 use infeat_sim::world::plant::{MeasurementNoise, Terrain, Vehicle};
 use nalgebra::Vector2;
@@ -340,10 +341,9 @@ fn exported_core_networks_reproduce_the_trainers_predictions() {
 /// with a residual far below the forward error.
 #[test]
 fn learned_pair_recovers_commands_through_the_core_inversion() {
-    let limits = CommandLimits::default();
     for channel in Channel::ALL {
         let pair = models().channel(channel).learned_feature();
-        let interval = limits.interval(channel).expect("valid limits");
+        let interval = channel_limits(&DEFAULT_COMMAND_LIMITS, channel).expect("valid limits");
         let samples = ChannelData::from_log(held_out_log(), channel).samples;
         let mut converged = 0;
         let mut worst: f64 = 0.0;
@@ -468,7 +468,7 @@ fn model_set() -> &'static ModelSet {
         ModelSet::new(
             models().clone(),
             training_log(),
-            CommandLimits::default(),
+            DEFAULT_COMMAND_LIMITS,
             Forgetting::default(),
         )
         .expect("online models fit")

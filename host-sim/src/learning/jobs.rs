@@ -5,14 +5,14 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use infeat::Channel;
+use infeat::{Channel, Interval};
 
 use crate::learning::model_file::{ModelFile, ScalarKind};
 use crate::learning::model_set::ModelSet;
 use crate::learning::training::{
     evaluate_pair, train, ChannelAccuracy, EpochReport, ModelAccuracy, TrainConfig,
 };
-use crate::world::dataset::{generate_observed, ChannelData, CommandLimits, GenerateConfig, Log};
+use crate::world::dataset::{generate_observed, ChannelData, GenerateConfig, Log};
 use crate::world::plant::{PlantConfig, Terrain};
 use crate::world::progress::Progress;
 
@@ -146,8 +146,9 @@ pub struct TrainOutcome {
     /// Transitions trained on.
     pub samples: usize,
     /// The command limits written to the file: the range of the log's
-    /// commands (the networks know nothing outside it).
-    pub limits: CommandLimits,
+    /// commands (the networks know nothing outside it), speed then turn
+    /// rate.
+    pub limits: [Interval<f64>; 2],
     /// Accuracy on the 20 % validation split.
     pub accuracy: ModelAccuracy,
     /// The model file written.
@@ -156,7 +157,7 @@ pub struct TrainOutcome {
 
 /// The range of a log's commands as limits; fails when a channel's
 /// commands do not vary.
-pub fn observed_limits(log: &Log) -> anyhow::Result<CommandLimits> {
+pub fn observed_limits(log: &Log) -> anyhow::Result<[Interval<f64>; 2]> {
     let range = |f: fn(&crate::world::dataset::LogRow) -> f64| {
         log.rows()
             .iter()
@@ -175,12 +176,16 @@ pub fn observed_limits(log: &Log) -> anyhow::Result<CommandLimits> {
             );
         }
     }
-    Ok(CommandLimits {
-        v_min,
-        v_max,
-        omega_min,
-        omega_max,
-    })
+    Ok([
+        Interval {
+            lo: v_min,
+            hi: v_max,
+        },
+        Interval {
+            lo: omega_min,
+            hi: omega_max,
+        },
+    ])
 }
 
 /// Trains both channels' pairs on a user's log, prints their accuracy and
@@ -192,15 +197,16 @@ pub fn train_job(job: &TrainJob) -> anyhow::Result<TrainOutcome> {
         .with_latency(job.latency_samples)
         .context("aligning the commands to the latency")?;
     let limits = observed_limits(&log)?;
+    let [v_limits, omega_limits] = limits;
     let tc = train_config(job.epochs, job.seed);
     eprintln!(
         "train: {} transitions over {:.1} s; command range v_cmd [{:.3}, {:.3}] m/s, ω_cmd [{:.3}, {:.3}] rad/s",
         log.len().saturating_sub(1),
         log.duration(),
-        limits.v_min,
-        limits.v_max,
-        limits.omega_min,
-        limits.omega_max
+        v_limits.lo,
+        v_limits.hi,
+        omega_limits.lo,
+        omega_limits.hi
     );
     eprintln!(
         "train: training the four networks ({} forward + {} inverse epochs per channel)",

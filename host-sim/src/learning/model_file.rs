@@ -44,10 +44,13 @@ use infeat::blr::RecursiveBlr;
 use infeat::input_feature::{LearnedFeature, Refinement};
 use infeat::model_file::{self as format, ChannelRecord, OnlineRecord};
 pub use infeat::model_file::{file_len, ModelFileError as FormatError, ScalarKind, VERSION};
-use infeat::Channel;
+use infeat::{Channel, Interval};
 
 use crate::learning::model_set::ModelSet;
-use crate::world::dataset::CommandLimits;
+use crate::world::dataset::channel_limits;
+
+/// A model file's learned pairs and command limits, speed then turn rate.
+type PairsAndLimits = ([LearnedFeature<f64>; 2], [Interval<f64>; 2]);
 
 /// One channel's pair and command limits.
 pub type ChannelModel = ChannelRecord<f64>;
@@ -120,10 +123,7 @@ impl ModelFile {
             Ok(ChannelModel {
                 forward: pair.forward().clone(),
                 inverse: pair.inverse().clone(),
-                limits: models
-                    .limits
-                    .interval(c)
-                    .ok_or(ModelFileError::InvalidLimits)?,
+                limits: channel_limits(&models.limits, c).ok_or(ModelFileError::InvalidLimits)?,
             })
         };
         Ok(Self {
@@ -210,22 +210,16 @@ impl ModelSet {
     }
 
     /// A model file's learned pairs (speed, turn rate) and command limits.
-    pub fn pairs_of(file: &ModelFile) -> anyhow::Result<([LearnedFeature<f64>; 2], CommandLimits)> {
+    pub fn pairs_of(file: &ModelFile) -> anyhow::Result<PairsAndLimits> {
         let pair = |ch| {
             file.channel(ch)
                 .learned_feature::<f64>(Refinement::default())
                 .map_err(|e| anyhow::anyhow!("model file, {ch:?} channel: {e}"))
         };
-        let (speed, turn) = (
+        let limits = [
             file.channel(Channel::Speed).limits,
             file.channel(Channel::TurnRate).limits,
-        );
-        let limits = CommandLimits {
-            v_min: speed.lo,
-            v_max: speed.hi,
-            omega_min: turn.lo,
-            omega_max: turn.hi,
-        };
+        ];
         Ok(([pair(Channel::Speed)?, pair(Channel::TurnRate)?], limits))
     }
 }

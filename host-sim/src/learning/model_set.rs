@@ -9,7 +9,7 @@ use infeat::{Channel, Interval, Scalar};
 use nalgebra::{Matrix2, Vector2};
 
 use crate::learning::training::{identity_blr_samples, TrainedModels};
-use crate::world::dataset::{ChannelData, CommandLimits, Log};
+use crate::world::dataset::{channel_limits, ChannelData, Log};
 
 /// The forgetting of the online models the simulator builds (demo, `train`,
 /// benchmarks): `λ_w = λ_σ = 0.995`, memories of about 200 samples (20 s at
@@ -47,8 +47,9 @@ pub struct ModelSet {
     pub identity_online: [RecursiveBlr<f64, 2>; 2],
     /// Online models of the learned pair fitted to the training data.
     pub learned_online: [RecursiveBlr<f64, 2>; 2],
-    /// Command limits the data were collected in and the controller obeys.
-    pub limits: CommandLimits,
+    /// Command limits the data were collected in and the controller obeys,
+    /// speed then turn rate.
+    pub limits: [Interval<f64>; 2],
 }
 
 impl ModelSet {
@@ -57,7 +58,7 @@ impl ModelSet {
     pub fn new(
         trained: TrainedModels,
         log: &Log,
-        limits: CommandLimits,
+        limits: [Interval<f64>; 2],
         forgetting: Forgetting<f64>,
     ) -> anyhow::Result<Self> {
         Self::from_features(
@@ -80,7 +81,7 @@ impl ModelSet {
     pub fn from_features(
         learned: [LearnedFeature<f64>; 2],
         log: &Log,
-        limits: CommandLimits,
+        limits: [Interval<f64>; 2],
         forgetting: Forgetting<f64>,
     ) -> anyhow::Result<Self> {
         Self::with_confidence(
@@ -97,7 +98,7 @@ impl ModelSet {
     pub fn with_confidence(
         learned: [LearnedFeature<f64>; 2],
         log: &Log,
-        limits: CommandLimits,
+        limits: [Interval<f64>; 2],
         forgetting: Forgetting<f64>,
         confidence: InitialConfidence,
     ) -> anyhow::Result<Self> {
@@ -169,11 +170,11 @@ impl ModelSet {
         }
     }
 
-    /// The command limits as intervals.
+    /// The command limits in `T`; fails unless both are finite and
+    /// ordered.
     pub fn command_limits<T: Scalar>(&self) -> anyhow::Result<[Interval<T>; 2]> {
         let i = |ch| {
-            self.limits
-                .interval(ch)
+            channel_limits(&self.limits, ch)
                 .map(|iv| Interval {
                     lo: T::of(iv.lo),
                     hi: T::of(iv.hi),

@@ -31,7 +31,7 @@ use serde::Serialize;
 
 use crate::running::closed_loop::RunConfig;
 use crate::world::course::{course_start, COURSE_POINTS};
-use crate::world::dataset::CommandLimits;
+use crate::world::dataset::DEFAULT_COMMAND_LIMITS;
 use crate::world::plant::Plant;
 
 /// One pure-pursuit setting.
@@ -54,21 +54,11 @@ pub struct PursuitLimits {
 }
 
 impl PurePursuit {
-    /// The default command limits ([`CommandLimits::default`]) and the
+    /// The default command limits ([`DEFAULT_COMMAND_LIMITS`]) and the
     /// controller preset's command steps (0.2 m/s, 0.4 rad/s).
     pub fn limits() -> PursuitLimits {
-        let l = CommandLimits::default();
         PursuitLimits {
-            command: [
-                Interval {
-                    lo: l.v_min,
-                    hi: l.v_max,
-                },
-                Interval {
-                    lo: l.omega_min,
-                    hi: l.omega_max,
-                },
-            ],
+            command: DEFAULT_COMMAND_LIMITS,
             step: [0.2, 0.4],
         }
     }

@@ -589,7 +589,7 @@ fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
     use crate::learning::training::identity_blr_samples;
     use crate::running::closed_loop::{controller_config, SimController};
     use crate::world::course::test_course;
-    use crate::world::dataset::{generate, ChannelData, GenerateConfig};
+    use crate::world::dataset::{channel_limits, generate, ChannelData, GenerateConfig};
     use crate::world::plant::{MeasurementNoise, Plant, Terrain, Vehicle};
     use infeat::blr::{NigPrior, RecursiveBlr};
     use infeat::controller::CandidateModel;
@@ -627,12 +627,8 @@ fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
         adapt: true,
     };
     let limits = [
-        gen.limits
-            .interval(Channel::Speed)
-            .context("speed limits")?,
-        gen.limits
-            .interval(Channel::TurnRate)
-            .context("turn-rate limits")?,
+        channel_limits(&gen.limits, Channel::Speed).context("speed limits")?,
+        channel_limits(&gen.limits, Channel::TurnRate).context("turn-rate limits")?,
     ];
     let noise = MeasurementNoise::default();
     let course = test_course();

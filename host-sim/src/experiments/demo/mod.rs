@@ -585,7 +585,7 @@ pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
     let setup = vec![
         format!(
             "Training data: {} samples at 10 Hz on the `training` terrain (random command segments within v_cmd ∈ [{}, {}] m/s, ω_cmd ∈ [{}, {}] rad/s, sensor noise), seed {}.",
-            gen.samples, gen.limits.v_min, gen.limits.v_max, gen.limits.omega_min, gen.limits.omega_max, gen.seed
+            gen.samples, gen.limits[0].lo, gen.limits[0].hi, gen.limits[1].lo, gen.limits[1].hi, gen.seed
         ),
         plant_line(&config.plant),
         format!(
@@ -915,7 +915,7 @@ fn speed_note_input(
     plant: &PlantConfig,
 ) -> SpeedNoteInput {
     let cap = smpc.speed_profile.v_max();
-    let u_max = models.limits.v_max;
+    let u_max = models.limits[0].hi;
     let runs_in: Vec<StraightSpeed> = runs
         .iter()
         .map(|r| {

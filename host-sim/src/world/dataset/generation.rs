@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::error::DatasetError;
-use super::limits::CommandLimits;
+use super::limits::{as_fields, channel_limits, DEFAULT_COMMAND_LIMITS};
 use super::log::Log;
 use super::row::LogRow;
 use crate::world::plant::{MeasurementNoise, Plant, Terrain, Vehicle};
@@ -25,8 +25,10 @@ pub struct GenerateConfig {
     pub dt_jitter: f64,
     /// Shortest and longest excitation segment, s.
     pub segment_s: [f64; 2],
-    /// Command limits; every command stays inside them.
-    pub limits: CommandLimits,
+    /// Command limits, speed then turn rate; every command stays inside
+    /// them.
+    #[serde(with = "as_fields")]
+    pub limits: [Interval<f64>; 2],
     /// Sensor noise added to the logged states (a dropout leaves its
     /// samples out of the log, as a logger would).
     pub measurement_noise: MeasurementNoise,
@@ -45,7 +47,7 @@ impl Default for GenerateConfig {
             dt: 0.1,
             dt_jitter: 0.0,
             segment_s: [0.5, 4.0],
-            limits: CommandLimits::default(),
+            limits: DEFAULT_COMMAND_LIMITS,
             measurement_noise: MeasurementNoise::default(),
             vehicle: Vehicle::default(),
             seed: 1,
@@ -79,8 +81,8 @@ impl GenerateConfig {
                 "segment_s must be positive and ordered",
             ));
         }
-        if self.limits.interval(Channel::Speed).is_none()
-            || self.limits.interval(Channel::TurnRate).is_none()
+        if channel_limits(&self.limits, Channel::Speed).is_none()
+            || channel_limits(&self.limits, Channel::TurnRate).is_none()
         {
             return Err(DatasetError::InvalidConfig(
                 "command limits must be finite and ordered",
@@ -192,15 +194,9 @@ pub fn generate_observed(
     config: &GenerateConfig,
     progress: Option<&crate::world::progress::Progress>,
 ) -> Result<Log, DatasetError> {
+    // Checked: both limits finite and ordered.
     config.check()?;
-    let (Some(v_limits), Some(omega_limits)) = (
-        config.limits.interval(Channel::Speed),
-        config.limits.interval(Channel::TurnRate),
-    ) else {
-        return Err(DatasetError::InvalidConfig(
-            "command limits must be finite and ordered",
-        ));
-    };
+    let [v_limits, omega_limits] = config.limits;
     // Separate streams so that the excitation does not shift when the
     // plant's noise model draws differently.
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
@@ -256,11 +252,11 @@ mod tests {
             ..GenerateConfig::default()
         };
         let log = generate(&Terrain::training(), &config).expect("generates");
-        let l = config.limits;
+        let [v, omega] = config.limits;
         let (mut lo_v, mut hi_v) = (f64::INFINITY, f64::NEG_INFINITY);
         for r in log.rows() {
-            assert!(r.v_cmd >= l.v_min && r.v_cmd <= l.v_max);
-            assert!(r.omega_cmd >= l.omega_min && r.omega_cmd <= l.omega_max);
+            assert!(r.v_cmd >= v.lo && r.v_cmd <= v.hi);
+            assert!(r.omega_cmd >= omega.lo && r.omega_cmd <= omega.hi);
             lo_v = lo_v.min(r.v_cmd);
             hi_v = hi_v.max(r.v_cmd);
         }
@@ -282,5 +278,18 @@ mod tests {
             assert_eq!(t.dt, w[1].t - w[0].t);
             assert_eq!(t.rate.v, (w[1].v - w[0].v) / t.dt);
         }
+    }
+
+    /// The limits keep the named fields of their serialised form.
+    #[test]
+    fn limits_serialise_as_named_fields() {
+        let config = GenerateConfig::default();
+        let json = serde_json::to_value(&config).expect("serialises");
+        assert_eq!(
+            json["limits"],
+            serde_json::json!({"v_min": -0.5, "v_max": 1.6, "omega_min": -1.0, "omega_max": 1.0})
+        );
+        let back: GenerateConfig = serde_json::from_value(json).expect("reads back");
+        assert_eq!(back, config);
     }
 }

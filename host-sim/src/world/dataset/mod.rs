@@ -32,7 +32,8 @@
 //! [`generate`] drives the [`Plant`](crate::world::plant::Plant) with rich
 //! excitation: each command channel independently follows random segments
 //! (0.5 s to 4 s by default) that hold a level, ramp to a new level,
-//! oscillate, or stop, within the [`CommandLimits`]. The default is the paper's 25 042 training samples at
+//! oscillate, or stop, within the command limits
+//! ([`DEFAULT_COMMAND_LIMITS`] by default). The default is the paper's 25 042 training samples at
 //! 10 Hz on the training terrain.
 //!
 //! # Layout
@@ -76,6 +77,6 @@ pub mod row;
 pub use channel::{ChannelData, ChannelSample};
 pub use error::DatasetError;
 pub use generation::{generate, generate_observed, GenerateConfig};
-pub use limits::CommandLimits;
+pub use limits::{channel_limits, DEFAULT_COMMAND_LIMITS};
 pub use log::{Log, Transition};
 pub use row::{LogRow, CSV_COLUMNS};
