@@ -1,4 +1,4 @@
-//! Closed-loop runs: the core's [`Controller`] driving the simulated
+//! Closed-loop runs: the core's [`PaperController`] driving the simulated
 //! [`Plant`] along a course, with every step logged and timed.
 //!
 //! The paper's four variants (Table I) are configurations of the same
@@ -27,7 +27,7 @@ use std::time::Instant;
 
 use infeat::blr::RecursiveBlr;
 use infeat::controller::{
-    CandidateModel, Controller, ControllerConfig, FeatureBounds, StepMode, StepReport,
+    CandidateModel, ControllerConfig, FeatureBounds, PaperController, StepMode, StepReport,
     SwitchHandover,
 };
 use infeat::input_feature::{FeatureModel, InputFeatureModel, Refinement};
@@ -39,12 +39,9 @@ use crate::learning::model_set::ModelSet;
 use crate::world::course::{course_start, COURSE_POINTS};
 use crate::world::plant::{MeasurementNoise, Plant, PlantConfig, Terrain, TerrainChange, Vehicle};
 
-/// Horizon, selection window and path capacity of the simulated controller
-/// (the paper's sizes).
+/// Horizon of the controller the simulator runs, [`PaperController`] (the
+/// paper's sizes, which the firmware shares).
 pub const HORIZON: usize = 30;
-
-/// The controller the simulator runs, for `M` candidates.
-pub type SimController<T, const M: usize> = Controller<T, M, 20, HORIZON, 60, 90, COURSE_POINTS>;
 
 /// One of the paper's variants (Table I).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -257,7 +254,7 @@ pub fn run<T: Scalar, const M: usize>(
     }
     let dt = config.smpc.dt.to_f64();
     let mut ctrl = Box::new(
-        SimController::<T, M>::new(config, cands, path).map_err(|e| anyhow::anyhow!("{e}"))?,
+        PaperController::<T, M>::new(config, cands, path).map_err(|e| anyhow::anyhow!("{e}"))?,
     );
 
     let initial = course_start(&cfg.course);
@@ -384,7 +381,7 @@ pub fn run_candidates(
 /// every learned candidate's feature of the last command (for its online
 /// model), then the active pair's reachable interval and inverse.
 fn replay_learned<T: Scalar, const M: usize>(
-    ctrl: &SimController<T, M>,
+    ctrl: &PaperController<T, M>,
     previous: Option<(Twist<T>, [T; 2])>,
     measured: &State<T>,
     report: &StepReport<T>,

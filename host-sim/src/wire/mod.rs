@@ -1,8 +1,18 @@
 //! The controller behind the wire: the host end of the serial and CAN
 //! protocol, impaired links, the node served over TCP, and the firmware in
 //! QEMU driven in lockstep (HIL).
+//!
+//! The HIL run ([`hil`]) is built from the firmware's build and figures
+//! (`firmware`), QEMU (`qemu`), the byte links to a node (`transport`) and
+//! the lockstep drive over them (`drive`); the node they are checked
+//! against is the host's [`preset`] node.
 
+pub(crate) mod drive;
+mod firmware;
 pub mod hil;
 pub mod impaired;
 pub mod link;
 pub mod node_server;
+pub mod preset;
+mod qemu;
+mod transport;

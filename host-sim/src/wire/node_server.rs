@@ -13,7 +13,7 @@ use anyhow::Context;
 
 use infeat::smpc::CostWeights;
 
-use crate::wire::hil::{preset_node_weighted, HostNode, FIRMWARE_MODELS};
+use crate::wire::preset::{preset_node_weighted, HostNode, FIRMWARE_MODELS};
 
 /// Serves connections on `addr` until an error, each node starting from the
 /// model file `models` (`None`: the firmware's baked-in file);

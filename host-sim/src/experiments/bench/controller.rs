@@ -10,13 +10,14 @@
 
 use std::path::Path;
 
+use infeat::controller::PaperController;
 use infeat::Scalar;
 use serde_json::json;
 
 use super::write_section;
 use crate::learning::model_set::ModelSet;
 use crate::learning::training::{train, EpochReport, TrainConfig};
-use crate::running::closed_loop::{run, RunConfig, SimController};
+use crate::running::closed_loop::{run, RunConfig};
 use crate::world::course::test_course;
 use crate::world::dataset::{generate, GenerateConfig};
 use crate::world::plant::{PlantConfig, Terrain};
@@ -172,7 +173,7 @@ fn measure<T: Scalar>(
         "step_us_p99": nearest_rank(&mut step_us, 0.99),
         "step_us_max": nearest_rank(&mut step_us, 1.0),
         "learned_us_p50": nearest_rank(&mut learned_us, 0.50),
-        "state_bytes": core::mem::size_of::<SimController<T, 2>>(),
+        "state_bytes": core::mem::size_of::<PaperController<T, 2>>(),
         "scalar": scalar,
     }))
 }

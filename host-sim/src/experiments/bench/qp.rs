@@ -587,12 +587,12 @@ pub fn problem_set(steps: usize) -> anyhow::Result<Vec<QpData>> {
 /// start every QP from the previous QP's solution as it is.
 fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
     use crate::learning::training::identity_blr_samples;
-    use crate::running::closed_loop::{controller_config, SimController};
+    use crate::running::closed_loop::controller_config;
     use crate::world::course::test_course;
     use crate::world::dataset::{generate, ChannelData, GenerateConfig};
     use crate::world::plant::{MeasurementNoise, Plant, Terrain, Vehicle};
     use infeat::blr::{NigPrior, RecursiveBlr};
-    use infeat::controller::CandidateModel;
+    use infeat::controller::{CandidateModel, PaperController};
     use infeat::input_feature::{FeatureModel, IdentityFeature};
     use infeat::path::Path as Course;
     use infeat::{Channel, Pose, State, Twist};
@@ -640,7 +640,7 @@ fn smpc_closed_loop(steps: usize, out: &mut Vec<QpData>) -> anyhow::Result<()> {
     let config = controller_config::<f64, 1>(limits, &noise, Vehicle::default().latency_samples);
     let dt = config.smpc.dt;
     let mut ctrl = Box::new(
-        SimController::<f64, 1>::new(config, [candidate], path)
+        PaperController::<f64, 1>::new(config, [candidate], path)
             .map_err(|e| anyhow::anyhow!("{e}"))?,
     );
     let start = State {

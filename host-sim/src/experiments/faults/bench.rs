@@ -7,8 +7,8 @@ use infeat::protocol::can::{self, CanFrame};
 use infeat::protocol::message::{CommandMsg, HostMessage, NodeMessage};
 use infeat::protocol::slcan::{self, SlcanDecoder};
 
-use crate::wire::hil::{preset_node, HostNode, FIRMWARE_MODELS};
 use crate::wire::link::HostLink;
+use crate::wire::preset::{preset_node, HostNode, FIRMWARE_MODELS};
 
 use super::scenarios::{LinkFaults, LinkKind};
 use super::NodeCounts;

@@ -12,7 +12,7 @@ use infeat::protocol::{encode_path, path_upload_len};
 use infeat::{State, Twist};
 
 use crate::running::closed_loop::StepRecord;
-use crate::wire::hil::report_of;
+use crate::wire::drive::report_of;
 use crate::world::course::{course_start, test_course};
 use crate::world::plant::Plant;
 

@@ -8,7 +8,7 @@ use infeat::protocol::message::{HostMessage, NackCode, NodeConfig, UploadCommit,
 use infeat::mlp::FeatureMlp;
 use infeat::model_file::{file_len, ModelFile, ScalarKind};
 
-use crate::wire::hil::FIRMWARE_MODELS;
+use crate::wire::preset::FIRMWARE_MODELS;
 
 use super::bench::Bench;
 use super::scenarios::{Request, Scenario};

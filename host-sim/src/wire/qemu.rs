@@ -1,0 +1,119 @@
+//! QEMU running the firmware: `mps2-an386` with UART0 (the serial
+//! protocol) and UART1 (SLCAN) on local TCP ports and semihosting on its
+//! standard output, under a guard that kills the process when dropped.
+
+use std::io::{BufRead, BufReader};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::path::Path as FsPath;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+
+/// A QEMU process that is killed when dropped.
+pub(super) struct Qemu {
+    child: Child,
+    lines: mpsc::Receiver<String>,
+}
+
+impl Drop for Qemu {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Qemu {
+    /// The next line of semihosting output that starts with `prefix`.
+    pub(super) fn line(&self, prefix: &str, timeout: Duration) -> anyhow::Result<String> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(l) if l.starts_with(prefix) => return Ok(l),
+                Ok(l) if l.contains("infeat-firmware: error") || l.contains("panic") => {
+                    bail!("the firmware failed: {l}")
+                }
+                Ok(_) => {}
+                Err(_) => bail!("no {prefix:?} line from the firmware within {timeout:?}"),
+            }
+        }
+    }
+}
+
+/// A local TCP port nothing listens on.
+fn free_port() -> anyhow::Result<u16> {
+    let l = TcpListener::bind("127.0.0.1:0").context("finding a free port")?;
+    Ok(l.local_addr()?.port())
+}
+
+/// Connects to QEMU's `what` on local `port`, waiting up to 20 s for it
+/// to listen.
+fn connect(port: u16, what: &str) -> anyhow::Result<TcpStream> {
+    let addr: SocketAddr = ([127, 0, 0, 1], port).into();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let stream = loop {
+        match TcpStream::connect(addr) {
+            Ok(s) => break s,
+            Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
+            Err(e) => return Err(e).with_context(|| format!("connecting to QEMU's {what}")),
+        }
+    };
+    stream.set_nodelay(true)?;
+    Ok(stream)
+}
+
+/// QEMU with UART0 and UART1 on local TCP ports; a connection to
+/// UART0, and to UART1 when `can`.
+pub(super) fn launch_qemu(
+    elf: &FsPath,
+    can: bool,
+) -> anyhow::Result<(Qemu, TcpStream, Option<TcpStream>)> {
+    let port = free_port()?;
+    let port1 = free_port()?;
+    let mut child = Command::new("qemu-system-arm")
+        .args([
+            "-machine",
+            "mps2-an386",
+            "-nographic",
+            "-monitor",
+            "none",
+            "-semihosting-config",
+            "enable=on,target=native",
+            "-icount",
+            "shift=0",
+            "-chardev",
+            &format!("socket,id=uart0,host=127.0.0.1,port={port},server=on,wait=off"),
+            "-serial",
+            "chardev:uart0",
+            "-chardev",
+            &format!("socket,id=uart1,host=127.0.0.1,port={port1},server=on,wait=off"),
+            "-serial",
+            "chardev:uart1",
+            "-kernel",
+        ])
+        .arg(elf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .context("starting qemu-system-arm (apt-get install qemu-system-arm)")?;
+    let stdout = child.stdout.take().context("QEMU's standard output")?;
+    let (tx, lines) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let qemu = Qemu { child, lines };
+    let uart0 = connect(port, "UART0")?;
+    let uart1 = if can {
+        Some(connect(port1, "UART1")?)
+    } else {
+        None
+    };
+    Ok((qemu, uart0, uart1))
+}
