@@ -33,7 +33,7 @@ if [ ${#need_apt[@]} -gt 0 ]; then
         missing "not root or no apt-get: cannot install ${need_apt[*]}"
     fi
 fi
-command -v cmake >/dev/null 2>&1 || missing "cmake not found (the OSQP peer in the QP tests needs it)"
+command -v cmake >/dev/null 2>&1 || missing "cmake not found (OSQP, a peer of bench qp under infeat-sim's \`peers\` feature, needs it)"
 command -v qemu-system-arm >/dev/null 2>&1 || missing "qemu-system-arm not found (the HIL test runs the firmware in it)"
 # The CAN check decodes the Rust encoder's frames with cantools; the QP
 # peer check solves the benchmark's problems with DAQP (numpy with it).
@@ -50,8 +50,16 @@ fi
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
+# The QP benchmark's peers (Clarabel, OSQP) are infeat-sim's `peers`
+# feature; the checks and tests build with it, so `bench qp` in the tests
+# runs them. Clippy, the tests and the docs take the same features, so the
+# dependencies are resolved, and built, alike for all three.
+features=(--features infeat-sim/peers)
+
 step "cargo clippy (warnings denied)"
-cargo clippy --workspace --all-targets -- -D warnings
+cargo clippy --workspace --all-targets "${features[@]}" -- -D warnings
+# And without the peers, as a default build has it.
+cargo clippy -p infeat-sim --all-targets -- -D warnings
 
 step "firmware: fmt, clippy (warnings denied), release build, link-time panic freedom"
 if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
@@ -66,10 +74,10 @@ else
 fi
 
 step "host tests (with a short HIL course in QEMU and over TCP)"
-cargo test --workspace
+cargo test --workspace "${features[@]}"
 
 step "docs build without broken links"
-RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps "${features[@]}"
 
 step "core builds for thumbv7em-none-eabihf without std or alloc"
 if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
