@@ -15,8 +15,9 @@
 //! data (Sec. V: "initial values for the linear model parameters are
 //! calculated using the dataset used to train the input-feature model
 //! pairs"), its confidence cut to the memory of the online model's
-//! forgetting ([`temper`]): the raw posterior of 25 000 samples would take
-//! about 55 s of driving before new data moved it.
+//! forgetting ([`temper`](crate::learning::model_set::temper)): the raw
+//! posterior of 25 000 samples would take about 55 s of driving before new
+//! data moved it.
 //!
 //! [`run`] logs per step the true and measured state, the controller's
 //! report, its wall time, the plan's predicted means and variances of both

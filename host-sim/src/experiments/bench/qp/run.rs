@@ -54,7 +54,7 @@ pub fn run_with(out: &Path, steps: usize) -> anyhow::Result<()> {
     let peers: Option<PeerRuns> = Some(peers::timed(&forms, &set, reference, &lap)?);
     #[cfg(not(feature = "peers"))]
     let peers: Option<PeerRuns> = {
-        eprintln!("  Clarabel and OSQP {PEERS_NOT_BUILT}");
+        eprintln!("  peers {PEERS_NOT_BUILT}");
         None
     };
 
