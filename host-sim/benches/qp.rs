@@ -1,6 +1,7 @@
 //! Criterion view of `infeat-sim bench qp`: the same recorded QP set (a
 //! shorter run of both closed loops), solved per benchmark iteration by our
-//! solver cold and warm, Clarabel and OSQP.
+//! solver cold and warm, Clarabel and OSQP (so it is built with the `peers`
+//! feature: `cargo bench -p infeat-sim --features peers`).
 
 use std::hint::black_box;
 
