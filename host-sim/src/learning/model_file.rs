@@ -12,7 +12,7 @@
 //! use infeat::mlp::{FeatureMlp, Standardisation};
 //! use infeat::model_file::OnlineRecord;
 //! use infeat::{Channel, Interval};
-//! use infeat_sim::model_file::{file_len, ChannelModel, ModelFile, ScalarKind};
+//! use infeat_sim::learning::model_file::{file_len, ChannelModel, ModelFile, ScalarKind};
 //! use nalgebra::{Matrix2, Vector2};
 //!
 //! let net = FeatureMlp::from_params(&[0.01; 941], Standardisation::identity())?;

@@ -20,10 +20,10 @@
 //!         "step_time_p50_us": 4800, "step_time_p95_us": 5200, "step_time_max_us": 6000,
 //!         "max_command_step_v": 0.2, "max_command_step_omega": 0.09}}"#,
 //! )?;
-//! let rows = infeat_sim::compare::rows(std::slice::from_ref(&dir))?;
+//! let rows = infeat_sim::report::compare::rows(std::slice::from_ref(&dir))?;
 //! assert_eq!(rows.len(), 1);
 //! assert_eq!(rows[0].run.lateral_rms_m, 0.0126);
-//! assert!(infeat_sim::compare::markdown(&rows).contains(" · MM (run) | yes | 70.4 | 0.013 |"));
+//! assert!(infeat_sim::report::compare::markdown(&rows).contains(" · MM (run) | yes | 70.4 | 0.013 |"));
 //! # std::fs::remove_dir_all(&dir)?;
 //! # Ok(())
 //! # }

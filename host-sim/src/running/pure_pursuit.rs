@@ -12,9 +12,9 @@
 //! the end at below 5 cm/s. A lost measurement holds the last command.
 //!
 //! ```
-//! use infeat_sim::closed_loop::{test_course, RunConfig};
-//! use infeat_sim::plant::PlantConfig;
-//! use infeat_sim::pure_pursuit::{lap, PurePursuit};
+//! use infeat_sim::running::closed_loop::{test_course, RunConfig};
+//! use infeat_sim::world::plant::PlantConfig;
+//! use infeat_sim::running::pure_pursuit::{lap, PurePursuit};
 //!
 //! let plant = PlantConfig::default();
 //! let cfg = RunConfig::on(&plant, plant.terrains.test.clone(), test_course(), 3000, 1);

@@ -6,7 +6,7 @@
 //! `infeat-sim tune --scenario FILE` tunes the SMPC's weights on it.
 //!
 //! ```
-//! use infeat_sim::scenario::Scenario;
+//! use infeat_sim::running::scenario::Scenario;
 //!
 //! let s = Scenario::from_toml_str(
 //!     r#"

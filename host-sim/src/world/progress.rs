@@ -4,10 +4,10 @@
 //! job is without drowning in updates.
 //!
 //! ```
-//! use infeat_sim::progress::Progress;
+//! use infeat_sim::world::progress::Progress;
 //!
 //! let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::<u8>::new()));
-//! let sink = infeat_sim::progress::SharedSink(lines.clone());
+//! let sink = infeat_sim::world::progress::SharedSink(lines.clone());
 //! let p = Progress::plain_to("demo: runs", 20, Box::new(sink));
 //! for k in 0..20 {
 //!     p.inc(|| format!("run {k}"));

@@ -4,7 +4,7 @@
 //! A file names only what it changes; everything else keeps its default:
 //!
 //! ```
-//! use infeat_sim::plant::PlantConfig;
+//! use infeat_sim::world::plant::PlantConfig;
 //!
 //! let config = PlantConfig::from_toml_str(
 //!     "[vehicle]\nlatency_samples = 2\n\n[terrains.test.ground]\ntraction = 0.5\n",

@@ -31,7 +31,7 @@
 //!
 //! ```
 //! use infeat::{State, Twist};
-//! use infeat_sim::plant::{MeasurementNoise, Plant, Terrain, Vehicle};
+//! use infeat_sim::world::plant::{MeasurementNoise, Plant, Terrain, Vehicle};
 //!
 //! let vehicle = Vehicle::default();
 //! let mut robot = Plant::new(vehicle, Terrain::test(), State::default(), MeasurementNoise::none(), 7);
