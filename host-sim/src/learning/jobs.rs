@@ -50,7 +50,7 @@ pub fn train_with_progress(
     train(log, tc, &report)
 }
 
-/// [`generate`] with a progress bar (or plain lines).
+/// [`generate`](crate::world::dataset::generate) with a progress bar (or plain lines).
 pub fn generate_with_progress(
     what: &str,
     terrain: &Terrain,
