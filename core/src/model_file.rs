@@ -608,8 +608,7 @@ impl<T: Scalar> ModelFile<T> {
 
     /// [`ModelFile::decode`] into `self`, in place: a microcontroller's
     /// boot decodes its baked file without a second file (15 kB in `f32`)
-    /// and the networks' temporaries passing through the stack (the boot's
-    /// stack peak was 109 kB, 46 kB of it in `decode`'s frame). The records
+    /// and the networks' temporaries passing through the stack. The records
     /// are read twice, first only to check every value, then to write them,
     /// so that on error `self` is unchanged.
     pub fn decode_into(&mut self, bytes: &[u8]) -> Result<(), ModelFileError> {

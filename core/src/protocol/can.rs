@@ -24,8 +24,8 @@ use super::message::{
 /// The two frames of a state estimate (the time stamp and the standard
 /// deviations do not travel on CAN). The heading is wrapped to `(−π, π]`
 /// first: an estimator that counts turns would saturate the signal after
-/// half of one (the HIL's first CAN run, heading stuck at 3.2767 rad after
-/// the first half circle, never finished the course).
+/// half of one (the signal's range is ±3.2767 rad), and the robot would
+/// never finish a course with a full turn in it.
 pub fn encode_state(s: &StateEstimate, seq: u16) -> [CanFrame; 2] {
     let f = f64::from;
     let theta = crate::scalar::wrap_angle(f(s.pose[2]));

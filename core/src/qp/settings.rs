@@ -29,8 +29,7 @@ pub struct QpSettings<T> {
     /// Proximal weight `δ` relative to `max(1, max H_ii)` used only when `H`
     /// is not numerically positive definite; `0` turns that off. Default
     /// `max(1e-3, ε^(1/3))` (f64 1e-3, f32 ≈ 5e-3): the rounds' solves lose
-    /// about `log10(1/δ)` digits (at the old `ε^(1/3)` ≈ 6e-6 in f64, KKT
-    /// residuals reached 7e-8), and where they converge slowly (small
+    /// about `log10(1/δ)` digits, and where they converge slowly (small
     /// nonzero curvature) the solver lowers `δ` tenfold at a time, down to
     /// `ε^(1/3)`.
     pub regularization: T,

@@ -149,15 +149,9 @@ impl<T: Scalar> SmpcConfig<T> {
 impl<T: Scalar> Default for SmpcConfig<T> {
     /// The paper's sizes (10 Hz, 3 re-linearisations) with cost weights
     /// from a tune (`infeat-sim tune --scenario scenarios/tuning.toml`:
-    /// BLR-DNN on the simulator's realistic skid-steer plant, a 71 m
-    /// stadium that is not the demo's test course, three seeds; CMA-ES from
-    /// the first guesses contouring 20, heading 2, speed 2, turn rate 0.2,
-    /// acceleration 0.5, jerk 0.02, terminal 5, which lowered its objective
-    /// by 19 %, lateral RMS 2.50 → 1.37 cm; the contouring factor sat at
-    /// that search's bound of `e³`), rounded to two figures. A re-run with
-    /// the search as it is now (recombination weights `ln((λ+1)/2) − ln i`,
-    /// a box of `e^±4`, samples outside it repaired) found 0.04492 at best
-    /// against these weights' 0.04474, a flat optimum, so they were kept.
+    /// BLR-DNN on the simulator's realistic skid-steer plant, on a stadium
+    /// that is not the demo's test course), rounded to two figures (how
+    /// they were found: docs/DECISIONS.md).
     fn default() -> Self {
         let f = T::of;
         Self {

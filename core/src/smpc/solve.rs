@@ -46,8 +46,8 @@ pub struct SmpcInfo<T> {
 /// Active-set iterations a later pass's QP gets with the first pass's
 /// Hessian before the pass re-linearises the Hessian as well. Most such
 /// solves need one to three; where the first pass's guess was poor they
-/// took up to 180 (a step of up to 1.7 ms against 0.8 ms with a fresh
-/// Hessian in every pass), which the cap turns into one fresh solve.
+/// can take up to 180, which the cap turns into one fresh solve
+/// (docs/DECISIONS.md).
 pub const KEPT_HESSIAN_ITERATIONS: u16 = 20;
 
 impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {

@@ -13,14 +13,9 @@ use crate::world::dataset::{channel_limits, ChannelData, Log};
 
 /// The forgetting of the online models the simulator builds (demo, `train`,
 /// benchmarks): `λ_w = λ_σ = 0.995`, memories of about 200 samples (20 s at
-/// 10 Hz). Measured on the realistic plant with the tuned weights (5 seeds
-/// each, BLR-DNN over DNN, lateral RMS / cumulative cost) for λ_w = 0.99,
-/// 0.995, 0.999: training terrain 0.86/0.89, 0.90/0.99, 1.00/1.03; test
-/// terrain 0.90/0.80, 0.93/0.83, 1.05/0.93; sand → snow halfway 1.00/1.22,
-/// 0.77/0.89, 0.95/0.92. Only 0.995 meets the demo's three adaptation
-/// targets: a memory of 100 samples chases the noise of the finite-difference
-/// targets (2 cm/s at 10 Hz is about 0.3 m/s²) and loses on the terrain
-/// change; one of 1000 follows the change too slowly.
+/// 10 Hz): a memory of 100 samples chases the noise of the finite-difference
+/// targets, one of 1000 follows a terrain change too slowly (the measurements:
+/// docs/DECISIONS.md).
 pub fn online_forgetting() -> Forgetting<f64> {
     Forgetting {
         weights: 0.995,
@@ -193,9 +188,7 @@ impl ModelSet {
 /// in steady state, `(1 − λ_w)·(Σφφᵀ/n)⁻¹`. Forgetting inflates it by only
 /// `1/λ_w` per sample, so the online model would need `ln(n (1 − λ_w))/(1 −
 /// λ_w)` ≈ 550 samples (55 s at 10 Hz, most of a lap of the test course)
-/// before new data moved it; measured on the test terrain, the identity
-/// pair's predicted acceleration at full speed was still 0.35 m/s² off after
-/// 200 samples. So the mean is the batch mean, but the covariance factor is
+/// before new data moved it. So the mean is the batch mean, but the covariance factor is
 /// scaled by `n (1 − λ_w)` and the noise shape `a` capped at its steady
 /// state `1/(2(1 − λ_σ))` (with `b` scaled alike, so the noise estimate
 /// `b/a` is kept): the state a recursive model with this forgetting reaches
