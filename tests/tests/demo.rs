@@ -6,12 +6,10 @@
 use std::path::{Path, PathBuf};
 
 use infeat::blr::Forgetting;
-use infeat_sim::experiments::demo::{
-    ablation_note, run_demo, speed_note, terrain_contrast, DemoConfig, FrozenModelCheck,
-    SpeedNoteInput, StraightSpeed,
-};
+use infeat_sim::experiments::demo::{DemoConfig, FrozenModelCheck, SpeedNoteInput, StraightSpeed};
 use infeat_sim::learning::jobs::{generate_job, observed_limits, train_job, TrainJob};
 use infeat_sim::learning::model_file::{ModelFile, ScalarKind};
+use infeat_sim::report::demo::{ablation_note, run_demo, speed_note, terrain_contrast};
 use infeat_sim::running::metrics::{RunSummary, Summary};
 use infeat_sim::world::dataset::{generate, GenerateConfig, Log};
 use infeat_sim::world::plant::{PlantConfig, Terrain};

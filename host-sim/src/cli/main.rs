@@ -5,9 +5,10 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
-use infeat_sim::experiments::demo::{run_demo, DemoConfig};
+use infeat_sim::experiments::demo::DemoConfig;
 use infeat_sim::learning::jobs::{generate_job, train_job, TrainJob};
 use infeat_sim::learning::model_file::ScalarKind;
+use infeat_sim::report::demo::run_demo;
 use infeat_sim::running::scenario::WeightsFile;
 use infeat_sim::world::plant::PlantConfig;
 

@@ -3,13 +3,12 @@
 //! is right (the training terrain), where it is not (the test terrain) and
 //! across a terrain change mid-course?
 
-use std::fmt::Write as _;
-
 use serde::Serialize;
 
 use crate::learning::model_set::ModelSet;
 use crate::running::closed_loop::{RunConfig, Variant};
 use crate::running::metrics::{analyse, RunSummary};
+use crate::world::plant::{PlantConfig, TerrainChange};
 use crate::world::progress::Progress;
 
 /// "No worse" on the training terrain: within this share of DNN.
@@ -37,7 +36,8 @@ pub struct AdaptationCheck {
     pub blr_dnn: Vec<RunSummary>,
 }
 
-fn mean(runs: &[RunSummary], f: fn(&RunSummary) -> f64) -> f64 {
+/// The mean of `f` over `runs`.
+pub fn mean(runs: &[RunSummary], f: fn(&RunSummary) -> f64) -> f64 {
     runs.iter().map(f).sum::<f64>() / runs.len().max(1) as f64
 }
 
@@ -114,37 +114,60 @@ pub fn check(
     })
 }
 
-/// The report's section on the checks; every verdict follows from the
-/// checks' numbers.
-pub fn adaptation_section(checks: &[AdaptationCheck]) -> String {
-    let mut s = String::from(
-        "DNN (learned pair, frozen online model) against BLR-DNN (the same pair, adapting), \
-         means over the plant seeds:\n\n\
-         | scenario | DNN lateral RMS (m) | BLR-DNN lateral RMS (m) | DNN cum. cost | BLR-DNN cum. cost | ratios RMS / cost | BLR-DNN cheaper on | laps done DNN / BLR-DNN | target | verdict |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
-    );
-    for c in checks {
-        let [rms, cost] = c.ratios();
-        let _ = writeln!(
-            s,
-            "| {} | {:.4} | {:.4} | {:.1} | {:.1} | {rms:.2} / {cost:.2} | {}/{} seeds | {}/{} / {}/{} | {} | **{}** |",
-            c.scenario,
-            mean(&c.dnn, |r| r.lateral_rms_m),
-            mean(&c.blr_dnn, |r| r.lateral_rms_m),
-            mean(&c.dnn, |r| r.cumulative_cost),
-            mean(&c.blr_dnn, |r| r.cumulative_cost),
-            c.seeds_better(),
-            c.dnn.len(),
-            c.dnn.iter().filter(|r| r.completed).count(),
-            c.dnn.len(),
-            c.blr_dnn.iter().filter(|r| r.completed).count(),
-            c.blr_dnn.len(),
-            match c.expectation {
-                Expectation::NoWorse => format!("no worse (≤ {:.0} % above)", 100.0 * NO_WORSE_TOLERANCE),
-                Expectation::Better => "better in both".to_owned(),
-            },
-            if c.met() { "met" } else { "not met" }
-        );
-    }
-    s
+/// The demo's adaptation checks: DNN and BLR-DNN where the learned model
+/// is right (`plant`'s training terrain), on the test terrain (the
+/// headline runs `per_seed` of `run_cfg`) and across a change from the
+/// training terrain to snow halfway round the course of `course_length` m.
+pub fn checks_stage(
+    models: &ModelSet,
+    run_cfg: &RunConfig,
+    plant: &PlantConfig,
+    course_length: f64,
+    per_seed: &[Vec<RunSummary>],
+    seeds: usize,
+    progress: &Progress,
+) -> anyhow::Result<Vec<AdaptationCheck>> {
+    let training = &plant.terrains.training;
+    let on_training = RunConfig {
+        terrain: training.clone(),
+        ..run_cfg.clone()
+    };
+    let changing = RunConfig {
+        terrain: training.clone(),
+        terrain_changes: vec![TerrainChange {
+            at_m: 0.5 * course_length,
+            terrain: plant.terrains.snow.clone(),
+        }],
+        ..run_cfg.clone()
+    };
+    let pick = |v: Variant| -> Vec<RunSummary> {
+        per_seed
+            .iter()
+            .filter_map(|row| row.iter().find(|r| r.variant == v.name()).cloned())
+            .collect()
+    };
+    Ok(vec![
+        check(
+            "training terrain (the learned model is right)",
+            Expectation::NoWorse,
+            models,
+            &on_training,
+            seeds,
+            progress,
+        )?,
+        AdaptationCheck {
+            scenario: "test terrain".into(),
+            expectation: Expectation::Better,
+            dnn: pick(Variant::Dnn),
+            blr_dnn: pick(Variant::BlrDnn),
+        },
+        check(
+            &format!("training → snow at {:.0} m", 0.5 * course_length),
+            Expectation::Better,
+            models,
+            &changing,
+            seeds,
+            progress,
+        )?,
+    ])
 }

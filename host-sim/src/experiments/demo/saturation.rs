@@ -6,8 +6,6 @@
 //! ([`FeatureBounds::Unbounded`], the paper's formulation, which bounds
 //! only the states).
 
-use std::fmt::Write as _;
-
 use infeat::controller::FeatureBounds;
 use infeat::path::SpeedProfile;
 use infeat::Interval;
@@ -139,68 +137,24 @@ pub fn run_stage(
     Ok(out)
 }
 
-/// The report's section; every sentence follows from `runs`' numbers.
-pub fn section(runs: &[SaturationRun], cfg: &RunConfig) -> String {
-    let mut s = String::new();
-    let seeds = runs.first().map_or(0, |first| {
-        runs.iter()
-            .filter(|r| r.variant == first.variant && r.command_aware)
-            .count()
-    });
-    let profile = cfg.speed_profile.unwrap_or_default();
-    let _ = writeln!(
-        s,
-        "The saturation course ({:.0} m: two 30 m straights joined by hairpins of 2.5 m radius) on the {} terrain, the speed reference raised to {} m/s with {} m/s² in the bends, over {seeds} plant seeds: \
-         with the command-aware feature bounds (the features each stage's commands can reach), and without them (the paper's formulation: only the states are bounded, and the inverse clamps what the plan asks for into the limits).\n",
-        crate::world::course::course_length(&cfg.course),
-        cfg.terrain.name,
-        profile.v_max(),
-        profile.a_lat_max(),
-    );
-    s.push_str("| variant | feature bounds | lateral RMS (m) | lateral max (m) | violations | cumulative cost | time (s) | v at limit | ω at limit | ω plan beyond the limits | completed |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
-    let mut rows = Vec::new();
-    for variant in ["BLR", "BLR-DNN"] {
-        for aware in [true, false] {
-            let sel = || {
-                runs.iter()
-                    .filter(move |r| r.variant == variant && r.command_aware == aware)
-            };
-            let m = |f: fn(&SaturationRun) -> f64| super::terrains::mean(sel().map(f));
-            let row = (
-                variant,
-                aware,
-                m(|r| r.summary.lateral_rms_m),
-                m(|r| r.summary.cumulative_cost),
-            );
-            let _ = writeln!(
-                s,
-                "| {variant} | {} | {:.4} | {:.3} | {:.1} | {:.1} | {:.1} | {:.0} % | {:.0} % | {:.0} % | {}/{} |",
-                if aware { "command-aware" } else { "unbounded" },
-                row.2,
-                m(|r| r.summary.lateral_max_m),
-                m(|r| r.summary.constraint_violations as f64),
-                row.3,
-                m(|r| r.summary.time_s),
-                100.0 * m(|r| r.saturation.at_limit[0]),
-                100.0 * m(|r| r.saturation.at_limit[1]),
-                100.0 * m(|r| r.saturation.unreached[1]),
-                sel().filter(|r| r.summary.completed).count(),
-                sel().count(),
-            );
-            rows.push(row);
-        }
-    }
-    s.push('\n');
-    for pair in rows.chunks(2) {
-        if let [aware, free] = pair {
-            let _ = writeln!(
-                s,
-                "{}: without the command-aware bounds, lateral RMS {:.2}× and cumulative cost {:.2}× those with them.",
-                aware.0,
-                free.2 / aware.2,
-                free.3 / aware.3
-            );
-        }
-    }
-    s
+/// What the saturation stage measured, and on what.
+#[derive(Debug, Clone)]
+pub struct SaturationStage {
+    /// Every run (`saturation.json`).
+    pub runs: Vec<SaturationRun>,
+    /// The stage's run ([`saturation_run`]), first seed.
+    pub cfg: RunConfig,
+}
+
+/// The demo's saturation stage: [`run_stage`] and the run it drove.
+pub fn saturation_stage(
+    models: &ModelSet,
+    run_cfg: &RunConfig,
+    plant: &PlantConfig,
+    seeds: usize,
+) -> anyhow::Result<SaturationStage> {
+    Ok(SaturationStage {
+        runs: run_stage(models, run_cfg, plant, seeds)?,
+        cfg: saturation_run(run_cfg, plant)?,
+    })
 }

@@ -16,18 +16,17 @@
 //! Every figure of the report's section comes from [`ThreeTerrains`],
 //! which `terrains.json` holds.
 
-use std::fmt::Write as _;
-
 use infeat::controller::{CandidateModel, SwitchHandover};
 use serde::Serialize;
 
 use crate::learning::model_set::ModelSet;
-use crate::report::TerrainMark;
 use crate::running::closed_loop::{run_candidates, RunConfig, StepRecord};
 use crate::running::metrics::{analyse, RunAnalysis, RunSummary};
 use crate::world::dataset::GenerateConfig;
 use crate::world::plant::{PlantConfig, TerrainChange};
 use crate::world::progress::Progress;
+
+use super::config::DemoConfig;
 
 /// How long after a switch its speed dip is looked for, s.
 pub const DIP_WINDOW_S: f64 = 3.0;
@@ -243,23 +242,8 @@ pub fn dips_at(records: &[StepRecord], analysis: &RunAnalysis, places: &[SwitchE
 }
 
 /// The first step at or past `at_m` metres driven.
-fn crossing(records: &[StepRecord], at_m: f64) -> Option<&StepRecord> {
+pub fn crossing(records: &[StepRecord], at_m: f64) -> Option<&StepRecord> {
     records.iter().find(|r| r.travelled >= at_m)
-}
-
-/// `cfg`'s terrain changes the run in `records` reached, as marks for a
-/// chart: the time the robot crossed each.
-pub fn terrain_marks(records: &[StepRecord], cfg: &RunConfig) -> Vec<TerrainMark> {
-    cfg.terrain_changes
-        .iter()
-        .filter_map(|c| {
-            let r = crossing(records, c.at_m)?;
-            Some(TerrainMark {
-                t: r.t,
-                terrain: c.terrain.name.clone(),
-            })
-        })
-        .collect()
 }
 
 /// MM-T's response to each of `cfg`'s terrain changes.
@@ -465,195 +449,38 @@ pub enum Dips {
     NoSwitchPaper,
 }
 
-/// The report's section; every sentence follows from `stage`'s numbers.
-pub fn section(stage: &ThreeTerrains, cfg: &RunConfig) -> String {
-    let mut s = String::new();
-    let n = stage.seeds.len();
-    let changes: Vec<String> = cfg
-        .terrain_changes
-        .iter()
-        .map(|c| format!("{} at {:.0} m", c.terrain.name, c.at_m))
-        .collect();
-    let _ = writeln!(
-        s,
-        "The test course driven twice ({:.0} m) from the {} terrain, onto {} (distance driven), over {n} plant seeds. \
-         MM-T selects among {} ({} candidates: the identity pair and a pair trained on each terrain, each with its online model fitted to its own terrain's data), \
-         with the demo's selection settings. MM-T carries the plan's accelerations across a switch; MM-T (paper handover) assumes zero acceleration and jerk at a switch, as the paper's implementation did (Sec. V-A).\n",
-        crate::world::course::course_length(&cfg.course),
-        cfg.terrain.name,
-        changes.join(", then "),
-        stage.candidates.join(", "),
-        stage.candidates.len(),
-    );
-    s.push_str("| variant | lateral RMS (m) | lateral max (m) | cumulative cost | time (s) | completed |\n|---|---|---|---|---|---|\n");
-    for (v, name) in VARIANTS.iter().enumerate() {
-        let runs = stage.runs_of(v);
-        let _ = writeln!(
-            s,
-            "| {name} | {:.4} | {:.3} | {:.1} | {:.1} | {}/{} |",
-            stage.mean_of(v, |r| r.lateral_rms_m),
-            stage.mean_of(v, |r| r.lateral_max_m),
-            stage.mean_of(v, |r| r.cumulative_cost),
-            stage.mean_of(v, |r| r.time_s),
-            runs.iter().filter(|r| r.completed).count(),
-            runs.len()
-        );
-    }
-    let cost = |v: usize| stage.mean_of(v, |r| r.cumulative_cost);
-    let (blr_dnn, mm_t, paper) = (cost(0), cost(2), cost(3));
-    let _ = writeln!(
-        s,
-        "\nMM-T's mean cumulative cost is {:.1}, {:.2}× BLR-DNN's {:.1} (lower on {} of {n} seeds); the paper's MM (identity and sand pairs) {:.2}×.",
-        mm_t,
-        mm_t / blr_dnn,
-        blr_dnn,
-        stage
-            .seeds
-            .iter()
-            .filter(|r| match (r.summaries.get(2), r.summaries.first()) {
-                (Some(m), Some(b)) => m.cumulative_cost < b.cumulative_cost,
-                _ => false,
-            })
-            .count(),
-        cost(1) / blr_dnn,
-    );
-    let per_run = |f: fn(&SeedRuns) -> usize| {
-        stage.seeds.iter().map(f).sum::<usize>() as f64 / n.max(1) as f64
-    };
-    let _ = writeln!(
-        s,
-        "\nMM-T switched {:.1} times per run on average (with the paper's handover {:.1}), for {} terrain changes; its largest posterior averaged {:.2} over the steps, against {:.2} for candidates it could not tell apart at all.",
-        per_run(|r| r.switches.len()),
-        per_run(|r| r.paper_switches.len()),
-        cfg.terrain_changes.len(),
-        mean(stage.seeds.iter().map(|r| r.mean_top_posterior)),
-        1.0 / stage.candidates.len().max(1) as f64,
-    );
+/// What the three-terrain stage measured, and on what.
+#[derive(Debug, Clone)]
+pub struct TerrainStage {
+    /// Every seed's runs (`terrains.json`).
+    pub three: ThreeTerrains,
+    /// The first seed's MM-T run.
+    pub plotted: PlottedRun,
+    /// The stage's run ([`three_terrain_run`]), first seed.
+    pub cfg: RunConfig,
+}
 
-    s.push_str("\n**Switches against the terrain changes** (MM-T, every seed):\n\n| seed | change | crossed at (s) | first switch | delay (s) | delay to the terrain's own pair (s) |\n|---|---|---|---|---|---|\n");
-    for seed in &stage.seeds {
-        for c in &seed.changes {
-            let (first, delay) = match &c.first_switch {
-                Some(sw) => (
-                    format!("{} → {} at {:.1} s", sw.from, sw.to, sw.t),
-                    format!("{:.1}", sw.t - c.t),
-                ),
-                None => ("none before the next change".to_owned(), "—".to_owned()),
-            };
-            let own = if c.active_at_change == c.terrain {
-                "0 (already active)".to_owned()
-            } else {
-                c.delay_to_own_pair_s
-                    .map_or("never".to_owned(), |d| format!("{d:.1}"))
-            };
-            let _ = writeln!(
-                s,
-                "| {} | → {} at {:.0} m | {:.1} | {first} | {delay} | {own} |",
-                seed.seed, c.terrain, c.at_m, c.t
-            );
-        }
-    }
-    for (k, change) in cfg.terrain_changes.iter().enumerate() {
-        let delays: Vec<f64> = stage
-            .seeds
-            .iter()
-            .filter_map(|r| r.changes.get(k).and_then(|c| c.delay_to_own_pair_s))
-            .collect();
-        let _ = writeln!(
-            s,
-            "\nOnto {}: MM-T reached the {} pair on {} of {n} seeds{}.",
-            change.terrain.name,
-            change.terrain.name,
-            delays.len(),
-            if delays.is_empty() {
-                String::new()
-            } else {
-                format!(
-                    ", {:.1} s after the change on average ({:.1}–{:.1} s)",
-                    mean(delays.iter().copied()),
-                    delays.iter().copied().fold(f64::INFINITY, f64::min),
-                    delays.iter().copied().fold(0.0, f64::max)
-                )
-            }
-        );
-    }
-
-    let switches: usize = stage.seeds.iter().map(|r| r.switches.len()).sum();
-    let driven = stage.mean_of(2, |r| r.time_s) * n as f64;
-    if switches > 0 {
-        let interval = driven / switches as f64;
-        let others = stage.candidates.len().saturating_sub(1);
-        let _ = writeln!(
-            s,
-            "\nFor comparison: MM-T switched every {interval:.1} s on average; switching at that rate to one of the other {others} candidates at random would reach a given pair after about {others} × {interval:.1} = {:.0} s on average.",
-            others as f64 * interval
-        );
-    }
-
-    let fig = |x: f64| {
-        if x.is_finite() {
-            format!("{x:.3}")
-        } else {
-            "—".to_owned()
-        }
-    };
-    let (dip_carry, max_carry, n_carry) = stage.dips(Dips::Carried);
-    let (dip_paper, max_paper, n_paper) = stage.dips(Dips::Paper);
-    let (dip_none, max_none, n_none) = stage.dips(Dips::NoSwitch);
-    let (dip_none_paper, max_none_paper, n_none_paper) = stage.dips(Dips::NoSwitchPaper);
-    let _ = writeln!(
-        s,
-        "\n**Speed at a switch.** A switch's dip is how much further the true speed falls below the course's speed reference within {DIP_WINDOW_S} s after the switch than it was at the switch, so that bends and the stop at the finish, which the reference asks for, do not count. BLR-DNN, which never switches, is measured at the places (distance driven) where each MM-T run switched.\n\n\
-         | run | handover | dips measured | mean dip (m/s) | largest dip (m/s) | cumulative cost | time (s) |\n|---|---|---|---|---|---|---|\n\
-         | MM-T | carried | {n_carry} | {} | {} | {mm_t:.1} | {:.1} |\n\
-         | BLR-DNN, where MM-T switched | no switch | {n_none} | {} | {} | {blr_dnn:.1} | {:.1} |\n\
-         | MM-T (paper handover) | zero acceleration and jerk | {n_paper} | {} | {} | {paper:.1} | {:.1} |\n\
-         | BLR-DNN, where MM-T (paper handover) switched | no switch | {n_none_paper} | {} | {} | {blr_dnn:.1} | {:.1} |\n",
-        fig(dip_carry),
-        fig(max_carry),
-        stage.mean_of(2, |r| r.time_s),
-        fig(dip_none),
-        fig(max_none),
-        stage.mean_of(0, |r| r.time_s),
-        fig(dip_paper),
-        fig(max_paper),
-        stage.mean_of(3, |r| r.time_s),
-        fig(dip_none_paper),
-        fig(max_none_paper),
-        stage.mean_of(0, |r| r.time_s),
-    );
-    // "Clearly more": half as much again, and a centimetre per second.
-    let clearly_more = |x: f64, baseline: f64| x > 1.5 * baseline + 0.01;
-    let verdict = if n_paper == 0 || n_none_paper == 0 || n_carry == 0 {
-        "MM-T or its paper-handover run made no switch (or BLR-DNN never reached its places), so the dips cannot be compared.".to_owned()
-    } else {
-        let paper_dips = if clearly_more(dip_paper, dip_none_paper) {
-            format!("the paper's handover dips clearly more than BLR-DNN does at the same places ({dip_paper:.3} against {dip_none_paper:.3} m/s): the paper's dip reproduces")
-        } else if dip_paper > dip_none_paper {
-            format!("the paper's handover dips more than BLR-DNN does at the same places, but not clearly (by less than half as much again and 0.01 m/s: {dip_paper:.3} against {dip_none_paper:.3} m/s)")
-        } else {
-            format!("the paper's handover dips no more than BLR-DNN does at the same places ({dip_paper:.3} against {dip_none_paper:.3} m/s): the paper's dip does not reproduce on this plant and controller")
-        };
-        let carried = if clearly_more(dip_carry, dip_none) {
-            "clearly more than"
-        } else if dip_carry > dip_none {
-            "more than, but not clearly more than,"
-        } else {
-            "no more than"
-        };
-        format!(
-            "At its switches, {paper_dips}. Carried, MM-T dips {dip_carry:.3} m/s, {carried} BLR-DNN's {dip_none:.3} m/s at its places. MM-T's cumulative cost is {:.2}× the paper handover's ({} of {n} seeds lower).",
-            mm_t / paper,
-            stage
-                .seeds
-                .iter()
-                .filter(|r| match (r.summaries.get(2), r.summaries.get(3)) {
-                    (Some(c), Some(p)) => c.cumulative_cost < p.cumulative_cost,
-                    _ => false,
-                })
-                .count(),
-        )
-    };
-    let _ = writeln!(s, "{verdict}");
-    s
+/// The demo's three-terrain stage: a pair trained on each of the other
+/// two terrains as the demo trained `sand` ([`train_terrain_pairs`]), then
+/// the stage's runs over `seeds` plant seeds from `run_cfg.seed`.
+pub fn terrains_stage(
+    config: &DemoConfig,
+    sand: &ModelSet,
+    run_cfg: &RunConfig,
+    seeds: usize,
+) -> anyhow::Result<TerrainStage> {
+    eprintln!("demo: training a pair on each of the other two terrains");
+    let pairs = train_terrain_pairs(
+        &config.plant,
+        sand,
+        config.samples,
+        config.epochs,
+        config.seed,
+    )?;
+    let (three, plotted) = run_stage(&pairs, run_cfg, &config.plant, seeds)?;
+    Ok(TerrainStage {
+        three,
+        plotted,
+        cfg: three_terrain_run(run_cfg, &config.plant),
+    })
 }

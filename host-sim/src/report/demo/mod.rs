@@ -1,0 +1,17 @@
+//! The demo's outputs: [`run_demo`] runs the stages of
+//! [`crate::experiments::demo`] and [`write`] puts their results into the
+//! output directory as `report.md`, the SVG plots, a CSV log per variant,
+//! `summary.json`, the stages' JSON files and the model file.
+//!
+//! [`setup`] is the report's "What was run", [`notes`] the notes under the
+//! comparison, [`sections`] the sections on the anchors and the
+//! adaptation checks, [`beyond`] those beyond the paper.
+
+pub mod beyond;
+pub mod notes;
+pub mod sections;
+pub mod setup;
+pub mod write;
+
+pub use notes::{ablation_note, speed_note, terrain_contrast, terrain_contrast_for};
+pub use write::{run_demo, write, DemoOutcome};
