@@ -1,5 +1,5 @@
 //! The demo's outputs: [`run_demo`] runs the stages of
-//! [`crate::experiments::demo`] and [`write`] puts their results into the
+//! [`crate::experiments::demo`] and [`write()`] puts their results into the
 //! output directory as `report.md`, the SVG plots, a CSV log per variant,
 //! `summary.json`, the stages' JSON files and the model file.
 //!
@@ -8,10 +8,10 @@
 //! adaptation checks, [`beyond`] those beyond the paper.
 
 pub mod beyond;
+pub mod files;
 pub mod notes;
 pub mod sections;
 pub mod setup;
-pub mod write;
 
+pub use files::{run_demo, write, DemoOutcome};
 pub use notes::{ablation_note, speed_note, terrain_contrast, terrain_contrast_for};
-pub use write::{run_demo, write, DemoOutcome};

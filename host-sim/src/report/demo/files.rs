@@ -32,7 +32,7 @@ pub struct DemoOutcome {
     pub wall_s: f64,
 }
 
-/// `infeat-sim demo`: runs every stage ([`run_stages`]) and [`write`]s
+/// `infeat-sim demo`: runs every stage ([`run_stages`]) and [`write()`]s
 /// the results into `config.out`, which is created first, so that a
 /// directory that cannot be written fails before the stages run.
 pub fn run_demo(config: &DemoConfig) -> anyhow::Result<DemoOutcome> {
