@@ -1,6 +1,6 @@
 #![no_main]
-//! `infeat_tests::fuzz::csv_import`: see its docs for the property checked.
+//! `infeat_fuzz::csv_import`: see its docs for the property checked.
 
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| infeat_tests::fuzz::csv_import(data));
+fuzz_target!(|data: &[u8]| infeat_fuzz::csv_import(data));

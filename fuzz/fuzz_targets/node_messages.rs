@@ -1,6 +1,6 @@
 #![no_main]
-//! `infeat_tests::fuzz::node_messages`: see its docs for the property checked.
+//! `infeat_fuzz::node_messages`: see its docs for the property checked.
 
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| infeat_tests::fuzz::node_messages(data));
+fuzz_target!(|data: &[u8]| infeat_fuzz::node_messages(data));

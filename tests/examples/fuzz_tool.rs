@@ -13,7 +13,8 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use infeat_tests::fuzz::{self, TARGETS};
+use infeat_fuzz::TARGETS;
+use infeat_tests::{Rng, GATE_SEED};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -43,7 +44,8 @@ fn main() -> ExitCode {
         }
         ["write-seeds"] => {
             let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/corpus");
-            for (target, name, bytes) in fuzz::seeds() {
+            let mut rng = Rng::new(GATE_SEED);
+            for (target, name, bytes) in infeat_fuzz::seeds(|| rng.next_u64()) {
                 let dir = root.join(target);
                 let path = dir.join(format!("seed-{name}"));
                 if let Err(e) =

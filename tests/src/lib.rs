@@ -2,7 +2,6 @@
 #![deny(missing_docs)]
 
 pub mod fixtures;
-pub mod fuzz;
 
 /// Whether a test that needs an outside tool runs: `missing` is `None` when
 /// the tool is there, else why it is not. With `CI=true` a missing tool

@@ -5,19 +5,15 @@
 //! posterior, and f32/f64 agreement.
 
 use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
-use infeat::controller::{CandidateModel, Controller, ControllerConfig, StepMode};
-use infeat::dynamics::{ChannelLinear, StateCovariance, Unicycle};
-use infeat::input_feature::{FeatureModel, IdentityFeature};
-use infeat::model_selection::SelectorConfig;
+use infeat::controller::{CandidateModel, Controller, StepMode};
+use infeat::dynamics::{ChannelLinear, Unicycle};
 use infeat::path::Path;
 use infeat::smpc::{Smpc30, SmpcConfig, SmpcInput};
-use infeat::{Interval, Pose, Scalar, State, Twist};
+use infeat::{Pose, Scalar, State, Twist};
+use infeat_tests::fixtures::{config, identity_pair, plant, straight_input, TRUE_V, TRUE_W};
 use infeat_tests::Rng;
 use nalgebra::{SMatrix, SVector};
 use proptest::prelude::*;
-
-const W_V: [f64; 2] = [2.0, -2.0];
-const W_W: [f64; 2] = [3.0, -3.0];
 
 /// An online model that already knows the weights (tiny covariance) and the
 /// noise variance (large `a`, so the Student-t is all but Gaussian).
@@ -32,56 +28,10 @@ fn known_model<T: Scalar>(w: [f64; 2], noise_var: f64) -> RecursiveBlr<T, 2> {
 }
 
 fn exact_candidate<T: Scalar>() -> CandidateModel<T> {
-    CandidateModel {
-        features: [
-            FeatureModel::Identity(IdentityFeature),
-            FeatureModel::Identity(IdentityFeature),
-        ],
-        online: [known_model(W_V, 1e-6), known_model(W_W, 1e-6)],
-        adapt: false,
-    }
-}
-
-fn controller_config<T: Scalar>() -> ControllerConfig<T, 1> {
-    ControllerConfig {
-        smpc: SmpcConfig::default(),
-        command_limits: [
-            Interval {
-                lo: T::of(-0.5),
-                hi: T::of(2.0),
-            },
-            Interval {
-                lo: T::of(-1.2),
-                hi: T::of(1.2),
-            },
-        ],
-        selection: SelectorConfig::default(),
-        measurement_std: [
-            T::of(0.01),
-            T::of(0.01),
-            T::of(0.005),
-            T::of(0.01),
-            T::of(0.01),
-        ],
-        stop_rate: [T::of(1.0), T::of(2.0)],
-        command_step: [T::of(0.2), T::of(0.4)],
-        stale_after: 3,
-        innovation_clip: T::ZERO,
-        command_latency: 0,
-        anchor_strength: T::ZERO,
-        switch_handover: Default::default(),
-        feature_bounds: Default::default(),
-    }
-}
-
-fn plant<T: Scalar>() -> Unicycle<T> {
-    Unicycle {
-        dt: T::of(0.1),
-        channels: [
-            ChannelLinear::new(T::of(W_V[0]), T::of(W_V[1])),
-            ChannelLinear::new(T::of(W_W[0]), T::of(W_W[1])),
-        ],
-    }
+    identity_pair(
+        [known_model(TRUE_V, 1e-6), known_model(TRUE_W, 1e-6)],
+        false,
+    )
 }
 
 struct Run {
@@ -92,11 +42,11 @@ struct Run {
 
 fn closed_loop(waypoints: &[[f64; 2]], start: State<f64>, steps: usize) -> Run {
     let path = Path::<f64, 256>::new(waypoints).expect("valid path");
-    let cfg = controller_config::<f64>();
+    let cfg = config::<1>();
     let limits = cfg.smpc.limits;
     let mut ctrl = Controller::<f64, 1, 20, 30, 60, 90, 256>::new(cfg, [exact_candidate()], path)
         .expect("valid controller");
-    let model = plant::<f64>();
+    let model = plant();
     let mut s = start;
     let mut run = Run {
         lateral: Vec::new(),
@@ -202,49 +152,14 @@ fn sine_input<'a>(channels: [&'a RecursiveBlr<f64, 2>; 2]) -> SmpcInput<'a, f64>
     input
 }
 
-fn straight_input<'a, T: Scalar>(
-    channels: [&'a RecursiveBlr<T, 2>; 2],
-    v0: f64,
-    y0: f64,
-) -> SmpcInput<'a, T> {
-    SmpcInput {
-        state: State {
-            pose: Pose {
-                x: T::ZERO,
-                y: T::of(y0),
-                theta: T::ZERO,
-            },
-            twist: Twist {
-                v: T::of(v0),
-                omega: T::ZERO,
-            },
-        },
-        covariance: StateCovariance::<T>::zeros(),
-        previous_rate: [T::ZERO; 2],
-        channels,
-        feature_bounds: [
-            Interval {
-                lo: T::of(-10.0),
-                hi: T::of(10.0),
-            },
-            Interval {
-                lo: T::of(-10.0),
-                hi: T::of(10.0),
-            },
-        ],
-        stage_bounds: None,
-        progress: T::ZERO,
-    }
-}
-
 /// With a speed reference above the speed limit the plan rides the
 /// tightened bound; sampling the true linear Gaussian speed dynamics under
 /// the planned features violates the limit at no step more often than ε.
 #[test]
 fn tightened_speed_constraint_holds_with_probability_one_minus_epsilon() {
     let noise_var = 0.5;
-    let blr_v = known_model::<f64>(W_V, noise_var);
-    let blr_w = known_model::<f64>(W_W, 1e-4);
+    let blr_v = known_model::<f64>(TRUE_V, noise_var);
+    let blr_w = known_model::<f64>(TRUE_W, 1e-4);
     let cfg = SmpcConfig::<f64> {
         speed_profile: infeat::path::SpeedProfile::new(3.0, 10.0, 1.0).expect("valid profile"),
         ..SmpcConfig::default()
@@ -256,7 +171,7 @@ fn tightened_speed_constraint_holds_with_probability_one_minus_epsilon() {
     let input = straight_input([&blr_v, &blr_w], 1.0, 0.0);
     smpc.solve(&path, &input).expect("solved");
     let plan = *smpc.plan().expect("plan");
-    let (alpha, beta) = ChannelLinear::new(W_V[0], W_V[1]).discrete(0.1);
+    let (alpha, beta) = ChannelLinear::new(TRUE_V[0], TRUE_V[1]).discrete(0.1);
     let n = 20_000;
     let mut violations = [0usize; 30];
     let mut rng = Rng::new(3);
@@ -647,8 +562,8 @@ fn gradient_gap<const P: usize>(path: &Path<f64, P>, input: &SmpcInput<'_, f64>)
 /// first guesses' bound of 5e-3).
 #[test]
 fn qp_gradient_gap_from_the_moving_turn_rate_reference_is_bounded() {
-    let blr_v = known_model::<f64>(W_V, 0.01);
-    let blr_w = known_model::<f64>(W_W, 0.01);
+    let blr_v = known_model::<f64>(TRUE_V, 0.01);
+    let blr_w = known_model::<f64>(TRUE_W, 0.01);
     let path = sine_path();
     let input = sine_input([&blr_v, &blr_w]);
     let gap = gradient_gap(&path, &input);
@@ -689,8 +604,8 @@ fn qp_gradient_gap_regression_on_an_arc() {
 /// the exact gradient there too.
 #[test]
 fn qp_gradient_without_the_turn_rate_term_is_exact_on_a_path_of_varying_curvature() {
-    let blr_v = known_model::<f64>(W_V, 0.01);
-    let blr_w = known_model::<f64>(W_W, 0.01);
+    let blr_v = known_model::<f64>(TRUE_V, 0.01);
+    let blr_w = known_model::<f64>(TRUE_W, 0.01);
     let path = sine_path();
     let input = sine_input([&blr_v, &blr_w]);
     let mut cfg = SmpcConfig::default();
@@ -703,8 +618,14 @@ fn qp_gradient_without_the_turn_rate_term_is_exact_on_a_path_of_varying_curvatur
 fn f32_and_f64_plans_agree() {
     let pts = sine_points();
     let pts32: Vec<[f32; 2]> = pts.iter().map(|p| [p[0] as f32, p[1] as f32]).collect();
-    let blr64 = [known_model::<f64>(W_V, 0.01), known_model::<f64>(W_W, 0.01)];
-    let blr32 = [known_model::<f32>(W_V, 0.01), known_model::<f32>(W_W, 0.01)];
+    let blr64 = [
+        known_model::<f64>(TRUE_V, 0.01),
+        known_model::<f64>(TRUE_W, 0.01),
+    ];
+    let blr32 = [
+        known_model::<f32>(TRUE_V, 0.01),
+        known_model::<f32>(TRUE_W, 0.01),
+    ];
     let mut s64 = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
     let mut s32 = Smpc30::<f32>::new(SmpcConfig::default()).expect("config");
     let p64 = Path::<f64, 128>::new(&pts).expect("path");
@@ -743,7 +664,7 @@ fn gamma(rng: &mut Rng, shape: f64) -> f64 {
 fn uncertain_speed_model(p_scale: f64) -> RecursiveBlr<f64, 2> {
     let (a, sigma2) = (50.0, 0.01);
     let prior = NigPrior {
-        mean: SVector::<f64, 2>::new(W_V[0], W_V[1]),
+        mean: SVector::<f64, 2>::new(TRUE_V[0], TRUE_V[1]),
         covariance: SMatrix::<f64, 2, 2>::new(1.0, -0.3, -0.3, 1.0) * p_scale,
         a,
         b: sigma2 * (a - 1.0),
@@ -778,7 +699,7 @@ fn independent_noise_variance(
 #[test]
 fn predicted_speed_variance_matches_monte_carlo_of_the_weight_posterior() {
     let blr_v = uncertain_speed_model(0.04 / 0.01);
-    let blr_w = known_model::<f64>(W_W, 1e-4);
+    let blr_w = known_model::<f64>(TRUE_W, 1e-4);
     let path = Path::<f64, 8>::new(&[[0.0, 0.0], [200.0, 0.0]]).expect("path");
     let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
     let v0 = 0.5;
@@ -833,7 +754,7 @@ fn predicted_speed_variance_matches_monte_carlo_of_the_weight_posterior() {
 #[test]
 fn predicted_speed_variance_without_weight_uncertainty_is_the_noise_only_one() {
     let blr_v = uncertain_speed_model(1e-9);
-    let blr_w = known_model::<f64>(W_W, 1e-4);
+    let blr_w = known_model::<f64>(TRUE_W, 1e-4);
     let path = Path::<f64, 8>::new(&[[0.0, 0.0], [200.0, 0.0]]).expect("path");
     let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
     let input = straight_input([&blr_v, &blr_w], 0.5, 0.0);
@@ -855,7 +776,7 @@ fn predicted_speed_variance_without_weight_uncertainty_is_the_noise_only_one() {
 fn predicted_variance_agrees_in_f32_and_f64() {
     let blr64 = [
         uncertain_speed_model(0.04 / 0.01),
-        known_model::<f64>(W_W, 1e-4),
+        known_model::<f64>(TRUE_W, 1e-4),
     ];
     let blr32 = [
         blr64[0].cast::<f32>().expect("cast"),
@@ -891,8 +812,8 @@ fn predicted_variance_agrees_in_f32_and_f64() {
 /// with the tightening, is not zero.
 #[test]
 fn the_final_merit_is_the_plans_merit_under_its_own_uncertainty() {
-    let blr_v = known_model::<f64>(W_V, 0.05);
-    let blr_w = known_model::<f64>(W_W, 0.05);
+    let blr_v = known_model::<f64>(TRUE_V, 0.05);
+    let blr_w = known_model::<f64>(TRUE_W, 0.05);
     let path = sine_path();
     let mut with_penalty = 0;
     for (k, y0) in [0.2, 0.5, 0.8, 1.1, -0.9, -1.3].into_iter().enumerate() {
@@ -929,13 +850,16 @@ fn the_final_merit_is_the_plans_merit_under_its_own_uncertainty() {
 /// 0 starts from the plan's own start, which the plan does not keep).
 #[test]
 fn a_carried_plan_keeps_its_motion_under_the_new_model() {
-    let blr = [known_model::<f64>(W_V, 0.01), known_model::<f64>(W_W, 0.01)];
+    let blr = [
+        known_model::<f64>(TRUE_V, 0.01),
+        known_model::<f64>(TRUE_W, 0.01),
+    ];
     let mut smpc = Smpc30::<f64>::new(SmpcConfig::default()).expect("config");
     let path = sine_path();
     smpc.solve(&path, &sine_input([&blr[0], &blr[1]]))
         .expect("solved");
     let old = *smpc.plan().expect("a plan");
-    let from = [W_V, W_W].map(|w| ChannelLinear::new(w[0], w[1]));
+    let from = [TRUE_V, TRUE_W].map(|w| ChannelLinear::new(w[0], w[1]));
     let to = [ChannelLinear::new(0.7, -0.4), ChannelLinear::new(5.0, -2.5)];
     assert!(smpc.carry_plan(from, to));
     let carried = smpc.plan().expect("the plan is kept");

@@ -3,23 +3,14 @@
 //! the propagated covariance against Monte Carlo on the linearised model.
 
 use infeat::dynamics::{
-    state_from_vector, state_vector, ChannelLinear, JointCovariance, StateCovariance, Unicycle,
-    STATE_DIM, WEIGHT_DIM,
+    state_from_vector, state_vector, ChannelLinear, JointCovariance, StateCovariance, STATE_DIM,
+    WEIGHT_DIM,
 };
 use infeat::{Pose, State, Twist};
+use infeat_tests::fixtures::{plant, unicycle};
 use infeat_tests::Rng;
 use nalgebra::{SMatrix, SVector};
 use proptest::prelude::*;
-
-fn model(wv: [f64; 2], ww: [f64; 2]) -> Unicycle<f64> {
-    Unicycle {
-        dt: 0.1,
-        channels: [
-            ChannelLinear::new(wv[0], wv[1]),
-            ChannelLinear::new(ww[0], ww[1]),
-        ],
-    }
-}
 
 fn state(x: [f64; 5]) -> State<f64> {
     State {
@@ -44,7 +35,7 @@ proptest! {
         a in prop::array::uniform2(-2.0f64..2.0),
         wf in 0.2f64..4.0, ws in -4.0f64..0.0,
     ) {
-        let m = model([wf, ws], [wf * 1.5, ws * 1.5]);
+        let m = unicycle([wf, ws], [wf * 1.5, ws * 1.5]);
         let s = state(x);
         let j = m.state_jacobian(&s);
         let h = 1e-6;
@@ -100,15 +91,15 @@ proptest! {
         w in prop::array::uniform4(-4.0f64..4.0),
     ) {
         let s = state(x);
-        let m = model([w[0], w[1]], [w[2], w[3]]);
+        let m = unicycle([w[0], w[1]], [w[2], w[3]]);
         let j = m.weight_jacobian(&s, a);
         let h = 1e-6;
         for k in 0..WEIGHT_DIM {
             let (mut wp, mut wq) = (w, w);
             wp[k] += h;
             wq[k] -= h;
-            let fp = state_vector(&model([wp[0], wp[1]], [wp[2], wp[3]]).step(&s, a));
-            let fq = state_vector(&model([wq[0], wq[1]], [wq[2], wq[3]]).step(&s, a));
+            let fp = state_vector(&unicycle([wp[0], wp[1]], [wp[2], wp[3]]).step(&s, a));
+            let fq = state_vector(&unicycle([wq[0], wq[1]], [wq[2], wq[3]]).step(&s, a));
             for r in 0..STATE_DIM {
                 let fd = (fp[r] - fq[r]) / (2.0 * h);
                 prop_assert!((fd - j[(r, k)]).abs() < 1e-8, "B[{r},{k}] = {} vs fd {fd}", j[(r, k)]);
@@ -126,7 +117,7 @@ proptest! {
         l in prop::collection::vec(-1.0f64..1.0, 81),
         noise in prop::array::uniform2(0.0f64..0.5),
     ) {
-        let m = model([wf, ws], [wf * 1.5, ws * 1.5]);
+        let m = unicycle([wf, ws], [wf * 1.5, ws * 1.5]);
         let s = state(x);
         let (full, mut joint) = joint_from(&l);
         let mut abar = SMatrix::<f64, 9, 9>::identity();
@@ -157,7 +148,7 @@ proptest! {
         l in prop::collection::vec(-1.0f64..1.0, 81),
         noise in prop::array::uniform2(0.0f64..0.5),
     ) {
-        let m = model([2.0, -2.0], [3.0, -3.0]);
+        let m = plant();
         let s = state(x);
         let (_, j0) = joint_from(&l);
         let zero = SMatrix::<f64, 2, 2>::zeros();
@@ -176,7 +167,7 @@ proptest! {
 /// of states pushed through the same linearised steps with the same noise.
 #[test]
 fn propagated_covariance_matches_monte_carlo() {
-    let m = model([2.0, -2.0], [3.0, -3.0]);
+    let m = plant();
     let mut nominal = state([0.0, 0.0, 0.3, 1.0, 0.2]);
     let noise = [0.04, 0.09];
     let mut cov =

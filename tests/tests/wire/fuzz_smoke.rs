@@ -14,7 +14,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use infeat_tests::fuzz::{self, TARGETS};
+use infeat_fuzz::TARGETS;
 use infeat_tests::Rng;
 
 fn corpus_dir(target: &str) -> PathBuf {
@@ -165,7 +165,7 @@ macro_rules! smoke {
     ($($name:ident),* $(,)?) => {$(
         #[test]
         fn $name() {
-            run_target(stringify!($name), fuzz::$name);
+            run_target(stringify!($name), infeat_fuzz::$name);
         }
     )*};
 }
@@ -191,11 +191,11 @@ fn node_seeds_step_the_controller() {
         .into_iter()
         .find(|(p, _)| p.ends_with("seed-messages"))
         .expect("the node_bytes seed of host messages");
-    let s = fuzz::node_bytes_stats(&stream.1);
+    let s = infeat_fuzz::node_bytes_stats(&stream.1);
     assert!(s.steps >= 3 && s.nacks == 0, "{s:?}");
     let mut most = 0;
     for (_, bytes) in corpus("node_messages") {
-        most = most.max(fuzz::node_messages_stats(&bytes).steps);
+        most = most.max(infeat_fuzz::node_messages_stats(&bytes).steps);
     }
     assert!(most >= 3, "no node_messages input steps the controller");
 }
@@ -228,6 +228,6 @@ fn scenarios_refuse_values_no_run_can_use() {
         let e = infeat_sim::scenario::Scenario::from_toml_str(&text, base)
             .expect_err(&text);
         assert!(format!("{e:#}").contains(needle), "{text}: {e:#}");
-        fuzz::toml_config(text.as_bytes());
+        infeat_fuzz::toml_config(text.as_bytes());
     }
 }

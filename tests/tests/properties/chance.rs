@@ -9,11 +9,11 @@ use infeat::chance::{
     gaussian_quantile, std_tightening, student_t_quantile, student_t_quantile_status, tightening,
     QuantileStatus,
 };
-use infeat::dynamics::{ChannelLinear, StateCovariance};
+use infeat::dynamics::ChannelLinear;
 use infeat::path::{Path, SpeedProfile};
 use infeat::scalar::lgamma;
-use infeat::smpc::{Smpc30, SmpcConfig, SmpcInput};
-use infeat::{Interval, Pose, State, Twist};
+use infeat::smpc::{Smpc30, SmpcConfig};
+use infeat_tests::fixtures::{straight_input, TRUE_V, TRUE_W};
 use infeat_tests::Rng;
 use nalgebra::{Matrix2, Vector2};
 use proptest::prelude::*;
@@ -304,9 +304,6 @@ fn largest_multiplier_is_conservative_for_a_gaussian_plus_t_sum() {
     }
 }
 
-const W_V: [f64; 2] = [2.0, -2.0];
-const W_W: [f64; 2] = [3.0, -3.0];
-
 /// An online model that knows its weights (tiny covariance factor) but is
 /// unsure of its noise: `a = 2.5` (ν = 5), `E[σ²] = noise_var`.
 fn model(w: [f64; 2], a: f64, noise_var: f64) -> RecursiveBlr<f64, 2> {
@@ -317,29 +314,6 @@ fn model(w: [f64; 2], a: f64, noise_var: f64) -> RecursiveBlr<f64, 2> {
         b: noise_var * (a - 1.0),
     };
     RecursiveBlr::new(prior, Forgetting::none()).expect("valid prior")
-}
-
-fn straight_input<'a>(channels: [&'a RecursiveBlr<f64, 2>; 2]) -> SmpcInput<'a, f64> {
-    let wide = Interval {
-        lo: -10.0,
-        hi: 10.0,
-    };
-    SmpcInput {
-        state: State {
-            pose: Pose {
-                x: 0.0,
-                y: 0.0,
-                theta: 0.0,
-            },
-            twist: Twist { v: 1.0, omega: 0.0 },
-        },
-        covariance: StateCovariance::zeros(),
-        previous_rate: [0.0; 2],
-        channels,
-        feature_bounds: [wide, wide],
-        stage_bounds: None,
-        progress: 0.0,
-    }
 }
 
 /// With a speed reference above the speed limit, the plan rides the
@@ -354,8 +328,8 @@ fn straight_input<'a>(channels: [&'a RecursiveBlr<f64, 2>; 2]) -> SmpcInput<'a, 
 #[test]
 fn smpc_speed_margin_is_the_student_t_quantile_times_the_scale() {
     let (a, noise_var, eps) = (2.5, 0.5, 0.01);
-    let blr_v = model(W_V, a, noise_var);
-    let blr_w = model(W_W, 1e4, 1e-4);
+    let blr_v = model(TRUE_V, a, noise_var);
+    let blr_w = model(TRUE_W, 1e4, 1e-4);
     let mut cfg = SmpcConfig::<f64> {
         speed_profile: SpeedProfile::new(3.0, 10.0, 1.0).expect("valid profile"),
         ..SmpcConfig::default()
@@ -364,10 +338,10 @@ fn smpc_speed_margin_is_the_student_t_quantile_times_the_scale() {
     let v_max = cfg.limits.speed.hi;
     let path = Path::<f64, 8>::new(&[[0.0, 0.0], [200.0, 0.0]]).expect("path");
     let mut smpc = Smpc30::<f64>::new(cfg).expect("config");
-    smpc.solve(&path, &straight_input([&blr_v, &blr_w]))
+    smpc.solve(&path, &straight_input([&blr_v, &blr_w], 1.0, 0.0))
         .expect("solved");
     let plan = *smpc.plan().expect("plan");
-    let (alpha, beta) = ChannelLinear::new(W_V[0], W_V[1]).discrete(0.1);
+    let (alpha, beta) = ChannelLinear::new(TRUE_V[0], TRUE_V[1]).discrete(0.1);
 
     // The margin the plan keeps, per predicted standard deviation, where the
     // bound binds (the smallest over the horizon).

@@ -4,28 +4,21 @@
 //! not at all, and garbage on the link changes nothing but the counters.
 
 use infeat::controller::StepReport;
-use infeat::node::{Node, NodeSettings, PAPER_UPLOAD_BYTES};
+use infeat::node::NodeSettings;
 use infeat::path::Path;
 use infeat::protocol::message::{
     command_flags, id, CommandMsg, HostMessage, Mode, NackCode, NodeConfig, NodeMessage,
     StateEstimate, UploadKind, Variant,
 };
-use infeat::protocol::{encode_path, path_upload_len};
 use infeat::{Pose, State, Twist};
 use infeat_sim::link::{HostLink, Received};
 use infeat_tests::fixtures::{
-    config, constant_model_file, identity_candidate, line, plant, Ctrl, DT, STOP_RATE,
+    can_acks, config, constant_model_file, controller, identity_candidate, line, node, path_bytes,
+    plant, Ctrl, TestNode, DT, STOP_RATE,
 };
 use infeat_tests::Rng;
 
-type TestNode = Node<f64, 1, 20, 30, 60, 90, 256, PAPER_UPLOAD_BYTES>;
-
 const DT_US: u64 = 100_000;
-
-fn node() -> Box<TestNode> {
-    let ctrl = Ctrl::new(config(), [identity_candidate()], line()).expect("controller");
-    Box::new(TestNode::new(ctrl, NodeSettings::default()))
-}
 
 /// A node, the host's end of its link and a clock.
 struct Bench {
@@ -158,8 +151,7 @@ fn the_node_steers_as_the_linked_in_controller() {
         &bench.send(&HostMessage::Mode(Mode::Start)),
         id::MODE
     ));
-    let mut direct =
-        Box::new(Ctrl::new(config(), [identity_candidate()], line()).expect("controller"));
+    let mut direct = controller();
     let m = plant();
     let mut s = State::default();
     for k in 0..80 {
@@ -290,8 +282,7 @@ fn path_uploads_are_applied_whole_or_not_at_all() {
     let points: Vec<[f64; 2]> = (0..=100)
         .map(|i| [i as f64, 0.1 * (i as f64 / 10.0).sin()])
         .collect();
-    let mut data = vec![0u8; path_upload_len(points.len())];
-    encode_path(&points, &mut data).expect("fits");
+    let data = path_bytes(&points);
 
     let mut frames = bench.link.upload(UploadKind::Path, &data);
     // Corrupt one byte of one chunk's payload and fix nothing else: the
@@ -322,8 +313,7 @@ fn path_uploads_are_applied_whole_or_not_at_all() {
     assert_eq!(bench.node.controller().path().length(), expected);
 
     // A path of one point is refused whole.
-    let mut one = vec![0u8; path_upload_len(1)];
-    encode_path(&[[1.0f64, 1.0]], &mut one).expect("fits");
+    let one = path_bytes(&[[1.0, 1.0]]);
     for f in &bench.link.upload(UploadKind::Path, &one) {
         last = bench.send_bytes(f);
     }
@@ -390,7 +380,7 @@ fn model_uploads_are_applied_whole_or_not_at_all() {
 }
 
 fn valid_config() -> NodeConfig {
-    let c = config();
+    let c = config::<1>();
     let w = c.smpc.weights;
     NodeConfig {
         speed_limits: [-0.4, 1.5],
@@ -674,8 +664,7 @@ fn unknown_and_malformed_messages_are_refused() {
 fn the_node_steers_over_can_as_the_linked_in_controller() {
     use infeat::protocol::can::{self, CanFrame, CanReceiver, MODE, NODE_ACK};
     let mut node = node();
-    let mut direct =
-        Box::new(Ctrl::new(config(), [identity_candidate()], line()).expect("controller"));
+    let mut direct = controller();
     let mut now = 0u64;
     let mut out: Vec<CanFrame> = Vec::new();
     let mode = MODE.encode(&[1.0]);
@@ -737,16 +726,6 @@ fn the_node_steers_over_can_as_the_linked_in_controller() {
     assert_eq!(ramp.last().expect("ramp")[0], 0.0);
 }
 
-/// The CAN frames the node answered `frames` with.
-fn send_can(node: &mut TestNode, frames: &[infeat::protocol::can::CanFrame]) -> Vec<[f64; 3]> {
-    use infeat::protocol::can::{CanFrame, NODE_ACK};
-    let mut out: Vec<CanFrame> = Vec::new();
-    for f in frames {
-        node.receive_can(f, &mut || 0, &mut |f: &CanFrame| out.push(*f));
-    }
-    out.iter().filter_map(|f| NODE_ACK.decode::<3>(f)).collect()
-}
-
 /// Over CAN alone, uploads and configurations travel as segmented
 /// transfers of their serial payload: each is acknowledged with `NODE_ACK`
 /// (its message id, its transfer id, code 0) and applied as over the serial
@@ -758,8 +737,7 @@ fn uploads_and_configurations_travel_over_can() {
     let mut link = HostLink::new();
     let before = node.controller().path().length();
     let points: Vec<[f64; 2]> = (0..=60).map(|i| [i as f64, 0.05 * i as f64]).collect();
-    let mut data = vec![0u8; path_upload_len(points.len())];
-    encode_path(&points, &mut data).expect("fits");
+    let data = path_bytes(&points);
 
     // A flipped payload bit in one segment: that transfer fails its CRC,
     // so the chunk is missing and the commit is refused.
@@ -768,7 +746,7 @@ fn uploads_and_configurations_travel_over_can() {
     transfers[1].frames[3].data[4] ^= 0x08;
     let answers: Vec<[f64; 3]> = transfers
         .iter()
-        .flat_map(|t| send_can(&mut node, &t.frames))
+        .flat_map(|t| can_acks(&mut node, &t.frames))
         .collect();
     let code = |c: NackCode| f64::from(c.code());
     assert_eq!(
@@ -794,7 +772,7 @@ fn uploads_and_configurations_travel_over_can() {
     // A lost segment: the transfer is refused as out of order.
     let mut transfers = link.can_upload(UploadKind::Path, &data);
     transfers[1].frames.remove(2);
-    let answers = send_can(&mut node, &transfers[1].frames);
+    let answers = can_acks(&mut node, &transfers[1].frames);
     assert_eq!(
         answers,
         [[
@@ -808,7 +786,7 @@ fn uploads_and_configurations_travel_over_can() {
     // Whole: every transfer acked, the path applied.
     let transfers = link.can_upload(UploadKind::Path, &data);
     for t in &transfers {
-        let answers = send_can(&mut node, &t.frames);
+        let answers = can_acks(&mut node, &t.frames);
         assert_eq!(
             answers,
             [[f64::from(t.message), f64::from(t.transfer), 0.0]]
@@ -823,10 +801,10 @@ fn uploads_and_configurations_travel_over_can() {
         ..valid_config()
     };
     let config_before = *node.controller().config();
-    let answers = send_can(&mut node, &link.transfer(&HostMessage::Config(bad)));
+    let answers = can_acks(&mut node, &link.transfer(&HostMessage::Config(bad)));
     assert_eq!(answers[0][2], code(NackCode::BadConfig));
     assert_eq!(*node.controller().config(), config_before);
-    let answers = send_can(
+    let answers = can_acks(
         &mut node,
         &link.transfer(&HostMessage::Config(valid_config())),
     );
@@ -841,7 +819,7 @@ fn uploads_and_configurations_travel_over_can() {
     let transfers = link.can_upload(UploadKind::Model, &constant_model_file(0.25));
     assert_eq!(transfers.len(), 2 + 66);
     for t in &transfers {
-        let answers = send_can(&mut node, &t.frames);
+        let answers = can_acks(&mut node, &t.frames);
         assert_eq!(
             answers,
             [[f64::from(t.message), f64::from(t.transfer), 0.0]]

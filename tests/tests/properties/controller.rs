@@ -1,74 +1,15 @@
 //! The per-sample controller: model selection wired to the online models,
 //! the fallback chain on bad measurements, and commands always in limits.
 
-use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
-use infeat::controller::{CandidateModel, Controller, ControllerConfig, StepMode};
-use infeat::dynamics::{ChannelLinear, Unicycle};
-use infeat::input_feature::{FeatureModel, IdentityFeature};
-use infeat::model_selection::SelectorConfig;
+use infeat::controller::{CandidateModel, Controller, StepMode};
 use infeat::path::Path;
-use infeat::smpc::SmpcConfig;
-use infeat::{Interval, Pose, State, Twist};
+use infeat::{Pose, State, Twist};
+use infeat_tests::fixtures::{candidate, config, plant, TRUE_V, TRUE_W};
 use infeat_tests::Rng;
-use nalgebra::{SMatrix, SVector};
 use proptest::prelude::*;
-
-fn frozen(w: [f64; 2], noise_var: f64) -> RecursiveBlr<f64, 2> {
-    let prior = NigPrior {
-        mean: SVector::from(w),
-        covariance: SMatrix::identity() * 1e-6,
-        a: 1e3,
-        b: 1e3 * noise_var,
-    };
-    RecursiveBlr::new(prior, Forgetting::none()).expect("valid prior")
-}
-
-fn candidate(wv: [f64; 2], ww: [f64; 2], adapt: bool) -> CandidateModel<f64> {
-    CandidateModel {
-        features: [
-            FeatureModel::Identity(IdentityFeature),
-            FeatureModel::Identity(IdentityFeature),
-        ],
-        online: [frozen(wv, 1e-3), frozen(ww, 1e-3)],
-        adapt,
-    }
-}
-
-fn config<const M: usize>() -> ControllerConfig<f64, M> {
-    ControllerConfig {
-        smpc: SmpcConfig::default(),
-        command_limits: [
-            Interval { lo: -0.5, hi: 2.0 },
-            Interval { lo: -1.2, hi: 1.2 },
-        ],
-        selection: SelectorConfig::default(),
-        measurement_std: [0.01, 0.01, 0.005, 0.01, 0.01],
-        stop_rate: [1.0, 2.0],
-        command_step: [0.2, 0.4],
-        stale_after: 3,
-        innovation_clip: 0.0,
-        command_latency: 0,
-        anchor_strength: 0.0,
-        switch_handover: Default::default(),
-        feature_bounds: Default::default(),
-    }
-}
 
 fn line() -> Path<f64, 256> {
     Path::new(&[[0.0, 0.0], [100.0, 0.0]]).expect("path")
-}
-
-const TRUE_V: [f64; 2] = [2.0, -2.0];
-const TRUE_W: [f64; 2] = [3.0, -3.0];
-
-fn plant() -> Unicycle<f64> {
-    Unicycle {
-        dt: 0.1,
-        channels: [
-            ChannelLinear::new(TRUE_V[0], TRUE_V[1]),
-            ChannelLinear::new(TRUE_W[0], TRUE_W[1]),
-        ],
-    }
 }
 
 /// Candidate 0 with the wrong dynamics (half the gain), candidate 1 with

@@ -20,8 +20,8 @@ fn out_dir(name: &str) -> std::path::PathBuf {
 }
 
 /// The run agrees with the in-process run of the same node code: the
-/// issue's bound is 5 % on lateral RMS; the same f32 code on the same
-/// inputs gives the same commands, so the runs are expected to be equal.
+/// bound is 5 % on lateral RMS; the same f32 code on the same inputs gives
+/// the same commands, so the runs are expected to be equal.
 fn assert_agrees(s: &HilSummary) {
     assert!(s.run.time_s >= 14.0, "drove {} s", s.run.time_s);
     assert!(s.run.lateral_rms_m.is_finite() && s.run.lateral_rms_m > 0.0);

@@ -2,9 +2,6 @@
 //! convex QPs with mixed bounds, general rows, soft rows and degenerate
 //! cases, against the KKT conditions and against Clarabel.
 
-// Dense reference algebra indexes several arrays with one loop variable.
-#![allow(clippy::needless_range_loop)]
-
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,

@@ -2,7 +2,7 @@
 //! plant is *not* the SMPC's model: model mismatch, command latency and
 //! measurement noise.
 //!
-//! The SMPC tests (`smpc.rs`) close the loop on a plant identical to the
+//! The SMPC tests (`properties/smpc.rs`) close the loop on a plant identical to the
 //! controller's internal model. Here the controller is the one the demo
 //! runs (`infeat_sim::closed_loop::run`, the paper's BLR variant:
 //! the identity input-feature pair with its online model started from the
@@ -13,10 +13,10 @@
 //! 6 m straight, a left half circle of 2.5 m radius, a 6 m straight back
 //! (about 20 m), from rest to a stop at its end.
 //!
-//! The figures measured in the tests' docs date from the SMPC's first-guess
-//! weights, before the tuned defaults of issue 9, unless they say otherwise;
-//! the bounds hold with both (`cargo test --test closed_loop --
-//! --nocapture` prints today's figures).
+//! The figures in the tests' docs were measured with the SMPC's first-guess
+//! weights unless they say otherwise; the bounds hold with those and with
+//! the tuned defaults (`cargo test -p infeat-tests --test end_to_end
+//! closed_loop -- --nocapture` prints today's figures).
 //!
 //! Every test states its bounds in its doc with the values measured when
 //! the bounds were chosen (plant seed, debug profile of the test suite; the
@@ -28,7 +28,6 @@
 
 use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
 use infeat::controller::CandidateModel;
-use infeat::input_feature::{FeatureModel, IdentityFeature};
 use infeat::smpc::SmpcConfig;
 use infeat::{Channel, Interval};
 use infeat_sim::closed_loop::{run, temper, RunConfig, StepRecord};
@@ -36,6 +35,7 @@ use infeat_sim::dataset::{generate, ChannelData, CommandLimits, GenerateConfig};
 use infeat_sim::plant::{MeasurementNoise, Terrain, Vehicle};
 use infeat_sim::report::{analyse, RunSummary};
 use infeat_sim::training::identity_blr_samples;
+use infeat_tests::fixtures::identity_pair;
 use nalgebra::{Matrix2, Vector2};
 
 /// The short test course (see the module docs).
@@ -87,12 +87,7 @@ fn blr_candidate(adapt: bool) -> CandidateModel<f64> {
         .expect("batch fit");
         temper(&batch, n, forgetting).expect("tempered")
     });
-    let id = FeatureModel::Identity(IdentityFeature);
-    CandidateModel {
-        features: [id.clone(), id],
-        online,
-        adapt,
-    }
+    identity_pair(online, adapt)
 }
 
 fn limits() -> [Interval<f64>; 2] {

@@ -6,20 +6,18 @@
 //! for another kind — refused with its code, counted, and changing nothing
 //! in the controller.
 
-use infeat::node::{Node, NodeSettings, NodeStats, PAPER_UPLOAD_BYTES};
+use infeat::node::NodeStats;
 use infeat::protocol::auth::{self, hmac_sha256, KEY_LEN};
-use infeat::protocol::can::{CanFrame, NODE_ACK};
+use infeat::protocol::can::CanFrame;
 use infeat::protocol::message::{
     id, AuthenticatedCommit, HostMessage, NackCode, NodeConfig, NodeMessage, UploadBegin,
     UploadChunk, UploadKind, Variant,
 };
 use infeat::protocol::serial::{crc32, encode_frame};
-use infeat::protocol::{encode_path, path_upload_len, MAX_CHUNK, MAX_ENCODED};
+use infeat::protocol::{MAX_CHUNK, MAX_ENCODED};
 use infeat_sim::link::{config_content, parse_upload_key, HostLink, Received};
-use infeat_tests::fixtures::{config, constant_model_file, identity_candidate, line, Ctrl};
+use infeat_tests::fixtures::{self, can_acks, config, constant_model_file, path_bytes, TestNode};
 use proptest::prelude::*;
-
-type TestNode = Node<f64, 1, 20, 30, 60, 90, 256, PAPER_UPLOAD_BYTES>;
 
 /// The key of the document's example: bytes 0x00 … 0x1f.
 const KEY: [u8; KEY_LEN] = {
@@ -39,9 +37,9 @@ fn hex(s: &str) -> Vec<u8> {
         .collect()
 }
 
+/// The fixture's node with upload key `key`.
 fn node(key: Option<[u8; KEY_LEN]>) -> Box<TestNode> {
-    let ctrl = Ctrl::new(config(), [identity_candidate()], line()).expect("controller");
-    let mut node = Box::new(TestNode::new(ctrl, NodeSettings::default()));
+    let mut node = fixtures::node();
     node.set_upload_key(key, 0);
     node
 }
@@ -76,20 +74,7 @@ fn answer(rx: &[Received], of: u8) -> Result<(), NackCode> {
 
 /// Sends CAN transfers; the `NODE_ACK` code of each.
 fn send_can(node: &mut TestNode, frames: &[CanFrame]) -> Vec<u8> {
-    let mut out: Vec<CanFrame> = Vec::new();
-    for f in frames {
-        node.receive_can(f, &mut || 0, &mut |f: &CanFrame| out.push(*f));
-    }
-    out.iter()
-        .filter_map(|f| NODE_ACK.decode::<3>(f))
-        .map(|a| a[2] as u8)
-        .collect()
-}
-
-fn path_bytes(points: &[[f64; 2]]) -> Vec<u8> {
-    let mut data = vec![0u8; path_upload_len(points.len())];
-    encode_path(points, &mut data).expect("fits");
-    data
+    can_acks(node, frames).iter().map(|a| a[2] as u8).collect()
 }
 
 /// A path unlike the fixture's line.
@@ -102,7 +87,7 @@ fn path_data() -> Vec<u8> {
 /// [`constant_model_file`]'s file (a configuration may narrow the models'
 /// limits, not widen them).
 fn valid_config() -> NodeConfig {
-    let w = config().smpc.weights;
+    let w = config::<1>().smpc.weights;
     NodeConfig {
         speed_limits: [-0.4, 1.3],
         turn_rate_limits: [-0.9, 0.9],

@@ -13,12 +13,12 @@
 
 use infeat::blr::{NigPrior, RecursiveBlr};
 use infeat::controller::CandidateModel;
-use infeat::input_feature::{FeatureModel, IdentityFeature};
 use infeat::{Channel, Interval};
 use infeat_sim::closed_loop::{online_forgetting, run, test_course, RunConfig, StepRecord};
 use infeat_sim::dataset::CommandLimits;
 use infeat_sim::plant::{ChannelDynamics, MeasurementNoise, Terrain, Vehicle};
 use infeat_sim::report::analyse;
+use infeat_tests::fixtures::identity_pair;
 use nalgebra::{Matrix2, Vector2};
 
 /// `ξ' = g·(u − ξ) − b·ξ + η` per channel: `gain` 1, `A/s = g`.
@@ -54,12 +54,7 @@ fn candidate(adapt: bool) -> CandidateModel<f64> {
         };
         RecursiveBlr::new(prior, online_forgetting()).expect("model")
     });
-    let id = FeatureModel::Identity(IdentityFeature);
-    CandidateModel {
-        features: [id.clone(), id],
-        online,
-        adapt,
-    }
+    identity_pair(online, adapt)
 }
 
 /// Squared one-step errors `(frozen, adapted)` of channel `c` over the
@@ -103,8 +98,9 @@ impl CommandChannel for infeat::controller::Command<f64> {
 /// Bounds: over a whole lap the adapted model's RMS one-step error is at
 /// most 2 % above the frozen true model's, and over every 20 s window at
 /// most 5 % above, in both channels, for each of three plant seeds.
-/// Measured when chosen (`cargo test --test adaptation -- --nocapture`):
-/// whole laps −0.16 % to −0.04 %, the worst window +0.05 %. The bounds
+/// Measured when chosen (`cargo test -p infeat-tests --test end_to_end
+/// adaptation -- --nocapture`): whole laps −0.16 % to −0.04 %, the worst
+/// window +0.05 %. The bounds
 /// catch noise-chasing: with forgetting λ_w = 0.9 (a memory of 10 samples)
 /// instead of the simulator's 0.995, seed 2's speed channel has a window
 /// 13.6 % worse.

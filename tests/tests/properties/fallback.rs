@@ -13,7 +13,8 @@ use infeat::qp::QpStatus;
 use infeat::smpc::SmpcError;
 use infeat::{Interval, Pose, State, Twist};
 use infeat_tests::fixtures::{
-    config, frozen, identity_candidate, line, plant, Ctrl, COMMAND_STEP, DT, STOP_RATE, TRUE_W,
+    config, controller, frozen, identity_candidate, line, plant, Ctrl, COMMAND_STEP, DT, STOP_RATE,
+    TRUE_W,
 };
 use infeat_tests::Rng;
 
@@ -21,7 +22,7 @@ use infeat_tests::Rng;
 /// a slightly noisy plant (noise keeps consecutive measurements distinct, as
 /// a real estimator's are) and returns it with the last true state.
 fn cruising(samples: usize) -> (Box<Ctrl>, State<f64>, StepReport<f64>) {
-    let mut ctrl = Box::new(Ctrl::new(config(), [identity_candidate()], line()).expect("ctrl"));
+    let mut ctrl = controller();
     let m = plant();
     let mut rng = Rng::new(11);
     let mut s = State::default();
@@ -167,7 +168,7 @@ fn a_frozen_sensor_counts_as_missing_after_stale_after_repeats() {
 /// that limit (its first planned feature is realised without clipping).
 #[test]
 fn every_command_step_is_within_the_per_sample_limit() {
-    let mut ctrl = Box::new(Ctrl::new(config(), [identity_candidate()], line()).expect("ctrl"));
+    let mut ctrl = controller();
     let m = plant();
     let mut rng = Rng::new(3);
     let mut s = State {

@@ -1,7 +1,5 @@
 //! Reference path, projection, contouring errors and speed reference
 //! (`infeat::path`).
-// A failed unwrap here is a failed test, which is what it should be.
-#![allow(clippy::unwrap_used)]
 
 use core::f64::consts::PI;
 use infeat::path::{heading_error, Path, PathError, SpeedProfile};

@@ -1,0 +1,18 @@
+//! Host end to end: the simulator's pipelines as the command line runs
+//! them — closed-loop runs on the premise plant, the demo and its report,
+//! data generation and training (against a reference trainer too), the
+//! model-file round trip, scenario files, tuning, the comparison table and
+//! the QP benchmark against DAQP.
+//!
+//! One test binary of three: `properties` checks the core's math alone,
+//! `wire` the protocol, the node and the hardware in the loop. A file is a
+//! module, named for what it tests.
+
+mod adaptation;
+mod closed_loop;
+mod compare;
+mod daqp;
+mod demo;
+mod sim_training;
+mod trainer_reference;
+mod tune;

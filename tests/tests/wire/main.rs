@@ -1,0 +1,15 @@
+//! The wire and the hardware in the loop: the serial and CAN protocols,
+//! authenticated uploads, the node end to end over bytes, the fault bench,
+//! the firmware in QEMU and the fuzz targets' bodies on their corpus.
+//!
+//! One test binary of three: `properties` checks the core's math alone,
+//! `end_to_end` drives the host simulator's pipelines. A file is a module,
+//! named for what it tests.
+
+mod auth;
+mod can;
+mod faults;
+mod fuzz_smoke;
+mod hil;
+mod node;
+mod protocol;
