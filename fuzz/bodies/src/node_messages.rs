@@ -108,9 +108,10 @@ enum NodeOp {
 /// uploads (damaged or not), heartbeats, time passing, on the serial link
 /// or on CAN.
 ///
-/// Checks: everything [`node_bytes`] checks; and, while no garbage was
-/// sent, one reply per request in order; an acked configuration is the
-/// controller's afterwards and a nacked one changed nothing.
+/// Checks: everything [`node_bytes`](crate::node_bytes) checks; and, while
+/// no garbage was sent, one reply per request in order; an acked
+/// configuration is the controller's afterwards and a nacked one changed
+/// nothing.
 pub fn node_messages(data: &[u8]) {
     node_messages_stats(data);
 }
