@@ -1,4 +1,9 @@
-//! Shared helpers for the infeat test suite (the tests live in `tests/`).
+//! Shared helpers for the infeat test suite: the fixtures several tests
+//! build on, the property tests' configuration and a deterministic random
+//! source. The tests live in `tests/`, three binaries of one module per
+//! file: `properties` (the core's math), `end_to_end` (the host
+//! simulator's pipelines) and `wire` (protocol, node, hardware in the
+//! loop, fuzz smoke).
 #![deny(missing_docs)]
 
 pub mod fixtures;

@@ -8,6 +8,7 @@ use infeat_tests::fixtures::{candidate, config, plant, TRUE_V, TRUE_W};
 use infeat_tests::Rng;
 use proptest::prelude::*;
 
+/// A straight line of 100 m along x (half the fixture's).
 fn line() -> Path<f64, 256> {
     Path::new(&[[0.0, 0.0], [100.0, 0.0]]).expect("path")
 }
