@@ -33,7 +33,7 @@
 //! state covariance), the SMPC takes the largest of the components' `k`,
 //! the Gaussian `z_{1−ε}` included (see `Smpc::quantile_for`): conservative
 //! as long as the multiplier of a sum lies between its components' (a
-//! heuristic, not a theorem; `tests/tests/chance.rs` checks it by Monte
+//! heuristic, not a theorem; `tests/tests/properties/chance.rs` checks it by Monte
 //! Carlo for a Gaussian plus a `t₅` of equal variance). Note that
 //! `k` is not monotone in `ν`: at `ε = 0.05` it is below the Gaussian
 //! `1.645` for every `ν` (heavy tails put the mass far out but inflate the
@@ -71,7 +71,7 @@
 //! `[1, 10⁵]` and `1 − p` log-uniform in `[10⁻⁹, ½]`, and at the mirrored
 //! `1 − p`, the largest relative error is `8.4e-14` and the fallback never
 //! acted. In `f32` the result is the `f64` one rounded (within `6e-8`
-//! relative). `tests/tests/chance.rs` guards this with tabulated values,
+//! relative). `tests/tests/properties/chance.rs` guards this with tabulated values,
 //! 24 of these references (to `1e-12`) and a round trip through a CDF the
 //! test integrates itself. A call costs about 2–5 µs on a desktop CPU; it
 //! is all `f64`, which a Cortex-M4F emulates in software, so it is much

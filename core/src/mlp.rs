@@ -61,7 +61,7 @@
 //! # Inputs outside the training range
 //!
 //! The forward pass neither checks nor clamps its input; the policy is what
-//! the arithmetic gives, and it is this (`tests/tests/robustness.rs` holds
+//! the arithmetic gives, and it is this (`tests/tests/properties/robustness.rs` holds
 //! the network to it in `f64` and `f32`):
 //!
 //! * **Finite inputs far from the training data** are extrapolated

@@ -1,5 +1,5 @@
 //! Unit tests of the kernels and small hand-checked QPs (the property tests
-//! against Clarabel are in `tests/tests/qp.rs`).
+//! against Clarabel are in `tests/tests/properties/qp.rs`).
 
 use super::linalg;
 use super::*;

@@ -165,7 +165,7 @@ pub struct TrainedNetwork {
 /// `validation`.
 ///
 /// This is the trainer's core on its own, for comparing it with a
-/// reference implementation (`tests/tests/trainer_reference.rs`).
+/// reference implementation (`tests/tests/end_to_end/trainer_reference.rs`).
 pub fn train_network(
     train: &[([f64; 3], f64)],
     validation: &[([f64; 3], f64)],

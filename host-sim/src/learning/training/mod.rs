@@ -32,7 +32,7 @@
 //! exported model reproduces the trainer's predictions to rounding
 //! (≤ 1e-12). Its gradients are checked against finite differences (in
 //! [`network`]'s tests) and the whole trainer against candle in
-//! `tests/tests/trainer_reference.rs`; why it is hand-written is in
+//! `tests/tests/end_to_end/trainer_reference.rs`; why it is hand-written is in
 //! docs/DECISIONS.md.
 //!
 //! # Layout
