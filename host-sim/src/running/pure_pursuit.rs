@@ -12,7 +12,8 @@
 //! the end at below 5 cm/s. A lost measurement holds the last command.
 //!
 //! ```
-//! use infeat_sim::running::closed_loop::{test_course, RunConfig};
+//! use infeat_sim::running::closed_loop::RunConfig;
+//! use infeat_sim::world::course::test_course;
 //! use infeat_sim::world::plant::PlantConfig;
 //! use infeat_sim::running::pure_pursuit::{lap, PurePursuit};
 //!
