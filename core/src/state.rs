@@ -5,7 +5,7 @@
 //! `ξ = [v, ω]` with learned dynamics (eq. 19). One input `u` drives each
 //! channel of `ξ`: the speed command drives `v`, the turn-rate command `ω`.
 
-use crate::Scalar;
+use crate::scalar::Scalar;
 
 /// Planar pose `s = [x, y, θ]`: metres and radians.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
