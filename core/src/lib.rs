@@ -31,6 +31,8 @@
 //!     command_step: [0.2, 0.4],
 //!     stale_after: 3,
 //!     innovation_clip: 3.0,
+//!     estimate_gain: 0.0,
+//!     outlier_gate: 0.0,
 //!     command_latency: 0,
 //!     anchor_strength: 0.0,
 //!     switch_handover: Default::default(),

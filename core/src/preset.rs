@@ -36,6 +36,19 @@ pub const COMMAND_LATENCY: u8 = 1;
 /// change (the measurements behind 3σ: docs/DECISIONS.md).
 pub const INNOVATION_CLIP: f64 = 3.0;
 
+/// Gain of the learner's velocity estimate
+/// ([`ControllerConfig::estimate_gain`]): the online models' regressors are
+/// evaluated at its prediction, not at the noisy measurement, so that
+/// adapting does not bias the weights (the measurements behind 0.3:
+/// docs/DECISIONS.md).
+pub const ESTIMATE_GAIN: f64 = 0.3;
+
+/// Measurement standard deviations beyond which a velocity measurement is
+/// an outlier the online models do not learn from
+/// ([`ControllerConfig::outlier_gate`]): the visual odometry's outliers are
+/// 6 σ.
+pub const OUTLIER_GATE: f64 = 5.0;
+
 /// Strength of the online models' stabilised forgetting
 /// ([`ControllerConfig::anchor_strength`]): off. No strength measured wins
 /// on every terrain, so none is imposed (docs/DECISIONS.md).
@@ -45,7 +58,8 @@ pub const ANCHOR_STRENGTH: f64 = 0.0;
 /// measurement noise: the default SMPC and selection, a stop at 1 m/s²
 /// and 2 rad/s², steps of at most 0.2 m/s and 0.4 rad/s per sample, a
 /// frozen sensor noticed after 3 repeats, [`COMMAND_LATENCY`],
-/// [`INNOVATION_CLIP`] and [`ANCHOR_STRENGTH`].
+/// [`INNOVATION_CLIP`], [`ESTIMATE_GAIN`], [`OUTLIER_GATE`] and
+/// [`ANCHOR_STRENGTH`].
 pub fn config<T: Scalar, const M: usize>(
     command_limits: [Interval<T>; 2],
     measurement_std: [T; 5],
@@ -60,6 +74,8 @@ pub fn config<T: Scalar, const M: usize>(
         command_step: [f(0.2), f(0.4)],
         stale_after: 3,
         innovation_clip: f(INNOVATION_CLIP),
+        estimate_gain: f(ESTIMATE_GAIN),
+        outlier_gate: f(OUTLIER_GATE),
         command_latency: COMMAND_LATENCY,
         anchor_strength: f(ANCHOR_STRENGTH),
         switch_handover: SwitchHandover::Carry,

@@ -41,6 +41,20 @@ pub struct ControllerConfig<T, const M: usize> {
     /// `clip`-σ sample, while a lasting change of the dynamics still moves
     /// them, at a bounded rate, every sample.
     pub innovation_clip: T,
+    /// Gain `∈ [0, 1]` of each candidate's velocity estimate, the fixed-gain
+    /// filter on its own online model whose one-step prediction the
+    /// regressors of the next transition are evaluated at, so that they
+    /// carry none of the measurement noise the target carries (see the
+    /// [`estimate` module](super::estimate) docs: a noisy regressor biases
+    /// the weights). `0`: the regressors at the measurement itself, the
+    /// paper's formulation.
+    pub estimate_gain: T,
+    /// A velocity measurement farther than this many measurement standard
+    /// deviations (`measurement_std`) from a candidate's velocity estimate's
+    /// prediction is an outlier for it: neither the transition into it nor
+    /// the one out of it is learned, and the estimate keeps its prediction
+    /// (`0`: no gate).
+    pub outlier_gate: T,
     /// Samples between sending a command and its taking effect (at most
     /// [`MAX_COMMAND_LATENCY`]): the online models learn the transition
     /// over each interval from the command that acted over it, the one sent
@@ -124,6 +138,8 @@ impl<T: Scalar, const M: usize> ControllerConfig<T, M> {
             command_step: [T::ZERO; 2],
             stale_after: 0,
             innovation_clip: T::ZERO,
+            estimate_gain: T::ZERO,
+            outlier_gate: T::ZERO,
             command_latency: 0,
             anchor_strength: T::ZERO,
             switch_handover: SwitchHandover::Carry,
@@ -172,6 +188,16 @@ impl<T: Scalar, const M: usize> ControllerConfig<T, M> {
         if !(config.innovation_clip.finite() && config.innovation_clip >= T::ZERO) {
             return Err(ControllerError::InvalidConfig(
                 "innovation clip must be finite and >= 0",
+            ));
+        }
+        if !(config.estimate_gain >= T::ZERO && config.estimate_gain <= T::ONE) {
+            return Err(ControllerError::InvalidConfig(
+                "estimate gain must be in [0, 1]",
+            ));
+        }
+        if !(config.outlier_gate.finite() && config.outlier_gate >= T::ZERO) {
+            return Err(ControllerError::InvalidConfig(
+                "outlier gate must be finite and >= 0",
             ));
         }
         if !config.stop_rate.iter().all(|s| s.finite() && *s > T::ZERO) {

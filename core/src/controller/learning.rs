@@ -1,9 +1,11 @@
 //! The online model update: every transition is scored by every
 //! candidate's predictive density and then learned by every candidate that
-//! adapts, active or not (Sec. III-B).
+//! adapts, active or not (Sec. III-B), its regressors evaluated at the
+//! candidate's velocity estimate ([`super::estimate`]).
 
 use nalgebra::SVector;
 
+use super::estimate::Estimate;
 use crate::blr::Predictive;
 use crate::candidate::CandidateModel;
 use crate::dynamics::ChannelLinear;
@@ -29,38 +31,63 @@ pub(super) struct Transition<T, const M: usize> {
     pub(super) regressors: [[SVector<T, 2>; 2]; M],
 }
 
+/// How a transition is learned: the settings of
+/// [`ControllerConfig`](super::ControllerConfig) the update reads.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct LearnSettings<T> {
+    pub(super) dt: T,
+    pub(super) innovation_clip: T,
+    pub(super) estimate_gain: T,
+    pub(super) outlier_gate: T,
+    /// Measurement standard deviations of `[v, ω]`.
+    pub(super) velocity_std: [T; 2],
+}
+
 /// Scores the transition from `prev` to `measured` under every candidate
-/// and lets every adapting candidate learn it, its rate clipped to
-/// `innovation_clip` predictive standard deviations.
+/// and lets every adapting candidate learn it, its regressors at the
+/// candidate's velocity estimate and its rate clipped to `innovation_clip`
+/// predictive standard deviations; then moves each estimate on to
+/// `measured`.
 pub(super) fn learn<T: Scalar, const M: usize>(
     candidates: &mut [CandidateModel<T>; M],
+    estimates: &mut [Estimate<T>; M],
     prev: &Previous<T>,
     measured: &State<T>,
-    dt: T,
-    innovation_clip: T,
+    settings: &LearnSettings<T>,
 ) -> Transition<T, M> {
+    let dt = settings.dt;
     let rate = [
         (measured.twist.v - prev.twist.v) / dt,
         (measured.twist.omega - prev.twist.omega) / dt,
     ];
     let mut log_likelihood = [T::ZERO; M];
     let mut regressors = [[SVector::<T, 2>::zeros(); 2]; M];
-    for (j, cand) in candidates.iter_mut().enumerate() {
+    for (j, (cand, estimate)) in candidates.iter_mut().zip(estimates.iter_mut()).enumerate() {
+        // Predicted before this sample is learned, so that the next
+        // transition's regressors hold none of this sample's noise.
+        let prediction = estimate.predict(cand, &prev.command, dt, &measured.twist);
+        let outliers = Estimate::outliers(
+            &prediction,
+            &measured.twist,
+            settings.outlier_gate,
+            settings.velocity_std,
+        );
+        let from = estimate.regressor_state(&prev.twist, settings.estimate_gain);
         for ch in Channel::ALL {
             let c = ch.index();
-            let xi_c = prev.twist.get(ch);
-            let f = cand.features[c].feature(&prev.twist, prev.command[c]);
-            let phi = SVector::<T, 2>::new(f, xi_c);
+            let f = cand.features[c].feature(&from, prev.command[c]);
+            let phi = SVector::<T, 2>::new(f, from.get(ch));
             regressors[j][c] = phi;
             // One prediction serves the likelihood and the clip.
             let predictive = cand.online[c].predict(&phi);
             log_likelihood[j] += predictive.log_density(rate[c]);
-            if cand.adapt {
-                let y = clip_innovation(&predictive, rate[c], innovation_clip);
+            if cand.adapt && !estimate.skips(outliers, ch) {
+                let y = clip_innovation(&predictive, rate[c], settings.innovation_clip);
                 // A rejected (non-finite) sample leaves the model as it was.
                 let _ = cand.online[c].update(&phi, y);
             }
         }
+        estimate.correct(prediction, &measured.twist, settings.estimate_gain, outliers);
     }
     Transition {
         rate,

@@ -46,6 +46,7 @@
 
 mod command;
 mod config;
+mod estimate;
 mod fallback;
 mod latency;
 mod learning;
@@ -60,7 +61,8 @@ pub use crate::candidate::CandidateModel;
 
 use self::command::{CommandLog, CommandWindows};
 use self::config::load_candidates;
-use self::learning::{anchor, Previous};
+use self::estimate::Estimate;
+use self::learning::{anchor, LearnSettings, Previous};
 use crate::model_file::ModelFile;
 use crate::model_selection::ModelSelector;
 use crate::path::{Path, PathError};
@@ -88,6 +90,9 @@ pub struct Controller<
     path: Path<T, P>,
     /// The start of the transition the online models learn next.
     previous: Option<Previous<T>>,
+    /// Each candidate's velocity estimate, where its next transition's
+    /// regressors are evaluated.
+    estimates: [Estimate<T>; M],
     /// The commands sent, whatever the measurement was.
     commands: CommandLog<T>,
     /// The last finite measurement and how many samples in a row repeated it.
@@ -157,6 +162,7 @@ impl<
             smpc: Smpc::zeroed(),
             path: Path::empty(),
             previous: None,
+            estimates: [Estimate::ZERO; M],
             commands: CommandLog::new(),
             last_measured: None,
             repeats: 0,
@@ -441,8 +447,21 @@ impl<
     fn learn_and_select(&mut self, measured: &State<T>, report: &mut StepReport<T>) -> bool {
         let mut assume_rest = false;
         if let Some(prev) = self.previous {
-            let (dt, clip) = (self.config.smpc.dt, self.config.innovation_clip);
-            let transition = learning::learn(&mut self.candidates, &prev, measured, dt, clip);
+            let config = &self.config;
+            let settings = LearnSettings {
+                dt: config.smpc.dt,
+                innovation_clip: config.innovation_clip,
+                estimate_gain: config.estimate_gain,
+                outlier_gate: config.outlier_gate,
+                velocity_std: [config.measurement_std[3], config.measurement_std[4]],
+            };
+            let transition = learning::learn(
+                &mut self.candidates,
+                &mut self.estimates,
+                &prev,
+                measured,
+                &settings,
+            );
             report.log_likelihood = transition.log_likelihood[self.selector.active()];
             if let Some(sw) = self.selector.observe(&transition.log_likelihood) {
                 report.switched = Some(sw);
@@ -463,6 +482,11 @@ impl<
                 &transition.regressors[active],
                 &transition.rate,
             );
+        }
+        else {
+            // Nothing to learn across a gap or from the first sample: the
+            // estimates start afresh here.
+            self.estimates = [Estimate::at(&measured.twist); M];
         }
         report.active = self.selector.active();
         assume_rest
