@@ -167,9 +167,15 @@ mod tests {
 
     #[test]
     fn an_outlier_is_held_at_the_prediction() {
-        let mut e = Estimate::at(&Twist { v: 1.0, omega: 0.0 });
-        let p = Twist { v: 1.0, omega: 0.0 };
-        let m = Twist { v: 1.5, omega: 0.01 };
+        let mut e = Estimate::<f64>::at(&Twist { v: 1.0, omega: 0.0 });
+        let p = Twist {
+            v: 1.0_f64,
+            omega: 0.0,
+        };
+        let m = Twist {
+            v: 1.5,
+            omega: 0.01,
+        };
         let out = Estimate::outliers(&p, &m, 5.0, [0.02, 0.02]);
         assert_eq!(out, [true, false]);
         e.correct(p, &m, 0.3, out);

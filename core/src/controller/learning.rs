@@ -87,7 +87,12 @@ pub(super) fn learn<T: Scalar, const M: usize>(
                 let _ = cand.online[c].update(&phi, y);
             }
         }
-        estimate.correct(prediction, &measured.twist, settings.estimate_gain, outliers);
+        estimate.correct(
+            prediction,
+            &measured.twist,
+            settings.estimate_gain,
+            outliers,
+        );
     }
     Transition {
         rate,

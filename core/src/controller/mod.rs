@@ -351,9 +351,14 @@ impl<
 
     /// One sample of the controlled stop, whatever the plan: the last
     /// command ramps towards zero at `stop_rate` (for a stop or hold the
-    /// operator asked for, or a watchdog). `measured` is learned from like
-    /// any measurement when it is usable; the plan is aged, and a later
-    /// [`Controller::step`] plans afresh.
+    /// operator asked for, or a watchdog). Nothing is learned while stopped:
+    /// a standing robot's transitions show nothing of how it drives, and
+    /// forgetting over them would wash out what the last lap taught, so the
+    /// online models, their velocity estimates and the selection stay as
+    /// they are, and the first [`Controller::step`] after the stop learns
+    /// nothing across it. `measured` still counts for the frozen-sensor
+    /// test; the plan is aged, and a later [`Controller::step`] plans
+    /// afresh.
     pub fn stop_step(&mut self, measured: Option<&State<T>>) -> StepReport<T> {
         if !self.configured {
             return self.not_configured();
@@ -367,6 +372,7 @@ impl<
         let mut report = StepReport::start(status, self.active(), self.progress);
         self.smpc.reset();
         self.stop(usable, &mut report);
+        self.previous = None;
         report
     }
 
@@ -482,8 +488,7 @@ impl<
                 &transition.regressors[active],
                 &transition.rate,
             );
-        }
-        else {
+        } else {
             // Nothing to learn across a gap or from the first sample: the
             // estimates start afresh here.
             self.estimates = [Estimate::at(&measured.twist); M];

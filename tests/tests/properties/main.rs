@@ -14,6 +14,7 @@ mod controller;
 mod dynamics;
 mod fallback;
 mod input_feature;
+mod learning;
 mod mlp;
 mod model_selection;
 // A failed unwrap here is a failed test, which is what it should be.

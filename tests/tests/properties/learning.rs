@@ -1,0 +1,220 @@
+//! The online learning against measurement noise: a noisy regressor must
+//! not bias the weights, an outlier must not move them, and a stopped
+//! stretch must leave them as they were.
+
+use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
+use infeat::controller::{CandidateModel, Controller, ControllerConfig};
+use infeat::path::Path;
+use infeat::{Pose, State, Twist};
+use infeat_tests::fixtures::{config, identity_pair, plant, TRUE_V, TRUE_W};
+use infeat_tests::Rng;
+use nalgebra::{SMatrix, SVector};
+
+type Ctrl = Controller<f64, 1, 20, 30, 60, 90, 256>;
+
+/// Measurement noise of the speed and turn rate, as the reference robot's
+/// visual odometry has it.
+const VELOCITY_STD: f64 = 0.02;
+
+/// An adapting online model that starts at `w` from a weak prior and
+/// never forgets, so that what it ends at is what the data say.
+fn adapting(w: [f64; 2]) -> RecursiveBlr<f64, 2> {
+    let prior = NigPrior {
+        mean: SVector::from(w),
+        covariance: SMatrix::identity() * 10.0,
+        a: 2.0,
+        b: 0.1,
+    };
+    RecursiveBlr::new(prior, Forgetting::none()).expect("valid prior")
+}
+
+/// The identity pair, adapting, starting at the true weights.
+fn true_and_adapting() -> [CandidateModel<f64>; 1] {
+    [identity_pair([adapting(TRUE_V), adapting(TRUE_W)], true)]
+}
+
+/// The tests' configuration with the reference robot's velocity noise and
+/// the velocity estimate set to `gain` (`0`: regressors at the measurement)
+/// and the outlier gate to `gate`.
+fn learning_config(gain: f64, gate: f64) -> ControllerConfig<f64, 1> {
+    let mut c = config::<1>();
+    c.measurement_std[3] = VELOCITY_STD;
+    c.measurement_std[4] = VELOCITY_STD;
+    c.estimate_gain = gain;
+    c.outlier_gate = gate;
+    // Each command acts one sample after it is sent, as on the reference
+    // robot: the command that acts over a transition was then computed
+    // before its start was measured, so it holds none of that noise.
+    c.command_latency = 1;
+    c
+}
+
+/// A zigzag of 20 m legs, so that speed and turn rate keep changing.
+fn zigzag() -> Path<f64, 256> {
+    Path::new(&[
+        [0.0, 0.0],
+        [20.0, 0.0],
+        [20.0, 20.0],
+        [40.0, 20.0],
+        [40.0, 0.0],
+        [60.0, 0.0],
+    ])
+    .expect("path")
+}
+
+/// Drives `ctrl` on the fixture's linear plant, each command acting one
+/// sample after it is sent, for `steps` samples from rest, each measurement's velocity with Gaussian noise of
+/// [`VELOCITY_STD`] (seeded by `seed`); `outlier_at` adds a 10 σ error to
+/// that sample's measured speed. Calls `after(k, ctrl)` after each step.
+fn drive(
+    ctrl: &mut Ctrl,
+    steps: usize,
+    seed: u64,
+    outlier_at: Option<usize>,
+    mut after: impl FnMut(usize, &Ctrl),
+) -> State<f64> {
+    let m = plant();
+    let mut rng = Rng::new(seed);
+    let mut truth = State {
+        pose: Pose {
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+        },
+        twist: Twist::default(),
+    };
+    let mut acting = [0.0; 2];
+    for k in 0..steps {
+        let mut measured = truth;
+        measured.twist.v += VELOCITY_STD * rng.normal();
+        measured.twist.omega += VELOCITY_STD * rng.normal();
+        if outlier_at == Some(k) {
+            measured.twist.v += 10.0 * VELOCITY_STD;
+        }
+        let r = ctrl.step(&measured);
+        after(k, ctrl);
+        truth = m.step(&truth, acting);
+        acting = [r.command.v, r.command.omega];
+    }
+    truth
+}
+
+/// How far the learned weights of both channels end from the plant's,
+/// the largest of the four.
+fn weight_error(ctrl: &Ctrl) -> f64 {
+    let online = &ctrl.candidates()[0].online;
+    let truth = [TRUE_V, TRUE_W];
+    (0..2)
+        .flat_map(|c| (0..2).map(move |i| (c, i)))
+        .map(|(c, i)| (online[c].weights()[i] - truth[c][i]).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Regressors at the measurement carry its noise, which the target carries
+/// too (as `−n/dt`): least squares then pulls the weights off the plant's
+/// along the weakly excited direction of the nearly collinear `[u, v]`
+/// (here both grow by about 6 %). Evaluated at the velocity estimate's
+/// prediction, the same stream leaves them within 2 % of the truth.
+#[test]
+fn noisy_regressors_do_not_bias_the_weights() {
+    let mut errors = Vec::new();
+    for seed in [3, 4, 5] {
+        let mut at_measurement =
+            Ctrl::new(learning_config(0.0, 0.0), true_and_adapting(), zigzag()).expect("ctrl");
+        let mut at_estimate =
+            Ctrl::new(learning_config(0.3, 0.0), true_and_adapting(), zigzag()).expect("ctrl");
+        drive(&mut at_measurement, 800, seed, None, |_, _| {});
+        drive(&mut at_estimate, 800, seed, None, |_, _| {});
+        errors.push((weight_error(&at_measurement), weight_error(&at_estimate)));
+    }
+    for &(measured, estimated) in &errors {
+        assert!(
+            estimated < 0.5 * measured,
+            "weights off by {estimated:.3} from the estimate, {measured:.3} from the measurement: {errors:?}"
+        );
+        assert!(
+            estimated < 0.08,
+            "weights off by {estimated:.3}: {errors:?}"
+        );
+    }
+}
+
+/// A 10 σ speed outlier is gated: neither the transition into it nor the
+/// one out of it is learned, so the speed model after them is the one
+/// before them, to the bit; the turn-rate model learns on.
+#[test]
+fn an_outlier_leaves_the_weights_as_they_were() {
+    let mut ctrl =
+        Ctrl::new(learning_config(0.3, 5.0), true_and_adapting(), zigzag()).expect("ctrl");
+    let at = 120;
+    let mut before = None;
+    let mut after = None;
+    let mut turn_before = None;
+    let mut turn_after = None;
+    drive(&mut ctrl, at + 2, 6, Some(at), |k, c| {
+        let online = &c.candidates()[0].online;
+        if k == at - 1 {
+            before = Some(online[0].clone());
+            turn_before = Some(online[1].clone());
+        }
+        if k == at + 1 {
+            after = Some(online[0].clone());
+            turn_after = Some(online[1].clone());
+        }
+    });
+    assert_eq!(before, after, "the speed model moved on the outlier");
+    assert_ne!(
+        turn_before, turn_after,
+        "the turn-rate model stopped learning"
+    );
+}
+
+/// Without the gate, the same outlier does move the speed model: the gate
+/// is what holds it.
+#[test]
+fn without_the_gate_the_outlier_is_learned() {
+    let mut ctrl =
+        Ctrl::new(learning_config(0.3, 0.0), true_and_adapting(), zigzag()).expect("ctrl");
+    let at = 120;
+    let mut before = None;
+    let mut after = None;
+    drive(&mut ctrl, at + 2, 6, Some(at), |k, c| {
+        if k == at - 1 {
+            before = Some(c.candidates()[0].online[0].clone());
+        }
+        if k == at + 1 {
+            after = Some(c.candidates()[0].online[0].clone());
+        }
+    });
+    assert_ne!(before, after);
+}
+
+/// Estimates streamed while stopped teach the online models nothing: after
+/// 10 s of a standing, noisy robot and a start, the models are the ones the
+/// drive ended with, to the bit, so the next lap's predictions are the last
+/// lap's.
+#[test]
+fn a_stopped_stretch_leaves_the_models_unchanged() {
+    let mut ctrl =
+        Ctrl::new(learning_config(0.3, 5.0), true_and_adapting(), zigzag()).expect("ctrl");
+    drive(&mut ctrl, 150, 7, None, |_, _| {});
+    // Brought to a stand by the stop ramp, then held.
+    let mut rng = Rng::new(8);
+    let mut standing = State::default();
+    for _ in 0..100 {
+        standing.twist.v = VELOCITY_STD * rng.normal();
+        standing.twist.omega = VELOCITY_STD * rng.normal();
+        ctrl.stop_step(Some(&standing));
+    }
+    let before = ctrl.candidates()[0].online.clone();
+    let posterior_before: Vec<f64> = ctrl.selector().posterior().to_vec();
+    // The start: the first step learns nothing across the stop.
+    ctrl.step(&standing);
+    assert_eq!(ctrl.candidates()[0].online, before);
+    assert_eq!(ctrl.selector().posterior().to_vec(), posterior_before);
+    // And the stop itself changed nothing the drive had learned.
+    let mut reference =
+        Ctrl::new(learning_config(0.3, 5.0), true_and_adapting(), zigzag()).expect("ctrl");
+    drive(&mut reference, 150, 7, None, |_, _| {});
+    assert_eq!(reference.candidates()[0].online, before);
+}
