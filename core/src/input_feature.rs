@@ -565,6 +565,14 @@ pub enum FeatureModel<T: Scalar> {
 }
 
 impl<T: Scalar> FeatureModel<T> {
+    /// Whether the feature depends on the state `ξ` as well as the command
+    /// (a learned pair does; the identity pair's feature is the command).
+    /// A state-dependent feature carries the state's measurement noise into
+    /// a regressor, through `∂f/∂ξ`, beside the state regressor itself.
+    pub fn depends_on_state(&self) -> bool {
+        matches!(self, FeatureModel::Learned(_))
+    }
+
     /// The same model in another scalar type; `refinement` is used for a
     /// learned pair (see [`LearnedFeature::cast`]).
     pub fn cast<U: Scalar>(&self, refinement: Refinement<U>) -> Result<FeatureModel<U>, MlpError> {

@@ -72,16 +72,34 @@ pub(super) fn learn<T: Scalar, const M: usize>(
             settings.outlier_gate,
             settings.velocity_std,
         );
-        let from = estimate.regressor_state(&prev.twist, settings.estimate_gain);
         for ch in Channel::ALL {
             let c = ch.index();
+            // Only a state-dependent feature learns at the estimate: the
+            // identity pair's command regressor holds no noise, and its
+            // linear model, wrong on a real drive, predicts worse than the
+            // measurement measures (docs/DECISIONS.md).
+            let at_estimate = cand.features[c].depends_on_state();
+            let gain = if at_estimate {
+                settings.estimate_gain
+            } else {
+                T::ZERO
+            };
+            let from = estimate.regressor_state(&prev.twist, gain);
             let f = cand.features[c].feature(&from, prev.command[c]);
             let phi = SVector::<T, 2>::new(f, from.get(ch));
             regressors[j][c] = phi;
-            // One prediction serves the likelihood and the clip.
             let predictive = cand.online[c].predict(&phi);
-            log_likelihood[j] += predictive.log_density(rate[c]);
-            if cand.adapt && !estimate.skips(outliers, ch) {
+            // Selection scores every candidate alike, at the measured
+            // state, as the paper's eq. 17 does.
+            let f_measured = cand.features[c].feature(&prev.twist, prev.command[c]);
+            let phi_measured = SVector::<T, 2>::new(f_measured, prev.twist.get(ch));
+            log_likelihood[j] += if phi_measured == phi {
+                predictive.log_density(rate[c])
+            } else {
+                cand.online[c].predict(&phi_measured).log_density(rate[c])
+            };
+            let gated = at_estimate && estimate.skips(outliers, ch);
+            if cand.adapt && !gated {
                 let y = clip_innovation(&predictive, rate[c], settings.innovation_clip);
                 // A rejected (non-finite) sample leaves the model as it was.
                 let _ = cand.online[c].update(&phi, y);

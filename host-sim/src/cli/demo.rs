@@ -31,7 +31,7 @@ pub struct Args {
     max_steps: usize,
     /// Plant seeds per variant (the first is logged and plotted; the
     /// report sums up all).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 10)]
     repeats: usize,
     /// Skip the ablation runs from the untempered batch posterior.
     #[arg(long)]

@@ -11,15 +11,23 @@ use crate::running::metrics::{analyse, RunSummary};
 use crate::world::plant::{PlantConfig, TerrainChange};
 use crate::world::progress::Progress;
 
-/// "No worse" on the training terrain: within this share of DNN.
-pub const NO_WORSE_TOLERANCE: f64 = 0.05;
+/// "No worse" on the training terrain: within this share of DNN, in the
+/// means and on [`SEED_SHARE`] of the seeds.
+pub const NO_WORSE_TOLERANCE: f64 = 0.02;
+
+/// The share of the plant seeds on which BLR-DNN must meet a scenario's
+/// expectation, each seed on its own (8 of 10): a mean alone can hide an
+/// adaptation that hurts on a third of the runs.
+pub const SEED_SHARE: f64 = 0.8;
 
 /// What a scenario asks of BLR-DNN against DNN.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Expectation {
-    /// Lateral RMS and cumulative cost within [`NO_WORSE_TOLERANCE`] of DNN's.
+    /// Lateral RMS and cumulative cost within [`NO_WORSE_TOLERANCE`] of
+    /// DNN's, in the means over the seeds and on [`SEED_SHARE`] of them.
     NoWorse,
-    /// Lower lateral RMS and lower cumulative cost than DNN's.
+    /// Lower lateral RMS and lower cumulative cost than DNN's, both on the
+    /// same seed, on [`SEED_SHARE`] of the seeds.
     Better,
 }
 
@@ -48,27 +56,41 @@ impl AdaptationCheck {
         [r(|s| s.lateral_rms_m), r(|s| s.cumulative_cost)]
     }
 
-    /// Whether the expectation holds for both figures, with every BLR-DNN
-    /// lap completed.
+    /// Whether the expectation holds: on enough seeds (and, for
+    /// [`Expectation::NoWorse`], in the means), with every BLR-DNN lap
+    /// completed.
     pub fn met(&self) -> bool {
-        let [rms, cost] = self.ratios();
         if !self.blr_dnn.iter().all(|r| r.completed) {
             return false;
         }
+        let enough = self.seeds_meeting() as f64 >= SEED_SHARE * self.dnn.len() as f64 - 1e-9;
         match self.expectation {
             Expectation::NoWorse => {
-                rms <= 1.0 + NO_WORSE_TOLERANCE && cost <= 1.0 + NO_WORSE_TOLERANCE
+                let [rms, cost] = self.ratios();
+                enough && rms <= 1.0 + NO_WORSE_TOLERANCE && cost <= 1.0 + NO_WORSE_TOLERANCE
             }
-            Expectation::Better => rms < 1.0 && cost < 1.0,
+            Expectation::Better => enough,
         }
     }
 
-    /// Seeds on which BLR-DNN's cumulative cost is below DNN's.
-    pub fn seeds_better(&self) -> usize {
+    /// Seeds on which BLR-DNN meets the expectation in both lateral RMS and
+    /// cumulative cost.
+    pub fn seeds_meeting(&self) -> usize {
+        let bound = match self.expectation {
+            Expectation::NoWorse => 1.0 + NO_WORSE_TOLERANCE,
+            Expectation::Better => 1.0,
+        };
+        let within = |b: f64, d: f64| match self.expectation {
+            Expectation::NoWorse => b <= bound * d,
+            Expectation::Better => b < d,
+        };
         self.dnn
             .iter()
             .zip(&self.blr_dnn)
-            .filter(|(d, b)| b.cumulative_cost < d.cumulative_cost)
+            .filter(|(d, b)| {
+                within(b.lateral_rms_m, d.lateral_rms_m)
+                    && within(b.cumulative_cost, d.cumulative_cost)
+            })
             .count()
     }
 }

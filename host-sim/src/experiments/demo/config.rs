@@ -47,7 +47,7 @@ impl Default for DemoConfig {
             epochs: None,
             models: None,
             max_steps: 3000,
-            repeats: 5,
+            repeats: 10,
             ablation: true,
             plant: PlantConfig::default(),
             weights: SmpcConfig::<f64>::default().weights,

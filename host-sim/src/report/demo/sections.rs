@@ -5,7 +5,7 @@
 use std::fmt::Write as _;
 
 use crate::experiments::demo::adaptation::{
-    mean, AdaptationCheck, Expectation, NO_WORSE_TOLERANCE,
+    mean, AdaptationCheck, Expectation, NO_WORSE_TOLERANCE, SEED_SHARE,
 };
 use crate::experiments::demo::anchors::{AnchorOutcome, STRAIGHT_SPEED_TOLERANCE, TARGET_RATIO};
 
@@ -92,7 +92,7 @@ pub fn adaptation_section(checks: &[AdaptationCheck]) -> String {
     let mut s = String::from(
         "DNN (learned pair, frozen online model) against BLR-DNN (the same pair, adapting), \
          means over the plant seeds:\n\n\
-         | scenario | DNN lateral RMS (m) | BLR-DNN lateral RMS (m) | DNN cum. cost | BLR-DNN cum. cost | ratios RMS / cost | BLR-DNN cheaper on | laps done DNN / BLR-DNN | target | verdict |\n\
+         | scenario | DNN lateral RMS (m) | BLR-DNN lateral RMS (m) | DNN cum. cost | BLR-DNN cum. cost | ratios RMS / cost | seeds meeting it (RMS and cost) | laps done DNN / BLR-DNN | target | verdict |\n\
          |---|---|---|---|---|---|---|---|---|---|\n",
     );
     for c in checks {
@@ -105,15 +105,22 @@ pub fn adaptation_section(checks: &[AdaptationCheck]) -> String {
             mean(&c.blr_dnn, |r| r.lateral_rms_m),
             mean(&c.dnn, |r| r.cumulative_cost),
             mean(&c.blr_dnn, |r| r.cumulative_cost),
-            c.seeds_better(),
+            c.seeds_meeting(),
             c.dnn.len(),
             c.dnn.iter().filter(|r| r.completed).count(),
             c.dnn.len(),
             c.blr_dnn.iter().filter(|r| r.completed).count(),
             c.blr_dnn.len(),
             match c.expectation {
-                Expectation::NoWorse => format!("no worse (≤ {:.0} % above)", 100.0 * NO_WORSE_TOLERANCE),
-                Expectation::Better => "better in both".to_owned(),
+                Expectation::NoWorse => format!(
+                    "no worse (≤ {:.0} % above) in the means and on {:.0} % of the seeds",
+                    100.0 * NO_WORSE_TOLERANCE,
+                    100.0 * SEED_SHARE
+                ),
+                Expectation::Better => format!(
+                    "better in both on {:.0} % of the seeds",
+                    100.0 * SEED_SHARE
+                ),
             },
             if c.met() { "met" } else { "not met" }
         );
