@@ -207,6 +207,28 @@ pub fn run<T: Scalar, const M: usize>(
     limits: [Interval<f64>; 2],
     cfg: &RunConfig,
 ) -> anyhow::Result<(Vec<StepRecord>, [CandidateModel<f64>; M])> {
+    let mut ctrl = controller::<T, M>(candidates, limits, cfg)?;
+    let mut plant = plant(cfg)?;
+    let log = drive(&mut ctrl, &mut plant, cfg.max_steps);
+    // Hand the adapted online models back in f64 (for the next lap).
+    let mut out = candidates.clone();
+    for (o, c) in out.iter_mut().zip(ctrl.candidates()) {
+        for ch in 0..2 {
+            o.online[ch] = c.online[ch]
+                .cast::<f64>()
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+    }
+    Ok((log, out))
+}
+
+/// The controller [`run`] drives with: `candidates` cast to `T`, on
+/// `cfg`'s course, told the drive's latency ([`controller_config`]).
+pub fn controller<T: Scalar, const M: usize>(
+    candidates: &[CandidateModel<f64>; M],
+    limits: [Interval<f64>; 2],
+    cfg: &RunConfig,
+) -> anyhow::Result<Box<PaperController<T, M>>> {
     let cast = |c: &CandidateModel<f64>| -> anyhow::Result<CandidateModel<T>> {
         let f = |m: &FeatureModel<f64>| {
             m.cast::<T>(Refinement::default())
@@ -253,23 +275,37 @@ pub fn run<T: Scalar, const M: usize>(
             SpeedProfile::new(T::of(p.v_max()), T::of(p.a_lat_max()), T::of(p.decel()))
                 .map_err(|e| anyhow::anyhow!("speed profile: {e}"))?;
     }
-    let dt = config.smpc.dt.to_f64();
-    let mut ctrl = Box::new(
+    Ok(Box::new(
         PaperController::<T, M>::new(config, cands, path).map_err(|e| anyhow::anyhow!("{e}"))?,
-    );
+    ))
+}
 
+/// The plant [`run`] drives: `cfg`'s, at rest at its course's start.
+pub fn plant(cfg: &RunConfig) -> anyhow::Result<Plant> {
     let initial = course_start(&cfg.course);
-    let mut plant = Plant::checked(
+    Ok(Plant::checked(
         cfg.vehicle,
         cfg.terrain.clone(),
         initial,
         cfg.noise,
         cfg.seed,
     )?
-    .with_terrain_changes(&cfg.terrain_changes)?;
-    let mut log = Vec::with_capacity(cfg.max_steps.min(100_000));
+    .with_terrain_changes(&cfg.terrain_changes)?)
+}
+
+/// Drives `plant` with `ctrl` from where both stand until the controller
+/// reports the path finished or `max_steps` pass, logging every step
+/// (times from this call's start). The finishing step's command is not
+/// applied: the caller stops the robot or starts it again.
+pub fn drive<T: Scalar, const M: usize>(
+    ctrl: &mut PaperController<T, M>,
+    plant: &mut Plant,
+    max_steps: usize,
+) -> Vec<StepRecord> {
+    let dt = ctrl.config().smpc.dt.to_f64();
+    let mut log = Vec::with_capacity(max_steps.min(100_000));
     let mut previous: Option<(Twist<T>, [T; 2])> = None;
-    for k in 0..cfg.max_steps {
+    for k in 0..max_steps {
         let truth = plant.state();
         let m = plant.measure();
         let measured = State {
@@ -286,7 +322,7 @@ pub fn run<T: Scalar, const M: usize>(
         let t0 = Instant::now();
         let report = ctrl.step(&measured);
         let step_us = t0.elapsed().as_secs_f64() * 1e6;
-        let learned_us = replay_learned(&ctrl, previous, &measured, &report);
+        let learned_us = replay_learned(ctrl, previous, &measured, &report);
         let cmd = [report.command.v, report.command.omega];
         previous = Some((measured.twist, cmd));
         // Only a plan made at this step predicts from this measurement.
@@ -344,16 +380,7 @@ pub fn run<T: Scalar, const M: usize>(
             dt,
         );
     }
-    // Hand the adapted online models back in f64 (for the next lap).
-    let mut out = candidates.clone();
-    for (o, c) in out.iter_mut().zip(ctrl.candidates()) {
-        for ch in 0..2 {
-            o.online[ch] = c.online[ch]
-                .cast::<f64>()
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-        }
-    }
-    Ok((log, out))
+    log
 }
 
 /// [`run`] for one to four candidates given as a list, returning the
