@@ -13,6 +13,7 @@ mod demo;
 mod faults;
 mod generate;
 mod hil;
+mod laps;
 mod node;
 mod run;
 mod train;
@@ -68,6 +69,10 @@ enum Command {
     /// and configurations are bad. Writes DIR/faults.json and DIR/faults.md;
     /// exits with 1 when a scenario breaks a rule.
     Faults(faults::Args),
+    /// Lap after lap: MM and BLR-DNN drive the test course several times
+    /// with one controller each, a controlled stop (estimates streaming)
+    /// and a start between laps; writes DIR/laps.json and DIR/laps.md.
+    Laps(laps::Args),
     /// Run a benchmark and write its figures to `DIR/bench.json`.
     Bench(bench::Args),
 }
@@ -108,6 +113,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Node(args) => node::run(args),
         Command::Compare(args) => compare::run(args),
         Command::Faults(args) => faults::run(args),
+        Command::Laps(args) => laps::run(args),
         Command::Bench(args) => bench::run(args),
     }
 }

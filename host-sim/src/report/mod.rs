@@ -19,6 +19,7 @@ use crate::running::metrics::{mode_name, RunAnalysis};
 pub mod charts;
 pub mod compare;
 pub mod demo;
+pub mod laps;
 pub mod plots;
 pub mod run;
 pub mod tables;

@@ -1,0 +1,59 @@
+//! `infeat-sim laps`: MM and BLR-DNN driven lap after lap, with a stop and
+//! a start between laps, into DIR/laps.json and DIR/laps.md.
+
+use std::path::PathBuf;
+
+use infeat_sim::experiments::laps::{run_laps, LapsConfig};
+use infeat_sim::report::laps::{laps_markdown, write_laps};
+use infeat_sim::world::plant::PlantConfig;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Output directory.
+    #[arg(long, default_value = "out/laps")]
+    out: PathBuf,
+    /// Plant file (TOML; `infeat-sim config` prints the defaults).
+    #[arg(long)]
+    plant: Option<PathBuf>,
+    /// Use this model file (IFM1) instead of training on the plant.
+    #[arg(long)]
+    models: Option<PathBuf>,
+    /// Plant seeds per variant.
+    #[arg(long, default_value_t = 3)]
+    seeds: usize,
+    /// Laps per run.
+    #[arg(long, default_value_t = 5)]
+    laps: usize,
+    /// How long each stop between laps is held, s.
+    #[arg(long, default_value_t = 10.0)]
+    stop_s: f64,
+    /// Seed of the data and the training (the plant seeds follow the demo's).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+/// Drives the laps, writes the files and prints the tables.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let Args {
+        out,
+        plant,
+        models,
+        seeds,
+        laps,
+        stop_s,
+        seed,
+    } = args;
+    let report = run_laps(&LapsConfig {
+        plant: PlantConfig::load_or_default(plant.as_deref())?,
+        models,
+        seeds,
+        laps,
+        stop_s,
+        seed,
+        ..LapsConfig::default()
+    })?;
+    write_laps(&out, &report)?;
+    print!("{}", laps_markdown(&report));
+    eprintln!("laps: wrote {}", out.join("laps.json").display());
+    Ok(())
+}

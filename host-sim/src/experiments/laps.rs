@@ -1,0 +1,477 @@
+//! Lap after lap: one controller, its online models never reset, drives
+//! the course again and again, with a controlled stop between laps —
+//! held while estimates keep streaming — and a start, as the node does.
+//!
+//! The question is whether a lap depends on what came before it: every
+//! lap's lateral RMS must stay within [`LAP_TOLERANCE`] of lap 1's, and
+//! the stop must leave the online models and the selection exactly as the
+//! lap left them.
+//!
+//! A start is the node's start from stop: [`Controller::restart`] (the path
+//! from its beginning, the plan dropped; the online models, the selection
+//! and the command history kept). The next lap starts from where the robot
+//! stands. On a closed course (its last waypoint on its first, as the test
+//! course is) that is the start; on an open one the robot is placed at the
+//! start, at rest, before the start.
+//!
+//! [`Controller::restart`]: infeat::controller::Controller::restart
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use infeat::blr::RecursiveBlr;
+use infeat::controller::{CandidateModel, PaperController};
+use infeat::smpc::SmpcConfig;
+use infeat::{Interval, Pose, State, Twist};
+use serde::Serialize;
+
+use crate::learning::model_file::ModelFile;
+use crate::learning::model_set::ModelSet;
+use crate::running::closed_loop::{candidates_of, controller, drive, plant, RunConfig, Variant};
+use crate::running::metrics::{analyse, RunSummary};
+use crate::world::course::{course_length, course_start, test_course};
+use crate::world::dataset::GenerateConfig;
+use crate::world::plant::{Plant, PlantConfig};
+use crate::world::progress::Progress;
+
+use super::demo::networks::{data_stage, networks_stage};
+use super::demo::DemoConfig;
+
+/// Every lap's lateral RMS within this share of lap 1's.
+pub const LAP_TOLERANCE: f64 = 0.10;
+
+/// The variants driven lap after lap.
+pub const LAP_VARIANTS: [Variant; 2] = [Variant::Mm, Variant::BlrDnn];
+
+/// A course is closed when its last waypoint is this close to its first, m.
+pub const CLOSED_WITHIN_M: f64 = 1e-6;
+
+/// Settings of [`run_laps`]: what `infeat-sim laps`'s flags set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LapsConfig {
+    /// The simulated robot; it drives on its test terrain.
+    pub plant: PlantConfig,
+    /// Use this model file instead of training on `plant`.
+    pub models: Option<PathBuf>,
+    /// Training samples (when training).
+    pub samples: usize,
+    /// Forward-model epochs when training (`None`: the default).
+    pub epochs: Option<usize>,
+    /// Seed of the data and the training; the plant seeds are the demo's
+    /// (`seed + 7` onwards), so that lap 1 is the demo's test-terrain run.
+    pub seed: u64,
+    /// Plant seeds per variant.
+    pub seeds: usize,
+    /// Laps per run.
+    pub laps: usize,
+    /// How long each stop between laps is held, s.
+    pub stop_s: f64,
+    /// Step limit of each lap (10 Hz).
+    pub max_steps: usize,
+    /// The course's waypoints.
+    pub course: Vec<[f64; 2]>,
+    /// The variants driven.
+    pub variants: Vec<Variant>,
+}
+
+impl Default for LapsConfig {
+    fn default() -> Self {
+        Self {
+            plant: PlantConfig::default(),
+            models: None,
+            samples: GenerateConfig::default().samples,
+            epochs: None,
+            seed: 1,
+            seeds: 3,
+            laps: 5,
+            stop_s: 10.0,
+            max_steps: 3000,
+            course: test_course(),
+            variants: LAP_VARIANTS.to_vec(),
+        }
+    }
+}
+
+/// One lap's figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Lap {
+    /// 1 for the first.
+    pub lap: usize,
+    /// Whether the controller finished the course.
+    pub completed: bool,
+    /// Time to the finish, s.
+    pub time_s: f64,
+    /// Lateral RMS of the true position, m.
+    pub lateral_rms_m: f64,
+    /// Largest lateral error, m.
+    pub lateral_max_m: f64,
+    /// Cumulative cost, scored with the default weights.
+    pub cumulative_cost: f64,
+    /// Model switches during the lap.
+    pub switches: usize,
+    /// Lateral RMS over lap 1's.
+    pub rms_ratio: f64,
+    /// Cumulative cost over lap 1's.
+    pub cost_ratio: f64,
+    /// How far from the course's start the robot stood when the lap began, m.
+    pub start_offset_m: f64,
+}
+
+/// One stop between laps.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Stop {
+    /// The lap it followed.
+    pub after_lap: usize,
+    /// Samples held, each with an estimate.
+    pub samples: usize,
+    /// Every candidate's online models after the stop equal to those
+    /// before it.
+    pub online_unchanged: bool,
+    /// The posterior and the active candidate after the stop equal to
+    /// those before it.
+    pub selection_unchanged: bool,
+    /// How far the robot rolled while stopped, m.
+    pub rolled_m: f64,
+    /// Its true speed at the end of the stop, m/s.
+    pub final_speed: f64,
+}
+
+/// One variant's laps on one plant seed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SeedLaps {
+    /// Seed of the plant's noise.
+    pub plant_seed: u64,
+    /// The laps in order.
+    pub laps: Vec<Lap>,
+    /// The stops between them.
+    pub stops: Vec<Stop>,
+    /// Every lap completed and within [`LAP_TOLERANCE`] of lap 1's lateral
+    /// RMS.
+    pub met: bool,
+}
+
+/// One variant over the seeds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VariantLaps {
+    /// Its name.
+    pub variant: String,
+    /// Its candidates' names.
+    pub candidates: Vec<String>,
+    /// One entry per plant seed.
+    pub seeds: Vec<SeedLaps>,
+}
+
+impl VariantLaps {
+    /// Seeds on which the verdict is met.
+    pub fn seeds_met(&self) -> usize {
+        self.seeds.iter().filter(|s| s.met).count()
+    }
+}
+
+/// What [`run_laps`] found: `laps.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LapsReport {
+    /// Where the models came from.
+    pub model_source: String,
+    /// The terrain driven on.
+    pub terrain: String,
+    /// The course's length, m.
+    pub course_length_m: f64,
+    /// Whether the course is closed (the next lap starts where the robot
+    /// stands) or not (the robot is placed at the start).
+    pub course_closed: bool,
+    /// Laps per run.
+    pub laps: usize,
+    /// How long each stop was held, s.
+    pub stop_s: f64,
+    /// The verdict's tolerance on lap 1's lateral RMS.
+    pub tolerance: f64,
+    /// Every variant's runs.
+    pub variants: Vec<VariantLaps>,
+}
+
+impl LapsReport {
+    /// Whether every variant met the verdict on every seed.
+    pub fn met(&self) -> bool {
+        self.variants
+            .iter()
+            .all(|v| v.seeds.iter().all(|s| s.met))
+    }
+
+    /// Whether every stop left the online models and the selection as they
+    /// were.
+    pub fn stops_invariant(&self) -> bool {
+        self.variants.iter().all(|v| {
+            v.seeds.iter().all(|s| {
+                s.stops
+                    .iter()
+                    .all(|t| t.online_unchanged && t.selection_unchanged)
+            })
+        })
+    }
+}
+
+/// Whether `course` ends where it starts.
+pub fn is_closed(course: &[[f64; 2]]) -> bool {
+    match (course.first(), course.last()) {
+        (Some(a), Some(b)) if course.len() > 2 => {
+            (a[0] - b[0]).hypot(a[1] - b[1]) <= CLOSED_WITHIN_M
+        }
+        _ => false,
+    }
+}
+
+/// The models the laps drive with: `config.models`, or trained on
+/// `config.plant` as the demo trains them. Also where they came from.
+pub fn models_for(config: &LapsConfig) -> anyhow::Result<(ModelSet, String)> {
+    match &config.models {
+        Some(path) => {
+            eprintln!("laps: loading the networks from {}", path.display());
+            let file = ModelFile::load(path)
+                .with_context(|| format!("loading the model file {}", path.display()))?;
+            Ok((
+                ModelSet::from_model_file(&file)?,
+                format!("loaded from `{}`", path.display()),
+            ))
+        }
+        None => {
+            let demo = DemoConfig {
+                samples: config.samples,
+                seed: config.seed,
+                epochs: config.epochs,
+                plant: config.plant.clone(),
+                ..DemoConfig::default()
+            };
+            let data = data_stage(&demo)?;
+            let networks = networks_stage(&demo, &data)?;
+            Ok((networks.models, networks.model_source))
+        }
+    }
+}
+
+/// Drives every variant of `config` lap after lap over its seeds, with the
+/// models of [`models_for`].
+pub fn run_laps(config: &LapsConfig) -> anyhow::Result<LapsReport> {
+    let (models, model_source) = models_for(config)?;
+    laps_with(config, &models, model_source)
+}
+
+/// [`run_laps`] with `models` given.
+pub fn laps_with(
+    config: &LapsConfig,
+    models: &ModelSet,
+    model_source: String,
+) -> anyhow::Result<LapsReport> {
+    anyhow::ensure!(config.laps >= 1, "at least one lap");
+    anyhow::ensure!(
+        config.stop_s.is_finite() && config.stop_s >= 0.0,
+        "the stop's length must be finite and not negative"
+    );
+    let limits = models.command_limits::<f64>()?;
+    let smpc = SmpcConfig::<f64>::default();
+    let stop_samples = (config.stop_s / smpc.dt).round() as usize;
+    let closed = is_closed(&config.course);
+    let seeds = config.seeds.max(1);
+    eprintln!(
+        "laps: {} laps on the {} course ({:.0} m), {} s stops, {} seeds",
+        config.laps,
+        if closed { "closed" } else { "open" },
+        course_length(&config.course),
+        config.stop_s,
+        seeds
+    );
+    let progress = Progress::new(
+        "laps",
+        (config.variants.len() * seeds * config.laps) as u64,
+    );
+    let mut variants = Vec::new();
+    for &v in &config.variants {
+        let (candidates, names) = candidates_of(models, v);
+        let mut runs = Vec::new();
+        for i in 0..seeds as u64 {
+            let cfg = RunConfig::on(
+                &config.plant,
+                config.plant.terrains.test.clone(),
+                config.course.clone(),
+                config.max_steps,
+                config.seed.wrapping_add(7).wrapping_add(i),
+            );
+            let drive = LapDrive {
+                limits,
+                cfg: &cfg,
+                laps: config.laps,
+                stop_samples,
+                smpc: &smpc,
+                closed,
+            };
+            let (laps, stops) = drive.candidates(candidates.clone(), |lap| {
+                progress.inc(|| {
+                    format!(
+                        "{} (plant seed {}) lap {}: lateral RMS {:.3} m ({:.2} of lap 1), {} switches",
+                        v.name(),
+                        cfg.seed,
+                        lap.lap,
+                        lap.lateral_rms_m,
+                        lap.rms_ratio,
+                        lap.switches
+                    )
+                })
+            })?;
+            let met = laps
+                .iter()
+                .all(|l| l.completed && (l.rms_ratio - 1.0).abs() <= LAP_TOLERANCE);
+            runs.push(SeedLaps {
+                plant_seed: cfg.seed,
+                laps,
+                stops,
+                met,
+            });
+        }
+        variants.push(VariantLaps {
+            variant: v.name().to_owned(),
+            candidates: names.iter().map(|n| (*n).to_owned()).collect(),
+            seeds: runs,
+        });
+    }
+    Ok(LapsReport {
+        model_source,
+        terrain: config.plant.terrains.test.name.clone(),
+        course_length_m: course_length(&config.course),
+        course_closed: closed,
+        laps: config.laps,
+        stop_s: config.stop_s,
+        tolerance: LAP_TOLERANCE,
+        variants,
+    })
+}
+
+/// One controller's laps on one plant seed.
+#[derive(Debug, Clone, Copy)]
+pub struct LapDrive<'a> {
+    /// The command limits.
+    pub limits: [Interval<f64>; 2],
+    /// The run's settings (`max_steps` per lap).
+    pub cfg: &'a RunConfig,
+    /// Laps.
+    pub laps: usize,
+    /// Samples of each stop.
+    pub stop_samples: usize,
+    /// What the laps are scored with.
+    pub smpc: &'a SmpcConfig<f64>,
+    /// Whether the course is closed ([`is_closed`]).
+    pub closed: bool,
+}
+
+impl LapDrive<'_> {
+    /// Drives one to four `candidates`; `on_lap` sees each lap as it ends.
+    pub fn candidates(
+        &self,
+        candidates: Vec<CandidateModel<f64>>,
+        on_lap: impl FnMut(&Lap),
+    ) -> anyhow::Result<(Vec<Lap>, Vec<Stop>)> {
+        fn fixed<const M: usize>(
+            c: Vec<CandidateModel<f64>>,
+        ) -> anyhow::Result<[CandidateModel<f64>; M]> {
+            c.try_into()
+                .map_err(|c: Vec<_>| anyhow::anyhow!("{M} candidates expected, got {}", c.len()))
+        }
+        match candidates.len() {
+            1 => self.drive::<1>(&fixed(candidates)?, on_lap),
+            2 => self.drive::<2>(&fixed(candidates)?, on_lap),
+            3 => self.drive::<3>(&fixed(candidates)?, on_lap),
+            4 => self.drive::<4>(&fixed(candidates)?, on_lap),
+            n => anyhow::bail!("1 to 4 candidates supported, got {n}"),
+        }
+    }
+
+    /// The laps with `M` candidates: lap, stop, start, lap, …
+    pub fn drive<const M: usize>(
+        &self,
+        candidates: &[CandidateModel<f64>; M],
+        mut on_lap: impl FnMut(&Lap),
+    ) -> anyhow::Result<(Vec<Lap>, Vec<Stop>)> {
+        let cfg = self.cfg;
+        let mut ctrl = controller::<f64, M>(candidates, self.limits, cfg)?;
+        let mut plant = plant(cfg)?;
+        let start = course_start(&cfg.course);
+        let mut laps: Vec<Lap> = Vec::with_capacity(self.laps);
+        let mut stops = Vec::new();
+        for lap in 1..=self.laps {
+            if lap > 1 {
+                stops.push(self.stop(&mut ctrl, &mut plant, lap - 1));
+                if !self.closed {
+                    plant.set_state(start);
+                }
+                // The node's start from stop.
+                ctrl.restart();
+            }
+            let at = plant.state().pose;
+            let records = drive(&mut ctrl, &mut plant, cfg.max_steps);
+            let s = analyse("lap", &records, &cfg.course, self.smpc)?.summary;
+            let first = laps.first();
+            let ratio = |f: fn(&RunSummary) -> f64, lap1: Option<f64>| {
+                lap1.map_or(1.0, |l| f(&s) / l)
+            };
+            let figures = Lap {
+                lap,
+                completed: s.completed,
+                time_s: s.time_s,
+                lateral_rms_m: s.lateral_rms_m,
+                lateral_max_m: s.lateral_max_m,
+                cumulative_cost: s.cumulative_cost,
+                switches: records
+                    .iter()
+                    .filter(|r| r.report.switched.is_some())
+                    .count(),
+                rms_ratio: ratio(|s| s.lateral_rms_m, first.map(|l| l.lateral_rms_m)),
+                cost_ratio: ratio(|s| s.cumulative_cost, first.map(|l| l.cumulative_cost)),
+                start_offset_m: distance(&at, &start.pose),
+            };
+            on_lap(&figures);
+            laps.push(figures);
+        }
+        Ok((laps, stops))
+    }
+
+    /// The controlled stop after lap `after_lap`, held for `stop_samples`
+    /// with an estimate every sample while the plant is stepped with the
+    /// stop's command.
+    fn stop<const M: usize>(
+        &self,
+        ctrl: &mut PaperController<f64, M>,
+        plant: &mut Plant,
+        after_lap: usize,
+    ) -> Stop {
+        let dt = self.smpc.dt;
+        let online = |c: &PaperController<f64, M>| -> Vec<[RecursiveBlr<f64, 2>; 2]> {
+            c.candidates().iter().map(|k| k.online.clone()).collect()
+        };
+        let selection = |c: &PaperController<f64, M>| (c.active(), c.selector().posterior());
+        let (online_before, selection_before) = (online(ctrl), selection(ctrl));
+        let at = plant.state().pose;
+        for _ in 0..self.stop_samples {
+            let measured = plant.measure();
+            let report = ctrl.stop_step(Some(&measured));
+            plant.step(
+                Twist {
+                    v: report.command.v,
+                    omega: report.command.omega,
+                },
+                dt,
+            );
+        }
+        let end: State<f64> = plant.state();
+        Stop {
+            after_lap,
+            samples: self.stop_samples,
+            online_unchanged: online(ctrl) == online_before,
+            selection_unchanged: selection(ctrl) == selection_before,
+            rolled_m: distance(&at, &end.pose),
+            final_speed: end.twist.v,
+        }
+    }
+}
+
+fn distance(a: &Pose<f64>, b: &Pose<f64>) -> f64 {
+    (a.x - b.x).hypot(a.y - b.y)
+}
