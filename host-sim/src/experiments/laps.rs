@@ -115,6 +115,9 @@ pub struct Lap {
     pub cost_ratio: f64,
     /// How far from the course's start the robot stood when the lap began, m.
     pub start_offset_m: f64,
+    /// The active candidate's online models at the lap's end, per channel
+    /// (speed, turn rate): `[w_feature, w_state, σ²]`.
+    pub online_end: [[f64; 3]; 2],
 }
 
 /// One stop between laps.
@@ -146,8 +149,11 @@ pub struct SeedLaps {
     /// The stops between them.
     pub stops: Vec<Stop>,
     /// Every lap completed and within [`LAP_TOLERANCE`] of lap 1's lateral
-    /// RMS.
+    /// RMS, either way: the verdict.
     pub met: bool,
+    /// Every lap completed and at most [`LAP_TOLERANCE`] above lap 1's
+    /// lateral RMS (a lap may be better by any margin).
+    pub no_worse: bool,
 }
 
 /// One variant over the seeds.
@@ -165,6 +171,11 @@ impl VariantLaps {
     /// Seeds on which the verdict is met.
     pub fn seeds_met(&self) -> usize {
         self.seeds.iter().filter(|s| s.met).count()
+    }
+
+    /// Seeds on which no lap is worse than lap 1 by more than the tolerance.
+    pub fn seeds_no_worse(&self) -> usize {
+        self.seeds.iter().filter(|s| s.no_worse).count()
     }
 }
 
@@ -193,9 +204,7 @@ pub struct LapsReport {
 impl LapsReport {
     /// Whether every variant met the verdict on every seed.
     pub fn met(&self) -> bool {
-        self.variants
-            .iter()
-            .all(|v| v.seeds.iter().all(|s| s.met))
+        self.variants.iter().all(|v| v.seeds.iter().all(|s| s.met))
     }
 
     /// Whether every stop left the online models and the selection as they
@@ -280,10 +289,7 @@ pub fn laps_with(
         config.stop_s,
         seeds
     );
-    let progress = Progress::new(
-        "laps",
-        (config.variants.len() * seeds * config.laps) as u64,
-    );
+    let progress = Progress::new("laps", (config.variants.len() * seeds * config.laps) as u64);
     let mut variants = Vec::new();
     for &v in &config.variants {
         let (candidates, names) = candidates_of(models, v);
@@ -317,14 +323,15 @@ pub fn laps_with(
                     )
                 })
             })?;
-            let met = laps
-                .iter()
-                .all(|l| l.completed && (l.rms_ratio - 1.0).abs() <= LAP_TOLERANCE);
+            let all = |ok: fn(f64) -> bool| laps.iter().all(|l| l.completed && ok(l.rms_ratio));
+            let met = all(|r| (r - 1.0).abs() <= LAP_TOLERANCE);
+            let no_worse = all(|r| r <= 1.0 + LAP_TOLERANCE);
             runs.push(SeedLaps {
                 plant_seed: cfg.seed,
                 laps,
                 stops,
                 met,
+                no_worse,
             });
         }
         variants.push(VariantLaps {
@@ -409,9 +416,8 @@ impl LapDrive<'_> {
             let records = drive(&mut ctrl, &mut plant, cfg.max_steps);
             let s = analyse("lap", &records, &cfg.course, self.smpc)?.summary;
             let first = laps.first();
-            let ratio = |f: fn(&RunSummary) -> f64, lap1: Option<f64>| {
-                lap1.map_or(1.0, |l| f(&s) / l)
-            };
+            let ratio =
+                |f: fn(&RunSummary) -> f64, lap1: Option<f64>| lap1.map_or(1.0, |l| f(&s) / l);
             let figures = Lap {
                 lap,
                 completed: s.completed,
@@ -426,6 +432,7 @@ impl LapDrive<'_> {
                 rms_ratio: ratio(|s| s.lateral_rms_m, first.map(|l| l.lateral_rms_m)),
                 cost_ratio: ratio(|s| s.cumulative_cost, first.map(|l| l.cumulative_cost)),
                 start_offset_m: distance(&at, &start.pose),
+                online_end: records.last().map_or([[f64::NAN; 3]; 2], |r| r.online),
             };
             on_lap(&figures);
             laps.push(figures);

@@ -29,7 +29,7 @@ pub fn laps_markdown(report: &LapsReport) -> String {
     );
     let _ = writeln!(
         out,
-        "Verdict per seed: every lap completed, its lateral RMS within {:.0} % of lap 1's.\n",
+        "Verdict per seed: every lap completed, its lateral RMS within {0:.0} % of lap 1's either way; \"no worse\": no lap more than {0:.0} % above lap 1's.\n",
         100.0 * report.tolerance
     );
     for v in &report.variants {
@@ -61,11 +61,11 @@ fn variant_table(out: &mut String, v: &VariantLaps) {
     for l in 1..=laps {
         let _ = write!(out, " lap {l} |");
     }
-    out.push_str(" verdict |\n|---|");
+    out.push_str(" verdict | no worse |\n|---|");
     for _ in 0..laps {
         out.push_str("---|");
     }
-    out.push_str("---|\n");
+    out.push_str("---|---|\n");
     for s in &v.seeds {
         let _ = write!(out, "| {} |", s.plant_seed);
         for l in &s.laps {
@@ -76,27 +76,38 @@ fn variant_table(out: &mut String, v: &VariantLaps) {
                 let _ = write!(out, " {:.4} ({:.2}){mark} |", l.lateral_rms_m, l.rms_ratio);
             }
         }
-        let _ = writeln!(out, " {} |", if s.met { "met" } else { "**not met**" });
+        let yes_no = |b: bool| if b { "yes" } else { "**no**" };
+        let _ = writeln!(
+            out,
+            " {} | {} |",
+            if s.met { "met" } else { "**not met**" },
+            yes_no(s.no_worse)
+        );
     }
     let _ = writeln!(
         out,
-        "\nMet on {} of {} seeds.\n\nPer lap (every seed): max lateral error m, cumulative cost (ratio to lap 1), time s, switches:\n",
+        "\nMet on {} of {} seeds; no worse on {}.\n\nPer lap (every seed): max lateral error, cumulative cost (ratio to lap 1), time, switches, and the active candidate's online feature weights at the lap's end:\n",
         v.seeds_met(),
-        v.seeds.len()
+        v.seeds.len(),
+        v.seeds_no_worse()
     );
-    out.push_str("| plant seed | lap | max m | cost | time s | switches |\n|---|---|---|---|---|---|\n");
+    out.push_str(
+        "| plant seed | lap | max m | cost | time s | switches | w_feature v, ω at the end |\n|---|---|---|---|---|---|---|\n",
+    );
     for s in &v.seeds {
         for l in &s.laps {
             let _ = writeln!(
                 out,
-                "| {} | {} | {:.3} | {:.1} ({:.2}) | {:.1} | {} |",
+                "| {} | {} | {:.3} | {:.1} ({:.2}) | {:.1} | {} | {:.3}, {:.3} |",
                 s.plant_seed,
                 l.lap,
                 l.lateral_max_m,
                 l.cumulative_cost,
                 l.cost_ratio,
                 l.time_s,
-                l.switches
+                l.switches,
+                l.online_end[0][0],
+                l.online_end[1][0]
             );
         }
     }
@@ -110,6 +121,5 @@ pub fn write_laps(dir: &Path, report: &LapsReport) -> anyhow::Result<()> {
     std::fs::write(&json, serde_json::to_string_pretty(report)?)
         .with_context(|| format!("writing {}", json.display()))?;
     let md = dir.join("laps.md");
-    std::fs::write(&md, laps_markdown(report))
-        .with_context(|| format!("writing {}", md.display()))
+    std::fs::write(&md, laps_markdown(report)).with_context(|| format!("writing {}", md.display()))
 }
