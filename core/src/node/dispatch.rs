@@ -8,6 +8,7 @@ use crate::protocol::can::{CanFrame, CanInput};
 use crate::protocol::message::{
     Ack, AuthenticatedCommit, HostMessage, Mode, NackCode, NodeMessage,
 };
+use crate::protocol::serial::FrameError;
 use crate::protocol::MAX_PAYLOAD;
 use crate::Scalar;
 
@@ -26,8 +27,15 @@ impl<
     pub fn receive(&mut self, bytes: &[u8], clock: &mut impl Clock, tx: &mut impl FnMut(&[u8])) {
         let tx = &mut Serial(tx);
         for &b in bytes {
-            let Some(Ok(header)) = self.decoder.push(b) else {
-                continue;
+            let header = match self.decoder.push(b) {
+                Some(Ok(header)) => header,
+                // Its CRC matched, so its header is the sender's: refused
+                // in its own framing, which an old host can read.
+                Some(Err(FrameError::Version { version, id, seq })) => {
+                    self.refuse_version(version, id, seq, &mut tx.0);
+                    continue;
+                }
+                _ => continue,
             };
             // The payload lives in the decoder, which the handler cannot
             // borrow while it changes the node: copy it out (≤ 240 bytes).

@@ -7,6 +7,7 @@ use crate::controller::{StepMode, StepReport};
 use crate::protocol::message::{
     command_flags, CommandMsg, Nack, NackCode, NodeMessage, Telemetry, MAX_TELEMETRY_MODELS,
 };
+use crate::protocol::serial::encode_frame_as;
 use crate::qp::QpStatus;
 use crate::{Channel, Scalar};
 
@@ -104,6 +105,38 @@ impl<
     pub(super) fn nack(&mut self, id: u8, seq: u16, code: NackCode, tx: &mut impl Transmit) {
         self.stats.nacks = self.stats.nacks.saturating_add(1);
         self.send(&NodeMessage::Nack(Nack { id, seq, code }), tx);
+    }
+
+    /// Nacks a frame of protocol version `version` with
+    /// [`NackCode::Version`], framed in that version (the nack's layout is
+    /// the same in every version).
+    pub(super) fn refuse_version(
+        &mut self,
+        version: u8,
+        id: u8,
+        seq: u16,
+        tx: &mut impl FnMut(&[u8]),
+    ) {
+        self.stats.nacks = self.stats.nacks.saturating_add(1);
+        let nack = NodeMessage::Nack(Nack {
+            id,
+            seq,
+            code: NackCode::Version,
+        });
+        let mut payload = [0u8; 8];
+        let mut frame = [0u8; 16];
+        // A nack is 4 bytes, its frame at most 14: neither can fail.
+        let Ok(n) = nack.encode(&mut payload) else {
+            return;
+        };
+        let body = payload.get(..n).unwrap_or_default();
+        let Ok(len) = encode_frame_as(version, nack.id(), self.tx_seq, body, &mut frame) else {
+            return;
+        };
+        self.tx_seq = self.tx_seq.wrapping_add(1);
+        if let Some(bytes) = frame.get(..len) {
+            tx(bytes);
+        }
     }
 
     pub(super) fn send(&mut self, msg: &NodeMessage, tx: &mut impl Transmit) {

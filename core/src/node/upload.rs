@@ -4,7 +4,7 @@
 
 use super::setup::Node;
 use crate::controller::{Controller, ControllerConfig};
-use crate::model_file::ModelFile;
+use crate::model_file::{ModelFile, ModelFileError};
 use crate::protocol::auth::{AuthError, KEY_LEN, TAG_LEN};
 use crate::protocol::decode_path;
 use crate::protocol::message::{NackCode, NodeConfig, UploadKind, Variant};
@@ -53,21 +53,36 @@ impl<
         self.auth.last_counter()
     }
 
-    /// The configuration message that sets the node as it is (in `f32`,
-    /// the variant as built): a host's starting point for a change.
+    /// The configuration message that sets the node as it is (in `f32`):
+    /// a host's starting point for a change, and what the description
+    /// reads back. Its variant is [`Variant::Adaptive`] when every
+    /// candidate learns, [`Variant::Fixed`] when none does, else
+    /// [`Variant::AsBuilt`].
     pub fn config_message(&self) -> NodeConfig {
         let c = self.controller.config();
         let f = |x: T| x.to_f64() as f32;
         let [v, w] = c.command_limits;
+        let candidates = self.controller.candidates();
+        let variant = if candidates.iter().all(|c| c.adapt) {
+            Variant::Adaptive
+        } else if candidates.iter().all(|c| !c.adapt) {
+            Variant::Fixed
+        } else {
+            Variant::AsBuilt
+        };
         NodeConfig {
             speed_limits: [f(v.lo), f(v.hi)],
             turn_rate_limits: [f(w.lo), f(w.hi)],
             command_step: c.command_step.map(f),
             stop_rate: c.stop_rate.map(f),
             weights: c.smpc.weights.to_array().map(f),
+            measurement_std: c.measurement_std.map(f),
+            innovation_clip: f(c.innovation_clip),
+            anchor_strength: f(c.anchor_strength),
             stale_after: c.stale_after,
             watchdog_samples: self.settings.watchdog_samples,
-            variant: Variant::AsBuilt,
+            variant,
+            latency_samples: c.command_latency,
         }
     }
 
@@ -102,7 +117,11 @@ impl<
         config.command_step = c.command_step.map(of);
         config.stop_rate = c.stop_rate.map(of);
         config.smpc.weights = CostWeights::from_array(c.weights.map(of));
+        config.measurement_std = c.measurement_std.map(of);
+        config.innovation_clip = of(c.innovation_clip);
+        config.anchor_strength = of(c.anchor_strength);
         config.stale_after = c.stale_after;
+        config.command_latency = c.latency_samples;
         self.controller
             .set_config(config)
             .map_err(|_| NackCode::BadConfig)?;
@@ -167,7 +186,10 @@ impl<
         data: &[u8],
     ) -> Result<(), NackCode> {
         let mut file = ModelFile::<T>::empty();
-        file.decode_into(data).map_err(|_| NackCode::BadContent)?;
+        file.decode_into(data).map_err(|e| match e {
+            ModelFileError::UnsupportedVersion(_) => NackCode::Version,
+            _ => NackCode::BadContent,
+        })?;
         Self::put_models(controller, &file)
     }
 

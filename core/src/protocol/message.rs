@@ -4,6 +4,8 @@
 
 use super::wire::{Reader, WireError, Writer};
 
+pub use super::config::{NodeConfig, Variant};
+
 /// Message ids. Host → node ids are below `0x80`, node → host ids above.
 pub mod id {
     /// [`super::StateEstimate`].
@@ -130,104 +132,6 @@ pub struct AuthenticatedCommit {
     pub counter: u32,
     /// [`super::auth::tag`] of the kind, the counter and the content.
     pub tag: [u8; TAG_LEN],
-}
-
-/// Which variant of the method the node runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Variant {
-    /// Keep the candidates' adaptation as built.
-    AsBuilt,
-    /// No online learning: the offline networks alone (the paper's DNN).
-    Fixed,
-    /// Every candidate's online models learn (BLR-DNN, MM).
-    Adaptive,
-}
-
-impl Variant {
-    fn code(self) -> u8 {
-        match self {
-            Variant::AsBuilt => 0,
-            Variant::Fixed => 1,
-            Variant::Adaptive => 2,
-        }
-    }
-
-    fn from_code(c: u8) -> Result<Self, WireError> {
-        match c {
-            0 => Ok(Variant::AsBuilt),
-            1 => Ok(Variant::Fixed),
-            2 => Ok(Variant::Adaptive),
-            _ => Err(WireError::BadValue("variant")),
-        }
-    }
-}
-
-/// Run-time configuration: limits, weights, variant. The node validates it
-/// as a whole and applies all of it or nothing.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NodeConfig {
-    /// `[lo, hi]` of the speed command, m/s.
-    pub speed_limits: [f32; 2],
-    /// `[lo, hi]` of the turn-rate command, rad/s.
-    pub turn_rate_limits: [f32; 2],
-    /// Largest change of `[v_cmd, ω_cmd]` per sample.
-    pub command_step: [f32; 2],
-    /// Deceleration of the controlled stop, `[m/s², rad/s²]`.
-    pub stop_rate: [f32; 2],
-    /// The SMPC's cost weights: contouring, lag, heading, speed, turn rate,
-    /// acceleration `[v, ω]`, jerk `[v, ω]`, terminal.
-    pub weights: [f32; 10],
-    /// Repeated measurements that count as a frozen sensor.
-    pub stale_after: u8,
-    /// Samples without a state estimate before the watchdog stops.
-    pub watchdog_samples: u8,
-    /// The variant.
-    pub variant: Variant,
-}
-
-impl NodeConfig {
-    /// Bytes of its payload (and of a [`UploadKind::Config`] upload).
-    pub const LEN: usize = 75;
-
-    /// Parses exactly [`NodeConfig::LEN`] bytes.
-    pub fn decode(bytes: &[u8]) -> Result<Self, WireError> {
-        let mut r = Reader::new(bytes);
-        let c = Self::read(&mut r)?;
-        r.finish()?;
-        Ok(c)
-    }
-
-    /// Writes the payload into `out`; returns its length
-    /// ([`NodeConfig::LEN`]).
-    pub fn encode(&self, out: &mut [u8]) -> Result<usize, WireError> {
-        let mut w = Writer::new(out);
-        self.write(&mut w)?;
-        Ok(w.len())
-    }
-
-    fn read(r: &mut Reader<'_>) -> Result<Self, WireError> {
-        Ok(NodeConfig {
-            speed_limits: f32s(r)?,
-            turn_rate_limits: f32s(r)?,
-            command_step: f32s(r)?,
-            stop_rate: f32s(r)?,
-            weights: f32s(r)?,
-            stale_after: r.u8()?,
-            watchdog_samples: r.u8()?,
-            variant: Variant::from_code(r.u8()?)?,
-        })
-    }
-
-    fn write(&self, w: &mut Writer<'_>) -> Result<(), WireError> {
-        put_f32s(w, &self.speed_limits)?;
-        put_f32s(w, &self.turn_rate_limits)?;
-        put_f32s(w, &self.command_step)?;
-        put_f32s(w, &self.stop_rate)?;
-        put_f32s(w, &self.weights)?;
-        w.u8(self.stale_after)?;
-        w.u8(self.watchdog_samples)?;
-        w.u8(self.variant.code())
-    }
 }
 
 /// The node's mode.
@@ -373,6 +277,9 @@ pub enum NackCode {
     Unauthenticated,
     /// The tag matches but the counter is not above the last accepted one.
     Replayed,
+    /// Another version: a frame of another protocol version, or a model
+    /// file of another format version.
+    Version,
 }
 
 impl NackCode {
@@ -390,6 +297,7 @@ impl NackCode {
             NackCode::TooLarge => 9,
             NackCode::Unauthenticated => 10,
             NackCode::Replayed => 11,
+            NackCode::Version => 12,
         }
     }
 
@@ -407,6 +315,7 @@ impl NackCode {
             9 => NackCode::TooLarge,
             10 => NackCode::Unauthenticated,
             11 => NackCode::Replayed,
+            12 => NackCode::Version,
             _ => return Err(WireError::BadValue("code")),
         })
     }
@@ -472,18 +381,6 @@ pub enum NodeMessage {
     Heartbeat(NodeHeartbeat),
 }
 
-fn f32s<const K: usize>(r: &mut Reader<'_>) -> Result<[f32; K], WireError> {
-    let mut out = [0.0; K];
-    for v in &mut out {
-        *v = r.f32()?;
-    }
-    Ok(out)
-}
-
-fn put_f32s(w: &mut Writer<'_>, vs: &[f32]) -> Result<(), WireError> {
-    vs.iter().try_for_each(|&v| w.f32(v))
-}
-
 impl<'a> HostMessage<'a> {
     /// The message id.
     pub fn id(&self) -> u8 {
@@ -506,11 +403,11 @@ impl<'a> HostMessage<'a> {
         let msg = match id {
             id::STATE => {
                 let stamp_us = r.u64()?;
-                let pose = f32s::<3>(&mut r)?;
-                let twist = f32s::<2>(&mut r)?;
+                let pose = r.f32s::<3>()?;
+                let twist = r.f32s::<2>()?;
                 let std = match r.u8()? {
                     0 => None,
-                    1 => Some(f32s::<5>(&mut r)?),
+                    1 => Some(r.f32s::<5>()?),
                     _ => return Err(WireError::BadValue("has_std")),
                 };
                 HostMessage::State(StateEstimate {
@@ -560,13 +457,13 @@ impl<'a> HostMessage<'a> {
         match self {
             HostMessage::State(s) => {
                 w.u64(s.stamp_us)?;
-                put_f32s(&mut w, &s.pose)?;
-                put_f32s(&mut w, &s.twist)?;
+                w.f32s(&s.pose)?;
+                w.f32s(&s.twist)?;
                 match &s.std {
                     None => w.u8(0)?,
                     Some(std) => {
                         w.u8(1)?;
-                        put_f32s(&mut w, std)?;
+                        w.f32s(std)?;
                     }
                 }
             }
@@ -633,8 +530,8 @@ impl NodeMessage {
                     active,
                     models,
                     probabilities,
-                    weights: [f32s(&mut r)?, f32s(&mut r)?],
-                    noise_variance: f32s(&mut r)?,
+                    weights: [r.f32s()?, r.f32s()?],
+                    noise_variance: r.f32s()?,
                     solver_status: r.u8()?,
                     qp_iterations: r.u16()?,
                     step_us: r.u32()?,
@@ -678,10 +575,10 @@ impl NodeMessage {
                 w.u8(t.active)?;
                 w.u8(t.models)?;
                 let listed = usize::from(t.models).min(MAX_TELEMETRY_MODELS);
-                put_f32s(&mut w, &t.probabilities[..listed])?;
-                put_f32s(&mut w, &t.weights[0])?;
-                put_f32s(&mut w, &t.weights[1])?;
-                put_f32s(&mut w, &t.noise_variance)?;
+                w.f32s(&t.probabilities[..listed])?;
+                w.f32s(&t.weights[0])?;
+                w.f32s(&t.weights[1])?;
+                w.f32s(&t.noise_variance)?;
                 w.u8(t.solver_status)?;
                 w.u16(t.qp_iterations)?;
                 w.u32(t.step_us)?;

@@ -54,6 +54,7 @@ pub mod auth;
 pub mod can;
 mod can_frame;
 pub mod can_transfer;
+mod config;
 pub mod delimited;
 pub mod message;
 pub mod serial;
@@ -65,7 +66,7 @@ use crate::Scalar;
 use wire::{Reader, WireError, Writer};
 
 /// The protocol version every frame carries.
-pub const PROTOCOL_VERSION: u8 = 1;
+pub const PROTOCOL_VERSION: u8 = 2;
 /// Largest payload of a frame.
 pub const MAX_PAYLOAD: usize = 240;
 /// Largest data of an upload chunk (the payload less its offset).

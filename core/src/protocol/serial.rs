@@ -39,12 +39,25 @@ pub fn encode_frame(
     payload: &[u8],
     out: &mut [u8],
 ) -> Result<usize, EncodeError> {
+    encode_frame_as(PROTOCOL_VERSION, id, seq, payload, out)
+}
+
+/// [`encode_frame`] with protocol version `version` in its first byte:
+/// how the node answers a frame of another version in that frame's own
+/// framing, so that an old host can read the refusal.
+pub fn encode_frame_as(
+    version: u8,
+    id: u8,
+    seq: u16,
+    payload: &[u8],
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     if payload.len() > MAX_PAYLOAD {
         return Err(EncodeError::PayloadTooLong);
     }
     let mut raw = [0u8; MAX_FRAME];
     let n = HEADER_LEN + payload.len();
-    raw[0] = PROTOCOL_VERSION;
+    raw[0] = version;
     raw[1] = id;
     raw[2..4].copy_from_slice(&seq.to_le_bytes());
     raw[HEADER_LEN..n].copy_from_slice(payload);
@@ -79,8 +92,17 @@ pub enum FrameError {
     TooShort,
     /// The CRC does not match.
     Crc,
-    /// Another protocol version (the byte received).
-    Version(u8),
+    /// Another protocol version. The CRC matched, so the header can be
+    /// trusted: the receiver may refuse the frame by its id and sequence
+    /// number.
+    Version {
+        /// The version byte received.
+        version: u8,
+        /// The frame's message id.
+        id: u8,
+        /// The frame's sequence number.
+        seq: u16,
+    },
 }
 
 /// Counts of what the decoder saw.
@@ -169,7 +191,7 @@ impl FrameDecoder {
                     FrameError::Cobs => &mut self.stats.cobs,
                     FrameError::TooShort => &mut self.stats.too_short,
                     FrameError::Crc => &mut self.stats.crc,
-                    FrameError::Version(_) => &mut self.stats.version,
+                    FrameError::Version { .. } => &mut self.stats.version,
                 };
                 *counter = counter.saturating_add(1);
             }
@@ -204,14 +226,15 @@ impl FrameDecoder {
         if crc32(body) != u32::from_le_bytes(*crc) {
             return Err(FrameError::Crc);
         }
+        let seq = u16::from_le_bytes([s0, s1]);
         if version != PROTOCOL_VERSION {
-            return Err(FrameError::Version(version));
+            return Err(FrameError::Version { version, id, seq });
         }
         let payload_len = body.len() - HEADER_LEN;
         self.payload = (HEADER_LEN, payload_len);
         Ok(FrameHeader {
             id,
-            seq: u16::from_le_bytes([s0, s1]),
+            seq,
             len: payload_len,
         })
     }

@@ -80,6 +80,15 @@ impl<'a> Reader<'a> {
         Ok(f32::from_le_bytes(self.array()?))
     }
 
+    /// `K` little-endian `f32`s.
+    pub fn f32s<const K: usize>(&mut self) -> Result<[f32; K], WireError> {
+        let mut out = [0.0; K];
+        for v in &mut out {
+            *v = self.f32()?;
+        }
+        Ok(out)
+    }
+
     /// The bytes not read yet.
     pub fn rest(&mut self) -> &'a [u8] {
         let out = self.buf.get(self.pos..).unwrap_or(&[]);
@@ -147,6 +156,11 @@ impl<'a> Writer<'a> {
     /// Appends a little-endian `f32`.
     pub fn f32(&mut self, v: f32) -> Result<(), WireError> {
         self.bytes(&v.to_le_bytes())
+    }
+
+    /// Appends little-endian `f32`s.
+    pub fn f32s(&mut self, vs: &[f32]) -> Result<(), WireError> {
+        vs.iter().try_for_each(|&v| self.f32(v))
     }
 
     /// Bytes written so far.

@@ -145,5 +145,11 @@ pub(crate) fn config_applied(node: &HostNode, c: &NodeConfig) -> bool {
         && same(&now.command_step, &c.command_step)
         && same(&now.stop_rate, &c.stop_rate)
         && same(&now.weights, &c.weights)
+        && same(&now.measurement_std, &c.measurement_std)
+        && same(
+            &[now.innovation_clip, now.anchor_strength],
+            &[c.innovation_clip, c.anchor_strength],
+        )
         && now.stale_after == c.stale_after
+        && now.latency_samples == c.latency_samples
 }

@@ -10,7 +10,7 @@ use crate::host_side::HostSide;
 
 /// A `NodeConfig` payload from arbitrary bytes, applied to the node.
 ///
-/// The input is the payload (75 bytes; when the input is shorter the rest
+/// The input is the payload (104 bytes; when the input is shorter the rest
 /// comes from the preset configuration, so that mutations of a valid one
 /// reach the node's checks).
 ///

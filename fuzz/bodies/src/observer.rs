@@ -5,8 +5,8 @@
 use infeat::protocol::can::{
     CanFrame, COMMAND, NODE_ACK, NODE_HEARTBEAT, TELEMETRY, TELEMETRY_PATH,
 };
-use infeat::protocol::message::NodeMessage;
-use infeat::protocol::serial::FrameDecoder;
+use infeat::protocol::message::{id, NodeMessage};
+use infeat::protocol::serial::{FrameDecoder, FrameError};
 use infeat_sim::wire::hil::HostNode;
 
 use crate::slcan::check_can_frame;
@@ -87,7 +87,18 @@ impl Observer {
             let Some(result) = self.decoder.push(b) else {
                 continue;
             };
-            let h = result.expect("the node sends valid frames");
+            let h = match result {
+                Ok(h) => h,
+                // The node answers a frame of another protocol version in
+                // that version's framing: a nack, numbered as the rest.
+                Err(FrameError::Version { id, seq, .. }) if id == id::NACK => {
+                    assert_eq!(seq, self.messages as u16, "numbered one by one");
+                    self.messages += 1;
+                    self.nacks += 1;
+                    continue;
+                }
+                Err(e) => panic!("the node sends valid frames: {e:?}"),
+            };
             assert_eq!(
                 h.seq, self.messages as u16,
                 "the node numbers its messages one by one"

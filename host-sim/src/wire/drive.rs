@@ -193,8 +193,8 @@ pub(super) fn drive(
     })
 }
 
-/// Uploads the course (and, for a flood, the widened watchdog) and starts
-/// the node.
+/// Uploads the course and the configuration (the drive's latency and, for
+/// a flood, the widened watchdog) and starts the node.
 fn set_up(
     t: &mut dyn Transport,
     link: &mut HostLink,
@@ -205,17 +205,24 @@ fn set_up(
     let (course, flood_bytes, over_can) = (run.course, run.flood_bytes, run.over_can);
     let mut data = vec![0u8; path_upload_len(course.len())];
     encode_path(course, &mut data).map_err(|e| anyhow::anyhow!("course: {e}"))?;
+    // The node is told the drive's latency: the plant applies each command
+    // when it arrives and acts on it `latency_samples` samples later.
+    //
     // QEMU hands the firmware one byte per turn of its main loop, at the
     // host's pace rather than the line's, and the firmware's clock runs in
     // real time while it sleeps: on a loaded host a flood's bytes can take
     // longer than the 300 ms watchdog. The flood run widens it to 3 s, so
     // that it measures the firmware's deadline, not the host's pace.
-    let widened = match flood_bytes {
-        0 => None,
-        _ => Some(NodeConfig {
-            watchdog_samples: FLOOD_WATCHDOG_SAMPLES,
-            ..preset_node(FIRMWARE_MODELS)?.config_message()
-        }),
+    let base = preset_node(FIRMWARE_MODELS)?.config_message();
+    let latency = run.plant.vehicle.latency_samples;
+    let config = NodeConfig {
+        latency_samples: u8::try_from(latency)
+            .with_context(|| format!("a latency of {latency} samples"))?,
+        watchdog_samples: match flood_bytes {
+            0 => base.watchdog_samples,
+            _ => FLOOD_WATCHDOG_SAMPLES,
+        },
+        ..base
     };
     // Under a key, uploads are authenticated with a counter that grows
     // from run to run: the Unix time in seconds.
@@ -232,25 +239,23 @@ fn set_up(
             None => link.can_upload(UploadKind::Path, &data),
         };
         CanRequests::transfers(c, &transfers).context("uploading the course over CAN")?;
-        if let Some(w) = &widened {
-            let transfers = match upload_key {
-                Some(key) => link.can_upload_authenticated(
-                    UploadKind::Config,
-                    &config_content(w),
-                    key,
-                    counter + 1,
-                ),
-                None => {
-                    let transfer = link.next_transfer();
-                    vec![CanTransfer {
-                        message: HostMessage::Config(*w).id(),
-                        transfer,
-                        frames: link.transfer(&HostMessage::Config(*w)),
-                    }]
-                }
-            };
-            CanRequests::transfers(c, &transfers).context("widening the watchdog over CAN")?;
-        }
+        let transfers = match upload_key {
+            Some(key) => link.can_upload_authenticated(
+                UploadKind::Config,
+                &config_content(&config),
+                key,
+                counter + 1,
+            ),
+            None => {
+                let transfer = link.next_transfer();
+                vec![CanTransfer {
+                    message: HostMessage::Config(config).id(),
+                    transfer,
+                    frames: link.transfer(&HostMessage::Config(config)),
+                }]
+            }
+        };
+        CanRequests::transfers(c, &transfers).context("configuring the node over CAN")?;
         can_requests
             .mode(c, Mode::Start)
             .context("starting the node over CAN")?;
@@ -262,19 +267,17 @@ fn set_up(
         for frame in frames {
             request(t, link, &frame).context("uploading the course")?;
         }
-        if let Some(w) = &widened {
-            let frames = match upload_key {
-                Some(key) => link.upload_authenticated(
-                    UploadKind::Config,
-                    &config_content(w),
-                    key,
-                    counter + 1,
-                ),
-                None => vec![link.frame(&HostMessage::Config(*w))],
-            };
-            for frame in frames {
-                request(t, link, &frame).context("widening the watchdog")?;
-            }
+        let frames = match upload_key {
+            Some(key) => link.upload_authenticated(
+                UploadKind::Config,
+                &config_content(&config),
+                key,
+                counter + 1,
+            ),
+            None => vec![link.frame(&HostMessage::Config(config))],
+        };
+        for frame in frames {
+            request(t, link, &frame).context("configuring the node")?;
         }
         let start = link.frame(&HostMessage::Mode(Mode::Start));
         request(t, link, &start).context("starting the node")?;

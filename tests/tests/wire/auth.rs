@@ -87,16 +87,21 @@ fn path_data() -> Vec<u8> {
 /// [`constant_model_file`]'s file (a configuration may narrow the models'
 /// limits, not widen them).
 fn valid_config() -> NodeConfig {
-    let w = config::<1>().smpc.weights;
+    let c = config::<1>();
+    let w = c.smpc.weights;
     NodeConfig {
         speed_limits: [-0.4, 1.3],
         turn_rate_limits: [-0.9, 0.9],
         command_step: [0.15, 0.3],
         stop_rate: [1.0, 2.0],
         weights: w.to_array().map(|v| v as f32),
+        measurement_std: c.measurement_std.map(|v| v as f32),
+        innovation_clip: c.innovation_clip as f32,
+        anchor_strength: c.anchor_strength as f32,
         stale_after: 4,
         watchdog_samples: 5,
         variant: Variant::Fixed,
+        latency_samples: c.command_latency,
     }
 }
 
@@ -192,8 +197,8 @@ fn the_tag_matches_the_protocol_document() {
     assert_eq!(
         wire[..len].to_vec(),
         hex(concat!(
-            "040113050301010101259d026d2c177abc0a8f8cd583e145ac4f91c6bda41fae",
-            "58228a5f3680fc5079249490432200"
+            "040213050301010101259d026d2c177abc0a8f8cd583e145ac4f91c6bda41fae",
+            "58228a5f3680fc50792436270ac100"
         ))
     );
 

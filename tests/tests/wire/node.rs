@@ -388,9 +388,13 @@ fn valid_config() -> NodeConfig {
         command_step: [0.15, 0.3],
         stop_rate: [1.0, 2.0],
         weights: w.to_array().map(|v| v as f32),
+        measurement_std: c.measurement_std.map(|v| v as f32),
+        innovation_clip: c.innovation_clip as f32,
+        anchor_strength: c.anchor_strength as f32,
         stale_after: 4,
         watchdog_samples: 5,
         variant: Variant::Fixed,
+        latency_samples: c.command_latency,
     }
 }
 
@@ -914,4 +918,102 @@ fn model_files_are_loaded_in_place_as_by_value() {
     assert!(in_place.load_models(&bad).is_err());
     assert_eq!(format!("{:?}", in_place.candidates()), before);
     assert!(in_place.load_models(&file).is_ok());
+}
+
+/// The drive's latency is a configuration field: read back as the node
+/// runs it, applied when in range (the controller then plans through it),
+/// refused with code 7 above the largest.
+#[test]
+fn the_command_latency_travels_in_the_configuration() {
+    let mut bench = Bench::new();
+    assert_eq!(bench.node.config_message().latency_samples, 0, "as built");
+    let rx = bench.send(&HostMessage::Config(NodeConfig {
+        latency_samples: 2,
+        ..valid_config()
+    }));
+    assert!(is_ack(&rx, id::CONFIG), "{rx:?}");
+    assert_eq!(bench.node.controller().config().command_latency, 2);
+    assert_eq!(bench.node.config_message().latency_samples, 2);
+    let before = *bench.node.controller().config();
+    let too_late = infeat::controller::MAX_COMMAND_LATENCY as u8 + 1;
+    let rx = bench.send(&HostMessage::Config(NodeConfig {
+        latency_samples: too_late,
+        ..valid_config()
+    }));
+    assert_eq!(nack(&rx), Some(NackCode::BadConfig));
+    assert_eq!(*bench.node.controller().config(), before);
+}
+
+/// A version-1 frame, as an old host sends it.
+fn version_1_frame(id: u8, seq: u16, payload: &[u8]) -> Vec<u8> {
+    let mut out = [0u8; infeat::protocol::MAX_ENCODED];
+    let n = infeat::protocol::serial::encode_frame_as(1, id, seq, payload, &mut out).expect("fits");
+    out[..n].to_vec()
+}
+
+/// An old host's configuration (75 bytes, protocol version 1) is refused,
+/// never misread: in its version-1 frame with code 12 in a version-1 frame
+/// it can read, in a version-2 frame with code 1 (its length), as an
+/// upload with code 6 at the commit. Nothing changes.
+#[test]
+fn an_old_hosts_configuration_is_refused_not_misread() {
+    let mut bench = Bench::new();
+    let before = *bench.node.controller().config();
+    let old = [0x11u8; 75];
+    let mut out = Vec::new();
+    let now = bench.now;
+    bench.node.receive(
+        &version_1_frame(id::CONFIG, 9, &old),
+        &mut || now,
+        &mut |b: &[u8]| out.extend_from_slice(b),
+    );
+    assert_eq!(out.last(), Some(&0), "one frame: {out:?}");
+    let mut raw = out[..out.len() - 1].to_vec();
+    let n = cobs::decode_in_place(&mut raw).expect("COBS");
+    let raw = &raw[..n];
+    assert_eq!((raw[0], raw[1]), (1, id::NACK), "a version-1 nack: {raw:?}");
+    let nack_payload = NodeMessage::decode(id::NACK, &raw[4..n - 4]).expect("a nack");
+    assert_eq!(
+        nack_payload,
+        Some(NodeMessage::Nack(infeat::protocol::message::Nack {
+            id: id::CONFIG,
+            seq: 9,
+            code: NackCode::Version
+        }))
+    );
+    let mut out = [0u8; infeat::protocol::MAX_ENCODED];
+    let n = infeat::protocol::serial::encode_frame(id::CONFIG, 10, &old, &mut out).expect("fits");
+    assert_eq!(
+        nack(&bench.send_bytes(&out[..n])),
+        Some(NackCode::BadPayload)
+    );
+    let mut last = Vec::new();
+    for f in bench.link.upload(UploadKind::Config, &old) {
+        last = bench.send_bytes(&f);
+    }
+    assert_eq!(nack(&last), Some(NackCode::BadContent));
+    assert_eq!(*bench.node.controller().config(), before);
+    assert_eq!(bench.node.stats().nacks, 3);
+}
+
+/// A model file of another format version is refused with code 12 at the
+/// commit, and nothing changes.
+#[test]
+fn a_model_file_of_another_version_is_refused() {
+    let mut bench = Bench::new();
+    let mut file = constant_model_file(0.25);
+    file[4..6].copy_from_slice(&1u16.to_le_bytes());
+    let body = file.len() - 4;
+    let crc = infeat::protocol::serial::crc32(&file[..body]);
+    file[body..].copy_from_slice(&crc.to_le_bytes());
+    let before = format!("{:?}", bench.node.controller().candidates());
+    let mut last = Vec::new();
+    for f in bench.link.upload(UploadKind::Model, &file) {
+        last = bench.send_bytes(&f);
+    }
+    assert_eq!(nack(&last), Some(NackCode::Version), "{last:?}");
+    assert_eq!(
+        format!("{:?}", bench.node.controller().candidates()),
+        before
+    );
 }

@@ -78,22 +78,28 @@ fn host_message() -> impl Strategy<Value = HostMessage<'static>> {
         (
             prop::array::uniform8(any_f32()),
             prop::array::uniform10(any_f32()),
-            any::<u8>(),
-            any::<u8>(),
-            0u8..3
+            prop::array::uniform7(any_f32()),
+            (any::<u8>(), any::<u8>(), 0u8..3, any::<u8>())
         )
-            .prop_map(|(a, weights, stale_after, watchdog_samples, v)| {
-                HostMessage::Config(NodeConfig {
-                    speed_limits: [a[0], a[1]],
-                    turn_rate_limits: [a[2], a[3]],
-                    command_step: [a[4], a[5]],
-                    stop_rate: [a[6], a[7]],
-                    weights,
-                    stale_after,
-                    watchdog_samples,
-                    variant: [Variant::AsBuilt, Variant::Fixed, Variant::Adaptive][usize::from(v)],
-                })
-            }),
+            .prop_map(
+                |(a, weights, n, (stale_after, watchdog_samples, v, latency))| {
+                    HostMessage::Config(NodeConfig {
+                        speed_limits: [a[0], a[1]],
+                        turn_rate_limits: [a[2], a[3]],
+                        command_step: [a[4], a[5]],
+                        stop_rate: [a[6], a[7]],
+                        weights,
+                        measurement_std: [n[0], n[1], n[2], n[3], n[4]],
+                        innovation_clip: n[5],
+                        anchor_strength: n[6],
+                        stale_after,
+                        watchdog_samples,
+                        variant: [Variant::AsBuilt, Variant::Fixed, Variant::Adaptive]
+                            [usize::from(v)],
+                        latency_samples: latency,
+                    })
+                }
+            ),
         (0usize..3).prop_map(|m| HostMessage::Mode([Mode::Stop, Mode::Start, Mode::Hold][m])),
         any::<u32>().prop_map(|uptime_ms| HostMessage::Heartbeat(HostHeartbeat { uptime_ms })),
     ]
@@ -112,6 +118,7 @@ fn node_message() -> impl Strategy<Value = NodeMessage> {
         NackCode::TooLarge,
         NackCode::Unauthenticated,
         NackCode::Replayed,
+        NackCode::Version,
     ];
     prop_oneof![
         (any_f32(), any_f32(), any::<u16>(), any::<u8>()).prop_map(|(v, omega, answers, flags)| {
@@ -312,11 +319,12 @@ fn oversize_frames_are_refused_and_counted() {
     assert_eq!(d.stats().oversize, 1);
 }
 
-/// A frame of another protocol version is rejected and counted; its CRC
-/// is right, so the version check is what rejects it.
+/// A frame of another protocol version (here version 1's) is rejected and
+/// counted; its CRC is right, so the version check is what rejects it, and
+/// its header is handed out for the refusal.
 #[test]
 fn other_versions_are_rejected() {
-    let mut raw = vec![2u8, 0x42, 0, 0];
+    let mut raw = vec![1u8, 0x42, 7, 0];
     raw.extend_from_slice(b"hi");
     let crc = crc32(&raw);
     raw.extend_from_slice(&crc.to_le_bytes());
@@ -326,7 +334,14 @@ fn other_versions_are_rejected() {
     stream.push(0);
     let mut d = FrameDecoder::new();
     let results: Vec<_> = stream.iter().filter_map(|&b| d.push(b)).collect();
-    assert_eq!(results, vec![Err(FrameError::Version(2))]);
+    assert_eq!(
+        results,
+        vec![Err(FrameError::Version {
+            version: 1,
+            id: 0x42,
+            seq: 7
+        })]
+    );
     assert_eq!(d.stats().version, 1);
 }
 
@@ -335,8 +350,8 @@ fn other_versions_are_rejected() {
 #[test]
 fn frame_layout_matches_the_document() {
     let bytes = host_frame(0x0102, &HostMessage::Mode(Mode::Start));
-    let crc = crc32(&[1, 0x30, 0x02, 0x01, 0x01]).to_le_bytes();
-    let mut raw = vec![1, 0x30, 0x02, 0x01, 0x01];
+    let crc = crc32(&[2, 0x30, 0x02, 0x01, 0x01]).to_le_bytes();
+    let mut raw = vec![2, 0x30, 0x02, 0x01, 0x01];
     raw.extend_from_slice(&crc);
     let mut expected = vec![0u8; 16];
     let n = cobs::encode(&raw, &mut expected);
@@ -345,7 +360,7 @@ fn frame_layout_matches_the_document() {
     assert_eq!(bytes, expected);
     assert_eq!(
         bytes,
-        [0x0a, 0x01, 0x30, 0x02, 0x01, 0x01, 0xb5, 0xf3, 0xf1, 0x66, 0x00],
+        [0x0a, 0x02, 0x30, 0x02, 0x01, 0x01, 0x65, 0x89, 0x51, 0x21, 0x00],
         "the example in docs/PROTOCOL.md"
     );
     assert_eq!(
