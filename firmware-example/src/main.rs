@@ -164,6 +164,8 @@ fn configure(node: &mut Node) {
     {
         fail("controller configuration")
     }
+    // Which model file the description names.
+    node.set_model_crc(infeat::node::model_file_crc(preset::MODEL_FILE));
 }
 
 /// Times a loop of known length, so the host can turn the clock's

@@ -143,6 +143,10 @@ impl<
                 self.last_host_heartbeat_us = Some(clock.now_us());
                 return;
             }
+            HostMessage::Describe => {
+                self.describe(tx);
+                return;
+            }
             HostMessage::Mode(m) => self.on_mode(*m, clock.now_us()),
             HostMessage::Config(c) => self.on_plain_config(c),
             HostMessage::UploadBegin(b) => self.upload.begin(b),

@@ -34,7 +34,7 @@ impl<F: FnMut(&[u8])> Transmit for Serial<F> {
     fn send(&mut self, seq: u16, msg: &NodeMessage) {
         let mut payload = [0u8; MAX_PAYLOAD];
         let mut frame = [0u8; MAX_ENCODED];
-        // Node messages are at most 59 bytes, and a MAX_ENCODED buffer
+        // Node messages are at most 105 bytes, and a MAX_ENCODED buffer
         // holds any frame: neither can fail.
         let Ok(n) = msg.encode(&mut payload) else {
             return;
@@ -56,8 +56,8 @@ impl<F: FnMut(&[u8])> Transmit for Serial<F> {
 pub struct Can<F>(pub F);
 
 impl<F: FnMut(&CanFrame)> Transmit for Can<F> {
-    fn send(&mut self, _seq: u16, msg: &NodeMessage) {
-        encode_node_message(msg, &mut self.0);
+    fn send(&mut self, seq: u16, msg: &NodeMessage) {
+        encode_node_message(msg, seq, &mut self.0);
     }
 }
 

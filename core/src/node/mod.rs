@@ -32,6 +32,8 @@
 //! * A start after [`Mode::Stop`] follows the path from its beginning; after
 //!   [`Mode::Hold`] or the watchdog it resumes from where the robot is.
 //! * Heartbeat: one [`NodeHeartbeat`] per `heartbeat_period_us`.
+//! * A describe request is answered with the node's [`Node::identity`]
+//!   and its configuration, in use and at boot (the defaults).
 //! * Requests (uploads, configuration, mode) are acknowledged or rejected
 //!   with a code; a frame that fails its CRC is dropped and counted, since
 //!   nothing in it (its id, its sequence number) can be trusted.
@@ -71,9 +73,10 @@
 
 // The node and its construction are `setup`; messages come in through
 // `dispatch`, a state estimate's step is `step`, uploads and configuration
-// are `upload`, the watchdog and the heartbeat `watchdog`, and everything
-// the node sends leaves through `reply`. The links (`link`) and the counts
+// are `upload`, the description `describe`, the watchdog and the heartbeat
+// `watchdog`, and everything the node sends leaves through `reply`. The links (`link`) and the counts
 // (`stats`) are below them all.
+mod describe;
 mod dispatch;
 mod link;
 mod reply;
@@ -85,5 +88,5 @@ mod watchdog;
 
 pub use crate::preset;
 pub use link::{Can, Clock, Link, Serial, Transmit};
-pub use setup::{Node, NodeSettings, PaperNode, PAPER_UPLOAD_BYTES};
+pub use setup::{model_file_crc, Node, NodeSettings, PaperNode, PAPER_UPLOAD_BYTES};
 pub use stats::NodeStats;

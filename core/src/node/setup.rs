@@ -9,7 +9,7 @@ use crate::model_file::{file_len, ModelFile, ScalarKind};
 use crate::path::Path;
 use crate::protocol::auth::Authenticator;
 use crate::protocol::can::CanReceiver;
-use crate::protocol::message::Mode;
+use crate::protocol::message::{Mode, NodeConfig};
 use crate::protocol::serial::FrameDecoder;
 use crate::protocol::upload::Upload;
 use crate::{Interval, Scalar};
@@ -24,6 +24,9 @@ pub struct NodeSettings {
     pub heartbeat_period_us: u64,
     /// Whether each command is followed by telemetry (default `true`).
     pub telemetry: bool,
+    /// The firmware's version (major, minor, patch) the description
+    /// reports (default: this crate's).
+    pub firmware_version: [u8; 3],
 }
 
 impl NodeSettings {
@@ -32,7 +35,38 @@ impl NodeSettings {
         watchdog_samples: 3,
         heartbeat_period_us: 1_000_000,
         telemetry: true,
+        firmware_version: CRATE_VERSION,
     };
+}
+
+/// This crate's version, major, minor and patch.
+const CRATE_VERSION: [u8; 3] = [
+    version_part(env!("CARGO_PKG_VERSION_MAJOR")),
+    version_part(env!("CARGO_PKG_VERSION_MINOR")),
+    version_part(env!("CARGO_PKG_VERSION_PATCH")),
+];
+
+/// A decimal version number (saturating at 255).
+const fn version_part(digits: &str) -> u8 {
+    let bytes = digits.as_bytes();
+    let mut value: u32 = 0;
+    let mut i = 0;
+    while i < bytes.len() {
+        value = value * 10 + (bytes[i] - b'0') as u32;
+        if value > 255 {
+            return 255;
+        }
+        i += 1;
+    }
+    value as u8
+}
+
+/// The id of a model file: the CRC-32 in its last four bytes (0 for a
+/// slice too short to hold one). What [`Node::set_model_crc`] takes.
+pub fn model_file_crc(bytes: &[u8]) -> u32 {
+    bytes
+        .last_chunk::<4>()
+        .map_or(0, |b| u32::from_le_bytes(*b))
 }
 
 impl Default for NodeSettings {
@@ -86,6 +120,14 @@ pub struct Node<
     /// commands their networks were trained on): a configuration may narrow
     /// them, never widen them.
     pub(super) trained_limits: [Interval<T>; 2],
+    /// The configuration the node booted with (its command limits the
+    /// model file's in use): the defaults its description reports.
+    pub(super) boot_config: NodeConfig,
+    /// The model file in use ([`model_file_crc`]; 0: not known).
+    pub(super) model_crc: u32,
+    /// Whether a path was uploaded: until then a start is refused (the
+    /// path given at construction is only a placeholder).
+    pub(super) path_uploaded: bool,
     pub(super) stats: NodeStats,
 }
 
@@ -115,7 +157,7 @@ impl<
         let mut node = Self::unconfigured();
         node.controller = controller;
         node.settings = settings;
-        node.trained_limits = node.controller.config().command_limits;
+        node.booted();
         node
     }
 
@@ -139,6 +181,7 @@ impl<
                 watchdog_samples: 0,
                 heartbeat_period_us: 0,
                 telemetry: false,
+                firmware_version: [0; 3],
             },
             decoder: FrameDecoder::new(),
             upload: Upload::new(),
@@ -161,8 +204,25 @@ impl<
                 lo: T::ZERO,
                 hi: T::ZERO,
             }; 2],
+            boot_config: NodeConfig::ZERO,
+            model_crc: 0,
+            path_uploaded: false,
             stats: NodeStats::ZERO,
         }
+    }
+
+    /// After a configuration at boot: the model file's limits and the
+    /// defaults are the controller's now.
+    fn booted(&mut self) {
+        self.trained_limits = self.controller.config().command_limits;
+        self.boot_config = self.config_message();
+    }
+
+    /// Tells the node which model file it was configured from (its
+    /// [`model_file_crc`]), for its description; a model upload sets it
+    /// itself.
+    pub fn set_model_crc(&mut self, crc: u32) {
+        self.model_crc = crc;
     }
 
     /// Configures the node and its controller in place
@@ -177,7 +237,7 @@ impl<
     ) -> Result<(), ControllerError> {
         self.controller.configure(config, candidates, path)?;
         self.settings = settings;
-        self.trained_limits = self.controller.config().command_limits;
+        self.booted();
         Ok(())
     }
 
@@ -192,7 +252,7 @@ impl<
     ) -> Result<(), ControllerError> {
         self.controller.configure_from_file(config, file, path)?;
         self.settings = settings;
-        self.trained_limits = self.controller.config().command_limits;
+        self.booted();
         Ok(())
     }
 
@@ -205,6 +265,11 @@ impl<
     /// the heartbeat's messages belong: poll that link).
     pub fn state_link(&self) -> Link {
         self.state_link
+    }
+
+    /// Whether a path was uploaded, so that a start is accepted.
+    pub fn has_path(&self) -> bool {
+        self.path_uploaded
     }
 
     /// The mode.

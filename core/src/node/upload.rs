@@ -2,7 +2,7 @@
 //! configuration) applied when complete, checked and, with an upload key,
 //! authentic; and the plain configuration message.
 
-use super::setup::Node;
+use super::setup::{model_file_crc, Node};
 use crate::controller::{Controller, ControllerConfig};
 use crate::model_file::{ModelFile, ModelFileError};
 use crate::protocol::auth::{AuthError, KEY_LEN, TAG_LEN};
@@ -71,8 +71,8 @@ impl<
             Variant::AsBuilt
         };
         NodeConfig {
-            speed_limits: [f(v.lo), f(v.hi)],
-            turn_rate_limits: [f(w.lo), f(w.hi)],
+            speed_limits: limits_f32(&v),
+            turn_rate_limits: limits_f32(&w),
             command_step: c.command_step.map(f),
             stop_rate: c.stop_rate.map(f),
             weights: c.smpc.weights.to_array().map(f),
@@ -164,10 +164,12 @@ impl<
                 self.controller
                     .set_path_through(&self.waypoints[..n])
                     .map_err(|_| NackCode::BadContent)?;
+                self.path_uploaded = true;
             }
             UploadKind::Model => {
                 Self::load_model_upload(&mut self.controller, data)?;
-                self.trained_limits = self.controller.config().command_limits;
+                self.model_crc = model_file_crc(data);
+                self.models_replaced();
             }
             UploadKind::Config => {
                 let c = NodeConfig::decode(data).map_err(|_| NackCode::BadContent)?;
@@ -212,7 +214,34 @@ impl<
     /// complete and checked.
     pub fn apply_models(&mut self, file: &ModelFile<T>) -> Result<(), NackCode> {
         Self::put_models(&mut self.controller, file)?;
-        self.trained_limits = self.controller.config().command_limits;
+        self.models_replaced();
         Ok(())
+    }
+
+    /// After new models: their command limits are the ones a
+    /// configuration may narrow, and the defaults' limits.
+    fn models_replaced(&mut self) {
+        let [v, w] = self.controller.config().command_limits;
+        self.trained_limits = [v, w];
+        self.boot_config.speed_limits = limits_f32(&v);
+        self.boot_config.turn_rate_limits = limits_f32(&w);
+    }
+}
+
+/// Command limits in `f32` for the wire, rounded toward zero: limits that
+/// hold zero come back within themselves, so that a host may send what it
+/// read back.
+pub(super) fn limits_f32<T: Scalar>(l: &Interval<T>) -> [f32; 2] {
+    [toward_zero(l.lo.to_f64()), toward_zero(l.hi.to_f64())]
+}
+
+/// `x` in `f32`, rounded toward zero.
+fn toward_zero(x: f64) -> f32 {
+    let y = x as f32;
+    if y != 0.0 && y.is_finite() && f64::from(y).abs() > x.abs() {
+        // One unit in the last place less in magnitude, whatever the sign.
+        f32::from_bits(y.to_bits() - 1)
+    } else {
+        y
     }
 }

@@ -13,10 +13,10 @@
 
 pub use super::can_frame::{
     CanFrame, MessageSpec, Signal, COMMAND, HOST_HEARTBEAT, MESSAGES, MODE, NODE_ACK,
-    NODE_HEARTBEAT, STATE_POSE, STATE_TWIST, TELEMETRY, TELEMETRY_PATH, TRANSFER_DATA,
-    TRANSFER_START,
+    NODE_HEARTBEAT, NODE_TRANSFER_DATA, NODE_TRANSFER_START, STATE_POSE, STATE_TWIST, TELEMETRY,
+    TELEMETRY_PATH, TRANSFER_DATA, TRANSFER_START,
 };
-use super::can_transfer::{TransferInput, TransferReceiver};
+use super::can_transfer::{encode_node_transfer, TransferInput, TransferReceiver};
 use super::message::{
     CommandMsg, HostHeartbeat, Mode, NackCode, NodeHeartbeat, NodeMessage, StateEstimate, Telemetry,
 };
@@ -83,9 +83,12 @@ pub fn encode_heartbeat(h: &NodeHeartbeat) -> CanFrame {
     ])
 }
 
-/// The CAN frames of a node message: a command is one, telemetry two, an
-/// ack or nack one (`NODE_ACK`, code 0 for an ack), a heartbeat one.
-pub fn encode_node_message(msg: &NodeMessage, out: &mut impl FnMut(&CanFrame)) {
+/// The CAN frames of the node's `seq`-th message: a command is one,
+/// telemetry two, an ack or nack one (`NODE_ACK`, code 0 for an ack), a
+/// heartbeat one; the description's messages go as segmented transfers
+/// from the node (`NODE_TRANSFER_START`, `NODE_TRANSFER_DATA`), numbered
+/// with the low byte of `seq`.
+pub fn encode_node_message(msg: &NodeMessage, seq: u16, out: &mut impl FnMut(&CanFrame)) {
     match msg {
         NodeMessage::Command(c) => out(&encode_command(c)),
         NodeMessage::Telemetry(t) => encode_telemetry(t).iter().for_each(out),
@@ -94,6 +97,10 @@ pub fn encode_node_message(msg: &NodeMessage, out: &mut impl FnMut(&CanFrame)) {
             out(&NODE_ACK.encode(&[f64::from(n.id), f64::from(n.seq), f64::from(n.code.code())]))
         }
         NodeMessage::Heartbeat(h) => out(&encode_heartbeat(h)),
+        NodeMessage::Identity(_) | NodeMessage::Config(_) => {
+            // Both fit a transfer's payload: encoding cannot fail.
+            let _ = encode_node_transfer(msg, seq.to_le_bytes()[0], out);
+        }
     }
 }
 

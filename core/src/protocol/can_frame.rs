@@ -171,6 +171,21 @@ pub const NODE_ACK: MessageSpec = MessageSpec {
         sig("code", 24, 8, false, 1.0),
     ],
 };
+/// `NODE_TRANSFER_START`: the first frame of a segmented transfer from the
+/// node (a node message that does not fit one frame: its description),
+/// laid out as [`TRANSFER_START`].
+pub const NODE_TRANSFER_START: MessageSpec = MessageSpec {
+    id: 0x230,
+    name: "NODE_TRANSFER_START",
+    ..TRANSFER_START
+};
+/// `NODE_TRANSFER_DATA`: six payload bytes of a transfer from the node,
+/// laid out as [`TRANSFER_DATA`].
+pub const NODE_TRANSFER_DATA: MessageSpec = MessageSpec {
+    id: 0x231,
+    name: "NODE_TRANSFER_DATA",
+    ..TRANSFER_DATA
+};
 /// `NODE_HEARTBEAT`.
 pub const NODE_HEARTBEAT: MessageSpec = MessageSpec {
     id: 0x300,
@@ -185,7 +200,7 @@ pub const NODE_HEARTBEAT: MessageSpec = MessageSpec {
 };
 
 /// Every message of `docs/infeat.dbc`, in the file's order.
-pub const MESSAGES: [MessageSpec; 11] = [
+pub const MESSAGES: [MessageSpec; 13] = [
     STATE_POSE,
     STATE_TWIST,
     MODE,
@@ -196,6 +211,8 @@ pub const MESSAGES: [MessageSpec; 11] = [
     TELEMETRY,
     TELEMETRY_PATH,
     NODE_ACK,
+    NODE_TRANSFER_START,
+    NODE_TRANSFER_DATA,
     NODE_HEARTBEAT,
 ];
 

@@ -1,5 +1,7 @@
 //! Segmented transfers: the host messages that do not fit one CAN frame
-//! (uploads, configuration) carried over CAN as their serial payload.
+//! (uploads, configuration, describe) carried over CAN as their serial
+//! payload, and the node's that do not (its description) the other way,
+//! in frames of their own laid out alike ([`Direction`]).
 //!
 //! A transfer is one `TRANSFER_START` frame — a transfer id, the serial
 //! message id, the payload's length and a CRC-32 (ISO-HDLC, as the serial
@@ -37,8 +39,10 @@
 //! # Ok::<(), infeat::protocol::wire::WireError>(())
 //! ```
 
-use super::can_frame::{CanFrame, MessageSpec, TRANSFER_DATA, TRANSFER_START};
-use super::message::{HostMessage, NackCode};
+use super::can_frame::{
+    CanFrame, MessageSpec, NODE_TRANSFER_DATA, NODE_TRANSFER_START, TRANSFER_DATA, TRANSFER_START,
+};
+use super::message::{HostMessage, NackCode, NodeMessage};
 use super::serial::CRC32;
 use super::wire::WireError;
 use super::MAX_PAYLOAD;
@@ -49,6 +53,28 @@ pub const SEGMENT_BYTES: usize = 6;
 /// `TRANSFER_DATA` frames of the largest payload.
 pub const MAX_SEGMENTS: usize = MAX_PAYLOAD.div_ceil(SEGMENT_BYTES);
 
+/// Which way a transfer goes: each way has its own two frames, laid out
+/// alike.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// `TRANSFER_START`, `TRANSFER_DATA`: host messages (uploads,
+    /// configuration, describe).
+    HostToNode,
+    /// `NODE_TRANSFER_START`, `NODE_TRANSFER_DATA`: node messages that do
+    /// not fit one frame (the description).
+    NodeToHost,
+}
+
+impl Direction {
+    /// Its start frame and its data frame.
+    pub const fn frames(self) -> (&'static MessageSpec, &'static MessageSpec) {
+        match self {
+            Direction::HostToNode => (&TRANSFER_START, &TRANSFER_DATA),
+            Direction::NodeToHost => (&NODE_TRANSFER_START, &NODE_TRANSFER_DATA),
+        }
+    }
+}
+
 /// The frames of `msg` as transfer `transfer`, through `out`.
 pub fn encode_transfer(
     msg: &HostMessage<'_>,
@@ -57,17 +83,42 @@ pub fn encode_transfer(
 ) -> Result<(), WireError> {
     let mut payload = [0u8; MAX_PAYLOAD];
     let n = msg.encode(&mut payload)?;
-    let payload = &payload[..n];
-    out(&start_frame(transfer, msg.id(), payload));
-    for (index, segment) in payload.chunks(SEGMENT_BYTES).enumerate() {
-        out(&data_frame(transfer, index as u8, segment));
-    }
+    let payload = payload.get(..n).ok_or(WireError::BufferTooSmall)?;
+    encode_payload(Direction::HostToNode, msg.id(), transfer, payload, out);
     Ok(())
 }
 
-fn start_frame(transfer: u8, message: u8, payload: &[u8]) -> CanFrame {
+/// The frames of the node's `msg` as its transfer `transfer`, through
+/// `out`.
+pub fn encode_node_transfer(
+    msg: &NodeMessage,
+    transfer: u8,
+    out: &mut impl FnMut(&CanFrame),
+) -> Result<(), WireError> {
+    let mut payload = [0u8; MAX_PAYLOAD];
+    let n = msg.encode(&mut payload)?;
+    let payload = payload.get(..n).ok_or(WireError::BufferTooSmall)?;
+    encode_payload(Direction::NodeToHost, msg.id(), transfer, payload, out);
+    Ok(())
+}
+
+fn encode_payload(
+    direction: Direction,
+    message: u8,
+    transfer: u8,
+    payload: &[u8],
+    out: &mut impl FnMut(&CanFrame),
+) {
+    let (start, data) = direction.frames();
+    out(&start_frame(start, transfer, message, payload));
+    for (index, segment) in payload.chunks(SEGMENT_BYTES).enumerate() {
+        out(&data_frame(data, transfer, index as u8, segment));
+    }
+}
+
+fn start_frame(spec: &MessageSpec, transfer: u8, message: u8, payload: &[u8]) -> CanFrame {
     let length = payload.len() as u16;
-    TRANSFER_START.encode(&[
+    spec.encode(&[
         f64::from(transfer),
         f64::from(message),
         f64::from(length),
@@ -85,13 +136,17 @@ pub fn transfer_crc(transfer: u8, message: u8, length: u16, payload: &[u8]) -> u
     digest.finalize()
 }
 
-fn data_frame(transfer: u8, index: u8, segment: &[u8]) -> CanFrame {
+fn data_frame(spec: &MessageSpec, transfer: u8, index: u8, segment: &[u8]) -> CanFrame {
     let mut bytes = [0u8; 8];
-    bytes[..segment.len()].copy_from_slice(segment);
-    let mut frame = TRANSFER_DATA.encode(&[f64::from(transfer), f64::from(index), 0.0]);
+    if let Some(head) = bytes.get_mut(..segment.len()) {
+        head.copy_from_slice(segment);
+    }
+    let mut frame = spec.encode(&[f64::from(transfer), f64::from(index), 0.0]);
     // The segment is raw bytes: packed as the 48-bit `data` signal's raw
     // value, not through a physical value.
-    TRANSFER_DATA.signals[2].pack(i64::from_le_bytes(bytes), &mut frame.data);
+    if let Some(data) = spec.signals.get(2) {
+        data.pack(i64::from_le_bytes(bytes), &mut frame.data);
+    }
     frame
 }
 
@@ -147,6 +202,7 @@ pub struct TransferReceiver {
     pub abandoned: u32,
     /// Frames of a failed transfer that came after its failure.
     pub dropped: u32,
+    direction: Direction,
 }
 
 impl Default for TransferReceiver {
@@ -160,8 +216,15 @@ fn field(spec: &MessageSpec, i: usize, frame: &CanFrame) -> i64 {
 }
 
 impl TransferReceiver {
-    /// Nothing in progress.
+    /// Nothing in progress; takes the host's transfers (what the node
+    /// receives).
     pub const fn new() -> Self {
+        Self::of(Direction::HostToNode)
+    }
+
+    /// Nothing in progress; takes the transfers of `direction` (a host
+    /// takes [`Direction::NodeToHost`]).
+    pub const fn of(direction: Direction) -> Self {
         TransferReceiver {
             buf: [0; MAX_PAYLOAD],
             received: 0,
@@ -170,6 +233,7 @@ impl TransferReceiver {
             failed: None,
             abandoned: 0,
             dropped: 0,
+            direction,
         }
     }
 
@@ -181,9 +245,10 @@ impl TransferReceiver {
     /// Takes one frame.
     pub fn push(&mut self, frame: &CanFrame) -> TransferInput {
         let is = |spec: &MessageSpec| frame.id == spec.id && frame.len == spec.len;
-        if is(&TRANSFER_START) {
+        let (start, data) = self.direction.frames();
+        if is(start) {
             self.start(frame)
-        } else if is(&TRANSFER_DATA) {
+        } else if is(data) {
             self.data(frame)
         } else {
             TransferInput::NotTransfer

@@ -75,6 +75,22 @@ impl NodeConfig {
     /// Bytes of its payload (and of a configuration upload).
     pub const LEN: usize = 104;
 
+    /// All zero: an unconfigured node's (it does not validate).
+    pub const ZERO: Self = NodeConfig {
+        speed_limits: [0.0; 2],
+        turn_rate_limits: [0.0; 2],
+        command_step: [0.0; 2],
+        stop_rate: [0.0; 2],
+        weights: [0.0; 10],
+        measurement_std: [0.0; 5],
+        innovation_clip: 0.0,
+        anchor_strength: 0.0,
+        stale_after: 0,
+        watchdog_samples: 0,
+        variant: Variant::AsBuilt,
+        latency_samples: 0,
+    };
+
     /// Parses exactly [`NodeConfig::LEN`] bytes.
     pub fn decode(bytes: &[u8]) -> Result<Self, WireError> {
         let mut r = Reader::new(bytes);

@@ -5,6 +5,7 @@
 use super::wire::{Reader, WireError, Writer};
 
 pub use super::config::{NodeConfig, Variant};
+pub use super::describe::{identity_flags, ConfigReport, ConfigWhich, Identity};
 
 /// Message ids. Host → node ids are below `0x80`, node → host ids above.
 pub mod id {
@@ -24,6 +25,8 @@ pub mod id {
     pub const MODE: u8 = 0x30;
     /// [`super::HostHeartbeat`].
     pub const HOST_HEARTBEAT: u8 = 0x40;
+    /// [`super::HostMessage::Describe`].
+    pub const DESCRIBE: u8 = 0x50;
     /// [`super::CommandMsg`].
     pub const COMMAND: u8 = 0x81;
     /// [`super::Telemetry`].
@@ -34,6 +37,10 @@ pub mod id {
     pub const NACK: u8 = 0x84;
     /// [`super::NodeHeartbeat`].
     pub const NODE_HEARTBEAT: u8 = 0x85;
+    /// [`super::Identity`].
+    pub const IDENTITY: u8 = 0x86;
+    /// [`super::ConfigReport`].
+    pub const CONFIG_REPORT: u8 = 0x87;
 }
 
 /// Largest number of candidate models telemetry reports.
@@ -191,6 +198,9 @@ pub enum HostMessage<'a> {
     Mode(Mode),
     /// Liveness.
     Heartbeat(HostHeartbeat),
+    /// Asks the node to describe itself: answered with its
+    /// [`Identity`] and two [`ConfigReport`]s (in use, at boot).
+    Describe,
 }
 
 /// Flag bits of [`CommandMsg::flags`].
@@ -379,6 +389,10 @@ pub enum NodeMessage {
     Nack(Nack),
     /// Liveness.
     Heartbeat(NodeHeartbeat),
+    /// Who the node is (an answer to [`HostMessage::Describe`]).
+    Identity(Identity),
+    /// How it is set (an answer to [`HostMessage::Describe`]).
+    Config(ConfigReport),
 }
 
 impl<'a> HostMessage<'a> {
@@ -393,6 +407,7 @@ impl<'a> HostMessage<'a> {
             HostMessage::Config(_) => id::CONFIG,
             HostMessage::Mode(_) => id::MODE,
             HostMessage::Heartbeat(_) => id::HOST_HEARTBEAT,
+            HostMessage::Describe => id::DESCRIBE,
         }
     }
 
@@ -445,6 +460,7 @@ impl<'a> HostMessage<'a> {
             id::HOST_HEARTBEAT => HostMessage::Heartbeat(HostHeartbeat {
                 uptime_ms: r.u32()?,
             }),
+            id::DESCRIBE => HostMessage::Describe,
             _ => return Ok(None),
         };
         r.finish()?;
@@ -488,6 +504,7 @@ impl<'a> HostMessage<'a> {
             HostMessage::Config(c) => c.write(&mut w)?,
             HostMessage::Mode(m) => w.u8(m.code())?,
             HostMessage::Heartbeat(h) => w.u32(h.uptime_ms)?,
+            HostMessage::Describe => {}
         }
         Ok(w.len())
     }
@@ -502,6 +519,8 @@ impl NodeMessage {
             NodeMessage::Ack(_) => id::ACK,
             NodeMessage::Nack(_) => id::NACK,
             NodeMessage::Heartbeat(_) => id::NODE_HEARTBEAT,
+            NodeMessage::Identity(_) => id::IDENTITY,
+            NodeMessage::Config(_) => id::CONFIG_REPORT,
         }
     }
 
@@ -554,6 +573,8 @@ impl NodeMessage {
                 mode: r.u8()?,
                 version: r.u8()?,
             }),
+            id::IDENTITY => NodeMessage::Identity(Identity::read(&mut r)?),
+            id::CONFIG_REPORT => NodeMessage::Config(ConfigReport::read(&mut r)?),
             _ => return Ok(None),
         };
         r.finish()?;
@@ -600,6 +621,8 @@ impl NodeMessage {
                 w.u8(h.mode)?;
                 w.u8(h.version)?;
             }
+            NodeMessage::Identity(i) => i.write(&mut w)?,
+            NodeMessage::Config(c) => c.write(&mut w)?,
         }
         Ok(w.len())
     }

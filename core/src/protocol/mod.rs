@@ -2,7 +2,8 @@
 //! (the controller on its microcontroller), specified byte by byte in
 //! `docs/PROTOCOL.md`.
 //!
-//! * [`message`]: the messages and their fixed little-endian payloads;
+//! * [`message`]: the messages and their fixed little-endian payloads
+//!   (the configuration's and the node's description among them);
 //! * [`serial`]: COBS framing with a CRC-32, and the resynchronising
 //!   decoder;
 //! * [`upload`]: chunked, checksummed uploads applied only when complete,
@@ -56,6 +57,7 @@ mod can_frame;
 pub mod can_transfer;
 mod config;
 pub mod delimited;
+mod describe;
 pub mod message;
 pub mod serial;
 pub mod slcan;

@@ -3,11 +3,13 @@
 //! the per-sample step, telemetry after its command).
 
 use infeat::protocol::can::{
-    CanFrame, COMMAND, NODE_ACK, NODE_HEARTBEAT, TELEMETRY, TELEMETRY_PATH,
+    CanFrame, COMMAND, NODE_ACK, NODE_HEARTBEAT, NODE_TRANSFER_DATA, NODE_TRANSFER_START,
+    TELEMETRY, TELEMETRY_PATH,
 };
-use infeat::protocol::message::{id, NodeMessage};
+use infeat::protocol::message::{id, Identity, NodeMessage};
 use infeat::protocol::serial::{FrameDecoder, FrameError};
 use infeat_sim::wire::hil::HostNode;
+use infeat_sim::wire::link::NodeTransfers;
 
 use crate::slcan::check_can_frame;
 
@@ -29,6 +31,8 @@ pub(crate) struct Observer {
     answers: Vec<(u16, bool)>,
     /// Watchdog and other commands outside a state's answer.
     heartbeats: u32,
+    /// The node's transfers on CAN (its description).
+    transfers: NodeTransfers,
 }
 
 /// What the node's limits were when it sent a batch of messages.
@@ -148,6 +152,8 @@ impl Observer {
                     assert_eq!(hb.version, infeat::protocol::PROTOCOL_VERSION);
                     assert!(hb.mode <= 2, "mode {}", hb.mode);
                 }
+                NodeMessage::Identity(i) => check_identity(&i),
+                NodeMessage::Config(_) => {}
             }
         }
     }
@@ -177,8 +183,27 @@ impl Observer {
         } else if NODE_HEARTBEAT.decode::<4>(f).is_some() {
             self.messages += 1;
             self.heartbeats += 1;
+        } else if f.id == NODE_TRANSFER_START.id || f.id == NODE_TRANSFER_DATA.id {
+            // A transfer is one message, counted when it is complete.
+            match self.transfers.push(f) {
+                Some(NodeMessage::Identity(i)) => {
+                    self.messages += 1;
+                    check_identity(&i);
+                }
+                Some(NodeMessage::Config(_)) => self.messages += 1,
+                Some(other) => panic!("the node sent {other:?} as a transfer"),
+                None => {}
+            }
         } else {
             panic!("the node sent a frame of no node message: {f:?}");
         }
     }
+}
+
+/// A description's identity: this protocol's version, a node that can
+/// hold what it says.
+fn check_identity(i: &Identity) {
+    assert_eq!(i.protocol_version, infeat::protocol::PROTOCOL_VERSION);
+    assert!(i.max_waypoints >= 2 && i.max_upload > 0 && i.candidates >= 1);
+    assert!(i.speed_limits[0] <= i.speed_limits[1], "{i:?}");
 }

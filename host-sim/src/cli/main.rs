@@ -58,6 +58,11 @@ enum Command {
     /// Run the device-side node on the host behind TCP, speaking exactly the
     /// firmware's serial protocol.
     Node(node::Args),
+    /// Ask a node behind TCP (e.g. `infeat-sim node`) to describe itself,
+    /// and print the answer: protocol and firmware versions, the model
+    /// file and its command limits, capacities, the configuration in use
+    /// and the defaults.
+    NodeInfo(node::InfoArgs),
     /// Tabulate the runs of several output directories (demo or HIL) from
     /// their summary.json, as a Markdown table on standard output.
     Compare(compare::Args),
@@ -106,6 +111,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Generate(args) => generate::run(args),
         Command::Hil(args) => hil::run(args),
         Command::Node(args) => node::run(args),
+        Command::NodeInfo(args) => node::run_info(args),
         Command::Compare(args) => compare::run(args),
         Command::Faults(args) => faults::run(args),
         Command::Bench(args) => bench::run(args),

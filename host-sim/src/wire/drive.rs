@@ -19,8 +19,7 @@ use infeat::smpc::SmpcInfo;
 use infeat::Twist;
 
 use super::impaired::{LinkFaults, Wire};
-use super::link::{config_content, CanTransfer, HostLink};
-use super::preset::{preset_node, FIRMWARE_MODELS};
+use super::link::{config_content, CanTransfer, Description, HostLink, NodeTransfers};
 use super::transport::{CanLink, Transport};
 use crate::running::closed_loop::StepRecord;
 use crate::world::course::course_start;
@@ -213,7 +212,13 @@ fn set_up(
     // real time while it sleeps: on a loaded host a flood's bytes can take
     // longer than the 300 ms watchdog. The flood run widens it to 3 s, so
     // that it measures the firmware's deadline, not the host's pace.
-    let base = preset_node(FIRMWARE_MODELS)?.config_message();
+    let base = if over_can {
+        let c = t.can().context("no CAN link to the node")?;
+        describe_can(c, link).context("describing the node over CAN")?
+    } else {
+        describe(t, link).context("describing the node")?
+    }
+    .current;
     let latency = run.plant.vehicle.latency_samples;
     let config = NodeConfig {
         latency_samples: u8::try_from(latency)
@@ -283,6 +288,42 @@ fn set_up(
         request(t, link, &start).context("starting the node")?;
     }
     Ok(())
+}
+
+/// Asks the node to describe itself and waits for all of the answer.
+fn describe(t: &mut dyn Transport, link: &mut HostLink) -> anyhow::Result<Description> {
+    t.send(&link.frame(&HostMessage::Describe))?;
+    let deadline = Instant::now() + LINK_TIMEOUT;
+    let mut heard = Vec::new();
+    while Instant::now() < deadline {
+        heard.extend(
+            link.receive(&t.recv(Duration::from_millis(200))?)
+                .into_iter()
+                .map(|r| r.msg),
+        );
+        if let Some(d) = Description::from_messages(&heard) {
+            return Ok(d);
+        }
+    }
+    bail!("no description from the node within {LINK_TIMEOUT:?}")
+}
+
+/// [`describe`] over CAN: the request as a transfer, the answer as the
+/// node's transfers.
+fn describe_can(c: &mut dyn CanLink, link: &mut HostLink) -> anyhow::Result<Description> {
+    c.send(&link.transfer(&HostMessage::Describe), 0.0)?;
+    let deadline = Instant::now() + LINK_TIMEOUT;
+    let mut transfers = NodeTransfers::default();
+    let mut heard = Vec::new();
+    while Instant::now() < deadline {
+        for f in c.recv(Duration::from_millis(200), 0.0)? {
+            heard.extend(transfers.push(&f));
+        }
+        if let Some(d) = Description::from_messages(&heard) {
+            return Ok(d);
+        }
+    }
+    bail!("no description from the node within {LINK_TIMEOUT:?}")
 }
 
 /// Sends `msg` and waits for its ack (or fails on a nack).

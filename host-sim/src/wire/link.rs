@@ -7,10 +7,10 @@
 
 use infeat::protocol::auth::{self, KEY_LEN};
 use infeat::protocol::can::CanFrame;
-use infeat::protocol::can_transfer::encode_transfer;
+use infeat::protocol::can_transfer::{encode_transfer, Direction, TransferInput, TransferReceiver};
 use infeat::protocol::message::{
-    AuthenticatedCommit, HostMessage, NodeConfig, NodeMessage, UploadBegin, UploadChunk,
-    UploadCommit, UploadKind,
+    AuthenticatedCommit, ConfigWhich, HostMessage, Identity, NodeConfig, NodeMessage, UploadBegin,
+    UploadChunk, UploadCommit, UploadKind,
 };
 use infeat::protocol::serial::{crc32, encode_frame, DecoderStats, FrameDecoder};
 use infeat::protocol::{MAX_CHUNK, MAX_ENCODED, MAX_PAYLOAD};
@@ -33,6 +33,106 @@ pub struct CanTransfer {
     pub transfer: u8,
     /// `TRANSFER_START` and the `TRANSFER_DATA` frames.
     pub frames: Vec<CanFrame>,
+}
+
+/// What a describe request (`0x50`) gets back: who the node is, the
+/// configuration it runs and the one it booted with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Description {
+    /// Versions, the model file, capacities.
+    pub identity: Identity,
+    /// The configuration in use.
+    pub current: NodeConfig,
+    /// The configuration the node booted with: its defaults.
+    pub boot: NodeConfig,
+}
+
+impl Description {
+    /// The description in the node's messages, once all of it is there
+    /// (the last of each part counts).
+    pub fn from_messages<'a>(msgs: impl IntoIterator<Item = &'a NodeMessage>) -> Option<Self> {
+        let (mut identity, mut current, mut boot) = (None, None, None);
+        for m in msgs {
+            match m {
+                NodeMessage::Identity(i) => identity = Some(*i),
+                NodeMessage::Config(c) if c.which == ConfigWhich::Current => {
+                    current = Some(c.config)
+                }
+                NodeMessage::Config(c) => boot = Some(c.config),
+                _ => {}
+            }
+        }
+        Some(Description {
+            identity: identity?,
+            current: current?,
+            boot: boot?,
+        })
+    }
+}
+
+/// Asks the node at the other end of `stream` (the serial protocol, e.g.
+/// `infeat-sim node`) to describe itself; waits up to `timeout` for all of
+/// the answer.
+pub fn describe_over(
+    stream: &mut std::net::TcpStream,
+    timeout: std::time::Duration,
+) -> anyhow::Result<Description> {
+    use std::io::{Read, Write};
+    let mut link = HostLink::new();
+    // A leading delimiter ends whatever the node's decoder holds.
+    let mut request = vec![0u8];
+    request.extend(link.frame(&HostMessage::Describe));
+    stream.write_all(&request)?;
+    let deadline = std::time::Instant::now() + timeout;
+    let mut heard = Vec::new();
+    let mut buf = [0u8; 4096];
+    while std::time::Instant::now() < deadline {
+        stream.set_read_timeout(Some(std::time::Duration::from_millis(100)))?;
+        let n = match stream.read(&mut buf) {
+            Ok(0) => anyhow::bail!("the node closed the link"),
+            Ok(n) => n,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                0
+            }
+            Err(e) => return Err(e.into()),
+        };
+        heard.extend(link.receive(&buf[..n]).into_iter().map(|r| r.msg));
+        if let Some(d) = Description::from_messages(&heard) {
+            return Ok(d);
+        }
+    }
+    anyhow::bail!("no description from the node within {timeout:?}")
+}
+
+/// The node's messages that come over CAN as segmented transfers from the
+/// node (`NODE_TRANSFER_START`, `NODE_TRANSFER_DATA`: its description).
+#[derive(Debug, Clone)]
+pub struct NodeTransfers(TransferReceiver);
+
+impl Default for NodeTransfers {
+    fn default() -> Self {
+        NodeTransfers(TransferReceiver::of(Direction::NodeToHost))
+    }
+}
+
+impl NodeTransfers {
+    /// The node message a frame completes, if it completes one that
+    /// parses.
+    pub fn push(&mut self, frame: &CanFrame) -> Option<NodeMessage> {
+        match self.0.push(frame) {
+            TransferInput::Complete { message, .. } => {
+                NodeMessage::decode(message, self.0.payload())
+                    .ok()
+                    .flatten()
+            }
+            _ => None,
+        }
+    }
 }
 
 /// The messages of a whole upload: begin, chunks, commit (authenticated

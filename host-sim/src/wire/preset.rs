@@ -5,7 +5,7 @@
 
 use anyhow::Context;
 use infeat::model_file::ModelFile;
-use infeat::node::{preset, NodeSettings, PaperNode};
+use infeat::node::{model_file_crc, preset, NodeSettings, PaperNode};
 use infeat::path::Path;
 
 /// The node the host runs: the firmware's, in f32 with two candidates.
@@ -38,5 +38,7 @@ pub fn preset_node_weighted(
     }
     let ctrl = infeat::controller::PaperController::<f32, 2>::new(config, candidates, path)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(Box::new(HostNode::new(ctrl, NodeSettings::default())))
+    let mut node = Box::new(HostNode::new(ctrl, NodeSettings::default()));
+    node.set_model_crc(model_file_crc(models));
+    Ok(node)
 }

@@ -15,11 +15,12 @@ use infeat::protocol::can::{
     MessageSpec, MESSAGES,
 };
 use infeat::protocol::can_transfer::{
-    encode_transfer, TransferInput, TransferReceiver, MAX_SEGMENTS, SEGMENT_BYTES,
+    encode_node_transfer, encode_transfer, TransferInput, TransferReceiver, MAX_SEGMENTS,
+    SEGMENT_BYTES,
 };
 use infeat::protocol::message::{
-    CommandMsg, HostMessage, Mode, NackCode, NodeHeartbeat, StateEstimate, Telemetry, UploadBegin,
-    UploadChunk, UploadCommit, UploadKind,
+    CommandMsg, ConfigReport, ConfigWhich, HostMessage, Mode, NackCode, NodeConfig, NodeHeartbeat,
+    NodeMessage, StateEstimate, Telemetry, UploadBegin, UploadChunk, UploadCommit, UploadKind,
 };
 use infeat::protocol::slcan::{self, SlcanDecoder, MAX_LINE};
 use infeat::protocol::MAX_CHUNK;
@@ -153,6 +154,14 @@ fn sample_frames(seed: u64, n: usize) -> Vec<CanFrame> {
             data: &bytes,
         });
         encode_transfer(&chunk, k as u8, &mut |f: &CanFrame| out.push(*f)).expect("fits");
+        let report = NodeMessage::Config(ConfigReport {
+            which: ConfigWhich::Boot,
+            config: NodeConfig {
+                weights: [r.range(0.0, 500.0) as f32; 10],
+                ..NodeConfig::ZERO
+            },
+        });
+        encode_node_transfer(&report, k as u8, &mut |f: &CanFrame| out.push(*f)).expect("fits");
     }
     out
 }

@@ -8,6 +8,7 @@
 
 mod auth;
 mod can;
+mod describe;
 mod faults;
 mod fuzz_smoke;
 mod hil;
