@@ -8,8 +8,9 @@
 //! (BLR) and the learned pair (BLR-DNN), both adapting online — from the
 //! reference robot's model file baked in at build time
 //! ([`infeat::preset::MODEL_FILE`]), with its configuration
-//! ([`infeat::preset::config_for`]). It follows a straight line until the
-//! host uploads a path.
+//! ([`infeat::preset::config_for`]). It refuses to start until the host
+//! uploads a path (the straight line it is configured with is a
+//! placeholder).
 //!
 //! Semihosting prints, on QEMU's standard output, a calibration line and
 //! the boot's stack peak, then a report line (with the control loop's

@@ -166,6 +166,9 @@ impl<
         if m == Mode::Start && !self.controller.is_configured() {
             return Err(NackCode::Unsupported);
         }
+        if m == Mode::Start && !self.path_uploaded {
+            return Err(NackCode::NoPath);
+        }
         if m == Mode::Start && self.mode != Mode::Start {
             if self.mode == Mode::Stop {
                 self.controller.restart();

@@ -290,6 +290,8 @@ pub enum NackCode {
     /// Another version: a frame of another protocol version, or a model
     /// file of another format version.
     Version,
+    /// A start before any path was uploaded.
+    NoPath,
 }
 
 impl NackCode {
@@ -308,6 +310,7 @@ impl NackCode {
             NackCode::Unauthenticated => 10,
             NackCode::Replayed => 11,
             NackCode::Version => 12,
+            NackCode::NoPath => 13,
         }
     }
 
@@ -326,6 +329,7 @@ impl NackCode {
             10 => NackCode::Unauthenticated,
             11 => NackCode::Replayed,
             12 => NackCode::Version,
+            13 => NackCode::NoPath,
             _ => return Err(WireError::BadValue("code")),
         })
     }

@@ -5,17 +5,35 @@
 use std::sync::OnceLock;
 
 use infeat::protocol::can::CanFrame;
-use infeat::protocol::message::NodeConfig;
+use infeat::protocol::message::{NodeConfig, UploadKind};
 use infeat_sim::wire::hil::{preset_node, HostNode, FIRMWARE_MODELS};
+use infeat_sim::wire::link::HostLink;
 
 use crate::observer::{Limits, Observer};
 
-/// A fresh node of the simulator's preset (the firmware's models), cloned
-/// from one built once.
+/// A fresh node of the simulator's preset (the firmware's models) with a
+/// 100 m line uploaded as its path, cloned from one built once; and how
+/// many messages it sent for the upload (the observer's count starts
+/// there).
 pub fn fresh_node() -> Box<HostNode> {
-    static NODE: OnceLock<Box<HostNode>> = OnceLock::new();
-    NODE.get_or_init(|| preset_node(FIRMWARE_MODELS).expect("the preset node"))
-        .clone()
+    prepared().0.clone()
+}
+
+fn prepared() -> &'static (Box<HostNode>, u32) {
+    static NODE: OnceLock<(Box<HostNode>, u32)> = OnceLock::new();
+    NODE.get_or_init(|| {
+        let mut node = preset_node(FIRMWARE_MODELS).expect("the preset node");
+        let line = [[0.0f32, 0.0], [100.0, 0.0]];
+        let mut data = vec![0u8; infeat::protocol::path_upload_len(line.len())];
+        infeat::protocol::encode_path(&line, &mut data).expect("a line encodes");
+        let mut link = HostLink::new();
+        let mut answers = 0;
+        for f in link.upload(UploadKind::Path, &data) {
+            node.receive(&f, &mut || 0, &mut |_: &[u8]| answers += 1);
+        }
+        assert!(node.has_path(), "the line is uploaded");
+        (node, answers)
+    })
 }
 
 /// The node and its host side: time, the observer and the counts the
@@ -33,7 +51,7 @@ impl Harness {
         Harness {
             node: fresh_node(),
             now_us: 1_000_000,
-            seen: Observer::default(),
+            seen: Observer::after(prepared().1),
             poll_commands: 0,
         }
     }

@@ -55,6 +55,14 @@ impl Limits {
 }
 
 impl Observer {
+    /// An observer of a node that has sent `messages` messages already.
+    pub(crate) fn after(messages: u32) -> Self {
+        Observer {
+            messages,
+            ..Self::default()
+        }
+    }
+
     /// A command `[v, ω]` (quantised by `q` on CAN), checked against the
     /// limits and the step from the last command: the controller's promise
     /// (`core/src/controller.rs`) that every command is within the limits

@@ -26,8 +26,9 @@ pub struct Args {
     /// An upload key: a file of 64 hexadecimal digits (32 bytes). Path,
     /// model and configuration uploads are then applied only when
     /// authenticated under it (docs/PROTOCOL.md), and the plain
-    /// configuration message is refused. The counter of the last upload
-    /// carries over between connections, not across restarts.
+    /// configuration message is refused. The node keeps its state (the
+    /// counter of the last upload among it) between connections, not
+    /// across restarts.
     #[arg(long)]
     upload_key: Option<PathBuf>,
 }

@@ -1,9 +1,10 @@
 //! `infeat-sim node --listen ADDR`: the node behind TCP, speaking exactly
 //! the firmware's serial protocol, on the host's clock. One connection at a
-//! time; each connection gets a fresh node, as a rebooted board would —
-//! with one exception: under an upload key, the counter of the last
-//! accepted upload carries over from one connection to the next, as a
-//! board persists it, so that a reconnection cannot replay an upload.
+//! time, and one node for the server's life, as a board is one device for
+//! its uptime: a connection's end is a host gone silent (the node's
+//! watchdog runs on between connections), and the next connection is a
+//! host restart, heard as `docs/PROTOCOL.md` says. The node keeps its path,
+//! configuration, models, mode, upload counter and uptime throughout.
 
 use std::io::{ErrorKind, Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -67,23 +68,38 @@ fn serve_listener(
     max_connections: Option<usize>,
 ) -> anyhow::Result<()> {
     let models = models.unwrap_or(FIRMWARE_MODELS);
-    // Refuse a bad file before the first connection, not at it.
-    weighted_node(models, weights)?;
-    let mut counter = 0;
-    for (served, stream) in listener.incoming().enumerate() {
-        let stream = stream.context("accepting a connection")?;
-        let peer = stream.peer_addr().ok();
-        eprintln!("node: connection from {peer:?}");
-        let mut node = weighted_node(models, weights)?;
-        if upload_key.is_some() {
-            node.set_upload_key(upload_key, counter);
+    // One node for the server's life, as one board for its uptime.
+    let mut node = weighted_node(models, weights)?;
+    if upload_key.is_some() {
+        node.set_upload_key(upload_key, 0);
+    }
+    let boot = Instant::now();
+    let mut clock = move || u64::try_from(boot.elapsed().as_micros()).unwrap_or(u64::MAX);
+    listener
+        .set_nonblocking(true)
+        .context("a non-blocking listener")?;
+    let mut served = 0;
+    loop {
+        let (stream, peer) = match listener.accept() {
+            Ok(accepted) => accepted,
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                // No host: the node's clockwork goes on (a driving robot's
+                // watchdog trips), its messages to nobody.
+                node.poll(&mut clock, &mut |_: &[u8]| {});
+                std::thread::sleep(Duration::from_millis(1));
+                continue;
+            }
+            Err(e) => return Err(e).context("accepting a connection"),
+        };
+        stream.set_nonblocking(false)?;
+        eprintln!("node: connection from {peer}");
+        // A delimiter ends whatever frame the last host left cut off.
+        node.receive(&[0], &mut clock, &mut |_: &[u8]| {});
+        if let Err(e) = session(stream, &mut node, &mut clock) {
+            eprintln!("node: connection from {peer} ended: {e:#}");
         }
-        let ended = session(stream, &mut node);
-        counter = node.upload_counter();
-        if let Err(e) = ended {
-            eprintln!("node: connection from {peer:?} ended: {e:#}");
-        }
-        if max_connections.is_some_and(|m| served + 1 >= m) {
+        served += 1;
+        if max_connections.is_some_and(|m| served >= m) {
             break;
         }
     }
@@ -98,23 +114,23 @@ fn weighted_node(
     preset_node_weighted(models, weights.map(|w| w.cast::<f32>()))
 }
 
-fn session(mut stream: TcpStream, node: &mut HostNode) -> anyhow::Result<()> {
+fn session(
+    mut stream: TcpStream,
+    node: &mut HostNode,
+    clock: &mut impl FnMut() -> u64,
+) -> anyhow::Result<()> {
     stream.set_nodelay(true)?;
     stream.set_read_timeout(Some(Duration::from_millis(1)))?;
-    let boot = Instant::now();
-    let mut clock = move || u64::try_from(boot.elapsed().as_micros()).unwrap_or(u64::MAX);
     let mut buf = [0u8; 4096];
     let mut out = Vec::new();
     loop {
         match stream.read(&mut buf) {
             Ok(0) => return Ok(()),
-            Ok(n) => node.receive(&buf[..n], &mut clock, &mut |b: &[u8]| {
-                out.extend_from_slice(b)
-            }),
+            Ok(n) => node.receive(&buf[..n], clock, &mut |b: &[u8]| out.extend_from_slice(b)),
             Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
             Err(e) => return Err(e).context("reading"),
         }
-        node.poll(&mut clock, &mut |b: &[u8]| out.extend_from_slice(b));
+        node.poll(clock, &mut |b: &[u8]| out.extend_from_slice(b));
         if !out.is_empty() {
             stream.write_all(&out).context("writing")?;
             out.clear();

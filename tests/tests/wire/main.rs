@@ -14,3 +14,4 @@ mod fuzz_smoke;
 mod hil;
 mod node;
 mod protocol;
+mod restart;

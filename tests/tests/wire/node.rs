@@ -14,7 +14,7 @@ use infeat::{Pose, State, Twist};
 use infeat_sim::wire::link::{HostLink, Received};
 use infeat_tests::fixtures::{
     can_acks, config, constant_model_file, controller, identity_candidate, line, node, path_bytes,
-    plant, Ctrl, TestNode, DT, STOP_RATE,
+    plant, upload_line, Ctrl, TestNode, DT, STOP_RATE,
 };
 use infeat_tests::Rng;
 
@@ -614,7 +614,11 @@ fn garbage_on_the_link_changes_nothing_but_the_counters() {
     assert_eq!(a, b);
     let stats = noisy.node.decoder_stats();
     assert!(stats.rejected() >= 50, "{stats:?}");
-    assert_eq!(stats.frames, 61);
+    assert_eq!(
+        stats.frames,
+        3 + 61,
+        "the fixture's path upload, a start, 60 estimates"
+    );
 }
 
 /// One heartbeat per second, with the protocol version and the mode; the
@@ -858,6 +862,9 @@ fn an_unconfigured_node_refuses_to_start_until_configured() {
             line(),
         )
         .expect("configures");
+    let rx = bench.send(&HostMessage::Mode(Mode::Start));
+    assert_eq!(nack(&rx), Some(NackCode::NoPath), "no path uploaded yet");
+    upload_line(&mut bench.node);
     let rx = bench.send(&HostMessage::Mode(Mode::Start));
     assert!(is_ack(&rx, id::MODE), "{rx:?}");
 

@@ -119,6 +119,7 @@ fn node_message() -> impl Strategy<Value = NodeMessage> {
         NackCode::Unauthenticated,
         NackCode::Replayed,
         NackCode::Version,
+        NackCode::NoPath,
     ];
     prop_oneof![
         (any_f32(), any_f32(), any::<u16>(), any::<u8>()).prop_map(|(v, omega, answers, flags)| {
