@@ -322,6 +322,15 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         &self.config
     }
 
+    /// Empties the window of recent likelihoods, keeping the posterior and
+    /// the active candidate: the next evaluation weighs only samples from
+    /// now on (a start after a stop, whose pause is no evidence).
+    pub fn clear_window(&mut self) {
+        self.head = 0;
+        self.filled = 0;
+        self.since_evaluation = 0;
+    }
+
     /// Forgets every sample: empty window, posterior back to the prior, the
     /// initial candidate active again.
     pub fn reset(&mut self) {

@@ -336,6 +336,19 @@ impl<
         Ok(())
     }
 
+    /// Readies a start after a stop, a hold or a watchdog's stop: the plan
+    /// (and its age), the selection's window and the transition the online
+    /// models would learn next are forgotten, so that nothing is learned
+    /// across the pause, and the jerk term starts from rest, where the stop
+    /// left the robot; the online models, the posterior, the active
+    /// candidate and the path progress are kept.
+    pub fn resume(&mut self) {
+        self.previous = None;
+        self.previous_rate = [T::ZERO; 2];
+        self.smpc.reset();
+        self.selector.clear_window();
+    }
+
     /// Starts the path again from its beginning.
     pub fn restart(&mut self) {
         self.progress = T::ZERO;

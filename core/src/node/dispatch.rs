@@ -149,10 +149,14 @@ impl<
             }
             HostMessage::Mode(m) => self.on_mode(*m, clock.now_us()),
             HostMessage::Config(c) => self.on_plain_config(c),
-            HostMessage::UploadBegin(b) => self.upload.begin(b),
-            HostMessage::UploadChunk(c) => self.upload.chunk(c),
-            HostMessage::UploadCommit(c) => self.on_commit(c.kind, None),
+            HostMessage::UploadBegin(b) => self.on_begin(b, clock.now_us()),
+            HostMessage::UploadChunk(c) => self.on_chunk(c, clock.now_us()),
+            HostMessage::UploadCommit(c) => {
+                self.expire_upload(clock.now_us());
+                self.on_commit(c.kind, None)
+            }
             HostMessage::AuthenticatedCommit(AuthenticatedCommit { kind, counter, tag }) => {
+                self.expire_upload(clock.now_us());
                 self.on_commit(*kind, Some((*counter, tag)))
             }
         };
@@ -169,19 +173,25 @@ impl<
         if m == Mode::Start && !self.path_uploaded {
             return Err(NackCode::NoPath);
         }
-        if m == Mode::Start && self.mode != Mode::Start {
-            if self.mode == Mode::Stop {
-                self.controller.restart();
-            }
-            self.last_state = Some((self.last_state.map_or(0, |(s, _)| s), now));
-        }
-        if m == Mode::Start && (self.mode != Mode::Start || self.watchdog_tripped) {
-            // A host that restarted numbers its frames afresh. (A start
-            // while driving changes nothing: a repeated one must not
-            // readmit an estimate that was overtaken.)
-            self.newest_state = None;
-        }
         if m == Mode::Start {
+            if self.mode != Mode::Start || self.watchdog_tripped {
+                if self.mode == Mode::Stop {
+                    self.controller.restart();
+                }
+                // Nothing is learned across the pause; the models learned
+                // before it are kept.
+                self.controller.resume();
+                // The watchdog counts from the start: the host gets a
+                // whole span for its first estimate, however long the
+                // robot stood.
+                self.last_state = Some((self.last_state.map_or(0, |(s, _)| s), now));
+            }
+            // A host that restarted numbers its frames afresh, and it
+            // may have restarted while the node drove: every start forgets
+            // the newest. (A repeated start may so readmit, once, an
+            // estimate overtaken on the way: the price of hearing a
+            // restarted host at its start.)
+            self.newest_state = None;
             self.watchdog_tripped = false;
         }
         self.mode = m;

@@ -15,16 +15,21 @@
 //!   [`Mode::Hold`] (and after the watchdog) it is answered with the
 //!   controlled stop ([`Controller::stop_step`]).
 //! * Watchdog: in [`Mode::Start`], when no state estimate arrived for more
-//!   than `watchdog_samples` sample times, the node ramps the command to
-//!   zero at the configured deceleration, one command per sample time, and
-//!   stays stopped until the next start.
+//!   than `watchdog_samples` sample times since the last one or the start,
+//!   the node ramps the command to zero at the configured deceleration,
+//!   one command per sample time, and stays stopped until the next start.
 //! * A state estimate whose sequence number is not newer than the newest
 //!   taken since the last start (a duplicate, or one a later estimate
 //!   overtook) is dropped unanswered and counted
-//!   ([`NodeStats::stale_states`]); it does not feed the watchdog. A start
-//!   (from stop or hold, or after the watchdog), a watchdog trip, and,
-//!   stopped or holding, a watchdog's span without an estimate forget the
-//!   newest, for a host that restarted.
+//!   ([`NodeStats::stale_states`]); it does not feed the watchdog. Every
+//!   start, a watchdog trip, and, stopped or holding, a watchdog's span
+//!   without an estimate forget the newest, for a host that restarted.
+//! * Learning does not go on while stopped: stopped or holding, estimates
+//!   get the stop ([`Controller::stop_step`], which learns nothing), and a
+//!   start from stop, hold or the watchdog calls [`Controller::resume`], so
+//!   that nothing is learned across the pause; the online models are
+//!   kept.
+//! * A start is refused until a path was uploaded ([`Node::has_path`]).
 //! * A configuration may narrow the command limits of the models in use
 //!   (the model file's: the commands their networks were trained on),
 //!   never widen them; the limits must hold zero and, while driving, the
@@ -65,6 +70,7 @@
 //! [`Mode::Hold`]: crate::protocol::message::Mode::Hold
 //! [`Controller::step`]: crate::controller::Controller::step
 //! [`Controller::stop_step`]: crate::controller::Controller::stop_step
+//! [`Controller::resume`]: crate::controller::Controller::resume
 //! [`ControllerConfig::command_limits`]: crate::controller::ControllerConfig::command_limits
 //! [`NodeHeartbeat`]: crate::protocol::message::NodeHeartbeat
 //! [`AuthenticatedCommit`]: crate::protocol::message::AuthenticatedCommit

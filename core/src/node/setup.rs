@@ -27,6 +27,10 @@ pub struct NodeSettings {
     /// The firmware's version (major, minor, patch) the description
     /// reports (default: this crate's).
     pub firmware_version: [u8; 3],
+    /// An upload in progress is dropped when no begin or chunk of it came
+    /// for this long, µs (default 5 s; 0: never), so that the rest of an
+    /// upload cut off long ago cannot complete it.
+    pub upload_timeout_us: u64,
 }
 
 impl NodeSettings {
@@ -36,6 +40,7 @@ impl NodeSettings {
         heartbeat_period_us: 1_000_000,
         telemetry: true,
         firmware_version: CRATE_VERSION,
+        upload_timeout_us: 5_000_000,
     };
 }
 
@@ -128,6 +133,8 @@ pub struct Node<
     /// Whether a path was uploaded: until then a start is refused (the
     /// path given at construction is only a placeholder).
     pub(super) path_uploaded: bool,
+    /// When the upload in progress last got a begin or a chunk.
+    pub(super) upload_touched_us: u64,
     pub(super) stats: NodeStats,
 }
 
@@ -182,6 +189,7 @@ impl<
                 heartbeat_period_us: 0,
                 telemetry: false,
                 firmware_version: [0; 3],
+                upload_timeout_us: 0,
             },
             decoder: FrameDecoder::new(),
             upload: Upload::new(),
@@ -207,6 +215,7 @@ impl<
             boot_config: NodeConfig::ZERO,
             model_crc: 0,
             path_uploaded: false,
+            upload_touched_us: 0,
             stats: NodeStats::ZERO,
         }
     }

@@ -57,7 +57,16 @@ impl<
         // Where the watchdog's and the heartbeat's messages go: the link
         // of the last estimate taken, not of a dropped one.
         self.state_link = link;
-        let of = |v: f32| T::of(f64::from(v));
+        // A standard deviation that is not finite makes the estimate
+        // missing, as any field that is not: the controller sees a NaN.
+        let std_ok = s.std.is_none_or(|d| d.iter().all(|x| x.is_finite()));
+        let of = |v: f32| {
+            if std_ok {
+                T::of(f64::from(v))
+            } else {
+                T::of(f64::NAN)
+            }
+        };
         let state = State {
             pose: Pose {
                 x: of(s.pose[0]),

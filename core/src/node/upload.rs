@@ -6,8 +6,10 @@ use super::setup::{model_file_crc, Node};
 use crate::controller::{Controller, ControllerConfig};
 use crate::model_file::{ModelFile, ModelFileError};
 use crate::protocol::auth::{AuthError, KEY_LEN, TAG_LEN};
-use crate::protocol::decode_path;
-use crate::protocol::message::{NackCode, NodeConfig, UploadKind, Variant};
+use crate::protocol::message::{
+    NackCode, NodeConfig, UploadBegin, UploadChunk, UploadKind, Variant,
+};
+use crate::protocol::{decode_path, path_upload_len};
 use crate::smpc::CostWeights;
 use crate::{Interval, Scalar};
 
@@ -86,6 +88,40 @@ impl<
         }
     }
 
+    /// An upload's begin: refused at once (code 9) when the node cannot
+    /// hold what it announces, a path of more waypoints than it holds
+    /// among it.
+    pub(super) fn on_begin(&mut self, b: &UploadBegin, now: u64) -> Result<(), NackCode> {
+        let most = match b.kind {
+            UploadKind::Path => path_upload_len(P).min(U),
+            UploadKind::Model => U,
+            UploadKind::Config => NodeConfig::LEN.min(U),
+        };
+        if usize::try_from(b.length).map_or(true, |l| l > most) {
+            self.upload.abort();
+            return Err(NackCode::TooLarge);
+        }
+        self.upload_touched_us = now;
+        self.upload.begin(b)
+    }
+
+    /// A chunk of the upload in progress, unless it expired.
+    pub(super) fn on_chunk(&mut self, c: &UploadChunk<'_>, now: u64) -> Result<(), NackCode> {
+        self.expire_upload(now);
+        self.upload.chunk(c)?;
+        self.upload_touched_us = now;
+        Ok(())
+    }
+
+    /// Drops the upload in progress when no begin or chunk of it came for
+    /// [`NodeSettings::upload_timeout_us`](super::NodeSettings).
+    pub(super) fn expire_upload(&mut self, now: u64) {
+        let timeout = self.settings.upload_timeout_us;
+        if timeout > 0 && now.saturating_sub(self.upload_touched_us) > timeout {
+            self.upload.abort();
+        }
+    }
+
     /// The configuration message: with an upload key, configuration comes
     /// only as an authenticated upload, so that it cannot go around the
     /// key.
@@ -144,6 +180,12 @@ impl<
         kind: UploadKind,
         proof: Option<(u32, &[u8; TAG_LEN])>,
     ) -> Result<(), NackCode> {
+        if proof.is_some() && !self.auth.is_keyed() {
+            // Without a key no tag can be checked: refused whatever the
+            // upload's state, which ends as at any commit.
+            self.upload.abort();
+            return Err(NackCode::Unsupported);
+        }
         let data = self.upload.commit(kind)?;
         if let Err(e) = self.auth.check(kind, proof, data) {
             let count = match e {

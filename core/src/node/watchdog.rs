@@ -82,11 +82,10 @@ impl<
         if self.watchdog_tripped {
             h |= health::WATCHDOG;
         }
+        // Counted from boot before the first host heartbeat: a host that
+        // has had no time to send one is not silent.
         let silent = 3 * self.settings.heartbeat_period_us;
-        if self
-            .last_host_heartbeat_us
-            .is_none_or(|t| now.saturating_sub(t) > silent)
-        {
+        if now.saturating_sub(self.last_host_heartbeat_us.unwrap_or(0)) > silent {
             h |= health::HOST_SILENT;
         }
         if self.decoder.stats().rejected() != self.link_errors_seen {

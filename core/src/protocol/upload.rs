@@ -92,6 +92,12 @@ impl<const N: usize> Upload<N> {
         Ok(data)
     }
 
+    /// Drops the upload in progress, if any.
+    pub fn abort(&mut self) {
+        self.active = false;
+        self.received = 0;
+    }
+
     /// Whether an upload is in progress.
     pub fn in_progress(&self) -> bool {
         self.active

@@ -15,3 +15,4 @@ mod hil;
 mod node;
 mod protocol;
 mod restart;
+mod rules;

@@ -553,8 +553,7 @@ fn stale_estimates_are_dropped_unanswered() {
     for _ in 0..u16::MAX - 3 {
         let _ = near_wrap.frame(&HostMessage::Mode(Mode::Start));
     }
-    // A start while driving keeps the numbering (a repeated start must not
-    // readmit an overtaken estimate); one from hold forgets it.
+    // Every start forgets the numbering (here one from hold).
     let hold = near_wrap.frame(&HostMessage::Mode(Mode::Hold));
     assert!(is_ack(&bench.send_bytes(&hold), id::MODE));
     let start = near_wrap.frame(&HostMessage::Mode(Mode::Start));
@@ -622,12 +621,13 @@ fn garbage_on_the_link_changes_nothing_but_the_counters() {
 }
 
 /// One heartbeat per second, with the protocol version and the mode; the
-/// host's silence shows in its health bits.
+/// host's silence shows in its health bits once it lasts more than three
+/// heartbeat periods, counted from boot.
 #[test]
 fn heartbeats_once_per_second() {
     let mut bench = Bench::new();
     let mut beats = Vec::new();
-    for _ in 0..350 {
+    for _ in 0..450 {
         for r in bench.poll() {
             if let NodeMessage::Heartbeat(h) = r.msg {
                 beats.push(h);
@@ -638,13 +638,21 @@ fn heartbeats_once_per_second() {
             bench.send(&HostMessage::Mode(Mode::Start));
         }
     }
-    assert_eq!(beats.len(), 4, "at 0, 1, 2 and 3 s: {beats:?}");
+    assert_eq!(beats.len(), 5, "at 0, 1, 2, 3 and 4 s: {beats:?}");
     assert!(beats
         .iter()
         .all(|h| h.version == infeat::protocol::PROTOCOL_VERSION));
     assert_eq!(beats[0].mode, Mode::Stop.code());
     assert_eq!(beats[3].mode, Mode::Start.code());
-    assert!(beats[0].health & infeat::protocol::message::health::HOST_SILENT != 0);
+    let silent = |h: &infeat::protocol::message::NodeHeartbeat| {
+        h.health & infeat::protocol::message::health::HOST_SILENT != 0
+    };
+    let flags: Vec<bool> = beats.iter().map(silent).collect();
+    assert_eq!(
+        flags,
+        [false, false, false, false, true],
+        "silent after more than 3 s without a host heartbeat"
+    );
 }
 
 /// Unknown ids and bad payloads are refused with their code and counted.

@@ -228,3 +228,307 @@ fn the_tcp_node_keeps_its_state_and_hears_a_reconnected_host() {
     drop(second);
     server.join().expect("server thread").expect("server");
 }
+
+/// A fixture node on a virtual clock, talked to by host links.
+struct Bench {
+    node: Box<infeat_tests::fixtures::TestNode>,
+    now: u64,
+}
+
+impl Bench {
+    fn new() -> Self {
+        Bench {
+            node: infeat_tests::fixtures::node(),
+            now: 0,
+        }
+    }
+
+    fn send(&mut self, link: &mut HostLink, msg: &HostMessage<'_>) -> Vec<Received> {
+        let f = link.frame(msg);
+        let mut out = Vec::new();
+        let now = self.now;
+        self.node
+            .receive(&f, &mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
+        link.receive(&out)
+    }
+
+    /// Polls every 10 ms for `us`.
+    fn wait(&mut self, us: u64, link: &mut HostLink) -> Vec<Received> {
+        let mut heard = Vec::new();
+        let end = self.now + us;
+        while self.now < end {
+            self.now += 10_000;
+            let now = self.now;
+            let mut out = Vec::new();
+            self.node
+                .poll(&mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
+            heard.extend(link.receive(&out));
+        }
+        heard
+    }
+
+    /// `n` estimates at 10 Hz on the line at `v`, the last command of each.
+    fn drive(
+        &mut self,
+        link: &mut HostLink,
+        n: usize,
+    ) -> Vec<infeat::protocol::message::CommandMsg> {
+        let mut out = Vec::new();
+        for k in 0..n {
+            let rx = self.send(link, &HostMessage::State(estimate(0.05 * k as f32, 0.5)));
+            out.extend(commands(&rx));
+            self.now += 100_000;
+        }
+        out
+    }
+}
+
+/// Where the node is when the host restarts.
+#[derive(Debug, Clone, Copy)]
+enum When {
+    Stopped,
+    Holding,
+    Driving,
+    AfterWatchdog,
+}
+
+/// A host that restarts numbers its frames from 0 again, far below the
+/// newest the node took from it. Whatever the node was doing — stopped,
+/// holding, driving, or stopped by its watchdog — the restarted host's
+/// start is acked and its very next estimate is planned for.
+#[test]
+fn a_restarted_host_is_heard_after_its_start_in_every_mode() {
+    for when in [
+        When::Stopped,
+        When::Holding,
+        When::Driving,
+        When::AfterWatchdog,
+    ] {
+        let mut b = Bench::new();
+        let mut old = HostLink::new();
+        for _ in 0..1000 {
+            old.frame(&HostMessage::Heartbeat(
+                infeat::protocol::message::HostHeartbeat { uptime_ms: 0 },
+            ));
+        }
+        assert!(acked(
+            &b.send(&mut old, &HostMessage::Mode(Mode::Start)),
+            id::MODE
+        ));
+        assert_eq!(b.drive(&mut old, 10).len(), 10);
+        match when {
+            When::Stopped => {
+                b.send(&mut old, &HostMessage::Mode(Mode::Stop));
+            }
+            When::Holding => {
+                b.send(&mut old, &HostMessage::Mode(Mode::Hold));
+            }
+            When::Driving => {}
+            When::AfterWatchdog => {
+                b.wait(500_000, &mut old);
+                assert!(b.node.watchdog_tripped());
+            }
+        }
+        let mut fresh = HostLink::new();
+        let rx = b.send(&mut fresh, &HostMessage::Mode(Mode::Start));
+        assert!(acked(&rx, id::MODE), "{when:?}: {rx:?}");
+        let seq = fresh.next_seq();
+        let rx = b.send(&mut fresh, &HostMessage::State(estimate(0.5, 0.5)));
+        let c = commands(&rx);
+        assert_eq!(c.len(), 1, "{when:?}: heard at once: {rx:?}");
+        assert_eq!(c[0].answers, seq);
+        assert_eq!(c[0].flags & command_flags::WATCHDOG, 0, "{when:?}");
+        assert_ne!(
+            c[0].flags & command_flags::STEP_MODE_MASK,
+            2,
+            "{when:?}: planned, not the stop"
+        );
+    }
+}
+
+/// After a watchdog trip, one start recovers however long the host was
+/// silent: the watchdog counts from the start, so the host has a whole
+/// span for its first estimate; and it trips again if none comes.
+#[test]
+fn a_watchdog_trip_is_recovered_by_one_start() {
+    let mut b = Bench::new();
+    let mut host = HostLink::new();
+    assert!(acked(
+        &b.send(&mut host, &HostMessage::Mode(Mode::Start)),
+        id::MODE
+    ));
+    b.drive(&mut host, 20);
+    b.wait(2_000_000, &mut host);
+    assert!(b.node.watchdog_tripped());
+    assert_eq!(b.node.stats().watchdog_trips, 1);
+    // Two seconds later, one start; the next estimate comes 200 ms after.
+    assert!(acked(
+        &b.send(&mut host, &HostMessage::Mode(Mode::Start)),
+        id::MODE
+    ));
+    let heard = b.wait(200_000, &mut host);
+    assert!(commands(&heard).is_empty(), "no watchdog ramp: {heard:?}");
+    assert!(!b.node.watchdog_tripped());
+    let c = b.drive(&mut host, 10);
+    assert_eq!(c.len(), 10);
+    assert!(c.iter().all(|c| c.flags & command_flags::WATCHDOG == 0));
+    assert!(c.last().expect("commands").v > 0.0, "driving again");
+    assert_eq!(b.node.stats().watchdog_trips, 1);
+    // A start and no estimate: the watchdog trips a span after the start.
+    b.wait(1_000_000, &mut host);
+    assert!(b.node.watchdog_tripped());
+    assert!(acked(
+        &b.send(&mut host, &HostMessage::Mode(Mode::Start)),
+        id::MODE
+    ));
+    b.wait(250_000, &mut host);
+    assert!(!b.node.watchdog_tripped(), "a whole span from the start");
+    b.wait(100_000, &mut host);
+    assert!(b.node.watchdog_tripped(), "and no more");
+}
+
+/// The reference node (the firmware's models, both candidates learning)
+/// with a 40 m line uploaded, on a virtual clock.
+struct Lap {
+    node: Box<infeat_sim::wire::hil::HostNode>,
+    link: HostLink,
+    now: u64,
+}
+
+impl Lap {
+    fn new() -> Self {
+        let mut node = infeat_sim::wire::hil::preset_node(infeat_sim::wire::hil::FIRMWARE_MODELS)
+            .expect("preset node");
+        let mut link = HostLink::new();
+        for f in link.upload(UploadKind::Path, &path_bytes(&[[0.0, 0.0], [40.0, 0.0]])) {
+            node.receive(&f, &mut || 0, &mut |_: &[u8]| {});
+        }
+        assert!(node.has_path());
+        Lap { node, link, now: 0 }
+    }
+
+    fn send(&mut self, msg: &HostMessage<'_>) -> Vec<Received> {
+        let f = self.link.frame(msg);
+        let mut out = Vec::new();
+        let now = self.now;
+        self.node
+            .receive(&f, &mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
+        self.link.receive(&out)
+    }
+
+    /// One sample: the estimate of `s`, the command and telemetry.
+    fn sample(
+        &mut self,
+        s: &infeat::State<f64>,
+    ) -> (
+        infeat::protocol::message::CommandMsg,
+        infeat::protocol::message::Telemetry,
+    ) {
+        let e = StateEstimate {
+            stamp_us: self.now,
+            pose: [s.pose.x as f32, s.pose.y as f32, s.pose.theta as f32],
+            twist: [s.twist.v as f32, s.twist.omega as f32],
+            std: None,
+        };
+        let rx = self.send(&HostMessage::State(e));
+        self.now += 100_000;
+        let c = commands(&rx)[0];
+        let t = rx
+            .iter()
+            .find_map(|r| match r.msg {
+                NodeMessage::Telemetry(t) => Some(t),
+                _ => None,
+            })
+            .expect("telemetry");
+        (c, t)
+    }
+}
+
+/// Learning does not go on while stopped. After a lap and a stop, one node
+/// is sent 10 s of estimates while stopped (a robot pushed about, noisy),
+/// its twin is sent none; after a start, both plan the next lap alike, to
+/// the bit, from the online models and the selection the first lap ended
+/// with.
+#[test]
+fn estimates_while_stopped_leave_the_next_lap_unchanged() {
+    let plant = infeat_tests::fixtures::plant();
+    let mut a = Lap::new();
+    assert!(acked(&a.send(&HostMessage::Mode(Mode::Start)), id::MODE));
+    let mut s = infeat::State::default();
+    let mut last = None;
+    for _ in 0..60 {
+        let (c, t) = a.sample(&s);
+        s = plant.step(&s, [f64::from(c.v), f64::from(c.omega)]);
+        last = Some(t);
+    }
+    let lap_end = last.expect("telemetry");
+    assert!(a.send(&HostMessage::Mode(Mode::Stop)).len() == 1);
+    // The stop ramp, down to rest.
+    for _ in 0..20 {
+        let (c, _) = a.sample(&s);
+        s = plant.step(&s, [f64::from(c.v), f64::from(c.omega)]);
+    }
+    assert_eq!(a.sample(&s).0.v, 0.0, "stopped");
+    let mut b = Lap {
+        node: a.node.clone(),
+        link: HostLink::new(),
+        now: a.now,
+    };
+    // B's host numbers on from A's.
+    while b.link.next_seq() != a.link.next_seq() {
+        let _ = b.link.frame(&HostMessage::Describe);
+    }
+    // B: 10 s of estimates while stopped, the robot pushed about.
+    let mut rng = infeat_tests::Rng::new(11);
+    for k in 0..100 {
+        let mut pushed = s;
+        pushed.pose.x += 0.3 * rng.symmetric();
+        pushed.pose.y += 0.2 * rng.symmetric();
+        pushed.twist.v = 0.4 * rng.symmetric() + 0.01 * f64::from(k % 3);
+        pushed.twist.omega = 0.3 * rng.symmetric();
+        let (c, t) = b.sample(&pushed);
+        assert_eq!(c.v, 0.0, "answered with the stop");
+        assert_eq!(
+            (t.weights, t.probabilities),
+            (lap_end.weights, lap_end.probabilities),
+            "nothing learned while stopped"
+        );
+    }
+    // A: the same 10 s, silent.
+    a.now = b.now;
+    for n in [&mut *a.node, &mut *b.node] {
+        let now = a.now;
+        n.poll(&mut || now, &mut |_: &[u8]| {});
+    }
+    assert!(acked(&a.send(&HostMessage::Mode(Mode::Start)), id::MODE));
+    assert!(acked(&b.send(&HostMessage::Mode(Mode::Start)), id::MODE));
+    let mut first = true;
+    for k in 0..40 {
+        let (ca, ta) = a.sample(&s);
+        let (cb, tb) = b.sample(&s);
+        assert_eq!(
+            (ca.v, ca.omega, ca.flags),
+            (cb.v, cb.omega, cb.flags),
+            "sample {k} of the next lap"
+        );
+        assert_eq!(
+            (ta.weights, ta.noise_variance, ta.probabilities, ta.active),
+            (tb.weights, tb.noise_variance, tb.probabilities, tb.active),
+            "sample {k}"
+        );
+        if first {
+            // The first plan is made from the models the lap ended with.
+            assert_eq!(
+                (ta.weights, ta.noise_variance, ta.probabilities),
+                (
+                    lap_end.weights,
+                    lap_end.noise_variance,
+                    lap_end.probabilities
+                )
+            );
+            first = false;
+        }
+        s = plant.step(&s, [f64::from(ca.v), f64::from(ca.omega)]);
+    }
+    assert!(s.twist.v > 0.3, "the second lap drives: {s:?}");
+}
