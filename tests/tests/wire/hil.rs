@@ -52,6 +52,57 @@ fn a_node_behind_tcp_drives_the_course_as_in_process() {
     server.join().expect("server thread").expect("server");
 }
 
+/// A drive with no latency, a host that applies each command at once and
+/// tells the node a latency of 0 (the HIL drive tells it the plant's):
+/// the node behind TCP tracks as the in-process controller set the same
+/// way, within 2 % of its lateral RMS (the full course, 5 seeds, in the
+/// change's record: within 0.3 %).
+#[test]
+fn a_node_told_no_latency_tracks_as_the_controller_in_process() {
+    use infeat::model_file::ModelFile;
+    use infeat::smpc::SmpcConfig;
+    use infeat_sim::running::closed_loop::{run, RunConfig};
+    use infeat_sim::running::metrics::analyse;
+    use infeat_sim::world::course::test_course;
+
+    let mut plant = infeat_sim::world::plant::PlantConfig::default();
+    plant.vehicle.latency_samples = 0;
+    let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = listener.local_addr().expect("address");
+    let server = std::thread::spawn(move || {
+        infeat_sim::wire::node_server::serve_on(listener, None, Some(1))
+    });
+    let mut cfg = HilConfig::new(Target::Tcp(addr.to_string()), out_dir("latency-0"));
+    cfg.max_steps = STEPS;
+    cfg.plant = plant.clone();
+    let s = run_hil(&cfg).expect("HIL over TCP");
+    server.join().expect("server thread").expect("server");
+
+    let file = ModelFile::<f64>::decode(infeat_sim::wire::hil::FIRMWARE_MODELS).expect("models");
+    let candidates = file.candidates::<2>().expect("two").expect("valid");
+    let course = test_course();
+    let mut rc = RunConfig::on(
+        &plant,
+        plant.terrains.test.clone(),
+        course.clone(),
+        STEPS,
+        1,
+    );
+    rc.told_latency = Some(0);
+    let (records, _) = run::<f32, 2>(&candidates, file.command_limits(), &rc).expect("run");
+    let smpc = SmpcConfig::<f64>::default();
+    let in_process = analyse("MM", &records, &course, &smpc)
+        .expect("scored")
+        .summary;
+    let ratio = s.run.lateral_rms_m / in_process.lateral_rms_m;
+    assert!(
+        (ratio - 1.0).abs() <= 0.02,
+        "lateral RMS {} over TCP against {} in process",
+        s.run.lateral_rms_m,
+        in_process.lateral_rms_m
+    );
+}
+
 fn qemu_missing() -> Option<String> {
     let qemu = Command::new("qemu-system-arm").arg("--version").output();
     if !qemu.is_ok_and(|o| o.status.success()) {
