@@ -59,6 +59,7 @@ mod config;
 pub mod delimited;
 mod describe;
 pub mod message;
+mod nack;
 pub mod serial;
 pub mod slcan;
 pub mod upload;

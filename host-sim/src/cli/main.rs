@@ -56,7 +56,8 @@ enum Command {
     /// stack, flash and RAM figures.
     Hil(hil::Args),
     /// Run the device-side node on the host behind TCP, speaking exactly the
-    /// firmware's serial protocol.
+    /// firmware's serial protocol: one node for the process's life, its
+    /// state kept from one connection to the next.
     Node(node::Args),
     /// Ask a node behind TCP (e.g. `infeat-sim node`) to describe itself,
     /// and print the answer: protocol and firmware versions, the model

@@ -1,8 +1,9 @@
 //! The rules `docs/PROTOCOL.md` states beside its tables, one test each:
 //! which refusal gets which code, what the time stamp and the standard
 //! deviations are for, what counts as a frozen sensor, when an upload in
-//! progress ends, and what an authenticated commit gets at a node without
-//! a key.
+//! progress ends, what an authenticated commit gets at a node without a
+//! key, the latency in the configuration, and what an old host's
+//! configuration or a model file of another version gets.
 
 use infeat::protocol::message::{
     command_flags, id, AuthenticatedCommit, CommandMsg, HostMessage, Mode, NackCode, NodeConfig,
@@ -11,7 +12,7 @@ use infeat::protocol::message::{
 use infeat::protocol::serial::{crc32, encode_frame};
 use infeat::protocol::{path_upload_len, MAX_ENCODED};
 use infeat_sim::wire::link::{HostLink, Received};
-use infeat_tests::fixtures::{node, path_bytes, TestNode};
+use infeat_tests::fixtures::{constant_model_file, node, path_bytes, TestNode};
 
 const DT_US: u64 = 100_000;
 
@@ -337,4 +338,96 @@ fn an_authenticated_commit_without_a_key_is_code_8() {
         kind: UploadKind::Path,
     });
     assert_eq!(code(&b.send(&plain)), Some(NackCode::NoUpload), "ended");
+}
+
+/// The drive's latency is a configuration field: read back as the node
+/// runs it, applied when in range (the controller then plans through it),
+/// refused with code 7 above the largest.
+#[test]
+fn the_command_latency_travels_in_the_configuration() {
+    let mut b = Bench::new();
+    assert_eq!(b.node.config_message().latency_samples, 0, "as built");
+    let rx = b.send(&HostMessage::Config(NodeConfig {
+        latency_samples: 2,
+        ..b.node.config_message()
+    }));
+    assert!(acked(&rx), "{rx:?}");
+    assert_eq!(b.node.controller().config().command_latency, 2);
+    assert_eq!(b.node.config_message().latency_samples, 2);
+    let before = *b.node.controller().config();
+    let too_late = infeat::controller::MAX_COMMAND_LATENCY as u8 + 1;
+    let rx = b.send(&HostMessage::Config(NodeConfig {
+        latency_samples: too_late,
+        ..b.node.config_message()
+    }));
+    assert_eq!(code(&rx), Some(NackCode::BadConfig));
+    assert_eq!(*b.node.controller().config(), before);
+}
+
+/// A version-1 frame, as an old host sends it.
+fn version_1_frame(id: u8, seq: u16, payload: &[u8]) -> Vec<u8> {
+    let mut out = [0u8; infeat::protocol::MAX_ENCODED];
+    let n = infeat::protocol::serial::encode_frame_as(1, id, seq, payload, &mut out).expect("fits");
+    out[..n].to_vec()
+}
+
+/// An old host's configuration (75 bytes, protocol version 1) is refused,
+/// never misread: in its version-1 frame with code 12 in a version-1 frame
+/// it can read, in a version-2 frame with code 1 (its length), as an
+/// upload with code 6 at the commit. Nothing changes.
+#[test]
+fn an_old_hosts_configuration_is_refused_not_misread() {
+    let mut b = Bench::new();
+    let before = *b.node.controller().config();
+    let old = [0x11u8; 75];
+    let mut out = Vec::new();
+    let now = b.now;
+    b.node.receive(
+        &version_1_frame(id::CONFIG, 9, &old),
+        &mut || now,
+        &mut |b: &[u8]| out.extend_from_slice(b),
+    );
+    assert_eq!(out.last(), Some(&0), "one frame: {out:?}");
+    let mut raw = out[..out.len() - 1].to_vec();
+    let n = cobs::decode_in_place(&mut raw).expect("COBS");
+    let raw = &raw[..n];
+    assert_eq!((raw[0], raw[1]), (1, id::NACK), "a version-1 nack: {raw:?}");
+    let nack_payload = NodeMessage::decode(id::NACK, &raw[4..n - 4]).expect("a nack");
+    assert_eq!(
+        nack_payload,
+        Some(NodeMessage::Nack(infeat::protocol::message::Nack {
+            id: id::CONFIG,
+            seq: 9,
+            code: NackCode::Version
+        }))
+    );
+    let mut out = [0u8; infeat::protocol::MAX_ENCODED];
+    let n = infeat::protocol::serial::encode_frame(id::CONFIG, 10, &old, &mut out).expect("fits");
+    assert_eq!(code(&b.bytes(&out[..n])), Some(NackCode::BadPayload));
+    let mut last = Vec::new();
+    for f in b.link.upload(UploadKind::Config, &old) {
+        last = b.bytes(&f);
+    }
+    assert_eq!(code(&last), Some(NackCode::BadContent));
+    assert_eq!(*b.node.controller().config(), before);
+    assert_eq!(b.node.stats().nacks, 3);
+}
+
+/// A model file of another format version is refused with code 12 at the
+/// commit, and nothing changes.
+#[test]
+fn a_model_file_of_another_version_is_refused() {
+    let mut b = Bench::new();
+    let mut file = constant_model_file(0.25);
+    file[4..6].copy_from_slice(&1u16.to_le_bytes());
+    let body = file.len() - 4;
+    let crc = infeat::protocol::serial::crc32(&file[..body]);
+    file[body..].copy_from_slice(&crc.to_le_bytes());
+    let before = format!("{:?}", b.node.controller().candidates());
+    let mut last = Vec::new();
+    for f in b.link.upload(UploadKind::Model, &file) {
+        last = b.bytes(&f);
+    }
+    assert_eq!(code(&last), Some(NackCode::Version), "{last:?}");
+    assert_eq!(format!("{:?}", b.node.controller().candidates()), before);
 }
