@@ -8,8 +8,9 @@
 //! (BLR) and the learned pair (BLR-DNN), both adapting online — from the
 //! reference robot's model file baked in at build time
 //! ([`infeat::preset::MODEL_FILE`]), with its configuration
-//! ([`infeat::preset::config_for`]). It follows a straight line until the
-//! host uploads a path.
+//! ([`infeat::preset::config_for`]). It refuses to start until the host
+//! uploads a path (the straight line it is configured with is a
+//! placeholder).
 //!
 //! Semihosting prints, on QEMU's standard output, a calibration line and
 //! the boot's stack peak, then a report line (with the control loop's
@@ -164,6 +165,8 @@ fn configure(node: &mut Node) {
     {
         fail("controller configuration")
     }
+    // Which model file the description names.
+    node.set_model_crc(infeat::node::model_file_crc(preset::MODEL_FILE));
 }
 
 /// Times a loop of known length, so the host can turn the clock's

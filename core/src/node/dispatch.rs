@@ -8,6 +8,7 @@ use crate::protocol::can::{CanFrame, CanInput};
 use crate::protocol::message::{
     Ack, AuthenticatedCommit, HostMessage, Mode, NackCode, NodeMessage,
 };
+use crate::protocol::serial::FrameError;
 use crate::protocol::MAX_PAYLOAD;
 use crate::Scalar;
 
@@ -26,8 +27,15 @@ impl<
     pub fn receive(&mut self, bytes: &[u8], clock: &mut impl Clock, tx: &mut impl FnMut(&[u8])) {
         let tx = &mut Serial(tx);
         for &b in bytes {
-            let Some(Ok(header)) = self.decoder.push(b) else {
-                continue;
+            let header = match self.decoder.push(b) {
+                Some(Ok(header)) => header,
+                // Its CRC matched, so its header is the sender's: refused
+                // in its own framing, which an old host can read.
+                Some(Err(FrameError::Version { version, id, seq })) => {
+                    self.refuse_version(version, id, seq, &mut tx.0);
+                    continue;
+                }
+                _ => continue,
             };
             // The payload lives in the decoder, which the handler cannot
             // borrow while it changes the node: copy it out (≤ 240 bytes).
@@ -135,12 +143,20 @@ impl<
                 self.last_host_heartbeat_us = Some(clock.now_us());
                 return;
             }
+            HostMessage::Describe => {
+                self.describe(tx);
+                return;
+            }
             HostMessage::Mode(m) => self.on_mode(*m, clock.now_us()),
             HostMessage::Config(c) => self.on_plain_config(c),
-            HostMessage::UploadBegin(b) => self.upload.begin(b),
-            HostMessage::UploadChunk(c) => self.upload.chunk(c),
-            HostMessage::UploadCommit(c) => self.on_commit(c.kind, None),
+            HostMessage::UploadBegin(b) => self.on_begin(b, clock.now_us()),
+            HostMessage::UploadChunk(c) => self.on_chunk(c, clock.now_us()),
+            HostMessage::UploadCommit(c) => {
+                self.expire_upload(clock.now_us());
+                self.on_commit(c.kind, None)
+            }
             HostMessage::AuthenticatedCommit(AuthenticatedCommit { kind, counter, tag }) => {
+                self.expire_upload(clock.now_us());
                 self.on_commit(*kind, Some((*counter, tag)))
             }
         };
@@ -154,19 +170,28 @@ impl<
         if m == Mode::Start && !self.controller.is_configured() {
             return Err(NackCode::Unsupported);
         }
-        if m == Mode::Start && self.mode != Mode::Start {
-            if self.mode == Mode::Stop {
-                self.controller.restart();
-            }
-            self.last_state = Some((self.last_state.map_or(0, |(s, _)| s), now));
-        }
-        if m == Mode::Start && (self.mode != Mode::Start || self.watchdog_tripped) {
-            // A host that restarted numbers its frames afresh. (A start
-            // while driving changes nothing: a repeated one must not
-            // readmit an estimate that was overtaken.)
-            self.newest_state = None;
+        if m == Mode::Start && !self.path_uploaded {
+            return Err(NackCode::NoPath);
         }
         if m == Mode::Start {
+            if self.mode != Mode::Start || self.watchdog_tripped {
+                if self.mode == Mode::Stop {
+                    self.controller.restart();
+                }
+                // Nothing is learned across the pause; the models learned
+                // before it are kept.
+                self.controller.resume();
+                // The watchdog counts from the start: the host gets a
+                // whole span for its first estimate, however long the
+                // robot stood.
+                self.last_state = Some((self.last_state.map_or(0, |(s, _)| s), now));
+            }
+            // A host that restarted numbers its frames afresh, and it
+            // may have restarted while the node drove: every start forgets
+            // the newest. (A repeated start may so readmit, once, an
+            // estimate overtaken on the way: the price of hearing a
+            // restarted host at its start.)
+            self.newest_state = None;
             self.watchdog_tripped = false;
         }
         self.mode = m;

@@ -2,12 +2,14 @@
 //! configuration) applied when complete, checked and, with an upload key,
 //! authentic; and the plain configuration message.
 
-use super::setup::Node;
+use super::setup::{model_file_crc, Node};
 use crate::controller::{Controller, ControllerConfig};
-use crate::model_file::ModelFile;
+use crate::model_file::{ModelFile, ModelFileError};
 use crate::protocol::auth::{AuthError, KEY_LEN, TAG_LEN};
-use crate::protocol::decode_path;
-use crate::protocol::message::{NackCode, NodeConfig, UploadKind, Variant};
+use crate::protocol::message::{
+    NackCode, NodeConfig, UploadBegin, UploadChunk, UploadKind, Variant,
+};
+use crate::protocol::{decode_path, path_upload_len};
 use crate::smpc::CostWeights;
 use crate::{Interval, Scalar};
 
@@ -53,21 +55,70 @@ impl<
         self.auth.last_counter()
     }
 
-    /// The configuration message that sets the node as it is (in `f32`,
-    /// the variant as built): a host's starting point for a change.
+    /// The configuration message that sets the node as it is (in `f32`):
+    /// a host's starting point for a change, and what the description
+    /// reads back. Its variant is [`Variant::Adaptive`] when every
+    /// candidate learns, [`Variant::Fixed`] when none does, else
+    /// [`Variant::AsBuilt`].
     pub fn config_message(&self) -> NodeConfig {
         let c = self.controller.config();
         let f = |x: T| x.to_f64() as f32;
         let [v, w] = c.command_limits;
+        let candidates = self.controller.candidates();
+        let variant = if candidates.iter().all(|c| c.adapt) {
+            Variant::Adaptive
+        } else if candidates.iter().all(|c| !c.adapt) {
+            Variant::Fixed
+        } else {
+            Variant::AsBuilt
+        };
         NodeConfig {
-            speed_limits: [f(v.lo), f(v.hi)],
-            turn_rate_limits: [f(w.lo), f(w.hi)],
+            speed_limits: limits_f32(&v),
+            turn_rate_limits: limits_f32(&w),
             command_step: c.command_step.map(f),
             stop_rate: c.stop_rate.map(f),
             weights: c.smpc.weights.to_array().map(f),
+            measurement_std: c.measurement_std.map(f),
+            innovation_clip: f(c.innovation_clip),
+            anchor_strength: f(c.anchor_strength),
             stale_after: c.stale_after,
             watchdog_samples: self.settings.watchdog_samples,
-            variant: Variant::AsBuilt,
+            variant,
+            latency_samples: c.command_latency,
+        }
+    }
+
+    /// An upload's begin: refused at once (code 9) when the node cannot
+    /// hold what it announces, a path of more waypoints than it holds
+    /// among it.
+    pub(super) fn on_begin(&mut self, b: &UploadBegin, now: u64) -> Result<(), NackCode> {
+        let most = match b.kind {
+            UploadKind::Path => path_upload_len(P).min(U),
+            UploadKind::Model => U,
+            UploadKind::Config => NodeConfig::LEN.min(U),
+        };
+        if usize::try_from(b.length).map_or(true, |l| l > most) {
+            self.upload.abort();
+            return Err(NackCode::TooLarge);
+        }
+        self.upload_touched_us = now;
+        self.upload.begin(b)
+    }
+
+    /// A chunk of the upload in progress, unless it expired.
+    pub(super) fn on_chunk(&mut self, c: &UploadChunk<'_>, now: u64) -> Result<(), NackCode> {
+        self.expire_upload(now);
+        self.upload.chunk(c)?;
+        self.upload_touched_us = now;
+        Ok(())
+    }
+
+    /// Drops the upload in progress when no begin or chunk of it came for
+    /// [`NodeSettings::upload_timeout_us`](super::NodeSettings).
+    pub(super) fn expire_upload(&mut self, now: u64) {
+        let timeout = self.settings.upload_timeout_us;
+        if timeout > 0 && now.saturating_sub(self.upload_touched_us) > timeout {
+            self.upload.abort();
         }
     }
 
@@ -102,7 +153,11 @@ impl<
         config.command_step = c.command_step.map(of);
         config.stop_rate = c.stop_rate.map(of);
         config.smpc.weights = CostWeights::from_array(c.weights.map(of));
+        config.measurement_std = c.measurement_std.map(of);
+        config.innovation_clip = of(c.innovation_clip);
+        config.anchor_strength = of(c.anchor_strength);
         config.stale_after = c.stale_after;
+        config.command_latency = c.latency_samples;
         self.controller
             .set_config(config)
             .map_err(|_| NackCode::BadConfig)?;
@@ -125,6 +180,12 @@ impl<
         kind: UploadKind,
         proof: Option<(u32, &[u8; TAG_LEN])>,
     ) -> Result<(), NackCode> {
+        if proof.is_some() && !self.auth.is_keyed() {
+            // Without a key no tag can be checked: refused whatever the
+            // upload's state, which ends as at any commit.
+            self.upload.abort();
+            return Err(NackCode::Unsupported);
+        }
         let data = self.upload.commit(kind)?;
         if let Err(e) = self.auth.check(kind, proof, data) {
             let count = match e {
@@ -145,10 +206,12 @@ impl<
                 self.controller
                     .set_path_through(&self.waypoints[..n])
                     .map_err(|_| NackCode::BadContent)?;
+                self.path_uploaded = true;
             }
             UploadKind::Model => {
                 Self::load_model_upload(&mut self.controller, data)?;
-                self.trained_limits = self.controller.config().command_limits;
+                self.model_crc = model_file_crc(data);
+                self.models_replaced();
             }
             UploadKind::Config => {
                 let c = NodeConfig::decode(data).map_err(|_| NackCode::BadContent)?;
@@ -167,7 +230,10 @@ impl<
         data: &[u8],
     ) -> Result<(), NackCode> {
         let mut file = ModelFile::<T>::empty();
-        file.decode_into(data).map_err(|_| NackCode::BadContent)?;
+        file.decode_into(data).map_err(|e| match e {
+            ModelFileError::UnsupportedVersion(_) => NackCode::Version,
+            _ => NackCode::BadContent,
+        })?;
         Self::put_models(controller, &file)
     }
 
@@ -190,7 +256,34 @@ impl<
     /// complete and checked.
     pub fn apply_models(&mut self, file: &ModelFile<T>) -> Result<(), NackCode> {
         Self::put_models(&mut self.controller, file)?;
-        self.trained_limits = self.controller.config().command_limits;
+        self.models_replaced();
         Ok(())
+    }
+
+    /// After new models: their command limits are the ones a
+    /// configuration may narrow, and the defaults' limits.
+    fn models_replaced(&mut self) {
+        let [v, w] = self.controller.config().command_limits;
+        self.trained_limits = [v, w];
+        self.boot_config.speed_limits = limits_f32(&v);
+        self.boot_config.turn_rate_limits = limits_f32(&w);
+    }
+}
+
+/// Command limits in `f32` for the wire, rounded toward zero: limits that
+/// hold zero come back within themselves, so that a host may send what it
+/// read back.
+pub(super) fn limits_f32<T: Scalar>(l: &Interval<T>) -> [f32; 2] {
+    [toward_zero(l.lo.to_f64()), toward_zero(l.hi.to_f64())]
+}
+
+/// `x` in `f32`, rounded toward zero.
+fn toward_zero(x: f64) -> f32 {
+    let y = x as f32;
+    if y != 0.0 && y.is_finite() && f64::from(y).abs() > x.abs() {
+        // One unit in the last place less in magnitude, whatever the sign.
+        f32::from_bits(y.to_bits() - 1)
+    } else {
+        y
     }
 }

@@ -4,6 +4,10 @@
 
 use super::wire::{Reader, WireError, Writer};
 
+pub use super::config::{NodeConfig, Variant};
+pub use super::describe::{identity_flags, ConfigReport, ConfigWhich, Identity};
+pub use super::nack::NackCode;
+
 /// Message ids. Host → node ids are below `0x80`, node → host ids above.
 pub mod id {
     /// [`super::StateEstimate`].
@@ -22,6 +26,8 @@ pub mod id {
     pub const MODE: u8 = 0x30;
     /// [`super::HostHeartbeat`].
     pub const HOST_HEARTBEAT: u8 = 0x40;
+    /// [`super::HostMessage::Describe`].
+    pub const DESCRIBE: u8 = 0x50;
     /// [`super::CommandMsg`].
     pub const COMMAND: u8 = 0x81;
     /// [`super::Telemetry`].
@@ -32,6 +38,10 @@ pub mod id {
     pub const NACK: u8 = 0x84;
     /// [`super::NodeHeartbeat`].
     pub const NODE_HEARTBEAT: u8 = 0x85;
+    /// [`super::Identity`].
+    pub const IDENTITY: u8 = 0x86;
+    /// [`super::ConfigReport`].
+    pub const CONFIG_REPORT: u8 = 0x87;
 }
 
 /// Largest number of candidate models telemetry reports.
@@ -132,104 +142,6 @@ pub struct AuthenticatedCommit {
     pub tag: [u8; TAG_LEN],
 }
 
-/// Which variant of the method the node runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Variant {
-    /// Keep the candidates' adaptation as built.
-    AsBuilt,
-    /// No online learning: the offline networks alone (the paper's DNN).
-    Fixed,
-    /// Every candidate's online models learn (BLR-DNN, MM).
-    Adaptive,
-}
-
-impl Variant {
-    fn code(self) -> u8 {
-        match self {
-            Variant::AsBuilt => 0,
-            Variant::Fixed => 1,
-            Variant::Adaptive => 2,
-        }
-    }
-
-    fn from_code(c: u8) -> Result<Self, WireError> {
-        match c {
-            0 => Ok(Variant::AsBuilt),
-            1 => Ok(Variant::Fixed),
-            2 => Ok(Variant::Adaptive),
-            _ => Err(WireError::BadValue("variant")),
-        }
-    }
-}
-
-/// Run-time configuration: limits, weights, variant. The node validates it
-/// as a whole and applies all of it or nothing.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NodeConfig {
-    /// `[lo, hi]` of the speed command, m/s.
-    pub speed_limits: [f32; 2],
-    /// `[lo, hi]` of the turn-rate command, rad/s.
-    pub turn_rate_limits: [f32; 2],
-    /// Largest change of `[v_cmd, ω_cmd]` per sample.
-    pub command_step: [f32; 2],
-    /// Deceleration of the controlled stop, `[m/s², rad/s²]`.
-    pub stop_rate: [f32; 2],
-    /// The SMPC's cost weights: contouring, lag, heading, speed, turn rate,
-    /// acceleration `[v, ω]`, jerk `[v, ω]`, terminal.
-    pub weights: [f32; 10],
-    /// Repeated measurements that count as a frozen sensor.
-    pub stale_after: u8,
-    /// Samples without a state estimate before the watchdog stops.
-    pub watchdog_samples: u8,
-    /// The variant.
-    pub variant: Variant,
-}
-
-impl NodeConfig {
-    /// Bytes of its payload (and of a [`UploadKind::Config`] upload).
-    pub const LEN: usize = 75;
-
-    /// Parses exactly [`NodeConfig::LEN`] bytes.
-    pub fn decode(bytes: &[u8]) -> Result<Self, WireError> {
-        let mut r = Reader::new(bytes);
-        let c = Self::read(&mut r)?;
-        r.finish()?;
-        Ok(c)
-    }
-
-    /// Writes the payload into `out`; returns its length
-    /// ([`NodeConfig::LEN`]).
-    pub fn encode(&self, out: &mut [u8]) -> Result<usize, WireError> {
-        let mut w = Writer::new(out);
-        self.write(&mut w)?;
-        Ok(w.len())
-    }
-
-    fn read(r: &mut Reader<'_>) -> Result<Self, WireError> {
-        Ok(NodeConfig {
-            speed_limits: f32s(r)?,
-            turn_rate_limits: f32s(r)?,
-            command_step: f32s(r)?,
-            stop_rate: f32s(r)?,
-            weights: f32s(r)?,
-            stale_after: r.u8()?,
-            watchdog_samples: r.u8()?,
-            variant: Variant::from_code(r.u8()?)?,
-        })
-    }
-
-    fn write(&self, w: &mut Writer<'_>) -> Result<(), WireError> {
-        put_f32s(w, &self.speed_limits)?;
-        put_f32s(w, &self.turn_rate_limits)?;
-        put_f32s(w, &self.command_step)?;
-        put_f32s(w, &self.stop_rate)?;
-        put_f32s(w, &self.weights)?;
-        w.u8(self.stale_after)?;
-        w.u8(self.watchdog_samples)?;
-        w.u8(self.variant.code())
-    }
-}
-
 /// The node's mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
@@ -287,6 +199,9 @@ pub enum HostMessage<'a> {
     Mode(Mode),
     /// Liveness.
     Heartbeat(HostHeartbeat),
+    /// Asks the node to describe itself: answered with its
+    /// [`Identity`] and two [`ConfigReport`]s (in use, at boot).
+    Describe,
 }
 
 /// Flag bits of [`CommandMsg::flags`].
@@ -344,72 +259,6 @@ pub struct Telemetry {
     pub progress: f32,
     /// Lateral error, m.
     pub lateral_error: f32,
-}
-
-/// Negative acknowledgement codes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum NackCode {
-    /// The payload does not parse.
-    BadPayload,
-    /// The id is unknown.
-    UnknownId,
-    /// An upload chunk or commit without a matching begin.
-    NoUpload,
-    /// An upload chunk outside the announced length or out of order.
-    BadOffset,
-    /// The upload is shorter than announced, or its CRC does not match.
-    BadChecksum,
-    /// The upload's content is invalid (e.g. a path too short or too long).
-    BadContent,
-    /// The configuration is out of range.
-    BadConfig,
-    /// This node does not accept the request (e.g. model uploads).
-    Unsupported,
-    /// The upload is larger than the node can hold.
-    TooLarge,
-    /// The node has an upload key and the request is not authenticated by
-    /// it: no tag (a plain commit or configuration), or a tag that does
-    /// not match.
-    Unauthenticated,
-    /// The tag matches but the counter is not above the last accepted one.
-    Replayed,
-}
-
-impl NackCode {
-    /// The byte on the wire.
-    pub fn code(self) -> u8 {
-        match self {
-            NackCode::BadPayload => 1,
-            NackCode::UnknownId => 2,
-            NackCode::NoUpload => 3,
-            NackCode::BadOffset => 4,
-            NackCode::BadChecksum => 5,
-            NackCode::BadContent => 6,
-            NackCode::BadConfig => 7,
-            NackCode::Unsupported => 8,
-            NackCode::TooLarge => 9,
-            NackCode::Unauthenticated => 10,
-            NackCode::Replayed => 11,
-        }
-    }
-
-    /// The code of a byte on the wire.
-    pub fn from_code(c: u8) -> Result<Self, WireError> {
-        Ok(match c {
-            1 => NackCode::BadPayload,
-            2 => NackCode::UnknownId,
-            3 => NackCode::NoUpload,
-            4 => NackCode::BadOffset,
-            5 => NackCode::BadChecksum,
-            6 => NackCode::BadContent,
-            7 => NackCode::BadConfig,
-            8 => NackCode::Unsupported,
-            9 => NackCode::TooLarge,
-            10 => NackCode::Unauthenticated,
-            11 => NackCode::Replayed,
-            _ => return Err(WireError::BadValue("code")),
-        })
-    }
 }
 
 /// A request was applied.
@@ -470,18 +319,10 @@ pub enum NodeMessage {
     Nack(Nack),
     /// Liveness.
     Heartbeat(NodeHeartbeat),
-}
-
-fn f32s<const K: usize>(r: &mut Reader<'_>) -> Result<[f32; K], WireError> {
-    let mut out = [0.0; K];
-    for v in &mut out {
-        *v = r.f32()?;
-    }
-    Ok(out)
-}
-
-fn put_f32s(w: &mut Writer<'_>, vs: &[f32]) -> Result<(), WireError> {
-    vs.iter().try_for_each(|&v| w.f32(v))
+    /// Who the node is (an answer to [`HostMessage::Describe`]).
+    Identity(Identity),
+    /// How it is set (an answer to [`HostMessage::Describe`]).
+    Config(ConfigReport),
 }
 
 impl<'a> HostMessage<'a> {
@@ -496,6 +337,7 @@ impl<'a> HostMessage<'a> {
             HostMessage::Config(_) => id::CONFIG,
             HostMessage::Mode(_) => id::MODE,
             HostMessage::Heartbeat(_) => id::HOST_HEARTBEAT,
+            HostMessage::Describe => id::DESCRIBE,
         }
     }
 
@@ -506,11 +348,11 @@ impl<'a> HostMessage<'a> {
         let msg = match id {
             id::STATE => {
                 let stamp_us = r.u64()?;
-                let pose = f32s::<3>(&mut r)?;
-                let twist = f32s::<2>(&mut r)?;
+                let pose = r.f32s::<3>()?;
+                let twist = r.f32s::<2>()?;
                 let std = match r.u8()? {
                     0 => None,
-                    1 => Some(f32s::<5>(&mut r)?),
+                    1 => Some(r.f32s::<5>()?),
                     _ => return Err(WireError::BadValue("has_std")),
                 };
                 HostMessage::State(StateEstimate {
@@ -548,6 +390,7 @@ impl<'a> HostMessage<'a> {
             id::HOST_HEARTBEAT => HostMessage::Heartbeat(HostHeartbeat {
                 uptime_ms: r.u32()?,
             }),
+            id::DESCRIBE => HostMessage::Describe,
             _ => return Ok(None),
         };
         r.finish()?;
@@ -560,13 +403,13 @@ impl<'a> HostMessage<'a> {
         match self {
             HostMessage::State(s) => {
                 w.u64(s.stamp_us)?;
-                put_f32s(&mut w, &s.pose)?;
-                put_f32s(&mut w, &s.twist)?;
+                w.f32s(&s.pose)?;
+                w.f32s(&s.twist)?;
                 match &s.std {
                     None => w.u8(0)?,
                     Some(std) => {
                         w.u8(1)?;
-                        put_f32s(&mut w, std)?;
+                        w.f32s(std)?;
                     }
                 }
             }
@@ -591,6 +434,7 @@ impl<'a> HostMessage<'a> {
             HostMessage::Config(c) => c.write(&mut w)?,
             HostMessage::Mode(m) => w.u8(m.code())?,
             HostMessage::Heartbeat(h) => w.u32(h.uptime_ms)?,
+            HostMessage::Describe => {}
         }
         Ok(w.len())
     }
@@ -605,6 +449,8 @@ impl NodeMessage {
             NodeMessage::Ack(_) => id::ACK,
             NodeMessage::Nack(_) => id::NACK,
             NodeMessage::Heartbeat(_) => id::NODE_HEARTBEAT,
+            NodeMessage::Identity(_) => id::IDENTITY,
+            NodeMessage::Config(_) => id::CONFIG_REPORT,
         }
     }
 
@@ -633,8 +479,8 @@ impl NodeMessage {
                     active,
                     models,
                     probabilities,
-                    weights: [f32s(&mut r)?, f32s(&mut r)?],
-                    noise_variance: f32s(&mut r)?,
+                    weights: [r.f32s()?, r.f32s()?],
+                    noise_variance: r.f32s()?,
                     solver_status: r.u8()?,
                     qp_iterations: r.u16()?,
                     step_us: r.u32()?,
@@ -657,6 +503,8 @@ impl NodeMessage {
                 mode: r.u8()?,
                 version: r.u8()?,
             }),
+            id::IDENTITY => NodeMessage::Identity(Identity::read(&mut r)?),
+            id::CONFIG_REPORT => NodeMessage::Config(ConfigReport::read(&mut r)?),
             _ => return Ok(None),
         };
         r.finish()?;
@@ -678,10 +526,10 @@ impl NodeMessage {
                 w.u8(t.active)?;
                 w.u8(t.models)?;
                 let listed = usize::from(t.models).min(MAX_TELEMETRY_MODELS);
-                put_f32s(&mut w, &t.probabilities[..listed])?;
-                put_f32s(&mut w, &t.weights[0])?;
-                put_f32s(&mut w, &t.weights[1])?;
-                put_f32s(&mut w, &t.noise_variance)?;
+                w.f32s(&t.probabilities[..listed])?;
+                w.f32s(&t.weights[0])?;
+                w.f32s(&t.weights[1])?;
+                w.f32s(&t.noise_variance)?;
                 w.u8(t.solver_status)?;
                 w.u16(t.qp_iterations)?;
                 w.u32(t.step_us)?;
@@ -703,6 +551,8 @@ impl NodeMessage {
                 w.u8(h.mode)?;
                 w.u8(h.version)?;
             }
+            NodeMessage::Identity(i) => i.write(&mut w)?,
+            NodeMessage::Config(c) => c.write(&mut w)?,
         }
         Ok(w.len())
     }

@@ -2,7 +2,8 @@
 //! (the controller on its microcontroller), specified byte by byte in
 //! `docs/PROTOCOL.md`.
 //!
-//! * [`message`]: the messages and their fixed little-endian payloads;
+//! * [`message`]: the messages and their fixed little-endian payloads
+//!   (the configuration's and the node's description among them);
 //! * [`serial`]: COBS framing with a CRC-32, and the resynchronising
 //!   decoder;
 //! * [`upload`]: chunked, checksummed uploads applied only when complete,
@@ -54,8 +55,11 @@ pub mod auth;
 pub mod can;
 mod can_frame;
 pub mod can_transfer;
+mod config;
 pub mod delimited;
+mod describe;
 pub mod message;
+mod nack;
 pub mod serial;
 pub mod slcan;
 pub mod upload;
@@ -65,7 +69,7 @@ use crate::Scalar;
 use wire::{Reader, WireError, Writer};
 
 /// The protocol version every frame carries.
-pub const PROTOCOL_VERSION: u8 = 1;
+pub const PROTOCOL_VERSION: u8 = 2;
 /// Largest payload of a frame.
 pub const MAX_PAYLOAD: usize = 240;
 /// Largest data of an upload chunk (the payload less its offset).

@@ -57,8 +57,14 @@ enum Command {
     /// stack, flash and RAM figures.
     Hil(hil::Args),
     /// Run the device-side node on the host behind TCP, speaking exactly the
-    /// firmware's serial protocol.
+    /// firmware's serial protocol: one node for the process's life, its
+    /// state kept from one connection to the next.
     Node(node::Args),
+    /// Ask a node behind TCP (e.g. `infeat-sim node`) to describe itself,
+    /// and print the answer: protocol and firmware versions, the model
+    /// file and its command limits, capacities, the configuration in use
+    /// and the defaults.
+    NodeInfo(node::InfoArgs),
     /// Tabulate the runs of several output directories (demo or HIL) from
     /// their summary.json, as a Markdown table on standard output.
     Compare(compare::Args),
@@ -111,6 +117,7 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Generate(args) => generate::run(args),
         Command::Hil(args) => hil::run(args),
         Command::Node(args) => node::run(args),
+        Command::NodeInfo(args) => node::run_info(args),
         Command::Compare(args) => compare::run(args),
         Command::Faults(args) => faults::run(args),
         Command::Laps(args) => laps::run(args),

@@ -19,8 +19,7 @@ use infeat::smpc::SmpcInfo;
 use infeat::Twist;
 
 use super::impaired::{LinkFaults, Wire};
-use super::link::{config_content, CanTransfer, HostLink};
-use super::preset::{preset_node, FIRMWARE_MODELS};
+use super::link::{config_content, CanTransfer, Description, HostLink, NodeTransfers};
 use super::transport::{CanLink, Transport};
 use crate::running::closed_loop::StepRecord;
 use crate::world::course::course_start;
@@ -193,8 +192,8 @@ pub(super) fn drive(
     })
 }
 
-/// Uploads the course (and, for a flood, the widened watchdog) and starts
-/// the node.
+/// Uploads the course and the configuration (the drive's latency and, for
+/// a flood, the widened watchdog) and starts the node.
 fn set_up(
     t: &mut dyn Transport,
     link: &mut HostLink,
@@ -205,17 +204,30 @@ fn set_up(
     let (course, flood_bytes, over_can) = (run.course, run.flood_bytes, run.over_can);
     let mut data = vec![0u8; path_upload_len(course.len())];
     encode_path(course, &mut data).map_err(|e| anyhow::anyhow!("course: {e}"))?;
+    // The node is told the drive's latency: the plant applies each command
+    // when it arrives and acts on it `latency_samples` samples later.
+    //
     // QEMU hands the firmware one byte per turn of its main loop, at the
     // host's pace rather than the line's, and the firmware's clock runs in
     // real time while it sleeps: on a loaded host a flood's bytes can take
     // longer than the 300 ms watchdog. The flood run widens it to 3 s, so
     // that it measures the firmware's deadline, not the host's pace.
-    let widened = match flood_bytes {
-        0 => None,
-        _ => Some(NodeConfig {
-            watchdog_samples: FLOOD_WATCHDOG_SAMPLES,
-            ..preset_node(FIRMWARE_MODELS)?.config_message()
-        }),
+    let base = if over_can {
+        let c = t.can().context("no CAN link to the node")?;
+        describe_can(c, link).context("describing the node over CAN")?
+    } else {
+        describe(t, link).context("describing the node")?
+    }
+    .current;
+    let latency = run.plant.vehicle.latency_samples;
+    let config = NodeConfig {
+        latency_samples: u8::try_from(latency)
+            .with_context(|| format!("a latency of {latency} samples"))?,
+        watchdog_samples: match flood_bytes {
+            0 => base.watchdog_samples,
+            _ => FLOOD_WATCHDOG_SAMPLES,
+        },
+        ..base
     };
     // Under a key, uploads are authenticated with a counter that grows
     // from run to run: the Unix time in seconds.
@@ -232,25 +244,23 @@ fn set_up(
             None => link.can_upload(UploadKind::Path, &data),
         };
         CanRequests::transfers(c, &transfers).context("uploading the course over CAN")?;
-        if let Some(w) = &widened {
-            let transfers = match upload_key {
-                Some(key) => link.can_upload_authenticated(
-                    UploadKind::Config,
-                    &config_content(w),
-                    key,
-                    counter + 1,
-                ),
-                None => {
-                    let transfer = link.next_transfer();
-                    vec![CanTransfer {
-                        message: HostMessage::Config(*w).id(),
-                        transfer,
-                        frames: link.transfer(&HostMessage::Config(*w)),
-                    }]
-                }
-            };
-            CanRequests::transfers(c, &transfers).context("widening the watchdog over CAN")?;
-        }
+        let transfers = match upload_key {
+            Some(key) => link.can_upload_authenticated(
+                UploadKind::Config,
+                &config_content(&config),
+                key,
+                counter + 1,
+            ),
+            None => {
+                let transfer = link.next_transfer();
+                vec![CanTransfer {
+                    message: HostMessage::Config(config).id(),
+                    transfer,
+                    frames: link.transfer(&HostMessage::Config(config)),
+                }]
+            }
+        };
+        CanRequests::transfers(c, &transfers).context("configuring the node over CAN")?;
         can_requests
             .mode(c, Mode::Start)
             .context("starting the node over CAN")?;
@@ -262,24 +272,58 @@ fn set_up(
         for frame in frames {
             request(t, link, &frame).context("uploading the course")?;
         }
-        if let Some(w) = &widened {
-            let frames = match upload_key {
-                Some(key) => link.upload_authenticated(
-                    UploadKind::Config,
-                    &config_content(w),
-                    key,
-                    counter + 1,
-                ),
-                None => vec![link.frame(&HostMessage::Config(*w))],
-            };
-            for frame in frames {
-                request(t, link, &frame).context("widening the watchdog")?;
-            }
+        let frames = match upload_key {
+            Some(key) => link.upload_authenticated(
+                UploadKind::Config,
+                &config_content(&config),
+                key,
+                counter + 1,
+            ),
+            None => vec![link.frame(&HostMessage::Config(config))],
+        };
+        for frame in frames {
+            request(t, link, &frame).context("configuring the node")?;
         }
         let start = link.frame(&HostMessage::Mode(Mode::Start));
         request(t, link, &start).context("starting the node")?;
     }
     Ok(())
+}
+
+/// Asks the node to describe itself and waits for all of the answer.
+fn describe(t: &mut dyn Transport, link: &mut HostLink) -> anyhow::Result<Description> {
+    t.send(&link.frame(&HostMessage::Describe))?;
+    let deadline = Instant::now() + LINK_TIMEOUT;
+    let mut heard = Vec::new();
+    while Instant::now() < deadline {
+        heard.extend(
+            link.receive(&t.recv(Duration::from_millis(200))?)
+                .into_iter()
+                .map(|r| r.msg),
+        );
+        if let Some(d) = Description::from_messages(&heard) {
+            return Ok(d);
+        }
+    }
+    bail!("no description from the node within {LINK_TIMEOUT:?}")
+}
+
+/// [`describe`] over CAN: the request as a transfer, the answer as the
+/// node's transfers.
+fn describe_can(c: &mut dyn CanLink, link: &mut HostLink) -> anyhow::Result<Description> {
+    c.send(&link.transfer(&HostMessage::Describe), 0.0)?;
+    let deadline = Instant::now() + LINK_TIMEOUT;
+    let mut transfers = NodeTransfers::default();
+    let mut heard = Vec::new();
+    while Instant::now() < deadline {
+        for f in c.recv(Duration::from_millis(200), 0.0)? {
+            heard.extend(transfers.push(&f));
+        }
+        if let Some(d) = Description::from_messages(&heard) {
+            return Ok(d);
+        }
+    }
+    bail!("no description from the node within {LINK_TIMEOUT:?}")
 }
 
 /// Sends `msg` and waits for its ack (or fails on a nack).

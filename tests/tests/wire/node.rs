@@ -14,7 +14,7 @@ use infeat::{Pose, State, Twist};
 use infeat_sim::wire::link::{HostLink, Received};
 use infeat_tests::fixtures::{
     can_acks, config, constant_model_file, controller, identity_candidate, line, node, path_bytes,
-    plant, Ctrl, TestNode, DT, STOP_RATE,
+    plant, upload_line, Ctrl, TestNode, DT, STOP_RATE,
 };
 use infeat_tests::Rng;
 
@@ -388,9 +388,13 @@ fn valid_config() -> NodeConfig {
         command_step: [0.15, 0.3],
         stop_rate: [1.0, 2.0],
         weights: w.to_array().map(|v| v as f32),
+        measurement_std: c.measurement_std.map(|v| v as f32),
+        innovation_clip: c.innovation_clip as f32,
+        anchor_strength: c.anchor_strength as f32,
         stale_after: 4,
         watchdog_samples: 5,
         variant: Variant::Fixed,
+        latency_samples: c.command_latency,
     }
 }
 
@@ -549,8 +553,7 @@ fn stale_estimates_are_dropped_unanswered() {
     for _ in 0..u16::MAX - 3 {
         let _ = near_wrap.frame(&HostMessage::Mode(Mode::Start));
     }
-    // A start while driving keeps the numbering (a repeated start must not
-    // readmit an overtaken estimate); one from hold forgets it.
+    // Every start forgets the numbering (here one from hold).
     let hold = near_wrap.frame(&HostMessage::Mode(Mode::Hold));
     assert!(is_ack(&bench.send_bytes(&hold), id::MODE));
     let start = near_wrap.frame(&HostMessage::Mode(Mode::Start));
@@ -610,16 +613,21 @@ fn garbage_on_the_link_changes_nothing_but_the_counters() {
     assert_eq!(a, b);
     let stats = noisy.node.decoder_stats();
     assert!(stats.rejected() >= 50, "{stats:?}");
-    assert_eq!(stats.frames, 61);
+    assert_eq!(
+        stats.frames,
+        3 + 61,
+        "the fixture's path upload, a start, 60 estimates"
+    );
 }
 
 /// One heartbeat per second, with the protocol version and the mode; the
-/// host's silence shows in its health bits.
+/// host's silence shows in its health bits once it lasts more than three
+/// heartbeat periods, counted from boot.
 #[test]
 fn heartbeats_once_per_second() {
     let mut bench = Bench::new();
     let mut beats = Vec::new();
-    for _ in 0..350 {
+    for _ in 0..450 {
         for r in bench.poll() {
             if let NodeMessage::Heartbeat(h) = r.msg {
                 beats.push(h);
@@ -630,13 +638,21 @@ fn heartbeats_once_per_second() {
             bench.send(&HostMessage::Mode(Mode::Start));
         }
     }
-    assert_eq!(beats.len(), 4, "at 0, 1, 2 and 3 s: {beats:?}");
+    assert_eq!(beats.len(), 5, "at 0, 1, 2, 3 and 4 s: {beats:?}");
     assert!(beats
         .iter()
         .all(|h| h.version == infeat::protocol::PROTOCOL_VERSION));
     assert_eq!(beats[0].mode, Mode::Stop.code());
     assert_eq!(beats[3].mode, Mode::Start.code());
-    assert!(beats[0].health & infeat::protocol::message::health::HOST_SILENT != 0);
+    let silent = |h: &infeat::protocol::message::NodeHeartbeat| {
+        h.health & infeat::protocol::message::health::HOST_SILENT != 0
+    };
+    let flags: Vec<bool> = beats.iter().map(silent).collect();
+    assert_eq!(
+        flags,
+        [false, false, false, false, true],
+        "silent after more than 3 s without a host heartbeat"
+    );
 }
 
 /// Unknown ids and bad payloads are refused with their code and counted.
@@ -854,6 +870,9 @@ fn an_unconfigured_node_refuses_to_start_until_configured() {
             line(),
         )
         .expect("configures");
+    let rx = bench.send(&HostMessage::Mode(Mode::Start));
+    assert_eq!(nack(&rx), Some(NackCode::NoPath), "no path uploaded yet");
+    upload_line(&mut bench.node);
     let rx = bench.send(&HostMessage::Mode(Mode::Start));
     assert!(is_ack(&rx, id::MODE), "{rx:?}");
 
