@@ -308,6 +308,11 @@ impl<T: Scalar> LearnedFeature<T> {
         }
     }
 
+    /// Both networks, forward then inverse, to be written in place.
+    pub(crate) fn networks_mut(&mut self) -> (&mut FeatureMlp<T>, &mut FeatureMlp<T>) {
+        (&mut self.forward, &mut self.inverse)
+    }
+
     /// The forward network.
     #[inline]
     pub fn forward(&self) -> &FeatureMlp<T> {

@@ -312,6 +312,14 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
         Ok(())
     }
 
+    /// Replaces the parameters in place with `next()`'s values in the
+    /// documented order, unchecked: for a reader that has checked them
+    /// (a model file's second pass), so that no parameter array passes
+    /// through the stack.
+    pub(crate) fn load_each(&mut self, mut next: impl FnMut() -> T) {
+        self.visit_mut(|slot| *slot = next());
+    }
+
     /// Writes the parameters in the documented order (the inverse of
     /// [`Self::from_params`]); [`MlpError::WrongLength`] unless `out` holds
     /// exactly [`Self::PARAMS`] values, leaving `out` untouched.

@@ -613,9 +613,42 @@ impl<T: Scalar> ModelFile<T> {
     /// so that on error `self` is unchanged.
     pub fn decode_into(&mut self, bytes: &[u8]) -> Result<(), ModelFileError> {
         let (scalar, body) = Self::checked_body(bytes)?;
-        Self::read_records(scalar, body, None)?;
+        Self::read_records(scalar, body, None::<&mut Self>)?;
         self.scalar = scalar;
-        Self::read_records(scalar, body, Some(self))
+        Self::read_records(scalar, body, Some(self)).map(|_| ())
+    }
+
+    /// Checks a file (as [`ModelFile::decode`] does) without keeping it;
+    /// its command limits, speed then turn rate.
+    pub fn check(bytes: &[u8]) -> Result<[Interval<T>; 2], ModelFileError> {
+        let (scalar, body) = Self::checked_body(bytes)?;
+        Self::read_records(scalar, body, None::<&mut Self>)
+    }
+
+    /// [`ModelFile::decode`] and [`ModelFile::candidates_into`] in one,
+    /// streamed: each value goes from `bytes` straight into its candidate
+    /// slot, so that neither a decoded file (15 kB in `f32`) nor a network
+    /// passes through the stack — a microcontroller's boot and its model
+    /// uploads. The file is checked whole first: on error `out` is
+    /// unchanged. The command limits, speed then turn rate; `None` unless
+    /// `M` is 1 or 2.
+    pub fn decode_candidates_into<const M: usize>(
+        bytes: &[u8],
+        out: &mut [CandidateModel<T>; M],
+    ) -> Option<Result<[Interval<T>; 2], ModelFileError>> {
+        if M != 1 && M != 2 {
+            return None;
+        }
+        let (scalar, body) = match Self::checked_body(bytes) {
+            Ok(b) => b,
+            Err(e) => return Some(Err(e)),
+        };
+        if let Err(e) = Self::read_records(scalar, body, None::<&mut Self>) {
+            return Some(Err(e));
+        }
+        let mut sink = CandidateSink(out);
+        sink.prepare();
+        Some(Self::read_records(scalar, body, Some(&mut sink)))
     }
 
     /// The header and CRC checks: the precision and the checked body.
@@ -669,16 +702,19 @@ impl<T: Scalar> ModelFile<T> {
     fn read_records(
         scalar: ScalarKind,
         body: &[u8],
-        mut out: Option<&mut Self>,
-    ) -> Result<(), ModelFileError> {
+        mut out: Option<&mut impl Sink<T>>,
+    ) -> Result<[Interval<T>; 2], ModelFileError> {
         let mut r = Reader {
             bytes: body,
             pos: HEADER_LEN,
             scalar,
         };
+        let mut limits = [Interval {
+            lo: T::ZERO,
+            hi: T::ZERO,
+        }; 2];
         for channel in [Channel::Speed, Channel::TurnRate] {
-            let slot = out.as_deref_mut().map(|f| &mut f.channels[channel.index()]);
-            Self::channel_record(&mut r, channel, slot)?;
+            limits[channel.index()] = Self::channel_record(&mut r, channel, out.as_deref_mut())?;
         }
         let online = [
             (2, PairKind::Identity, Channel::Speed),
@@ -688,15 +724,11 @@ impl<T: Scalar> ModelFile<T> {
         ];
         for (index, pair, channel) in online {
             let record = Self::online_record(&mut r, index, pair, channel)?;
-            if let Some(f) = out.as_deref_mut() {
-                let slots = match pair {
-                    PairKind::Identity => &mut f.identity,
-                    PairKind::Learned => &mut f.learned,
-                };
-                slots[channel.index()] = record;
+            if let Some(sink) = out.as_deref_mut() {
+                sink.online(pair, channel, record);
             }
         }
-        Ok(())
+        Ok(limits)
     }
 
     fn online_record(
@@ -747,12 +779,13 @@ impl<T: Scalar> ModelFile<T> {
         Ok(record)
     }
 
-    /// One channel's record, checked; with `out`, written there.
+    /// One channel's record, checked; with `out`, written there. Its
+    /// command limits.
     fn channel_record(
         r: &mut Reader<'_>,
         channel: Channel,
-        mut out: Option<&mut ChannelRecord<T>>,
-    ) -> Result<(), ModelFileError> {
+        mut out: Option<&mut impl Sink<T>>,
+    ) -> Result<Interval<T>, ModelFileError> {
         let index = channel.index();
         if r.take(RECORD_PREFIX) != Some(&[index as u8, 0, 0, 0][..]) {
             return Err(ModelFileError::BadRecord { index });
@@ -760,7 +793,6 @@ impl<T: Scalar> ModelFile<T> {
         let lo = r.scalar();
         let hi = r.scalar();
         let limits = Interval::new(lo, hi).ok_or(ModelFileError::InvalidLimits(channel))?;
-        let mut params = [T::ZERO; PARAMS];
         for role in [NetworkRole::Forward, NetworkRole::Inverse] {
             let invalid = |error| ModelFileError::InvalidNetwork {
                 channel,
@@ -772,25 +804,185 @@ impl<T: Scalar> ModelFile<T> {
             let (out_mean, out_std) = (r.scalar(), r.scalar());
             let scaling =
                 Standardisation::new(in_mean, in_std, out_mean, out_std).map_err(invalid)?;
-            for p in &mut params {
-                *p = r.scalar();
-            }
-            // The check `FeatureMlp::from_params` makes, with its error.
-            if let Some(index) = params.iter().position(|p| !p.finite()) {
-                return Err(invalid(MlpError::NonFinite { index }));
-            }
-            if let Some(rec) = out.as_deref_mut() {
-                let net = match role {
-                    NetworkRole::Forward => &mut rec.forward,
-                    NetworkRole::Inverse => &mut rec.inverse,
-                };
-                net.load_params(&params).map_err(invalid)?;
-                net.set_scaling(scaling);
+            match out
+                .as_deref_mut()
+                .and_then(|sink| sink.network(channel, role))
+            {
+                // The writing pass: the values go straight into the
+                // network (the checking pass has seen every one finite).
+                Some(net) => {
+                    net.load_each(|| r.scalar());
+                    net.set_scaling(scaling);
+                }
+                // The check `FeatureMlp::from_params` makes, with its error.
+                None => {
+                    for index in 0..PARAMS {
+                        if !r.scalar::<T>().finite() {
+                            return Err(invalid(MlpError::NonFinite { index }));
+                        }
+                    }
+                }
             }
         }
-        if let Some(rec) = out {
-            rec.limits = limits;
+        if let Some(sink) = out {
+            sink.limits(channel, limits);
         }
-        Ok(())
+        Ok(limits)
+    }
+}
+
+/// Where the writing pass of a checked file puts its records.
+trait Sink<T: Scalar> {
+    /// The network `role` of `channel`'s pair (`None`: not kept).
+    fn network(&mut self, channel: Channel, role: NetworkRole) -> Option<&mut FeatureMlp<T>>;
+    /// `channel`'s command limits.
+    fn limits(&mut self, channel: Channel, limits: Interval<T>);
+    /// The initial online model of `pair` on `channel`.
+    fn online(&mut self, pair: PairKind, channel: Channel, record: OnlineRecord<T>);
+}
+
+impl<T: Scalar> Sink<T> for ModelFile<T> {
+    fn network(&mut self, channel: Channel, role: NetworkRole) -> Option<&mut FeatureMlp<T>> {
+        let rec = &mut self.channels[channel.index()];
+        Some(match role {
+            NetworkRole::Forward => &mut rec.forward,
+            NetworkRole::Inverse => &mut rec.inverse,
+        })
+    }
+
+    fn limits(&mut self, channel: Channel, limits: Interval<T>) {
+        self.channels[channel.index()].limits = limits;
+    }
+
+    fn online(&mut self, pair: PairKind, channel: Channel, record: OnlineRecord<T>) {
+        let slots = match pair {
+            PairKind::Identity => &mut self.identity,
+            PairKind::Learned => &mut self.learned,
+        };
+        slots[channel.index()] = record;
+    }
+}
+
+/// A controller's candidate slots as [`ModelFile::candidates_into`] fills
+/// them: with two, the identity pair first and the learned pair second;
+/// with one, the learned pair.
+struct CandidateSink<'a, T: Scalar, const M: usize>(&'a mut [CandidateModel<T>; M]);
+
+impl<T: Scalar, const M: usize> CandidateSink<'_, T, M> {
+    /// The identity slot's features and the learned slot's pairs set up,
+    /// so that the networks can be read into their places.
+    fn prepare(&mut self) {
+        for (i, slot) in self.0.iter_mut().enumerate() {
+            if M == 2 && i == 0 {
+                slot.features = [
+                    FeatureModel::Identity(IdentityFeature),
+                    FeatureModel::Identity(IdentityFeature),
+                ];
+            } else {
+                for feature in &mut slot.features {
+                    match feature {
+                        FeatureModel::Learned(pair) => pair.set_refinement(Refinement::default()),
+                        FeatureModel::Identity(_) => {
+                            *feature = FeatureModel::Learned(LearnedFeature::new(
+                                FeatureMlp::zeroed(Standardisation::identity()),
+                                FeatureMlp::zeroed(Standardisation::identity()),
+                                Refinement::default(),
+                            ));
+                        }
+                    }
+                }
+            }
+            slot.adapt = true;
+        }
+    }
+
+    fn learned(&mut self) -> Option<&mut CandidateModel<T>> {
+        self.0.last_mut()
+    }
+}
+
+impl<T: Scalar, const M: usize> Sink<T> for CandidateSink<'_, T, M> {
+    fn network(&mut self, channel: Channel, role: NetworkRole) -> Option<&mut FeatureMlp<T>> {
+        match self.learned()?.features.get_mut(channel.index())? {
+            FeatureModel::Learned(pair) => {
+                let (forward, inverse) = pair.networks_mut();
+                Some(match role {
+                    NetworkRole::Forward => forward,
+                    NetworkRole::Inverse => inverse,
+                })
+            }
+            FeatureModel::Identity(_) => None,
+        }
+    }
+
+    fn limits(&mut self, _channel: Channel, _limits: Interval<T>) {}
+
+    fn online(&mut self, pair: PairKind, channel: Channel, record: OnlineRecord<T>) {
+        let slot = match pair {
+            PairKind::Identity if M == 2 => self.0.first_mut(),
+            PairKind::Identity => None,
+            PairKind::Learned => self.learned(),
+        };
+        // The checking pass has built this model once already.
+        if let (Some(slot), Ok(blr)) = (slot, record.blr()) {
+            if let Some(online) = slot.online.get_mut(channel.index()) {
+                *online = blr;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::preset::MODEL_FILE;
+
+    fn same(a: &CandidateModel<f32>, b: &CandidateModel<f32>) -> bool {
+        a.features == b.features && a.online == b.online && a.adapt == b.adapt
+    }
+
+    #[test]
+    fn streamed_candidates_are_the_decoded_files() {
+        let file = ModelFile::<f32>::decode(MODEL_FILE).expect("the preset file decodes");
+        let want: [CandidateModel<f32>; 2] = file.candidates().expect("two").expect("valid");
+        let mut got: [CandidateModel<f32>; 2] = core::array::from_fn(|_| CandidateModel::zeroed());
+        let limits = ModelFile::<f32>::decode_candidates_into(MODEL_FILE, &mut got)
+            .expect("two")
+            .expect("valid");
+        assert_eq!(limits, file.command_limits());
+        assert!(same(&got[0], &want[0]) && same(&got[1], &want[1]));
+        // Again into slots that hold models already (a model upload).
+        let limits = ModelFile::<f32>::decode_candidates_into(MODEL_FILE, &mut got);
+        assert!(matches!(limits, Some(Ok(_))));
+        assert!(same(&got[0], &want[0]) && same(&got[1], &want[1]));
+        let mut one = [CandidateModel::zeroed()];
+        let _ = ModelFile::<f32>::decode_candidates_into(MODEL_FILE, &mut one);
+        let [want_one]: [CandidateModel<f32>; 1] = file.candidates().expect("one").expect("ok");
+        assert!(same(&one[0], &want_one));
+    }
+
+    #[test]
+    fn a_bad_file_leaves_the_slots_as_they_were() {
+        let mut got: [CandidateModel<f32>; 2] = core::array::from_fn(|_| CandidateModel::zeroed());
+        let _ = ModelFile::<f32>::decode_candidates_into(MODEL_FILE, &mut got);
+        let before = got.clone();
+        let mut bad = [0u8; file_len(ScalarKind::F32)];
+        bad.copy_from_slice(MODEL_FILE);
+        // A NaN parameter in the last network, with a CRC that matches.
+        let at = HEADER_LEN + 2 * (RECORD_PREFIX + CHANNEL_SCALARS * 4) - 8;
+        bad[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+        let n = bad.len() - CRC_LEN;
+        let crc = crc32(&bad[..n]);
+        bad[n..].copy_from_slice(&crc.to_le_bytes());
+        let err = ModelFile::<f32>::decode_candidates_into(&bad, &mut got).expect("two");
+        assert!(matches!(err, Err(ModelFileError::InvalidNetwork { .. })));
+        assert_eq!(ModelFile::<f32>::check(&bad).err(), err.err());
+        assert!(same(&got[0], &before[0]) && same(&got[1], &before[1]));
+        assert!(
+            ModelFile::<f32>::decode_candidates_into(&bad[..100], &mut got)
+                .expect("two")
+                .is_err()
+        );
+        assert!(same(&got[1], &before[1]));
     }
 }

@@ -1,35 +1,38 @@
-//! Stack high-water mark by painting: every word between the end of the
-//! statics and a little below the current stack pointer is filled with a
-//! pattern at boot; the deepest word no longer holding it marks the peak.
+//! Stack high-water mark by painting: every word of the thread's stack
+//! region (`_stack_end` to `_thread_stack_start`, `memory.x`) below a
+//! little under the current stack pointer is filled with a pattern; the
+//! deepest word no longer holding it marks the peak.
 
 const PAINT: u32 = 0xA5C3_5A3C;
-/// Words left unpainted below the stack pointer at boot (the painting
-/// function's own frame).
+/// Words left unpainted below the stack pointer (the painting function's
+/// own frame).
 const MARGIN_WORDS: usize = 64;
 
 extern "C" {
-    /// End of `.bss`/`.uninit` (cortex-m-rt's heap start): the stack's floor.
-    static mut __sheap: u32;
-    /// Initial stack pointer: the top of RAM.
-    static _stack_start: u32;
+    /// The bottom of the stack region: an overflow runs below it and faults.
+    static mut _stack_end: u32;
+    /// The top of the thread's (process) stack.
+    static _thread_stack_start: u32;
 }
 
 fn floor() -> *mut u32 {
-    core::ptr::addr_of_mut!(__sheap)
+    core::ptr::addr_of_mut!(_stack_end)
 }
 
-fn top() -> usize {
-    core::ptr::addr_of!(_stack_start) as usize
+/// The top of the thread's stack, where the process stack pointer starts.
+pub fn top() -> usize {
+    core::ptr::addr_of!(_thread_stack_start) as usize
 }
 
-/// Paints the unused stack. Call first thing in `main`.
+/// Paints the thread stack's unused part.
 #[inline(never)]
 pub fn paint() {
-    let sp = cortex_m::register::msp::read() as usize;
+    let sp = cortex_m::register::psp::read() as usize;
     let mut p = floor();
     let end = sp - 4 * MARGIN_WORDS;
     while (p as usize) < end {
-        // SAFETY: between the end of the statics and below the live stack.
+        // SAFETY: between the bottom of the stack region and below the
+        // live stack.
         unsafe {
             p.write_volatile(PAINT);
             p = p.add(1);
@@ -37,11 +40,12 @@ pub fn paint() {
     }
 }
 
-/// Bytes of stack used at the deepest so far.
+/// Bytes of thread stack used at the deepest so far.
+#[cfg(feature = "semihosting")]
 pub fn peak_bytes() -> usize {
     let mut p = floor() as *const u32;
     let t = top();
-    // SAFETY: reads stay between the floor and the top of RAM.
+    // SAFETY: reads stay within the thread's stack region.
     unsafe {
         while (p as usize) < t && p.read_volatile() == PAINT {
             p = p.add(1);
@@ -50,7 +54,8 @@ pub fn peak_bytes() -> usize {
     t - p as usize
 }
 
-/// Bytes from the floor to the top of RAM that the stack may use.
+/// Bytes of the thread's stack region (the reserve `memory.x` states).
+#[cfg(feature = "semihosting")]
 pub fn capacity_bytes() -> usize {
     top() - floor() as usize
 }

@@ -244,6 +244,24 @@ impl core::fmt::Display for ControllerError {
 
 impl core::error::Error for ControllerError {}
 
+/// A model file that does not decode, as a configuration error.
+pub(super) const UNDECODABLE: ControllerError =
+    ControllerError::InvalidConfig("the model file does not decode");
+
+/// A model file's candidates from its bytes into `slots` (all or nothing).
+pub(super) fn load_candidate_bytes<T: Scalar, const M: usize>(
+    bytes: &[u8],
+    slots: &mut [CandidateModel<T>; M],
+) -> Result<(), ControllerError> {
+    match ModelFile::decode_candidates_into(bytes, slots) {
+        Some(Ok(_)) => Ok(()),
+        Some(Err(_)) => Err(UNDECODABLE),
+        None => Err(ControllerError::InvalidConfig(
+            "a model file fills one or two candidates",
+        )),
+    }
+}
+
 /// A model file's candidates into `slots` (all or nothing).
 pub(super) fn load_candidates<T: Scalar, const M: usize>(
     file: &ModelFile<T>,

@@ -59,7 +59,7 @@ pub use self::report::{Command, MeasurementStatus, StepMode, StepReport};
 pub use crate::candidate::CandidateModel;
 
 use self::command::{CommandLog, CommandWindows};
-use self::config::load_candidates;
+use self::config::{load_candidate_bytes, load_candidates, UNDECODABLE};
 use self::learning::{anchor, Previous};
 use crate::model_file::ModelFile;
 use crate::model_selection::ModelSelector;
@@ -197,6 +197,28 @@ impl<
         self.configure_with(config, path, |slots| load_candidates(file, slots))
     }
 
+    /// [`Controller::configure_from_file`] from the file's bytes and the
+    /// path's waypoints, streamed ([`ModelFile::decode_candidates_into`],
+    /// [`Path::rebuild`]): neither a decoded file nor a path passes through
+    /// the stack (a microcontroller's boot). `config` makes the
+    /// configuration from the file's command limits (as
+    /// [`crate::node::preset::config_for`] does). On error nothing changes.
+    pub fn configure_from_model_bytes(
+        &mut self,
+        config: impl FnOnce([Interval<T>; 2]) -> ControllerConfig<T, M>,
+        bytes: &[u8],
+        waypoints: &[[T; 2]],
+    ) -> Result<(), ControllerError> {
+        let config = config(ModelFile::<T>::check(bytes).map_err(|_| UNDECODABLE)?);
+        let selector = self.checked(&config)?;
+        self.path
+            .rebuild(waypoints)
+            .map_err(|_| ControllerError::InvalidConfig("the path does not build"))?;
+        // Checked whole above: this fills every slot.
+        load_candidate_bytes(bytes, &mut self.candidates)?;
+        self.start_configured(config, selector)
+    }
+
     /// The body of the two `configure`s: `fill` puts the candidates in
     /// (all or, on error, nothing) once everything else is checked.
     fn configure_with(
@@ -205,18 +227,34 @@ impl<
         path: Path<T, P>,
         fill: impl FnOnce(&mut [CandidateModel<T>; M]) -> Result<(), ControllerError>,
     ) -> Result<(), ControllerError> {
+        let selector = self.checked(&config)?;
+        fill(&mut self.candidates)?;
+        self.path = path;
+        self.start_configured(config, selector)
+    }
+
+    /// The configuration's checks, and its selector.
+    fn checked(
+        &self,
+        config: &ControllerConfig<T, M>,
+    ) -> Result<ModelSelector<T, M, W>, ControllerError> {
         config.validate()?;
         config.smpc.validate().map_err(ControllerError::Smpc)?;
-        let selector =
-            ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)?;
-        fill(&mut self.candidates)?;
+        ModelSelector::new(config.selection).map_err(|_| ControllerError::Selection)
+    }
+
+    /// The rest of a configuration once the candidates and the path are in.
+    fn start_configured(
+        &mut self,
+        config: ControllerConfig<T, M>,
+        selector: ModelSelector<T, M, W>,
+    ) -> Result<(), ControllerError> {
         anchor(&mut self.candidates, config.anchor_strength);
         self.smpc
             .set_config(config.smpc)
             .map_err(ControllerError::Smpc)?;
         self.config = config;
         self.selector = selector;
-        self.path = path;
         self.previous = None;
         self.commands = CommandLog::new();
         self.last_measured = None;
@@ -293,6 +331,13 @@ impl<
     /// [`Controller::configure_from_file`]); what a model upload does.
     pub fn load_models(&mut self, file: &ModelFile<T>) -> Result<(), ControllerError> {
         self.set_models_with(file.command_limits(), |slots| load_candidates(file, slots))
+    }
+
+    /// [`Controller::load_models`] from the file's bytes, streamed into
+    /// the candidates (see [`Controller::configure_from_model_bytes`]).
+    pub fn load_models_from_bytes(&mut self, bytes: &[u8]) -> Result<(), ControllerError> {
+        let limits = ModelFile::<T>::check(bytes).map_err(|_| UNDECODABLE)?;
+        self.set_models_with(limits, |slots| load_candidate_bytes(bytes, slots))
     }
 
     fn set_models_with(

@@ -196,6 +196,24 @@ impl<
         Ok(())
     }
 
+    /// [`Node::configure_from_file`] from the file's bytes and the path's
+    /// waypoints, streamed ([`Controller::configure_from_model_bytes`]):
+    /// a microcontroller's boot, with neither a decoded file nor a path on
+    /// its stack.
+    pub fn configure_from_model_bytes(
+        &mut self,
+        settings: NodeSettings,
+        config: impl FnOnce([Interval<T>; 2]) -> ControllerConfig<T, M>,
+        bytes: &[u8],
+        waypoints: &[[T; 2]],
+    ) -> Result<(), ControllerError> {
+        self.controller
+            .configure_from_model_bytes(config, bytes, waypoints)?;
+        self.settings = settings;
+        self.trained_limits = self.controller.config().command_limits;
+        Ok(())
+    }
+
     /// The controller.
     pub fn controller(&self) -> &Controller<T, M, W, H, Z, C, P> {
         &self.controller

@@ -158,17 +158,19 @@ impl<
         Ok(())
     }
 
-    /// A model upload's commit: its own frame, not inlined, so that the
-    /// decoded file (15 kB in `f32`) is on the stack only while a model
-    /// upload commits, not at every path commit.
-    #[inline(never)]
+    /// A model upload's commit, streamed from the upload buffer into the
+    /// candidates ([`Controller::load_models_from_bytes`]): no decoded file
+    /// passes through the stack.
     fn load_model_upload(
         controller: &mut Controller<T, M, W, H, Z, C, P>,
         data: &[u8],
     ) -> Result<(), NackCode> {
-        let mut file = ModelFile::<T>::empty();
-        file.decode_into(data).map_err(|_| NackCode::BadContent)?;
-        Self::put_models(controller, &file)
+        if M != 1 && M != 2 {
+            return Err(NackCode::Unsupported);
+        }
+        controller
+            .load_models_from_bytes(data)
+            .map_err(|_| NackCode::BadContent)
     }
 
     /// The body of [`Node::apply_models`].

@@ -17,6 +17,9 @@
 #[path = "../panic_never.rs"]
 mod panic_never;
 
+// The device crate's interrupt vectors (cortex-m-rt's `device` feature).
+use stm32f4xx_hal as _;
+
 use core::hint::black_box;
 use core::ptr::addr_of_mut;
 

@@ -14,8 +14,8 @@ pub struct Args {
     /// `qemu` (builds and runs firmware-example/) or `tcp:ADDR`.
     #[arg(long, default_value = "qemu")]
     target: Target,
-    /// The link: `serial` (UART0) or `can` (CAN frames of
-    /// docs/infeat.dbc as SLCAN on UART1, the course upload as segmented
+    /// The link: `serial` (USART1) or `can` (CAN frames of
+    /// docs/infeat.dbc as SLCAN on USART2, the course upload as segmented
     /// transfers). CAN traffic goes to DIR/can.log.
     #[arg(long, value_enum, default_value_t = LinkKind::Serial)]
     link: LinkKind,

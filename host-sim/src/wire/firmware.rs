@@ -1,6 +1,7 @@
-//! The firmware's side of a HIL run: building `firmware-example/`, reading
-//! the figures its semihosting lines report (`key=value` fields), and its
-//! ELF's flash and RAM sizes.
+//! The firmware's side of a HIL run: building `firmware-example/` (its
+//! QEMU test build), reading the figures its semihosting lines report
+//! (`key=value` fields), its ELF's flash, RAM and stack sizes, and the
+//! budgets of the chip they are held to.
 
 use std::path::{Path as FsPath, PathBuf};
 use std::process::Command;
@@ -12,9 +13,90 @@ use serde::Serialize;
 use crate::running::closed_loop::StepRecord;
 use crate::world::stats::nearest_rank;
 
+/// The board, as `summary.json` names it.
+pub const BOARD: &str = "netduinoplus2 (STM32F405RG)";
+/// The chip's SRAM, which the statics and the reserved stack share.
+pub const RAM_LIMIT_BYTES: u64 = 128 * 1024;
+/// The flash budget (of the chip's 1 MiB).
+pub const FLASH_LIMIT_BYTES: u64 = 256 * 1024;
+/// Instructions per step, 99th percentile.
+pub const P99_LIMIT: f64 = 5e6;
+/// Instructions per step, largest.
+pub const MAX_LIMIT: f64 = 8e6;
+/// The chip's clock.
+pub const CPU_HZ: f64 = 168e6;
+/// Cycles per instruction assumed for the Cortex-M4F (flash wait states,
+/// multi-cycle loads and divisions).
+pub const CYCLES_PER_INSTRUCTION: f64 = 1.25;
+/// The control period.
+pub const PERIOD_S: f64 = 0.1;
+
+/// The instructions a step may take to end within its period on the chip:
+/// 100 ms × 168 MHz / 1.25 = 13.44 M.
+pub fn deadline_instructions() -> f64 {
+    PERIOD_S * CPU_HZ / CYCLES_PER_INSTRUCTION
+}
+
+/// One figure against its limit.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Limited {
+    /// The figure.
+    pub value: f64,
+    /// Its limit (inclusive).
+    pub limit: f64,
+    /// `value <= limit`.
+    pub met: bool,
+}
+
+impl Limited {
+    fn new(value: f64, limit: f64) -> Self {
+        Limited {
+            value,
+            limit,
+            met: value <= limit,
+        }
+    }
+}
+
+/// The chip's budgets.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Budget {
+    /// Statics and the stack the linker reserves, bytes, against the
+    /// 128 KiB of SRAM.
+    pub statics_plus_stack_bytes: Limited,
+    /// The thread stack's measured peak against its reserve.
+    pub stack_peak_bytes: Limited,
+    /// Flash, bytes.
+    pub flash_bytes: Limited,
+    /// Instructions per step, 99th percentile.
+    pub instructions_per_step_p99: Limited,
+    /// Instructions per step, largest.
+    pub instructions_per_step_max: Limited,
+    /// Steps over the deadline (none allowed).
+    pub deadline_misses: Limited,
+}
+
+impl Budget {
+    /// Every figure within its limit.
+    pub fn met(&self) -> bool {
+        [
+            self.statics_plus_stack_bytes,
+            self.stack_peak_bytes,
+            self.flash_bytes,
+            self.instructions_per_step_p99,
+            self.instructions_per_step_max,
+            self.deadline_misses,
+        ]
+        .iter()
+        .all(|l| l.met)
+    }
+}
+
 /// The firmware's figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct FirmwareFigures {
+    /// The board the firmware ran on.
+    pub board: String,
     /// Instructions per control step (from the node's step time at one
     /// instruction per nanosecond, checked against the calibration loop).
     pub instructions_per_step_p50: f64,
@@ -28,6 +110,11 @@ pub struct FirmwareFigures {
     pub flash_bytes: u64,
     /// Statics (`.data`, `.bss`, `.uninit`).
     pub ram_bytes: u64,
+    /// The stack the linker reserves below the statics (`.stack`: the
+    /// thread's and the exception handlers').
+    pub stack_reserved_bytes: u64,
+    /// The thread's part of it, which the stack peaks are measured in.
+    pub stack_capacity_bytes: u64,
     /// The stack peak when the node was configured at boot, before the
     /// first control step.
     pub stack_peak_boot_bytes: u64,
@@ -41,6 +128,11 @@ pub struct FirmwareFigures {
     /// (decoding all that arrived, garbage included, and the step), µs: a
     /// sample's load, which must stay below the 100 ms sample.
     pub sample_busy_max_us: u64,
+    /// Steps whose instructions at 1.25 cycles each would take longer than
+    /// the 100 ms period at 168 MHz (13.44 M instructions).
+    pub deadline_misses: usize,
+    /// Each figure against its limit on the chip.
+    pub budget: Budget,
 }
 
 impl FirmwareFigures {
@@ -54,25 +146,50 @@ impl FirmwareFigures {
         elf: &FsPath,
         records: &[StepRecord],
     ) -> anyhow::Result<Self> {
-        let (flash, ram) = elf_sizes(elf)?;
+        let (flash, ram, stack_reserved) = elf_sizes(elf)?;
         let boot_stack = field(boot, "stack_peak_bytes")?;
         let run_stack = field(report, "stack_peak_bytes")?;
+        let capacity = field(boot, "stack_capacity_bytes")?;
+        let instructions = |r: &StepRecord| r.step_us * 1000.0 * per_ns;
+        let deadline_misses = records
+            .iter()
+            .filter(|r| instructions(r) > deadline_instructions())
+            .count();
         let mut instr: Vec<f64> = records
             .iter()
             .filter(|r| r.report.mode == StepMode::Optimal)
-            .map(|r| r.step_us * 1000.0 * per_ns)
+            .map(instructions)
             .collect();
+        let p99 = nearest_rank(&mut instr, 0.99);
+        let max = nearest_rank(&mut instr, 1.0);
+        let stack_peak = boot_stack.max(run_stack);
+        let budget = Budget {
+            statics_plus_stack_bytes: Limited::new(
+                (ram + stack_reserved) as f64,
+                RAM_LIMIT_BYTES as f64,
+            ),
+            stack_peak_bytes: Limited::new(stack_peak as f64, capacity as f64),
+            flash_bytes: Limited::new(flash as f64, FLASH_LIMIT_BYTES as f64),
+            instructions_per_step_p99: Limited::new(p99, P99_LIMIT),
+            instructions_per_step_max: Limited::new(max, MAX_LIMIT),
+            deadline_misses: Limited::new(deadline_misses as f64, 0.0),
+        };
         Ok(FirmwareFigures {
+            board: BOARD.into(),
             instructions_per_step_p50: nearest_rank(&mut instr, 0.50),
-            instructions_per_step_p99: nearest_rank(&mut instr, 0.99),
-            instructions_per_step_max: nearest_rank(&mut instr, 1.0),
-            stack_peak_bytes: boot_stack.max(run_stack),
+            instructions_per_step_p99: p99,
+            instructions_per_step_max: max,
+            stack_peak_bytes: stack_peak,
             stack_peak_boot_bytes: boot_stack,
             stack_peak_run_bytes: run_stack,
             flash_bytes: flash,
             ram_bytes: ram,
+            stack_reserved_bytes: stack_reserved,
+            stack_capacity_bytes: capacity,
             calibration_instructions_per_ns: per_ns,
             sample_busy_max_us: field(report, "sample_busy_max_us")?,
+            deadline_misses,
+            budget,
         })
     }
 }
@@ -89,7 +206,9 @@ pub(super) fn instructions_per_ns(calibration: &str) -> anyhow::Result<f64> {
 pub(super) fn build_firmware(dir: &FsPath) -> anyhow::Result<PathBuf> {
     eprintln!("hil: building the firmware in {}", dir.display());
     let status = Command::new("cargo")
-        .args(["build", "--release", "--quiet"])
+        // The QEMU test build: semihosting for the figures, and the
+        // fault-injection port.
+        .args(["build", "--release", "--quiet", "--features", "qemu"])
         .current_dir(dir)
         // The host workspace's settings must not leak into the firmware's.
         .env_remove("RUSTFLAGS")
@@ -115,8 +234,9 @@ fn field(line: &str, key: &str) -> anyhow::Result<u64> {
         .with_context(|| format!("{key} in {line:?}"))
 }
 
-/// Flash and RAM bytes of the firmware's ELF, by section.
-fn elf_sizes(elf: &FsPath) -> anyhow::Result<(u64, u64)> {
+/// Flash, RAM (statics) and reserved stack bytes of the firmware's ELF,
+/// by section.
+fn elf_sizes(elf: &FsPath) -> anyhow::Result<(u64, u64, u64)> {
     use object::{Object, ObjectSection};
     let data = std::fs::read(elf).with_context(|| format!("reading {}", elf.display()))?;
     let file = object::File::parse(&*data).context("parsing the firmware ELF")?;
@@ -124,5 +244,5 @@ fn elf_sizes(elf: &FsPath) -> anyhow::Result<(u64, u64)> {
     let data_len = size(".data");
     let flash = size(".vector_table") + size(".text") + size(".rodata") + data_len;
     let ram = data_len + size(".bss") + size(".uninit");
-    Ok((flash, ram))
+    Ok((flash, ram, size(".stack")))
 }

@@ -6,13 +6,13 @@
 //!
 //! 1. **build**: `cargo build --release` in `firmware-example/` (a no-op
 //!    when the firmware is fresh);
-//! 2. **launch**: QEMU `mps2-an386` with UART0 on a TCP socket and
-//!    semihosting on its standard output;
+//! 2. **launch**: QEMU `netduinoplus2` (an STM32F405RG) with USART1 on a
+//!    TCP socket and semihosting on its standard output;
 //! 3. **drive**: upload the course, start, then one state estimate per
 //!    sample and the plant stepped with the command that answers it, and
 //!    stop — all over the serial link, or with `--link can` all as CAN
 //!    frames (`docs/infeat.dbc`; the upload as segmented transfers) in
-//!    SLCAN on UART1, logged to `DIR/can.log` in candump format;
+//!    SLCAN on USART2, logged to `DIR/can.log` in candump format;
 //! 4. **finish**: stop, read the firmware's report (stack peak) and the
 //!    ELF's flash and RAM sizes;
 //! 5. **reference**: the same course through the same node code over the
@@ -67,9 +67,9 @@ impl std::str::FromStr for Target {
 /// Which link carries the protocol.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Link {
-    /// The serial protocol (COBS frames) on UART0.
+    /// The serial protocol (COBS frames) on USART1.
     Serial,
-    /// CAN frames as SLCAN on UART1.
+    /// CAN frames as SLCAN on USART2.
     Can,
 }
 
@@ -185,12 +185,12 @@ fn drive_firmware(
     link_name: &str,
 ) -> anyhow::Result<(Driven, FirmwareFigures)> {
     let elf = build_firmware(&cfg.firmware_dir)?;
-    let (qemu, stream, uart1) = launch_qemu(&elf, lockstep.over_can)?;
+    let (qemu, ports) = launch_qemu(&elf, lockstep.over_can, false)?;
     let cal = qemu.line("infeat-firmware: calibration", Duration::from_secs(30))?;
     let per_ns = instructions_per_ns(&cal)?;
     let boot = qemu.line("infeat-firmware: configured", Duration::from_secs(30))?;
     eprintln!("hil: firmware up ({cal}); driving the course over the {link_name} link");
-    let mut t = TcpTransport::new(stream, uart1);
+    let mut t = TcpTransport::new(ports.serial, ports.can);
     let t0 = Instant::now();
     let driven = drive(&mut t, lockstep, cfg.upload_key.as_ref())?;
     if let Some(c) = t.can() {

@@ -1,6 +1,9 @@
-//! QEMU running the firmware: `mps2-an386` with UART0 (the serial
-//! protocol) and UART1 (SLCAN) on local TCP ports and semihosting on its
+//! QEMU running the firmware: `netduinoplus2` (an STM32F405RG) with
+//! USART1 (the serial protocol), USART2 (SLCAN) and USART3 (the test
+//! build's fault-injection port) on local TCP ports — QEMU gives its
+//! `-serial` options to the USARTs in order — and semihosting on its
 //! standard output, under a guard that kills the process when dropped.
+//! `-no-reboot`: the firmware's reset after a fault ends QEMU.
 
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -64,19 +67,31 @@ fn connect(port: u16, what: &str) -> anyhow::Result<TcpStream> {
     Ok(stream)
 }
 
-/// QEMU with UART0 and UART1 on local TCP ports; a connection to
-/// UART0, and to UART1 when `can`.
-pub(super) fn launch_qemu(
-    elf: &FsPath,
-    can: bool,
-) -> anyhow::Result<(Qemu, TcpStream, Option<TcpStream>)> {
+/// The machine the firmware runs on.
+pub const BOARD: &str = "netduinoplus2";
+
+/// The connections to a running firmware's USARTs.
+pub(super) struct Ports {
+    /// USART1: the serial protocol.
+    pub serial: TcpStream,
+    /// USART2 (SLCAN), when asked for.
+    pub can: Option<TcpStream>,
+    /// USART3 (fault injection), when asked for.
+    pub faults: Option<TcpStream>,
+}
+
+/// QEMU with USART1, USART2 and USART3 on local TCP ports; a connection
+/// to USART1, and to USART2 when `can`, to USART3 when `faults`.
+pub(super) fn launch_qemu(elf: &FsPath, can: bool, faults: bool) -> anyhow::Result<(Qemu, Ports)> {
     let port = free_port()?;
     let port1 = free_port()?;
+    let port2 = free_port()?;
     let mut child = Command::new("qemu-system-arm")
         .args([
             "-machine",
-            "mps2-an386",
+            BOARD,
             "-nographic",
+            "-no-reboot",
             "-monitor",
             "none",
             "-semihosting-config",
@@ -91,6 +106,10 @@ pub(super) fn launch_qemu(
             &format!("socket,id=uart1,host=127.0.0.1,port={port1},server=on,wait=off"),
             "-serial",
             "chardev:uart1",
+            "-chardev",
+            &format!("socket,id=uart2,host=127.0.0.1,port={port2},server=on,wait=off"),
+            "-serial",
+            "chardev:uart2",
             "-kernel",
         ])
         .arg(elf)
@@ -109,11 +128,15 @@ pub(super) fn launch_qemu(
         }
     });
     let qemu = Qemu { child, lines };
-    let uart0 = connect(port, "UART0")?;
-    let uart1 = if can {
-        Some(connect(port1, "UART1")?)
-    } else {
-        None
-    };
-    Ok((qemu, uart0, uart1))
+    let serial = connect(port, "USART1")?;
+    let can = can.then(|| connect(port1, "USART2")).transpose()?;
+    let faults = faults.then(|| connect(port2, "USART3")).transpose()?;
+    Ok((
+        qemu,
+        Ports {
+            serial,
+            can,
+            faults,
+        },
+    ))
 }
