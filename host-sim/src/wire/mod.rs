@@ -8,6 +8,7 @@
 //! against is the host's [`preset`] node.
 
 pub(crate) mod drive;
+pub mod fault_port;
 mod firmware;
 pub mod hil;
 pub mod impaired;

@@ -197,3 +197,25 @@ fn a_node_with_an_upload_key_takes_only_authenticated_courses() {
     assert_agrees(&s);
     server.join().expect("server thread").expect("server");
 }
+
+#[test]
+fn a_fault_on_the_chip_ends_with_the_safe_frame_on_both_links() {
+    if !infeat_tests::tool_present(qemu_missing()) {
+        return;
+    }
+    use infeat_sim::wire::fault_port::{force_fault, ForcedFault};
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example");
+    for fault in [
+        ForcedFault::HardFault,
+        ForcedFault::StackOverflow,
+        ForcedFault::Panic,
+    ] {
+        let out = force_fault(&dir, fault).expect("the forced fault");
+        assert!(out.safe(), "{fault:?}: {out:?}");
+        let named = match fault {
+            ForcedFault::Panic => "panic",
+            _ => "hard fault",
+        };
+        assert!(out.error_line.contains(named), "{fault:?}: {out:?}");
+    }
+}
