@@ -14,10 +14,12 @@ MEMORY
    and the exception handlers' own. The thread runs on the process stack
    (PSP) and the handlers on the main stack (MSP) above it, so that a
    thread stack overflow faults into a handler that still has a stack.
-   Measured peaks (`hil --target qemu`, the thread's): boot ..., control
-   loop 17 416 B. */
-_stack_peak_measured = 17416;
-_stack_margin = 2048;
+   Measured peaks (`hil --target qemu`, the thread's): boot 2 652 B,
+   control loop 9 328 B. The margin, 4 KiB (over 40 %), is for the paths
+   the test course does not take (configuration and model uploads, the
+   fault scenarios) and for a build that inlines differently. */
+_stack_peak_measured = 9328;
+_stack_margin = 4096;
 _handler_stack_bytes = 2K;
 _thread_stack_bytes = ALIGN(_stack_peak_measured + _stack_margin, 8);
 

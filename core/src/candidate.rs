@@ -3,7 +3,7 @@
 //! model file carries them, so they live below both.
 
 use crate::blr::RecursiveBlr;
-use crate::input_feature::{FeatureModel, IdentityFeature};
+use crate::input_feature::{FeatureModel, LearnedFeature};
 use crate::Scalar;
 
 /// One candidate model: an input-feature model pair per channel with its
@@ -19,13 +19,15 @@ pub struct CandidateModel<T: Scalar> {
 }
 
 impl<T: Scalar> CandidateModel<T> {
-    /// No model (identity features, zero online models); the blank state of
-    /// an unconfigured controller.
+    /// No model, all zero bits (blank learned pairs, zero online models):
+    /// the blank state of an unconfigured controller, which a `static`
+    /// keeps in `.bss`, and which a model file is read into without a
+    /// pair passing through the stack.
     pub(crate) const fn zeroed() -> Self {
         CandidateModel {
             features: [
-                FeatureModel::Identity(IdentityFeature),
-                FeatureModel::Identity(IdentityFeature),
+                FeatureModel::Learned(LearnedFeature::blank()),
+                FeatureModel::Learned(LearnedFeature::blank()),
             ],
             online: [RecursiveBlr::zeroed(), RecursiveBlr::zeroed()],
             adapt: false,

@@ -85,7 +85,7 @@
 //! assert_eq!((inv.command, inv.status), (0.0, InversionStatus::InvalidInput));
 //! ```
 
-use crate::mlp::{FeatureMlp, MlpError};
+use crate::mlp::{FeatureMlp, MlpError, Standardisation};
 use crate::state::{Interval, Twist};
 use crate::Scalar;
 
@@ -305,6 +305,21 @@ impl<T: Scalar> LearnedFeature<T> {
             forward,
             inverse,
             refinement,
+        }
+    }
+
+    /// All zero bits — zero networks, zero standardisation, no refinement
+    /// iterations —, not a usable pair: the blank an unconfigured
+    /// controller holds and a model file is read into (which sets every
+    /// value).
+    pub(crate) const fn blank() -> Self {
+        Self {
+            forward: FeatureMlp::zeroed(Standardisation::zeroed()),
+            inverse: FeatureMlp::zeroed(Standardisation::zeroed()),
+            refinement: Refinement {
+                max_iterations: 0,
+                tolerance: T::ZERO,
+            },
         }
     }
 
@@ -563,10 +578,12 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
 /// allocation.
 #[derive(Debug, Clone, PartialEq)]
 pub enum FeatureModel<T: Scalar> {
+    /// A learned forward/inverse network pair. (First, so that a blank
+    /// pair is all zero bits and an unconfigured controller's `static`
+    /// stays in `.bss`.)
+    Learned(LearnedFeature<T>),
     /// Feature = command (the "BLR" baseline).
     Identity(IdentityFeature),
-    /// A learned forward/inverse network pair.
-    Learned(LearnedFeature<T>),
 }
 
 impl<T: Scalar> FeatureModel<T> {

@@ -205,6 +205,17 @@ impl<T: Scalar, const IN: usize> Standardisation<T, IN> {
         }
     }
 
+    /// All zero bits, not a valid standardisation: a blank that a `static`
+    /// keeps in `.bss` until a model file overwrites it.
+    pub(crate) const fn zeroed() -> Self {
+        Self {
+            in_mean: [T::ZERO; IN],
+            in_std: [T::ZERO; IN],
+            out_mean: T::ZERO,
+            out_std: T::ZERO,
+        }
+    }
+
     /// Per-input means.
     #[inline]
     pub fn in_mean(&self) -> &[T; IN] {

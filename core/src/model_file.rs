@@ -880,15 +880,11 @@ impl<T: Scalar, const M: usize> CandidateSink<'_, T, M> {
                 ];
             } else {
                 for feature in &mut slot.features {
-                    match feature {
-                        FeatureModel::Learned(pair) => pair.set_refinement(Refinement::default()),
-                        FeatureModel::Identity(_) => {
-                            *feature = FeatureModel::Learned(LearnedFeature::new(
-                                FeatureMlp::zeroed(Standardisation::identity()),
-                                FeatureMlp::zeroed(Standardisation::identity()),
-                                Refinement::default(),
-                            ));
-                        }
+                    if let FeatureModel::Identity(_) = feature {
+                        make_learned(feature);
+                    }
+                    if let FeatureModel::Learned(pair) = feature {
+                        pair.set_refinement(Refinement::default());
                     }
                 }
             }
@@ -899,6 +895,15 @@ impl<T: Scalar, const M: usize> CandidateSink<'_, T, M> {
     fn learned(&mut self) -> Option<&mut CandidateModel<T>> {
         self.0.last_mut()
     }
+}
+
+/// Turns an identity slot into a blank learned pair. Its own frame: the
+/// pair is built on the stack first (7 kB in `f32`), which a slot that
+/// holds a learned pair already (an unconfigured controller's, or one a
+/// model file filled before) never needs.
+#[inline(never)]
+fn make_learned<T: Scalar>(feature: &mut FeatureModel<T>) {
+    *feature = FeatureModel::Learned(LearnedFeature::blank());
 }
 
 impl<T: Scalar, const M: usize> Sink<T> for CandidateSink<'_, T, M> {

@@ -90,10 +90,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             // constants of the residuals, they only enter the gradient.
             let (alpha, beta) = (self.alpha[c], self.beta[c]);
             right_geometric(x, alpha, beta);
-            let mut t = x.transpose();
-            right_geometric(&mut t, alpha, beta);
+            // Transposed in place: an `H × H` copy less on the stack.
+            x.transpose_mut();
+            right_geometric(x, alpha, beta);
             let mut block = self.qp.h.fixed_view_mut::<H, H>(c * H, c * H);
-            block += t;
+            block += &*x;
         }
         // Heading rows: θ = θ̄ + G_θ δa_ω with G_θ = dt·L·G_ω.
         let x = &mut self.scratch;
@@ -104,11 +105,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         let (aw, bw) = (self.alpha[1], dt * self.beta[1]);
         right_strict_suffix(x);
         right_geometric(x, aw, bw);
-        let mut t = x.transpose();
-        right_strict_suffix(&mut t);
-        right_geometric(&mut t, aw, bw);
+        x.transpose_mut();
+        right_strict_suffix(x);
+        right_geometric(x, aw, bw);
         let mut block = self.qp.h.fixed_view_mut::<H, H>(H, H);
-        block += t;
+        block += &*x;
         // Rounding leaves the blocks a hair off symmetric; the QP wants exact.
         let h = &mut self.qp.h;
         for base in [0, H] {
@@ -364,9 +365,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             match (a_is_v, b_is_v) {
                 // vv block: Gvᵀ X Gv.
                 (true, true) => {
+                    // Transposed in place, as in `fixed_hessian`.
                     to_v(x);
-                    let mut t = x.transpose();
-                    to_v(&mut t);
+                    x.transpose_mut();
+                    to_v(x);
+                    let t = &*x;
                     for r in 0..H {
                         for c in 0..H {
                             h[(r, c)] += half * (t[(r, c)] + t[(c, r)]);
@@ -376,8 +379,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 // vω block: Gvᵀ X Gθ, i.e. (Gθᵀ Xᵀ Gv)ᵀ: rows ω, columns v.
                 (true, false) => {
                     to_w(x);
-                    let mut u = x.transpose();
-                    to_v(&mut u);
+                    x.transpose_mut();
+                    to_v(x);
+                    let u = &*x;
                     for r in 0..H {
                         for c in 0..H {
                             h[(H + r, c)] += u[(r, c)];
@@ -388,8 +392,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 // ωω block: Gθᵀ X Gθ.
                 _ => {
                     to_w(x);
-                    let mut ww = x.transpose();
-                    to_w(&mut ww);
+                    x.transpose_mut();
+                    to_w(x);
+                    let ww = &*x;
                     for r in 0..H {
                         for c in 0..H {
                             h[(H + r, H + c)] += half * (ww[(r, c)] + ww[(c, r)]);
