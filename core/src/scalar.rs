@@ -62,7 +62,7 @@ pub trait Scalar:
 }
 
 macro_rules! impl_scalar {
-    ($t:ty, $sqrt:ident, $exp:ident, $ln:ident, $ln1p:ident, $sin:ident, $cos:ident, $atan2:ident, $lgamma:ident, $pow:ident) => {
+    ($t:ty, $sqrt:ident, $exp:ident, $ln:ident, $ln1p:ident, $sin:path, $cos:path, $atan2:ident, $lgamma:ident, $pow:ident) => {
         impl Scalar for $t {
             const EPSILON: Self = <$t>::EPSILON;
             const MAX: Self = <$t>::MAX;
@@ -99,11 +99,11 @@ macro_rules! impl_scalar {
             }
             #[inline]
             fn libm_sin(self) -> Self {
-                libm::$sin(self)
+                $sin(self)
             }
             #[inline]
             fn libm_cos(self) -> Self {
-                libm::$cos(self)
+                $cos(self)
             }
             #[inline]
             fn libm_atan2(self, x: Self) -> Self {
@@ -121,8 +121,114 @@ macro_rules! impl_scalar {
     };
 }
 
-impl_scalar!(f32, sqrtf, expf, logf, log1pf, sinf, cosf, atan2f, lgammaf, powf);
-impl_scalar!(f64, sqrt, exp, log, log1p, sin, cos, atan2, lgamma, pow);
+impl_scalar!(
+    f32,
+    sqrtf,
+    expf,
+    logf,
+    log1pf,
+    trig_f32::sin,
+    trig_f32::cos,
+    atan2f,
+    lgammaf,
+    powf
+);
+
+/// `libm`'s `sinf` and `cosf` evaluate their polynomials in `f64`, which a
+/// Cortex-M4F (single-precision FPU) runs in software: a quarter of the
+/// firmware's step. These are Cephes' single-precision kernels (range
+/// reduction by π/4 in three parts, degree-7 sine and degree-8 cosine
+/// polynomials), all in `f32`, within 2 ulp of the true value; beyond
+/// `|x| = 8192` the reduction loses digits, and `libm` takes over.
+mod trig_f32 {
+    const FOUR_OVER_PI: f32 = 1.273_239_5;
+    const DP1: f32 = 0.785_156_25;
+    const DP2: f32 = 2.418_756_5e-4;
+    const DP3: f32 = 3.774_895e-8;
+    const LOSSTH: f32 = 8192.0;
+
+    /// The reduced argument `z` of `|x|` and its octant `j` (0–7, even).
+    #[inline]
+    fn reduce(ax: f32) -> (f32, u32) {
+        let mut j = (FOUR_OVER_PI * ax) as u32;
+        j += j & 1;
+        let y = j as f32;
+        (((ax - y * DP1) - y * DP2) - y * DP3, j & 7)
+    }
+
+    #[inline]
+    fn sin_poly(z: f32) -> f32 {
+        let zz = z * z;
+        ((-1.951_529_6e-4 * zz + 8.332_161e-3) * zz - 1.666_665_5e-1) * zz * z + z
+    }
+
+    #[inline]
+    fn cos_poly(z: f32) -> f32 {
+        let zz = z * z;
+        ((2.443_315_7e-5 * zz - 1.388_731_6e-3) * zz + 4.166_664_6e-2) * zz * zz - 0.5 * zz + 1.0
+    }
+
+    pub(super) fn sin(x: f32) -> f32 {
+        let ax = x.abs();
+        if !(ax <= LOSSTH) {
+            return libm::sinf(x);
+        }
+        let (z, mut j) = reduce(ax);
+        let mut negative = x < 0.0;
+        if j > 3 {
+            negative = !negative;
+            j -= 4;
+        }
+        let y = if j == 1 || j == 2 {
+            cos_poly(z)
+        } else {
+            sin_poly(z)
+        };
+        if negative {
+            -y
+        } else {
+            y
+        }
+    }
+
+    pub(super) fn cos(x: f32) -> f32 {
+        let ax = x.abs();
+        if !(ax <= LOSSTH) {
+            return libm::cosf(x);
+        }
+        let (z, mut j) = reduce(ax);
+        let mut negative = false;
+        if j > 3 {
+            negative = !negative;
+            j -= 4;
+        }
+        if j > 1 {
+            negative = !negative;
+        }
+        let y = if j == 1 || j == 2 {
+            sin_poly(z)
+        } else {
+            cos_poly(z)
+        };
+        if negative {
+            -y
+        } else {
+            y
+        }
+    }
+}
+impl_scalar!(
+    f64,
+    sqrt,
+    exp,
+    log,
+    log1p,
+    libm::sin,
+    libm::cos,
+    atan2,
+    lgamma,
+    pow
+);
 
 /// Square root (`NaN` for negative input).
 #[inline]
@@ -219,6 +325,39 @@ pub(crate) const fn zeros<T: Scalar, const R: usize, const C: usize>() -> nalgeb
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The `f32` sine and cosine within 2 ulp (2 · 2⁻²³ relative) of the
+    /// true value, and near the zeros within what `f32`'s reduction keeps
+    /// (1e-14 · |x| absolute), over ±8192 and at the octant edges; `libm`
+    /// beyond.
+    #[test]
+    fn f32_sine_and_cosine_are_within_two_ulp() {
+        let check = |x: f32| {
+            for (got, want) in [(sin(x), libm::sin(x as f64)), (cos(x), libm::cos(x as f64))] {
+                let tol = 2.0 * f32::EPSILON as f64 * want.abs() + 1e-14 * (1.0 + x.abs() as f64);
+                assert!(
+                    (got as f64 - want).abs() <= tol,
+                    "{x}: {got} against {want}"
+                );
+            }
+        };
+        let mut x = -8192.0f32;
+        while x <= 8192.0 {
+            check(x);
+            x += 0.0173;
+        }
+        for k in -64..=64 {
+            let edge = k as f32 * core::f32::consts::FRAC_PI_4;
+            for d in [-2e-7f32, 0.0, 2e-7] {
+                check(edge + d);
+            }
+        }
+        for x in [1e-30f32, -1e-30, 1e-8, 0.0, -0.0] {
+            check(x);
+        }
+        assert_eq!(sin(1e6f32), libm::sinf(1e6));
+        assert!(sin(f32::NAN).is_nan() && cos(f32::INFINITY).is_nan());
+    }
 
     #[test]
     fn f32_and_f64_agree_on_the_routed_functions() {

@@ -110,8 +110,20 @@ pub(super) fn launch_qemu(elf: &FsPath, can: bool, faults: bool) -> anyhow::Resu
             &format!("socket,id=uart2,host=127.0.0.1,port={port2},server=on,wait=off"),
             "-serial",
             "chardev:uart2",
-            "-kernel",
         ])
+        .args(
+            std::env::var("INFEAT_QEMU_TRACE")
+                .map(|f| {
+                    vec![
+                        "-d".to_owned(),
+                        "in_asm,exec,nochain".to_owned(),
+                        "-D".to_owned(),
+                        f,
+                    ]
+                })
+                .unwrap_or_default(),
+        )
+        .arg("-kernel")
         .arg(elf)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
