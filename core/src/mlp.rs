@@ -530,9 +530,32 @@ fn dense_relu<T: Scalar, const O: usize, const I: usize>(
 ) -> [T; O] {
     let mut acc = [T::ZERO; O];
     acc.copy_from_slice(b.as_slice());
-    for (col, &xj) in w.as_slice().chunks_exact(O).zip(x) {
-        for (a, &wij) in acc.iter_mut().zip(col) {
-            *a += wij * xj;
+    // Four outputs at a time, held in registers across all the inputs
+    // (column-major weights: their four weights of an input are
+    // contiguous). Each output still sums `b_i + w_i0 x_0 + w_i1 x_1 + …`
+    // in that order, so the values are those of a plain loop.
+    let mut start = 0;
+    let mut blocks = acc.chunks_exact_mut(4);
+    for block in &mut blocks {
+        if let [a0, a1, a2, a3] = block {
+            let (mut s0, mut s1, mut s2, mut s3) = (*a0, *a1, *a2, *a3);
+            for (col, &xj) in w.as_slice().chunks_exact(O).zip(x) {
+                if let Some(&[w0, w1, w2, w3]) = col.get(start..start + 4) {
+                    s0 += w0 * xj;
+                    s1 += w1 * xj;
+                    s2 += w2 * xj;
+                    s3 += w3 * xj;
+                }
+            }
+            (*a0, *a1, *a2, *a3) = (s0, s1, s2, s3);
+        }
+        start += 4;
+    }
+    for (k, a) in blocks.into_remainder().iter_mut().enumerate() {
+        for (col, &xj) in w.as_slice().chunks_exact(O).zip(x) {
+            if let Some(&wij) = col.get(start + k) {
+                *a += wij * xj;
+            }
         }
     }
     for a in &mut acc {
