@@ -63,7 +63,22 @@ pub(crate) fn dot<T: Scalar>(a: &[T], b: &[T]) -> T {
 /// `y += alpha · x` over the common length.
 #[inline]
 pub(crate) fn axpy<T: Scalar>(alpha: T, x: &[T], y: &mut [T]) {
-    for (yi, xi) in y.iter_mut().zip(x) {
+    let len = x.len().min(y.len());
+    let (x, y) = (&x[..len], &mut y[..len]);
+    // Four at a time: each entry is its own sum, so the values are those
+    // of a plain loop, with a quarter of its loop overhead (and the loads
+    // and stores in blocks).
+    let mut cy = y.chunks_exact_mut(4);
+    let mut cx = x.chunks_exact(4);
+    for (yq, xq) in (&mut cy).zip(&mut cx) {
+        if let ([y0, y1, y2, y3], [x0, x1, x2, x3]) = (yq, xq) {
+            *y0 += alpha * *x0;
+            *y1 += alpha * *x1;
+            *y2 += alpha * *x2;
+            *y3 += alpha * *x3;
+        }
+    }
+    for (yi, xi) in cy.into_remainder().iter_mut().zip(cx.remainder()) {
         *yi += alpha * *xi;
     }
 }
