@@ -194,6 +194,35 @@ impl FirmwareFigures {
     }
 }
 
+/// `DIR/steps.csv`: each step's instructions on the firmware with its QP
+/// iterations and mode, the data behind the percentiles (which steps are
+/// slow, and why).
+pub(super) fn write_steps_csv(
+    out: &FsPath,
+    per_ns: f64,
+    records: &[StepRecord],
+) -> anyhow::Result<()> {
+    use std::fmt::Write as _;
+    let mut csv = String::from("step,t_s,instructions,qp_iterations,mode\n");
+    for (i, r) in records.iter().enumerate() {
+        let iterations = r.report.smpc.map_or(0, |s| s.qp_iterations);
+        let mode = match r.report.mode {
+            StepMode::Optimal => "optimal",
+            StepMode::Fallback(_) => "fallback",
+            StepMode::Stopping => "stopping",
+            StepMode::Finished => "finished",
+        };
+        let _ = writeln!(
+            csv,
+            "{i},{:.1},{:.0},{iterations},{mode}",
+            r.t,
+            r.step_us * 1000.0 * per_ns
+        );
+    }
+    let path = out.join("steps.csv");
+    std::fs::write(&path, csv).with_context(|| format!("writing {}", path.display()))
+}
+
 /// Instructions per nanosecond of virtual time, from the firmware's
 /// calibration line.
 pub(super) fn instructions_per_ns(calibration: &str) -> anyhow::Result<f64> {

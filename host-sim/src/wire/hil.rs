@@ -18,7 +18,8 @@
 //! 5. **reference**: the same course through the same node code over the
 //!    same link, in-process in `f32`, for the agreement check;
 //! 6. **write**: `summary.json` with the demo's run summary and the
-//!    firmware's figures.
+//!    firmware's figures (and, from QEMU, `steps.csv`: each step's
+//!    instructions and QP iterations).
 //!
 //! `--target tcp:ADDR` skips 1, 2 and the firmware figures: any node that
 //! speaks the serial protocol (e.g. `infeat-sim node`) is driven alike.
@@ -32,7 +33,7 @@ use infeat::smpc::SmpcConfig;
 use serde::Serialize;
 
 use super::drive::{drive, Driven, Lockstep};
-use super::firmware::{build_firmware, instructions_per_ns};
+use super::firmware::{build_firmware, instructions_per_ns, write_steps_csv};
 use super::qemu::launch_qemu;
 use super::transport::{write_candump, InProcess, TcpTransport, Transport};
 use crate::running::metrics::{analyse, RunSummary};
@@ -203,6 +204,7 @@ fn drive_firmware(
     );
     let report = qemu.line("infeat-firmware: report", Duration::from_secs(30))?;
     let figures = FirmwareFigures::new(per_ns, &boot, &report, &elf, &driven.records)?;
+    write_steps_csv(&cfg.out, per_ns, &driven.records)?;
     Ok((driven, figures))
 }
 
