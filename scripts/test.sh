@@ -63,7 +63,9 @@ cargo clippy -p infeat-sim --all-targets -- -D warnings
 
 step "firmware: fmt, clippy (warnings denied), release build, link-time panic freedom"
 if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
-    (cd firmware-example && cargo fmt -- --check && cargo clippy --release -- -D warnings && cargo build --release)
+    # The shipped build, then the QEMU test build (semihosting, fault injection).
+    (cd firmware-example && cargo fmt -- --check && cargo clippy --release -- -D warnings && cargo build --release \
+        && cargo clippy --release --features qemu -- -D warnings)
     # Link-time panic freedom: with this feature the panic handler calls a
     # symbol defined nowhere, so each binary — the whole firmware, the
     # control step, the parsers, the decoders — links only if no panic path
