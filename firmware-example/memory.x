@@ -1,9 +1,12 @@
 /* The STM32F405RG of QEMU's netduinoplus2: 1 MiB of flash at 0x0800_0000,
-   128 KiB of SRAM at 0x2000_0000 (QEMU maps 192 KiB there; the chip has
-   128 KiB, and the link uses no more) and the 64 KiB CCM at 0x1000_0000,
-   which the firmware leaves to the robot's own code.
+   128 KiB of SRAM at 0x2000_0000 (QEMU maps 192 KiB there) and the 64 KiB
+   CCM at 0x1000_0000, which the firmware leaves to the robot's own code
+   (QEMU does not map it).
 
-   INTERIM, until the statics fit the chip: RAM is QEMU's 192 KiB. */
+   Until the statics and the reserved stack fit the chip (157 724 B
+   against 131 072 B today; the HIL's `budget` reports it), RAM is QEMU's
+   192 KiB, so that the firmware links and runs; set LENGTH = 128K to
+   hold the link to the chip. */
 MEMORY
 {
   FLASH : ORIGIN = 0x08000000, LENGTH = 1024K
