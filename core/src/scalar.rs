@@ -170,7 +170,7 @@ mod trig_f32 {
 
     pub(super) fn sin(x: f32) -> f32 {
         let ax = x.abs();
-        if !(ax <= LOSSTH) {
+        if ax.is_nan() || ax > LOSSTH {
             return libm::sinf(x);
         }
         let (z, mut j) = reduce(ax);
@@ -193,7 +193,7 @@ mod trig_f32 {
 
     pub(super) fn cos(x: f32) -> f32 {
         let ax = x.abs();
-        if !(ax <= LOSSTH) {
+        if ax.is_nan() || ax > LOSSTH {
             return libm::cosf(x);
         }
         let (z, mut j) = reduce(ax);
