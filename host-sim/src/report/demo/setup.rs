@@ -88,6 +88,10 @@ fn plant_line(plant: &PlantConfig) -> String {
             v.track_width, v.loop_gain, v.torque_limit
         ),
         DriveModel::Premise => "the premise drive (each channel exactly of the method's form)".to_owned(),
+        DriveModel::Rapier => format!(
+            "the Rapier rigid-body robot ({} kg on four wheels, track width {} m, wheelbase {} m, wheel speed loops of gain {} /s limited to {} m/s² a side)",
+            v.rapier.mass, v.track_width, v.rapier.wheelbase, v.loop_gain, v.torque_limit
+        ),
     };
     let outliers = if n.outlier_probability > 0.0 {
         format!(

@@ -47,6 +47,7 @@
 
 pub mod config;
 pub mod premise;
+pub mod rapier;
 mod sensing;
 pub mod skid_steer;
 pub mod terrain;
@@ -60,6 +61,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 pub use config::PlantConfig;
 pub use premise::ChannelDynamics;
+pub use rapier::{RapierBody, RapierDrive};
 pub use sensing::MeasurementNoise;
 pub use skid_steer::{DriveModel, Vehicle};
 pub use terrain::{Ground, Terrain, TerrainChange};
@@ -117,6 +119,8 @@ pub struct Plant {
     applied: Twist<f64>,
     sensor: Sensor,
     rng: ChaCha8Rng,
+    /// The rigid-body world of the Rapier drive (`None` for the others).
+    rapier: Option<Box<RapierDrive>>,
 }
 
 impl Plant {
@@ -139,7 +143,15 @@ impl Plant {
             applied: Twist::default(),
             sensor: Sensor::new(measurement_noise),
             rng: ChaCha8Rng::seed_from_u64(seed),
+            rapier: None,
         };
+        if vehicle.model == DriveModel::Rapier {
+            plant.rapier = Some(Box::new(RapierDrive::new(
+                &vehicle,
+                &plant.terrain.ground,
+                initial,
+            )));
+        }
         plant.set_state(initial);
         plant
     }
@@ -194,6 +206,9 @@ impl Plant {
 
     /// Moves the robot onto another terrain, keeping its state.
     pub fn set_terrain(&mut self, terrain: Terrain) {
+        if let Some(drive) = &mut self.rapier {
+            drive.set_ground(&terrain.ground);
+        }
         self.terrain = terrain;
     }
 
@@ -215,6 +230,9 @@ impl Plant {
 
     /// Replaces the true state; the tracks roll with the ground (no slip).
     pub fn set_state(&mut self, state: State<f64>) {
+        if let Some(drive) = &mut self.rapier {
+            drive.place(state);
+        }
         let h = 0.5 * self.vehicle.track_width;
         let (v, w) = (state.twist.v, state.twist.omega);
         self.s = [
@@ -257,7 +275,7 @@ impl Plant {
         self.in_flight.push_back(command);
         self.applied = self.in_flight.pop_front().unwrap_or_default();
         let noise = match self.vehicle.model {
-            DriveModel::SkidSteer => self.terrain.ground.roughness,
+            DriveModel::SkidSteer | DriveModel::Rapier => self.terrain.ground.roughness,
             DriveModel::Premise => [
                 self.terrain.speed.noise_std,
                 self.terrain.turn_rate.noise_std,
@@ -267,6 +285,23 @@ impl Plant {
             v: noise[0] * self.gaussian(),
             omega: noise[1] * self.gaussian(),
         };
+        if let Some(drive) = &mut self.rapier {
+            let travelled = drive.advance(&self.applied, &noise, dt);
+            let (st, tracks) = (drive.state(), drive.tracks());
+            let (p, xi) = (st.pose, st.twist);
+            self.s = [
+                p.x,
+                p.y,
+                p.theta,
+                xi.v,
+                xi.omega,
+                tracks[0],
+                tracks[1],
+                self.s[7] + travelled,
+            ];
+            self.apply_changes();
+            return self.state();
+        }
         let substeps = match self.vehicle.model {
             DriveModel::SkidSteer => {
                 let needed = (dt / self.vehicle.stable_substep(&self.terrain.ground)).ceil();
@@ -274,7 +309,8 @@ impl Plant {
                     .substeps
                     .max(needed.min(Vehicle::MAX_SUBSTEPS as f64) as usize)
             }
-            DriveModel::Premise => self.vehicle.substeps,
+            // (The Rapier drive has stepped its own world above.)
+            DriveModel::Premise | DriveModel::Rapier => self.vehicle.substeps,
         }
         .max(1);
         let h = dt / substeps as f64;
@@ -313,7 +349,7 @@ impl Plant {
     fn apply_changes(&mut self) {
         while self.changes.front().is_some_and(|c| self.s[7] >= c.at_m) {
             if let Some(c) = self.changes.pop_front() {
-                self.terrain = c.terrain;
+                self.set_terrain(c.terrain);
             }
         }
     }
@@ -338,7 +374,9 @@ impl Plant {
                     [r[2], r[3]],
                 )
             }
-            DriveModel::Premise => (self.terrain.mean_rates(&xi, command), [0.0, 0.0]),
+            DriveModel::Premise | DriveModel::Rapier => {
+                (self.terrain.mean_rates(&xi, command), [0.0, 0.0])
+            }
         };
         [
             v * theta.cos(),

@@ -40,6 +40,7 @@
 use infeat::Twist;
 use serde::{Deserialize, Serialize};
 
+use super::rapier::RapierBody;
 use super::terrain::Ground;
 use super::PlantError;
 
@@ -58,6 +59,9 @@ pub enum DriveModel {
     /// The paper's premise: each channel exactly of the method's form
     /// ([`super::premise`]).
     Premise,
+    /// A four-wheel robot in the Rapier rigid-body engine, its forces from
+    /// the contact solver ([`super::rapier`]).
+    Rapier,
 }
 
 /// The vehicle: its drive model, geometry, track speed loops and command
@@ -72,7 +76,8 @@ pub struct Vehicle {
     /// before the first one arrives.
     pub latency_samples: usize,
     /// RK4 substeps per sample (at least 1); the plant takes more where a
-    /// stiff traction curve needs them ([`Vehicle::stable_substep`]).
+    /// stiff traction curve needs them ([`Vehicle::stable_substep`]). The
+    /// Rapier drive takes exactly this many physics steps per sample.
     pub substeps: usize,
     /// `B`: track width (the lever of the tracks' forces), m.
     pub track_width: f64,
@@ -86,6 +91,8 @@ pub struct Vehicle {
     /// `T_max`: torque limit of each track's motor, as a force per unit of
     /// the vehicle's mass, m/s².
     pub torque_limit: f64,
+    /// Mass and geometry of the rigid-body robot (the Rapier drive only).
+    pub rapier: RapierBody,
 }
 
 impl Default for Vehicle {
@@ -102,6 +109,7 @@ impl Default for Vehicle {
             track_inertia: 0.25,
             loop_gain: 3.0,
             torque_limit: 0.6,
+            rapier: RapierBody::default(),
         }
     }
 }
@@ -131,6 +139,9 @@ impl Vehicle {
             return Err(PlantError::InvalidVehicle(
                 "track_width, yaw_gyration, track_inertia, loop_gain and torque_limit must be finite and positive",
             ));
+        }
+        if self.model == DriveModel::Rapier {
+            self.rapier.validate(self.track_width, self.yaw_gyration)?;
         }
         if self.substeps == 0 || self.substeps > 1000 {
             return Err(PlantError::InvalidVehicle("substeps must be in 1..=1000"));
