@@ -341,27 +341,30 @@ pub fn ablation_note(
 }
 
 /// [`terrain_contrast`] for the premise model, the ground's parameters
-/// for the skid-steer drive.
+/// for the skid-steer drive (those that the Rapier drive uses, for it).
 pub fn terrain_contrast_for(model: DriveModel, from: &Terrain, to: &Terrain) -> String {
     if model == DriveModel::Premise {
         return terrain_contrast(from, to);
     }
     let (f, t) = (&from.ground, &to.ground);
+    // The last field: a curve of the skid-steer drive that the Rapier
+    // drive's contacts make instead.
     let parts: Vec<String> = [
-        ("traction", f.traction, t.traction),
-        ("slip speed (m/s)", f.slip_speed, t.slip_speed),
-        ("rolling resistance (m/s²)", f.rolling, t.rolling),
-        ("viscous resistance (1/s)", f.viscous, t.viscous),
-        ("scrub drag of turning", f.scrub, t.scrub),
+        ("traction", f.traction, t.traction, false),
+        ("slip speed (m/s)", f.slip_speed, t.slip_speed, true),
+        ("rolling resistance (m/s²)", f.rolling, t.rolling, false),
+        ("viscous resistance (1/s)", f.viscous, t.viscous, false),
+        ("scrub drag of turning", f.scrub, t.scrub, true),
         (
             "skid resistance to turning (m²/s²)",
             f.skid_moment,
             t.skid_moment,
+            true,
         ),
     ]
     .into_iter()
-    .filter(|(_, a, b)| (a - b).abs() > 1e-12)
-    .map(|(what, a, b)| format!("{} {what}: {a} → {b}", if b > a { "more" } else { "less" }))
+    .filter(|&(_, a, b, curve)| (a - b).abs() > 1e-12 && !(curve && model == DriveModel::Rapier))
+    .map(|(what, a, b, _)| format!("{} {what}: {a} → {b}", if b > a { "more" } else { "less" }))
     .collect();
     if parts.is_empty() {
         "no difference in the ground".into()
