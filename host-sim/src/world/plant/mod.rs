@@ -12,9 +12,12 @@
 //!   on low traction, and each channel depends on both commands, none of
 //!   which the method's model has;
 //! * [`DriveModel::Premise`] ([`premise`]): the paper's own premise, each
-//!   channel exactly of the method's form.
+//!   channel exactly of the method's form;
+//! * [`DriveModel::Rapier`] ([`rapier`]): a four-wheel robot in the Rapier
+//!   rigid-body engine, every force between wheels and ground from its
+//!   contact solver (`scenarios/rapier.toml`).
 //!
-//! Around either: [`Vehicle::latency_samples`] of command latency, process
+//! Around each: [`Vehicle::latency_samples`] of command latency, process
 //! noise (the terrain's roughness) held over each sample, a [`Terrain`]
 //! that can change along the way ([`TerrainChange`], by distance driven),
 //! and a visual-odometry-like estimate with outliers and dropouts
@@ -23,7 +26,8 @@
 //!
 //! [`Plant::step`] holds the command and one draw of the process noise for a
 //! sample period (zero-order hold, as a drive controller at 10 Hz sees it)
-//! and integrates with classic RK4 substeps. Everything is driven by a
+//! and integrates with classic RK4 substeps (the Rapier drive: fixed
+//! physics steps). Everything is driven by a
 //! seeded ChaCha8 generator, so a run is a deterministic function of its
 //! seed.
 //!
