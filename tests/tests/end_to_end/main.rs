@@ -1,5 +1,6 @@
 //! Host end to end: the simulator's pipelines as the command line runs
-//! them — closed-loop runs on the premise plant, the demo and its report,
+//! them — closed-loop runs on the premise plant and on the Rapier plant,
+//! the demo and its report,
 //! data generation and training (against a reference trainer too), the
 //! model-file round trip, scenario files, tuning, the comparison table and
 //! the QP benchmark against DAQP.
@@ -13,6 +14,7 @@ mod closed_loop;
 mod compare;
 mod daqp;
 mod demo;
+mod rapier_plant;
 mod sim_training;
 mod trainer_reference;
 mod tune;
