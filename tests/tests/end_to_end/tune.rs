@@ -6,6 +6,7 @@ use std::path::Path;
 
 use infeat_sim::experiments::tune::{front, tune, weights_of, TuneConfig};
 use infeat_sim::running::scenario::{Scenario, WeightsFile};
+use infeat_sim::world::plant::PlantConfig;
 
 /// A 14 m L-shaped course, the identity pair (BLR), one seed, models from a
 /// small training run.
@@ -206,22 +207,29 @@ fn run_writes_the_summary_logs_and_plots_of_a_scenario_file() {
 }
 
 /// Every scenario the repository ships parses (its controller settings
-/// checked on loading) and names a course.
+/// checked on loading) and names a course; the plant files beside them (a
+/// `[vehicle]` table) parse as plant files.
 #[test]
 fn the_shipped_scenarios_parse() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
-    let mut seen = 0;
+    let (mut seen, mut plants) = (0, 0);
     for entry in std::fs::read_dir(&dir).expect("scenarios/") {
         let path = entry.expect("entry").path();
         if path.extension().is_some_and(|e| e == "toml") {
+            let text = std::fs::read_to_string(&path).expect("reads");
+            if text.lines().any(|l| l.trim() == "[vehicle]") {
+                PlantConfig::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+                plants += 1;
+                continue;
+            }
             let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
             assert!(s.course_points().expect("course").len() > 10);
             seen += 1;
         }
     }
     assert!(
-        seen >= 3,
-        "only {seen} scenarios found in {}",
+        seen >= 3 && plants >= 1,
+        "only {seen} scenarios and {plants} plant files found in {}",
         dir.display()
     );
 }
