@@ -1,7 +1,8 @@
 //! Host end to end: the simulator's pipelines as the command line runs
-//! them — closed-loop runs on the premise plant, the demo and its report,
-//! laps driven one after another with a stop between them, data
-//! generation and training (against a reference trainer too), the
+//! them — closed-loop runs on the premise plant and on the Rapier plant,
+//! the demo and its report, laps driven one after another with a stop
+//! between them, data generation and training (against a reference
+//! trainer too), the
 //! model-file round trip, scenario files, tuning, the comparison table and
 //! the QP benchmark against DAQP.
 //!
@@ -15,6 +16,7 @@ mod compare;
 mod daqp;
 mod demo;
 mod laps;
+mod rapier_plant;
 mod sim_training;
 mod trainer_reference;
 mod tune;
