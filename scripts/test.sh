@@ -6,7 +6,37 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 ci="${CI:-false}"
-step() { printf '\n== %s\n' "$*"; }
+
+# Every step prints its wall time when the next begins, and the run ends
+# (passing or not) with a table of them: where the gate's minutes go.
+now_ms() { local t=${EPOCHREALTIME/[.,]/}; echo $((t / 1000)); }
+gate_start=$(now_ms)
+step_name="" step_start=$gate_start
+step_names=() step_ms=()
+end_step() {
+    [ -n "$step_name" ] || return 0
+    local ms=$(($(now_ms) - step_start))
+    step_names+=("$step_name") step_ms+=("$ms")
+    printf -- '-- %s: %d.%d s\n' "$step_name" $((ms / 1000)) $((ms % 1000 / 100))
+    step_name=""
+}
+step() {
+    end_step
+    step_name="$*" step_start=$(now_ms)
+    printf '\n== %s\n' "$*"
+}
+summary() {
+    local status=$?
+    end_step
+    local total=$(($(now_ms) - gate_start)) i
+    printf '\n%10s  %s\n' "seconds" "step"
+    for i in "${!step_names[@]}"; do
+        printf '%8d.%d  %s\n' $((step_ms[i] / 1000)) $((step_ms[i] % 1000 / 100)) "${step_names[i]}"
+    done
+    printf '%8d.%d  %s\n' $((total / 1000)) $((total % 1000 / 100)) \
+        "total ($([ "$status" = 0 ] && echo passed || echo "FAILED, exit $status"))"
+}
+trap summary EXIT
 missing() {
     if [ "$ci" = "true" ]; then
         echo "error: $1 (required in CI)" >&2
@@ -56,21 +86,34 @@ cargo fmt --all -- --check
 # dependencies are resolved, and built, alike for all three.
 features=(--features infeat-sim/peers)
 
-step "cargo clippy (warnings denied)"
+step "cargo clippy --workspace --all-targets, with the peers (warnings denied)"
 cargo clippy --workspace --all-targets "${features[@]}" -- -D warnings
-# And without the peers, as a default build has it.
+step "cargo clippy -p infeat-sim --all-targets, without the peers, as a default build has it"
 cargo clippy -p infeat-sim --all-targets -- -D warnings
 
-step "firmware: fmt, clippy (warnings denied), release build, link-time panic freedom"
-if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
-    (cd firmware-example && cargo fmt -- --check && cargo clippy --release -- -D warnings && cargo build --release)
-    # Link-time panic freedom: with this feature the panic handler calls a
-    # symbol defined nowhere, so each binary — the whole firmware, the
-    # control step, the parsers, the decoders — links only if no panic path
-    # is reachable in it (docs/CAPACITIES.md).
-    (cd firmware-example && cargo build --release --features panic-never)
+have_thumb=false
+rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf && have_thumb=true
+step "firmware: fmt and clippy (warnings denied)"
+if $have_thumb; then
+    (cd firmware-example && cargo fmt -- --check && cargo clippy --release -- -D warnings)
+else
+    missing "target thumbv7em-none-eabihf is not installed: cannot check the firmware"
+fi
+step "firmware: release build"
+if $have_thumb; then
+    (cd firmware-example && cargo build --release)
 else
     missing "target thumbv7em-none-eabihf is not installed: cannot build the firmware"
+fi
+step "firmware: link-time panic freedom"
+if $have_thumb; then
+    # With this feature the panic handler calls a symbol defined nowhere,
+    # so each binary — the whole firmware, the control step, the parsers,
+    # the decoders — links only if no panic path is reachable in it
+    # (docs/CAPACITIES.md).
+    (cd firmware-example && cargo build --release --features panic-never)
+else
+    missing "target thumbv7em-none-eabihf is not installed: cannot link the firmware"
 fi
 
 step "host tests (with a short HIL course in QEMU and over TCP)"
@@ -80,10 +123,11 @@ step "docs build without broken links"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps "${features[@]}"
 
 step "core builds for thumbv7em-none-eabihf without std or alloc"
-if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
+if $have_thumb; then
     cargo build -p infeat --no-default-features --target thumbv7em-none-eabihf
 else
     missing "target thumbv7em-none-eabihf is not installed"
 fi
 
-step "all checks passed"
+end_step
+printf '\nall checks passed\n'
