@@ -45,6 +45,10 @@ missing() {
     echo "skipped: $1"
 }
 
+# A fresh clone builds everything once: the caches of incremental
+# compilation would cost time and never be used.
+[ "$ci" = "true" ] && export CARGO_INCREMENTAL=0
+
 step "toolchain"
 if command -v rustup >/dev/null 2>&1; then
     rustup component add rustfmt clippy >/dev/null 2>&1 || true
