@@ -47,7 +47,7 @@ missing() {
 
 # A fresh clone builds everything once: the caches of incremental
 # compilation would cost time and never be used.
-[ "$ci" = "true" ] && export CARGO_INCREMENTAL=0
+if [ "$ci" = "true" ]; then export CARGO_INCREMENTAL=0; fi
 
 step "toolchain"
 if command -v rustup >/dev/null 2>&1; then
