@@ -7,33 +7,56 @@ cd "$(dirname "$0")/.."
 
 ci="${CI:-false}"
 
-# Every step prints its wall time when the next begins, and the run ends
-# (passing or not) with a table of them: where the gate's minutes go.
+# Every step prints its wall time and the CPU time of its processes when
+# the next begins, and the run ends (passing or not) with a table of them:
+# where the gate's minutes go. CPU time changes less than wall time when
+# the machine is shared.
 now_ms() { local t=${EPOCHREALTIME/[.,]/}; echo $((t / 1000)); }
+# cpu_ms: user + system time of the finished child processes, in ms (the
+# second line of `times`, as `1m2.345s 0m6.789s`). Set, not printed:
+# `times` in a $(...) subshell would count only that subshell's children.
+read_cpu() {
+    local f u s
+    f=$(mktemp)
+    times >"$f"
+    read -r u s < <(tail -n 1 "$f")
+    rm -f "$f"
+    cpu_ms=$(($(times_ms "$u") + $(times_ms "$s")))
+}
+times_ms() {
+    local m=${1%%m*} rest=${1#*m}
+    rest=${rest%s}
+    local sec=${rest%%.*} frac="${rest#*.}000"
+    echo $((m * 60000 + 10#$sec * 1000 + 10#${frac:0:3}))
+}
+secs() { printf '%d.%d' $(($1 / 1000)) $(($1 % 1000 / 100)); }
 gate_start=$(now_ms)
-step_name="" step_start=$gate_start
-step_names=() step_ms=()
+step_name="" step_start=$gate_start step_cpu=0
+step_names=() step_ms=() step_cpu_ms=()
 end_step() {
     [ -n "$step_name" ] || return 0
-    local ms=$(($(now_ms) - step_start))
-    step_names+=("$step_name") step_ms+=("$ms")
-    printf -- '-- %s: %d.%d s\n' "$step_name" $((ms / 1000)) $((ms % 1000 / 100))
+    read_cpu
+    local ms=$(($(now_ms) - step_start)) cpu=$((cpu_ms - step_cpu))
+    step_names+=("$step_name") step_ms+=("$ms") step_cpu_ms+=("$cpu")
+    printf -- '-- %s: %s s (CPU %s s)\n' "$step_name" "$(secs "$ms")" "$(secs "$cpu")"
     step_name=""
 }
 step() {
     end_step
-    step_name="$*" step_start=$(now_ms)
+    read_cpu
+    step_name="$*" step_start=$(now_ms) step_cpu=$cpu_ms
     printf '\n== %s\n' "$*"
 }
 summary() {
     local status=$?
     end_step
     local total=$(($(now_ms) - gate_start)) i
-    printf '\n%10s  %s\n' "seconds" "step"
+    read_cpu
+    printf '\n%8s %8s  %s\n' "wall s" "CPU s" "step"
     for i in "${!step_names[@]}"; do
-        printf '%8d.%d  %s\n' $((step_ms[i] / 1000)) $((step_ms[i] % 1000 / 100)) "${step_names[i]}"
+        printf '%8s %8s  %s\n' "$(secs "${step_ms[i]}")" "$(secs "${step_cpu_ms[i]}")" "${step_names[i]}"
     done
-    printf '%8d.%d  %s\n' $((total / 1000)) $((total % 1000 / 100)) \
+    printf '%8s %8s  %s\n' "$(secs "$total")" "$(secs "$cpu_ms")" \
         "total ($([ "$status" = 0 ] && echo passed || echo "FAILED, exit $status"))"
 }
 trap summary EXIT
@@ -97,15 +120,19 @@ cargo clippy -p infeat-sim --all-targets -- -D warnings
 
 have_thumb=false
 rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf && have_thumb=true
+# The firmware builds in its own target directory, firmware-example/target,
+# whatever CARGO_TARGET_DIR says: the HIL tests build it there too (as a
+# no-op once it is fresh), so it is built once, not twice.
+firmware_cargo() { (cd firmware-example && env -u CARGO_TARGET_DIR -u RUSTFLAGS cargo "$@"); }
 step "firmware: fmt and clippy (warnings denied)"
 if $have_thumb; then
-    (cd firmware-example && cargo fmt -- --check && cargo clippy --release -- -D warnings)
+    firmware_cargo fmt -- --check && firmware_cargo clippy --release -- -D warnings
 else
     missing "target thumbv7em-none-eabihf is not installed: cannot check the firmware"
 fi
 step "firmware: release build"
 if $have_thumb; then
-    (cd firmware-example && cargo build --release)
+    firmware_cargo build --release
 else
     missing "target thumbv7em-none-eabihf is not installed: cannot build the firmware"
 fi
@@ -115,7 +142,7 @@ if $have_thumb; then
     # so each binary — the whole firmware, the control step, the parsers,
     # the decoders — links only if no panic path is reachable in it
     # (docs/CAPACITIES.md).
-    (cd firmware-example && cargo build --release --features panic-never)
+    firmware_cargo build --release --features panic-never
 else
     missing "target thumbv7em-none-eabihf is not installed: cannot link the firmware"
 fi
@@ -128,7 +155,9 @@ RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps "${features[@]}"
 
 step "core builds for thumbv7em-none-eabihf without std or alloc"
 if $have_thumb; then
-    cargo build -p infeat --no-default-features --target thumbv7em-none-eabihf
+    # Whether it builds is the check, so the dependencies are not optimised.
+    cargo build -p infeat --no-default-features --target thumbv7em-none-eabihf \
+        --config 'profile.dev.package."*".opt-level = 0'
 else
     missing "target thumbv7em-none-eabihf is not installed"
 fi
