@@ -6,7 +6,60 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 ci="${CI:-false}"
-step() { printf '\n== %s\n' "$*"; }
+
+# Every step prints its wall time and the CPU time of its processes when
+# the next begins, and the run ends (passing or not) with a table of them:
+# where the gate's minutes go. CPU time changes less than wall time when
+# the machine is shared.
+now_ms() { local t=${EPOCHREALTIME/[.,]/}; echo $((t / 1000)); }
+# cpu_ms: user + system time of the finished child processes, in ms (the
+# second line of `times`, as `1m2.345s 0m6.789s`). Set, not printed:
+# `times` in a $(...) subshell would count only that subshell's children.
+read_cpu() {
+    local f u s
+    f=$(mktemp)
+    times >"$f"
+    read -r u s < <(tail -n 1 "$f")
+    rm -f "$f"
+    cpu_ms=$(($(times_ms "$u") + $(times_ms "$s")))
+}
+times_ms() {
+    local m=${1%%m*} rest=${1#*m}
+    rest=${rest%s}
+    local sec=${rest%%.*} frac="${rest#*.}000"
+    echo $((m * 60000 + 10#$sec * 1000 + 10#${frac:0:3}))
+}
+secs() { printf '%d.%d' $(($1 / 1000)) $(($1 % 1000 / 100)); }
+gate_start=$(now_ms)
+step_name="" step_start=$gate_start step_cpu=0
+step_names=() step_ms=() step_cpu_ms=()
+end_step() {
+    [ -n "$step_name" ] || return 0
+    read_cpu
+    local ms=$(($(now_ms) - step_start)) cpu=$((cpu_ms - step_cpu))
+    step_names+=("$step_name") step_ms+=("$ms") step_cpu_ms+=("$cpu")
+    printf -- '-- %s: %s s (CPU %s s)\n' "$step_name" "$(secs "$ms")" "$(secs "$cpu")"
+    step_name=""
+}
+step() {
+    end_step
+    read_cpu
+    step_name="$*" step_start=$(now_ms) step_cpu=$cpu_ms
+    printf '\n== %s\n' "$*"
+}
+summary() {
+    local status=$?
+    end_step
+    local total=$(($(now_ms) - gate_start)) i
+    read_cpu
+    printf '\n%8s %8s  %s\n' "wall s" "CPU s" "step"
+    for i in "${!step_names[@]}"; do
+        printf '%8s %8s  %s\n' "$(secs "${step_ms[i]}")" "$(secs "${step_cpu_ms[i]}")" "${step_names[i]}"
+    done
+    printf '%8s %8s  %s\n' "$(secs "$total")" "$(secs "$cpu_ms")" \
+        "total ($([ "$status" = 0 ] && echo passed || echo "FAILED, exit $status"))"
+}
+trap summary EXIT
 missing() {
     if [ "$ci" = "true" ]; then
         echo "error: $1 (required in CI)" >&2
@@ -14,6 +67,10 @@ missing() {
     fi
     echo "skipped: $1"
 }
+
+# A fresh clone builds everything once: the caches of incremental
+# compilation would cost time and never be used.
+if [ "$ci" = "true" ]; then export CARGO_INCREMENTAL=0; fi
 
 step "toolchain"
 if command -v rustup >/dev/null 2>&1; then
@@ -56,23 +113,40 @@ cargo fmt --all -- --check
 # dependencies are resolved, and built, alike for all three.
 features=(--features infeat-sim/peers)
 
-step "cargo clippy (warnings denied)"
+step "cargo clippy --workspace --all-targets, with the peers (warnings denied)"
 cargo clippy --workspace --all-targets "${features[@]}" -- -D warnings
-# And without the peers, as a default build has it.
+step "cargo clippy -p infeat-sim --all-targets, without the peers, as a default build has it"
 cargo clippy -p infeat-sim --all-targets -- -D warnings
 
-step "firmware: fmt, clippy (warnings denied), release build, link-time panic freedom"
-if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
-    # The shipped build, then the QEMU test build (semihosting, fault injection).
-    (cd firmware-example && cargo fmt -- --check && cargo clippy --release -- -D warnings && cargo build --release \
-        && cargo clippy --release --features qemu -- -D warnings)
-    # Link-time panic freedom: with this feature the panic handler calls a
-    # symbol defined nowhere, so each binary — the whole firmware, the
-    # control step, the parsers, the decoders — links only if no panic path
-    # is reachable in it (docs/CAPACITIES.md).
-    (cd firmware-example && cargo build --release --features panic-never)
+have_thumb=false
+rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf && have_thumb=true
+# The firmware builds in its own target directory, firmware-example/target,
+# whatever CARGO_TARGET_DIR says: the HIL tests build it there too (as a
+# no-op once it is fresh), so it is built once, not twice.
+firmware_cargo() { (cd firmware-example && env -u CARGO_TARGET_DIR -u RUSTFLAGS cargo "$@"); }
+step "firmware: fmt and clippy (warnings denied)"
+if $have_thumb; then
+    firmware_cargo fmt -- --check && firmware_cargo clippy --release -- -D warnings
+    # And the QEMU test build (semihosting, fault injection).
+    firmware_cargo clippy --release --features qemu -- -D warnings
+else
+    missing "target thumbv7em-none-eabihf is not installed: cannot check the firmware"
+fi
+step "firmware: release build"
+if $have_thumb; then
+    firmware_cargo build --release
 else
     missing "target thumbv7em-none-eabihf is not installed: cannot build the firmware"
+fi
+step "firmware: link-time panic freedom"
+if $have_thumb; then
+    # With this feature the panic handler calls a symbol defined nowhere,
+    # so each binary — the whole firmware, the control step, the parsers,
+    # the decoders — links only if no panic path is reachable in it
+    # (docs/CAPACITIES.md).
+    firmware_cargo build --release --features panic-never
+else
+    missing "target thumbv7em-none-eabihf is not installed: cannot link the firmware"
 fi
 
 step "host tests (with a short HIL course in QEMU and over TCP)"
@@ -82,10 +156,13 @@ step "docs build without broken links"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps "${features[@]}"
 
 step "core builds for thumbv7em-none-eabihf without std or alloc"
-if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
-    cargo build -p infeat --no-default-features --target thumbv7em-none-eabihf
+if $have_thumb; then
+    # Whether it builds is the check, so the dependencies are not optimised.
+    cargo build -p infeat --no-default-features --target thumbv7em-none-eabihf \
+        --config 'profile.dev.package."*".opt-level = 0'
 else
     missing "target thumbv7em-none-eabihf is not installed"
 fi
 
-step "all checks passed"
+end_step
+printf '\nall checks passed\n'
