@@ -1,6 +1,6 @@
 //! The `generate` and `train` jobs: a log generated on a terrain (or read
-//! from a file), the four networks trained on it with progress output, and
-//! the model set and model file that come out.
+//! from a CSV file or a rosbag2), the four networks trained on it with
+//! progress output, and the model set and model file that come out.
 
 use std::path::{Path, PathBuf};
 
@@ -12,6 +12,7 @@ use crate::learning::model_set::ModelSet;
 use crate::learning::training::{
     evaluate_pair, train, ChannelAccuracy, EpochReport, ModelAccuracy, TrainConfig,
 };
+use crate::world::dataset::bag::{read_bag, BagOptions};
 use crate::world::dataset::{generate_observed, ChannelData, GenerateConfig, Log};
 use crate::world::plant::{PlantConfig, Terrain};
 use crate::world::progress::Progress;
@@ -124,7 +125,9 @@ pub fn train_on_plant(
 /// Settings of [`train_job`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrainJob {
-    /// The log to train on (CSV, [`crate::world::dataset`] format).
+    /// The log to train on: CSV ([`crate::world::dataset`] format), or a
+    /// rosbag2 in MCAP storage (an `.mcap` file or a bag directory,
+    /// [`crate::world::dataset::bag`]) read with [`BagTopics`].
     pub data: PathBuf,
     /// Where to write the model file.
     pub out: PathBuf,
@@ -188,12 +191,82 @@ pub fn observed_limits(log: &Log) -> anyhow::Result<[Interval<f64>; 2]> {
     ])
 }
 
+/// The topics a bag is read from by [`train_job_from`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BagTopics {
+    /// `nav_msgs/msg/Odometry`.
+    pub odometry: String,
+    /// `geometry_msgs/msg/Twist` or `TwistStamped`.
+    pub commands: String,
+}
+
+impl Default for BagTopics {
+    /// `/odom` and `/cmd_vel`.
+    fn default() -> Self {
+        let o = BagOptions::default();
+        Self {
+            odometry: o.odometry_topic,
+            commands: o.command_topic,
+        }
+    }
+}
+
+/// Whether `path` is read as a rosbag2: a directory, or a file named
+/// `.mcap`.
+pub fn is_bag(path: &Path) -> bool {
+    path.is_dir()
+        || path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
+/// Reads a log to train on: a rosbag2 ([`is_bag`]) aligned onto the
+/// controller's sample time, with at least `min_samples` samples, or a CSV
+/// log; reports what a bag held on standard error.
+pub fn read_training_log(
+    data: &Path,
+    topics: &BagTopics,
+    min_samples: usize,
+) -> anyhow::Result<Log> {
+    if !is_bag(data) {
+        return Log::read_csv(data).with_context(|| format!("reading {}", data.display()));
+    }
+    let options = BagOptions {
+        odometry_topic: topics.odometry.clone(),
+        command_topic: topics.commands.clone(),
+        sample_time: infeat::smpc::SmpcConfig::<f64>::default().dt,
+        min_samples,
+    };
+    let bag = read_bag(data, &options).with_context(|| format!("reading {}", data.display()))?;
+    eprintln!(
+        "train: {} file(s): {} odometry messages on {} ({:.1} Hz), {} commands on {} ({}, {:.1} Hz); {} samples at {} s, {} left out without odometry, {} without a command",
+        bag.files,
+        bag.odometry_messages,
+        options.odometry_topic,
+        bag.odometry_hz,
+        bag.command_messages,
+        options.command_topic,
+        bag.command_type,
+        bag.command_hz,
+        bag.log.len(),
+        options.sample_time,
+        bag.without_odometry,
+        bag.without_command
+    );
+    Ok(bag.log)
+}
+
 /// Trains both channels' pairs on a user's log, prints their accuracy and
-/// writes the model file.
+/// writes the model file; a bag is read from the default topics.
 pub fn train_job(job: &TrainJob) -> anyhow::Result<TrainOutcome> {
+    train_job_from(job, &BagTopics::default())
+}
+
+/// [`train_job`], a bag read from `topics`.
+pub fn train_job_from(job: &TrainJob, topics: &BagTopics) -> anyhow::Result<TrainOutcome> {
     eprintln!("train: reading {}", job.data.display());
-    let log = Log::read_csv(&job.data)
-        .with_context(|| format!("reading {}", job.data.display()))?
+    let min_samples = crate::learning::training::MIN_SAMPLES + 1 + job.latency_samples;
+    let log = read_training_log(&job.data, topics, min_samples)?
         .with_latency(job.latency_samples)
         .context("aligning the commands to the latency")?;
     let limits = observed_limits(&log)?;

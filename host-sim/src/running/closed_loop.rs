@@ -116,6 +116,9 @@ pub struct StepRecord {
     pub predicted_v: Option<ChannelPrediction>,
     /// Predicted turn-rate means and variances, likewise.
     pub predicted_omega: Option<ChannelPrediction>,
+    /// Predicted mean poses along the horizon, likewise (the plan the MCAP
+    /// log shows).
+    pub predicted_poses: Option<Box<[Pose<f64>; HORIZON]>>,
     /// Posterior probability of each candidate after this step (eq. 17; it
     /// changes every selection period).
     pub posterior: Vec<f64>,
@@ -313,6 +316,16 @@ pub fn run<T: Scalar, const M: usize>(
             travelled: plant.travelled(),
             predicted_v: prediction(0),
             predicted_omega: prediction(1),
+            predicted_poses: plan.map(|p| {
+                Box::new(std::array::from_fn(|i| {
+                    let q = &p.states[i].pose;
+                    Pose {
+                        x: q.x.to_f64(),
+                        y: q.y.to_f64(),
+                        theta: q.theta.to_f64(),
+                    }
+                }))
+            }),
             posterior: ctrl
                 .selector()
                 .posterior()

@@ -149,6 +149,7 @@ pub(super) fn drive(
             travelled: plant.travelled(),
             predicted_v: None,
             predicted_omega: None,
+            predicted_poses: None,
             posterior: tele.map_or(Vec::new(), |t| {
                 t.probabilities[..usize::from(t.models).min(4)]
                     .iter()

@@ -372,6 +372,7 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
             travelled: plant.travelled(),
             predicted_v: None,
             predicted_omega: None,
+            predicted_poses: None,
             posterior: Vec::new(),
             online: [[f64::NAN; 3]; 2],
         });

@@ -45,6 +45,7 @@ pub(super) fn record(t: f64, active: usize, posterior: Vec<f64>) -> StepRecord {
         travelled: 0.5 * t,
         predicted_v: None,
         predicted_omega: None,
+        predicted_poses: None,
         posterior,
         online: [[0.0; 3]; 2],
     }

@@ -66,12 +66,14 @@
 //! # Ok::<(), infeat_sim::world::dataset::DatasetError>(())
 //! ```
 
+pub mod bag;
 pub mod channel;
 pub mod csv_io;
 pub mod error;
 pub mod generation;
 pub mod limits;
 pub mod log;
+pub mod ros;
 pub mod row;
 
 pub use channel::{ChannelData, ChannelSample};
