@@ -1,17 +1,22 @@
 //! `infeat-sim hil`: hardware in the loop, the test course driven with a
-//! node over the serial protocol or the CAN link.
+//! node over the serial protocol or the CAN link; the summary, and the run
+//! as CSV and MCAP.
 
 use std::path::PathBuf;
 
 use clap::ValueEnum;
-use infeat_sim::wire::hil::{run_hil, HilConfig, Link, Target};
+use infeat_sim::report::hil::hil_job;
+use infeat_sim::wire::hil::{HilConfig, Link, Target};
 use infeat_sim::world::plant::PlantConfig;
 
 use crate::upload_key::read_upload_key;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// `qemu` (builds and runs firmware-example/) or `tcp:ADDR`.
+    /// `qemu` (builds and runs firmware-example/), `tcp:ADDR` (a node
+    /// behind TCP, e.g. `infeat-sim node`) or `serial:PATH[@BAUD]` (a
+    /// board on a serial device, e.g. serial:/dev/ttyACM0@115200; the
+    /// baud rate defaults to 115200; serial link only).
     #[arg(long, default_value = "qemu")]
     target: Target,
     /// The link: `serial` (UART0) or `can` (CAN frames of
@@ -74,8 +79,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     cfg.max_steps = max_steps;
     cfg.seed = seed;
-    let s = run_hil(&cfg)?;
-    println!("{}", serde_json::to_string_pretty(&s)?);
-    eprintln!("hil: wrote {}", out.join("summary.json").display());
+    let outcome = hil_job(&cfg)?;
+    println!("{}", serde_json::to_string_pretty(&outcome.summary)?);
+    for file in [out.join("summary.json"), outcome.csv, outcome.mcap] {
+        eprintln!("hil: wrote {}", file.display());
+    }
     Ok(())
 }

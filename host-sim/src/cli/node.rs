@@ -1,18 +1,25 @@
-//! `infeat-sim node`: the device-side node on the host behind TCP.
+//! `infeat-sim node`: the device-side node on the host, behind TCP or on a
+//! serial device.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use infeat_sim::running::scenario::WeightsFile;
 use infeat_sim::wire::node_server::serve_weighted;
+use infeat_sim::wire::serial_device::{serve_serial, SerialDevice};
 
 use crate::upload_key::read_upload_key;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Address to listen on, e.g. 127.0.0.1:7000.
+    #[arg(long, required_unless_present = "serial", conflicts_with = "serial")]
+    listen: Option<String>,
+    /// Serve on this serial device instead, `PATH[@BAUD]` (e.g.
+    /// /dev/ttyUSB0@115200; default 115200 baud), as a board serves its
+    /// UART: one node for as long as the device is open.
     #[arg(long)]
-    listen: String,
+    serial: Option<SerialDevice>,
     /// The model file to start with (f32, version 2; default: the one
     /// the firmware bakes in, core/presets/models.ifm). The host
     /// can replace it by upload.
@@ -34,6 +41,7 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let Args {
         listen,
+        serial,
         models,
         weights,
         upload_key,
@@ -45,5 +53,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         })
         .transpose()?;
     let weights = weights.map(|w| WeightsFile::load(&w)).transpose()?;
-    serve_weighted(&listen, bytes.as_deref(), weights, key, None)
+    match (listen, serial) {
+        (_, Some(device)) => serve_serial(&device, bytes.as_deref(), weights, key),
+        (Some(listen), None) => serve_weighted(&listen, bytes.as_deref(), weights, key, None),
+        (None, None) => anyhow::bail!("give --listen ADDR or --serial PATH[@BAUD]"),
+    }
 }

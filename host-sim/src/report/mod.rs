@@ -4,7 +4,8 @@
 //!
 //! This module scores runs and writes the per-run files; the rest is split
 //! by what it produces: [`charts`] is the generic chart layer, [`plots`]
-//! the demo's figures built on it, [`tables`] the Markdown of `report.md`.
+//! the demo's figures built on it, [`tables`] the Markdown of `report.md`,
+//! [`mcap`] a run as an MCAP file of ROS 2 messages.
 //! Their public items are re-exported here, so callers name them
 //! `crate::report::X` whichever file they live in.
 
@@ -19,6 +20,8 @@ use crate::running::metrics::{mode_name, RunAnalysis};
 pub mod charts;
 pub mod compare;
 pub mod demo;
+pub mod hil;
+pub mod mcap;
 pub mod plots;
 pub mod run;
 pub mod tables;

@@ -1,10 +1,12 @@
 //! The outputs of `infeat-sim run`: a scenario's runs as the demo writes
-//! its own, a summary, a CSV log per seed, the plots and a table.
+//! its own, a summary, a CSV log and an MCAP file per seed, the plots and a
+//! table.
 
 /// `infeat-sim run --scenario FILE [--weights W] --out DIR`: drives every
 /// seed and writes, as the demo does for its runs, `DIR/summary.json`
 /// (`{"scenario", "runs": [...]}`, the demo's run fields), one CSV log per
-/// seed (`run_SEED.csv`, the demo's columns), `trajectories.svg`,
+/// seed (`run_SEED.csv`, the demo's columns) and the same run as ROS 2
+/// messages (`run_SEED.mcap`, [`crate::report::mcap`]), `trajectories.svg`,
 /// `lateral_error.svg` and `speed.svg` (every seed), and prints the table.
 /// Returns the files written.
 pub fn run_job(
@@ -33,9 +35,19 @@ pub fn run_job(
     std::fs::write(&path, serde_json::to_string_pretty(&json)?)
         .with_context(|| format!("writing {}", path.display()))?;
     files.push(path);
+    let course = s.course_points()?;
     for r in &runs {
         let p = out.join(format!("run_{}.csv", r.seed));
         write_run_csv(&p, &r.records, &r.analysis, &r.candidates)?;
+        files.push(p);
+        let p = out.join(format!("run_{}.mcap", r.seed));
+        let run = PlotRun {
+            variant: &s.variant,
+            records: &r.records,
+            analysis: &r.analysis,
+            candidates: &r.candidates,
+        };
+        crate::report::mcap::write_run_mcap(&p, &run, &course)?;
         files.push(p);
     }
     let labels: Vec<String> = runs
@@ -52,7 +64,6 @@ pub fn run_job(
             candidates: &r.candidates,
         })
         .collect();
-    let course = s.course_points()?;
     let lateral_limit = infeat::smpc::SmpcConfig::<f64>::default().limits.lateral;
     for (name, svg) in [
         ("trajectories.svg", trajectories_svg(&plots, &course)),

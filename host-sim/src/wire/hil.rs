@@ -22,6 +22,8 @@
 //!
 //! `--target tcp:ADDR` skips 1, 2 and the firmware figures: any node that
 //! speaks the serial protocol (e.g. `infeat-sim node`) is driven alike.
+//! `--target serial:PATH[@BAUD]` does the same over a serial device, a
+//! board's ([`super::serial_device`]).
 
 use std::net::TcpStream;
 use std::path::{Path as FsPath, PathBuf};
@@ -34,7 +36,9 @@ use serde::Serialize;
 use super::drive::{drive, Driven, Lockstep};
 use super::firmware::{build_firmware, instructions_per_ns};
 use super::qemu::launch_qemu;
+use super::serial_device::{drive_serial, SerialDevice};
 use super::transport::{write_candump, InProcess, TcpTransport, Transport};
+use crate::running::closed_loop::StepRecord;
 use crate::running::metrics::{analyse, RunSummary};
 use crate::world::course::test_course;
 use crate::world::plant::PlantConfig;
@@ -49,6 +53,8 @@ pub enum Target {
     Qemu,
     /// Any node behind TCP at this address.
     Tcp(String),
+    /// A node on a serial device.
+    Serial(SerialDevice),
 }
 
 impl std::str::FromStr for Target {
@@ -56,9 +62,10 @@ impl std::str::FromStr for Target {
     fn from_str(s: &str) -> anyhow::Result<Self> {
         match s {
             "qemu" => Ok(Target::Qemu),
-            _ => match s.strip_prefix("tcp:") {
-                Some(addr) if !addr.is_empty() => Ok(Target::Tcp(addr.to_owned())),
-                _ => bail!("target must be `qemu` or `tcp:ADDR`, not {s:?}"),
+            _ => match (s.strip_prefix("tcp:"), s.strip_prefix("serial:")) {
+                (Some(addr), _) if !addr.is_empty() => Ok(Target::Tcp(addr.to_owned())),
+                (_, Some(device)) => Ok(Target::Serial(device.parse()?)),
+                _ => bail!("target must be `qemu`, `tcp:ADDR` or `serial:PATH[@BAUD]`, not {s:?}"),
             },
         }
     }
@@ -120,7 +127,7 @@ impl HilConfig {
 /// `summary.json` of a HIL run.
 #[derive(Debug, Clone, Serialize)]
 pub struct HilSummary {
-    /// `"qemu"` or `"tcp:ADDR"`.
+    /// `"qemu"`, `"tcp:ADDR"` or `"serial:PATH@BAUD"`.
     pub target: String,
     /// `"serial"` or `"can"`.
     pub link: String,
@@ -152,6 +159,11 @@ pub struct HilSummary {
 
 /// Runs the pipeline in the module docs and writes `summary.json`.
 pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
+    run_hil_logged(cfg).map(|(summary, _)| summary)
+}
+
+/// [`run_hil`], with the run's steps as the demo logs its runs.
+pub fn run_hil_logged(cfg: &HilConfig) -> anyhow::Result<(HilSummary, Vec<StepRecord>)> {
     let over_can = cfg.link == Link::Can;
     let link_name = if over_can { "can" } else { "serial" };
     std::fs::create_dir_all(&cfg.out).with_context(|| format!("creating {}", cfg.out.display()))?;
@@ -170,11 +182,15 @@ pub fn run_hil(cfg: &HilConfig) -> anyhow::Result<HilSummary> {
             (driven, Some(figures))
         }
         Target::Tcp(addr) => (drive_tcp(addr, cfg, &lockstep)?, None),
+        Target::Serial(device) => (
+            drive_serial(device, &lockstep, cfg.upload_key.as_ref())?,
+            None,
+        ),
     };
     let reference = drive_in_process(&lockstep)?;
     let summary = summarise(cfg, link_name, &course, &driven, &reference, firmware)?;
     write_summary(&cfg.out, &summary)?;
-    Ok(summary)
+    Ok((summary, driven.records))
 }
 
 /// Stages 1 to 4 on the firmware: build, launch QEMU, drive the course,
@@ -242,6 +258,7 @@ fn summarise(
         target: match &cfg.target {
             Target::Qemu => "qemu".into(),
             Target::Tcp(a) => format!("tcp:{a}"),
+            Target::Serial(d) => format!("serial:{d}"),
         },
         link: link_name.into(),
         lateral_rms_ratio: run.lateral_rms_m / in_process.lateral_rms_m,

@@ -3,9 +3,10 @@
 //! QEMU driven in lockstep (HIL).
 //!
 //! The HIL run ([`hil`]) is built from the firmware's build and figures
-//! (`firmware`), QEMU (`qemu`), the byte links to a node (`transport`) and
-//! the lockstep drive over them (`drive`); the node they are checked
-//! against is the host's [`preset`] node.
+//! (`firmware`), QEMU (`qemu`), the byte links to a node (`transport`, and
+//! [`serial_device`] for a real serial port) and the lockstep drive over
+//! them (`drive`); the node they are checked against is the host's
+//! [`preset`] node.
 
 pub(crate) mod drive;
 mod firmware;
@@ -15,4 +16,5 @@ pub mod link;
 pub mod node_server;
 pub mod preset;
 mod qemu;
+pub mod serial_device;
 mod transport;

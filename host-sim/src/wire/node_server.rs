@@ -91,7 +91,7 @@ fn serve_listener(
 }
 
 /// The preset node, with `weights` for the SMPC's if given.
-fn weighted_node(
+pub(crate) fn weighted_node(
     models: &[u8],
     weights: Option<CostWeights<f64>>,
 ) -> anyhow::Result<Box<HostNode>> {
@@ -101,6 +101,16 @@ fn weighted_node(
 fn session(mut stream: TcpStream, node: &mut HostNode) -> anyhow::Result<()> {
     stream.set_nodelay(true)?;
     stream.set_read_timeout(Some(Duration::from_millis(1)))?;
+    serve_stream(&mut stream, node)
+}
+
+/// Runs `node` on a byte stream whose reads time out after a millisecond
+/// or so, on the host's clock, until the stream ends (a read of 0 bytes)
+/// or fails.
+pub(crate) fn serve_stream(
+    stream: &mut (impl Read + Write),
+    node: &mut HostNode,
+) -> anyhow::Result<()> {
     let boot = Instant::now();
     let mut clock = move || u64::try_from(boot.elapsed().as_micros()).unwrap_or(u64::MAX);
     let mut buf = [0u8; 4096];

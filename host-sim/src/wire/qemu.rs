@@ -71,6 +71,34 @@ pub(super) fn launch_qemu(
     can: bool,
 ) -> anyhow::Result<(Qemu, TcpStream, Option<TcpStream>)> {
     let port = free_port()?;
+    let uart0 = format!("socket,id=uart0,host=127.0.0.1,port={port},server=on,wait=off");
+    let (qemu, port1) = spawn_qemu(elf, &uart0)?;
+    let uart0 = connect(port, "UART0")?;
+    let uart1 = if can {
+        Some(connect(port1, "UART1")?)
+    } else {
+        None
+    };
+    Ok((qemu, uart0, uart1))
+}
+
+/// QEMU with UART0 on a pseudo-terminal, as a board's serial device is
+/// reached; the pty's path (QEMU prints it on its standard output).
+pub(super) fn launch_qemu_pty(elf: &FsPath) -> anyhow::Result<(Qemu, String)> {
+    let (qemu, _) = spawn_qemu(elf, "pty,id=uart0")?;
+    let line = qemu.line("char device redirected to ", Duration::from_secs(20))?;
+    let path = line
+        .trim_start_matches("char device redirected to ")
+        .split_whitespace()
+        .next()
+        .context("no pty path in QEMU's line")?
+        .to_owned();
+    Ok((qemu, path))
+}
+
+/// QEMU on the firmware with UART0 on the chardev `uart0` (id `uart0`) and
+/// UART1 on a local TCP port, which is returned.
+fn spawn_qemu(elf: &FsPath, uart0: &str) -> anyhow::Result<(Qemu, u16)> {
     let port1 = free_port()?;
     let mut child = Command::new("qemu-system-arm")
         .args([
@@ -84,7 +112,7 @@ pub(super) fn launch_qemu(
             "-icount",
             "shift=0",
             "-chardev",
-            &format!("socket,id=uart0,host=127.0.0.1,port={port},server=on,wait=off"),
+            uart0,
             "-serial",
             "chardev:uart0",
             "-chardev",
@@ -108,12 +136,5 @@ pub(super) fn launch_qemu(
             }
         }
     });
-    let qemu = Qemu { child, lines };
-    let uart0 = connect(port, "UART0")?;
-    let uart1 = if can {
-        Some(connect(port1, "UART1")?)
-    } else {
-        None
-    };
-    Ok((qemu, uart0, uart1))
+    Ok((Qemu { child, lines }, port1))
 }

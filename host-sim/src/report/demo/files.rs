@@ -1,5 +1,5 @@
 //! Writes the demo's results into its output directory: the model file,
-//! a CSV log per variant, the SVG plots, `summary.json`, the stages' JSON
+//! a CSV log and an MCAP file per variant, the SVG plots, `summary.json`, the stages' JSON
 //! files and `report.md`; then prints the comparison and where the files
 //! went.
 
@@ -9,6 +9,7 @@ use anyhow::Context;
 use infeat::model_selection::SelectorConfig;
 
 use crate::experiments::demo::{run_stages, DemoConfig, DemoResults, VariantRun};
+use crate::report::mcap::write_run_mcap;
 use crate::report::{
     lateral_svg, metrics_svg, multi_step_svg, posterior_svg, report_markdown, speed_svg,
     training_svg, trajectories_svg, write_run_csv, PlotRun, ReportInput,
@@ -73,6 +74,15 @@ pub fn write(results: &DemoResults, config: &DemoConfig) -> anyhow::Result<DemoO
     {
         let p = out.join(format!("run_{}.csv", v.name()));
         write_run_csv(&p, records, analysis, names)?;
+        files.push(p);
+        let p = out.join(format!("run_{}.mcap", v.name()));
+        let run = PlotRun {
+            variant: v.name(),
+            records,
+            analysis,
+            candidates: names,
+        };
+        write_run_mcap(&p, &run, &results.course)?;
         files.push(p);
     }
     let plot_runs: Vec<PlotRun<'_>> = runs
@@ -149,6 +159,10 @@ pub fn write(results: &DemoResults, config: &DemoConfig) -> anyhow::Result<DemoO
         file_notes.push((
             format!("run_{}.csv", v.name()),
             format!("per-step log of {} (true and measured state, command, features, errors, active model, mode, step time)", v.name()),
+        ));
+        file_notes.push((
+            format!("run_{}.mcap", v.name()),
+            format!("{} as ROS 2 messages (odometry, commands, course, plans, status) for Foxglove, PlotJuggler or `train --data`", v.name()),
         ));
     }
     file_notes.push((

@@ -95,7 +95,8 @@ impl fmt::Display for BagError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Io { path, error } => write!(f, "{}: {error}", path.display()),
-            Self::NotABag { path, why } => write!(f, "{}: {why}", path.display()),
+            // The caller names the path it gave.
+            Self::NotABag { why, .. } => write!(f, "{why}"),
             Self::Mcap { path, message } => write!(f, "{}: {message}", path.display()),
             Self::MissingTopic {
                 topic,
