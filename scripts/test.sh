@@ -36,15 +36,18 @@ fi
 command -v cmake >/dev/null 2>&1 || missing "cmake not found (OSQP, a peer of bench qp under infeat-sim's \`peers\` feature, needs it)"
 command -v qemu-system-arm >/dev/null 2>&1 || missing "qemu-system-arm not found (the HIL test runs the firmware in it)"
 # The CAN check decodes the Rust encoder's frames with cantools; the QP
-# peer check solves the benchmark's problems with DAQP (numpy with it).
+# peer check solves the benchmark's problems with DAQP (numpy with it); the
+# MCAP checks read our files with mcap + mcap-ros2-support and rosbags, and
+# write bags with rosbags.
 if command -v python3 >/dev/null 2>&1; then
-    python3 -c "import cantools, daqp, numpy" 2>/dev/null \
-        || python3 -m pip install --quiet --disable-pip-version-check cantools daqp numpy >/dev/null 2>&1 \
-        || missing "pip could not install cantools, daqp and numpy"
+    python3 -c "import cantools, daqp, numpy, mcap, mcap_ros2, rosbags" 2>/dev/null \
+        || python3 -m pip install --quiet --disable-pip-version-check cantools daqp numpy mcap mcap-ros2-support rosbags >/dev/null 2>&1 \
+        || missing "pip could not install cantools, daqp, numpy, mcap, mcap-ros2-support and rosbags"
     python3 -c "import cantools" 2>/dev/null || missing "the Python package cantools is not importable"
     python3 -c "import daqp, numpy" 2>/dev/null || missing "the Python packages daqp and numpy are not importable"
+    python3 -c "import mcap, mcap_ros2, rosbags" 2>/dev/null || missing "the Python packages mcap, mcap-ros2-support and rosbags are not importable"
 else
-    missing "python3 not found (the CAN check decodes with cantools, the QP peer check runs DAQP)"
+    missing "python3 not found (the CAN check decodes with cantools, the QP peer check runs DAQP, the MCAP checks run mcap-ros2-support and rosbags)"
 fi
 
 step "cargo fmt --check"

@@ -177,3 +177,44 @@ mod tests {
         assert!((var - 1.0).abs() < 0.01, "var {var}");
     }
 }
+
+/// Why the MCAP checks cannot run (`None` when they can): `python3` with
+/// the `mcap`, `mcap-ros2-support` and `rosbags` packages, which the test
+/// command installs. Pass it to [`tool_present`].
+pub fn mcap_tools_missing() -> Option<String> {
+    let probe = std::process::Command::new("python3")
+        .args(["-c", "import mcap, mcap_ros2, rosbags"])
+        .output();
+    match probe {
+        Ok(o) if o.status.success() => None,
+        Ok(_) => Some(
+            "the Python packages mcap, mcap-ros2-support and rosbags are not installed \
+             (pip install mcap mcap-ros2-support rosbags)"
+                .into(),
+        ),
+        Err(_) => {
+            Some("python3 not found (the MCAP checks run mcap-ros2-support and rosbags)".into())
+        }
+    }
+}
+
+/// Runs `scripts/check_mcap.py` with `args` (see its help), printing what
+/// it printed; panics, with its output, when it fails.
+pub fn check_mcap<S: AsRef<std::ffi::OsStr>>(args: &[S]) {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/check_mcap.py");
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .args(args)
+        .output()
+        .expect("running scripts/check_mcap.py");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprint!("{text}");
+    assert!(
+        out.status.success(),
+        "scripts/check_mcap.py failed:\n{text}"
+    );
+}

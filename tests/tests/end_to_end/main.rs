@@ -13,6 +13,7 @@ mod closed_loop;
 mod compare;
 mod daqp;
 mod demo;
+mod mcap;
 mod sim_training;
 mod trainer_reference;
 mod tune;

@@ -11,9 +11,9 @@ use std::process::Command;
 
 use infeat_sim::wire::hil::{run_hil, HilConfig, HilSummary, Target};
 
-const STEPS: usize = 150;
+pub(crate) const STEPS: usize = 150;
 
-fn out_dir(name: &str) -> std::path::PathBuf {
+pub(crate) fn out_dir(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("infeat-hil-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
@@ -22,7 +22,7 @@ fn out_dir(name: &str) -> std::path::PathBuf {
 /// The run agrees with the in-process run of the same node code: the
 /// bound is 5 % on lateral RMS; the same f32 code on the same inputs gives
 /// the same commands, so the runs are expected to be equal.
-fn assert_agrees(s: &HilSummary) {
+pub(crate) fn assert_agrees(s: &HilSummary) {
     assert!(s.run.time_s >= 14.0, "drove {} s", s.run.time_s);
     assert!(s.run.lateral_rms_m.is_finite() && s.run.lateral_rms_m > 0.0);
     assert!(
@@ -52,7 +52,7 @@ fn a_node_behind_tcp_drives_the_course_as_in_process() {
     server.join().expect("server thread").expect("server");
 }
 
-fn qemu_missing() -> Option<String> {
+pub(crate) fn qemu_missing() -> Option<String> {
     let qemu = Command::new("qemu-system-arm").arg("--version").output();
     if !qemu.is_ok_and(|o| o.status.success()) {
         return Some("qemu-system-arm not found (apt-get install qemu-system-arm)".into());

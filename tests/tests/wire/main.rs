@@ -13,3 +13,4 @@ mod fuzz_smoke;
 mod hil;
 mod node;
 mod protocol;
+mod serial;

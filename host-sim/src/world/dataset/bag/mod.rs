@@ -181,3 +181,155 @@ fn describe(streams: &source::Streams, options: &BagOptions, a: &Alignment) -> S
         a.without_command,
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+    use std::path::PathBuf;
+
+    use super::*;
+    use crate::world::dataset::ros::{cdr, Odometry, Pose, RosMessage, Twist};
+
+    /// A bag of odometry on `/odom` at `odom_ms` and Twist commands on
+    /// `/cmd_vel` at `cmd_ms` (plus an IMU-typed topic nobody reads).
+    fn bag(name: &str, odom_ms: &[u64], cmd_ms: &[u64], odom_type: &str) -> PathBuf {
+        let path =
+            std::env::temp_dir().join(format!("infeat-bag-{name}-{}.mcap", std::process::id()));
+        let file = std::fs::File::create(&path).expect("create");
+        let mut w = mcap::WriteOptions::new()
+            .profile("ros2")
+            .create(std::io::BufWriter::new(file))
+            .expect("writer");
+        let mut channel = |topic: &str, ty: &str, text: String| {
+            let s = w
+                .add_schema(ty, "ros2msg", text.as_bytes())
+                .expect("schema");
+            w.add_channel(s, topic, "cdr", &BTreeMap::new())
+                .expect("channel")
+        };
+        let odom = channel("/odom", odom_type, Odometry::definition());
+        let cmd = channel("/cmd_vel", Twist::NAME, Twist::definition());
+        let imu = channel("/imu", "sensor_msgs/msg/Imu", String::new());
+        let mut write = |channel_id: u16, ms: u64, data: Vec<u8>| {
+            let header = mcap::records::MessageHeader {
+                channel_id,
+                sequence: 0,
+                log_time: ms * 1_000_000,
+                publish_time: ms * 1_000_000,
+            };
+            w.write_to_known_channel(&header, &data).expect("message");
+        };
+        for &ms in odom_ms {
+            let mut m = Odometry::default();
+            m.pose.pose = Pose::planar(0.0, 0.0, 0.0);
+            m.twist.twist = Twist::planar(ms as f64 * 1e-3, 0.0);
+            write(odom, ms, cdr::encode(&m));
+        }
+        for &ms in cmd_ms {
+            write(cmd, ms, cdr::encode(&Twist::planar(1.0, 0.5)));
+        }
+        write(imu, 0, vec![0, 1, 0, 0]);
+        w.finish().expect("finish");
+        path
+    }
+
+    fn every(step: u64, n: u64) -> Vec<u64> {
+        (0..n).map(|i| i * step).collect()
+    }
+
+    fn err(path: &FsPath, options: &BagOptions) -> String {
+        let e = read_bag(path, options).expect_err("an error");
+        e.to_string()
+    }
+
+    #[test]
+    fn a_bag_reads_and_its_errors_name_what_is_wrong() {
+        let good = bag("good", &every(100, 30), &every(100, 30), Odometry::NAME);
+        let b = read_bag(&good, &BagOptions::default()).expect("reads");
+        assert_eq!((b.log.len(), b.files, b.odometry_messages), (30, 1, 30));
+        assert!((b.odometry_hz - 10.0).abs() < 1e-9 && b.command_type == Twist::NAME);
+        assert_eq!(b.log.rows()[3].v_cmd, 1.0);
+
+        let o = BagOptions {
+            odometry_topic: "/odometry".into(),
+            ..BagOptions::default()
+        };
+        let e = err(&good, &o);
+        assert!(
+            e.contains("no topic /odometry")
+                && e.contains("/odom (nav_msgs/msg/Odometry)")
+                && e.contains("/imu (sensor_msgs/msg/Imu)"),
+            "{e}"
+        );
+        let o = BagOptions {
+            command_topic: "/imu".into(),
+            ..BagOptions::default()
+        };
+        let e = err(&good, &o);
+        assert!(
+            e.contains("/imu holds sensor_msgs/msg/Imu, not geometry_msgs/msg/Twist"),
+            "{e}"
+        );
+        let o = BagOptions {
+            min_samples: 31,
+            ..BagOptions::default()
+        };
+        let e = err(&good, &o);
+        assert!(
+            e.contains("too few samples: 30") && e.contains("31 needed"),
+            "{e}"
+        );
+
+        let jump = bag(
+            "jump",
+            &[0, 100, 200, 150, 300],
+            &every(100, 4),
+            Odometry::NAME,
+        );
+        let e = err(&jump, &BagOptions::default());
+        assert!(
+            e.contains("/odom, message 3: time jump") && e.contains("0.150000000 s"),
+            "{e}"
+        );
+
+        // Commands only after the odometry ends: nothing aligns.
+        let apart = bag("apart", &every(100, 10), &[5000, 5100], Odometry::NAME);
+        let e = err(&apart, &BagOptions::default());
+        assert!(
+            e.contains("too few samples: 0") && e.contains("10 without a command in effect"),
+            "{e}"
+        );
+
+        let typed = bag(
+            "typed",
+            &every(100, 10),
+            &every(100, 10),
+            "nav_msgs/msg/Path",
+        );
+        let e = err(&typed, &BagOptions::default());
+        assert!(
+            e.contains("/odom holds nav_msgs/msg/Path, not nav_msgs/msg/Odometry"),
+            "{e}"
+        );
+
+        let dir = std::env::temp_dir().join(format!("infeat-bag-dir-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        assert!(err(&dir, &BagOptions::default()).contains("without metadata.yaml"));
+        std::fs::write(dir.join("metadata.yaml"), "storage_identifier: sqlite3\n").expect("yaml");
+        std::fs::write(dir.join("bag_0.db3"), "").expect("db3");
+        assert!(err(&dir, &BagOptions::default()).contains("sqlite3 storage"));
+        std::fs::rename(&good, dir.join("bag_0.mcap")).expect("move");
+        assert_eq!(
+            read_bag(&dir, &BagOptions::default())
+                .expect("a directory")
+                .log
+                .len(),
+            30
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+        for p in [jump, apart, typed] {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
