@@ -173,6 +173,8 @@ def read_rosbags(path):
 
 
 def near(a, b, tol, what):
+    if math.isnan(a) and math.isnan(b):
+        return
     if not (abs(a - b) <= tol):
         fail(f"{what}: {a!r} against {b!r} (tolerance {tol})")
 
@@ -200,35 +202,48 @@ def check_run(run):
         if len(a[topic]) != len(b[topic]):
             fail(f"{path}: {topic}: {len(a[topic])} messages (mcap), {len(b[topic])} (rosbags)")
         for i, ((ta, ma), (tb, mb)) in enumerate(zip(a[topic], b[topic])):
-            if ta != tb or plain(ma) != plain(mb):
+            # As JSON text, so that a NaN (a lost sample's figure) equals NaN.
+            if ta != tb or json.dumps(plain(ma)) != json.dumps(plain(mb)):
                 fail(f"{path}: {topic} message {i}: the readers differ:\n{plain(ma)}\n{plain(mb)}")
     with open(run["csv"], newline="") as f:
         rows = list(csv.DictReader(f))
     n = len(rows)
-    for topic in ["/ground_truth/odom", "/odom", "/cmd_vel", "/infeat/status"]:
+    # A sample the localisation lost (NaN in the CSV) has no /odom message.
+    measured = [i for i, r in enumerate(rows) if math.isfinite(float(r["v_meas"]))]
+    per_row = {topic: a[topic] for topic in ["/ground_truth/odom", "/cmd_vel", "/infeat/status"]}
+    per_row["/odom"] = [None] * n
+    if len(a["/odom"]) != len(measured):
+        fail(f"{path}: /odom: {len(a['/odom'])} messages for {len(measured)} measured rows")
+    for i, message in zip(measured, a["/odom"]):
+        per_row["/odom"][i] = message
+    for topic in ["/ground_truth/odom", "/cmd_vel", "/infeat/status"]:
         if len(a[topic]) != n:
             fail(f"{path}: {topic}: {len(a[topic])} messages for {n} CSV rows")
     tol = 2e-6  # the CSV's 6 decimals, and an ulp
     for i, r in enumerate(rows):
         where = f"{path} row {i}"
         t = float(r["t"])
-        for topic in ["/ground_truth/odom", "/odom", "/cmd_vel", "/infeat/status"]:
-            ns, m = a[topic][i]
+        for topic in per_row:
+            if per_row[topic][i] is None:
+                continue
+            ns, m = per_row[topic][i]
             if ns != stamp_ns(m.header):
                 fail(f"{where}: {topic} log time {ns} against header stamp {stamp_ns(m.header)}")
             near(ns * 1e-9, t, 6e-4, f"{where}: {topic} time")
         for topic, suffix in [("/ground_truth/odom", ""), ("/odom", "_meas")]:
-            m = a[topic][i][1]
+            if per_row[topic][i] is None:
+                continue
+            m = per_row[topic][i][1]
             p, tw = m.pose.pose, m.twist.twist
             near(p.position.x, float(r["x" + suffix]), tol, f"{where}: {topic} x")
             near(p.position.y, float(r["y" + suffix]), tol, f"{where}: {topic} y")
             angle_near(yaw(p.orientation), float(r["theta" + suffix]), tol, f"{where}: {topic} yaw")
             near(tw.linear.x, float(r["v" + suffix]), tol, f"{where}: {topic} v")
             near(tw.angular.z, float(r["omega" + suffix]), tol, f"{where}: {topic} omega")
-        c = a["/cmd_vel"][i][1].twist
+        c = per_row["/cmd_vel"][i][1].twist
         near(c.linear.x, float(r["v_cmd"]), tol, f"{where}: /cmd_vel v")
         near(c.angular.z, float(r["omega_cmd"]), tol, f"{where}: /cmd_vel omega")
-        s = a["/infeat/status"][i][1]
+        s = per_row["/infeat/status"][i][1]
         near(s.lateral_error, float(r["lateral_error"]), tol, f"{where}: lateral error")
         near(s.lateral_error_measured, float(r["lateral_error_meas"]), tol, f"{where}: measured")
         near(s.heading_error, float(r["heading_error"]), tol, f"{where}: heading error")

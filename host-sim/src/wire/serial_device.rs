@@ -62,21 +62,17 @@ impl fmt::Display for SerialDevice {
 }
 
 impl SerialDevice {
-    /// Opens the device 8N1 without flow control (exclusively, so that no
-    /// other program reads the node's answers), its buffers cleared of
-    /// what was there before.
+    /// Opens the device 8N1 without flow control, exclusively (so that no
+    /// other program reads what arrives).
     pub fn open(&self) -> anyhow::Result<Box<dyn SerialPort>> {
-        let port = serialport::new(&self.path, self.baud)
+        serialport::new(&self.path, self.baud)
             .data_bits(serialport::DataBits::Eight)
             .parity(serialport::Parity::None)
             .stop_bits(serialport::StopBits::One)
             .flow_control(serialport::FlowControl::None)
             .timeout(Duration::from_millis(1))
             .open()
-            .with_context(|| format!("opening the serial device {self}"))?;
-        port.clear(ClearBuffer::All)
-            .with_context(|| format!("clearing {self}"))?;
-        Ok(port)
+            .with_context(|| format!("opening the serial device {self}"))
     }
 }
 
@@ -117,7 +113,12 @@ pub(super) fn drive_serial(
     if lockstep.over_can {
         bail!("a serial device carries the serial protocol only; use --link serial");
     }
-    let mut t = SerialTransport(device.open()?);
+    let port = device.open()?;
+    // What a board sent before this run (a previous run's answers) is not
+    // this run's; the node itself only answers, so nothing is lost.
+    port.clear(ClearBuffer::Input)
+        .with_context(|| format!("clearing {device}"))?;
+    let mut t = SerialTransport(port);
     eprintln!("hil: driving the course over {device}");
     drive(&mut t, lockstep, upload_key)
 }

@@ -189,6 +189,7 @@ fn tiny_demo_writes_every_output() {
     }
     assert!(ModelFile::load(out.join("models.ifm")).is_ok());
     assert!(outcome.files.iter().all(|f| f.exists()));
+    super::mcap::check_demo_mcaps(&out, &names);
 
     // The written models drive the demo again without training.
     let again = DemoConfig {

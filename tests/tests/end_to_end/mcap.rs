@@ -149,3 +149,32 @@ fn a_rosbags_bag_trains_its_csv_model_file_and_runs_come_back_as_mcap() {
     .expect("a run's MCAP trains");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The demo's MCAP file per variant (in `out`, the variants `names`):
+/// `mcap-ros2-support` and `rosbags` decode it to its CSV's values, with the
+/// test course and a plan per sample the SMPC planned at.
+pub(crate) fn check_demo_mcaps(out: &Path, names: &[&str]) {
+    for name in names {
+        assert!(
+            out.join(format!("run_{name}.mcap")).exists(),
+            "no MCAP of {name}"
+        );
+    }
+    if !tool_present(mcap_tools_missing()) {
+        return;
+    }
+    let runs: Vec<serde_json::Value> = names
+        .iter()
+        .map(|name| {
+            serde_json::json!({
+                "mcap": out.join(format!("run_{name}.mcap")),
+                "csv": out.join(format!("run_{name}.csv")),
+                "course": infeat_sim::world::course::test_course(),
+                "plans": "optimal",
+            })
+        })
+        .collect();
+    let expect = out.join("expect_mcap.json");
+    std::fs::write(&expect, serde_json::json!({ "runs": runs }).to_string()).expect("expect");
+    check_mcap(&["check".as_ref(), expect.as_os_str()]);
+}

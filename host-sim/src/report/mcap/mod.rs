@@ -6,7 +6,7 @@
 //! | topic | type | per |
 //! | --- | --- | --- |
 //! | `/ground_truth/odom` | `nav_msgs/msg/Odometry` | sample: the true state |
-//! | `/odom` | `nav_msgs/msg/Odometry` | sample: the measured state |
+//! | `/odom` | `nav_msgs/msg/Odometry` | sample: the measured state (none where the localisation lost it) |
 //! | `/cmd_vel` | `geometry_msgs/msg/TwistStamped` | sample: the command |
 //! | `/course` | `nav_msgs/msg/Path` | run: the course, at its start |
 //! | `/plan` | `nav_msgs/msg/Path` | sample with a plan: its predicted poses |
@@ -163,7 +163,18 @@ pub fn write_run_mcap_to<W: Write + Seek>(
     for (r, s) in run.records.iter().zip(&run.analysis.samples) {
         let ns = nanos(r.t);
         m.write("/ground_truth/odom", ns, &odometry(ns, &r.state))?;
-        m.write("/odom", ns, &odometry(ns, &r.measured))?;
+        // A sample the localisation lost is not published, as a robot's
+        // odometry would not be.
+        let measured = [
+            r.measured.pose.x,
+            r.measured.pose.y,
+            r.measured.pose.theta,
+            r.measured.twist.v,
+            r.measured.twist.omega,
+        ];
+        if measured.iter().all(|v| v.is_finite()) {
+            m.write("/odom", ns, &odometry(ns, &r.measured))?;
+        }
         let command = TwistStamped {
             header: Header::at(ns, BODY_FRAME),
             twist: Twist::planar(r.report.command.v, r.report.command.omega),
