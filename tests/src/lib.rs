@@ -147,37 +147,6 @@ impl Rng {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::{parse_cases, Rng};
-
-    #[test]
-    fn case_counts_parse_as_numbers_or_multipliers() {
-        assert_eq!(parse_cases("1000", 48), Some(1000));
-        assert_eq!(parse_cases("x10", 48), Some(480));
-        assert_eq!(parse_cases(" X2 ", 48), Some(96));
-        assert_eq!(parse_cases("0", 48), None);
-        assert_eq!(parse_cases("ten", 48), None);
-        assert_eq!(parse_cases("x", 48), None);
-    }
-
-    #[test]
-    fn normals_have_unit_variance() {
-        let mut r = Rng::new(7);
-        let n = 200_000;
-        let (mut s, mut s2) = (0.0, 0.0);
-        for _ in 0..n {
-            let x = r.normal();
-            s += x;
-            s2 += x * x;
-        }
-        let mean = s / n as f64;
-        let var = s2 / n as f64 - mean * mean;
-        assert!(mean.abs() < 0.01, "mean {mean}");
-        assert!((var - 1.0).abs() < 0.01, "var {var}");
-    }
-}
-
 /// Why the MCAP checks cannot run (`None` when they can): `python3` with
 /// the `mcap`, `mcap-ros2-support` and `rosbags` packages, which the test
 /// command installs. Pass it to [`tool_present`].
@@ -217,4 +186,35 @@ pub fn check_mcap<S: AsRef<std::ffi::OsStr>>(args: &[S]) {
         out.status.success(),
         "scripts/check_mcap.py failed:\n{text}"
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{parse_cases, Rng};
+
+    #[test]
+    fn case_counts_parse_as_numbers_or_multipliers() {
+        assert_eq!(parse_cases("1000", 48), Some(1000));
+        assert_eq!(parse_cases("x10", 48), Some(480));
+        assert_eq!(parse_cases(" X2 ", 48), Some(96));
+        assert_eq!(parse_cases("0", 48), None);
+        assert_eq!(parse_cases("ten", 48), None);
+        assert_eq!(parse_cases("x", 48), None);
+    }
+
+    #[test]
+    fn normals_have_unit_variance() {
+        let mut r = Rng::new(7);
+        let n = 200_000;
+        let (mut s, mut s2) = (0.0, 0.0);
+        for _ in 0..n {
+            let x = r.normal();
+            s += x;
+            s2 += x * x;
+        }
+        let mean = s / n as f64;
+        let var = s2 / n as f64 - mean * mean;
+        assert!(mean.abs() < 0.01, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.01, "var {var}");
+    }
 }

@@ -31,32 +31,36 @@ enum Command {
     /// The main job: generate training data, train the four networks, report
     /// their accuracy, run BLR, DNN, BLR-DNN and MM on the test course, the
     /// three-terrain and saturation stages, and write report.md, SVG plots,
-    /// per-run CSV logs and the JSON figures.
+    /// per-run CSV logs and MCAP files, and the JSON figures.
     Demo(demo::Args),
     /// Print the plant's default parameters as TOML: the file `--plant`
     /// takes, every key documented in the `plant` module.
     Config,
     /// Drive a scenario (TOML: course, terrain, plant, variant, seeds,
-    /// models) and write DIR/summary.json, a CSV log per seed and the
-    /// trajectory, lateral-error and speed plots.
+    /// models) and write DIR/summary.json, a CSV log and an MCAP file
+    /// (ROS 2 messages) per seed and the trajectory, lateral-error and
+    /// speed plots.
     Run(run::Args),
     /// Tune the SMPC's cost weights on a scenario (CMA-ES) and write
     /// DIR/weights.toml, DIR/tune.json and DIR/report.md.
     Tune(tune::Args),
     /// Train the four networks on a log (CSV with the header
-    /// t,x,y,theta,v,omega,v_cmd,omega_cmd; extra columns are ignored),
-    /// print their accuracy and write the versioned model file.
+    /// t,x,y,theta,v,omega,v_cmd,omega_cmd, extra columns ignored; or a
+    /// rosbag2 in MCAP storage, odometry and commands aligned onto the
+    /// sample time), print their accuracy and write the versioned model
+    /// file.
     Train(train::Args),
     /// Generate a log on the simulated robot and write it as CSV (the format
     /// `train` reads).
     Generate(generate::Args),
     /// Hardware in the loop: drive the test course with a node over the
-    /// serial protocol in lockstep (the firmware in QEMU, or any node behind
-    /// TCP) and write DIR/summary.json with the firmware's instruction,
-    /// stack, flash and RAM figures.
+    /// serial protocol in lockstep (the firmware in QEMU, any node behind
+    /// TCP, or a board on a serial device) and write DIR/summary.json with
+    /// the firmware's instruction, stack, flash and RAM figures (QEMU
+    /// only), and the run as DIR/run.csv and DIR/run.mcap.
     Hil(hil::Args),
-    /// Run the device-side node on the host behind TCP, speaking exactly the
-    /// firmware's serial protocol.
+    /// Run the device-side node on the host behind TCP or on a serial
+    /// device, speaking exactly the firmware's serial protocol.
     Node(node::Args),
     /// Tabulate the runs of several output directories (demo or HIL) from
     /// their summary.json, as a Markdown table on standard output.

@@ -110,6 +110,7 @@ fn check_run_mcap(o: &HilOutcome, name: &str) {
     }]});
     std::fs::write(&expect, json.to_string()).expect("expect.json");
     infeat_tests::check_mcap(&["check".as_ref(), expect.as_os_str()]);
+    let _ = std::fs::remove_file(&expect);
 }
 
 #[test]
@@ -126,6 +127,7 @@ fn the_host_node_on_a_serial_device_drives_the_course_as_in_process() {
     drop(modem);
     let ended = node.join().expect("node thread");
     assert!(ended.is_err(), "the node served past its device's hang-up");
+    let _ = std::fs::remove_dir_all(&cfg.out);
 }
 
 #[test]
@@ -141,4 +143,5 @@ fn the_firmware_in_qemu_drives_the_course_over_a_pty() {
     let o = hil_job(&cfg).expect("HIL over QEMU's pty");
     assert_serial_run(&o, &device);
     check_run_mcap(&o, "serial-qemu");
+    let _ = std::fs::remove_dir_all(&cfg.out);
 }
