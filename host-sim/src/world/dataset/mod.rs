@@ -1,6 +1,7 @@
 //! Driving logs: generating them on the simulated robot, reading and writing
-//! them as CSV, and deriving the per-channel training tuples of the paper's
-//! data set `D = {u_i, s_i, ξ_i, ξ'_i}` (Sec. III-A1).
+//! them as CSV, reading them from a ROS 2 bag, and deriving the per-channel
+//! training tuples of the paper's data set `D = {u_i, s_i, ξ_i, ξ'_i}`
+//! (Sec. III-A1).
 //!
 //! # CSV format
 //!
@@ -40,9 +41,11 @@
 //!
 //! [`row`] is one sample and the CSV columns, [`error`] the error type,
 //! [`log`] the checked log and its transitions, [`csv_io`] its CSV reading
-//! and writing, [`channel`] one channel's training tuples, [`limits`] the
-//! command limits, [`generation`] the data generation. Their public items
-//! are re-exported here.
+//! and writing, [`bag`] its reading from a rosbag2 in MCAP storage (with
+//! [`ros`], the ROS 2 messages), [`channel`] one channel's training
+//! tuples, [`limits`] the command limits, [`generation`] the data
+//! generation. Their public items (but those of `bag` and `ros`) are
+//! re-exported here.
 //!
 //! # Example
 //!
