@@ -107,7 +107,7 @@ fn serve_listener(
 }
 
 /// The preset node, with `weights` for the SMPC's if given.
-fn weighted_node(
+pub(crate) fn weighted_node(
     models: &[u8],
     weights: Option<CostWeights<f64>>,
 ) -> anyhow::Result<Box<HostNode>> {
@@ -121,6 +121,16 @@ fn session(
 ) -> anyhow::Result<()> {
     stream.set_nodelay(true)?;
     stream.set_read_timeout(Some(Duration::from_millis(1)))?;
+    serve_stream(&mut stream, node, clock)
+}
+
+/// Runs `node` on a byte stream whose reads time out after a millisecond
+/// or so, on `clock`, until the stream ends (a read of 0 bytes) or fails.
+pub(crate) fn serve_stream(
+    stream: &mut (impl Read + Write),
+    node: &mut HostNode,
+    clock: &mut impl FnMut() -> u64,
+) -> anyhow::Result<()> {
     let mut buf = [0u8; 4096];
     let mut out = Vec::new();
     loop {

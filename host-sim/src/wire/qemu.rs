@@ -84,6 +84,38 @@ pub(super) struct Ports {
 /// to USART1, and to USART2 when `can`, to USART3 when `faults`.
 pub(super) fn launch_qemu(elf: &FsPath, can: bool, faults: bool) -> anyhow::Result<(Qemu, Ports)> {
     let port = free_port()?;
+    let uart0 = format!("socket,id=uart0,host=127.0.0.1,port={port},server=on,wait=off");
+    let (qemu, [port1, port2]) = spawn_qemu(elf, &uart0)?;
+    let serial = connect(port, "USART1")?;
+    let can = can.then(|| connect(port1, "USART2")).transpose()?;
+    let faults = faults.then(|| connect(port2, "USART3")).transpose()?;
+    Ok((
+        qemu,
+        Ports {
+            serial,
+            can,
+            faults,
+        },
+    ))
+}
+
+/// QEMU with USART1 on a pseudo-terminal, as a board's serial device is
+/// reached; the pty's path (QEMU prints it on its standard output).
+pub(super) fn launch_qemu_pty(elf: &FsPath) -> anyhow::Result<(Qemu, String)> {
+    let (qemu, _) = spawn_qemu(elf, "pty,id=uart0")?;
+    let line = qemu.line("char device redirected to ", Duration::from_secs(20))?;
+    let path = line
+        .trim_start_matches("char device redirected to ")
+        .split_whitespace()
+        .next()
+        .context("no pty path in QEMU's line")?
+        .to_owned();
+    Ok((qemu, path))
+}
+
+/// QEMU on the firmware with USART1 on the chardev `uart0` (id `uart0`)
+/// and USART2 and USART3 on local TCP ports, which are returned.
+fn spawn_qemu(elf: &FsPath, uart0: &str) -> anyhow::Result<(Qemu, [u16; 2])> {
     let port1 = free_port()?;
     let port2 = free_port()?;
     let mut child = Command::new("qemu-system-arm")
@@ -99,7 +131,7 @@ pub(super) fn launch_qemu(elf: &FsPath, can: bool, faults: bool) -> anyhow::Resu
             "-icount",
             "shift=0",
             "-chardev",
-            &format!("socket,id=uart0,host=127.0.0.1,port={port},server=on,wait=off"),
+            uart0,
             "-serial",
             "chardev:uart0",
             "-chardev",
@@ -139,16 +171,5 @@ pub(super) fn launch_qemu(elf: &FsPath, can: bool, faults: bool) -> anyhow::Resu
             }
         }
     });
-    let qemu = Qemu { child, lines };
-    let serial = connect(port, "USART1")?;
-    let can = can.then(|| connect(port1, "USART2")).transpose()?;
-    let faults = faults.then(|| connect(port2, "USART3")).transpose()?;
-    Ok((
-        qemu,
-        Ports {
-            serial,
-            can,
-            faults,
-        },
-    ))
+    Ok((Qemu { child, lines }, [port1, port2]))
 }

@@ -16,6 +16,7 @@ mod compare;
 mod daqp;
 mod demo;
 mod laps;
+mod mcap;
 mod rapier_plant;
 mod sim_training;
 mod trainer_reference;

@@ -20,3 +20,4 @@ mod node;
 mod protocol;
 mod restart;
 mod rules;
+mod serial;
