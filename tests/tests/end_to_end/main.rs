@@ -1,8 +1,9 @@
 //! Host end to end: the simulator's pipelines as the command line runs
 //! them — closed-loop runs on the premise plant, the demo and its report,
 //! data generation and training (against a reference trainer too), the
-//! model-file round trip, scenario files, tuning, the comparison table and
-//! the QP benchmark against DAQP.
+//! model-file round trip, scenario files, tuning, the comparison table,
+//! the QP benchmark against DAQP, and rosbag2/MCAP in and out against
+//! rosbags and mcap-ros2-support.
 //!
 //! One test binary of three: `properties` checks the core's math alone,
 //! `wire` the protocol, the node and the hardware in the loop. A file is a

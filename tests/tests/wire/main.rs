@@ -1,6 +1,7 @@
 //! The wire and the hardware in the loop: the serial and CAN protocols,
 //! authenticated uploads, the node end to end over bytes, the fault bench,
-//! the firmware in QEMU and the fuzz targets' bodies on their corpus.
+//! the firmware in QEMU, serial devices (over ptys) and the fuzz targets'
+//! bodies on their corpus.
 //!
 //! One test binary of three: `properties` checks the core's math alone,
 //! `end_to_end` drives the host simulator's pipelines. A file is a module,
