@@ -4,9 +4,11 @@
 
 use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
 use infeat::controller::{CandidateModel, Controller, ControllerConfig};
+use infeat::input_feature::{FeatureModel, LearnedFeature, Refinement};
+use infeat::mlp::{FeatureMlp, Standardisation};
 use infeat::path::Path;
 use infeat::{Pose, State, Twist};
-use infeat_tests::fixtures::{config, identity_pair, plant, TRUE_V, TRUE_W};
+use infeat_tests::fixtures::{config, plant};
 use infeat_tests::Rng;
 use nalgebra::{SMatrix, SVector};
 
@@ -28,9 +30,48 @@ fn adapting(w: [f64; 2]) -> RecursiveBlr<f64, 2> {
     RecursiveBlr::new(prior, Forgetting::none()).expect("valid prior")
 }
 
-/// The identity pair, adapting, starting at the true weights.
+/// An exact network for the affine map `w · [v, ω, x]` (`x` the command,
+/// or the feature for an inverse): one always-active unit carries it
+/// through the ReLU layers.
+fn affine_net(w: [f64; 3]) -> FeatureMlp<f64> {
+    let offset = 1e3;
+    let mut p = vec![0.0; 941];
+    p[..3].copy_from_slice(&w); // first layer, unit 0
+    p[60] = offset; // its bias: always active
+    p[80] = 1.0; // inner layer 0, unit 0 <- unit 0
+    p[500] = 1.0; // inner layer 1, unit 0 <- unit 0
+    p[920] = 1.0; // output weight of unit 0
+    p[940] = -offset;
+    FeatureMlp::from_params(&p, Standardisation::identity()).expect("finite params")
+}
+
+/// Learned features that depend on the state, `f_v = u − v/2` and
+/// `f_ω = u − ω/2`, exact with their inverses.
+fn learned_pair() -> [FeatureModel<f64>; 2] {
+    let pair = |fwd: [f64; 3], inv: [f64; 3]| {
+        FeatureModel::Learned(LearnedFeature::new(
+            affine_net(fwd),
+            affine_net(inv),
+            Refinement::default(),
+        ))
+    };
+    [
+        pair([-0.5, 0.0, 1.0], [0.5, 0.0, 1.0]),
+        pair([0.0, -0.5, 1.0], [0.0, 0.5, 1.0]),
+    ]
+}
+
+/// The fixture plant's channels in those features: `v' = 2u − 2v =
+/// 2 f_v − v` and `ω' = 3u − 3ω = 3 f_ω − 1.5 ω`.
+const TRUTH: [[f64; 2]; 2] = [[2.0, -1.0], [3.0, -1.5]];
+
+/// The learned pair, adapting, starting at the true weights.
 fn true_and_adapting() -> [CandidateModel<f64>; 1] {
-    [identity_pair([adapting(TRUE_V), adapting(TRUE_W)], true)]
+    [CandidateModel {
+        features: learned_pair(),
+        online: [adapting(TRUTH[0]), adapting(TRUTH[1])],
+        adapt: true,
+    }]
 }
 
 /// The tests' configuration with the reference robot's velocity noise and
@@ -103,7 +144,7 @@ fn drive(
 /// the largest of the four.
 fn weight_error(ctrl: &Ctrl) -> f64 {
     let online = &ctrl.candidates()[0].online;
-    let truth = [TRUE_V, TRUE_W];
+    let truth = TRUTH;
     (0..2)
         .flat_map(|c| (0..2).map(move |i| (c, i)))
         .map(|(c, i)| (online[c].weights()[i] - truth[c][i]).abs())
@@ -111,10 +152,11 @@ fn weight_error(ctrl: &Ctrl) -> f64 {
 }
 
 /// Regressors at the measurement carry its noise, which the target carries
-/// too (as `−n/dt`): least squares then pulls the weights off the plant's
-/// along the weakly excited direction of the nearly collinear `[u, v]`
-/// (here both grow by about 6 %). Evaluated at the velocity estimate's
-/// prediction, the same stream leaves them within 2 % of the truth.
+/// too (as `−n/dt`), and a state-dependent feature carries it a second
+/// time: least squares then pulls the weights off the plant's along the
+/// weakly excited direction of the nearly collinear `[f, v]`. Evaluated at
+/// the velocity estimate's prediction, the same stream leaves them at most
+/// half as far off, and within 0.08 of the truth.
 #[test]
 fn noisy_regressors_do_not_bias_the_weights() {
     let mut errors = Vec::new();
