@@ -44,10 +44,13 @@ pub struct ControllerConfig<T, const M: usize> {
     /// Gain `∈ [0, 1]` of each candidate's velocity estimate, the fixed-gain
     /// filter on its own online model whose one-step prediction the
     /// regressors of the next transition are evaluated at, so that they
-    /// carry none of the measurement noise the target carries (see the
-    /// [`estimate` module](super::estimate) docs: a noisy regressor biases
-    /// the weights). `0`: the regressors at the measurement itself, the
-    /// paper's formulation.
+    /// carry none of the measurement noise the target carries: a noisy
+    /// regressor biases the weights (docs/DECISIONS.md). It applies to
+    /// state-dependent features ([`FeatureModel::depends_on_state`]); the
+    /// identity pair learns at the measurement. `0`: every pair at the
+    /// measurement, the paper's formulation.
+    ///
+    /// [`FeatureModel::depends_on_state`]: crate::input_feature::FeatureModel::depends_on_state
     pub estimate_gain: T,
     /// A velocity measurement farther than this many measurement standard
     /// deviations (`measurement_std`) from a candidate's velocity estimate's
