@@ -291,12 +291,21 @@ fn set_up(
     Ok(())
 }
 
-/// Asks the node to describe itself and waits for all of the answer.
+/// Asks the node to describe itself and waits for all of the answer. The
+/// request is repeated every 2 s until the answer is whole: a board that
+/// is still booting when the host opens its serial device misses the
+/// first one, and asking again changes nothing on the node.
 fn describe(t: &mut dyn Transport, link: &mut HostLink) -> anyhow::Result<Description> {
-    t.send(&link.frame(&HostMessage::Describe))?;
+    let request = link.frame(&HostMessage::Describe);
+    t.send(&request)?;
     let deadline = Instant::now() + LINK_TIMEOUT;
+    let mut asked = Instant::now();
     let mut heard = Vec::new();
     while Instant::now() < deadline {
+        if asked.elapsed() > Duration::from_secs(2) {
+            t.send(&request)?;
+            asked = Instant::now();
+        }
         heard.extend(
             link.receive(&t.recv(Duration::from_millis(200))?)
                 .into_iter()
