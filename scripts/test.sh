@@ -126,7 +126,8 @@ rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf && ha
 firmware_cargo() { (cd firmware-example && env -u CARGO_TARGET_DIR -u RUSTFLAGS cargo "$@"); }
 step "firmware: fmt and clippy (warnings denied)"
 if $have_thumb; then
-    firmware_cargo fmt -- --check && firmware_cargo clippy --release -- -D warnings
+    firmware_cargo fmt -- --check
+    firmware_cargo clippy --release -- -D warnings
 else
     missing "target thumbv7em-none-eabihf is not installed: cannot check the firmware"
 fi
