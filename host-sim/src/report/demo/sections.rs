@@ -91,7 +91,7 @@ pub fn anchor_section(outcome: &AnchorOutcome) -> String {
 pub fn adaptation_section(checks: &[AdaptationCheck]) -> String {
     let mut s = String::from(
         "DNN (learned pair, frozen online model) against BLR-DNN (the same pair, adapting), \
-         means over the plant seeds:\n\n\
+         means over the plant seeds, and the seeds on which BLR-DNN meets the target in both figures:\n\n\
          | scenario | DNN lateral RMS (m) | BLR-DNN lateral RMS (m) | DNN cum. cost | BLR-DNN cum. cost | ratios RMS / cost | seeds meeting it (RMS and cost) | laps done DNN / BLR-DNN | target | verdict |\n\
          |---|---|---|---|---|---|---|---|---|---|\n",
     );
