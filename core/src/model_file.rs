@@ -53,7 +53,7 @@
 use nalgebra::{Matrix2, Vector2};
 
 use crate::blr::{BlrError, Forgetting, Guards, NigPrior, RecursiveBlr};
-use crate::candidate::CandidateModel;
+use crate::candidate::{CandidateModel, CandidateSlots};
 use crate::checksum::crc32;
 use crate::input_feature::{FeatureModel, IdentityFeature, LearnedFeature, Refinement};
 use crate::mlp::{FeatureMlp, MlpError, Standardisation};
@@ -456,18 +456,20 @@ impl<T: Scalar> ModelFile<T> {
         Some(self.candidates_into(&mut out)?.map(|()| out))
     }
 
-    /// [`ModelFile::candidates`] written into `out` in place: each network
-    /// goes straight into its slot, so no array of candidates passes
-    /// through the stack (what a microcontroller's boot and its model
-    /// uploads need: two `f32` candidates are 30 kB). On error `out` is
-    /// unchanged.
-    pub fn candidates_into<const M: usize>(
+    /// [`ModelFile::candidates`] written into `out` in place (an array of
+    /// candidates or a controller's [`CandidatePool`]): each network goes
+    /// straight into its slot, so no array of candidates passes through
+    /// the stack (what a microcontroller's boot and its model uploads
+    /// need: two `f32` candidates are 30 kB). On error `out` is unchanged;
+    /// `None` unless `out` has one or two slots and room for a learned
+    /// pair.
+    ///
+    /// [`CandidatePool`]: crate::candidate::CandidatePool
+    pub fn candidates_into<S: CandidateSlots<T>>(
         &self,
-        out: &mut [CandidateModel<T>; M],
+        out: &mut S,
     ) -> Option<Result<(), BlrError>> {
-        if M != 1 && M != 2 {
-            return None;
-        }
+        let slots = fillable(out)?;
         // Everything that can fail first, so that an error changes nothing.
         let online = |r: &[OnlineRecord<T>; 2]| -> Result<[RecursiveBlr<T, 2>; 2], BlrError> {
             Ok([r[0].blr()?, r[1].blr()?])
@@ -476,24 +478,27 @@ impl<T: Scalar> ModelFile<T> {
             (Ok(i), Ok(l)) => (i, l),
             (Err(e), _) | (_, Err(e)) => return Some(Err(e)),
         };
-        for (i, slot) in out.iter_mut().enumerate() {
-            if M == 2 && i == 0 {
-                slot.features = [
-                    FeatureModel::Identity(IdentityFeature),
-                    FeatureModel::Identity(IdentityFeature),
-                ];
-                slot.online = identity.clone();
-            } else {
-                for (feature, c) in slot.features.iter_mut().zip(&self.channels) {
-                    *feature = FeatureModel::Learned(LearnedFeature::new(
-                        c.forward.clone(),
-                        c.inverse.clone(),
-                        Refinement::default(),
-                    ));
+        for i in 0..slots {
+            let is_learned = !(slots == 2 && i == 0);
+            out.prepare(i, is_learned);
+            if is_learned {
+                for (ch, c) in Channel::ALL.into_iter().zip(&self.channels) {
+                    if let Some(pair) = out.network(i, ch) {
+                        *pair = LearnedFeature::new(
+                            c.forward.clone(),
+                            c.inverse.clone(),
+                            Refinement::default(),
+                        );
+                    }
                 }
-                slot.online = learned.clone();
             }
-            slot.adapt = true;
+            if let Some(slot) = out.online(i) {
+                *slot = if is_learned {
+                    learned.clone()
+                } else {
+                    identity.clone()
+                };
+            }
         }
         Some(Ok(()))
     }
@@ -631,14 +636,12 @@ impl<T: Scalar> ModelFile<T> {
     /// passes through the stack — a microcontroller's boot and its model
     /// uploads. The file is checked whole first: on error `out` is
     /// unchanged. The command limits, speed then turn rate; `None` unless
-    /// `M` is 1 or 2.
-    pub fn decode_candidates_into<const M: usize>(
+    /// `out` has one or two slots and room for a learned pair.
+    pub fn decode_candidates_into<S: CandidateSlots<T>>(
         bytes: &[u8],
-        out: &mut [CandidateModel<T>; M],
+        out: &mut S,
     ) -> Option<Result<[Interval<T>; 2], ModelFileError>> {
-        if M != 1 && M != 2 {
-            return None;
-        }
+        let slots = fillable(out)?;
         let (scalar, body) = match Self::checked_body(bytes) {
             Ok(b) => b,
             Err(e) => return Some(Err(e)),
@@ -646,8 +649,12 @@ impl<T: Scalar> ModelFile<T> {
         if let Err(e) = Self::read_records(scalar, body, None::<&mut Self>) {
             return Some(Err(e));
         }
-        let mut sink = CandidateSink(out);
-        sink.prepare();
+        // The identity slot's features and the learned slot's pairs set up,
+        // so that the networks can be read into their places.
+        for i in 0..slots {
+            out.prepare(i, i + 1 == slots);
+        }
+        let mut sink = CandidateSink { out, slots };
         Some(Self::read_records(scalar, body, Some(&mut sink)))
     }
 
@@ -863,74 +870,49 @@ impl<T: Scalar> Sink<T> for ModelFile<T> {
     }
 }
 
+/// The slots of `out` when a model file fills them (one or two, with room
+/// for the learned pair).
+fn fillable<T: Scalar, S: CandidateSlots<T>>(out: &S) -> Option<usize> {
+    let slots = out.slots();
+    ((slots == 1 || slots == 2) && out.learned_capacity() >= 1).then_some(slots)
+}
+
 /// A controller's candidate slots as [`ModelFile::candidates_into`] fills
 /// them: with two, the identity pair first and the learned pair second;
 /// with one, the learned pair.
-struct CandidateSink<'a, T: Scalar, const M: usize>(&'a mut [CandidateModel<T>; M]);
+struct CandidateSink<'a, S> {
+    out: &'a mut S,
+    /// 1 or 2.
+    slots: usize,
+}
 
-impl<T: Scalar, const M: usize> CandidateSink<'_, T, M> {
-    /// The identity slot's features and the learned slot's pairs set up,
-    /// so that the networks can be read into their places.
-    fn prepare(&mut self) {
-        for (i, slot) in self.0.iter_mut().enumerate() {
-            if M == 2 && i == 0 {
-                slot.features = [
-                    FeatureModel::Identity(IdentityFeature),
-                    FeatureModel::Identity(IdentityFeature),
-                ];
-            } else {
-                for feature in &mut slot.features {
-                    if let FeatureModel::Identity(_) = feature {
-                        make_learned(feature);
-                    }
-                    if let FeatureModel::Learned(pair) = feature {
-                        pair.set_refinement(Refinement::default());
-                    }
-                }
-            }
-            slot.adapt = true;
-        }
-    }
-
-    fn learned(&mut self) -> Option<&mut CandidateModel<T>> {
-        self.0.last_mut()
+impl<S> CandidateSink<'_, S> {
+    /// The learned slot.
+    fn learned(&self) -> usize {
+        self.slots - 1
     }
 }
 
-/// Turns an identity slot into a blank learned pair. Its own frame: the
-/// pair is built on the stack first (7 kB in `f32`), which a slot that
-/// holds a learned pair already (an unconfigured controller's, or one a
-/// model file filled before) never needs.
-#[inline(never)]
-fn make_learned<T: Scalar>(feature: &mut FeatureModel<T>) {
-    *feature = FeatureModel::Learned(LearnedFeature::blank());
-}
-
-impl<T: Scalar, const M: usize> Sink<T> for CandidateSink<'_, T, M> {
+impl<T: Scalar, S: CandidateSlots<T>> Sink<T> for CandidateSink<'_, S> {
     fn network(&mut self, channel: Channel, role: NetworkRole) -> Option<&mut FeatureMlp<T>> {
-        match self.learned()?.features.get_mut(channel.index())? {
-            FeatureModel::Learned(pair) => {
-                let (forward, inverse) = pair.networks_mut();
-                Some(match role {
-                    NetworkRole::Forward => forward,
-                    NetworkRole::Inverse => inverse,
-                })
-            }
-            FeatureModel::Identity(_) => None,
-        }
+        let (forward, inverse) = self.out.network(self.learned(), channel)?.networks_mut();
+        Some(match role {
+            NetworkRole::Forward => forward,
+            NetworkRole::Inverse => inverse,
+        })
     }
 
     fn limits(&mut self, _channel: Channel, _limits: Interval<T>) {}
 
     fn online(&mut self, pair: PairKind, channel: Channel, record: OnlineRecord<T>) {
         let slot = match pair {
-            PairKind::Identity if M == 2 => self.0.first_mut(),
-            PairKind::Identity => None,
+            PairKind::Identity if self.slots == 2 => 0,
+            PairKind::Identity => return,
             PairKind::Learned => self.learned(),
         };
         // The checking pass has built this model once already.
-        if let (Some(slot), Ok(blr)) = (slot, record.blr()) {
-            if let Some(online) = slot.online.get_mut(channel.index()) {
+        if let (Some(online), Ok(blr)) = (self.out.online(slot), record.blr()) {
+            if let Some(online) = online.get_mut(channel.index()) {
                 *online = blr;
             }
         }

@@ -234,7 +234,9 @@ pub fn heading_error<T: Scalar>(theta: T, path_heading: T) -> T {
     wrap_angle(theta - path_heading)
 }
 
-/// One straight piece of the polyline.
+/// One straight piece of the polyline, as the lookups use it. A path
+/// stores less of it ([`Stored`]) and makes the rest from the neighbours
+/// ([`Path::segment`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Segment<T> {
     start: [T; 2],
@@ -253,6 +255,20 @@ struct Segment<T> {
     /// `(0, length]`; see [`REACH_RATIO`]).
     r0: T,
     r1: T,
+}
+
+/// What a path keeps of a [`Segment`]: 6 scalars of its 11. The tangent
+/// is the chord to the next vertex over `length` (as it was computed
+/// first), `k1` the next segment's `k0`, and the reaches the lengths
+/// capped by the neighbours' ([`REACH_RATIO`]): all recomputed exactly.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Stored<T> {
+    start: [T; 2],
+    heading: T,
+    s0: T,
+    length: T,
+    /// Curvature at `start`.
+    k0: T,
 }
 
 /// How far a vertex's curvature reaches into an adjacent segment, in
@@ -312,12 +328,12 @@ fn hypot<T: Scalar>(dx: T, dy: T) -> T {
 /// first; a length or arc length that overflows is `NonFinite`. Curvature
 /// is left at zero.
 fn pieces<T: Scalar>(
-    waypoints: &[[T; 2]],
-) -> impl Iterator<Item = Result<(Segment<T>, [T; 2]), PathError>> + '_ {
+    mut waypoints: impl Iterator<Item = [T; 2]>,
+) -> impl Iterator<Item = Result<(Segment<T>, [T; 2]), PathError>> {
     let merge_tol = T::of(8.0) * T::EPSILON;
-    let mut last = waypoints.first().copied().unwrap_or_default();
+    let mut last = waypoints.next().unwrap_or_default();
     let mut s = T::ZERO;
-    waypoints.iter().skip(1).filter_map(move |&w| {
+    waypoints.filter_map(move |w| {
         let (dx, dy) = (w[0] - last[0], w[1] - last[1]);
         let length = hypot(dx, dy);
         if !length.finite() {
@@ -354,12 +370,12 @@ fn pieces<T: Scalar>(
 /// An arc-length-parametrised polyline through up to `N` waypoints.
 ///
 /// See the [module docs](self) for the curvature scheme and the panic
-/// contract. Stored inline: about `8 N` scalars.
+/// contract. Stored inline: about `6 N` scalars.
 #[derive(Debug, Clone)]
 pub struct Path<T: Scalar, const N: usize> {
     /// Never empty once built (only [`Path::empty`] is); `segments.len() + 1`
     /// vertices.
-    segments: Vec<Segment<T>, N>,
+    segments: Vec<Stored<T>, N>,
     /// The last vertex.
     end: [T; 2],
     length: T,
@@ -399,19 +415,29 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// one, with no path passing through the stack (a node's path upload on
     /// a microcontroller). On error the path is unchanged.
     pub fn rebuild(&mut self, waypoints: &[[T; 2]]) -> Result<(), PathError> {
+        self.rebuild_from(waypoints.iter().copied())
+    }
+
+    /// [`Path::rebuild`] through waypoints read as they are needed (the
+    /// bytes of a path upload: [`crate::protocol::path_waypoints`]), so
+    /// that none is copied out first. They are read three times.
+    pub fn rebuild_from(
+        &mut self,
+        waypoints: impl ExactSizeIterator<Item = [T; 2]> + Clone,
+    ) -> Result<(), PathError> {
         if waypoints.len() < 2 {
             return Err(PathError::TooFewPoints);
         }
         if waypoints.len() > N {
             return Err(PathError::TooManyPoints);
         }
-        if waypoints.iter().any(|w| !(w[0].finite() && w[1].finite())) {
+        if waypoints.clone().any(|w| !(w[0].finite() && w[1].finite())) {
             return Err(PathError::NonFinite);
         }
         // Every error first, so that one leaves the path as it was; the
         // segments are then computed again, into place.
         let mut count = 0usize;
-        for piece in pieces(waypoints) {
+        for piece in pieces(waypoints.clone()) {
             piece?;
             count += 1;
         }
@@ -419,36 +445,36 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             return Err(PathError::Degenerate);
         }
         self.segments.clear();
-        let (mut end, mut length) = (waypoints[0], T::ZERO);
-        for (segment, to) in pieces(waypoints).flatten() {
-            // Room was checked: at most `N − 1` segments.
-            let _ = self.segments.push(segment);
-            end = to;
-            length = segment.s0 + segment.length;
-        }
-        self.end = end;
-        self.length = length;
-
+        // Both set by the first of the (at least one) pieces.
+        let (mut end, mut length) = ([T::ZERO; 2], T::ZERO);
         // Interior vertex i joins segments i-1 and i. Its hat reaches
         // `back` into segment i-1 and `ahead` into segment i and integrates
         // to the turning angle.
         let ratio = T::of(REACH_RATIO);
-        // One slice for the whole loop: its length is then known and the
-        // indices below are proven in bounds.
-        let segments = self.segments.as_mut_slice();
-        for i in 1..segments.len() {
-            let (a, b) = (segments[i - 1], segments[i]);
-            let cross = a.tangent[0] * b.tangent[1] - a.tangent[1] * b.tangent[0];
-            let dot = a.tangent[0] * b.tangent[0] + a.tangent[1] * b.tangent[1];
-            let turn = atan2(cross, dot);
-            let back = a.length.min(ratio * b.length);
-            let ahead = b.length.min(ratio * a.length);
-            let kappa = turn / ((back + ahead) * T::of(0.5));
-            segments[i - 1].k1 = kappa;
-            segments[i - 1].r1 = back;
-            segments[i].k0 = kappa;
-            segments[i].r0 = ahead;
+        let mut previous: Option<Segment<T>> = None;
+        for (b, to) in pieces(waypoints).flatten() {
+            let k0 = previous.map_or(T::ZERO, |a| {
+                let cross = a.tangent[0] * b.tangent[1] - a.tangent[1] * b.tangent[0];
+                let dot = a.tangent[0] * b.tangent[0] + a.tangent[1] * b.tangent[1];
+                let turn = atan2(cross, dot);
+                let back = a.length.min(ratio * b.length);
+                let ahead = b.length.min(ratio * a.length);
+                turn / ((back + ahead) * T::of(0.5))
+            });
+            // Room was checked: at most `N − 1` segments.
+            let _ = self.segments.push(Stored {
+                start: b.start,
+                heading: b.heading,
+                s0: b.s0,
+                length: b.length,
+                k0,
+            });
+            end = to;
+            length = b.s0 + b.length;
+            previous = Some(b);
         }
+        self.end = end;
+        self.length = length;
         Ok(())
     }
 
@@ -468,11 +494,12 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// reference heading there (between the two segments' directions; the
     /// segment's own at the two ends). `None` past the end.
     pub fn vertex(&self, i: usize) -> Option<PathPoint<T>> {
-        if let Some(seg) = self.segments.get(i) {
-            return Some(seg.point(T::ZERO));
+        let n = self.segments.len();
+        if i < n {
+            return Some(self.segment(i).point(T::ZERO));
         }
-        let last = self.segments.last()?;
-        (i == self.segments.len()).then(|| {
+        (n > 0 && i == n).then(|| {
+            let last = self.segment(n - 1);
             let mut point = last.point(last.length);
             [point.x, point.y] = self.end;
             point.s = self.length;
@@ -501,12 +528,33 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             .min(self.segments.len().saturating_sub(1))
     }
 
+    /// Segment `i` (the last one past the end; a zero one for
+    /// [`Path::empty`]), made whole from what is stored of it and of its
+    /// neighbours: the very values a build computes.
     fn segment(&self, i: usize) -> Segment<T> {
-        self.segments
-            .get(i)
-            .or(self.segments.last())
-            .copied()
-            .unwrap_or_default()
+        let segments = self.segments.as_slice();
+        let i = i.min(segments.len().saturating_sub(1));
+        let Some(seg) = segments.get(i) else {
+            return Segment::default();
+        };
+        let before = i.checked_sub(1).and_then(|j| segments.get(j));
+        let after = segments.get(i + 1);
+        let to = after.map_or(self.end, |n| n.start);
+        let ratio = T::of(REACH_RATIO);
+        Segment {
+            start: seg.start,
+            tangent: [
+                (to[0] - seg.start[0]) / seg.length,
+                (to[1] - seg.start[1]) / seg.length,
+            ],
+            heading: seg.heading,
+            s0: seg.s0,
+            length: seg.length,
+            k0: seg.k0,
+            k1: after.map_or(T::ZERO, |n| n.k0),
+            r0: before.map_or(seg.length, |p| seg.length.min(ratio * p.length)),
+            r1: after.map_or(seg.length, |n| seg.length.min(ratio * n.length)),
+        }
     }
 
     /// The path point at progress `s`, clamped to `[0, length]`.
@@ -599,7 +647,8 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         let mut best_s = lo;
         let mut best_pinned = true;
         let mut best_d2: Option<T> = None;
-        for seg in self.segments.iter().take(last + 1).skip(first) {
+        let end = self.segments.len().min(last + 1);
+        for seg in (first..end).map(|i| self.segment(i)) {
             let u_lo = (lo - seg.s0).max(T::ZERO);
             let u_hi = (hi - seg.s0).min(seg.length).max(u_lo);
             let along =
@@ -764,14 +813,17 @@ impl<T: Scalar> SpeedProfile<T> {
         let mut v2 = self
             .bend_limit_sq(path.point_at(s).curvature)
             .min(two_decel * (path.length() - s));
-        for seg in path.segments.iter().skip(path.segment_index(s)) {
+        let segments = path.segments.as_slice();
+        for (j, seg) in segments.iter().enumerate().skip(path.segment_index(s)) {
             let s_next = seg.s0 + seg.length;
             let braking = two_decel * (s_next - s);
             if braking >= v2_max {
                 break;
             }
             if s_next > s {
-                v2 = v2.min(self.bend_limit_sq(seg.k1) + braking);
+                // The curvature at the segment's end vertex.
+                let k1 = segments.get(j + 1).map_or(T::ZERO, |n| n.k0);
+                v2 = v2.min(self.bend_limit_sq(k1) + braking);
             }
         }
         sqrt(v2.max(T::ZERO))

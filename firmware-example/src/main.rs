@@ -55,7 +55,7 @@ use infeat::protocol::slcan::{self, SlcanDecoder};
 
 use board::Board;
 
-type Node = PaperNode<f32, 2>;
+type Node = PaperNode<f32, 2, 1>;
 
 /// A line on QEMU's standard output in the QEMU test build; nothing in
 /// the shipped one.

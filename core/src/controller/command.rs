@@ -7,7 +7,8 @@ use super::config::{
 };
 use super::fallback::towards_zero;
 use super::report::StepReport;
-use crate::input_feature::{FeatureModel, InputFeatureModel, Inversion};
+use crate::candidate::FeatureRef;
+use crate::input_feature::{InputFeatureModel, Inversion};
 use crate::smpc::{Plan, StageBounds};
 use crate::{Interval, Scalar, State, Twist};
 
@@ -36,7 +37,7 @@ fn command_window<T: Scalar>(
 pub(super) fn invert<T: Scalar, const H: usize>(
     plan: &Plan<T, H>,
     index: usize,
-    features: &[FeatureModel<T>; 2],
+    features: &[FeatureRef<'_, T>; 2],
     xi: &Twist<T>,
     limits: &[Interval<T>; 2],
     report: &mut StepReport<T>,
@@ -60,7 +61,7 @@ pub(super) fn invert<T: Scalar, const H: usize>(
 /// stage starts from.
 #[derive(Debug)]
 pub(super) struct CommandWindows<'a, T: Scalar> {
-    features: &'a [FeatureModel<T>; 2],
+    features: &'a [FeatureRef<'a, T>; 2],
     limits: [Interval<T>; 2],
     step: [T; 2],
     last: Option<[T; 2]>,
@@ -84,7 +85,7 @@ impl<'a, T: Scalar> CommandWindows<'a, T> {
     /// The windows of `config` around `last` (`None`: the limits alone),
     /// in the features of the pairs `features`.
     pub(super) fn new<const M: usize>(
-        features: &'a [FeatureModel<T>; 2],
+        features: &'a [FeatureRef<'a, T>; 2],
         config: &ControllerConfig<T, M>,
         last: Option<[T; 2]>,
     ) -> Self {

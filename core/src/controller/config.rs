@@ -1,7 +1,7 @@
 //! The controller's configuration, the choices it offers and its checks.
 
 use crate::blr::BlrError;
-use crate::candidate::CandidateModel;
+use crate::candidate::{CandidateModel, CandidatePool};
 use crate::dynamics::StateCovariance;
 use crate::model_file::ModelFile;
 use crate::model_selection::SelectorConfig;
@@ -277,30 +277,45 @@ impl core::error::Error for ControllerError {}
 pub(super) const UNDECODABLE: ControllerError =
     ControllerError::InvalidConfig("the model file does not decode");
 
+/// A model file fills one or two candidates, one of them learned.
+pub(super) const FILE_DOES_NOT_FIT: ControllerError = ControllerError::InvalidConfig(
+    "a model file fills one or two candidates, with room for one learned",
+);
+
 /// A model file's candidates from its bytes into `slots` (all or nothing).
-pub(super) fn load_candidate_bytes<T: Scalar, const M: usize>(
+pub(super) fn load_candidate_bytes<T: Scalar, const M: usize, const L: usize>(
     bytes: &[u8],
-    slots: &mut [CandidateModel<T>; M],
+    slots: &mut CandidatePool<T, M, L>,
 ) -> Result<(), ControllerError> {
     match ModelFile::decode_candidates_into(bytes, slots) {
         Some(Ok(_)) => Ok(()),
         Some(Err(_)) => Err(UNDECODABLE),
-        None => Err(ControllerError::InvalidConfig(
-            "a model file fills one or two candidates",
-        )),
+        None => Err(FILE_DOES_NOT_FIT),
     }
 }
 
 /// A model file's candidates into `slots` (all or nothing).
-pub(super) fn load_candidates<T: Scalar, const M: usize>(
+pub(super) fn load_candidates<T: Scalar, const M: usize, const L: usize>(
     file: &ModelFile<T>,
-    slots: &mut [CandidateModel<T>; M],
+    slots: &mut CandidatePool<T, M, L>,
 ) -> Result<(), ControllerError> {
     match file.candidates_into(slots) {
         Some(Ok(())) => Ok(()),
         Some(Err(e)) => Err(ControllerError::Models(e)),
-        None => Err(ControllerError::InvalidConfig(
-            "a model file fills one or two candidates",
-        )),
+        None => Err(FILE_DOES_NOT_FIT),
+    }
+}
+
+/// Candidates by value into `slots` (all or nothing).
+pub(super) fn put_candidates<T: Scalar, const M: usize, const L: usize>(
+    slots: &mut CandidatePool<T, M, L>,
+    candidates: [CandidateModel<T>; M],
+) -> Result<(), ControllerError> {
+    if slots.set(candidates) {
+        Ok(())
+    } else {
+        Err(ControllerError::InvalidConfig(
+            "more learned candidates than the controller has room for",
+        ))
     }
 }

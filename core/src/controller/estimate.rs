@@ -25,7 +25,8 @@
 
 use nalgebra::SVector;
 
-use crate::candidate::CandidateModel;
+use crate::blr::RecursiveBlr;
+use crate::candidate::FeatureRef;
 use crate::input_feature::InputFeatureModel;
 use crate::{Channel, Scalar, Twist};
 
@@ -85,12 +86,13 @@ impl<T: Scalar> Estimate<T> {
     }
 
     /// The estimate's prediction of the sample after the last one, under
-    /// `cand`'s online models and the command `command` that acted over the
-    /// interval (per channel `ξ + dt·wᵀ[f(ξ, u), ξ]`; the measurement where
+    /// a candidate's pairs `features` and online models `online` and the
+    /// command `command` that acted over the interval (per channel `ξ + dt·wᵀ[f(ξ, u), ξ]`; the measurement where
     /// that is not finite).
     pub(super) fn predict(
         &self,
-        cand: &CandidateModel<T>,
+        features: &[FeatureRef<'_, T>; 2],
+        online: &[RecursiveBlr<T, 2>; 2],
         command: &[T; 2],
         dt: T,
         measured: &Twist<T>,
@@ -99,8 +101,8 @@ impl<T: Scalar> Estimate<T> {
         let channel = |ch: Channel| {
             let c = ch.index();
             let x = xi.get(ch);
-            let f = cand.features[c].feature(&xi, command[c]);
-            let next = x + dt * cand.online[c].weights().dot(&SVector::<T, 2>::new(f, x));
+            let f = features[c].feature(&xi, command[c]);
+            let next = x + dt * online[c].weights().dot(&SVector::<T, 2>::new(f, x));
             if next.finite() {
                 next
             } else {

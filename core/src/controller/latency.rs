@@ -7,7 +7,7 @@
 use nalgebra::SVector;
 
 use super::learning::channel_models;
-use crate::candidate::CandidateModel;
+use crate::candidate::CandidateRef;
 use crate::dynamics::{StateCovariance, Unicycle};
 use crate::input_feature::InputFeatureModel;
 use crate::{Channel, Scalar, State};
@@ -25,7 +25,7 @@ pub(super) type Start<T> = (State<T>, [T; 2], StateCovariance<T>);
 /// `measured` itself with nothing pending or when the prediction is not
 /// finite.
 pub(super) fn through_latency<T: Scalar>(
-    cand: &CandidateModel<T>,
+    cand: &CandidateRef<'_, T>,
     dt: T,
     pending: &[[T; 2]],
     measured: Start<T>,

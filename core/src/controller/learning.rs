@@ -7,7 +7,7 @@ use nalgebra::SVector;
 
 use super::estimate::Estimate;
 use crate::blr::Predictive;
-use crate::candidate::CandidateModel;
+use crate::candidate::{CandidatePool, CandidateRef};
 use crate::dynamics::ChannelLinear;
 use crate::input_feature::InputFeatureModel;
 use crate::{Channel, Scalar, State, Twist};
@@ -48,8 +48,8 @@ pub(super) struct LearnSettings<T> {
 /// candidate's velocity estimate and its rate clipped to `innovation_clip`
 /// predictive standard deviations; then moves each estimate on to
 /// `measured`.
-pub(super) fn learn<T: Scalar, const M: usize>(
-    candidates: &mut [CandidateModel<T>; M],
+pub(super) fn learn<T: Scalar, const M: usize, const L: usize>(
+    candidates: &mut CandidatePool<T, M, L>,
     estimates: &mut [Estimate<T>; M],
     prev: &Previous<T>,
     measured: &State<T>,
@@ -65,7 +65,13 @@ pub(super) fn learn<T: Scalar, const M: usize>(
     for (j, (cand, estimate)) in candidates.iter_mut().zip(estimates.iter_mut()).enumerate() {
         // Predicted before this sample is learned, so that the next
         // transition's regressors hold none of this sample's noise.
-        let prediction = estimate.predict(cand, &prev.command, dt, &measured.twist);
+        let prediction = estimate.predict(
+            &cand.features,
+            cand.online,
+            &prev.command,
+            dt,
+            &measured.twist,
+        );
         let outliers = Estimate::outliers(
             &prediction,
             &measured.twist,
@@ -125,7 +131,7 @@ pub(super) fn learn<T: Scalar, const M: usize>(
 /// ~0.3 m/s² on `Δv/dt`, which the jerk weight would otherwise chase from
 /// sample to sample.
 pub(super) fn explained_rate<T: Scalar>(
-    cand: &CandidateModel<T>,
+    cand: &CandidateRef<'_, T>,
     regressors: &[SVector<T, 2>; 2],
     rate: &[T; 2],
 ) -> [T; 2] {
@@ -140,7 +146,7 @@ pub(super) fn explained_rate<T: Scalar>(
 }
 
 /// `cand`'s online models as the linear channel models of the dynamics.
-pub(super) fn channel_models<T: Scalar>(cand: &CandidateModel<T>) -> [ChannelLinear<T>; 2] {
+pub(super) fn channel_models<T: Scalar>(cand: &CandidateRef<'_, T>) -> [ChannelLinear<T>; 2] {
     core::array::from_fn(|c: usize| ChannelLinear::from_weights(cand.online[c].weights()))
 }
 
@@ -161,12 +167,12 @@ fn clip_innovation<T: Scalar>(p: &Predictive<T>, y: T, clip: T) -> T {
 /// Anchors every adapting candidate's online models at their posterior
 /// with `strength`. A model whose `P` cannot be inverted stays unanchored:
 /// it still learns, with plain forgetting.
-pub(super) fn anchor<T: Scalar, const M: usize>(
-    candidates: &mut [CandidateModel<T>; M],
+pub(super) fn anchor<T: Scalar, const M: usize, const L: usize>(
+    candidates: &mut CandidatePool<T, M, L>,
     strength: T,
 ) {
     for cand in candidates.iter_mut().filter(|c| c.adapt) {
-        for online in &mut cand.online {
+        for online in cand.online.iter_mut() {
             let _ = online.anchor_at_posterior(strength);
         }
     }

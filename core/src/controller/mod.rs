@@ -57,10 +57,12 @@ pub use self::config::{
     UNBOUNDED_FEATURE,
 };
 pub use self::report::{Command, MeasurementStatus, StepMode, StepReport};
-pub use crate::candidate::CandidateModel;
+pub use crate::candidate::{CandidateModel, CandidatePool, CandidateRef, FeatureRef};
 
 use self::command::{CommandLog, CommandWindows};
-use self::config::{load_candidate_bytes, load_candidates, UNDECODABLE};
+use self::config::{
+    load_candidate_bytes, load_candidates, put_candidates, FILE_DOES_NOT_FIT, UNDECODABLE,
+};
 use self::estimate::Estimate;
 use self::learning::{anchor, LearnSettings, Previous};
 use crate::model_file::ModelFile;
@@ -71,8 +73,10 @@ use crate::smpc::{Plan, Smpc, SmpcError, SmpcInput};
 use crate::{Interval, Scalar, State, Twist};
 
 /// The per-sample controller with `M` candidate models, a selection window
-/// of `W` samples, an SMPC of horizon `H` (`Z = 2H`, `C = 3H`) and a path of
-/// up to `P` waypoints.
+/// of `W` samples, an SMPC of horizon `H` (`Z = 2H`, `C = 3H`), a path of
+/// up to `P` waypoints and room for the networks of `L` learned candidates
+/// (by default all `M`; an identity candidate needs none, so the
+/// firmware's MM holds one: [`CandidatePool`]).
 #[derive(Debug, Clone)]
 pub struct Controller<
     T: Scalar,
@@ -82,9 +86,10 @@ pub struct Controller<
     const Z: usize,
     const C: usize,
     const P: usize,
+    const L: usize = M,
 > {
     config: ControllerConfig<T, M>,
-    candidates: [CandidateModel<T>; M],
+    candidates: CandidatePool<T, M, L>,
     selector: ModelSelector<T, M, W>,
     smpc: Smpc<T, H, Z, C>,
     path: Path<T, P>,
@@ -106,19 +111,22 @@ pub struct Controller<
     configured: bool,
 }
 /// The paper's sizes: horizon 30, a 2 s selection window at 10 Hz, paths of
-/// up to 256 waypoints.
-pub type PaperController<T, const M: usize> = Controller<T, M, 20, 30, 60, 90, 256>;
+/// up to 256 waypoints; room for `L` learned candidates' networks (all `M`
+/// unless given).
+pub type PaperController<T, const M: usize, const L: usize = M> =
+    Controller<T, M, 20, 30, 60, 90, 256, L>;
 
-/// Bytes of a [`PaperController`] with two candidates (the MM variant) in
-/// `f32`, the microcontroller build: every byte of its state and
-/// workspace — SMPC matrices, QP factors, both candidates' networks and
-/// online models, the selector's window, the path. Nothing else is needed
+/// Bytes of a [`PaperController`] with two candidates of which one is
+/// learned (the MM variant) in `f32`, the microcontroller build: every
+/// byte of its state and workspace — SMPC matrices, QP factors, the
+/// learned candidate's networks, both candidates' online models, the
+/// selector's window, the path. Nothing else is needed
 /// at run time; keep it in one `static`. (Checked against a budget by the
 /// test suite.)
-pub const PAPER_CONTROLLER_F32_BYTES: usize = core::mem::size_of::<PaperController<f32, 2>>();
+pub const PAPER_CONTROLLER_F32_BYTES: usize = core::mem::size_of::<PaperController<f32, 2, 1>>();
 
 /// [`PAPER_CONTROLLER_F32_BYTES`] for the `f64` host build.
-pub const PAPER_CONTROLLER_F64_BYTES: usize = core::mem::size_of::<PaperController<f64, 2>>();
+pub const PAPER_CONTROLLER_F64_BYTES: usize = core::mem::size_of::<PaperController<f64, 2, 1>>();
 
 impl<
         T: Scalar,
@@ -128,7 +136,8 @@ impl<
         const Z: usize,
         const C: usize,
         const P: usize,
-    > Controller<T, M, W, H, Z, C, P>
+        const L: usize,
+    > Controller<T, M, W, H, Z, C, P, L>
 {
     /// A controller following `path` with the given candidates.
     pub fn new(
@@ -152,12 +161,12 @@ impl<
     /// ```
     /// use infeat::controller::PaperController;
     ///
-    /// static mut CONTROLLER: PaperController<f32, 2> = PaperController::unconfigured();
+    /// static mut CONTROLLER: PaperController<f32, 2, 1> = PaperController::unconfigured();
     /// ```
     pub const fn unconfigured() -> Self {
         Self {
             config: ControllerConfig::zeroed(),
-            candidates: [const { CandidateModel::zeroed() }; M],
+            candidates: CandidatePool::zeroed(),
             selector: ModelSelector::zeroed(),
             smpc: Smpc::zeroed(),
             path: Path::empty(),
@@ -183,10 +192,7 @@ impl<
         candidates: [CandidateModel<T>; M],
         path: Path<T, P>,
     ) -> Result<(), ControllerError> {
-        self.configure_with(config, path, |slots| {
-            *slots = candidates;
-            Ok(())
-        })
+        self.configure_with(config, path, |slots| put_candidates(slots, candidates))
     }
 
     /// [`Controller::configure`] with the candidates of a model file
@@ -217,6 +223,9 @@ impl<
     ) -> Result<(), ControllerError> {
         let config = config(ModelFile::<T>::check(bytes).map_err(|_| UNDECODABLE)?);
         let selector = self.checked(&config)?;
+        if !((M == 1 || M == 2) && L >= 1) {
+            return Err(FILE_DOES_NOT_FIT);
+        }
         self.path
             .rebuild(waypoints)
             .map_err(|_| ControllerError::InvalidConfig("the path does not build"))?;
@@ -231,7 +240,7 @@ impl<
         &mut self,
         config: ControllerConfig<T, M>,
         path: Path<T, P>,
-        fill: impl FnOnce(&mut [CandidateModel<T>; M]) -> Result<(), ControllerError>,
+        fill: impl FnOnce(&mut CandidatePool<T, M, L>) -> Result<(), ControllerError>,
     ) -> Result<(), ControllerError> {
         let selector = self.checked(&config)?;
         fill(&mut self.candidates)?;
@@ -326,10 +335,7 @@ impl<
         candidates: [CandidateModel<T>; M],
         command_limits: [Interval<T>; 2],
     ) -> Result<(), ControllerError> {
-        self.set_models_with(command_limits, |slots| {
-            *slots = candidates;
-            Ok(())
-        })
+        self.set_models_with(command_limits, |slots| put_candidates(slots, candidates))
     }
 
     /// [`Controller::set_models`] with a model file's candidates and
@@ -349,7 +355,7 @@ impl<
     fn set_models_with(
         &mut self,
         command_limits: [Interval<T>; 2],
-        fill: impl FnOnce(&mut [CandidateModel<T>; M]) -> Result<(), ControllerError>,
+        fill: impl FnOnce(&mut CandidatePool<T, M, L>) -> Result<(), ControllerError>,
     ) -> Result<(), ControllerError> {
         let mut config = self.config;
         config.command_limits = command_limits;
@@ -368,9 +374,7 @@ impl<
 
     /// Turns the online learning of every candidate on or off.
     pub fn set_adaptation(&mut self, adapt: bool) {
-        for c in &mut self.candidates {
-            c.adapt = adapt;
-        }
+        self.candidates.set_adaptation(adapt);
     }
 
     /// Follows `path` from its start: progress and plan are reset.
@@ -383,6 +387,17 @@ impl<
     /// place ([`Path::rebuild`]); on error nothing changes.
     pub fn set_path_through(&mut self, waypoints: &[[T; 2]]) -> Result<(), PathError> {
         self.path.rebuild(waypoints)?;
+        self.restart();
+        Ok(())
+    }
+
+    /// [`Controller::set_path_through`] with waypoints read as they are
+    /// needed ([`Path::rebuild_from`]: a path upload's bytes).
+    pub fn set_path_from(
+        &mut self,
+        waypoints: impl ExactSizeIterator<Item = [T; 2]> + Clone,
+    ) -> Result<(), PathError> {
+        self.path.rebuild_from(waypoints)?;
         self.restart();
         Ok(())
     }
@@ -434,9 +449,15 @@ impl<
         report
     }
 
-    /// The candidates, with their current online models.
-    pub fn candidates(&self) -> &[CandidateModel<T>; M] {
-        &self.candidates
+    /// The candidates, with their current online models (views of the
+    /// pool: [`CandidateRef::to_model`] copies one out).
+    pub fn candidates(&self) -> [CandidateRef<'_, T>; M] {
+        self.candidates.refs()
+    }
+
+    /// Candidate `i`, with its current online models.
+    pub fn candidate(&self, i: usize) -> Option<CandidateRef<'_, T>> {
+        self.candidates.get(i)
     }
 
     /// Index of the active candidate.
@@ -542,7 +563,7 @@ impl<
             // the (now active) online model explains it.
             let active = self.selector.active();
             self.previous_rate = learning::explained_rate(
-                &self.candidates[active],
+                &self.candidates.view(active),
                 &transition.regressors[active],
                 &transition.rate,
             );
@@ -583,7 +604,7 @@ impl<
         on_qp: impl FnMut(&DenseQp<T, Z, C>),
         report: &mut StepReport<T>,
     ) {
-        let cand = &self.candidates[self.selector.active()];
+        let cand = self.candidates.view(self.selector.active());
         let measured_only = (
             *measured,
             self.previous_rate,
@@ -591,7 +612,7 @@ impl<
         );
         let pending = self.commands.pending(self.config.command_latency);
         let (start, mut start_rate, start_covariance) =
-            latency::through_latency(cand, self.config.smpc.dt, pending, measured_only);
+            latency::through_latency(&cand, self.config.smpc.dt, pending, measured_only);
         if assume_rest {
             start_rate = [T::ZERO; 2];
         }
@@ -627,7 +648,7 @@ impl<
     /// in the new candidate's features, with the same predicted rates
     /// under both candidates' current online models.
     fn carry_plan(&mut self, from: usize, to: usize) {
-        let linear = |j: usize| self.candidates.get(j).map(learning::channel_models);
+        let linear = |j: usize| self.candidates.get(j).map(|c| learning::channel_models(&c));
         match (linear(from), linear(to)) {
             (Some(old), Some(new)) => {
                 // On failure the plan is forgotten (as by `reset`); the
@@ -662,7 +683,7 @@ impl<
             self.stop(measured, report);
             return;
         };
-        let cand = &self.candidates[self.selector.active()];
+        let cand = self.candidates.view(self.selector.active());
         let limits = &self.config.command_limits;
         let cmd = command::invert(plan, index, &cand.features, xi, limits, report);
         self.apply(measured, cmd, report);

@@ -19,7 +19,8 @@ impl<
         const C: usize,
         const P: usize,
         const U: usize,
-    > Node<T, M, W, H, Z, C, P, U>
+        const L: usize,
+    > Node<T, M, W, H, Z, C, P, U, L>
 {
     /// Who the node is and what it holds (the description's first
     /// message).

@@ -20,7 +20,8 @@ impl<
         const C: usize,
         const P: usize,
         const U: usize,
-    > Node<T, M, W, H, Z, C, P, U>
+        const L: usize,
+    > Node<T, M, W, H, Z, C, P, U, L>
 {
     pub(super) fn telemetry(
         &self,
@@ -34,12 +35,11 @@ impl<
         for (p, q) in probabilities.iter_mut().zip(posterior.iter()) {
             *p = q.to_f64() as f32;
         }
-        let cand = &self.controller.candidates()[active];
         let mut weights = [[0.0f32; 2]; 2];
         let mut noise_variance = [0.0f32; 2];
-        for ch in Channel::ALL {
+        let online = self.controller.candidate(active).map(|c| c.online);
+        for (ch, blr) in Channel::ALL.into_iter().zip(online.into_iter().flatten()) {
             let c = ch.index();
-            let blr = &cand.online[c];
             weights[c] = [
                 blr.weights()[0].to_f64() as f32,
                 blr.weights()[1].to_f64() as f32,

@@ -80,9 +80,9 @@ impl Default for NodeSettings {
     }
 }
 
-/// The node around a [`Controller`] (sizes as the controller's) with room
-/// for a path upload of `U` bytes (use [`crate::protocol::path_upload_len`]
-/// of `P`).
+/// The node around a [`Controller`] (sizes as the controller's, `L` its
+/// room for learned candidates' networks) with room for an upload of `U`
+/// bytes (at least [`crate::protocol::path_upload_len`] of `P`).
 #[derive(Debug, Clone)]
 pub struct Node<
     T: Scalar,
@@ -93,14 +93,14 @@ pub struct Node<
     const C: usize,
     const P: usize,
     const U: usize,
+    const L: usize = M,
 > {
-    pub(super) controller: Controller<T, M, W, H, Z, C, P>,
+    pub(super) controller: Controller<T, M, W, H, Z, C, P, L>,
     pub(super) settings: NodeSettings,
     pub(super) decoder: FrameDecoder,
     pub(super) upload: Upload<U>,
     /// The upload key and replay counter (all zero bits without a key).
     pub(super) auth: Authenticator,
-    pub(super) waypoints: [[T; 2]; P],
     pub(super) mode: Mode,
     pub(super) watchdog_tripped: bool,
     /// Sequence number and arrival time of the last state estimate (or of
@@ -143,8 +143,11 @@ pub struct Node<
 pub const PAPER_UPLOAD_BYTES: usize = file_len(ScalarKind::F32);
 
 /// The node of a [`crate::controller::PaperController`] (`f64` model files
-/// are too large for its upload room; the firmware takes `f32` ones).
-pub type PaperNode<T, const M: usize> = Node<T, M, 20, 30, 60, 90, 256, PAPER_UPLOAD_BYTES>;
+/// are too large for its upload room; the firmware takes `f32` ones), with
+/// room for `L` learned candidates' networks (all `M` unless given; the
+/// firmware's MM: `PaperNode<f32, 2, 1>`).
+pub type PaperNode<T, const M: usize, const L: usize = M> =
+    Node<T, M, 20, 30, 60, 90, 256, PAPER_UPLOAD_BYTES, L>;
 
 const _: () = assert!(PAPER_UPLOAD_BYTES >= crate::protocol::path_upload_len(256));
 
@@ -157,10 +160,11 @@ impl<
         const C: usize,
         const P: usize,
         const U: usize,
-    > Node<T, M, W, H, Z, C, P, U>
+        const L: usize,
+    > Node<T, M, W, H, Z, C, P, U, L>
 {
     /// A node in [`Mode::Stop`] around `controller`.
-    pub fn new(controller: Controller<T, M, W, H, Z, C, P>, settings: NodeSettings) -> Self {
+    pub fn new(controller: Controller<T, M, W, H, Z, C, P, L>, settings: NodeSettings) -> Self {
         let mut node = Self::unconfigured();
         node.controller = controller;
         node.settings = settings;
@@ -177,7 +181,7 @@ impl<
     /// ```
     /// use infeat::node::PaperNode;
     ///
-    /// static mut NODE: PaperNode<f32, 2> = PaperNode::unconfigured();
+    /// static mut NODE: PaperNode<f32, 2, 1> = PaperNode::unconfigured();
     /// ```
     pub const fn unconfigured() -> Self {
         Node {
@@ -194,7 +198,6 @@ impl<
             decoder: FrameDecoder::new(),
             upload: Upload::new(),
             auth: Authenticator::new(),
-            waypoints: [[T::ZERO; 2]; P],
             mode: Mode::Stop,
             watchdog_tripped: false,
             last_state: None,
@@ -284,7 +287,7 @@ impl<
     }
 
     /// The controller.
-    pub fn controller(&self) -> &Controller<T, M, W, H, Z, C, P> {
+    pub fn controller(&self) -> &Controller<T, M, W, H, Z, C, P, L> {
         &self.controller
     }
 

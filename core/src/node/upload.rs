@@ -9,7 +9,7 @@ use crate::protocol::auth::{AuthError, KEY_LEN, TAG_LEN};
 use crate::protocol::message::{
     NackCode, NodeConfig, UploadBegin, UploadChunk, UploadKind, Variant,
 };
-use crate::protocol::{decode_path, path_upload_len};
+use crate::protocol::{path_upload_len, path_waypoints};
 use crate::smpc::CostWeights;
 use crate::{Interval, Scalar};
 
@@ -22,7 +22,8 @@ impl<
         const C: usize,
         const P: usize,
         const U: usize,
-    > Node<T, M, W, H, Z, C, P, U>
+        const L: usize,
+    > Node<T, M, W, H, Z, C, P, U, L>
 {
     /// Sets the pre-shared upload key (`None`: none) and the counter of the
     /// last upload accepted under it (the next must be above it).
@@ -202,9 +203,9 @@ impl<
         }
         match kind {
             UploadKind::Path => {
-                let n = decode_path(data, &mut self.waypoints).map_err(|_| NackCode::BadContent)?;
+                let waypoints = path_waypoints(data).map_err(|_| NackCode::BadContent)?;
                 self.controller
-                    .set_path_through(&self.waypoints[..n])
+                    .set_path_from(waypoints)
                     .map_err(|_| NackCode::BadContent)?;
                 self.path_uploaded = true;
             }
@@ -225,7 +226,7 @@ impl<
     /// candidates ([`Controller::load_models_from_bytes`]): no decoded file
     /// passes through the stack.
     fn load_model_upload(
-        controller: &mut Controller<T, M, W, H, Z, C, P>,
+        controller: &mut Controller<T, M, W, H, Z, C, P, L>,
         data: &[u8],
     ) -> Result<(), NackCode> {
         if M != 1 && M != 2 {
@@ -244,7 +245,7 @@ impl<
 
     /// The body of [`Node::apply_models`].
     fn put_models(
-        controller: &mut Controller<T, M, W, H, Z, C, P>,
+        controller: &mut Controller<T, M, W, H, Z, C, P, L>,
         file: &ModelFile<T>,
     ) -> Result<(), NackCode> {
         if M != 1 && M != 2 {

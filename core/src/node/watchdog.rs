@@ -18,7 +18,8 @@ impl<
         const C: usize,
         const P: usize,
         const U: usize,
-    > Node<T, M, W, H, Z, C, P, U>
+        const L: usize,
+    > Node<T, M, W, H, Z, C, P, U, L>
 {
     /// Runs the watchdog and the heartbeat, answering on the serial link;
     /// call it often.

@@ -99,6 +99,26 @@ pub fn encode_path<T: Scalar>(waypoints: &[[T; 2]], out: &mut [u8]) -> Result<us
     Ok(w.len())
 }
 
+/// A path upload's waypoints, read from `bytes` as they are needed (for
+/// [`crate::path::Path::rebuild_from`]: no copy of them): the count and
+/// the length are checked first, as [`decode_path`] checks them.
+pub fn path_waypoints<T: Scalar>(
+    bytes: &[u8],
+) -> Result<impl ExactSizeIterator<Item = [T; 2]> + Clone + '_, WireError> {
+    let mut r = Reader::new(bytes);
+    let count = usize::from(r.u16()?);
+    let body = r.bytes(8 * count)?;
+    r.finish()?;
+    let f = |b: &[u8], at: usize| {
+        let mut x = [0u8; 4];
+        if let Some(src) = b.get(at..at + 4) {
+            x.copy_from_slice(src);
+        }
+        T::of(f64::from(f32::from_le_bytes(x)))
+    };
+    Ok(body.chunks_exact(8).map(move |p| [f(p, 0), f(p, 4)]))
+}
+
 /// Reads a path upload into `out`; returns the number of waypoints.
 pub fn decode_path<T: Scalar>(bytes: &[u8], out: &mut [[T; 2]]) -> Result<usize, WireError> {
     let mut r = Reader::new(bytes);

@@ -1,5 +1,5 @@
 //! Link-time check of the control step (`cargo build --release --features
-//! panic-never --bin panic-never-step`): a `PaperController<f32, 2>` —
+//! panic-never --bin panic-never-step`): a `PaperController<f32, 2, 1>` —
 //! the firmware's controller — in a `static` whose contents the optimiser
 //! cannot see (the reference goes through `black_box`), stepped on a state
 //! it cannot see either. The link succeeds only if no panic is reachable
@@ -26,13 +26,13 @@ use cortex_m_rt::entry;
 use infeat::controller::PaperController;
 use infeat::State;
 
-static mut CONTROLLER: PaperController<f32, 2> = PaperController::unconfigured();
+static mut CONTROLLER: PaperController<f32, 2, 1> = PaperController::unconfigured();
 
 #[entry]
 fn main() -> ! {
     // SAFETY: the only reference to CONTROLLER; no interrupt handler
     // touches it.
-    let ctrl: &mut PaperController<f32, 2> = unsafe { &mut *black_box(addr_of_mut!(CONTROLLER)) };
+    let ctrl: &mut PaperController<f32, 2, 1> = unsafe { &mut *black_box(addr_of_mut!(CONTROLLER)) };
     loop {
         let measured: State<f32> = black_box(State::default());
         match black_box(0u8) {

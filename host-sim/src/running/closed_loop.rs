@@ -28,8 +28,8 @@ use std::time::Instant;
 
 use infeat::blr::RecursiveBlr;
 use infeat::controller::{
-    CandidateModel, ControllerConfig, FeatureBounds, PaperController, StepMode, StepReport,
-    SwitchHandover,
+    CandidateModel, ControllerConfig, FeatureBounds, FeatureRef, PaperController, StepMode,
+    StepReport, SwitchHandover,
 };
 use infeat::input_feature::{FeatureModel, InputFeatureModel, Refinement};
 use infeat::path::{Path, SpeedProfile};
@@ -433,7 +433,7 @@ fn replay_learned<T: Scalar, const M: usize>(
     if let Some((xi, cmd)) = previous {
         for cand in ctrl.candidates() {
             for (feature, u) in cand.features.iter().zip(cmd) {
-                if let FeatureModel::Learned(l) = feature {
+                if let FeatureRef::Learned(l) = feature {
                     sink += l.feature(&xi, u);
                 }
             }
@@ -445,7 +445,7 @@ fn replay_learned<T: Scalar, const M: usize>(
         .filter(|_| report.mode == StepMode::Optimal)
     {
         for ((feature, limit), a) in active.features.iter().zip(&limits).zip(report.features) {
-            if let FeatureModel::Learned(l) = feature {
+            if let FeatureRef::Learned(l) = feature {
                 sink += l.reachable(&measured.twist, limit).lo;
                 sink += l.command(&measured.twist, a, limit).command;
             }

@@ -8,8 +8,9 @@ use infeat::model_file::ModelFile;
 use infeat::node::{model_file_crc, preset, NodeSettings, PaperNode};
 use infeat::path::Path;
 
-/// The node the host runs: the firmware's, in f32 with two candidates.
-pub type HostNode = PaperNode<f32, 2>;
+/// The node the host runs: the firmware's, in f32 with two candidates, one
+/// of them learned.
+pub type HostNode = PaperNode<f32, 2, 1>;
 
 /// The model file the firmware bakes in.
 pub static FIRMWARE_MODELS: &[u8] = infeat::preset::MODEL_FILE;
@@ -36,7 +37,7 @@ pub fn preset_node_weighted(
     if let Some(w) = weights {
         config.smpc.weights = w;
     }
-    let ctrl = infeat::controller::PaperController::<f32, 2>::new(config, candidates, path)
+    let ctrl = infeat::controller::PaperController::<f32, 2, 1>::new(config, candidates, path)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut node = Box::new(HostNode::new(ctrl, NodeSettings::default()));
     node.set_model_crc(model_file_crc(models));

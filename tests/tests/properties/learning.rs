@@ -252,11 +252,11 @@ fn a_stopped_stretch_leaves_the_models_unchanged() {
     let posterior_before: Vec<f64> = ctrl.selector().posterior().to_vec();
     // The start: the first step learns nothing across the stop.
     ctrl.step(&standing);
-    assert_eq!(ctrl.candidates()[0].online, before);
+    assert_eq!(*ctrl.candidates()[0].online, before);
     assert_eq!(ctrl.selector().posterior().to_vec(), posterior_before);
     // And the stop itself changed nothing the drive had learned.
     let mut reference =
         Ctrl::new(learning_config(0.3, 5.0), true_and_adapting(), zigzag()).expect("ctrl");
     drive(&mut reference, 150, 7, None, |_, _| {});
-    assert_eq!(reference.candidates()[0].online, before);
+    assert_eq!(*reference.candidates()[0].online, before);
 }

@@ -550,10 +550,10 @@ fn mlp_non_finite_inputs_follow_the_documented_policy() {
 // ---------------------------------------------------------------------------
 // Controller and SMPC at the edges of f32: the firmware's controller.
 
-fn firmware_controller() -> Box<PaperController<f32, 2>> {
+fn firmware_controller() -> Box<PaperController<f32, 2, 1>> {
     let file = ModelFile::<f32>::decode(FIRMWARE_MODELS).expect("models.ifm");
     let path = Path::new(&[[0.0f32, 0.0], [100.0, 0.0]]).expect("path");
-    let mut ctrl = Box::new(PaperController::<f32, 2>::unconfigured());
+    let mut ctrl = Box::new(PaperController::<f32, 2, 1>::unconfigured());
     ctrl.configure_from_file(preset::config_for(&file), &file, path)
         .expect("configured");
     ctrl
@@ -575,8 +575,9 @@ fn assert_command_ok<
     const Z: usize,
     const C: usize,
     const P: usize,
+    const L: usize,
 >(
-    ctrl: &Controller<f32, M, W, H, Z, C, P>,
+    ctrl: &Controller<f32, M, W, H, Z, C, P, L>,
     r: &StepReport<f32>,
     last: &mut Option<[f32; 2]>,
     what: &str,

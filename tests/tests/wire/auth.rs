@@ -108,7 +108,7 @@ fn valid_config() -> NodeConfig {
 fn learned(node: &TestNode) -> bool {
     matches!(
         node.controller().candidates()[0].features[0],
-        infeat::input_feature::FeatureModel::Learned(_)
+        infeat::controller::FeatureRef::Learned(_)
     )
 }
 

@@ -335,13 +335,13 @@ fn uploaded_length(points: &[[f64; 2]]) -> f64 {
 /// whole and valid; a corrupt or cut-off one changes nothing.
 #[test]
 fn model_uploads_are_applied_whole_or_not_at_all() {
-    use infeat::input_feature::FeatureModel;
+    use infeat::controller::FeatureRef;
     let mut bench = Bench::new();
     let data = constant_model_file(0.25);
     let identity = |b: &Bench| {
         matches!(
             b.node.controller().candidates()[0].features[0],
-            FeatureModel::Identity(_)
+            FeatureRef::Identity(_)
         )
     };
     assert!(identity(&bench));
@@ -831,7 +831,7 @@ fn uploads_and_configurations_travel_over_can() {
     );
 
     // A whole model file: 66 chunks, every one acked, the learned pair in.
-    use infeat::input_feature::FeatureModel;
+    use infeat::controller::FeatureRef;
     let transfers = link.can_upload(UploadKind::Model, &constant_model_file(0.25));
     assert_eq!(transfers.len(), 2 + 66);
     for t in &transfers {
@@ -843,7 +843,7 @@ fn uploads_and_configurations_travel_over_can() {
     }
     assert!(matches!(
         node.controller().candidates()[0].features[0],
-        FeatureModel::Learned(_)
+        FeatureRef::Learned(_)
     ));
 }
 
