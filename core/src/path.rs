@@ -539,22 +539,38 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         };
         let before = i.checked_sub(1).and_then(|j| segments.get(j));
         let after = segments.get(i + 1);
-        let to = after.map_or(self.end, |n| n.start);
-        let ratio = T::of(REACH_RATIO);
+        // The lengths are finite and positive: `min` without its NaN
+        // handling (a call into libm on the microcontroller).
+        let reach = |other: &Stored<T>| {
+            let capped = T::of(REACH_RATIO) * other.length;
+            if capped < seg.length {
+                capped
+            } else {
+                seg.length
+            }
+        };
         Segment {
             start: seg.start,
-            tangent: [
-                (to[0] - seg.start[0]) / seg.length,
-                (to[1] - seg.start[1]) / seg.length,
-            ],
+            tangent: self.tangent(i, seg),
             heading: seg.heading,
             s0: seg.s0,
             length: seg.length,
             k0: seg.k0,
             k1: after.map_or(T::ZERO, |n| n.k0),
-            r0: before.map_or(seg.length, |p| seg.length.min(ratio * p.length)),
-            r1: after.map_or(seg.length, |n| seg.length.min(ratio * n.length)),
+            r0: before.map_or(seg.length, reach),
+            r1: after.map_or(seg.length, reach),
         }
+    }
+
+    /// The unit tangent of segment `i` (`seg`): the chord to the next
+    /// vertex over its length, as [`pieces`] computed it.
+    #[inline]
+    fn tangent(&self, i: usize, seg: &Stored<T>) -> [T; 2] {
+        let to = self.segments.get(i + 1).map_or(self.end, |n| n.start);
+        [
+            (to[0] - seg.start[0]) / seg.length,
+            (to[1] - seg.start[1]) / seg.length,
+        ]
     }
 
     /// The path point at progress `s`, clamped to `[0, length]`.
@@ -647,12 +663,12 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         let mut best_s = lo;
         let mut best_pinned = true;
         let mut best_d2: Option<T> = None;
-        let end = self.segments.len().min(last + 1);
-        for seg in (first..end).map(|i| self.segment(i)) {
+        let segments = self.segments.as_slice();
+        for (i, seg) in segments.iter().enumerate().take(last + 1).skip(first) {
+            let tangent = self.tangent(i, seg);
             let u_lo = (lo - seg.s0).max(T::ZERO);
             let u_hi = (hi - seg.s0).min(seg.length).max(u_lo);
-            let along =
-                seg.tangent[0] * (p[0] - seg.start[0]) + seg.tangent[1] * (p[1] - seg.start[1]);
+            let along = tangent[0] * (p[0] - seg.start[0]) + tangent[1] * (p[1] - seg.start[1]);
             // A NaN `along` falls through to `u_lo`.
             let (u, pinned) = if along >= u_hi {
                 (u_hi, true)
@@ -661,8 +677,8 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             } else {
                 (u_lo, true)
             };
-            let fx = seg.start[0] + seg.tangent[0] * u - p[0];
-            let fy = seg.start[1] + seg.tangent[1] * u - p[1];
+            let fx = seg.start[0] + tangent[0] * u - p[0];
+            let fy = seg.start[1] + tangent[1] * u - p[1];
             let d2 = fx * fx + fy * fy;
             if best_d2.is_none_or(|b| d2 < b) {
                 best_d2 = Some(d2);

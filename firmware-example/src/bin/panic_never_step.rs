@@ -32,7 +32,8 @@ static mut CONTROLLER: PaperController<f32, 2, 1> = PaperController::unconfigure
 fn main() -> ! {
     // SAFETY: the only reference to CONTROLLER; no interrupt handler
     // touches it.
-    let ctrl: &mut PaperController<f32, 2, 1> = unsafe { &mut *black_box(addr_of_mut!(CONTROLLER)) };
+    let ctrl: &mut PaperController<f32, 2, 1> =
+        unsafe { &mut *black_box(addr_of_mut!(CONTROLLER)) };
     loop {
         let measured: State<f32> = black_box(State::default());
         match black_box(0u8) {

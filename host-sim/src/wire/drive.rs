@@ -45,6 +45,10 @@ pub(super) struct Lockstep<'a> {
     pub flood_bytes: usize,
     /// All as CAN frames in SLCAN rather than the serial protocol.
     pub over_can: bool,
+    /// A model file uploaded first: the node's own (the firmware's), so
+    /// that nothing changes but the upload's commit runs, and the
+    /// firmware's stack peak covers it.
+    pub models: Option<&'a [u8]>,
 }
 
 /// What one lockstep course produced.
@@ -238,8 +242,20 @@ fn set_up(
             .map_or(0, |d| d.as_secs()),
     )
     .unwrap_or(u32::MAX - 1);
+    // Counters in the order of the uploads: the models, the path, the
+    // configuration.
+    let (models_counter, counter) = (counter, counter.saturating_add(1));
     if over_can {
         let c = t.can().context("no CAN link to the node")?;
+        if let Some(models) = run.models {
+            let transfers = match upload_key {
+                Some(key) => {
+                    link.can_upload_authenticated(UploadKind::Model, models, key, models_counter)
+                }
+                None => link.can_upload(UploadKind::Model, models),
+            };
+            CanRequests::transfers(c, &transfers).context("uploading the models over CAN")?;
+        }
         let transfers = match upload_key {
             Some(key) => link.can_upload_authenticated(UploadKind::Path, &data, key, counter),
             None => link.can_upload(UploadKind::Path, &data),
@@ -266,6 +282,17 @@ fn set_up(
             .mode(c, Mode::Start)
             .context("starting the node over CAN")?;
     } else {
+        if let Some(models) = run.models {
+            let frames = match upload_key {
+                Some(key) => {
+                    link.upload_authenticated(UploadKind::Model, models, key, models_counter)
+                }
+                None => link.upload(UploadKind::Model, models),
+            };
+            for frame in frames {
+                request(t, link, &frame).context("uploading the models")?;
+            }
+        }
         let frames = match upload_key {
             Some(key) => link.upload_authenticated(UploadKind::Path, &data, key, counter),
             None => link.upload(UploadKind::Path, &data),

@@ -176,6 +176,9 @@ pub fn run_hil_logged(cfg: &HilConfig) -> anyhow::Result<(HilSummary, Vec<StepRe
         seed: cfg.seed,
         flood_bytes: cfg.flood_bytes,
         over_can,
+        // The firmware (and its reference, the same node in-process) gets
+        // its own model file uploaded; another node keeps its models.
+        models: (cfg.target == Target::Qemu).then_some(FIRMWARE_MODELS),
     };
     let (driven, firmware) = match &cfg.target {
         Target::Qemu => {
