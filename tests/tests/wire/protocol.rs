@@ -11,7 +11,7 @@ use infeat::protocol::message::{
 use infeat::protocol::serial::{crc32, encode_frame, FrameDecoder, FrameError, FrameHeader};
 use infeat::protocol::upload::Upload;
 use infeat::protocol::{
-    decode_path, encode_path, path_upload_len, MAX_CHUNK, MAX_ENCODED, MAX_PAYLOAD,
+    decode_path, encode_path, path_upload_len, path_waypoints, MAX_CHUNK, MAX_ENCODED, MAX_PAYLOAD,
 };
 use proptest::prelude::*;
 
@@ -292,6 +292,12 @@ proptest! {
         for (a, b) in points.iter().zip(&out[..k]) {
             prop_assert_eq!([a[0] as f32 as f64, a[1] as f32 as f64], *b);
         }
+        // Read in place, the same waypoints; cut short or with a byte
+        // more, refused as `decode_path` refuses it.
+        let streamed: Vec<[f64; 2]> = path_waypoints(&buf[..n]).expect("reads").collect();
+        prop_assert_eq!(&streamed[..], &out[..k]);
+        prop_assert!(path_waypoints::<f64>(&buf[..n - 1]).is_err());
+        prop_assert!(path_waypoints::<f64>(&buf[..n + 1]).is_err());
     }
 }
 
