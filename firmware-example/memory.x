@@ -3,10 +3,11 @@
    CCM at 0x1000_0000, which the firmware leaves to the robot's own code
    (QEMU does not map it).
 
-   Until the statics and the reserved stack fit the chip (157 724 B
-   against 131 072 B today; the HIL's `budget` reports it), RAM is QEMU's
-   192 KiB, so that the firmware links and runs; set LENGTH = 128K to
-   hold the link to the chip. */
+   Until the statics and the reserved stack fit the chip (120 044 B of
+   statics and 15 024 B of stack, 135 068 B against 131 072 B today; the
+   HIL's `budget` reports it), RAM is QEMU's 192 KiB, so that the
+   firmware links and runs; set LENGTH = 128K to hold the link to the
+   chip. */
 MEMORY
 {
   FLASH : ORIGIN = 0x08000000, LENGTH = 1024K
@@ -17,11 +18,12 @@ MEMORY
    and the exception handlers' own. The thread runs on the process stack
    (PSP) and the handlers on the main stack (MSP) above it, so that a
    thread stack overflow faults into a handler that still has a stack.
-   Measured peaks (`hil --target qemu`, the thread's): boot 2 652 B,
-   control loop 9 328 B. The margin, 4 KiB (over 40 %), is for the paths
-   the test course does not take (configuration and model uploads, the
-   fault scenarios) and for a build that inlines differently. */
-_stack_peak_measured = 9328;
+   Measured peaks (`hil --target qemu`, serial and CAN, the thread's):
+   boot 2 852 B, control loop 8 880 B (with the course's model, path and
+   configuration uploads). The margin, 4 KiB (over 45 %), is for the
+   paths the test course does not take (the fault scenarios) and for a
+   build that inlines differently. */
+_stack_peak_measured = 8880;
 _stack_margin = 4096;
 _handler_stack_bytes = 2K;
 _thread_stack_bytes = ALIGN(_stack_peak_measured + _stack_margin, 8);
