@@ -109,14 +109,16 @@ pub fn path_waypoints<T: Scalar>(
     let count = usize::from(r.u16()?);
     let body = r.bytes(8 * count)?;
     r.finish()?;
-    let f = |b: &[u8], at: usize| {
+    // By index rather than `chunks_exact`, whose length divides by a
+    // chunk size the optimiser does not see (a panic path on the chip).
+    let f = move |at: usize| {
         let mut x = [0u8; 4];
-        if let Some(src) = b.get(at..at + 4) {
+        if let Some(src) = body.get(at..at + 4) {
             x.copy_from_slice(src);
         }
         T::of(f64::from(f32::from_le_bytes(x)))
     };
-    Ok(body.chunks_exact(8).map(move |p| [f(p, 0), f(p, 4)]))
+    Ok((0..count).map(move |i| [f(8 * i), f(8 * i + 4)]))
 }
 
 /// Reads a path upload into `out`; returns the number of waypoints.
