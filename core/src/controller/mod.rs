@@ -57,7 +57,9 @@ pub use self::config::{
     UNBOUNDED_FEATURE,
 };
 pub use self::report::{Command, MeasurementStatus, StepMode, StepReport};
-pub use crate::candidate::{CandidateModel, CandidatePool, CandidateRef, FeatureRef};
+pub use crate::candidate::{
+    CandidateModel, CandidatePool, CandidateRef, CandidateSlots, FeatureRef,
+};
 
 use self::command::{CommandLog, CommandWindows};
 use self::config::{
