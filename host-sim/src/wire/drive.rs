@@ -26,7 +26,7 @@ use crate::world::course::course_start;
 use crate::world::plant::{Plant, PlantConfig};
 
 /// The watchdog of a flood run: 3 s at 10 Hz (see [`set_up`]).
-const FLOOD_WATCHDOG_SAMPLES: u8 = 30;
+pub(crate) const FLOOD_WATCHDOG_SAMPLES: u8 = 30;
 
 /// How long the drive waits for any one answer of the node.
 const LINK_TIMEOUT: Duration = Duration::from_secs(20);
@@ -459,24 +459,32 @@ fn answer_can(
         }
     }
     let tele = match (solver, path) {
-        (Some([active, status, iterations, step_us]), Some([progress, lateral])) => {
-            Some(Telemetry {
-                answers: seq,
-                active: active as u8,
-                models: 0,
-                probabilities: [0.0; 4],
-                weights: [[f32::NAN; 2]; 2],
-                noise_variance: [f32::NAN; 2],
-                solver_status: status as u8,
-                qp_iterations: iterations as u16,
-                step_us: step_us as u32,
-                progress: progress as f32,
-                lateral_error: lateral as f32,
-            })
-        }
+        (Some(solver), Some(path)) => Some(can_telemetry(solver, path, seq)),
         _ => None,
     };
     Ok((cmd, tele))
+}
+
+/// The telemetry of the step answering `seq` from its two CAN frames:
+/// `TELEMETRY` (`solver`: active candidate, solver status, QP iterations,
+/// step time) and `TELEMETRY_PATH` (`path`: progress, lateral error). The
+/// fields CAN does not carry are zero or NaN.
+pub(crate) fn can_telemetry(solver: [f64; 4], path: [f64; 2], seq: u16) -> Telemetry {
+    let [active, status, iterations, step_us] = solver;
+    let [progress, lateral] = path;
+    Telemetry {
+        answers: seq,
+        active: active as u8,
+        models: 0,
+        probabilities: [0.0; 4],
+        weights: [[f32::NAN; 2]; 2],
+        noise_variance: [f32::NAN; 2],
+        solver_status: status as u8,
+        qp_iterations: iterations as u16,
+        step_us: step_us as u32,
+        progress: progress as f32,
+        lateral_error: lateral as f32,
+    }
 }
 
 /// The step report the demo's scoring reads, from what the wire carries.

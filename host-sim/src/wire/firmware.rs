@@ -150,7 +150,7 @@ impl FirmwareFigures {
         let boot_stack = field(boot, "stack_peak_bytes")?;
         let run_stack = field(report, "stack_peak_bytes")?;
         let capacity = field(boot, "stack_capacity_bytes")?;
-        let instructions = |r: &StepRecord| r.step_us * 1000.0 * per_ns;
+        let instructions = |r: &StepRecord| step_instructions(per_ns, r);
         let deadline_misses = records
             .iter()
             .filter(|r| instructions(r) > deadline_instructions())
@@ -194,14 +194,58 @@ impl FirmwareFigures {
     }
 }
 
-/// `DIR/steps.csv`: each step's instructions on the firmware with its QP
-/// iterations and mode, the data behind the percentiles (which steps are
-/// slow, and why).
-pub(super) fn write_steps_csv(
-    out: &FsPath,
-    per_ns: f64,
-    records: &[StepRecord],
-) -> anyhow::Result<()> {
+/// A step's instructions on the firmware: its time as the node measured
+/// it (`step_us` of its telemetry) at the calibration's `per_ns`; NaN for
+/// a step without telemetry.
+pub fn step_instructions(per_ns: f64, r: &StepRecord) -> f64 {
+    r.step_us * 1000.0 * per_ns
+}
+
+/// Instructions per step over the steps of a run the node timed, whatever
+/// their mode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StepFigures {
+    /// Steps with telemetry.
+    pub steps_timed: usize,
+    /// Median instructions per step.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+    /// Steps over the deadline ([`deadline_instructions`]).
+    pub deadline_misses: usize,
+}
+
+impl StepFigures {
+    /// The figures of `records` at the calibration's `per_ns`; `None`
+    /// when no step was timed.
+    pub fn of(per_ns: f64, records: &[StepRecord]) -> Option<Self> {
+        let mut instr: Vec<f64> = records
+            .iter()
+            .map(|r| step_instructions(per_ns, r))
+            .filter(|i| i.is_finite())
+            .collect();
+        if instr.is_empty() {
+            return None;
+        }
+        Some(StepFigures {
+            steps_timed: instr.len(),
+            deadline_misses: instr
+                .iter()
+                .filter(|&&i| i > deadline_instructions())
+                .count(),
+            p50: nearest_rank(&mut instr, 0.50),
+            p99: nearest_rank(&mut instr, 0.99),
+            max: nearest_rank(&mut instr, 1.0),
+        })
+    }
+}
+
+/// `steps.csv` at `path`: each step's instructions on the firmware with
+/// its QP iterations and mode, the data behind the percentiles (which
+/// steps are slow, and why).
+pub fn write_steps_csv(path: &FsPath, per_ns: f64, records: &[StepRecord]) -> anyhow::Result<()> {
     use std::fmt::Write as _;
     let mut csv = String::from("step,t_s,instructions,qp_iterations,mode\n");
     for (i, r) in records.iter().enumerate() {
@@ -216,11 +260,10 @@ pub(super) fn write_steps_csv(
             csv,
             "{i},{:.1},{:.0},{iterations},{mode}",
             r.t,
-            r.step_us * 1000.0 * per_ns
+            step_instructions(per_ns, r)
         );
     }
-    let path = out.join("steps.csv");
-    std::fs::write(&path, csv).with_context(|| format!("writing {}", path.display()))
+    std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))
 }
 
 /// Instructions per nanosecond of virtual time, from the firmware's
@@ -232,7 +275,7 @@ pub(super) fn instructions_per_ns(calibration: &str) -> anyhow::Result<f64> {
 }
 
 /// Builds the firmware (a no-op when it is fresh) and returns its ELF.
-pub(super) fn build_firmware(dir: &FsPath) -> anyhow::Result<PathBuf> {
+pub fn build_firmware(dir: &FsPath) -> anyhow::Result<PathBuf> {
     eprintln!("hil: building the firmware in {}", dir.display());
     let status = Command::new("cargo")
         // The QEMU test build: semihosting for the figures, and the

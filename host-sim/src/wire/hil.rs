@@ -35,9 +35,9 @@ use infeat::smpc::SmpcConfig;
 use serde::Serialize;
 
 use super::drive::{drive, Driven, Lockstep};
-use super::firmware::{build_firmware, instructions_per_ns, write_steps_csv};
-use super::qemu::launch_qemu;
+use super::firmware::{build_firmware, write_steps_csv};
 use super::serial_device::{drive_serial, SerialDevice};
+use super::session::Booted;
 use super::transport::{write_candump, InProcess, TcpTransport, Transport};
 use crate::running::closed_loop::StepRecord;
 use crate::running::metrics::{analyse, RunSummary};
@@ -202,12 +202,20 @@ fn drive_firmware(
     link_name: &str,
 ) -> anyhow::Result<(Driven, FirmwareFigures)> {
     let elf = build_firmware(&cfg.firmware_dir)?;
-    let (qemu, ports) = launch_qemu(&elf, lockstep.over_can, false)?;
-    let cal = qemu.line("infeat-firmware: calibration", Duration::from_secs(30))?;
-    let per_ns = instructions_per_ns(&cal)?;
-    let boot = qemu.line("infeat-firmware: configured", Duration::from_secs(30))?;
-    eprintln!("hil: firmware up ({cal}); driving the course over the {link_name} link");
-    let mut t = TcpTransport::new(ports.serial, ports.can);
+    let fw = Booted::boot(&elf, lockstep.over_can)?;
+    eprintln!(
+        "hil: firmware up ({}); driving the course over the {link_name} link",
+        fw.calibration
+    );
+    let (per_ns, boot) = (fw.per_ns, fw.boot.clone());
+    let serial = fw.serial.try_clone().context("the serial link")?;
+    let can = fw
+        .can
+        .as_ref()
+        .map(TcpStream::try_clone)
+        .transpose()
+        .context("the CAN link")?;
+    let mut t = TcpTransport::new(serial, can);
     let t0 = Instant::now();
     let driven = drive(&mut t, lockstep, cfg.upload_key.as_ref())?;
     if let Some(c) = t.can() {
@@ -218,9 +226,9 @@ fn drive_firmware(
         driven.records.len(),
         t0.elapsed().as_secs_f64()
     );
-    let report = qemu.line("infeat-firmware: report", Duration::from_secs(30))?;
+    let report = fw.line("infeat-firmware: report", Duration::from_secs(30))?;
     let figures = FirmwareFigures::new(per_ns, &boot, &report, &elf, &driven.records)?;
-    write_steps_csv(&cfg.out, per_ns, &driven.records)?;
+    write_steps_csv(&cfg.out.join("steps.csv"), per_ns, &driven.records)?;
     Ok((driven, figures))
 }
 

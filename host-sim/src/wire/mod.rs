@@ -6,11 +6,12 @@
 //! (`firmware`), QEMU (`qemu`), the byte links to a node (`transport`, and
 //! [`serial_device`] for a real serial port) and the lockstep drive over
 //! them (`drive`); the node they are checked against is the host's
-//! [`preset`] node.
+//! [`preset`] node. A [`session::Booted`] firmware is what the HIL run and
+//! the fault bench on the chip start from.
 
 pub(crate) mod drive;
 pub mod fault_port;
-mod firmware;
+pub mod firmware;
 pub mod hil;
 pub mod impaired;
 pub mod link;
@@ -18,4 +19,5 @@ pub mod node_server;
 pub mod preset;
 mod qemu;
 pub mod serial_device;
+pub mod session;
 mod transport;

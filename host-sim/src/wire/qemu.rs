@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 
 /// A QEMU process that is killed when dropped.
+#[derive(Debug)]
 pub(super) struct Qemu {
     child: Child,
     lines: mpsc::Receiver<String>,
@@ -28,6 +29,11 @@ impl Drop for Qemu {
 }
 
 impl Qemu {
+    /// Whether the process still runs.
+    pub(super) fn running(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(None))
+    }
+
     /// The next line of semihosting output that starts with `prefix`.
     pub(super) fn line(&self, prefix: &str, timeout: Duration) -> anyhow::Result<String> {
         let deadline = Instant::now() + timeout;

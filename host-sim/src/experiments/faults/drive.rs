@@ -12,7 +12,7 @@ use infeat::protocol::{encode_path, path_upload_len};
 use infeat::{State, Twist};
 
 use crate::running::closed_loop::StepRecord;
-use crate::wire::drive::report_of;
+use crate::wire::drive::{report_of, FLOOD_WATCHDOG_SAMPLES};
 use crate::world::course::{course_start, test_course};
 use crate::world::plant::Plant;
 
@@ -20,7 +20,7 @@ use super::bench::{Bench, Heard};
 use super::requests::{plan_requests, upload_messages, RequestPlan};
 use super::scenarios::{Course, EstimateFault, PlantFault, Scenario};
 use super::score::{score, Score};
-use super::{CommandStep, FaultEntry, FaultsConfig, NodeCounts, DT, DT_US, TICK_US};
+use super::{CommandStep, FaultEntry, FaultsConfig, DT, DT_US, TICK_US};
 
 /// The scenario's course.
 pub fn course_of(c: Course) -> Vec<[f64; 2]> {
@@ -209,75 +209,118 @@ pub(super) fn absorb(
 pub(super) fn run_scenario(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEntry> {
     match catch_unwind(AssertUnwindSafe(|| drive(s, cfg))) {
         Ok(r) => r,
-        Err(p) => {
-            let msg = p
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| p.downcast_ref::<&str>().map(|s| (*s).to_owned()))
-                .unwrap_or_else(|| "a panic without a message".into());
-            Ok(FaultEntry {
-                name: s.name.into(),
-                summary: s.summary.into(),
-                link: s.link,
-                completed: false,
-                lateral_max_m: f64::NAN,
-                constraint_violations: 0,
-                commands: 0,
-                commands_out_of_limits: 0,
-                max_command_step: CommandStep::default(),
-                command_step_limit: CommandStep::default(),
-                panics: 1,
-                panic_message: Some(msg),
-                safe_stops: 0,
-                stop_due: s.stop_due,
-                recovery_s: None,
-                unrecovered_stops: 0,
-                time_s: 0.0,
-                progress_m: [0.0, 0.0],
-                commands_applied: 0,
-                frames_dropped: 0,
-                bits_flipped: 0,
-                faults_injected: 0,
-                node: NodeCounts {
-                    states: 0,
-                    steps: 0,
-                    nacks: 0,
-                    bad_payloads: 0,
-                    unknown_ids: 0,
-                    watchdog_trips: 0,
-                    stale_states: 0,
-                    auth_refused: 0,
-                    frames_rejected: 0,
-                },
-                requests: None,
-                broken_rules: Vec::new(),
-            })
-        }
+        Err(p) => Ok(panicked(s, panic_message(p.as_ref()))),
     }
 }
 
-/// Stage 1: the course and the start, on a clean wire.
-pub(super) fn set_up(b: &mut Bench, course: &[[f64; 2]]) -> anyhow::Result<()> {
+/// The text of a caught panic.
+pub(super) fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<String>()
+        .cloned()
+        .or_else(|| p.downcast_ref::<&str>().map(|s| (*s).to_owned()))
+        .unwrap_or_else(|| "a panic without a message".into())
+}
+
+/// The entry of a scenario that ended in a panic.
+pub(super) fn panicked(s: &Scenario, msg: String) -> FaultEntry {
+    FaultEntry {
+        name: s.name.into(),
+        summary: s.summary.into(),
+        link: s.link,
+        completed: false,
+        lateral_max_m: f64::NAN,
+        constraint_violations: 0,
+        commands: 0,
+        commands_out_of_limits: 0,
+        max_command_step: CommandStep::default(),
+        command_step_limit: CommandStep::default(),
+        panics: 1,
+        panic_message: Some(msg),
+        safe_stops: 0,
+        stop_due: s.stop_due,
+        recovery_s: None,
+        unrecovered_stops: 0,
+        time_s: 0.0,
+        progress_m: [0.0, 0.0],
+        commands_applied: 0,
+        frames_dropped: 0,
+        bits_flipped: 0,
+        faults_injected: 0,
+        node: None,
+        requests: None,
+        broken_rules: Vec::new(),
+    }
+}
+
+/// Sends `m` on a clean wire and takes its answer, which must be an ack.
+fn request(b: &mut Bench, m: &HostMessage<'_>) -> anyhow::Result<()> {
+    b.send_clean(m);
+    b.await_reply();
+    b.tick();
+    match b.heard.pop() {
+        Some(Heard::Ack { .. }) => Ok(()),
+        other => bail!("setting up: message {:#04x} answered {other:?}", m.id()),
+    }
+}
+
+/// Stage 1: the course and the start, on a clean wire. The firmware in
+/// QEMU also describes itself (its configuration is what the scoring and
+/// the requests read); under a flood its watchdog is widened as the HIL's
+/// flood run widens it, since QEMU hands it the bytes at the host's pace.
+pub(super) fn set_up(b: &mut Bench, course: &[[f64; 2]], flood: bool) -> anyhow::Result<()> {
     let mut data = vec![0u8; path_upload_len(course.len())];
     encode_path(course, &mut data).map_err(|e| anyhow::anyhow!("course: {e}"))?;
-    let msgs = upload_messages(UploadKind::Path, &data, 0);
-    for m in msgs.iter().chain([&HostMessage::Mode(Mode::Start)]) {
-        b.send_clean(m);
-        b.tick();
-        match b.heard.pop() {
-            Some(Heard::Ack { .. }) => {}
-            other => bail!("setting up: message {:#04x} answered {other:?}", m.id()),
+    for m in &upload_messages(UploadKind::Path, &data, 0) {
+        request(b, m)?;
+    }
+    if b.is_chip() {
+        let mut config = b
+            .describe()
+            .context("no description from the firmware")?
+            .current;
+        if flood {
+            config.watchdog_samples = FLOOD_WATCHDOG_SAMPLES;
+            request(b, &HostMessage::Config(config))?;
+        }
+        if let Some(chip) = b.chip() {
+            chip.config = Some(config);
         }
     }
+    request(b, &HostMessage::Mode(Mode::Start))?;
     b.heard.clear();
     Ok(())
 }
 
-/// Stages 2 and 3.
+/// Stages 2 and 3 on the in-process node.
 pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEntry> {
-    let course = course_of(s.course);
     let mut b = Bench::new(s.link, s.link_faults, cfg.seed)?;
-    set_up(&mut b, &course)?;
+    drive_on(&mut b, s, cfg).map(|(entry, _)| entry)
+}
+
+/// The sample at which the firmware, which cannot be inspected each sample
+/// as the in-process node is, is asked whether the bad requests changed
+/// it: half a second after the last of them went out, and before the good
+/// one.
+fn check_sample(r: &RequestPlan) -> usize {
+    let last_bad = r
+        .pending
+        .iter()
+        .map(|(at, _)| *at)
+        .filter(|at| *at < r.good_from)
+        .max()
+        .unwrap_or(0);
+    (last_bad + 5).min(r.good_from.saturating_sub(1))
+}
+
+/// Stages 2 and 3 on the bench's node: the entry, and the samples as the
+/// demo logs its runs (with each step's telemetry).
+pub(super) fn drive_on(
+    b: &mut Bench,
+    s: &Scenario,
+    cfg: &FaultsConfig,
+) -> anyhow::Result<(FaultEntry, Vec<StepRecord>)> {
+    let course = course_of(s.course);
+    set_up(b, &course, s.link_faults.flood_bytes > 0)?;
 
     let mut vehicle = cfg.plant.vehicle;
     if let PlantFault::TorqueLimit(f) = s.plant {
@@ -292,15 +335,16 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
         cfg.seed,
     )?;
 
-    let config = *b.node.controller().config();
-    let limits = config.command_limits;
+    let (limits, command_step) = b.command_limits()?;
     let step_limit = CommandStep {
-        v: f64::from(config.command_step[0]),
-        omega: f64::from(config.command_step[1]),
+        v: f64::from(command_step[0]),
+        omega: f64::from(command_step[1]),
     };
-    let mut requests = plan_requests(s, &mut b)?;
-    let before = b.fingerprint();
+    let mut requests = plan_requests(s, b)?;
+    let check_at = requests.as_ref().map(check_sample);
+    let before = requests.as_ref().and_then(|_| b.fingerprint());
     let mut unchanged = true;
+    let mut checked = false;
 
     let mut records: Vec<StepRecord> = Vec::new();
     let mut flags: Vec<u8> = Vec::new();
@@ -327,7 +371,7 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
         let measured = plant.measure();
         let silent = s.link_faults.host_silent.is_some_and(|w| w.contains(t));
         if !silent {
-            supervise(&mut b, applied.as_ref());
+            supervise(b, applied.as_ref());
             if let Some(r) = requests.as_mut() {
                 while r.pending.front().is_some_and(|(at, _)| *at <= k) {
                     if let Some((_, bytes)) = r.pending.pop_front() {
@@ -341,18 +385,18 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
             if flood > 0 {
                 b.flood(flood / 2);
             }
-            let estimate = estimate_of(&measured, k, s, &mut b, &mut frozen);
-            send_estimate(&mut b, s, estimate, &mut held_back);
+            let estimate = estimate_of(&measured, k, s, b, &mut frozen);
+            send_estimate(b, s, estimate, &mut held_back);
             if flood > 0 {
                 b.flood(flood - flood / 2);
             }
+            b.await_step();
         }
-        listen(
-            &mut b,
-            &mut applied,
-            &mut commands_applied,
-            requests.as_mut(),
-        );
+        b.telemetry = None;
+        listen(b, &mut applied, &mut commands_applied, requests.as_mut());
+        if b.is_down() {
+            break;
+        }
         // The drive holds the last command that reached it (zero before
         // the first).
         let cmd = applied.unwrap_or(CommandMsg {
@@ -361,12 +405,14 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
             answers: 0,
             flags: 0,
         });
+        // The telemetry of this sample's step, if one was taken.
+        let tele = b.telemetry.take();
         records.push(StepRecord {
             t,
             state: truth,
             measured,
-            report: report_of(&cmd, None),
-            step_us: f64::NAN,
+            report: report_of(&cmd, tele.as_ref()),
+            step_us: tele.map_or(f64::NAN, |t| f64::from(t.step_us)),
             learned_us: f64::NAN,
             plan_offset: 0,
             travelled: plant.travelled(),
@@ -377,7 +423,13 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
             online: [[f64::NAN; 3]; 2],
         });
         flags.push(cmd.flags);
-        if requests.as_ref().is_some_and(|r| k < r.good_from) {
+        let good_from = requests.as_ref().map_or(0, |r| r.good_from);
+        if b.is_chip() {
+            if check_at == Some(k) {
+                unchanged &= b.fingerprint() == before;
+                checked = true;
+            }
+        } else if k < good_from {
             unchanged &= b.fingerprint() == before;
         }
         if cmd.flags & command_flags::STEP_MODE_MASK == 3 {
@@ -393,17 +445,20 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
         );
         for j in 1..(DT_US / TICK_US) {
             b.now_us = k as u64 * DT_US + j * TICK_US;
-            listen(
-                &mut b,
-                &mut applied,
-                &mut commands_applied,
-                requests.as_mut(),
-            );
+            listen(b, &mut applied, &mut commands_applied, requests.as_mut());
         }
     }
-    score(
+    // A run that ended before the check asks at its end, when the good
+    // request has not gone out yet.
+    if b.is_chip() && requests.is_some() && !checked && !b.is_down() {
+        let good_from = requests.as_ref().map_or(0, |r| r.good_from);
+        if records.len() <= good_from {
+            unchanged &= b.fingerprint() == before;
+        }
+    }
+    let entry = score(
         s,
-        &b,
+        b,
         &course,
         &records,
         &flags,
@@ -411,10 +466,11 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
             log: cfg.out.join(format!("{}.csv", s.name)),
             limits,
             step_limit,
-            unchanged,
+            unchanged: unchanged && before.is_some(),
             finished,
             commands_applied,
             requests,
         },
-    )
+    )?;
+    Ok((entry, records))
 }

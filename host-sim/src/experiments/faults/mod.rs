@@ -22,7 +22,9 @@
 //! counted in `panics`, not a crash of the run.
 
 mod bench;
+mod chip;
 mod drive;
+mod on_chip;
 mod requests;
 mod rules;
 pub mod scenarios;
@@ -37,6 +39,7 @@ use crate::world::plant::PlantConfig;
 
 pub use drive::course_of;
 use drive::run_scenario;
+pub use on_chip::{chip_markdown, run_faults_on_chip, ChipEntry, ChipReport, Verdict};
 pub use rules::Rules;
 use scenarios::{LinkKind, Scenario};
 
@@ -64,6 +67,10 @@ pub struct FaultsConfig {
     /// Whether every scenario must finish its course (a full run: enough
     /// steps for a lap).
     pub require_completion: bool,
+    /// The link every scenario is driven over (`None`: each its own). Given,
+    /// the table's `can-` scenarios, twins of the others over CAN, are left
+    /// out.
+    pub link: Option<LinkKind>,
 }
 
 impl FaultsConfig {
@@ -76,7 +83,28 @@ impl FaultsConfig {
             plant: PlantConfig::default(),
             only: Vec::new(),
             require_completion: true,
+            link: None,
         }
+    }
+
+    /// The scenarios of the table this run selects, each on the link it is
+    /// driven over.
+    pub fn selected(&self) -> anyhow::Result<Vec<Scenario>> {
+        let table: Vec<Scenario> = scenarios::table()
+            .into_iter()
+            .filter(|s| {
+                self.only.is_empty() || self.only.iter().any(|o| s.name.contains(o.as_str()))
+            })
+            .filter_map(|s| match self.link {
+                None => Some(s),
+                Some(_) if s.link == LinkKind::Can => None,
+                Some(link) => Some(Scenario { link, ..s }),
+            })
+            .collect();
+        if table.is_empty() {
+            bail!("no scenario matches {:?}", self.only);
+        }
+        Ok(table)
     }
 }
 
@@ -181,8 +209,9 @@ pub struct FaultEntry {
     /// Estimates the scenario duplicated, delayed, reordered, moved, made
     /// NaN or froze, and changes it made to the plant.
     pub faults_injected: usize,
-    /// The node's counts.
-    pub node: NodeCounts,
+    /// The node's counts (`null` on the firmware in QEMU, which keeps
+    /// them on the chip).
+    pub node: Option<NodeCounts>,
     /// The requests' outcome, for the scenarios that make requests.
     pub requests: Option<RequestOutcome>,
     /// Rules broken (empty: all met).
@@ -205,13 +234,7 @@ pub struct FaultsReport {
 /// Runs the table and writes `faults.json` and `faults.md` to `cfg.out`.
 pub fn run_faults(cfg: &FaultsConfig) -> anyhow::Result<FaultsReport> {
     std::fs::create_dir_all(&cfg.out).with_context(|| format!("creating {}", cfg.out.display()))?;
-    let table: Vec<Scenario> = scenarios::table()
-        .into_iter()
-        .filter(|s| cfg.only.is_empty() || cfg.only.iter().any(|o| s.name.contains(o.as_str())))
-        .collect();
-    if table.is_empty() {
-        bail!("no scenario matches {:?}", cfg.only);
-    }
+    let table = cfg.selected()?;
     let rules = Rules {
         require_completion: cfg.require_completion,
     };

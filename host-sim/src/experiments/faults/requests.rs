@@ -129,7 +129,7 @@ pub(super) fn plan_requests(s: &Scenario, b: &mut Bench) -> anyhow::Result<Optio
             plan.bad_sent = 1;
         }
         Request::ConfigOutOfRange { at_s } => {
-            let good = b.node.config_message();
+            let good = b.config_message()?;
             plan.answered_id = HostMessage::Config(good).id();
             plan.expected = NackCode::BadConfig;
             let bad = bad_configs(&good);

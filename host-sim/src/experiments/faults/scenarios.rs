@@ -371,3 +371,54 @@ pub fn table() -> Vec<Scenario> {
     });
     t
 }
+
+/// Whether a scenario can run against the firmware in QEMU, and why not.
+///
+/// The fault bench on the chip drives in lockstep: each estimate is
+/// answered before the plant moves, and the firmware's clock runs at the
+/// host's pace. A fault timed on the bench's virtual clock is not the same
+/// fault there, and a frame lost on the way would leave the drive waiting.
+pub fn on_chip(s: &Scenario) -> Result<(), &'static str> {
+    let timed = matches!(
+        s.estimate,
+        EstimateFault::Delayed { .. } | EstimateFault::Reordered(_)
+    ) || s.link_faults.host_silent.is_some();
+    if timed {
+        return Err(
+            "its fault is timed on the bench's virtual clock (a delay, a reordering, \
+                    a silence); in QEMU the firmware's clock runs at the host's pace, so it \
+                    would be another fault",
+        );
+    }
+    if s.link_faults.drop > 0.0 || s.link_faults.corrupt > 0.0 {
+        return Err(
+            "a frame lost or corrupted on the way leaves the lockstep drive waiting \
+                    for an answer that does not come, while the firmware's clock runs on \
+                    (its watchdog would trip where the bench's virtual clock's does not)",
+        );
+    }
+    Ok(())
+}
+
+/// Whether a scenario stresses the control step (the estimates made NaN
+/// or frozen, the plant changed or saturated, a model upload, a garbage
+/// flood), or is the plain course they are measured against: the set the
+/// firmware in QEMU runs by default.
+pub fn stresses_the_step(s: &Scenario) -> bool {
+    let plain = s.link_faults == CLEAN.link_faults
+        && s.estimate == EstimateFault::None
+        && s.plant == PlantFault::None
+        && s.request == Request::None
+        && s.course == Course::Test;
+    plain
+        || matches!(
+            s.estimate,
+            EstimateFault::NotANumber { .. } | EstimateFault::Frozen(_)
+        )
+        || s.plant != PlantFault::None
+        || matches!(
+            s.request,
+            Request::ModelUploadCutOff { .. } | Request::ModelUploadBadChecksum { .. }
+        )
+        || s.link_faults.flood_bytes > 0
+}
