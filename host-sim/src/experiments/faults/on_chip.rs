@@ -23,7 +23,7 @@ use crate::wire::session::Booted;
 
 use super::bench::{Bench, Heard};
 use super::chip::Chip;
-use super::drive::{drive_on, panic_message, panicked};
+use super::drive::{drive_on, panic_message, panicked, run_scenario};
 use super::scenarios::{on_chip, stresses_the_step, LinkKind, Scenario};
 use super::{FaultEntry, FaultsConfig, Rules};
 
@@ -73,6 +73,12 @@ pub struct ChipEntry {
     /// The control loop's stack peak the firmware reported at the stop,
     /// bytes.
     pub stack_peak_run_bytes: Option<u64>,
+    /// Whether the firmware did what the in-process node did on the same
+    /// scenario: the same commands (count, limits, steps, stops), the same
+    /// recovery, requests and path (lateral maximum and progress, exactly).
+    pub agrees_with_in_process: Option<bool>,
+    /// The in-process node's largest lateral error on it, m.
+    pub in_process_lateral_max_m: Option<f64>,
     /// Host time the scenario took, s.
     pub host_s: f64,
     /// The scenario's entry as the in-process table scores it (its node
@@ -182,6 +188,8 @@ fn not_run(s: &Scenario, why: String) -> ChipEntry {
         firmware_up: true,
         down_reason: None,
         stack_peak_run_bytes: None,
+        agrees_with_in_process: None,
+        in_process_lateral_max_m: None,
         host_s: 0.0,
         entry: None,
     }
@@ -205,6 +213,8 @@ fn run_one(
     rules: &Rules,
 ) -> anyhow::Result<ChipEntry> {
     let t0 = Instant::now();
+    // In-process first: the chip's log then replaces its `NAME.csv`.
+    let reference = run_scenario(s, cfg)?;
     let fw = Booted::boot(elf, s.link == LinkKind::Can)?;
     let mut bench = Bench::on_chip(Chip::new(fw), s.link, s.link_faults, cfg.seed);
     let driven = catch_unwind(AssertUnwindSafe(|| drive_on(&mut bench, s, cfg)));
@@ -251,9 +261,28 @@ fn run_one(
         firmware_up: end.up,
         down_reason: end.down_reason,
         stack_peak_run_bytes: end.stack_peak,
+        agrees_with_in_process: Some(same_run(&entry, &reference)),
+        in_process_lateral_max_m: Some(reference.lateral_max_m),
         host_s: t0.elapsed().as_secs_f64(),
         entry: Some(entry),
     })
+}
+
+/// Whether two entries of a scenario record the same run of the node.
+fn same_run(a: &FaultEntry, b: &FaultEntry) -> bool {
+    a.completed == b.completed
+        && a.lateral_max_m == b.lateral_max_m
+        && a.constraint_violations == b.constraint_violations
+        && a.commands == b.commands
+        && a.commands_out_of_limits == b.commands_out_of_limits
+        && a.max_command_step == b.max_command_step
+        && a.panics == b.panics
+        && a.safe_stops == b.safe_stops
+        && a.recovery_s == b.recovery_s
+        && a.time_s == b.time_s
+        && a.progress_m == b.progress_m
+        && a.commands_applied == b.commands_applied
+        && a.requests == b.requests
 }
 
 /// Stops the node, and reads whether the firmware answered and is still
@@ -327,8 +356,8 @@ pub fn chip_markdown(r: &ChipReport) -> String {
         "Fault scenarios against the firmware in QEMU ({}), {} steps at most, seed {}: \
          instructions per step over every step the node timed, a step over 8 M breaks the \
          budget, not a rule.\n\n\
-         | scenario | link | verdict | steps | instructions p50 / p99 / max | max ≤ 8 M | deadline misses | firmware up | rules, or why not run |\n\
-         |---|---|---|---|---|---|---|---|---|\n",
+         | scenario | link | verdict | steps | instructions p50 / p99 / max | max ≤ 8 M | deadline misses | firmware up | as in-process | rules, or why not run |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
         BOARD, r.max_steps, r.seed
     );
     for e in &r.scenarios {
@@ -338,14 +367,14 @@ pub fn chip_markdown(r: &ChipReport) -> String {
         };
         if let Some(why) = &e.not_run {
             s += &format!(
-                "| {} | {link} | not run | – | – | – | – | – | {why} |\n",
+                "| {} | {link} | not run | – | – | – | – | – | – | {why} |\n",
                 e.name
             );
             continue;
         }
         let f = e.instructions;
         s += &format!(
-            "| {} | {link} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {link} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             e.name,
             match e.verdict {
                 Verdict::Pass => "pass",
@@ -366,6 +395,11 @@ pub fn chip_markdown(r: &ChipReport) -> String {
             },
             f.map_or("–".into(), |f| f.deadline_misses.to_string()),
             if e.firmware_up { "yes" } else { "**no**" },
+            match e.agrees_with_in_process {
+                Some(true) => "yes",
+                Some(false) => "**no**",
+                None => "–",
+            },
             if e.broken_rules.is_empty() {
                 "met".to_owned()
             } else {
