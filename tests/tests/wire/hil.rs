@@ -2,6 +2,8 @@
 //! lockstep by a node over the serial protocol — behind TCP on the host,
 //! and the firmware in QEMU — and checked against the same node in-process.
 //!
+//! The fault bench against the firmware in QEMU runs here too, shortened.
+//!
 //! The QEMU run needs `qemu-system-arm` and the `thumbv7em-none-eabihf`
 //! target: with `CI=true` their absence fails the test; elsewhere it is
 //! skipped with the reason printed.
@@ -269,4 +271,113 @@ fn a_fault_on_the_chip_ends_with_the_safe_frame_on_both_links() {
         };
         assert!(out.error_line.contains(named), "{fault:?}: {out:?}");
     }
+}
+
+/// The fault bench against the firmware in QEMU, shortened: a frozen
+/// estimate over serial (the stop ramp, then the recovery) and a model
+/// upload with a wrong CRC over CAN (refused, the node unchanged), each
+/// judged by the in-process table's rules, with the firmware's
+/// instructions per step; a scenario timed on the bench's clock is listed
+/// as not run, with the reason.
+#[test]
+fn fault_scenarios_on_the_chip_keep_the_rules_and_report_their_steps() {
+    if !infeat_tests::tool_present(qemu_missing()) {
+        return;
+    }
+    use infeat_sim::experiments::faults::{
+        chip_markdown, run_faults_on_chip, FaultsConfig, Verdict,
+    };
+    const FAULT_STEPS: usize = 150;
+    let out = out_dir("qemu-faults");
+    let mut cfg = FaultsConfig::new(out.clone());
+    cfg.max_steps = FAULT_STEPS;
+    cfg.require_completion = false;
+    cfg.only = [
+        "sensor-frozen",
+        "can-model-upload-bad-checksum",
+        "can-host-lost-1s",
+    ]
+    .map(String::from)
+    .to_vec();
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example");
+    let r = run_faults_on_chip(&cfg, &dir).expect("the fault table on the chip");
+    let table = chip_markdown(&r);
+    eprintln!("{table}");
+    assert!(r.all_rules_met, "{table}");
+    let find = |name: &str| {
+        r.scenarios
+            .iter()
+            .find(|e| e.name == name)
+            .unwrap_or_else(|| panic!("no {name} in {table}"))
+    };
+    let mut largest: f64 = 0.0;
+    for name in ["sensor-frozen", "can-model-upload-bad-checksum"] {
+        let e = find(name);
+        assert_eq!(e.verdict, Verdict::Pass, "{name}: {:?}", e.broken_rules);
+        // The firmware kept answering: every estimate, the stop at the end,
+        // no reset.
+        assert!(e.firmware_up && e.down_reason.is_none(), "{name}: {e:?}");
+        assert_eq!((e.steps, e.unanswered), (FAULT_STEPS, 0), "{name}");
+        // Every step timed, and its instructions reported.
+        let f = e.instructions.expect("instructions per step");
+        assert_eq!(f.steps_timed, FAULT_STEPS, "{name}");
+        assert!(
+            f.max.is_finite() && f.max >= f.p99 && f.p99 >= f.p50 && f.p50 > 1e5,
+            "{name}: {f:?}"
+        );
+        assert_eq!(e.max_within_limit, Some(f.max <= 8e6), "{name}");
+        largest = largest.max(f.max);
+        // The same f32 code on the same bytes: what the in-process node did.
+        assert_eq!(e.agrees_with_in_process, Some(true), "{name}: {e:?}");
+        assert!(out.join(format!("{name}.steps.csv")).exists(), "{name}");
+    }
+    assert_eq!(r.instructions_per_step_max, Some(largest));
+    let frozen = find("sensor-frozen").entry.as_ref().expect("scored");
+    assert!(
+        frozen.safe_stops >= 1 && frozen.recovery_s.is_some(),
+        "{frozen:?}"
+    );
+    let upload = find("can-model-upload-bad-checksum")
+        .entry
+        .as_ref()
+        .expect("scored");
+    let q = upload.requests.as_ref().expect("requests");
+    assert_eq!((q.bad_sent, q.refused, q.unchanged), (1, 1, true), "{q:?}");
+    let timed = find("can-host-lost-1s");
+    assert_eq!(timed.verdict, Verdict::NotRun);
+    assert!(
+        timed
+            .not_run
+            .as_deref()
+            .is_some_and(|w| w.contains("clock")),
+        "{timed:?}"
+    );
+    let json = std::fs::read_to_string(out.join("faults-qemu.json")).expect("faults-qemu.json");
+    assert!(json.contains("\"instructions_per_step_max\""));
+}
+
+/// The shipped firmware links no semihosting (without a debugger a
+/// semihosting call is itself a fault): the crate is not in its build,
+/// and is in the QEMU test build's, which the check must be able to see.
+#[test]
+fn the_shipped_firmware_has_no_semihosting() {
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example");
+    let deps = |features: &[&str]| {
+        let out = Command::new(env!("CARGO"))
+            .args(["tree", "--prefix", "none", "-e", "normal"])
+            .args(features)
+            .current_dir(&dir)
+            .env_remove("CARGO_TARGET_DIR")
+            .env_remove("RUSTFLAGS")
+            .output()
+            .expect("cargo tree");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    assert!(!deps(&[]).contains("cortex-m-semihosting"));
+    assert!(deps(&["--features", "qemu"]).contains("cortex-m-semihosting"));
 }
