@@ -3,12 +3,17 @@
 //! rules must hold in each, and each fault must have left its mark on the
 //! node's counts (a scenario that exercised nothing would pass vacuously).
 
-use infeat_sim::experiments::faults::{run_faults, FaultEntry, FaultsConfig};
+use infeat_sim::experiments::faults::{run_faults, FaultEntry, FaultsConfig, NodeCounts};
 
 fn entry<'a>(all: &'a [FaultEntry], name: &str) -> &'a FaultEntry {
     all.iter()
         .find(|e| e.name == name)
         .unwrap_or_else(|| panic!("no scenario {name}"))
+}
+
+/// The node's own counts, which the in-process bench always has.
+fn counts(e: &FaultEntry) -> NodeCounts {
+    e.node.unwrap_or_else(|| panic!("{}: no node counts", e.name))
 }
 
 #[test]
@@ -36,7 +41,7 @@ fn every_fault_scenario_keeps_the_rules_and_strikes() {
 
     // Each fault struck.
     let base = entry(all, "baseline");
-    assert_eq!(base.node.frames_rejected, 0);
+    assert_eq!(counts(base).frames_rejected, 0);
     assert_eq!(base.safe_stops, 0);
     for name in ["frames-dropped-1pct", "frames-dropped-10pct"] {
         assert!(entry(all, name).frames_dropped > 0, "{name}");
@@ -45,13 +50,13 @@ fn every_fault_scenario_keeps_the_rules_and_strikes() {
     for name in ["bytes-corrupted", "can-bytes-corrupted"] {
         let e = entry(all, name);
         assert!(
-            e.bits_flipped > 0 && e.node.frames_rejected > 0,
+            e.bits_flipped > 0 && counts(e).frames_rejected > 0,
             "{name}: {e:?}"
         );
     }
     for name in ["garbage-flood", "can-garbage-flood"] {
         let e = entry(all, name);
-        assert!(e.node.frames_rejected > 500, "{name}: {e:?}");
+        assert!(counts(e).frames_rejected > 500, "{name}: {e:?}");
         // The flood costs no command.
         assert_eq!(e.commands, base.commands, "{name}");
     }
@@ -75,10 +80,10 @@ fn every_fault_scenario_keeps_the_rules_and_strikes() {
         "estimates-reordered",
     ] {
         let e = entry(all, name);
-        assert!(e.node.stale_states > 0, "{name}: {e:?}");
-        assert!(e.node.stale_states as usize <= e.faults_injected, "{name}");
+        assert!(counts(e).stale_states > 0, "{name}: {e:?}");
+        assert!(counts(e).stale_states as usize <= e.faults_injected, "{name}");
     }
-    assert_eq!(base.node.stale_states, 0);
+    assert_eq!(counts(base).stale_states, 0);
     // The motors cut to 40 % slow the robot; the paths are other courses.
     let weak = entry(all, "actuator-saturation");
     assert!(weak.progress_m[0] < 0.8 * base.progress_m[0], "{weak:?}");
@@ -88,7 +93,7 @@ fn every_fault_scenario_keeps_the_rules_and_strikes() {
     }
     for name in ["host-lost-1s", "can-host-lost-1s"] {
         let e = entry(all, name);
-        assert_eq!(e.node.watchdog_trips, 1, "{name}");
+        assert_eq!(counts(e).watchdog_trips, 1, "{name}");
         let r = e.recovery_s.expect("recovered");
         assert!(r < 5.0, "{name}: {r} s");
     }
