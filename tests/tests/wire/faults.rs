@@ -13,7 +13,8 @@ fn entry<'a>(all: &'a [FaultEntry], name: &str) -> &'a FaultEntry {
 
 /// The node's own counts, which the in-process bench always has.
 fn counts(e: &FaultEntry) -> NodeCounts {
-    e.node.unwrap_or_else(|| panic!("{}: no node counts", e.name))
+    e.node
+        .unwrap_or_else(|| panic!("{}: no node counts", e.name))
 }
 
 #[test]
@@ -81,7 +82,10 @@ fn every_fault_scenario_keeps_the_rules_and_strikes() {
     ] {
         let e = entry(all, name);
         assert!(counts(e).stale_states > 0, "{name}: {e:?}");
-        assert!(counts(e).stale_states as usize <= e.faults_injected, "{name}");
+        assert!(
+            counts(e).stale_states as usize <= e.faults_injected,
+            "{name}"
+        );
     }
     assert_eq!(counts(base).stale_states, 0);
     // The motors cut to 40 % slow the robot; the paths are other courses.

@@ -287,63 +287,53 @@ fn fault_scenarios_on_the_chip_keep_the_rules_and_report_their_steps() {
     use infeat_sim::experiments::faults::{
         chip_markdown, run_faults_on_chip, FaultsConfig, Verdict,
     };
-    const FAULT_STEPS: usize = 150;
     let out = out_dir("qemu-faults");
-    let mut cfg = FaultsConfig::new(out.clone());
-    cfg.max_steps = FAULT_STEPS;
-    cfg.require_completion = false;
-    cfg.only = [
-        "sensor-frozen",
-        "can-model-upload-bad-checksum",
-        "can-host-lost-1s",
-    ]
-    .map(String::from)
-    .to_vec();
-    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example");
-    let r = run_faults_on_chip(&cfg, &dir).expect("the fault table on the chip");
-    let table = chip_markdown(&r);
-    eprintln!("{table}");
-    assert!(r.all_rules_met, "{table}");
-    let find = |name: &str| {
-        r.scenarios
-            .iter()
-            .find(|e| e.name == name)
-            .unwrap_or_else(|| panic!("no {name} in {table}"))
+    // The frozen estimate's recovery ends at 12.7 s; the bad upload is
+    // refused, and the node asked whether it changed, by 7.2 s.
+    let run = |only: &[&str], steps: usize| {
+        let mut cfg = FaultsConfig::new(out.clone());
+        cfg.max_steps = steps;
+        cfg.require_completion = false;
+        cfg.only = only.iter().map(|s| s.to_string()).collect();
+        let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example");
+        let r = run_faults_on_chip(&cfg, &dir).expect("the fault table on the chip");
+        let table = chip_markdown(&r);
+        eprintln!("{table}");
+        assert!(r.all_rules_met, "{table}");
+        let largest = r.instructions_per_step_max;
+        (r.scenarios, largest, table)
     };
-    let mut largest: f64 = 0.0;
-    for name in ["sensor-frozen", "can-model-upload-bad-checksum"] {
-        let e = find(name);
+    let (frozen, frozen_max, _) = run(&["sensor-frozen", "can-host-lost-1s"], 150);
+    let (upload, upload_max, _) = run(&["can-model-upload-bad-checksum"], 80);
+    for (e, steps, largest) in [(&frozen[0], 150, frozen_max), (&upload[0], 80, upload_max)] {
+        let name = &e.name;
         assert_eq!(e.verdict, Verdict::Pass, "{name}: {:?}", e.broken_rules);
         // The firmware kept answering: every estimate, the stop at the end,
         // no reset.
         assert!(e.firmware_up && e.down_reason.is_none(), "{name}: {e:?}");
-        assert_eq!((e.steps, e.unanswered), (FAULT_STEPS, 0), "{name}");
+        assert_eq!((e.steps, e.unanswered), (steps, 0), "{name}");
         // Every step timed, and its instructions reported.
         let f = e.instructions.expect("instructions per step");
-        assert_eq!(f.steps_timed, FAULT_STEPS, "{name}");
+        assert_eq!(f.steps_timed, steps, "{name}");
         assert!(
             f.max.is_finite() && f.max >= f.p99 && f.p99 >= f.p50 && f.p50 > 1e5,
             "{name}: {f:?}"
         );
         assert_eq!(e.max_within_limit, Some(f.max <= 8e6), "{name}");
-        largest = largest.max(f.max);
+        assert_eq!(largest, Some(f.max), "{name}");
         // The same f32 code on the same bytes: what the in-process node did.
         assert_eq!(e.agrees_with_in_process, Some(true), "{name}: {e:?}");
         assert!(out.join(format!("{name}.steps.csv")).exists(), "{name}");
     }
-    assert_eq!(r.instructions_per_step_max, Some(largest));
-    let frozen = find("sensor-frozen").entry.as_ref().expect("scored");
-    assert!(
-        frozen.safe_stops >= 1 && frozen.recovery_s.is_some(),
-        "{frozen:?}"
-    );
-    let upload = find("can-model-upload-bad-checksum")
-        .entry
-        .as_ref()
-        .expect("scored");
-    let q = upload.requests.as_ref().expect("requests");
+    assert_eq!(frozen[0].name, "sensor-frozen");
+    let x = frozen[0].entry.as_ref().expect("scored");
+    assert!(x.safe_stops >= 1 && x.recovery_s.is_some(), "{x:?}");
+    assert_eq!(upload[0].name, "can-model-upload-bad-checksum");
+    let x = upload[0].entry.as_ref().expect("scored");
+    let q = x.requests.as_ref().expect("requests");
     assert_eq!((q.bad_sent, q.refused, q.unchanged), (1, 1, true), "{q:?}");
-    let timed = find("can-host-lost-1s");
+    let timed = &frozen[1];
+    assert_eq!(timed.name, "can-host-lost-1s");
     assert_eq!(timed.verdict, Verdict::NotRun);
     assert!(
         timed
