@@ -20,6 +20,11 @@
 //!
 //! A scenario runs under `catch_unwind`: a panic anywhere in the node is
 //! counted in `panics`, not a crash of the run.
+//!
+//! [`run_faults_on_chip`] runs the same bench against the firmware in QEMU
+//! (`on_chip`): the scenarios that stress the step, each also judged by
+//! what only the chip shows (its instructions per step, whether it stayed
+//! up).
 
 mod bench;
 mod chip;
