@@ -218,12 +218,22 @@ fn run_one(
     let fw = Booted::boot(elf, s.link == LinkKind::Can)?;
     let mut bench = Bench::on_chip(Chip::new(fw), s.link, s.link_faults, cfg.seed);
     let driven = catch_unwind(AssertUnwindSafe(|| drive_on(&mut bench, s, cfg)));
+    // A scenario the firmware could not be driven through (no answer in
+    // the set-up, say) fails, and the table goes on.
+    let mut not_driven = None;
     let (mut entry, records) = match driven {
-        Ok(r) => r?,
+        Ok(Ok(r)) => r,
+        Ok(Err(e)) => {
+            not_driven = Some(format!("not driven: {e:#}"));
+            let mut entry = panicked(s, String::new());
+            (entry.panics, entry.panic_message) = (0, None);
+            (entry, Vec::new())
+        }
         Err(p) => (panicked(s, panic_message(p.as_ref())), Vec::new()),
     };
     let end = finish(&mut bench, records)?;
     entry.broken_rules = rules.broken(&entry, s);
+    entry.broken_rules.extend(not_driven);
     if !end.up {
         entry.broken_rules.push(format!(
             "the firmware went down: {}",
