@@ -77,7 +77,10 @@ enum Command {
     /// garbage floods the line, estimates are duplicated, late, reordered,
     /// wrong or frozen, the host goes silent, the plant changes, and uploads
     /// and configurations are bad. Writes DIR/faults.json and DIR/faults.md;
-    /// exits with 1 when a scenario breaks a rule.
+    /// with `--target qemu` the scenarios that stress the step run against
+    /// the firmware in QEMU, with its instructions per step
+    /// (DIR/faults-qemu.json, DIR/faults-qemu.md). Exits with 1 when a
+    /// scenario breaks a rule.
     Faults(faults::Args),
     /// Lap after lap: MM and BLR-DNN drive the test course several times
     /// with one controller each, a controlled stop (estimates streaming)
