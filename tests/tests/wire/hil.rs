@@ -2,6 +2,8 @@
 //! lockstep by a node over the serial protocol — behind TCP on the host,
 //! and the firmware in QEMU — and checked against the same node in-process.
 //!
+//! The fault bench against the firmware in QEMU runs here too, shortened.
+//!
 //! The QEMU run needs `qemu-system-arm` and the `thumbv7em-none-eabihf`
 //! target: with `CI=true` their absence fails the test; elsewhere it is
 //! skipped with the reason printed.
@@ -269,4 +271,103 @@ fn a_fault_on_the_chip_ends_with_the_safe_frame_on_both_links() {
         };
         assert!(out.error_line.contains(named), "{fault:?}: {out:?}");
     }
+}
+
+/// The fault bench against the firmware in QEMU, shortened: a frozen
+/// estimate over serial (the stop ramp, then the recovery) and a model
+/// upload with a wrong CRC over CAN (refused, the node unchanged), each
+/// judged by the in-process table's rules, with the firmware's
+/// instructions per step; a scenario timed on the bench's clock is listed
+/// as not run, with the reason.
+#[test]
+fn fault_scenarios_on_the_chip_keep_the_rules_and_report_their_steps() {
+    if !infeat_tests::tool_present(qemu_missing()) {
+        return;
+    }
+    use infeat_sim::experiments::faults::{
+        chip_markdown, run_faults_on_chip, FaultsConfig, Verdict,
+    };
+    let out = out_dir("qemu-faults");
+    // The frozen estimate's recovery ends at 12.7 s; the bad upload is
+    // refused, and the node asked whether it changed, by 7.2 s.
+    let run = |only: &[&str], steps: usize| {
+        let mut cfg = FaultsConfig::new(out.clone());
+        cfg.max_steps = steps;
+        cfg.require_completion = false;
+        cfg.only = only.iter().map(|s| s.to_string()).collect();
+        let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example");
+        let r = run_faults_on_chip(&cfg, &dir).expect("the fault table on the chip");
+        let table = chip_markdown(&r);
+        eprintln!("{table}");
+        assert!(r.all_rules_met, "{table}");
+        let largest = r.instructions_per_step_max;
+        (r.scenarios, largest, table)
+    };
+    let (frozen, frozen_max, _) = run(&["sensor-frozen", "can-host-lost-1s"], 150);
+    let (upload, upload_max, _) = run(&["can-model-upload-bad-checksum"], 80);
+    for (e, steps, largest) in [(&frozen[0], 150, frozen_max), (&upload[0], 80, upload_max)] {
+        let name = &e.name;
+        assert_eq!(e.verdict, Verdict::Pass, "{name}: {:?}", e.broken_rules);
+        // The firmware kept answering: every estimate, the stop at the end,
+        // no reset.
+        assert!(e.firmware_up && e.down_reason.is_none(), "{name}: {e:?}");
+        assert_eq!((e.steps, e.unanswered), (steps, 0), "{name}");
+        // Every step timed, and its instructions reported.
+        let f = e.instructions.expect("instructions per step");
+        assert_eq!(f.steps_timed, steps, "{name}");
+        assert!(
+            f.max.is_finite() && f.max >= f.p99 && f.p99 >= f.p50 && f.p50 > 1e5,
+            "{name}: {f:?}"
+        );
+        assert_eq!(e.max_within_limit, Some(f.max <= 8e6), "{name}");
+        assert_eq!(largest, Some(f.max), "{name}");
+        // The same f32 code on the same bytes: what the in-process node did.
+        assert_eq!(e.agrees_with_in_process, Some(true), "{name}: {e:?}");
+        assert!(out.join(format!("{name}.steps.csv")).exists(), "{name}");
+    }
+    assert_eq!(frozen[0].name, "sensor-frozen");
+    let x = frozen[0].entry.as_ref().expect("scored");
+    assert!(x.safe_stops >= 1 && x.recovery_s.is_some(), "{x:?}");
+    assert_eq!(upload[0].name, "can-model-upload-bad-checksum");
+    let x = upload[0].entry.as_ref().expect("scored");
+    let q = x.requests.as_ref().expect("requests");
+    assert_eq!((q.bad_sent, q.refused, q.unchanged), (1, 1, true), "{q:?}");
+    let timed = &frozen[1];
+    assert_eq!(timed.name, "can-host-lost-1s");
+    assert_eq!(timed.verdict, Verdict::NotRun);
+    assert!(
+        timed
+            .not_run
+            .as_deref()
+            .is_some_and(|w| w.contains("clock")),
+        "{timed:?}"
+    );
+    let json = std::fs::read_to_string(out.join("faults-qemu.json")).expect("faults-qemu.json");
+    assert!(json.contains("\"instructions_per_step_max\""));
+}
+
+/// The shipped firmware links no semihosting (without a debugger a
+/// semihosting call is itself a fault): the crate is not in its build,
+/// and is in the QEMU test build's, which the check must be able to see.
+#[test]
+fn the_shipped_firmware_has_no_semihosting() {
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware-example");
+    let deps = |features: &[&str]| {
+        let out = Command::new(env!("CARGO"))
+            .args(["tree", "--prefix", "none", "-e", "normal"])
+            .args(features)
+            .current_dir(&dir)
+            .env_remove("CARGO_TARGET_DIR")
+            .env_remove("RUSTFLAGS")
+            .output()
+            .expect("cargo tree");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    assert!(!deps(&[]).contains("cortex-m-semihosting"));
+    assert!(deps(&["--features", "qemu"]).contains("cortex-m-semihosting"));
 }
