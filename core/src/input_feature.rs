@@ -85,6 +85,7 @@
 //! assert_eq!((inv.command, inv.status), (0.0, InversionStatus::InvalidInput));
 //! ```
 
+use crate::scalar::{fmax, fmin};
 use crate::mlp::{FeatureMlp, MlpError, Standardisation};
 use crate::state::{Interval, Twist};
 use crate::Scalar;
@@ -267,7 +268,7 @@ impl<T: Scalar> Refinement<T> {
 
     #[inline]
     fn tolerance_at(&self, feature: T) -> T {
-        self.tolerance * feature.abs().max(T::ONE)
+        self.tolerance * fmax(feature.abs(), T::ONE)
     }
 }
 
@@ -530,7 +531,7 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
                 newton
             } else {
                 // Clamped, because halving can round a subnormal outside.
-                (half * left + half * right).max(left).min(right)
+                fmin(fmax(half * left + half * right, left), right)
             };
             last_step = (next - u).abs();
             if next == u {
@@ -567,8 +568,8 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
             return degenerate();
         }
         Interval {
-            lo: f_lo.min(f_hi),
-            hi: f_lo.max(f_hi),
+            lo: fmin(f_lo, f_hi),
+            hi: fmax(f_lo, f_hi),
         }
     }
 }

@@ -96,7 +96,7 @@
 //! # Ok::<(), PathError>(())
 //! ```
 
-use crate::scalar::{atan2, cos, sin, sqrt, wrap_angle};
+use crate::scalar::{atan2, cos, fmax, fmin, sin, sqrt, wrap_angle};
 use crate::Scalar;
 use heapless::Vec;
 
@@ -277,8 +277,8 @@ impl<T: Scalar> Segment<T> {
         // last r1. The heading integrates them: the chord direction minus
         // what is left of the start vertex's turn, plus what has begun of
         // the next vertex's.
-        let before = (self.r0 - u).max(T::ZERO);
-        let after = (u - (self.length - self.r1)).max(T::ZERO);
+        let before = fmax(self.r0 - u, T::ZERO);
+        let after = fmax(u - (self.length - self.r1), T::ZERO);
         let curvature = self.k0 * (before / self.r0) + self.k1 * (after / self.r1);
         let half = T::of(0.5);
         let heading = wrap_angle(
@@ -520,7 +520,7 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         let u = if s >= self.length {
             seg.length
         } else {
-            (s - seg.s0).max(T::ZERO).min(seg.length)
+            fmin(fmax(s - seg.s0, T::ZERO), seg.length)
         };
         let mut point = seg.point(u);
         point.s = s;
@@ -592,7 +592,7 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// With `s_lo = 0`, `s_hi = length` this is the global nearest point.
     pub fn project_range(&self, p: [T; 2], s_lo: T, s_hi: T) -> Projection<T> {
         let lo = self.clamp_progress(s_lo);
-        let hi = self.clamp_progress(s_hi).max(lo);
+        let hi = fmax(self.clamp_progress(s_hi), lo);
         let first = self.segment_index(lo);
         let last = self.segment_index(hi);
 
@@ -600,8 +600,8 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         let mut best_pinned = true;
         let mut best_d2: Option<T> = None;
         for seg in self.segments.iter().take(last + 1).skip(first) {
-            let u_lo = (lo - seg.s0).max(T::ZERO);
-            let u_hi = (hi - seg.s0).min(seg.length).max(u_lo);
+            let u_lo = fmax(lo - seg.s0, T::ZERO);
+            let u_hi = fmax(fmin(hi - seg.s0, seg.length), u_lo);
             let along =
                 seg.tangent[0] * (p[0] - seg.start[0]) + seg.tangent[1] * (p[1] - seg.start[1]);
             // A NaN `along` falls through to `u_lo`.
@@ -621,7 +621,7 @@ impl<T: Scalar, const N: usize> Path<T, N> {
                 best_pinned = pinned;
             }
         }
-        self.projection_at(p, best_s.max(lo).min(hi), best_pinned)
+        self.projection_at(p, fmin(fmax(best_s, lo), hi), best_pinned)
     }
 
     fn projection_at(&self, p: [T; 2], s: T, pinned: bool) -> Projection<T> {
@@ -771,9 +771,9 @@ impl<T: Scalar> SpeedProfile<T> {
                 break;
             }
             if s_next > s {
-                v2 = v2.min(self.bend_limit_sq(seg.k1) + braking);
+                v2 = fmin(v2, self.bend_limit_sq(seg.k1) + braking);
             }
         }
-        sqrt(v2.max(T::ZERO))
+        sqrt(fmax(v2, T::ZERO))
     }
 }

@@ -230,6 +230,36 @@ impl_scalar!(
     pow
 );
 
+/// The larger of `a` and `b`, with IEEE `fmax`'s rule for NaN (a NaN
+/// operand gives the other one), as `f32::max` and `f64::max` do. Written as
+/// comparisons because the Cortex-M4F's FPU has no `VMAXNM`: there
+/// `f32::max` is a call to the soft-float `fmaxf`, three comparisons' worth
+/// of instructions many times over, and the QP's inner loops take thousands
+/// of maxima per sample.
+#[inline(always)]
+pub fn fmax<T: Scalar>(a: T, b: T) -> T {
+    // `a != a`: `a` is NaN.
+    #[allow(clippy::eq_op)]
+    let a_nan = a != a;
+    if a < b || a_nan {
+        b
+    } else {
+        a
+    }
+}
+
+/// The smaller of `a` and `b`, NaN as in [`fmax`].
+#[inline(always)]
+pub fn fmin<T: Scalar>(a: T, b: T) -> T {
+    #[allow(clippy::eq_op)]
+    let a_nan = a != a;
+    if b < a || a_nan {
+        b
+    } else {
+        a
+    }
+}
+
 /// Square root (`NaN` for negative input).
 #[inline]
 pub fn sqrt<T: Scalar>(x: T) -> T {
@@ -325,6 +355,32 @@ pub(crate) const fn zeros<T: Scalar, const R: usize, const C: usize>() -> nalgeb
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `fmax` and `fmin` give what `f32::max` / `f32::min` give, NaN
+    /// operands included (bit for bit, signed zeros aside).
+    #[test]
+    fn fmax_and_fmin_match_the_inherent_methods() {
+        let values = [
+            f32::NAN,
+            f32::NEG_INFINITY,
+            -3.5,
+            -1.0,
+            -0.0,
+            0.0,
+            1e-30,
+            2.0,
+            f32::MAX,
+            f32::INFINITY,
+        ];
+        for &a in &values {
+            for &b in &values {
+                let same = |x: f32, y: f32| x.to_bits() == y.to_bits() || (x == 0.0 && y == 0.0);
+                assert!(same(fmax(a, b), a.max(b)), "fmax({a}, {b})");
+                assert!(same(fmin(a, b), a.min(b)), "fmin({a}, {b})");
+                assert!(same(fmax(a as f64, b as f64) as f32, a.max(b)));
+            }
+        }
+    }
 
     /// The `f32` sine and cosine within 2 ulp (2 · 2⁻²³ relative) of the
     /// true value, and near the zeros within what `f32`'s reduction keeps

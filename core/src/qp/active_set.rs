@@ -8,7 +8,7 @@ use super::settings::QpSettings;
 use super::types::{Activity, Entering, Side, Stop};
 use super::working_set::{Exit, Push};
 use super::workspace::DenseQp;
-use crate::scalar::Scalar;
+use crate::scalar::{fmax, Scalar};
 
 /// How often the active-set loop lets set-aside constraints compete again
 /// when one of them is found violated at a stationary point.
@@ -90,7 +90,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             // `p < k ≤ N`: the filter only shows the optimiser so.
             match blocker.filter(|&(p, _)| p < N) {
                 Some((p, exit)) => {
-                    let t = t_best.max(T::ZERO);
+                    let t = fmax(t_best, T::ZERO);
                     for i in 0..k {
                         let l = self.lam[i];
                         self.lam[i] = l + t * (self.lam_star[i] - l);

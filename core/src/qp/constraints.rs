@@ -7,7 +7,7 @@ use nalgebra::SVector;
 use super::linalg::{col, is_nan};
 use super::types::{Activity, Entering, QpStatus, Side};
 use super::workspace::{unbounded, DenseQp};
-use crate::scalar::Scalar;
+use crate::scalar::{fmax, Scalar};
 
 impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Rejects NaN, infinite and inconsistent data before anything is
@@ -40,13 +40,33 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// a row that is not finite.
     pub(super) fn measure_rows(&mut self) -> bool {
         let (n, rows) = self.dims();
-        // Row norms, column by column so the loop runs down contiguous memory.
+        // Each column's nonzero span, then the norms over the spans, column
+        // by column so the loop runs down contiguous memory. A NaN or an
+        // infinity counts as nonzero, so the norm still catches it.
+        let a = self.a.as_slice();
         let nrm = &mut self.scale_row.as_mut_slice()[..rows];
         nrm.fill(T::ZERO);
         for c in 0..n {
-            for (s, &a) in nrm.iter_mut().zip(col(self.a.as_slice(), M, c, rows)) {
-                *s += a * a;
+            let column = col(a, M, c, rows);
+            let lo = column.iter().position(|&v| v != T::ZERO).unwrap_or(0);
+            let hi = column.iter().rposition(|&v| v != T::ZERO).map_or(lo, |j| j + 1);
+            // `hi ≤ rows ≤ M ≤ u16::MAX` (`ROWS_FIT`).
+            self.col_lo[c] = lo as u16;
+            self.col_hi[c] = hi as u16;
+            let span = column.get(lo..hi).unwrap_or(&[]);
+            for (s, &v) in nrm.iter_mut().skip(lo).zip(span) {
+                *s += v * v;
             }
+        }
+        for j in 0..rows {
+            let mut first = n;
+            for c in 0..n {
+                if a.get(c * M + j).is_some_and(|&v| v != T::ZERO) {
+                    first = c;
+                    break;
+                }
+            }
+            self.row_start[j] = first as u16;
         }
         let tiny = T::EPSILON * T::EPSILON;
         for j in 0..rows {
@@ -54,14 +74,14 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             if !s.finite() {
                 return false;
             }
-            self.inv_norm[j] = T::ONE / s.max(tiny);
+            self.inv_norm[j] = T::ONE / fmax(s, tiny);
             // Violations are compared with tol · max(1, |bound|, ‖row‖).
-            let mut b = T::ONE.max(s);
+            let mut b = fmax(T::ONE, s);
             if !unbounded(self.bl[j]) {
-                b = b.max(self.bl[j].abs());
+                b = fmax(b, self.bl[j].abs());
             }
             if !unbounded(self.bu[j]) {
-                b = b.max(self.bu[j].abs());
+                b = fmax(b, self.bu[j].abs());
             }
             self.scale_row[j] = b;
         }
@@ -100,7 +120,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             } else {
                 self.ub[id]
             };
-            T::ONE.max(b.abs())
+            fmax(T::ONE, b.abs())
         } else {
             self.scale_row.get(id - N).copied().unwrap_or(T::ONE)
         }
@@ -133,8 +153,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             }
             let xi = self.x[i];
             let (lo, hi) = (self.lb[i], self.ub[i]);
-            let scale_lo = T::ONE.max(lo.abs());
-            let scale_hi = T::ONE.max(hi.abs());
+            let scale_lo = fmax(T::ONE, lo.abs());
+            let scale_hi = fmax(T::ONE, hi.abs());
             let (viol, side, sc) = if !unbounded(lo) && lo - xi > T::ZERO {
                 (lo - xi, Side::Lower, scale_lo)
             } else if !unbounded(hi) && xi - hi > T::ZERO {

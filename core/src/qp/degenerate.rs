@@ -6,7 +6,7 @@
 use super::types::{Activity, Entering, Side, Stop};
 use super::working_set::{Exit, Push};
 use super::workspace::{unbounded, DenseQp};
-use crate::scalar::Scalar;
+use crate::scalar::{fmax, fmin, Scalar};
 
 /// The last null-step swap: (entered, removed) as (id, side).
 pub(super) type SwapMemory = Option<((usize, Side), (usize, Side))>;
@@ -57,9 +57,9 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             let dl = -enter.dir * self.tmp2[i];
             let rho = self.price(self.w_id[i]);
             if dl < -T::EPSILON {
-                t_relaxed = t_relaxed.min((self.lam[i] + dual_tolerance) / -dl);
+                t_relaxed = fmin(t_relaxed, (self.lam[i] + dual_tolerance) / -dl);
             } else if rho > T::ZERO && dl > T::EPSILON {
-                t_relaxed = t_relaxed.min((rho - self.lam[i] + dual_tolerance) / dl);
+                t_relaxed = fmin(t_relaxed, (rho - self.lam[i] + dual_tolerance) / dl);
             }
         }
         let mut t_best = T::MAX;
@@ -149,7 +149,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 return Err(Stop::Infeasible);
             }
         }
-        let t = t_best.max(T::ZERO);
+        let t = fmax(t_best, T::ZERO);
         if !t.finite() {
             return Err(Stop::Failure);
         }
@@ -244,8 +244,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         for i in 0..self.dims().0 {
             if self.skip_bounds[i] {
                 let (lo, hi, x) = (self.lb[i], self.ub[i], self.x[i]);
-                let viol = (lo - x).max(x - hi);
-                if viol > tol * T::ONE.max(lo.abs()).max(hi.abs()) {
+                let viol = fmax(lo - x, x - hi);
+                if viol > tol * fmax(fmax(T::ONE, lo.abs()), hi.abs()) {
                     return Stop::SetAsideViolated;
                 }
             }
@@ -255,10 +255,10 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 let r = self.ax[j];
                 let mut viol = T::ZERO;
                 if !unbounded(self.bl[j]) {
-                    viol = viol.max(self.bl[j] - r);
+                    viol = fmax(viol, self.bl[j] - r);
                 }
                 if !unbounded(self.bu[j]) {
-                    viol = viol.max(r - self.bu[j]);
+                    viol = fmax(viol, r - self.bu[j]);
                 }
                 if viol > tol * self.scale_row[j] {
                     return Stop::SetAsideViolated;

@@ -7,7 +7,7 @@ use super::linalg::{self, col};
 use super::settings::QpSettings;
 use super::types::{Activity, Side};
 use super::workspace::DenseQp;
-use crate::scalar::{sqrt, Scalar};
+use crate::scalar::{fmax, fmin, sqrt, Scalar};
 
 /// Refinement steps on each working-set solve in proximal rounds, whose
 /// factor `H + δI` has a condition of about `1/δ`: with one step the
@@ -53,9 +53,9 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             if !d.finite() {
                 return false;
             }
-            max_diag = max_diag.max(d.abs());
+            max_diag = fmax(max_diag, d.abs());
         }
-        let scale = max_diag.max(T::ONE);
+        let scale = fmax(max_diag, T::ONE);
         // An `H` this close to singular still factors, but its condition
         // (beyond 1e8 in f64) leaves too few digits for the working-set
         // solves: a sweep's rank-3 `H` of size 4 factored with a last pivot
@@ -143,10 +143,13 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         } else {
             let j = id - N;
             let a = self.a.as_slice();
-            for (c, tc) in t.iter_mut().enumerate().take(n) {
+            // Columns before the row's first nonzero stay zero, and so do
+            // the solve's leading entries.
+            let first = self.row_start.get(j).map_or(0, |&f| usize::from(f)).min(n);
+            for (c, tc) in t.iter_mut().enumerate().take(n).skip(first) {
                 *tc = sigma * a.get(c * M + j).copied().unwrap_or(T::ZERO);
             }
-            0
+            first
         };
         linalg::forward(self.factors.as_slice(), t, n, N, start);
     }
@@ -266,8 +269,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         let (mut lo, mut hi) = (T::MAX, T::ZERO);
         for d in self.diag.iter().take(k) {
             let d = d.abs();
-            lo = lo.min(d);
-            hi = hi.max(d);
+            lo = fmin(lo, d);
+            hi = fmax(hi, d);
         }
         k > 0 && lo < hi * sqrt(sqrt(T::EPSILON))
     }
@@ -314,8 +317,13 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         ax.fill(T::ZERO);
         for c in 0..n {
             let xc = self.x[c];
-            if xc != T::ZERO {
-                linalg::axpy(xc, col(self.a.as_slice(), M, c, rows), ax);
+            let (lo, hi) = (usize::from(self.col_lo[c]), usize::from(self.col_hi[c]));
+            if xc == T::ZERO {
+                continue;
+            }
+            let column = col(self.a.as_slice(), M, c, rows);
+            if let (Some(x), Some(y)) = (column.get(lo..hi), ax.get_mut(lo..hi)) {
+                linalg::axpy(xc, x, y);
             }
         }
     }

@@ -5,7 +5,7 @@
 use super::settings::QpSettings;
 use super::types::{Activity, QpInfo, Side, Stop};
 use super::workspace::DenseQp;
-use crate::scalar::{powf, Scalar};
+use crate::scalar::{fmax, powf, Scalar};
 
 impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Runs the active-set loop, repeated as proximal-point rounds when `H`
@@ -35,8 +35,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             let mut step = T::ZERO;
             let mut size = T::ONE;
             for i in 0..n {
-                step = step.max((self.x[i] - self.x_prev[i]).abs());
-                size = size.max(self.g[i].abs());
+                step = fmax(step, (self.x[i] - self.x_prev[i]).abs());
+                size = fmax(size, self.g[i].abs());
             }
             // The stationarity residual of the original problem is δ·(x − x_prev).
             if self.prox * step <= settings.primal_tolerance * size {

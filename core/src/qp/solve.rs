@@ -9,7 +9,7 @@ use super::linalg::{self, col, is_nan};
 use super::settings::QpSettings;
 use super::types::{Activity, QpInfo, QpStatus, Side, Stop};
 use super::workspace::{unbounded, DenseQp};
-use crate::scalar::Scalar;
+use crate::scalar::{fmax, Scalar};
 
 impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Solves the problem. Never panics; see [`QpStatus`] for the outcomes.
@@ -148,10 +148,10 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 let r = self.ax[j];
                 let mut viol = T::ZERO;
                 if !unbounded(self.bu[j]) {
-                    viol = viol.max(r - self.bu[j]);
+                    viol = fmax(viol, r - self.bu[j]);
                 }
                 if !unbounded(self.bl[j]) {
-                    viol = viol.max(self.bl[j] - r);
+                    viol = fmax(viol, self.bl[j] - r);
                 }
                 obj += rho * viol;
             }
@@ -206,15 +206,15 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             let above = if unbounded(hi) {
                 T::ZERO
             } else {
-                (v - hi) / T::ONE.max(hi.abs())
+                (v - hi) / fmax(T::ONE, hi.abs())
             };
             let below = if unbounded(lo) {
                 T::ZERO
             } else {
-                (lo - v) / T::ONE.max(lo.abs())
+                (lo - v) / fmax(T::ONE, lo.abs())
             };
-            let e = above.max(below);
-            worst = if is_nan(e) { T::MAX } else { worst.max(e) };
+            let e = fmax(above, below);
+            worst = if is_nan(e) { T::MAX } else { fmax(worst, e) };
         };
         for i in 0..self.dims().0 {
             note(self.x[i], self.lb[i], self.ub[i]);

@@ -76,6 +76,14 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     pub(super) work2: SVector<T, N>,
     pub(super) ax: SVector<T, M>,
     pub(super) inv_norm: SVector<T, M>,
+    /// Per column of `A`, the rows `col_lo..col_hi` outside which it is
+    /// zero; per row, the first column that may be nonzero. Measured with
+    /// the row norms at the start of each solve: the SMPC's rows are causal
+    /// (a stage's row touches only the stages before it), so `A x` and an
+    /// entering row's triangular solve skip the zeros.
+    pub(super) col_lo: [u16; N],
+    pub(super) col_hi: [u16; N],
+    pub(super) row_start: [u16; M],
     pub(super) scale_row: SVector<T, M>,
     pub(super) row_y: SVector<T, M>,
     pub(super) bound_z: SVector<T, N>,
@@ -103,6 +111,10 @@ pub(super) fn unbounded<T: Scalar>(b: T) -> bool {
 }
 
 impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
+    /// The row and column indices of `A`'s profile are `u16`: checked when
+    /// the type is built, not at run time.
+    const ROWS_FIT: () = assert!(M <= u16::MAX as usize && N <= u16::MAX as usize);
+
     /// A problem of full size `N × M` with all data zero, bounds infinite and
     /// an empty working set.
     pub const fn new() -> Self {
@@ -119,6 +131,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Zero data, every bound `[lo, hi]`, sizes `n × rows`, an empty
     /// working set.
     const fn blank([lo, hi]: [T; 2], n: usize, rows: usize) -> Self {
+        let () = Self::ROWS_FIT;
         DenseQp {
             h: zeros(),
             g: zeros(),
@@ -153,6 +166,9 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             work2: zeros(),
             ax: zeros(),
             inv_norm: zeros(),
+            col_lo: [0; N],
+            col_hi: [0; N],
+            row_start: [0; M],
             scale_row: zeros(),
             row_y: zeros(),
             bound_z: zeros(),

@@ -11,7 +11,7 @@ use super::interface::SmpcInput;
 use super::workspace::{Rollout, Smpc};
 use crate::dynamics::{ChannelLinear, Unicycle};
 use crate::path::Path;
-use crate::scalar::wrap_angle;
+use crate::scalar::{fmax, wrap_angle};
 use crate::Scalar;
 
 /// The nonlinear cost of a feature plan, as the line search sees it
@@ -139,7 +139,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 .enumerate()
             {
                 let (lo, hi) = self.tightened(k, i);
-                v += (value - hi).max(T::ZERO) + (lo - value).max(T::ZERO);
+                v += fmax(value - hi, T::ZERO) + fmax(lo - value, T::ZERO);
             }
         }
         v
@@ -150,7 +150,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         let mut v = T::ZERO;
         for i in 0..H {
             let s = r.states[i];
-            v = v.max(r.contouring[i].abs() - l.lateral);
+            v = fmax(v, r.contouring[i].abs() - l.lateral);
             v = v.max(s.twist.v - l.speed.hi).max(l.speed.lo - s.twist.v);
             v = v
                 .max(s.twist.omega - l.turn_rate.hi)

@@ -48,7 +48,7 @@ pub struct SmpcInfo<T> {
 /// solves need one to three; where the first pass's guess was poor they
 /// can take up to 180, which the cap turns into one fresh solve
 /// (docs/DECISIONS.md).
-pub const KEPT_HESSIAN_ITERATIONS: u16 = 20;
+pub const KEPT_HESSIAN_ITERATIONS: u16 = 10;
 
 impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
     /// A controller with the given configuration (validated) and no plan.

@@ -7,7 +7,7 @@ use super::interface::SmpcInput;
 use super::workspace::Smpc;
 use crate::chance::tightening;
 use crate::dynamics::{JointCovariance, Unicycle};
-use crate::scalar::{cos, sin, sqrt};
+use crate::scalar::{cos, fmax, sin, sqrt};
 use crate::Scalar;
 
 impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
@@ -45,9 +45,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let (nx, ny) = (-sin(psi), cos(psi));
             let lat =
                 nx * nx * cov[(0, 0)] + T::of(2.0) * nx * ny * cov[(0, 1)] + ny * ny * cov[(1, 1)];
-            self.sigma[0][i] = sqrt(lat.max(T::ZERO));
-            self.sigma[1][i] = sqrt(cov[(3, 3)].max(T::ZERO));
-            self.sigma[2][i] = sqrt(cov[(4, 4)].max(T::ZERO));
+            self.sigma[0][i] = sqrt(fmax(lat, T::ZERO));
+            self.sigma[1][i] = sqrt(fmax(cov[(3, 3)], T::ZERO));
+            self.sigma[2][i] = sqrt(fmax(cov[(4, 4)], T::ZERO));
             self.variance[0][i] = cov[(3, 3)];
             self.variance[1][i] = cov[(4, 4)];
             prev = self.guess.states[i];
