@@ -202,33 +202,81 @@ pub fn student_t_quantile_status<T: Scalar>(p: T, nu: T) -> (T, QuantileStatus) 
 }
 
 fn student_t_quantile_f64(p: f64, nu: f64) -> (f64, QuantileStatus) {
-    let p = if p.is_nan() {
-        0.5
-    } else {
-        p.clamp(1e-15, 1.0 - 1e-15)
-    };
-    if nu >= 1e12 {
-        return (gaussian_quantile_f64(p), QuantileStatus::Exact);
+    student_t_quantile_with(&Tails::new(p), nu)
+}
+
+/// What a Student-t quantile at `p` needs of `p` alone: the clamped `p`,
+/// its smaller tail `alpha` with the sign to restore, and the Gaussian and
+/// Cauchy quantiles that bracket every `t_{p,ν}` (the SMPC's `p` is fixed by
+/// its `ε`, so it computes them once: in software `f64` they cost as much
+/// as the quantile's own iteration).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Tails {
+    p: f64,
+    alpha: f64,
+    sign: f64,
+    /// `Φ⁻¹(p)`, the quantile for `ν ≥ 10¹²`.
+    gaussian_p: f64,
+    /// `Φ⁻¹(alpha)`.
+    gaussian_alpha: f64,
+    /// `cot(π·alpha)`.
+    cauchy: f64,
+}
+
+impl Tails {
+    fn new(p: f64) -> Self {
+        let p = if p.is_nan() {
+            0.5
+        } else {
+            p.clamp(1e-15, 1.0 - 1e-15)
+        };
+        // Work with the smaller tail `alpha`, exact for p ≥ ½ (Sterbenz), and
+        // restore the sign at the end: the t is symmetric.
+        let (alpha, sign) = if p >= 0.5 { (1.0 - p, 1.0) } else { (p, -1.0) };
+        Tails {
+            p,
+            alpha,
+            sign,
+            gaussian_p: gaussian_quantile_f64(p),
+            gaussian_alpha: gaussian_quantile_f64(alpha),
+            cauchy: cauchy_upper_quantile(alpha),
+        }
     }
-    // Work with the smaller tail `alpha`, exact for p ≥ ½ (Sterbenz), and
-    // restore the sign at the end: the t is symmetric.
-    let (alpha, sign) = if p >= 0.5 { (1.0 - p, 1.0) } else { (p, -1.0) };
+
+    /// All zero: what a `static` controller holds before its configuration.
+    const fn zeroed() -> Self {
+        Tails {
+            p: 0.0,
+            alpha: 0.0,
+            sign: 0.0,
+            gaussian_p: 0.0,
+            gaussian_alpha: 0.0,
+            cauchy: 0.0,
+        }
+    }
+}
+
+fn student_t_quantile_with(tails: &Tails, nu: f64) -> (f64, QuantileStatus) {
+    let (alpha, sign) = (tails.alpha, tails.sign);
+    if nu >= 1e12 {
+        return (tails.gaussian_p, QuantileStatus::Exact);
+    }
     if alpha == 0.5 {
         return (0.0, QuantileStatus::Exact);
     }
     let nu = if nu.is_nan() { 1.0 } else { nu.max(1.0) };
     let (q, status) = if nu == 1.0 {
-        (cauchy_upper_quantile(alpha), QuantileStatus::Exact)
+        (tails.cauchy, QuantileStatus::Exact)
     } else if nu == 2.0 {
         let q = (1.0 - 2.0 * alpha) / sqrt(2.0 * alpha * (1.0 - alpha));
         (q, QuantileStatus::Exact)
     } else if nu > NU_EXPANSION {
         (
-            cornish_fisher(-gaussian_quantile_f64(alpha), nu),
+            cornish_fisher(-tails.gaussian_alpha, nu),
             QuantileStatus::Expansion,
         )
     } else {
-        refined_quantile(alpha, nu)
+        refined_quantile(alpha, nu, tails)
     };
     (sign * q, status)
 }
@@ -258,7 +306,7 @@ fn cornish_fisher(z: f64, n: f64) -> f64 {
 
 /// Hill (1970), Algorithm 396: an approximation of `t` with `P(T > t) =
 /// alpha` for `ν ≥ 1`, good to a few digits, as the iteration's start.
-fn hill_start(alpha: f64, n: f64) -> f64 {
+fn hill_start(alpha: f64, n: f64, gaussian_alpha: f64) -> f64 {
     // Hill works with the two-sided probability.
     let p2 = 2.0 * alpha;
     let a = 1.0 / (n - 0.5);
@@ -268,7 +316,7 @@ fn hill_start(alpha: f64, n: f64) -> f64 {
     let y = libm::pow(d * p2, 2.0 / n);
     let y = if y > 0.05 + a {
         // Expansion about the normal.
-        let x = gaussian_quantile_f64(alpha);
+        let x = gaussian_alpha;
         let x2 = x * x;
         if n < 5.0 {
             c += 0.3 * (n - 4.5) * (x + 0.6);
@@ -353,14 +401,14 @@ fn density(t: f64, n: f64) -> f64 {
 
 /// `t > 0` with `P(T > t) = alpha` (`alpha < ½`, `1 < ν ≤ 10⁴`): Hill's
 /// start, then safeguarded Halley steps (module docs).
-fn refined_quantile(alpha: f64, n: f64) -> (f64, QuantileStatus) {
+fn refined_quantile(alpha: f64, n: f64, tails: &Tails) -> (f64, QuantileStatus) {
     // Every t quantile with ν ≥ 1 lies between the Gaussian and the Cauchy one.
-    let mut lo = -gaussian_quantile_f64(alpha);
-    let mut hi = cauchy_upper_quantile(alpha);
+    let mut lo = -tails.gaussian_alpha;
+    let mut hi = tails.cauchy;
     if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
         return (hi.max(lo), QuantileStatus::Conservative);
     }
-    let start = hill_start(alpha, n);
+    let start = hill_start(alpha, n, tails.gaussian_alpha);
     let mut t = if start.is_finite() && start > lo && start < hi {
         start
     } else {
@@ -422,14 +470,45 @@ pub fn tightening<T: Scalar>(epsilon: T, nu: T) -> T {
 /// `None` for `ν ≤ 2` or NaN, where the t has no finite standard deviation
 /// and no multiple of one is a quantile.
 pub fn std_tightening<T: Scalar>(epsilon: T, nu: T) -> Option<T> {
-    let n = nu.to_f64();
-    if n.is_nan() || n <= 2.0 {
-        return None;
+    StdTightening::new(epsilon).at(nu)
+}
+
+/// [`std_tightening`] at one `epsilon` for many `ν`: what depends on
+/// `epsilon` alone is computed once, by [`StdTightening::new`]; each
+/// [`StdTightening::at`] gives the same bits as `std_tightening(epsilon, ν)`.
+/// The SMPC keeps one per configuration and asks it for both channels'
+/// `ν` every sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StdTightening {
+    tails: Tails,
+}
+
+impl StdTightening {
+    /// The tightening at `epsilon` (clamped as in [`tightening`]).
+    pub fn new<T: Scalar>(epsilon: T) -> Self {
+        StdTightening {
+            tails: Tails::new(1.0 - clamp_epsilon(epsilon)),
+        }
     }
-    let e = clamp_epsilon(epsilon);
-    let (t, _) = student_t_quantile_f64(1.0 - e, n);
-    let scale_per_std = if n >= 1e12 { 1.0 } else { sqrt((n - 2.0) / n) };
-    Some(T::of(t * scale_per_std))
+
+    /// A placeholder that a `static` can hold before any `epsilon` is
+    /// known; [`StdTightening::at`] on it gives `0` for every `ν > 2`.
+    pub const fn zeroed() -> Self {
+        StdTightening {
+            tails: Tails::zeroed(),
+        }
+    }
+
+    /// `std_tightening(epsilon, nu)`.
+    pub fn at<T: Scalar>(&self, nu: T) -> Option<T> {
+        let n = nu.to_f64();
+        if n.is_nan() || n <= 2.0 {
+            return None;
+        }
+        let (t, _) = student_t_quantile_with(&self.tails, n);
+        let scale_per_std = if n >= 1e12 { 1.0 } else { sqrt((n - 2.0) / n) };
+        Some(T::of(t * scale_per_std))
+    }
 }
 
 fn clamp_epsilon<T: Scalar>(epsilon: T) -> f64 {
@@ -498,6 +577,41 @@ mod tests {
         assert!(((q0 - q1) / (h * density(t + 0.5 * h, n)) - 1.0).abs() < 1e-8);
     }
 
+    /// The cached tails give `std_tightening`'s bits in both scalars, across
+    /// the SMPC's `ε` and every branch of `ν` (closed forms, iteration,
+    /// expansion, Gaussian).
+    #[test]
+    fn cached_tightening_gives_the_same_bits() {
+        for eps in [1e-9, 1e-3, 0.01, 0.05, 0.2, 0.5, 0.7] {
+            let cache = StdTightening::new(eps);
+            let cache32 = StdTightening::new(eps as f32);
+            for nu in [
+                f64::NAN,
+                1.0,
+                2.0,
+                2.0001,
+                2.5,
+                3.0,
+                7.3,
+                41.0,
+                999.5,
+                1e4,
+                1.5e4,
+                1e11,
+                1e12,
+                f64::MAX,
+            ] {
+                let want = std_tightening(eps, nu);
+                let got = cache.at(nu);
+                assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "ε {eps} ν {nu}");
+                let want = std_tightening(eps as f32, nu as f32);
+                let got = cache32.at(nu as f32);
+                assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "ε {eps} ν {nu}");
+            }
+        }
+        assert_eq!(StdTightening::zeroed().at(5.0f32), Some(0.0));
+    }
+
     #[test]
     fn hill_start_is_within_its_few_digits() {
         for (nu, p, t) in [
@@ -505,7 +619,7 @@ mod tests {
             (3.0, 0.99, 4.540703),
             (5.0, 0.95, 2.015048),
         ] {
-            let q = hill_start(1.0 - p, nu);
+            let q = hill_start(1.0 - p, nu, gaussian_quantile_f64(1.0 - p));
             assert!(((q - t) / t).abs() < 1e-3, "ν = {nu}, p = {p}: {q}");
         }
     }

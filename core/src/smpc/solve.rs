@@ -7,6 +7,7 @@
 use super::config::{SmpcConfig, SmpcError};
 use super::interface::{input_is_finite, SmpcInput};
 use super::workspace::{Rollout, Smpc};
+use crate::chance::StdTightening;
 use crate::dynamics::{ChannelLinear, Unicycle};
 use crate::path::Path;
 use crate::qp::{DenseQp, QpSettings, QpStatus};
@@ -68,6 +69,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     pub fn set_config(&mut self, config: SmpcConfig<T>) -> Result<(), SmpcError> {
         config.validate()?;
         self.config = config;
+        self.tightening = StdTightening::new(config.limits.epsilon);
+        self.gaussian_tightening = self.tightening.at(T::MAX).unwrap_or(T::ZERO);
         self.reset();
         // No uncertainty from the old configuration's last solve (what
         // `Smpc::true_cost` tightens with before the next one).

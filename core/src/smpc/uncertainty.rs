@@ -89,17 +89,24 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// Gaussian `z_{1−ε}` is used: exact when the source with the largest
     /// `k` dominates `σ`, conservative otherwise (at `ε = 0.05` the Gaussian
     /// `1.645` always wins, above every channel's `k`).
+    ///
+    /// What depends on `ε` alone (the Gaussian `k` and the quantiles that
+    /// bracket the t's) was computed with the configuration
+    /// ([`StdTightening`](crate::chance::StdTightening)); the same bits as
+    /// [`std_tightening`](crate::chance::std_tightening) each time.
     pub(super) fn quantile_for(&self, input: &SmpcInput<'_, T>) -> T {
-        use crate::chance::std_tightening;
         let epsilon = self.config.limits.epsilon;
-        let mut k = std_tightening(epsilon, T::MAX).unwrap_or(T::ZERO);
+        let mut k = self.gaussian_tightening;
         for channel in input.channels {
             let nu = channel.a() + channel.a();
             // A `RecursiveBlr` keeps a > 1 (ν > 2), so the multiplier always
             // exists; the fallback (the per-scale quantile, an overestimate
             // per standard deviation) is unreachable.
-            let kc = std_tightening(epsilon, nu).unwrap_or_else(|| tightening(epsilon, nu));
-            k = k.max(kc);
+            let kc = self
+                .tightening
+                .at(nu)
+                .unwrap_or_else(|| tightening(epsilon, nu));
+            k = fmax(k, kc);
         }
         k
     }

@@ -7,6 +7,7 @@ use nalgebra::{SMatrix, SVector};
 use super::causal::Causal;
 use super::config::SmpcConfig;
 use super::interface::Plan;
+use crate::chance::StdTightening;
 use crate::dynamics::JointCovariance;
 use crate::qp::DenseQp;
 use crate::scalar::zeros;
@@ -77,6 +78,10 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     pub(super) sigma: [[T; H]; 3],
     /// Tightening quantile `q` of this sample.
     pub(super) quantile: T,
+    /// The configuration's `ε`, prepared for the channels' `ν` of each
+    /// sample, and its Gaussian multiplier `z_{1−ε}`.
+    pub(super) tightening: StdTightening,
+    pub(super) gaussian_tightening: T,
     /// Discrete channel gains `ξ⁺ = α ξ + β a` of this sample.
     pub(super) alpha: [T; 2],
     pub(super) beta: [T; 2],
@@ -118,6 +123,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             guess: Rollout::zeroed(),
             sigma: [[T::ZERO; H]; 3],
             quantile: T::ZERO,
+            tightening: StdTightening::zeroed(),
+            gaussian_tightening: T::ZERO,
             alpha: [T::ZERO; 2],
             beta: [T::ZERO; 2],
             variance: [[T::ZERO; H]; 2],
