@@ -7,6 +7,7 @@ use super::bounds::warm_bound;
 use super::interface::{Plan, SmpcInput};
 use super::workspace::Smpc;
 use crate::dynamics::{ChannelLinear, Unicycle};
+use crate::qp::Activity;
 use crate::{Channel, Scalar};
 
 impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
@@ -92,6 +93,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             {
                 block.copy_within(shift.., 0);
             }
+            // Not the lateral rows, though: they are re-linearised about
+            // each sample's guess, and their shifted activity is a poor
+            // guess (on the test course a fifth more iterations than
+            // without, and more than a cold start; docs/DECISIONS.md).
+            ws.rows.iter_mut().take(H).for_each(|a| *a = Activity::Inactive);
         } else {
             self.qp.clear_warm_start();
         }

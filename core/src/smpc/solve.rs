@@ -10,7 +10,7 @@ use super::workspace::{Rollout, Smpc};
 use crate::chance::StdTightening;
 use crate::dynamics::{ChannelLinear, Unicycle};
 use crate::path::Path;
-use crate::qp::{DenseQp, QpSettings, QpStatus};
+use crate::qp::{Activity, DenseQp, QpSettings, QpStatus};
 use crate::Scalar;
 
 /// How one sample's optimisation went.
@@ -174,6 +174,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                     info.hessian_refreshes += 1;
                     self.fixed_hessian();
                     self.build_qp(&model, input, true);
+                    // The capped solve's rows are no guess for the fresh
+                    // Hessian's solution; its bounds are a good one.
+                    self.qp.working_set_mut().rows.fill(Activity::Inactive);
                     on_qp(&self.qp);
                     self.qp.solve(&settings)
                 } else {
