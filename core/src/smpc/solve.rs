@@ -154,9 +154,16 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             // The Hessian is the first pass's, kept (with its factor) by
             // the passes after it: see the module docs.
             let first = pass == 0;
-            self.build_qp(&model, input, first);
+            // Once a pass of this sample needed a fresh Hessian, its guess is
+            // moving too far for a kept one: the passes after it take a
+            // fresh one at once rather than spend the cap first.
+            let fresh = first || info.hessian_refreshes > 0;
+            if fresh && !first {
+                self.fixed_hessian();
+            }
+            self.build_qp(&model, input, fresh);
             on_qp(&self.qp);
-            let qi = if first {
+            let qi = if fresh {
                 self.qp.solve(&self.config.qp)
             } else {
                 let settings = self.config.qp;
