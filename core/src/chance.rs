@@ -370,13 +370,13 @@ fn beta_continued_fraction(a: f64, b: f64, x: f64) -> Option<f64> {
 /// other as its complement to ½). `P(T > t) = ½ I_x(ν/2, ½)` with
 /// `x = ν/(ν + t²)`, and `P(0 < T ≤ t) = ½ I_{1−x}(½, ν/2)`. `None` if the
 /// continued fraction did not converge.
-fn tail_split(t: f64, n: f64) -> Option<(f64, f64)> {
+fn tail_split(t: f64, n: f64, per_nu: &PerNu) -> Option<(f64, f64)> {
     let (a, b) = (0.5 * n, 0.5);
     // ln x and ln(1 − x), each without cancellation (`a·ln x` is large
     // for large ν, so ln x needs full relative precision).
     let ln_x = -libm::log1p(t * t / n);
     let ln_1mx = 2.0 * ln(t) - ln(n + t * t);
-    let front = exp(a * ln_x + b * ln_1mx - ln_beta_half(a));
+    let front = exp(a * ln_x + b * ln_1mx - per_nu.ln_beta_half);
     let x = exp(ln_x);
     if x < (a + 1.0) / (a + b + 2.0) {
         let upper = 0.5 * front * beta_continued_fraction(a, b, x)? / a;
@@ -393,10 +393,27 @@ fn ln_beta_half(a: f64) -> f64 {
     0.5 * ln(core::f64::consts::PI) - ln_gamma_ratio_half(a)
 }
 
+/// What the iteration's tail and density need of `ν` alone, computed once
+/// per quantile: in software `f64` each `ln Γ` ratio is two `lgamma`s.
+struct PerNu {
+    /// `ln B(ν/2, ½)`.
+    ln_beta_half: f64,
+    /// The log of the density's normalising constant.
+    ln_norm: f64,
+}
+
+impl PerNu {
+    fn new(n: f64) -> Self {
+        PerNu {
+            ln_beta_half: ln_beta_half(0.5 * n),
+            ln_norm: ln_gamma_ratio_half(0.5 * n) - 0.5 * ln(n * core::f64::consts::PI),
+        }
+    }
+}
+
 /// The Student-t density at `t`.
-fn density(t: f64, n: f64) -> f64 {
-    let ln_norm = ln_gamma_ratio_half(0.5 * n) - 0.5 * ln(n * core::f64::consts::PI);
-    exp(ln_norm - 0.5 * (n + 1.0) * libm::log1p(t * t / n))
+fn density(t: f64, n: f64, per_nu: &PerNu) -> f64 {
+    exp(per_nu.ln_norm - 0.5 * (n + 1.0) * libm::log1p(t * t / n))
 }
 
 /// `t > 0` with `P(T > t) = alpha` (`alpha < ½`, `1 < ν ≤ 10⁴`): Hill's
@@ -418,8 +435,9 @@ fn refined_quantile(alpha: f64, n: f64, tails: &Tails) -> (f64, QuantileStatus) 
     // alpha ≥ ¼), which keeps the relative accuracy `P(T > t) − alpha` loses
     // to cancellation there.
     let central_target = 0.5 - alpha;
+    let per_nu = PerNu::new(n);
     for _ in 0..MAX_QUANTILE_ITERATIONS {
-        let Some((upper, central)) = tail_split(t, n) else {
+        let Some((upper, central)) = tail_split(t, n, &per_nu) else {
             break;
         };
         // Positive while t is below the quantile.
@@ -437,7 +455,7 @@ fn refined_quantile(alpha: f64, n: f64, tails: &Tails) -> (f64, QuantileStatus) 
             hi = t;
         }
         // Halley on Q(t) − α, written as Newton's step times its correction.
-        let step = excess / density(t, n);
+        let step = excess / density(t, n, &per_nu);
         let mut next = t + step * (1.0 + step * t * (n + 1.0) / (2.0 * (t * t + n)));
         if !(next.is_finite() && next > lo && next < hi) {
             // Bisect, geometrically while the bracket spans decades.
@@ -561,20 +579,20 @@ mod tests {
         for t in [1e-3, 0.5, 2.0, 40.0, 1e5] {
             // ν = 1: P(T > t) = atan(1/t)/π; ν = 2: ½(1 − t/√(2 + t²)) =
             // 1/(r(r + t)), r = √(2 + t²).
-            let (upper, central) = tail_split(t, 1.0).expect("converges");
+            let (upper, central) = tail_split(t, 1.0, &PerNu::new(1.0)).expect("converges");
             let cauchy = libm::atan(1.0 / t) / core::f64::consts::PI;
             assert!(((upper - cauchy) / cauchy).abs() < 1e-13, "t = {t}");
             assert!((upper + central - 0.5).abs() < 1e-16);
-            let (upper, _) = tail_split(t, 2.0).expect("converges");
+            let (upper, _) = tail_split(t, 2.0, &PerNu::new(2.0)).expect("converges");
             let r = sqrt(2.0 + t * t);
             let two = 1.0 / (r * (r + t));
             assert!(((upper - two) / two).abs() < 1e-13, "t = {t}");
         }
         // The density integrates what the tail loses: Q(t) − Q(t + h) ≈ h f(t + h/2).
         let (t, h, n) = (1.7, 1e-5, 6.5);
-        let q0 = tail_split(t, n).expect("converges").0;
-        let q1 = tail_split(t + h, n).expect("converges").0;
-        assert!(((q0 - q1) / (h * density(t + 0.5 * h, n)) - 1.0).abs() < 1e-8);
+        let q0 = tail_split(t, n, &PerNu::new(n)).expect("converges").0;
+        let q1 = tail_split(t + h, n, &PerNu::new(n)).expect("converges").0;
+        assert!(((q0 - q1) / (h * density(t + 0.5 * h, n, &PerNu::new(n))) - 1.0).abs() < 1e-8);
     }
 
     /// The cached tails give `std_tightening`'s bits in both scalars, across

@@ -53,20 +53,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             // `hi ≤ rows ≤ M ≤ u16::MAX` (`ROWS_FIT`).
             self.col_lo[c] = lo as u16;
             self.col_hi[c] = hi as u16;
-            let span = column.get(lo..hi).unwrap_or(&[]);
-            for (s, &v) in nrm.iter_mut().skip(lo).zip(span) {
-                *s += v * v;
-            }
-        }
-        for j in 0..rows {
-            let mut first = n;
-            for c in 0..n {
-                if a.get(c * M + j).is_some_and(|&v| v != T::ZERO) {
-                    first = c;
-                    break;
+            if let (Some(span), Some(dst)) = (column.get(lo..hi), nrm.get_mut(lo..hi)) {
+                for (s, &v) in dst.iter_mut().zip(span) {
+                    *s += v * v;
                 }
             }
-            self.row_start[j] = first as u16;
         }
         let tiny = T::EPSILON * T::EPSILON;
         for j in 0..rows {

@@ -143,13 +143,10 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         } else {
             let j = id - N;
             let a = self.a.as_slice();
-            // Columns before the row's first nonzero stay zero, and so do
-            // the solve's leading entries.
-            let first = self.row_start.get(j).map_or(0, |&f| usize::from(f)).min(n);
-            for (c, tc) in t.iter_mut().enumerate().take(n).skip(first) {
+            for (c, tc) in t.iter_mut().enumerate().take(n) {
                 *tc = sigma * a.get(c * M + j).copied().unwrap_or(T::ZERO);
             }
-            first
+            0
         };
         linalg::forward(self.factors.as_slice(), t, n, N, start);
     }

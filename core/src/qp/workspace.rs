@@ -77,13 +77,12 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     pub(super) ax: SVector<T, M>,
     pub(super) inv_norm: SVector<T, M>,
     /// Per column of `A`, the rows `col_lo..col_hi` outside which it is
-    /// zero; per row, the first column that may be nonzero. Measured with
-    /// the row norms at the start of each solve: the SMPC's rows are causal
-    /// (a stage's row touches only the stages before it), so `A x` and an
-    /// entering row's triangular solve skip the zeros.
+    /// zero, measured with the row norms at the start of each solve: the
+    /// SMPC's rows are causal (a stage's row touches only the stages before
+    /// it, a channel's rate rows only that channel), so `A x`, computed at
+    /// every stationary point, skips a third of `A`.
     pub(super) col_lo: [u16; N],
     pub(super) col_hi: [u16; N],
-    pub(super) row_start: [u16; M],
     pub(super) scale_row: SVector<T, M>,
     pub(super) row_y: SVector<T, M>,
     pub(super) bound_z: SVector<T, N>,
@@ -168,7 +167,6 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             inv_norm: zeros(),
             col_lo: [0; N],
             col_hi: [0; N],
-            row_start: [0; M],
             scale_row: zeros(),
             row_y: zeros(),
             bound_z: zeros(),
