@@ -23,6 +23,10 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         let mut fresh = true;
         let mut readmissions = 0u8;
         let dual_tol = settings.dual_tolerance;
+        // Until the first constraint enters, every multiplier is still the
+        // zero the warm start gave it: see the bulk removal below.
+        let k0 = self.members();
+        let mut warm_phase = k0 > 0 && self.lam.iter().take(k0).all(|&l| l == T::ZERO);
         loop {
             if *iterations >= settings.max_iterations {
                 // The multipliers are feasible, so x is a meaningful iterate.
@@ -59,6 +63,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             // λ* of the equality-constrained dual subproblem on W.
             let k = self.members();
             self.subproblem_multipliers(settings);
+            if warm_phase && self.drop_rejected_guesses(dual_tol) {
+                // A step of length zero, as the ratio test below would take
+                // once per member: the multipliers stay zero, hence feasible.
+                last_swap = None;
+                continue;
+            }
             // Longest step towards λ* that keeps every multiplier in its box.
             let mut t_best = T::ONE;
             let mut blocker: Option<(usize, Exit)> = None;
@@ -136,10 +146,29 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                             self.count_entry(enter.id);
                             entering = Some(enter);
                             fresh = true;
+                            warm_phase = false;
                         }
                     }
                 }
             }
         }
+    }
+
+    /// While every multiplier is zero (a warm start before its first
+    /// entering constraint), removes at once every member whose `λ*` is
+    /// below `-dual_tol`: the ratio test would block at `t = 0` on each of
+    /// them and remove them one iteration at a time, each solving the
+    /// subproblem again. A wrong warm start (a sample whose plan changed its
+    /// mind) then costs one iteration instead of one per wrong guess.
+    /// `true` if any was removed.
+    fn drop_rejected_guesses(&mut self, dual_tol: T) -> bool {
+        let mut dropped = false;
+        for i in (0..self.members()).rev() {
+            if self.w_side[i] != Side::Equal && self.lam_star[i] < -dual_tol {
+                self.remove(i, Exit::Inactive);
+                dropped = true;
+            }
+        }
+        dropped
     }
 }
