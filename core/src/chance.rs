@@ -75,8 +75,11 @@
 //! 24 of these references (to `1e-12`) and a round trip through a CDF the
 //! test integrates itself. A call costs about 2–5 µs on a desktop CPU; it
 //! is all `f64`, which a Cortex-M4F emulates in software, so it is much
-//! slower there (not measured); the SMPC calls it once per channel and
-//! sample.
+//! slower there. The SMPC calls it once per channel and sample through a
+//! [`StdTightening`], which keeps what depends on `ε` alone (the Gaussian
+//! and Cauchy quantiles bracketing the iteration, the Gaussian multiplier
+//! itself) from its configuration on; within a call the `ln Γ` ratios of
+//! `ν` are evaluated once, not at every step of the iteration.
 //!
 //! Non-integer `ν < 1` is clamped to `1` (conservative: the quantile falls
 //! with `ν`); a NaN `ν` gives the Cauchy quantile for the same reason.
@@ -621,10 +624,18 @@ mod tests {
             ] {
                 let want = std_tightening(eps, nu);
                 let got = cache.at(nu);
-                assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "ε {eps} ν {nu}");
+                assert_eq!(
+                    got.map(f64::to_bits),
+                    want.map(f64::to_bits),
+                    "ε {eps} ν {nu}"
+                );
                 let want = std_tightening(eps as f32, nu as f32);
                 let got = cache32.at(nu as f32);
-                assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "ε {eps} ν {nu}");
+                assert_eq!(
+                    got.map(f32::to_bits),
+                    want.map(f32::to_bits),
+                    "ε {eps} ν {nu}"
+                );
             }
         }
         assert_eq!(StdTightening::zeroed().at(5.0f32), Some(0.0));

@@ -85,8 +85,8 @@
 //! assert_eq!((inv.command, inv.status), (0.0, InversionStatus::InvalidInput));
 //! ```
 
-use crate::scalar::{fmax, fmin};
 use crate::mlp::{FeatureMlp, MlpError, Standardisation};
+use crate::scalar::{fmax, fmin};
 use crate::state::{Interval, Twist};
 use crate::Scalar;
 

@@ -49,7 +49,10 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         for c in 0..n {
             let column = col(a, M, c, rows);
             let lo = column.iter().position(|&v| v != T::ZERO).unwrap_or(0);
-            let hi = column.iter().rposition(|&v| v != T::ZERO).map_or(lo, |j| j + 1);
+            let hi = column
+                .iter()
+                .rposition(|&v| v != T::ZERO)
+                .map_or(lo, |j| j + 1);
             // `hi ≤ rows ≤ M ≤ u16::MAX` (`ROWS_FIT`).
             self.col_lo[c] = lo as u16;
             self.col_hi[c] = hi as u16;

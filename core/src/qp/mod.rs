@@ -43,7 +43,9 @@
 //! * a working set from the previous solve (the receding horizon and the
 //!   re-linearisations change the problem only a little) is a direct warm
 //!   start: it is rebuilt by appending rows, then typically one or two
-//!   iterations confirm it;
+//!   iterations confirm it; the guesses its first subproblems reject (a
+//!   negative multiplier while every multiplier is still zero) leave
+//!   together, in one iteration;
 //! * it terminates in a finite number of exact steps and is deterministic:
 //!   ties are always broken by the lowest constraint index.
 //!
@@ -105,7 +107,9 @@
 //!
 //! Per iteration `O(n (n + rows))`: one triangular solve for an entering
 //! row, `|W|` dot products for its factor row, `A x` and one back
-//! substitution at each stationary point. Setup is one Cholesky
+//! substitution at each stationary point. `A x` runs over each column's
+//! nonzero span only, measured with the row norms (the SMPC's causal rows
+//! leave a third of `A` zero). Setup is one Cholesky
 //! (`n³/6`) plus the row norms; a warm start appends each guessed
 //! constraint (`≈ n²/2 + |W| n` each), which is where a warm solve spends
 //! about half its time. Rows whose leading entries are zero are cheaper to

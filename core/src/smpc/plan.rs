@@ -97,7 +97,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             // each sample's guess, and their shifted activity is a poor
             // guess (on the test course a fifth more iterations than
             // without, and more than a cold start; docs/DECISIONS.md).
-            ws.rows.iter_mut().take(H).for_each(|a| *a = Activity::Inactive);
+            ws.rows
+                .iter_mut()
+                .take(H)
+                .for_each(|a| *a = Activity::Inactive);
         } else {
             self.qp.clear_warm_start();
         }
