@@ -83,7 +83,7 @@ macro_rules! impl_scalar {
             }
             #[inline]
             fn libm_sqrt(self) -> Self {
-                $sqrt(self)
+                libm::$sqrt(self)
             }
             #[inline]
             fn libm_exp(self) -> Self {
@@ -123,7 +123,7 @@ macro_rules! impl_scalar {
 
 impl_scalar!(
     f32,
-    sqrt_f32,
+    sqrtf,
     expf,
     logf,
     log1pf,
@@ -133,74 +133,6 @@ impl_scalar!(
     lgammaf,
     powf
 );
-
-/// `libm`'s `sqrt`, the `f64` square root.
-#[inline]
-fn sqrt_f64(x: f64) -> f64 {
-    libm::sqrt(x)
-}
-
-/// The `f32` square root, correctly rounded as IEEE 754 requires, so bit
-/// for bit `libm::sqrtf`. `libm` computes it digit by digit in integers
-/// (about 200 instructions on a Cortex-M4F); this takes the FPU's Newton
-/// steps on `1/√x` and then corrects the last bit with two exact integer
-/// comparisons against the neighbouring midpoints. Zero, subnormal,
-/// negative and non-finite input goes to `libm`.
-fn sqrt_f32(x: f32) -> f32 {
-    let bits = x.to_bits();
-    // Positive normal numbers only: exponent field 1..=254, sign clear.
-    if bits.wrapping_sub(0x0080_0000) >= 0x7f00_0000 {
-        return libm::sqrtf(x);
-    }
-    let half = 0.5 * x;
-    let mut r = f32::from_bits(0x5f37_59df - (bits >> 1));
-    for _ in 0..3 {
-        r *= 1.5 - half * r * r;
-    }
-    let (mx, ex) = mantissa_exponent(bits);
-    let mut b = (x * r).to_bits();
-    // Each test compares `x = mx·2^ex` with a midpoint's square, both as
-    // integers scaled by `2^(2e − 2)` (`e` the candidate's exponent): the
-    // midpoints have 25 significant bits, so `x` never equals one's
-    // square and the comparisons decide. The Newton result is within a
-    // few ulp; the loop bound only guards the proof of that.
-    for _ in 0..8 {
-        let (m, e) = mantissa_exponent(b);
-        let k = ex - 2 * e + 2;
-        if !(0..=36).contains(&k) {
-            return libm::sqrtf(x);
-        }
-        let scaled = u64::from(mx) << k;
-        let up = 2 * u64::from(m) + 1;
-        if scaled >= up * up {
-            b += 1;
-            continue;
-        }
-        let below = if m > 0x0080_0000 {
-            let lo = 2 * u64::from(m) - 1;
-            scaled < lo * lo
-        } else {
-            // At a power of two the ulp below is half the ulp above.
-            let lo = 4 * u64::from(m) - 1;
-            (scaled << 2) < lo * lo
-        };
-        if below {
-            b -= 1;
-            continue;
-        }
-        return f32::from_bits(b);
-    }
-    libm::sqrtf(x)
-}
-
-/// The integer significand (hidden bit included) and exponent of a
-/// positive normal `f32`'s bits: the value is `m·2^e`.
-#[inline(always)]
-fn mantissa_exponent(bits: u32) -> (u32, i32) {
-    let m = (bits & 0x007f_ffff) | 0x0080_0000;
-    let e = ((bits >> 23) & 0xff) as i32 - 150;
-    (m, e)
-}
 
 /// `libm`'s `sinf` and `cosf` evaluate their polynomials in `f64`, which a
 /// Cortex-M4F (single-precision FPU) runs in software: a quarter of the
@@ -287,7 +219,7 @@ mod trig_f32 {
 }
 impl_scalar!(
     f64,
-    sqrt_f64,
+    sqrt,
     exp,
     log,
     log1p,
@@ -423,39 +355,6 @@ pub(crate) const fn zeros<T: Scalar, const R: usize, const C: usize>() -> nalgeb
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The `f32` square root is `libm::sqrtf` bit for bit: on a stride
-    /// through every bit pattern, at each power of two and its neighbours,
-    /// and at perfect squares and their neighbours (the whole positive range
-    /// was checked once, exhaustively, when it was written).
-    #[test]
-    fn f32_square_root_is_libms_bit_for_bit() {
-        let check = |b: u32| {
-            let x = f32::from_bits(b);
-            let (got, want) = (sqrt(x), libm::sqrtf(x));
-            assert!(
-                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
-                "√{x:e} ({b:#x}): {got:e} against {want:e}"
-            );
-        };
-        let mut b = 0u32;
-        while let Some(next) = b.checked_add(4099) {
-            check(b);
-            b = next;
-        }
-        for e in 0..256u32 {
-            for d in 0..4u32 {
-                check((e << 23).wrapping_add(d));
-                check((e << 23).wrapping_sub(d));
-            }
-        }
-        for m in (1u32..=4096).chain((1u32 << 23) - 64..(1u32 << 23) + 64) {
-            let sq = (m as f32) * (m as f32);
-            for d in [-1i32, 0, 1] {
-                check(sq.to_bits().wrapping_add_signed(d));
-            }
-        }
-    }
 
     /// `fmax` and `fmin` give what `f32::max` / `f32::min` give, NaN
     /// operands included (bit for bit, signed zeros aside).
