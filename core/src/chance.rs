@@ -75,8 +75,11 @@
 //! 24 of these references (to `1e-12`) and a round trip through a CDF the
 //! test integrates itself. A call costs about 2–5 µs on a desktop CPU; it
 //! is all `f64`, which a Cortex-M4F emulates in software, so it is much
-//! slower there (not measured); the SMPC calls it once per channel and
-//! sample.
+//! slower there. The SMPC calls it once per channel and sample through a
+//! [`StdTightening`], which keeps what depends on `ε` alone (the Gaussian
+//! and Cauchy quantiles bracketing the iteration, the Gaussian multiplier
+//! itself) from its configuration on; within a call the `ln Γ` ratios of
+//! `ν` are evaluated once, not at every step of the iteration.
 //!
 //! Non-integer `ν < 1` is clamped to `1` (conservative: the quantile falls
 //! with `ν`); a NaN `ν` gives the Cauchy quantile for the same reason.
@@ -202,33 +205,81 @@ pub fn student_t_quantile_status<T: Scalar>(p: T, nu: T) -> (T, QuantileStatus) 
 }
 
 fn student_t_quantile_f64(p: f64, nu: f64) -> (f64, QuantileStatus) {
-    let p = if p.is_nan() {
-        0.5
-    } else {
-        p.clamp(1e-15, 1.0 - 1e-15)
-    };
-    if nu >= 1e12 {
-        return (gaussian_quantile_f64(p), QuantileStatus::Exact);
+    student_t_quantile_with(&Tails::new(p), nu)
+}
+
+/// What a Student-t quantile at `p` needs of `p` alone: the clamped `p`,
+/// its smaller tail `alpha` with the sign to restore, and the Gaussian and
+/// Cauchy quantiles that bracket every `t_{p,ν}` (the SMPC's `p` is fixed by
+/// its `ε`, so it computes them once: in software `f64` they cost as much
+/// as the quantile's own iteration).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Tails {
+    p: f64,
+    alpha: f64,
+    sign: f64,
+    /// `Φ⁻¹(p)`, the quantile for `ν ≥ 10¹²`.
+    gaussian_p: f64,
+    /// `Φ⁻¹(alpha)`.
+    gaussian_alpha: f64,
+    /// `cot(π·alpha)`.
+    cauchy: f64,
+}
+
+impl Tails {
+    fn new(p: f64) -> Self {
+        let p = if p.is_nan() {
+            0.5
+        } else {
+            p.clamp(1e-15, 1.0 - 1e-15)
+        };
+        // Work with the smaller tail `alpha`, exact for p ≥ ½ (Sterbenz), and
+        // restore the sign at the end: the t is symmetric.
+        let (alpha, sign) = if p >= 0.5 { (1.0 - p, 1.0) } else { (p, -1.0) };
+        Tails {
+            p,
+            alpha,
+            sign,
+            gaussian_p: gaussian_quantile_f64(p),
+            gaussian_alpha: gaussian_quantile_f64(alpha),
+            cauchy: cauchy_upper_quantile(alpha),
+        }
     }
-    // Work with the smaller tail `alpha`, exact for p ≥ ½ (Sterbenz), and
-    // restore the sign at the end: the t is symmetric.
-    let (alpha, sign) = if p >= 0.5 { (1.0 - p, 1.0) } else { (p, -1.0) };
+
+    /// All zero: what a `static` controller holds before its configuration.
+    const fn zeroed() -> Self {
+        Tails {
+            p: 0.0,
+            alpha: 0.0,
+            sign: 0.0,
+            gaussian_p: 0.0,
+            gaussian_alpha: 0.0,
+            cauchy: 0.0,
+        }
+    }
+}
+
+fn student_t_quantile_with(tails: &Tails, nu: f64) -> (f64, QuantileStatus) {
+    let (alpha, sign) = (tails.alpha, tails.sign);
+    if nu >= 1e12 {
+        return (tails.gaussian_p, QuantileStatus::Exact);
+    }
     if alpha == 0.5 {
         return (0.0, QuantileStatus::Exact);
     }
     let nu = if nu.is_nan() { 1.0 } else { nu.max(1.0) };
     let (q, status) = if nu == 1.0 {
-        (cauchy_upper_quantile(alpha), QuantileStatus::Exact)
+        (tails.cauchy, QuantileStatus::Exact)
     } else if nu == 2.0 {
         let q = (1.0 - 2.0 * alpha) / sqrt(2.0 * alpha * (1.0 - alpha));
         (q, QuantileStatus::Exact)
     } else if nu > NU_EXPANSION {
         (
-            cornish_fisher(-gaussian_quantile_f64(alpha), nu),
+            cornish_fisher(-tails.gaussian_alpha, nu),
             QuantileStatus::Expansion,
         )
     } else {
-        refined_quantile(alpha, nu)
+        refined_quantile(alpha, nu, tails)
     };
     (sign * q, status)
 }
@@ -258,7 +309,7 @@ fn cornish_fisher(z: f64, n: f64) -> f64 {
 
 /// Hill (1970), Algorithm 396: an approximation of `t` with `P(T > t) =
 /// alpha` for `ν ≥ 1`, good to a few digits, as the iteration's start.
-fn hill_start(alpha: f64, n: f64) -> f64 {
+fn hill_start(alpha: f64, n: f64, gaussian_alpha: f64) -> f64 {
     // Hill works with the two-sided probability.
     let p2 = 2.0 * alpha;
     let a = 1.0 / (n - 0.5);
@@ -268,7 +319,7 @@ fn hill_start(alpha: f64, n: f64) -> f64 {
     let y = libm::pow(d * p2, 2.0 / n);
     let y = if y > 0.05 + a {
         // Expansion about the normal.
-        let x = gaussian_quantile_f64(alpha);
+        let x = gaussian_alpha;
         let x2 = x * x;
         if n < 5.0 {
             c += 0.3 * (n - 4.5) * (x + 0.6);
@@ -322,13 +373,13 @@ fn beta_continued_fraction(a: f64, b: f64, x: f64) -> Option<f64> {
 /// other as its complement to ½). `P(T > t) = ½ I_x(ν/2, ½)` with
 /// `x = ν/(ν + t²)`, and `P(0 < T ≤ t) = ½ I_{1−x}(½, ν/2)`. `None` if the
 /// continued fraction did not converge.
-fn tail_split(t: f64, n: f64) -> Option<(f64, f64)> {
+fn tail_split(t: f64, n: f64, per_nu: &PerNu) -> Option<(f64, f64)> {
     let (a, b) = (0.5 * n, 0.5);
     // ln x and ln(1 − x), each without cancellation (`a·ln x` is large
     // for large ν, so ln x needs full relative precision).
     let ln_x = -libm::log1p(t * t / n);
     let ln_1mx = 2.0 * ln(t) - ln(n + t * t);
-    let front = exp(a * ln_x + b * ln_1mx - ln_beta_half(a));
+    let front = exp(a * ln_x + b * ln_1mx - per_nu.ln_beta_half);
     let x = exp(ln_x);
     if x < (a + 1.0) / (a + b + 2.0) {
         let upper = 0.5 * front * beta_continued_fraction(a, b, x)? / a;
@@ -345,22 +396,39 @@ fn ln_beta_half(a: f64) -> f64 {
     0.5 * ln(core::f64::consts::PI) - ln_gamma_ratio_half(a)
 }
 
+/// What the iteration's tail and density need of `ν` alone, computed once
+/// per quantile: in software `f64` each `ln Γ` ratio is two `lgamma`s.
+struct PerNu {
+    /// `ln B(ν/2, ½)`.
+    ln_beta_half: f64,
+    /// The log of the density's normalising constant.
+    ln_norm: f64,
+}
+
+impl PerNu {
+    fn new(n: f64) -> Self {
+        PerNu {
+            ln_beta_half: ln_beta_half(0.5 * n),
+            ln_norm: ln_gamma_ratio_half(0.5 * n) - 0.5 * ln(n * core::f64::consts::PI),
+        }
+    }
+}
+
 /// The Student-t density at `t`.
-fn density(t: f64, n: f64) -> f64 {
-    let ln_norm = ln_gamma_ratio_half(0.5 * n) - 0.5 * ln(n * core::f64::consts::PI);
-    exp(ln_norm - 0.5 * (n + 1.0) * libm::log1p(t * t / n))
+fn density(t: f64, n: f64, per_nu: &PerNu) -> f64 {
+    exp(per_nu.ln_norm - 0.5 * (n + 1.0) * libm::log1p(t * t / n))
 }
 
 /// `t > 0` with `P(T > t) = alpha` (`alpha < ½`, `1 < ν ≤ 10⁴`): Hill's
 /// start, then safeguarded Halley steps (module docs).
-fn refined_quantile(alpha: f64, n: f64) -> (f64, QuantileStatus) {
+fn refined_quantile(alpha: f64, n: f64, tails: &Tails) -> (f64, QuantileStatus) {
     // Every t quantile with ν ≥ 1 lies between the Gaussian and the Cauchy one.
-    let mut lo = -gaussian_quantile_f64(alpha);
-    let mut hi = cauchy_upper_quantile(alpha);
+    let mut lo = -tails.gaussian_alpha;
+    let mut hi = tails.cauchy;
     if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
         return (hi.max(lo), QuantileStatus::Conservative);
     }
-    let start = hill_start(alpha, n);
+    let start = hill_start(alpha, n, tails.gaussian_alpha);
     let mut t = if start.is_finite() && start > lo && start < hi {
         start
     } else {
@@ -370,8 +438,9 @@ fn refined_quantile(alpha: f64, n: f64) -> (f64, QuantileStatus) {
     // alpha ≥ ¼), which keeps the relative accuracy `P(T > t) − alpha` loses
     // to cancellation there.
     let central_target = 0.5 - alpha;
+    let per_nu = PerNu::new(n);
     for _ in 0..MAX_QUANTILE_ITERATIONS {
-        let Some((upper, central)) = tail_split(t, n) else {
+        let Some((upper, central)) = tail_split(t, n, &per_nu) else {
             break;
         };
         // Positive while t is below the quantile.
@@ -389,7 +458,7 @@ fn refined_quantile(alpha: f64, n: f64) -> (f64, QuantileStatus) {
             hi = t;
         }
         // Halley on Q(t) − α, written as Newton's step times its correction.
-        let step = excess / density(t, n);
+        let step = excess / density(t, n, &per_nu);
         let mut next = t + step * (1.0 + step * t * (n + 1.0) / (2.0 * (t * t + n)));
         if !(next.is_finite() && next > lo && next < hi) {
             // Bisect, geometrically while the bracket spans decades.
@@ -422,14 +491,45 @@ pub fn tightening<T: Scalar>(epsilon: T, nu: T) -> T {
 /// `None` for `ν ≤ 2` or NaN, where the t has no finite standard deviation
 /// and no multiple of one is a quantile.
 pub fn std_tightening<T: Scalar>(epsilon: T, nu: T) -> Option<T> {
-    let n = nu.to_f64();
-    if n.is_nan() || n <= 2.0 {
-        return None;
+    StdTightening::new(epsilon).at(nu)
+}
+
+/// [`std_tightening`] at one `epsilon` for many `ν`: what depends on
+/// `epsilon` alone is computed once, by [`StdTightening::new`]; each
+/// [`StdTightening::at`] gives the same bits as `std_tightening(epsilon, ν)`.
+/// The SMPC keeps one per configuration and asks it for both channels'
+/// `ν` every sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StdTightening {
+    tails: Tails,
+}
+
+impl StdTightening {
+    /// The tightening at `epsilon` (clamped as in [`tightening`]).
+    pub fn new<T: Scalar>(epsilon: T) -> Self {
+        StdTightening {
+            tails: Tails::new(1.0 - clamp_epsilon(epsilon)),
+        }
     }
-    let e = clamp_epsilon(epsilon);
-    let (t, _) = student_t_quantile_f64(1.0 - e, n);
-    let scale_per_std = if n >= 1e12 { 1.0 } else { sqrt((n - 2.0) / n) };
-    Some(T::of(t * scale_per_std))
+
+    /// A placeholder that a `static` can hold before any `epsilon` is
+    /// known; [`StdTightening::at`] on it gives `0` for every `ν > 2`.
+    pub const fn zeroed() -> Self {
+        StdTightening {
+            tails: Tails::zeroed(),
+        }
+    }
+
+    /// `std_tightening(epsilon, nu)`.
+    pub fn at<T: Scalar>(&self, nu: T) -> Option<T> {
+        let n = nu.to_f64();
+        if n.is_nan() || n <= 2.0 {
+            return None;
+        }
+        let (t, _) = student_t_quantile_with(&self.tails, n);
+        let scale_per_std = if n >= 1e12 { 1.0 } else { sqrt((n - 2.0) / n) };
+        Some(T::of(t * scale_per_std))
+    }
 }
 
 fn clamp_epsilon<T: Scalar>(epsilon: T) -> f64 {
@@ -482,20 +582,63 @@ mod tests {
         for t in [1e-3, 0.5, 2.0, 40.0, 1e5] {
             // ν = 1: P(T > t) = atan(1/t)/π; ν = 2: ½(1 − t/√(2 + t²)) =
             // 1/(r(r + t)), r = √(2 + t²).
-            let (upper, central) = tail_split(t, 1.0).expect("converges");
+            let (upper, central) = tail_split(t, 1.0, &PerNu::new(1.0)).expect("converges");
             let cauchy = libm::atan(1.0 / t) / core::f64::consts::PI;
             assert!(((upper - cauchy) / cauchy).abs() < 1e-13, "t = {t}");
             assert!((upper + central - 0.5).abs() < 1e-16);
-            let (upper, _) = tail_split(t, 2.0).expect("converges");
+            let (upper, _) = tail_split(t, 2.0, &PerNu::new(2.0)).expect("converges");
             let r = sqrt(2.0 + t * t);
             let two = 1.0 / (r * (r + t));
             assert!(((upper - two) / two).abs() < 1e-13, "t = {t}");
         }
         // The density integrates what the tail loses: Q(t) − Q(t + h) ≈ h f(t + h/2).
         let (t, h, n) = (1.7, 1e-5, 6.5);
-        let q0 = tail_split(t, n).expect("converges").0;
-        let q1 = tail_split(t + h, n).expect("converges").0;
-        assert!(((q0 - q1) / (h * density(t + 0.5 * h, n)) - 1.0).abs() < 1e-8);
+        let q0 = tail_split(t, n, &PerNu::new(n)).expect("converges").0;
+        let q1 = tail_split(t + h, n, &PerNu::new(n)).expect("converges").0;
+        assert!(((q0 - q1) / (h * density(t + 0.5 * h, n, &PerNu::new(n))) - 1.0).abs() < 1e-8);
+    }
+
+    /// The cached tails give `std_tightening`'s bits in both scalars, across
+    /// the SMPC's `ε` and every branch of `ν` (closed forms, iteration,
+    /// expansion, Gaussian).
+    #[test]
+    fn cached_tightening_gives_the_same_bits() {
+        for eps in [1e-9, 1e-3, 0.01, 0.05, 0.2, 0.5, 0.7] {
+            let cache = StdTightening::new(eps);
+            let cache32 = StdTightening::new(eps as f32);
+            for nu in [
+                f64::NAN,
+                1.0,
+                2.0,
+                2.0001,
+                2.5,
+                3.0,
+                7.3,
+                41.0,
+                999.5,
+                1e4,
+                1.5e4,
+                1e11,
+                1e12,
+                f64::MAX,
+            ] {
+                let want = std_tightening(eps, nu);
+                let got = cache.at(nu);
+                assert_eq!(
+                    got.map(f64::to_bits),
+                    want.map(f64::to_bits),
+                    "ε {eps} ν {nu}"
+                );
+                let want = std_tightening(eps as f32, nu as f32);
+                let got = cache32.at(nu as f32);
+                assert_eq!(
+                    got.map(f32::to_bits),
+                    want.map(f32::to_bits),
+                    "ε {eps} ν {nu}"
+                );
+            }
+        }
+        assert_eq!(StdTightening::zeroed().at(5.0f32), Some(0.0));
     }
 
     #[test]
@@ -505,7 +648,7 @@ mod tests {
             (3.0, 0.99, 4.540703),
             (5.0, 0.95, 2.015048),
         ] {
-            let q = hill_start(1.0 - p, nu);
+            let q = hill_start(1.0 - p, nu, gaussian_quantile_f64(1.0 - p));
             assert!(((q - t) / t).abs() < 1e-3, "ν = {nu}, p = {p}: {q}");
         }
     }

@@ -7,9 +7,10 @@
 use super::config::{SmpcConfig, SmpcError};
 use super::interface::{input_is_finite, SmpcInput};
 use super::workspace::{Rollout, Smpc};
+use crate::chance::StdTightening;
 use crate::dynamics::{ChannelLinear, Unicycle};
 use crate::path::Path;
-use crate::qp::{DenseQp, QpSettings, QpStatus};
+use crate::qp::{Activity, DenseQp, QpSettings, QpStatus};
 use crate::Scalar;
 
 /// How one sample's optimisation went.
@@ -46,9 +47,10 @@ pub struct SmpcInfo<T> {
 /// Active-set iterations a later pass's QP gets with the first pass's
 /// Hessian before the pass re-linearises the Hessian as well. Most such
 /// solves need one to three; where the first pass's guess was poor they
-/// can take up to 180, which the cap turns into one fresh solve
-/// (docs/DECISIONS.md).
-pub const KEPT_HESSIAN_ITERATIONS: u16 = 20;
+/// can take up to 180, which the cap turns into one fresh solve: 10 wastes
+/// fewer iterations than 20 on the slow steps and refreshes no more often
+/// than a refresh costs (docs/DECISIONS.md).
+pub const KEPT_HESSIAN_ITERATIONS: u16 = 10;
 
 impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
     /// A controller with the given configuration (validated) and no plan.
@@ -68,6 +70,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     pub fn set_config(&mut self, config: SmpcConfig<T>) -> Result<(), SmpcError> {
         config.validate()?;
         self.config = config;
+        self.tightening = StdTightening::new(config.limits.epsilon);
+        self.gaussian_tightening = self.tightening.at(T::MAX).unwrap_or(T::ZERO);
         self.reset();
         // No uncertainty from the old configuration's last solve (what
         // `Smpc::true_cost` tightens with before the next one).
@@ -151,9 +155,16 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             // The Hessian is the first pass's, kept (with its factor) by
             // the passes after it: see the module docs.
             let first = pass == 0;
-            self.build_qp(&model, input, first);
+            // Once a pass of this sample needed a fresh Hessian, its guess is
+            // moving too far for a kept one: the passes after it take a
+            // fresh one at once rather than spend the cap first.
+            let fresh = first || info.hessian_refreshes > 0;
+            if fresh && !first {
+                self.fixed_hessian();
+            }
+            self.build_qp(&model, input, fresh);
             on_qp(&self.qp);
-            let qi = if first {
+            let qi = if fresh {
                 self.qp.solve(&self.config.qp)
             } else {
                 let settings = self.config.qp;
@@ -171,6 +182,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                     info.hessian_refreshes += 1;
                     self.fixed_hessian();
                     self.build_qp(&model, input, true);
+                    // The capped solve's rows are no guess for the fresh
+                    // Hessian's solution; its bounds are a good one.
+                    self.qp.working_set_mut().rows.fill(Activity::Inactive);
                     on_qp(&self.qp);
                     self.qp.solve(&settings)
                 } else {

@@ -7,7 +7,7 @@ use super::interface::SmpcInput;
 use super::workspace::Smpc;
 use crate::chance::tightening;
 use crate::dynamics::{JointCovariance, Unicycle};
-use crate::scalar::{cos, sin, sqrt};
+use crate::scalar::{cos, fmax, sin, sqrt};
 use crate::Scalar;
 
 impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
@@ -45,9 +45,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let (nx, ny) = (-sin(psi), cos(psi));
             let lat =
                 nx * nx * cov[(0, 0)] + T::of(2.0) * nx * ny * cov[(0, 1)] + ny * ny * cov[(1, 1)];
-            self.sigma[0][i] = sqrt(lat.max(T::ZERO));
-            self.sigma[1][i] = sqrt(cov[(3, 3)].max(T::ZERO));
-            self.sigma[2][i] = sqrt(cov[(4, 4)].max(T::ZERO));
+            self.sigma[0][i] = sqrt(fmax(lat, T::ZERO));
+            self.sigma[1][i] = sqrt(fmax(cov[(3, 3)], T::ZERO));
+            self.sigma[2][i] = sqrt(fmax(cov[(4, 4)], T::ZERO));
             self.variance[0][i] = cov[(3, 3)];
             self.variance[1][i] = cov[(4, 4)];
             prev = self.guess.states[i];
@@ -89,17 +89,24 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// Gaussian `z_{1−ε}` is used: exact when the source with the largest
     /// `k` dominates `σ`, conservative otherwise (at `ε = 0.05` the Gaussian
     /// `1.645` always wins, above every channel's `k`).
+    ///
+    /// What depends on `ε` alone (the Gaussian `k` and the quantiles that
+    /// bracket the t's) was computed with the configuration
+    /// ([`StdTightening`](crate::chance::StdTightening)); the same bits as
+    /// [`std_tightening`](crate::chance::std_tightening) each time.
     pub(super) fn quantile_for(&self, input: &SmpcInput<'_, T>) -> T {
-        use crate::chance::std_tightening;
         let epsilon = self.config.limits.epsilon;
-        let mut k = std_tightening(epsilon, T::MAX).unwrap_or(T::ZERO);
+        let mut k = self.gaussian_tightening;
         for channel in input.channels {
             let nu = channel.a() + channel.a();
             // A `RecursiveBlr` keeps a > 1 (ν > 2), so the multiplier always
             // exists; the fallback (the per-scale quantile, an overestimate
             // per standard deviation) is unreachable.
-            let kc = std_tightening(epsilon, nu).unwrap_or_else(|| tightening(epsilon, nu));
-            k = k.max(kc);
+            let kc = self
+                .tightening
+                .at(nu)
+                .unwrap_or_else(|| tightening(epsilon, nu));
+            k = fmax(k, kc);
         }
         k
     }
