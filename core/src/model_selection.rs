@@ -312,6 +312,20 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         self.log_posterior
     }
 
+    /// The last sample's log-likelihood under each candidate as recorded
+    /// (clamped into the bound); `None` while the window is empty.
+    pub fn latest(&self) -> Option<[T; M]> {
+        if self.filled == 0 {
+            return None;
+        }
+        let last = if self.head == 0 { W - 1 } else { self.head - 1 };
+        let mut out = [T::ZERO; M];
+        for (o, ring) in out.iter_mut().zip(self.window.iter()) {
+            *o = ring.get(last).copied().unwrap_or(T::ZERO);
+        }
+        Some(out)
+    }
+
     /// Samples observed since construction or the last [`reset`](Self::reset).
     pub fn samples_seen(&self) -> u64 {
         self.samples_seen

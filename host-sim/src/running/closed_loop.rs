@@ -122,6 +122,10 @@ pub struct StepRecord {
     /// Posterior probability of each candidate after this step (eq. 17; it
     /// changes every selection period).
     pub posterior: Vec<f64>,
+    /// Each candidate's one-step log predictive density of the transition
+    /// this step observed, as the selection recorded it (empty when the
+    /// step observed none: the first sample, a gap, a stop).
+    pub log_likelihoods: Vec<f64>,
     /// Distance the robot has driven, m (what terrain changes are
     /// scheduled by).
     pub travelled: f64,
@@ -322,6 +326,7 @@ pub fn drive<T: Scalar, const M: usize>(
                 omega: T::of(m.twist.omega),
             },
         };
+        let seen = ctrl.selector().samples_seen();
         let t0 = Instant::now();
         let report = ctrl.step(&measured);
         let step_us = t0.elapsed().as_secs_f64() * 1e6;
@@ -349,6 +354,11 @@ pub fn drive<T: Scalar, const M: usize>(
             step_us,
             learned_us,
             plan_offset: usize::from(ctrl.config().command_latency),
+            log_likelihoods: ctrl
+                .selector()
+                .latest()
+                .filter(|_| ctrl.selector().samples_seen() != seen)
+                .map_or(Vec::new(), |l| l.iter().map(|x| x.to_f64()).collect()),
             travelled: plant.travelled(),
             predicted_v: prediction(0),
             predicted_omega: prediction(1),

@@ -145,6 +145,7 @@ pub(super) fn drive(
             step_us: tele.map_or(f64::NAN, |t| f64::from(t.step_us)),
             learned_us: f64::NAN,
             plan_offset: 0,
+            log_likelihoods: Vec::new(),
             travelled: plant.travelled(),
             predicted_v: None,
             predicted_omega: None,

@@ -28,6 +28,7 @@ pub mod anchors;
 pub mod config;
 pub mod networks;
 pub mod saturation;
+pub mod selection;
 pub mod stages;
 pub mod straights;
 pub mod terrains;

@@ -27,6 +27,7 @@ use crate::world::plant::{PlantConfig, TerrainChange};
 use crate::world::progress::Progress;
 
 use super::config::DemoConfig;
+use super::selection::{self, SelectionFigures};
 
 /// How long after a switch its speed dip is looked for, s.
 pub const DIP_WINDOW_S: f64 = 3.0;
@@ -167,6 +168,8 @@ pub struct SeedRuns {
     /// selector that cannot tell its candidates apart stays near
     /// `1 / candidates`).
     pub mean_top_posterior: f64,
+    /// MM-T's selection figures.
+    pub selection: SelectionFigures,
 }
 
 /// The whole stage.
@@ -365,6 +368,7 @@ pub fn run_stage(
                 mm_t.iter()
                     .map(|r| r.posterior.iter().copied().fold(0.0, f64::max)),
             ),
+            selection: selection::figures(&mm_t, &cfg, &names),
             switches: switches_t,
             paper_switches,
         });

@@ -369,6 +369,7 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
             step_us: f64::NAN,
             learned_us: f64::NAN,
             plan_offset: 0,
+            log_likelihoods: Vec::new(),
             travelled: plant.travelled(),
             predicted_v: None,
             predicted_omega: None,

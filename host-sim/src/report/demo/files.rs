@@ -20,7 +20,9 @@ use crate::running::metrics::{RunSummary, Summary};
 use super::beyond::beyond;
 use super::notes::notes;
 use super::sections::{adaptation_section, anchor_section};
+use super::selection::{selection_report, selection_section};
 use super::setup::setup_lines;
+use crate::experiments::demo::selection::mm_against_candidates;
 
 /// What the demo wrote.
 #[derive(Debug, Clone)]
@@ -198,10 +200,19 @@ pub fn write(results: &DemoResults, config: &DemoConfig) -> anyhow::Result<DemoO
             adaptation_section(&results.checks),
         ),
     ];
+    let selection = selection_report(
+        &results.terrains.three,
+        mm_against_candidates(&results.variants.per_seed),
+    );
+    sections.push((
+        "Does the selection pick the pair that predicts best?".to_owned(),
+        selection_section(&results.terrains.three, &selection),
+    ));
     sections.extend(beyond.sections);
     for (name, value) in [
         ("anchors.json", serde_json::to_value(&results.anchor)?),
         ("adaptation.json", serde_json::to_value(&results.checks)?),
+        ("selection.json", serde_json::to_value(&selection)?),
     ]
     .into_iter()
     .chain(beyond.json)
@@ -218,6 +229,10 @@ pub fn write(results: &DemoResults, config: &DemoConfig) -> anyhow::Result<DemoO
     file_notes.push((
         "adaptation.json".into(),
         "DNN and BLR-DNN per seed in the three adaptation scenarios".into(),
+    ));
+    file_notes.push((
+        "selection.json".into(),
+        "the selection's verdicts: the three-terrain run's over the seeds (per seed in terrains.json) and MM against its better candidate".into(),
     ));
     file_notes.extend(beyond.json_notes);
     let report = report_markdown(&ReportInput {

@@ -5,12 +5,14 @@
 //!
 //! [`setup`] is the report's "What was run", [`notes`] the notes under the
 //! comparison, [`sections`] the sections on the anchors and the
-//! adaptation checks, [`beyond`] those beyond the paper.
+//! adaptation checks, [`selection`] the selection's targets, [`beyond`]
+//! those beyond the paper.
 
 pub mod beyond;
 pub mod files;
 pub mod notes;
 pub mod sections;
+pub mod selection;
 pub mod setup;
 
 pub use files::{run_demo, write, DemoOutcome};
