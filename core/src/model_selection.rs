@@ -79,6 +79,8 @@ pub enum SelectorError {
     InvalidInitial,
     /// The log-likelihood bound was not finite and strictly positive.
     InvalidBound,
+    /// The influence cap was negative or not finite.
+    InvalidInfluenceCap,
 }
 
 impl fmt::Display for SelectorError {
@@ -91,12 +93,51 @@ impl fmt::Display for SelectorError {
             Self::InvalidLogPrior => "log prior not finite",
             Self::InvalidInitial => "initial model index out of range",
             Self::InvalidBound => "log-likelihood bound not finite and positive",
+            Self::InvalidInfluenceCap => "influence cap negative or not finite",
         };
         f.write_str(what)
     }
 }
 
 impl core::error::Error for SelectorError {}
+
+/// How a candidate's per-sample log-likelihoods over the window become its
+/// score.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum Aggregate {
+    /// The median, eq. (17): one sample's worth of evidence, robust to an
+    /// outlier but too weak to tell similar candidates apart when the
+    /// measurement noise dominates each sample's density.
+    #[default]
+    Median,
+    /// The sum (the product of the likelihoods, the posterior of
+    /// independent samples): the window's whole evidence. Its best-scored
+    /// candidate is the one with the lowest mean negative log predictive
+    /// density over the window. The clamp of each value to the bound
+    /// keeps one failed sample from deciding alone only as far as the
+    /// bound does.
+    Sum,
+}
+
+/// Which predictive density a candidate's per-sample log-likelihood comes
+/// from (the controller reads it; the selector weighs what it is given).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum Evidence {
+    /// The candidate's adapting online model, as the paper scores it:
+    /// candidates that all adapt to the same data come to predict alike.
+    #[default]
+    Adapting,
+    /// The candidate's online model as it was loaded (its offline fit),
+    /// kept beside the adapting one as a reference: what the pair predicts
+    /// of the ground it was trained for, which adaptation does not blur.
+    Reference,
+    /// The sum of both log-likelihoods.
+    Both,
+}
 
 /// Settings of a [`ModelSelector`] over `M` candidates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,6 +155,19 @@ pub struct SelectorConfig<T, const M: usize> {
     /// recorded as `−bound` (default `10⁶`: below any genuine log-likelihood,
     /// yet far from overflow in `f32`).
     pub log_likelihood_bound: T,
+    /// How the window's log-likelihoods make a score (default the paper's
+    /// median).
+    pub aggregate: Aggregate,
+    /// Which density the controller scores the candidates with (default
+    /// the paper's adapting models).
+    pub evidence: Evidence,
+    /// The most one sample can tell against a candidate, in nats: each
+    /// sample's log-likelihood is raised to at least the sample's best
+    /// candidate's minus this (`0`: no cap, the default). Under
+    /// [`Aggregate::Sum`] a localisation outlier, or a short noisy burst,
+    /// then moves the scores by at most this per sample, so that it cannot
+    /// cross a dead band of more than a few caps alone.
+    pub influence_cap: T,
 }
 
 impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
@@ -126,6 +180,9 @@ impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
             log_prior: [T::ZERO; M],
             initial: 0,
             log_likelihood_bound: T::ZERO,
+            aggregate: Aggregate::Median,
+            evidence: Evidence::Adapting,
+            influence_cap: T::ZERO,
         }
     }
 }
@@ -139,6 +196,9 @@ impl<T: Scalar, const M: usize> Default for SelectorConfig<T, M> {
             log_prior: [uniform; M],
             initial: 0,
             log_likelihood_bound: T::of(1.0e6),
+            aggregate: Aggregate::Median,
+            evidence: Evidence::Adapting,
+            influence_cap: T::ZERO,
         }
     }
 }
@@ -163,6 +223,9 @@ impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
         }
         if !(self.log_likelihood_bound.finite() && self.log_likelihood_bound > T::ZERO) {
             return Err(SelectorError::InvalidBound);
+        }
+        if !(self.influence_cap.finite() && self.influence_cap >= T::ZERO) {
+            return Err(SelectorError::InvalidInfluenceCap);
         }
         Ok(())
     }
@@ -239,13 +302,22 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
     /// evaluation changed the active candidate.
     pub fn observe(&mut self, log_likelihoods: &[T; M]) -> Option<Switch<T>> {
         let bound = self.config.log_likelihood_bound;
-        for (ring, &value) in self.window.iter_mut().zip(log_likelihoods.iter()) {
+        let recorded = log_likelihoods.map(|value| {
+            if value.finite() {
+                value.max(-bound).min(bound)
+            } else {
+                -bound
+            }
+        });
+        let cap = self.config.influence_cap;
+        let floor = if cap > T::ZERO {
+            recorded.iter().copied().fold(-bound, T::max) - cap
+        } else {
+            -bound
+        };
+        for (ring, &value) in self.window.iter_mut().zip(recorded.iter()) {
             if let Some(slot) = ring.get_mut(self.head) {
-                *slot = if value.finite() {
-                    value.max(-bound).min(bound)
-                } else {
-                    -bound
-                };
+                *slot = value.max(floor);
             }
         }
         self.head = if self.head + 1 >= W { 0 } else { self.head + 1 };
@@ -261,12 +333,17 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
 
     /// Eq. (17) on the current window, then the dead-band switching rule.
     fn evaluate(&mut self) -> Option<Switch<T>> {
+        let mut evidence = [T::ZERO; M];
+        for (e, ring) in evidence.iter_mut().zip(self.window.iter()) {
+            let values = ring.get(..self.filled).unwrap_or(&[]);
+            *e = match self.config.aggregate {
+                Aggregate::Median => median::<T, W>(values, -self.config.log_likelihood_bound),
+                Aggregate::Sum => values.iter().fold(T::ZERO, |acc, &v| acc + v),
+            };
+        }
         let mut scores = self.config.log_prior;
-        for (score, ring) in scores.iter_mut().zip(self.window.iter()) {
-            *score += median::<T, W>(
-                ring.get(..self.filled).unwrap_or(&[]),
-                -self.config.log_likelihood_bound,
-            );
+        for (score, &e) in scores.iter_mut().zip(evidence.iter()) {
+            *score += e;
         }
         self.log_posterior = normalised(&scores);
 
@@ -282,6 +359,12 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         }
         if best == self.active || best_log_p - active_log_p < self.log_margin {
             return None;
+        }
+        // Never onto a candidate whose recent samples explain the data worse
+        // than the active one's (a prior can rank it first without them).
+        match (evidence.get(best), evidence.get(self.active)) {
+            (Some(b), Some(a)) if b > a => {}
+            _ => return None,
         }
         let switch = Switch {
             from: self.active,

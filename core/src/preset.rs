@@ -10,7 +10,7 @@
 
 use crate::controller::{ControllerConfig, FeatureBounds, SwitchHandover};
 use crate::model_file::ModelFile;
-use crate::model_selection::SelectorConfig;
+use crate::model_selection::{Aggregate, Evidence, SelectorConfig};
 use crate::smpc::SmpcConfig;
 use crate::{Interval, Scalar};
 
@@ -49,13 +49,41 @@ pub const ESTIMATE_GAIN: f64 = 0.3;
 /// 6 σ.
 pub const OUTLIER_GATE: f64 = 5.0;
 
+/// The selection's dead band in nats ([`SelectorConfig::threshold`] is
+/// `e^margin − 1`): over a window of 20 samples the summed evidence of two
+/// pairs that predict alike differs by a few nats from noise alone; a
+/// terrain change moves it by 7–10 (docs/DECISIONS.md).
+pub const SELECTION_MARGIN: f64 = 5.0;
+
+/// The most one sample can tell against a candidate in the selection
+/// ([`SelectorConfig::influence_cap`]), nats.
+pub const SELECTION_INFLUENCE_CAP: f64 = 2.0;
+
+/// The selection the reference robot runs: the paper's window and period,
+/// the summed evidence of each candidate's reference (offline-fitted)
+/// online models ([`Aggregate::Sum`], [`Evidence::Reference`]), each
+/// sample's say capped at [`SELECTION_INFLUENCE_CAP`], and a dead band of
+/// [`SELECTION_MARGIN`]. Adapting candidates come to predict alike, and
+/// one sample's density is dominated by the measurement noise, so the
+/// paper's median of the adapting models' densities could not tell the
+/// pairs apart (docs/DECISIONS.md).
+pub fn selection<T: Scalar, const M: usize>() -> SelectorConfig<T, M> {
+    SelectorConfig {
+        threshold: crate::scalar::exp(T::of(SELECTION_MARGIN)) - T::ONE,
+        aggregate: Aggregate::Sum,
+        evidence: Evidence::Reference,
+        influence_cap: T::of(SELECTION_INFLUENCE_CAP),
+        ..SelectorConfig::default()
+    }
+}
+
 /// Strength of the online models' stabilised forgetting
 /// ([`ControllerConfig::anchor_strength`]): off. No strength measured wins
 /// on every terrain, so none is imposed (docs/DECISIONS.md).
 pub const ANCHOR_STRENGTH: f64 = 0.0;
 
 /// The configuration for `M` candidates with these command limits and
-/// measurement noise: the default SMPC and selection, a stop at 1 m/s²
+/// measurement noise: the default SMPC, [`selection`], a stop at 1 m/s²
 /// and 2 rad/s², steps of at most 0.2 m/s and 0.4 rad/s per sample, a
 /// frozen sensor noticed after 3 repeats, [`COMMAND_LATENCY`],
 /// [`INNOVATION_CLIP`], [`ESTIMATE_GAIN`], [`OUTLIER_GATE`] and
@@ -68,7 +96,7 @@ pub fn config<T: Scalar, const M: usize>(
     ControllerConfig {
         smpc: SmpcConfig::default(),
         command_limits,
-        selection: SelectorConfig::default(),
+        selection: selection(),
         measurement_std,
         stop_rate: [f(1.0), f(2.0)],
         command_step: [f(0.2), f(0.4)],

@@ -29,6 +29,9 @@ pub(super) struct Transition<T, const M: usize> {
     pub(super) log_likelihood: [T; M],
     /// Each candidate's regressors `[ξ'^f, ξ]` per channel.
     pub(super) regressors: [[SVector<T, 2>; 2]; M],
+    /// Each candidate's regressors at the measured state, where the
+    /// selection scores it.
+    pub(super) measured_regressors: [[SVector<T, 2>; 2]; M],
 }
 
 /// How a transition is learned: the settings of
@@ -62,6 +65,7 @@ pub(super) fn learn<T: Scalar, const M: usize>(
     ];
     let mut log_likelihood = [T::ZERO; M];
     let mut regressors = [[SVector::<T, 2>::zeros(); 2]; M];
+    let mut measured_regressors = [[SVector::<T, 2>::zeros(); 2]; M];
     for (j, (cand, estimate)) in candidates.iter_mut().zip(estimates.iter_mut()).enumerate() {
         // Predicted before this sample is learned, so that the next
         // transition's regressors hold none of this sample's noise.
@@ -93,6 +97,7 @@ pub(super) fn learn<T: Scalar, const M: usize>(
             // state, as the paper's eq. 17 does.
             let f_measured = cand.features[c].feature(&prev.twist, prev.command[c]);
             let phi_measured = SVector::<T, 2>::new(f_measured, prev.twist.get(ch));
+            measured_regressors[j][c] = phi_measured;
             log_likelihood[j] += if phi_measured == phi {
                 predictive.log_density(rate[c])
             } else {
@@ -116,6 +121,7 @@ pub(super) fn learn<T: Scalar, const M: usize>(
         rate,
         log_likelihood,
         regressors,
+        measured_regressors,
     }
 }
 

@@ -63,8 +63,9 @@ use self::command::{CommandLog, CommandWindows};
 use self::config::{load_candidate_bytes, load_candidates, UNDECODABLE};
 use self::estimate::Estimate;
 use self::learning::{anchor, LearnSettings, Previous};
+use crate::blr::RecursiveBlr;
 use crate::model_file::ModelFile;
-use crate::model_selection::ModelSelector;
+use crate::model_selection::{Evidence, ModelSelector};
 use crate::path::{Path, PathError};
 use crate::qp::DenseQp;
 use crate::smpc::{Plan, Smpc, SmpcError, SmpcInput};
@@ -93,6 +94,12 @@ pub struct Controller<
     /// Each candidate's velocity estimate, where its next transition's
     /// regressors are evaluated.
     estimates: [Estimate<T>; M],
+    /// Each candidate's online models as loaded, which the selection can
+    /// score it with ([`Evidence::Reference`]).
+    references: [[RecursiveBlr<T, 2>; 2]; M],
+    /// The last transition's log-likelihood under each candidate's
+    /// adapting and reference models.
+    last_log_likelihoods: [[T; M]; 2],
     /// The commands sent, whatever the measurement was.
     commands: CommandLog<T>,
     /// The last finite measurement and how many samples in a row repeated it.
@@ -163,6 +170,8 @@ impl<
             path: Path::empty(),
             previous: None,
             estimates: [Estimate::ZERO; M],
+            references: [const { [const { RecursiveBlr::zeroed() }; 2] }; M],
+            last_log_likelihoods: [[T::ZERO; M]; 2],
             commands: CommandLog::new(),
             last_measured: None,
             repeats: 0,
@@ -261,6 +270,7 @@ impl<
             .map_err(ControllerError::Smpc)?;
         self.config = config;
         self.selector = selector;
+        self.keep_references();
         self.previous = None;
         self.commands = CommandLog::new();
         self.last_measured = None;
@@ -270,6 +280,14 @@ impl<
         self.finished = false;
         self.configured = true;
         Ok(())
+    }
+
+    /// Keeps the candidates' online models as loaded, the selection's
+    /// reference.
+    fn keep_references(&mut self) {
+        for (r, c) in self.references.iter_mut().zip(self.candidates.iter()) {
+            r.clone_from(&c.online);
+        }
     }
 
     /// `false` for an [`unconfigured`](Controller::unconfigured) controller
@@ -360,6 +378,7 @@ impl<
         fill(&mut self.candidates)?;
         anchor(&mut self.candidates, config.anchor_strength);
         self.selector = selector;
+        self.keep_references();
         self.config = config;
         self.previous = None;
         self.smpc.reset();
@@ -449,6 +468,13 @@ impl<
         &self.selector
     }
 
+    /// The last transition's one-step log predictive density under each
+    /// candidate: `[adapting, reference]` (see [`Evidence`]); what the
+    /// selection weighed follows from its configuration.
+    pub fn last_log_likelihoods(&self) -> &[[T; M]; 2] {
+        &self.last_log_likelihoods
+    }
+
     /// The path being followed.
     pub fn path(&self) -> &Path<T, P> {
         &self.path
@@ -527,7 +553,16 @@ impl<
                 &settings,
             );
             report.log_likelihood = transition.log_likelihood[self.selector.active()];
-            if let Some(sw) = self.selector.observe(&transition.log_likelihood) {
+            let reference = self.reference_log_likelihoods(&transition);
+            self.last_log_likelihoods = [transition.log_likelihood, reference];
+            let evidence = match self.config.selection.evidence {
+                Evidence::Adapting => transition.log_likelihood,
+                Evidence::Reference => reference,
+                Evidence::Both => {
+                    core::array::from_fn(|j| transition.log_likelihood[j] + reference[j])
+                }
+            };
+            if let Some(sw) = self.selector.observe(&evidence) {
                 report.switched = Some(sw);
                 // The old plan's features belong to the other model.
                 match self.config.switch_handover {
@@ -553,6 +588,26 @@ impl<
         }
         report.active = self.selector.active();
         assume_rest
+    }
+
+    /// The transition's log predictive density under each candidate's
+    /// reference models, at the measured state as eq. 17 scores.
+    fn reference_log_likelihoods(&self, transition: &learning::Transition<T, M>) -> [T; M] {
+        core::array::from_fn(|j| {
+            let (Some(models), Some(phis)) = (
+                self.references.get(j),
+                transition.measured_regressors.get(j),
+            ) else {
+                return T::ZERO;
+            };
+            models
+                .iter()
+                .zip(phis.iter())
+                .zip(transition.rate.iter())
+                .fold(T::ZERO, |acc, ((m, phi), &y)| {
+                    acc + m.log_predictive(phi, y)
+                })
+        })
     }
 
     /// The progress along the path, and whether its end is reached (and the

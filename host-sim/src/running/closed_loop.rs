@@ -126,6 +126,9 @@ pub struct StepRecord {
     /// this step observed, as the selection recorded it (empty when the
     /// step observed none: the first sample, a gap, a stop).
     pub log_likelihoods: Vec<f64>,
+    /// The same under each candidate's reference (as loaded) online
+    /// models.
+    pub reference_log_likelihoods: Vec<f64>,
     /// Distance the robot has driven, m (what terrain changes are
     /// scheduled by).
     pub travelled: f64,
@@ -333,6 +336,17 @@ pub fn drive<T: Scalar, const M: usize>(
         let learned_us = replay_learned(ctrl, previous, &measured, &report);
         let cmd = [report.command.v, report.command.omega];
         previous = Some((measured.twist, cmd));
+        let fresh = ctrl.selector().samples_seen() != seen;
+        let observed = |k: usize| -> Vec<f64> {
+            if fresh {
+                ctrl.last_log_likelihoods()[k]
+                    .iter()
+                    .map(|x| x.to_f64())
+                    .collect()
+            } else {
+                Vec::new()
+            }
+        };
         // Only a plan made at this step predicts from this measurement.
         let plan = ctrl.plan().filter(|_| report.mode == StepMode::Optimal);
         let prediction = |c: usize| {
@@ -354,11 +368,8 @@ pub fn drive<T: Scalar, const M: usize>(
             step_us,
             learned_us,
             plan_offset: usize::from(ctrl.config().command_latency),
-            log_likelihoods: ctrl
-                .selector()
-                .latest()
-                .filter(|_| ctrl.selector().samples_seen() != seen)
-                .map_or(Vec::new(), |l| l.iter().map(|x| x.to_f64()).collect()),
+            log_likelihoods: observed(0),
+            reference_log_likelihoods: observed(1),
             travelled: plant.travelled(),
             predicted_v: prediction(0),
             predicted_omega: prediction(1),

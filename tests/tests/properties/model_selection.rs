@@ -1,6 +1,8 @@
 //! Online model selection (`infeat::model_selection`, paper eq. 17): picks the
 //! model that generated the data within one evaluation period, holds still
-//! between equally good models, honours the dead band, survives NaN.
+//! between equally good models, honours the dead band, survives NaN; the
+//! shipped selection's summed evidence names the better predictor with a
+//! posterior of 0.8 within 3 s, and a noisy burst does not switch it.
 
 use infeat::model_selection::{ModelSelector, SelectorConfig, SelectorError, Switch};
 use infeat_tests::Rng;
@@ -192,7 +194,9 @@ fn log_prior_shifts_the_posterior() {
         (p[0] - 1.0 / 3.0).abs() < 1e-12 && (p[1] - 2.0 / 3.0).abs() < 1e-12,
         "{p:?}"
     );
-    assert_eq!(selector.active(), 1);
+    // Model 1 leads on the prior alone, its samples explain the data worse:
+    // no switch to it.
+    assert_eq!(selector.active(), 0);
 }
 
 /// Posterior from the median, odd and even windows, checked by hand.
@@ -360,6 +364,13 @@ fn invalid_configurations_are_rejected() {
             },
             SelectorError::InvalidBound,
         ),
+        (
+            SelectorConfig {
+                influence_cap: -1.0,
+                ..base
+            },
+            SelectorError::InvalidInfluenceCap,
+        ),
     ];
     for (cfg, error) in cases {
         assert_eq!(
@@ -376,4 +387,111 @@ fn invalid_configurations_are_rejected() {
         ModelSelector::<f64, 0, 5>::new(SelectorConfig::default()).err(),
         Some(SelectorError::NoCandidates)
     );
+}
+
+/// The reference robot's selection ([`infeat::node::preset::selection`]):
+/// summed evidence, each sample's say capped, a dead band of nats.
+fn shipped() -> SelectorConfig<f64, 2> {
+    infeat::node::preset::selection()
+}
+
+proptest! {
+    #![proptest_config(infeat_tests::proptest_config(64))]
+
+    /// One sample's density is dominated by measurement noise that enters
+    /// every candidate alike (`common`, σ = 2 nats) and hides a small
+    /// per-sample advantage `delta`: once one candidate has predicted
+    /// best for 3 s (30 samples), the shipped selection has it active with
+    /// a posterior of at least 0.8 (the paper's median weighs one sample's
+    /// worth of it).
+    #[test]
+    fn the_pair_that_predicts_best_for_three_seconds_has_posterior_0_8(
+        better in 0usize..2,
+        delta in 0.5f64..1.0,
+        seed in any::<u64>(),
+    ) {
+        let mut selector = ModelSelector::<f64, 2, 20>::new(SelectorConfig {
+            initial: 1 - better,
+            ..shipped()
+        })
+        .expect("valid config");
+        let mut rng = Rng::new(seed);
+        for _ in 0..30 {
+            let common = 2.0 * rng.normal();
+            let ll: [f64; 2] = std::array::from_fn(|j| {
+                common + 0.2 * rng.normal() + if j == better { delta } else { 0.0 }
+            });
+            selector.observe(&ll);
+        }
+        prop_assert_eq!(selector.active(), better);
+        let p = selector.posterior();
+        prop_assert!(p[better] >= 0.8, "{:?}", p);
+    }
+
+    /// A burst of up to three samples that the active, better predictor
+    /// explains far worse (a localisation outlier against its narrower
+    /// density), anywhere in a long run: the selection never switches to
+    /// the candidate that predicts worse over the window.
+    #[test]
+    fn a_noisy_burst_does_not_switch_to_the_worse_predictor(
+        burst_at in 20usize..180,
+        burst_len in 1usize..4,
+        seed in any::<u64>(),
+    ) {
+        let mut selector = ModelSelector::<f64, 2, 20>::new(shipped()).expect("valid config");
+        let mut rng = Rng::new(seed);
+        for k in 0..200 {
+            let common = 2.0 * rng.normal();
+            let burst = (burst_at..burst_at + burst_len).contains(&k);
+            let ll = if burst {
+                [common - 20.0, common]
+            } else {
+                [common + 0.3 + 0.1 * rng.normal(), common + 0.1 * rng.normal()]
+            };
+            prop_assert_eq!(selector.observe(&ll), None, "switched at sample {}", k);
+        }
+        prop_assert_eq!(selector.active(), 0);
+    }
+}
+
+/// A prior that ranks a candidate first does not switch to it while its
+/// recent samples explain the data worse than the active one's.
+#[test]
+fn a_prior_alone_does_not_switch_to_a_worse_predictor() {
+    let mut selector = ModelSelector::<f64, 2, 20>::new(SelectorConfig {
+        log_prior: [0.0, 50.0],
+        ..shipped()
+    })
+    .expect("valid config");
+    for _ in 0..100 {
+        assert_eq!(selector.observe(&[-1.0, -1.1]), None);
+    }
+    assert_eq!(selector.active(), 0);
+    assert!(
+        selector.posterior()[1] > 0.99,
+        "the prior still ranks it first"
+    );
+}
+
+/// The summed evidence ranks by the mean log density over the window, and
+/// the influence cap bounds what one failed sample (NaN) tells.
+#[test]
+fn summed_evidence_and_the_influence_cap() {
+    let mut selector = ModelSelector::<f64, 2, 4>::new(SelectorConfig {
+        period: 4,
+        ..shipped()
+    })
+    .expect("valid config");
+    selector.observe(&[f64::NAN, 0.0]);
+    assert_eq!(
+        selector.latest(),
+        Some([-2.0, 0.0]),
+        "capped at 2 nats below the best"
+    );
+    for _ in 0..3 {
+        selector.observe(&[0.0, 0.0]);
+    }
+    let p = selector.posterior();
+    assert!((p[1] / p[0] - f64::exp(2.0)).abs() < 1e-9, "{p:?}");
+    assert_eq!(selector.active(), 0, "2 nats are inside the dead band");
 }

@@ -4,11 +4,12 @@
 //! posterior names the pair that predicts best; on the single-terrain test
 //! course, whether MM does as well as the better of its two candidates.
 //!
-//! "Predicts best" is measured the same way for every selector: the lowest
-//! mean one-step negative log predictive density (the eq.-17 per-sample
-//! density the controller records for every candidate) over the last
-//! [`BEST_WINDOW`] samples.
+//! "Predicts best" is the lowest mean one-step negative log predictive
+//! density over the last [`BEST_WINDOW`] samples, judged on the densities
+//! the selection weighs (its [`Evidence`]) and, beside it, on the adapting
+//! models' (eq. 17's).
 
+use infeat::model_selection::Evidence;
 use serde::Serialize;
 
 use crate::running::closed_loop::{RunConfig, StepRecord};
@@ -61,15 +62,29 @@ pub struct SelectionFigures {
     pub switches: usize,
     /// The switches allowed: terrain changes + [`EXTRA_SWITCHES`].
     pub switches_allowed: usize,
+    /// The densities the selection weighed.
+    pub evidence: Evidence,
+    /// "Predicts best" on the densities the selection weighed: what the
+    /// verdict rests on.
+    pub settled: Settled,
+    /// "Predicts best" on the adapting models' densities (the same as
+    /// `settled` when the selection weighs those).
+    pub adapting: Settled,
+}
+
+/// Whether the posterior names the candidate that has predicted best for
+/// [`BEST_FOR_S`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Settled {
     /// Samples on which one candidate had predicted best for at least
     /// [`BEST_FOR_S`].
-    pub settled_samples: usize,
+    pub samples: usize,
     /// The share of them on which its posterior was at least
     /// [`BEST_POSTERIOR`] (NaN without such samples).
-    pub settled_share: f64,
+    pub share: f64,
     /// The lowest posterior of the best predictor on those samples (NaN
     /// without such samples).
-    pub settled_min_posterior: f64,
+    pub min_posterior: f64,
     /// Samples on which the active candidate's mean one-step log density
     /// over the window was below another's: the share of the run spent on
     /// a candidate that recently predicted worse (NaN without windows).
@@ -93,7 +108,7 @@ impl SelectionFigures {
     /// [`BEST_POSTERIOR`] on every sample it had been best for
     /// [`BEST_FOR_S`] (met when no candidate was best that long).
     pub fn posterior_met(&self) -> bool {
-        self.settled_samples == 0 || self.settled_share >= 1.0
+        self.settled.samples == 0 || self.settled.share >= 1.0
     }
 
     /// The lowest own-pair share over the changes.
@@ -107,7 +122,12 @@ impl SelectionFigures {
 
 /// The selection figures of one run over `cfg`'s course with candidates
 /// `names` (a terrain's own pair is the candidate named after it).
-pub fn figures(records: &[StepRecord], cfg: &RunConfig, names: &[String]) -> SelectionFigures {
+pub fn figures(
+    records: &[StepRecord],
+    cfg: &RunConfig,
+    names: &[String],
+    evidence: Evidence,
+) -> SelectionFigures {
     let end = records.last().map_or(0.0, |r| r.t + 1e-9);
     let crossed = |at_m: f64| crossing(records, at_m).map(|r| r.t);
     let own_pair = cfg
@@ -141,7 +161,31 @@ pub fn figures(records: &[StepRecord], cfg: &RunConfig, names: &[String]) -> Sel
         .iter()
         .filter(|r| r.report.switched.is_some())
         .count();
-    let best = best_predictor(records);
+    let weighed = settled(records, |r| match evidence {
+        Evidence::Adapting => r.log_likelihoods.clone(),
+        Evidence::Reference => r.reference_log_likelihoods.clone(),
+        Evidence::Both => r
+            .log_likelihoods
+            .iter()
+            .zip(&r.reference_log_likelihoods)
+            .map(|(a, b)| a + b)
+            .collect(),
+    });
+    let adapting = settled(records, |r| r.log_likelihoods.clone());
+    SelectionFigures {
+        own_pair,
+        switches,
+        switches_allowed: cfg.terrain_changes.len() + EXTRA_SWITCHES,
+        evidence,
+        settled: weighed,
+        adapting,
+    }
+}
+
+/// [`Settled`] with "predicts best" judged on the densities `of` each
+/// record.
+fn settled(records: &[StepRecord], of: impl Fn(&StepRecord) -> Vec<f64>) -> Settled {
+    let best = best_predictor(records, of);
     let mut settled = 0;
     let mut high = 0;
     let mut low_p = f64::INFINITY;
@@ -162,13 +206,10 @@ pub fn figures(records: &[StepRecord], cfg: &RunConfig, names: &[String]) -> Sel
             low_p = low_p.min(p);
         }
     }
-    SelectionFigures {
-        own_pair,
-        switches,
-        switches_allowed: cfg.terrain_changes.len() + EXTRA_SWITCHES,
-        settled_samples: settled,
-        settled_share: share(high, settled),
-        settled_min_posterior: if settled == 0 { f64::NAN } else { low_p },
+    Settled {
+        samples: settled,
+        share: share(high, settled),
+        min_posterior: if settled == 0 { f64::NAN } else { low_p },
         active_not_best_share: share(not_best, windows),
     }
 }
@@ -196,14 +237,18 @@ struct Best {
 /// Per record, the candidate with the highest mean one-step log density
 /// over the last [`BEST_WINDOW`] observed samples (`None` until the window
 /// is full), and since when it has been so.
-fn best_predictor(records: &[StepRecord]) -> Vec<Option<Best>> {
-    let mut window: std::collections::VecDeque<&[f64]> = std::collections::VecDeque::new();
+fn best_predictor(
+    records: &[StepRecord],
+    of: impl Fn(&StepRecord) -> Vec<f64>,
+) -> Vec<Option<Best>> {
+    let mut window: std::collections::VecDeque<Vec<f64>> = std::collections::VecDeque::new();
     let mut current: Option<Best> = None;
     records
         .iter()
         .map(|r| {
-            if !r.log_likelihoods.is_empty() {
-                window.push_back(&r.log_likelihoods);
+            let densities = of(r);
+            if !densities.is_empty() {
+                window.push_back(densities);
                 if window.len() > BEST_WINDOW {
                     window.pop_front();
                 }

@@ -314,6 +314,9 @@ pub fn run_stage(
         "demo: three terrains",
         (VARIANTS.len() * seeds.max(1)) as u64,
     );
+    let evidence = crate::running::closed_loop::controller_config::<f64, 4>(limits, &cfg.noise, 0)
+        .selection
+        .evidence;
     let mut out = Vec::new();
     let mut plotted = None;
     for i in 0..seeds.max(1) as u64 {
@@ -368,7 +371,7 @@ pub fn run_stage(
                 mm_t.iter()
                     .map(|r| r.posterior.iter().copied().fold(0.0, f64::max)),
             ),
-            selection: selection::figures(&mm_t, &cfg, &names),
+            selection: selection::figures(&mm_t, &cfg, &names, evidence),
             switches: switches_t,
             paper_switches,
         });

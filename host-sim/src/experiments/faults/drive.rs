@@ -370,6 +370,7 @@ pub(super) fn drive(s: &Scenario, cfg: &FaultsConfig) -> anyhow::Result<FaultEnt
             learned_us: f64::NAN,
             plan_offset: 0,
             log_likelihoods: Vec::new(),
+            reference_log_likelihoods: Vec::new(),
             travelled: plant.travelled(),
             predicted_v: None,
             predicted_omega: None,

@@ -6,6 +6,7 @@
 
 use std::fmt::Write as _;
 
+use infeat::model_selection::Evidence;
 use serde::Serialize;
 
 use crate::experiments::demo::selection::{
@@ -66,8 +67,14 @@ pub fn selection_section(three: &ThreeTerrains, report: &SelectionReport) -> Str
          candidate with the lowest mean one-step negative log predictive density over the last 2 s; *settled*: the \
          samples on which one candidate had been best for {BEST_FOR_S} s, and the share of them on which its posterior \
          was at least {BEST_POSTERIOR} (target: all). *Active not best*: the share of the run spent on a candidate that \
-         predicted worse than another over the last 2 s.\n",
+         predicted worse than another over the last 2 s. These are judged on the densities the selection weighs ({}); \
+         the *adapting* columns judge them on the adapting online models' densities instead (eq. 17's), for comparison.\n",
         100.0 * OWN_PAIR_SHARE,
+        three.seeds.first().map_or("–", |r| match r.selection.evidence {
+            Evidence::Adapting => "the adapting online models', eq. 17's",
+            Evidence::Reference => "each candidate's online models as loaded, its reference",
+            Evidence::Both => "the sum of the adapting and the reference models' log densities",
+        }),
     );
     let names: Vec<String> = three
         .seeds
@@ -85,12 +92,12 @@ pub fn selection_section(three: &ThreeTerrains, report: &SelectionReport) -> Str
         let _ = write!(s, " own pair on {n} |");
     }
     s.push_str(
-        " switches | settled samples | posterior ≥ 0.8 on | lowest | active not best |\n|---|",
+        " switches | settled samples | posterior ≥ 0.8 on | lowest | active not best | adapting: settled | posterior ≥ 0.8 on | active not best |\n|---|",
     );
     for _ in &names {
         s.push_str("---|");
     }
-    s.push_str("---|---|---|---|---|\n");
+    s.push_str("---|---|---|---|---|---|---|---|\n");
     for seed in &three.seeds {
         let f = &seed.selection;
         let _ = write!(s, "| {} |", seed.seed);
@@ -99,13 +106,16 @@ pub fn selection_section(three: &ThreeTerrains, report: &SelectionReport) -> Str
         }
         let _ = writeln!(
             s,
-            " {} of {} | {} | {} % | {} | {} % |",
+            " {} of {} | {} | {} % | {} | {} % | {} | {} % | {} % |",
             f.switches,
             f.switches_allowed,
-            f.settled_samples,
-            fig(100.0 * f.settled_share, 0),
-            fig(f.settled_min_posterior, 2),
-            fig(100.0 * f.active_not_best_share, 0),
+            f.settled.samples,
+            fig(100.0 * f.settled.share, 0),
+            fig(f.settled.min_posterior, 2),
+            fig(100.0 * f.settled.active_not_best_share, 0),
+            f.adapting.samples,
+            fig(100.0 * f.adapting.share, 0),
+            fig(100.0 * f.adapting.active_not_best_share, 0),
         );
     }
     let _ = writeln!(

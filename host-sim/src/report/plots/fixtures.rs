@@ -43,6 +43,7 @@ pub(super) fn record(t: f64, active: usize, posterior: Vec<f64>) -> StepRecord {
         learned_us: 10.0,
         plan_offset: 0,
         log_likelihoods: Vec::new(),
+        reference_log_likelihoods: Vec::new(),
         travelled: 0.5 * t,
         predicted_v: None,
         predicted_omega: None,
