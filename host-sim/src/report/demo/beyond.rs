@@ -5,8 +5,6 @@
 
 use std::fmt::Write as _;
 
-use infeat::model_selection::SelectorConfig;
-
 use crate::experiments::demo::saturation::{SaturationRun, SaturationStage};
 use crate::experiments::demo::terrains::{
     crossing, mean, Dips, SeedRuns, TerrainStage, ThreeTerrains, DIP_WINDOW_S, VARIANTS,
@@ -42,7 +40,7 @@ pub fn beyond(terrains: &TerrainStage, saturation: &SaturationStage) -> anyhow::
         analysis: &plotted.analysis,
         candidates: &names,
     };
-    let threshold = SelectorConfig::<f64, 4>::default().threshold;
+    let threshold = infeat::node::preset::selection::<f64, 4>().threshold;
     Ok(Beyond {
         sections: vec![
             (

@@ -6,7 +6,6 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use infeat::model_selection::SelectorConfig;
 
 use crate::experiments::demo::{run_stages, DemoConfig, DemoResults, VariantRun};
 use crate::report::mcap::write_run_mcap;
@@ -104,7 +103,7 @@ pub fn write(results: &DemoResults, config: &DemoConfig) -> anyhow::Result<DemoO
         )
         .collect();
     let summaries: Vec<_> = runs.iter().map(|r| r.analysis.summary.clone()).collect();
-    let threshold = SelectorConfig::<f64, 2>::default().threshold;
+    let threshold = infeat::node::preset::selection::<f64, 2>().threshold;
     let mut svgs: Vec<(&str, String, &str)> = vec![
         (
             "trajectories.svg",

@@ -2,8 +2,6 @@
 //! online models, the closed loop, the controller and the wall time, every
 //! figure from the settings the stages used.
 
-use infeat::model_selection::SelectorConfig;
-
 use crate::experiments::demo::{DemoConfig, DemoResults, Networks};
 use crate::world::plant::{DriveModel, PlantConfig};
 
@@ -27,7 +25,8 @@ pub fn setup_lines(results: &DemoResults, config: &DemoConfig, total_s: f64) -> 
         timings.beyond_s,
         timings.anchor_s,
     );
-    let threshold = SelectorConfig::<f64, 2>::default().threshold;
+    let selection = infeat::node::preset::selection::<f64, 2>();
+    let threshold = selection.threshold;
     vec![
         format!(
             "Training data: {} samples at 10 Hz on the `training` terrain (random command segments within v_cmd ∈ [{}, {}] m/s, ω_cmd ∈ [{}, {}] rad/s, sensor noise), seed {}.",
@@ -60,7 +59,7 @@ pub fn setup_lines(results: &DemoResults, config: &DemoConfig, total_s: f64) -> 
             run_cfg.max_steps
         ),
         format!(
-            "Controller: horizon {}, {} re-linearisations, the default SMPC weights and limits (lateral ±{} m, v ∈ [{}, {}] m/s, ω ∈ [{}, {}] rad/s, ε = {}), speed reference ≤ {} m/s; MM selects every {} samples with a {} % dead band and a uniform prior; f64.",
+            "Controller: horizon {}, {} re-linearisations, the default SMPC weights and limits (lateral ±{} m, v ∈ [{}, {}] m/s, ω ∈ [{}, {}] rad/s, ε = {}), speed reference ≤ {} m/s; MM selects every {} samples, summing over the last 20 the one-step log densities of each candidate's online models as loaded (each sample's say capped at {} nats), with a dead band of {} nats and a uniform prior; f64.",
             crate::running::closed_loop::HORIZON,
             smpc.relinearisations,
             smpc.limits.lateral,
@@ -70,8 +69,9 @@ pub fn setup_lines(results: &DemoResults, config: &DemoConfig, total_s: f64) -> 
             smpc.limits.turn_rate.hi,
             smpc.limits.epsilon,
             smpc.speed_profile.v_max(),
-            SelectorConfig::<f64, 2>::default().period,
-            100.0 * threshold
+            selection.period,
+            selection.influence_cap,
+            threshold.ln_1p()
         ),
         format!(
             "Wall time: {total_s:.1} s in all ({train_s:.1} s networks, {loop_s:.1} s closed loop, {beyond_s:.1} s beyond the paper, {anchor_s:.1} s pure pursuit), this host."
