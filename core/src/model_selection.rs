@@ -81,6 +81,8 @@ pub enum SelectorError {
     InvalidBound,
     /// The influence cap was negative or not finite.
     InvalidInfluenceCap,
+    /// The evidence discount was not in `[0, 1)`.
+    InvalidDiscount,
 }
 
 impl fmt::Display for SelectorError {
@@ -94,6 +96,7 @@ impl fmt::Display for SelectorError {
             Self::InvalidInitial => "initial model index out of range",
             Self::InvalidBound => "log-likelihood bound not finite and positive",
             Self::InvalidInfluenceCap => "influence cap negative or not finite",
+            Self::InvalidDiscount => "evidence discount not in [0, 1)",
         };
         f.write_str(what)
     }
@@ -168,6 +171,14 @@ pub struct SelectorConfig<T, const M: usize> {
     /// then moves the scores by at most this per sample, so that it cannot
     /// cross a dead band of more than a few caps alone.
     pub influence_cap: T,
+    /// Under [`Aggregate::Sum`], the factor `λ ∈ [0, 1)` by which the
+    /// evidence of older samples is discounted per sample, the evidence
+    /// then running over every sample since the last reset or cleared
+    /// window (`0`, the default: the sum over the window alone). A memory
+    /// of `1/(1 − λ)` samples lets a small but lasting advantage add up
+    /// beyond the window, while a change still overturns it at the rate of
+    /// its own evidence.
+    pub evidence_discount: T,
 }
 
 impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
@@ -183,6 +194,7 @@ impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
             aggregate: Aggregate::Median,
             evidence: Evidence::Adapting,
             influence_cap: T::ZERO,
+            evidence_discount: T::ZERO,
         }
     }
 }
@@ -199,6 +211,7 @@ impl<T: Scalar, const M: usize> Default for SelectorConfig<T, M> {
             aggregate: Aggregate::Median,
             evidence: Evidence::Adapting,
             influence_cap: T::ZERO,
+            evidence_discount: T::ZERO,
         }
     }
 }
@@ -226,6 +239,9 @@ impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
         }
         if !(self.influence_cap.finite() && self.influence_cap >= T::ZERO) {
             return Err(SelectorError::InvalidInfluenceCap);
+        }
+        if !(self.evidence_discount >= T::ZERO && self.evidence_discount < T::ONE) {
+            return Err(SelectorError::InvalidDiscount);
         }
         Ok(())
     }
@@ -255,6 +271,9 @@ pub struct ModelSelector<T: Scalar, const M: usize, const W: usize> {
     filled: usize,
     since_evaluation: u16,
     samples_seen: u64,
+    /// The discounted evidence of every candidate
+    /// ([`SelectorConfig::evidence_discount`]).
+    discounted: [T; M],
     active: usize,
     log_posterior: [T; M],
     /// `ln(1 + threshold)`, the dead band in log space.
@@ -274,6 +293,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
             active: 0,
             log_posterior: [T::ZERO; M],
             log_margin: T::ZERO,
+            discounted: [T::ZERO; M],
         }
     }
 
@@ -294,6 +314,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
             active: config.initial,
             log_posterior: normalised(&config.log_prior),
             log_margin: scalar::ln_1p(config.threshold),
+            discounted: [T::ZERO; M],
         })
     }
 
@@ -315,10 +336,18 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         } else {
             -bound
         };
-        for (ring, &value) in self.window.iter_mut().zip(recorded.iter()) {
+        let discount = self.config.evidence_discount;
+        for ((ring, &value), acc) in self
+            .window
+            .iter_mut()
+            .zip(recorded.iter())
+            .zip(self.discounted.iter_mut())
+        {
+            let value = value.max(floor);
             if let Some(slot) = ring.get_mut(self.head) {
-                *slot = value.max(floor);
+                *slot = value;
             }
+            *acc = discount * *acc + value;
         }
         self.head = if self.head + 1 >= W { 0 } else { self.head + 1 };
         self.filled = (self.filled + 1).min(W);
@@ -338,8 +367,12 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
             let values = ring.get(..self.filled).unwrap_or(&[]);
             *e = match self.config.aggregate {
                 Aggregate::Median => median::<T, W>(values, -self.config.log_likelihood_bound),
+                Aggregate::Sum if self.config.evidence_discount > T::ZERO => T::ZERO,
                 Aggregate::Sum => values.iter().fold(T::ZERO, |acc, &v| acc + v),
             };
+        }
+        if self.config.aggregate == Aggregate::Sum && self.config.evidence_discount > T::ZERO {
+            evidence = self.discounted;
         }
         let mut scores = self.config.log_prior;
         for (score, &e) in scores.iter_mut().zip(evidence.iter()) {
@@ -426,6 +459,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         self.head = 0;
         self.filled = 0;
         self.since_evaluation = 0;
+        self.discounted = [T::ZERO; M];
     }
 
     /// Forgets every sample: empty window, posterior back to the prior, the
@@ -435,6 +469,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         self.filled = 0;
         self.since_evaluation = 0;
         self.samples_seen = 0;
+        self.discounted = [T::ZERO; M];
         self.active = self.config.initial;
         self.log_posterior = normalised(&self.config.log_prior);
     }

@@ -50,20 +50,24 @@ pub const ESTIMATE_GAIN: f64 = 0.3;
 pub const OUTLIER_GATE: f64 = 5.0;
 
 /// The selection's dead band in nats ([`SelectorConfig::threshold`] is
-/// `e^margin − 1`): over a window of 20 samples the summed evidence of two
-/// pairs that predict alike differs by a few nats from noise alone; a
-/// terrain change moves it by 7–10 (docs/DECISIONS.md).
-pub const SELECTION_MARGIN: f64 = 5.0;
+/// `e^margin − 1`): the evidence of two pairs that predict alike differs
+/// by a few nats from noise alone; a terrain change moves it by 7–10
+/// within 2 s (docs/DECISIONS.md).
+pub const SELECTION_MARGIN: f64 = 4.0;
+
+/// The discount of older samples' evidence per sample
+/// ([`SelectorConfig::evidence_discount`]): a memory of 50 samples (5 s).
+pub const SELECTION_EVIDENCE_DISCOUNT: f64 = 0.98;
 
 /// The most one sample can tell against a candidate in the selection
 /// ([`SelectorConfig::influence_cap`]), nats.
 pub const SELECTION_INFLUENCE_CAP: f64 = 2.0;
 
-/// The selection the reference robot runs: the paper's window and period,
-/// the summed evidence of each candidate's reference (offline-fitted)
-/// online models ([`Aggregate::Sum`], [`Evidence::Reference`]), each
-/// sample's say capped at [`SELECTION_INFLUENCE_CAP`], and a dead band of
-/// [`SELECTION_MARGIN`]. Adapting candidates come to predict alike, and
+/// The selection the reference robot runs: the paper's period, the
+/// summed evidence of each candidate's reference (offline-fitted) online
+/// models ([`Aggregate::Sum`], [`Evidence::Reference`]) discounted by
+/// [`SELECTION_EVIDENCE_DISCOUNT`] per sample, each sample's say capped at
+/// [`SELECTION_INFLUENCE_CAP`], and a dead band of [`SELECTION_MARGIN`]. Adapting candidates come to predict alike, and
 /// one sample's density is dominated by the measurement noise, so the
 /// paper's median of the adapting models' densities could not tell the
 /// pairs apart (docs/DECISIONS.md).
@@ -73,6 +77,7 @@ pub fn selection<T: Scalar, const M: usize>() -> SelectorConfig<T, M> {
         aggregate: Aggregate::Sum,
         evidence: Evidence::Reference,
         influence_cap: T::of(SELECTION_INFLUENCE_CAP),
+        evidence_discount: T::of(SELECTION_EVIDENCE_DISCOUNT),
         ..SelectorConfig::default()
     }
 }

@@ -371,6 +371,13 @@ fn invalid_configurations_are_rejected() {
             },
             SelectorError::InvalidInfluenceCap,
         ),
+        (
+            SelectorConfig {
+                evidence_discount: 1.0,
+                ..base
+            },
+            SelectorError::InvalidDiscount,
+        ),
     ];
     for (cfg, error) in cases {
         assert_eq!(
@@ -479,6 +486,7 @@ fn a_prior_alone_does_not_switch_to_a_worse_predictor() {
 fn summed_evidence_and_the_influence_cap() {
     let mut selector = ModelSelector::<f64, 2, 4>::new(SelectorConfig {
         period: 4,
+        evidence_discount: 0.0,
         ..shipped()
     })
     .expect("valid config");
@@ -494,4 +502,22 @@ fn summed_evidence_and_the_influence_cap() {
     let p = selector.posterior();
     assert!((p[1] / p[0] - f64::exp(2.0)).abs() < 1e-9, "{p:?}");
     assert_eq!(selector.active(), 0, "2 nats are inside the dead band");
+}
+
+/// A small but lasting advantage (0.1 nats per sample) never crosses the
+/// dead band within one window (2 nats of 4), but the discounted evidence
+/// adds it up beyond the window and switches within 10 s.
+#[test]
+fn the_discounted_evidence_adds_up_a_lasting_advantage() {
+    let run = |discount: f64| {
+        let mut selector = ModelSelector::<f64, 2, 20>::new(SelectorConfig {
+            evidence_discount: discount,
+            ..shipped()
+        })
+        .expect("valid config");
+        (1..=100).find(|_| selector.observe(&[-1.0, -0.9]).is_some())
+    };
+    assert_eq!(run(0.0), None);
+    let at = run(infeat::node::preset::SELECTION_EVIDENCE_DISCOUNT).expect("a switch");
+    assert!(at <= 100, "{at}");
 }

@@ -59,7 +59,7 @@ pub fn setup_lines(results: &DemoResults, config: &DemoConfig, total_s: f64) -> 
             run_cfg.max_steps
         ),
         format!(
-            "Controller: horizon {}, {} re-linearisations, the default SMPC weights and limits (lateral ±{} m, v ∈ [{}, {}] m/s, ω ∈ [{}, {}] rad/s, ε = {}), speed reference ≤ {} m/s; MM selects every {} samples, summing over the last 20 the one-step log densities of each candidate's online models as loaded (each sample's say capped at {} nats), with a dead band of {} nats and a uniform prior; f64.",
+            "Controller: horizon {}, {} re-linearisations, the default SMPC weights and limits (lateral ±{} m, v ∈ [{}, {}] m/s, ω ∈ [{}, {}] rad/s, ε = {}), speed reference ≤ {} m/s; MM selects every {} samples, summing the one-step log densities of each candidate's online models as loaded, discounted by {} per sample (each sample's say capped at {} nats), with a dead band of {:.1} nats and a uniform prior; f64.",
             crate::running::closed_loop::HORIZON,
             smpc.relinearisations,
             smpc.limits.lateral,
@@ -70,6 +70,7 @@ pub fn setup_lines(results: &DemoResults, config: &DemoConfig, total_s: f64) -> 
             smpc.limits.epsilon,
             smpc.speed_profile.v_max(),
             selection.period,
+            selection.evidence_discount,
             selection.influence_cap,
             threshold.ln_1p()
         ),
