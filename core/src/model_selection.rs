@@ -17,6 +17,15 @@
 //! at 10 Hz) with a 10 % threshold and a uniform prior, which are the
 //! defaults here.
 //!
+//! The scores can instead be the window's summed log-likelihoods, or all
+//! samples' discounted per sample ([`Aggregate::Sum`],
+//! [`SelectorConfig::evidence_discount`]), each sample's say capped
+//! ([`SelectorConfig::influence_cap`]); the controller can score each
+//! candidate with its online models as loaded rather than adapting
+//! ([`Evidence`]). The reference robot's preset does
+//! (`preset::selection`). Whatever the scores, a switch never goes to a
+//! candidate whose evidence is below the active one's.
+//!
 //! Everything is in log space: the median of log-likelihoods is the log of the
 //! median likelihood (the logarithm is monotone), the prior adds, and the
 //! normaliser is a log-sum-exp, so a likelihood far below the smallest
