@@ -17,6 +17,15 @@
 //! at 10 Hz) with a 10 % threshold and a uniform prior, which are the
 //! defaults here.
 //!
+//! The scores can instead be the window's summed log-likelihoods, or all
+//! samples' discounted per sample ([`Aggregate::Sum`],
+//! [`SelectorConfig::evidence_discount`]), each sample's say capped
+//! ([`SelectorConfig::influence_cap`]); the controller can score each
+//! candidate with its online models as loaded rather than adapting
+//! ([`Evidence`]). The reference robot's preset does
+//! (`preset::selection`). Whatever the scores, a switch never goes to a
+//! candidate whose evidence is below the active one's.
+//!
 //! Everything is in log space: the median of log-likelihoods is the log of the
 //! median likelihood (the logarithm is monotone), the prior adds, and the
 //! normaliser is a log-sum-exp, so a likelihood far below the smallest
@@ -79,6 +88,10 @@ pub enum SelectorError {
     InvalidInitial,
     /// The log-likelihood bound was not finite and strictly positive.
     InvalidBound,
+    /// The influence cap was negative or not finite.
+    InvalidInfluenceCap,
+    /// The evidence discount was not in `[0, 1)`.
+    InvalidDiscount,
 }
 
 impl fmt::Display for SelectorError {
@@ -91,12 +104,52 @@ impl fmt::Display for SelectorError {
             Self::InvalidLogPrior => "log prior not finite",
             Self::InvalidInitial => "initial model index out of range",
             Self::InvalidBound => "log-likelihood bound not finite and positive",
+            Self::InvalidInfluenceCap => "influence cap negative or not finite",
+            Self::InvalidDiscount => "evidence discount not in [0, 1)",
         };
         f.write_str(what)
     }
 }
 
 impl core::error::Error for SelectorError {}
+
+/// How a candidate's per-sample log-likelihoods over the window become its
+/// score.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum Aggregate {
+    /// The median, eq. (17): one sample's worth of evidence, robust to an
+    /// outlier but too weak to tell similar candidates apart when the
+    /// measurement noise dominates each sample's density.
+    #[default]
+    Median,
+    /// The sum (the product of the likelihoods, the posterior of
+    /// independent samples): the window's whole evidence. Its best-scored
+    /// candidate is the one with the lowest mean negative log predictive
+    /// density over the window. The clamp of each value to the bound
+    /// keeps one failed sample from deciding alone only as far as the
+    /// bound does.
+    Sum,
+}
+
+/// Which predictive density a candidate's per-sample log-likelihood comes
+/// from (the controller reads it; the selector weighs what it is given).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum Evidence {
+    /// The candidate's adapting online model, as the paper scores it:
+    /// candidates that all adapt to the same data come to predict alike.
+    #[default]
+    Adapting,
+    /// The candidate's online model as it was loaded (its offline fit),
+    /// kept beside the adapting one as a reference: what the pair predicts
+    /// of the ground it was trained for, which adaptation does not blur.
+    Reference,
+    /// The sum of both log-likelihoods.
+    Both,
+}
 
 /// Settings of a [`ModelSelector`] over `M` candidates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,6 +167,27 @@ pub struct SelectorConfig<T, const M: usize> {
     /// recorded as `−bound` (default `10⁶`: below any genuine log-likelihood,
     /// yet far from overflow in `f32`).
     pub log_likelihood_bound: T,
+    /// How the window's log-likelihoods make a score (default the paper's
+    /// median).
+    pub aggregate: Aggregate,
+    /// Which density the controller scores the candidates with (default
+    /// the paper's adapting models).
+    pub evidence: Evidence,
+    /// The most one sample can tell against a candidate, in nats: each
+    /// sample's log-likelihood is raised to at least the sample's best
+    /// candidate's minus this (`0`: no cap, the default). Under
+    /// [`Aggregate::Sum`] a localisation outlier, or a short noisy burst,
+    /// then moves the scores by at most this per sample, so that it cannot
+    /// cross a dead band of more than a few caps alone.
+    pub influence_cap: T,
+    /// Under [`Aggregate::Sum`], the factor `λ ∈ [0, 1)` by which the
+    /// evidence of older samples is discounted per sample, the evidence
+    /// then running over every sample since the last reset or cleared
+    /// window (`0`, the default: the sum over the window alone). A memory
+    /// of `1/(1 − λ)` samples lets a small but lasting advantage add up
+    /// beyond the window, while a change still overturns it at the rate of
+    /// its own evidence.
+    pub evidence_discount: T,
 }
 
 impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
@@ -126,6 +200,10 @@ impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
             log_prior: [T::ZERO; M],
             initial: 0,
             log_likelihood_bound: T::ZERO,
+            aggregate: Aggregate::Median,
+            evidence: Evidence::Adapting,
+            influence_cap: T::ZERO,
+            evidence_discount: T::ZERO,
         }
     }
 }
@@ -139,6 +217,10 @@ impl<T: Scalar, const M: usize> Default for SelectorConfig<T, M> {
             log_prior: [uniform; M],
             initial: 0,
             log_likelihood_bound: T::of(1.0e6),
+            aggregate: Aggregate::Median,
+            evidence: Evidence::Adapting,
+            influence_cap: T::ZERO,
+            evidence_discount: T::ZERO,
         }
     }
 }
@@ -163,6 +245,12 @@ impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
         }
         if !(self.log_likelihood_bound.finite() && self.log_likelihood_bound > T::ZERO) {
             return Err(SelectorError::InvalidBound);
+        }
+        if !(self.influence_cap.finite() && self.influence_cap >= T::ZERO) {
+            return Err(SelectorError::InvalidInfluenceCap);
+        }
+        if !(self.evidence_discount >= T::ZERO && self.evidence_discount < T::ONE) {
+            return Err(SelectorError::InvalidDiscount);
         }
         Ok(())
     }
@@ -192,6 +280,9 @@ pub struct ModelSelector<T: Scalar, const M: usize, const W: usize> {
     filled: usize,
     since_evaluation: u16,
     samples_seen: u64,
+    /// The discounted evidence of every candidate
+    /// ([`SelectorConfig::evidence_discount`]).
+    discounted: [T; M],
     active: usize,
     log_posterior: [T; M],
     /// `ln(1 + threshold)`, the dead band in log space.
@@ -211,6 +302,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
             active: 0,
             log_posterior: [T::ZERO; M],
             log_margin: T::ZERO,
+            discounted: [T::ZERO; M],
         }
     }
 
@@ -231,6 +323,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
             active: config.initial,
             log_posterior: normalised(&config.log_prior),
             log_margin: scalar::ln_1p(config.threshold),
+            discounted: [T::ZERO; M],
         })
     }
 
@@ -239,14 +332,31 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
     /// evaluation changed the active candidate.
     pub fn observe(&mut self, log_likelihoods: &[T; M]) -> Option<Switch<T>> {
         let bound = self.config.log_likelihood_bound;
-        for (ring, &value) in self.window.iter_mut().zip(log_likelihoods.iter()) {
-            if let Some(slot) = ring.get_mut(self.head) {
-                *slot = if value.finite() {
-                    value.max(-bound).min(bound)
-                } else {
-                    -bound
-                };
+        let recorded = log_likelihoods.map(|value| {
+            if value.finite() {
+                value.max(-bound).min(bound)
+            } else {
+                -bound
             }
+        });
+        let cap = self.config.influence_cap;
+        let floor = if cap > T::ZERO {
+            recorded.iter().copied().fold(-bound, T::max) - cap
+        } else {
+            -bound
+        };
+        let discount = self.config.evidence_discount;
+        for ((ring, &value), acc) in self
+            .window
+            .iter_mut()
+            .zip(recorded.iter())
+            .zip(self.discounted.iter_mut())
+        {
+            let value = value.max(floor);
+            if let Some(slot) = ring.get_mut(self.head) {
+                *slot = value;
+            }
+            *acc = discount * *acc + value;
         }
         self.head = if self.head + 1 >= W { 0 } else { self.head + 1 };
         self.filled = (self.filled + 1).min(W);
@@ -261,12 +371,21 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
 
     /// Eq. (17) on the current window, then the dead-band switching rule.
     fn evaluate(&mut self) -> Option<Switch<T>> {
+        let mut evidence = [T::ZERO; M];
+        for (e, ring) in evidence.iter_mut().zip(self.window.iter()) {
+            let values = ring.get(..self.filled).unwrap_or(&[]);
+            *e = match self.config.aggregate {
+                Aggregate::Median => median::<T, W>(values, -self.config.log_likelihood_bound),
+                Aggregate::Sum if self.config.evidence_discount > T::ZERO => T::ZERO,
+                Aggregate::Sum => values.iter().fold(T::ZERO, |acc, &v| acc + v),
+            };
+        }
+        if self.config.aggregate == Aggregate::Sum && self.config.evidence_discount > T::ZERO {
+            evidence = self.discounted;
+        }
         let mut scores = self.config.log_prior;
-        for (score, ring) in scores.iter_mut().zip(self.window.iter()) {
-            *score += median::<T, W>(
-                ring.get(..self.filled).unwrap_or(&[]),
-                -self.config.log_likelihood_bound,
-            );
+        for (score, &e) in scores.iter_mut().zip(evidence.iter()) {
+            *score += e;
         }
         self.log_posterior = normalised(&scores);
 
@@ -282,6 +401,12 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         }
         if best == self.active || best_log_p - active_log_p < self.log_margin {
             return None;
+        }
+        // Never onto a candidate whose recent samples explain the data worse
+        // than the active one's (a prior can rank it first without them).
+        match (evidence.get(best), evidence.get(self.active)) {
+            (Some(b), Some(a)) if b > a => {}
+            _ => return None,
         }
         let switch = Switch {
             from: self.active,
@@ -312,6 +437,20 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         self.log_posterior
     }
 
+    /// The last sample's log-likelihood under each candidate as recorded
+    /// (clamped into the bound); `None` while the window is empty.
+    pub fn latest(&self) -> Option<[T; M]> {
+        if self.filled == 0 {
+            return None;
+        }
+        let last = if self.head == 0 { W - 1 } else { self.head - 1 };
+        let mut out = [T::ZERO; M];
+        for (o, ring) in out.iter_mut().zip(self.window.iter()) {
+            *o = ring.get(last).copied().unwrap_or(T::ZERO);
+        }
+        Some(out)
+    }
+
     /// Samples observed since construction or the last [`reset`](Self::reset).
     pub fn samples_seen(&self) -> u64 {
         self.samples_seen
@@ -329,6 +468,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         self.head = 0;
         self.filled = 0;
         self.since_evaluation = 0;
+        self.discounted = [T::ZERO; M];
     }
 
     /// Forgets every sample: empty window, posterior back to the prior, the
@@ -338,6 +478,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         self.filled = 0;
         self.since_evaluation = 0;
         self.samples_seen = 0;
+        self.discounted = [T::ZERO; M];
         self.active = self.config.initial;
         self.log_posterior = normalised(&self.config.log_prior);
     }
