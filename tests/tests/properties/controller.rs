@@ -151,13 +151,13 @@ proptest! {
     }
 }
 
-// The MCU build's controller stays within its memory: 102 KiB today
-// (103 952 B on a 64-bit host: one learned candidate's networks in its
-// pool), a size budget in the spirit of `cargo size` checks, so growth is
+// The MCU build's controller stays within its memory: 103 KiB today
+// (104 736 B on a 64-bit host: one learned candidate's networks in its
+// pool, the selection's reference models), a size budget in the spirit of `cargo size` checks, so growth is
 // noticed (an STM32F4 build wants about 96 KiB, so that statics and stack
 // fit its 128 KiB of main SRAM; docs/CAPACITIES.md says what stands in the
 // way). Checked when this file compiles.
-const _: () = assert!(infeat::controller::PAPER_CONTROLLER_F32_BYTES <= 102 * 1024);
+const _: () = assert!(infeat::controller::PAPER_CONTROLLER_F32_BYTES <= 103 * 1024);
 const _: () = assert!(
     infeat::controller::PAPER_CONTROLLER_F64_BYTES
         <= 2 * infeat::controller::PAPER_CONTROLLER_F32_BYTES + 4096
