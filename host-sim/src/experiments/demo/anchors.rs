@@ -49,6 +49,9 @@ pub struct AnchorOutcome {
     pub comparisons: Vec<FairComparison>,
     /// The course's speed reference on the straights, m/s.
     pub reference_speed: f64,
+    /// BLR-DNN against pure pursuit on each of the plant's terrains
+    /// ([`super::terrain_anchors`]).
+    pub terrains: Vec<super::terrain_anchors::TerrainAnchor>,
 }
 
 /// Sweeps pure pursuit on `cfg` over `seeds` plant seeds and sets every
@@ -94,5 +97,6 @@ pub fn anchor_stage(
         front,
         comparisons,
         reference_speed,
+        terrains: Vec::new(),
     })
 }

@@ -17,7 +17,9 @@
 //!    ([`terrains::terrains_stage`]) and a course that saturates the
 //!    commands ([`saturation::saturation_stage`]);
 //! 6. the anchors: pure pursuit swept on the same course, each variant
-//!    against it fair in time ([`anchors::anchor_stage`]).
+//!    against it fair in time ([`anchors::anchor_stage`]), and BLR-DNN
+//!    against it on each of the plant's terrains
+//!    ([`terrain_anchors::terrain_anchors_stage`]).
 //!
 //! They return plain numbers and runs ([`DemoResults`]); `report::demo`
 //! writes them as `report.md`, the SVG plots, the CSV logs and the JSON
@@ -30,6 +32,7 @@ pub mod networks;
 pub mod saturation;
 pub mod stages;
 pub mod straights;
+pub mod terrain_anchors;
 pub mod terrains;
 pub mod variants;
 
@@ -39,4 +42,5 @@ pub use config::DemoConfig;
 pub use networks::{Data, Networks};
 pub use stages::{run_stages, DemoResults, Timings};
 pub use straights::{FrozenModelCheck, SpeedNoteInput, StraightSpeed};
+pub use terrain_anchors::TerrainAnchor;
 pub use variants::{VariantRun, VariantRuns};

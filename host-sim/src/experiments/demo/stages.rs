@@ -18,6 +18,7 @@ use super::config::DemoConfig;
 use super::networks::{data_stage, networks_stage, Networks};
 use super::saturation::{saturation_stage, SaturationStage};
 use super::straights::{speed_note_input, SpeedNoteInput};
+use super::terrain_anchors::terrain_anchors_stage;
 use super::terrains::{terrains_stage, TerrainStage};
 use super::variants::{ablation_runs, batch_posterior, variant_runs, VariantRuns};
 
@@ -143,7 +144,29 @@ pub fn run_stages(config: &DemoConfig) -> anyhow::Result<DemoResults> {
         "demo: sweeping pure pursuit ({} settings × {seeds} seeds)",
         crate::running::pure_pursuit::LOOKAHEADS.len() * crate::running::pure_pursuit::SPEEDS.len()
     );
-    let anchor = anchor_stage(&run_cfg, seeds, &variants.per_seed, &variants.straight, cap)?;
+    let mut anchor = anchor_stage(&run_cfg, seeds, &variants.per_seed, &variants.straight, cap)?;
+    let test_runs: Vec<RunSummary> = variants
+        .per_seed
+        .iter()
+        .filter_map(|row| {
+            row.iter()
+                .find(|r| r.variant == Variant::BlrDnn.name())
+                .cloned()
+        })
+        .collect();
+    let training_runs = checks.first().map_or_else(Vec::new, |c| c.blr_dnn.clone());
+    let terrain_progress =
+        Progress::new("demo: each terrain against pure pursuit", seeds as u64 + 2);
+    anchor.terrains = terrain_anchors_stage(
+        models,
+        &run_cfg,
+        &config.plant,
+        seeds,
+        &training_runs,
+        &test_runs,
+        &anchor.sweep,
+        &terrain_progress,
+    )?;
     let anchor_s = t_anchor.elapsed().as_secs_f64();
 
     let speed = speed_note_input(&variants.runs, models, &smpc, &config.plant);

@@ -8,6 +8,7 @@ use crate::experiments::demo::adaptation::{
     mean, AdaptationCheck, Expectation, NO_WORSE_TOLERANCE, SEED_SHARE,
 };
 use crate::experiments::demo::anchors::{AnchorOutcome, STRAIGHT_SPEED_TOLERANCE, TARGET_RATIO};
+use crate::experiments::demo::terrain_anchors::TerrainAnchor;
 
 /// The report's section on the anchors; every verdict follows from
 /// `outcome`'s numbers.
@@ -81,6 +82,54 @@ pub fn anchor_section(outcome: &AnchorOutcome) -> String {
             100.0 * STRAIGHT_SPEED_TOLERANCE,
             if speed_met { "met" } else { "not met" },
             100.0 * speed_err
+        );
+    }
+    s.push_str(&terrain_anchor_lines(&outcome.terrains));
+    s
+}
+
+/// BLR-DNN against pure pursuit on each terrain, with its verdicts.
+fn terrain_anchor_lines(terrains: &[TerrainAnchor]) -> String {
+    let mut s = String::new();
+    if terrains.is_empty() {
+        return s;
+    }
+    s.push_str(
+        "\nOn each of the plant's terrains, BLR-DNN against the most accurate pure pursuit that \
+         laps at least as fast (the same sweep, course and seeds on that terrain; means over the \
+         seeds):\n\n\
+         | terrain | BLR-DNN laps done | lap time (s) | lateral RMS (m) | best pure pursuit as fast | its RMS (m) | ratio | target | verdict |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
+    );
+    for t in terrains {
+        let (pp, pp_rms) = t.best_pure_pursuit.as_ref().map_or_else(
+            || ("none this fast".to_owned(), "–".to_owned()),
+            |b| {
+                (
+                    format!(
+                        "L {} m, {} m/s ({:.1} s)",
+                        b.setting.lookahead, b.setting.speed, b.time_s
+                    ),
+                    format!("{:.4}", b.lateral_rms_m),
+                )
+            },
+        );
+        let _ = writeln!(
+            s,
+            "| {}{} | {}/{} | {:.1} | {:.4} | {pp} | {pp_rms} | {:.2} | ≤ {:.1}× | **{}** |",
+            t.terrain,
+            if t.low_friction {
+                " (low friction)"
+            } else {
+                ""
+            },
+            t.completed,
+            t.laps,
+            t.time_s,
+            t.lateral_rms_m,
+            t.ratio,
+            t.target_ratio,
+            if t.met { "met" } else { "not met" }
         );
     }
     s
