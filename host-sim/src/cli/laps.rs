@@ -30,6 +30,10 @@ pub struct Args {
     /// Seed of the data and the training (the plant seeds follow the demo's).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Skip MM on the TCP node with the firmware's model file (driven only
+    /// on the default plant, which that file was trained on).
+    #[arg(long)]
+    no_node: bool,
 }
 
 /// Drives the laps, writes the files and prints the tables.
@@ -42,7 +46,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         laps,
         stop_s,
         seed,
+        no_node,
     } = args;
+    let node = plant.is_none() && models.is_none() && !no_node;
+    if !node && !no_node {
+        eprintln!(
+            "laps: not driving the TCP node: its model file (the firmware's) was trained on the \
+             default plant, and --plant or --models is given"
+        );
+    }
     let report = run_laps(&LapsConfig {
         plant: PlantConfig::load_or_default(plant.as_deref())?,
         models,
@@ -50,6 +62,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         laps,
         stop_s,
         seed,
+        node,
         ..LapsConfig::default()
     })?;
     write_laps(&out, &report)?;

@@ -27,8 +27,11 @@ use serde::Serialize;
 
 use crate::learning::model_file::ModelFile;
 use crate::learning::model_set::ModelSet;
-use crate::running::closed_loop::{candidates_of, controller, drive, plant, RunConfig, Variant};
-use crate::running::metrics::{analyse, RunSummary};
+use crate::running::closed_loop::{
+    candidates_of, controller, drive, plant, RunConfig, StepRecord, Variant,
+};
+use crate::wire::laps::{node_laps, NodeSnapshot};
+use crate::running::metrics::analyse;
 use crate::world::course::{course_length, course_start, test_course};
 use crate::world::dataset::GenerateConfig;
 use crate::world::plant::{Plant, PlantConfig};
@@ -72,6 +75,9 @@ pub struct LapsConfig {
     pub course: Vec<[f64; 2]>,
     /// The variants driven.
     pub variants: Vec<Variant>,
+    /// Also drive MM lap after lap on the node behind TCP, with the
+    /// firmware's model file and its two candidates ([`node_variant`]).
+    pub node: bool,
 }
 
 impl Default for LapsConfig {
@@ -88,6 +94,7 @@ impl Default for LapsConfig {
             max_steps: 3000,
             course: test_course(),
             variants: LAP_VARIANTS.to_vec(),
+            node: false,
         }
     }
 }
@@ -163,11 +170,42 @@ pub struct VariantLaps {
     pub variant: String,
     /// Its candidates' names.
     pub candidates: Vec<String>,
+    /// Where it ran: `"in process"` or `"TCP node"`.
+    pub runs_on: String,
     /// One entry per plant seed.
     pub seeds: Vec<SeedLaps>,
+    /// Every seed met: the variant's verdict.
+    pub met: bool,
+}
+
+impl SeedLaps {
+    /// The laps and stops of one plant seed, with their verdicts.
+    pub fn of(plant_seed: u64, laps: Vec<Lap>, stops: Vec<Stop>) -> Self {
+        let all = |ok: fn(f64) -> bool| laps.iter().all(|l| l.completed && ok(l.rms_ratio));
+        let met = all(|r| (r - 1.0).abs() <= LAP_TOLERANCE);
+        let no_worse = all(|r| r <= 1.0 + LAP_TOLERANCE);
+        Self {
+            plant_seed,
+            laps,
+            stops,
+            met,
+            no_worse,
+        }
+    }
 }
 
 impl VariantLaps {
+    /// A variant's runs, with its verdict.
+    pub fn of(variant: &str, candidates: Vec<String>, runs_on: &str, seeds: Vec<SeedLaps>) -> Self {
+        Self {
+            variant: variant.to_owned(),
+            candidates,
+            runs_on: runs_on.to_owned(),
+            met: seeds.iter().all(|s| s.met),
+            seeds,
+        }
+    }
+
     /// Seeds on which the verdict is met.
     pub fn seeds_met(&self) -> usize {
         self.seeds.iter().filter(|s| s.met).count()
@@ -289,7 +327,8 @@ pub fn laps_with(
         config.stop_s,
         seeds
     );
-    let progress = Progress::new("laps", (config.variants.len() * seeds * config.laps) as u64);
+    let runs = config.variants.len() + usize::from(config.node);
+    let progress = Progress::new("laps", (runs * seeds * config.laps) as u64);
     let mut variants = Vec::new();
     for &v in &config.variants {
         let (candidates, names) = candidates_of(models, v);
@@ -323,22 +362,17 @@ pub fn laps_with(
                     )
                 })
             })?;
-            let all = |ok: fn(f64) -> bool| laps.iter().all(|l| l.completed && ok(l.rms_ratio));
-            let met = all(|r| (r - 1.0).abs() <= LAP_TOLERANCE);
-            let no_worse = all(|r| r <= 1.0 + LAP_TOLERANCE);
-            runs.push(SeedLaps {
-                plant_seed: cfg.seed,
-                laps,
-                stops,
-                met,
-                no_worse,
-            });
+            runs.push(SeedLaps::of(cfg.seed, laps, stops));
         }
-        variants.push(VariantLaps {
-            variant: v.name().to_owned(),
-            candidates: names.iter().map(|n| (*n).to_owned()).collect(),
-            seeds: runs,
-        });
+        variants.push(VariantLaps::of(
+            v.name(),
+            names.iter().map(|n| (*n).to_owned()).collect(),
+            "in process",
+            runs,
+        ));
+    }
+    if config.node {
+        variants.push(node_variant(config, stop_samples, &smpc, &progress)?);
     }
     Ok(LapsReport {
         model_source,
@@ -414,26 +448,14 @@ impl LapDrive<'_> {
             }
             let at = plant.state().pose;
             let records = drive(&mut ctrl, &mut plant, cfg.max_steps);
-            let s = analyse("lap", &records, &cfg.course, self.smpc)?.summary;
-            let first = laps.first();
-            let ratio =
-                |f: fn(&RunSummary) -> f64, lap1: Option<f64>| lap1.map_or(1.0, |l| f(&s) / l);
-            let figures = Lap {
+            let figures = lap_figures(
                 lap,
-                completed: s.completed,
-                time_s: s.time_s,
-                lateral_rms_m: s.lateral_rms_m,
-                lateral_max_m: s.lateral_max_m,
-                cumulative_cost: s.cumulative_cost,
-                switches: records
-                    .iter()
-                    .filter(|r| r.report.switched.is_some())
-                    .count(),
-                rms_ratio: ratio(|s| s.lateral_rms_m, first.map(|l| l.lateral_rms_m)),
-                cost_ratio: ratio(|s| s.cumulative_cost, first.map(|l| l.cumulative_cost)),
-                start_offset_m: distance(&at, &start.pose),
-                online_end: records.last().map_or([[f64::NAN; 3]; 2], |r| r.online),
-            };
+                &records,
+                &cfg.course,
+                self.smpc,
+                laps.first(),
+                distance(&at, &start.pose),
+            )?;
             on_lap(&figures);
             laps.push(figures);
         }
@@ -477,6 +499,119 @@ impl LapDrive<'_> {
             final_speed: end.twist.v,
         }
     }
+}
+
+/// Lap `lap`'s figures from its steps `records`, its ratios to `first`
+/// (lap 1's; `None` for lap 1 itself).
+pub fn lap_figures(
+    lap: usize,
+    records: &[StepRecord],
+    course: &[[f64; 2]],
+    smpc: &SmpcConfig<f64>,
+    first: Option<&Lap>,
+    start_offset_m: f64,
+) -> anyhow::Result<Lap> {
+    let s = analyse("lap", records, course, smpc)?.summary;
+    let ratio = |now: f64, lap1: Option<f64>| lap1.map_or(1.0, |l| now / l);
+    Ok(Lap {
+        lap,
+        completed: s.completed,
+        time_s: s.time_s,
+        lateral_rms_m: s.lateral_rms_m,
+        lateral_max_m: s.lateral_max_m,
+        cumulative_cost: s.cumulative_cost,
+        switches: records
+            .iter()
+            .filter(|r| r.report.switched.is_some())
+            .count(),
+        rms_ratio: ratio(s.lateral_rms_m, first.map(|l| l.lateral_rms_m)),
+        cost_ratio: ratio(s.cumulative_cost, first.map(|l| l.cumulative_cost)),
+        start_offset_m,
+        online_end: records.last().map_or([[f64::NAN; 3]; 2], |r| r.online),
+    })
+}
+
+/// MM lap after lap on the node behind TCP ([`crate::wire::laps`]): the
+/// firmware's model file and its two candidates, `config.plant`'s test
+/// terrain, the same plant seeds as in process.
+pub fn node_variant(
+    config: &LapsConfig,
+    stop_samples: usize,
+    smpc: &SmpcConfig<f64>,
+    progress: &Progress,
+) -> anyhow::Result<VariantLaps> {
+    // The firmware's two candidates, in the model file's order.
+    let names = vec!["BLR".to_owned(), "BLR-DNN".to_owned()];
+    let start = course_start(&config.course);
+    let mut runs = Vec::new();
+    for i in 0..config.seeds.max(1) as u64 {
+        let seed = config.seed.wrapping_add(7).wrapping_add(i);
+        let driven = node_laps(
+            &config.plant,
+            &config.course,
+            seed,
+            config.laps,
+            stop_samples,
+            config.max_steps,
+        )?;
+        let mut laps: Vec<Lap> = Vec::new();
+        for (k, records) in driven.laps.iter().enumerate() {
+            let at = records.first().map_or(start.pose, |r| r.state.pose);
+            let lap = lap_figures(
+                k + 1,
+                records,
+                &config.course,
+                smpc,
+                laps.first(),
+                distance(&at, &start.pose),
+            )?;
+            progress.inc(|| {
+                format!(
+                    "MM on the TCP node (plant seed {seed}) lap {}: lateral RMS {:.3} m ({:.2} of lap 1)",
+                    lap.lap, lap.lateral_rms_m, lap.rms_ratio
+                )
+            });
+            laps.push(lap);
+        }
+        let stops = driven
+            .stops
+            .iter()
+            .enumerate()
+            .map(|(k, st)| {
+                let (b, a) = (st.before.as_ref(), st.after.as_ref());
+                let same = |f: fn(&NodeSnapshot) -> Vec<u32>| match (b, a) {
+                    (Some(b), Some(a)) => f(b) == f(a),
+                    _ => false,
+                };
+                Stop {
+                    after_lap: k + 1,
+                    samples: st.answered,
+                    online_unchanged: same(|s| {
+                        s.weights
+                            .iter()
+                            .flatten()
+                            .chain(&s.noise_variance)
+                            .map(|x| x.to_bits())
+                            .collect()
+                    }),
+                    selection_unchanged: same(|s| {
+                        core::iter::once(u32::from(s.active))
+                            .chain(s.posterior.iter().map(|x| x.to_bits()))
+                            .collect()
+                    }),
+                    rolled_m: st.rolled_m,
+                    final_speed: st.final_speed,
+                }
+            })
+            .collect();
+        runs.push(SeedLaps::of(seed, laps, stops));
+    }
+    Ok(VariantLaps::of(
+        "MM",
+        names,
+        "TCP node (the firmware's model file, f32)",
+        runs,
+    ))
 }
 
 fn distance(a: &Pose<f64>, b: &Pose<f64>) -> f64 {

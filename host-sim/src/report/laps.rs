@@ -32,6 +32,19 @@ pub fn laps_markdown(report: &LapsReport) -> String {
         "Verdict per seed: every lap completed, its lateral RMS within {0:.0} % of lap 1's either way; \"no worse\": no lap more than {0:.0} % above lap 1's.\n",
         100.0 * report.tolerance
     );
+    out.push_str("| variant | runs on | seeds met | verdict |\n|---|---|---|---|\n");
+    for v in &report.variants {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {}/{} | **{}** |",
+            v.variant,
+            v.runs_on,
+            v.seeds_met(),
+            v.seeds.len(),
+            if v.met { "met" } else { "not met" }
+        );
+    }
+    out.push('\n');
     for v in &report.variants {
         variant_table(&mut out, v);
     }
@@ -53,9 +66,10 @@ fn variant_table(out: &mut String, v: &VariantLaps) {
     let laps = v.seeds.first().map_or(0, |s| s.laps.len());
     let _ = writeln!(
         out,
-        "## {} ({})\n\nLateral RMS, m (ratio to lap 1):\n",
+        "## {} ({}), {}\n\nLateral RMS, m (ratio to lap 1):\n",
         v.variant,
-        v.candidates.join(", ")
+        v.candidates.join(", "),
+        v.runs_on
     );
     out.push_str("| plant seed |");
     for l in 1..=laps {

@@ -82,7 +82,7 @@ pub(super) fn drive(
         answers: 0,
         flags: 0,
     };
-    let mut can_requests = CanRequests { modes: 0 };
+    let mut can_requests = CanRequests::default();
     set_up(t, &mut link, &mut can_requests, run, upload_key)?;
 
     let initial = course_start(course);
@@ -135,36 +135,8 @@ pub(super) fn drive(
         };
         held = cmd;
         watchdog += usize::from(cmd.flags & command_flags::WATCHDOG != 0);
-        let report = report_of(&cmd, tele.as_ref());
-        let finished = report.mode == StepMode::Finished;
-        records.push(StepRecord {
-            t: k as f64 * dt,
-            state: truth,
-            measured: m,
-            report,
-            step_us: tele.map_or(f64::NAN, |t| f64::from(t.step_us)),
-            learned_us: f64::NAN,
-            plan_offset: 0,
-            travelled: plant.travelled(),
-            predicted_v: None,
-            predicted_omega: None,
-            predicted_poses: None,
-            posterior: tele.map_or(Vec::new(), |t| {
-                t.probabilities[..usize::from(t.models).min(4)]
-                    .iter()
-                    .map(|&p| f64::from(p))
-                    .collect()
-            }),
-            online: tele.map_or([[f64::NAN; 3]; 2], |t| {
-                [0, 1].map(|c| {
-                    [
-                        f64::from(t.weights[c][0]),
-                        f64::from(t.weights[c][1]),
-                        f64::from(t.noise_variance[c]),
-                    ]
-                })
-            }),
-        });
+        let finished = report_of(&cmd, tele.as_ref()).mode == StepMode::Finished;
+        records.push(record_of(k as f64 * dt, truth, m, &cmd, tele.as_ref(), plant.travelled()));
         if finished {
             break;
         }
@@ -195,7 +167,7 @@ pub(super) fn drive(
 
 /// Uploads the course and the configuration (the drive's latency and, for
 /// a flood, the widened watchdog) and starts the node.
-fn set_up(
+pub(super) fn set_up(
     t: &mut dyn Transport,
     link: &mut HostLink,
     can_requests: &mut CanRequests,
@@ -337,7 +309,7 @@ fn describe_can(c: &mut dyn CanLink, link: &mut HostLink) -> anyhow::Result<Desc
 }
 
 /// Sends `msg` and waits for its ack (or fails on a nack).
-fn request(t: &mut dyn Transport, link: &mut HostLink, frame: &[u8]) -> anyhow::Result<()> {
+pub(super) fn request(t: &mut dyn Transport, link: &mut HostLink, frame: &[u8]) -> anyhow::Result<()> {
     t.send(frame)?;
     let deadline = Instant::now() + LINK_TIMEOUT;
     while Instant::now() < deadline {
@@ -380,7 +352,8 @@ fn request_can(
 
 /// The host's CAN requests: uploads as segmented transfers, modes as
 /// `MODE` frames (the node numbers those in order).
-struct CanRequests {
+#[derive(Default)]
+pub(super) struct CanRequests {
     modes: u16,
 }
 
@@ -405,7 +378,7 @@ impl CanRequests {
 }
 
 /// Reads until the command and the telemetry answering `seq` are in.
-fn answer(
+pub(super) fn answer(
     t: &mut dyn Transport,
     link: &mut HostLink,
     seq: u16,
@@ -477,6 +450,47 @@ fn answer_can(
         _ => None,
     };
     Ok((cmd, tele))
+}
+
+/// One step as the demo logs it, from what the wire carries: the true and
+/// measured state at `t`, the node's command and telemetry.
+pub(super) fn record_of(
+    t: f64,
+    truth: infeat::State<f64>,
+    m: infeat::State<f64>,
+    cmd: &CommandMsg,
+    tele: Option<&Telemetry>,
+    travelled: f64,
+) -> StepRecord {
+    let report = report_of(cmd, tele);
+    StepRecord {
+        t,
+        state: truth,
+        measured: m,
+        report,
+        step_us: tele.map_or(f64::NAN, |t| f64::from(t.step_us)),
+        learned_us: f64::NAN,
+        plan_offset: 0,
+        travelled,
+        predicted_v: None,
+        predicted_omega: None,
+        predicted_poses: None,
+        posterior: tele.map_or(Vec::new(), |t| {
+            t.probabilities[..usize::from(t.models).min(4)]
+                .iter()
+                .map(|&p| f64::from(p))
+                .collect()
+        }),
+        online: tele.map_or([[f64::NAN; 3]; 2], |t| {
+            [0, 1].map(|c| {
+                [
+                    f64::from(t.weights[c][0]),
+                    f64::from(t.weights[c][1]),
+                    f64::from(t.noise_variance[c]),
+                ]
+            })
+        }),
+    }
 }
 
 /// The step report the demo's scoring reads, from what the wire carries.

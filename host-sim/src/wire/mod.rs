@@ -11,6 +11,7 @@
 pub(crate) mod drive;
 pub mod fault_port;
 mod firmware;
+pub mod laps;
 pub mod hil;
 pub mod impaired;
 pub mod link;
