@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use infeat_sim::experiments::laps::{run_laps, LapsConfig};
 use infeat_sim::report::laps::{laps_markdown, write_laps};
+use infeat_sim::running::closed_loop::Variant;
 use infeat_sim::world::plant::PlantConfig;
 
 #[derive(Debug, clap::Args)]
@@ -34,6 +35,10 @@ pub struct Args {
     /// on the default plant, which that file was trained on).
     #[arg(long)]
     no_node: bool,
+    /// The variants driven in process, by name (BLR, DNN, BLR-DNN, MM);
+    /// DNN, which does not learn, shows the laps' spread without learning.
+    #[arg(long, value_delimiter = ',', default_values_t = ["MM".to_owned(), "BLR-DNN".to_owned()])]
+    variants: Vec<String>,
 }
 
 /// Drives the laps, writes the files and prints the tables.
@@ -47,7 +52,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         stop_s,
         seed,
         no_node,
+        variants,
     } = args;
+    let variants = variants
+        .iter()
+        .map(|n| {
+            Variant::ALL
+                .into_iter()
+                .find(|v| v.name() == n)
+                .ok_or_else(|| anyhow::anyhow!("no variant {n:?}: BLR, DNN, BLR-DNN or MM"))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let node = plant.is_none() && models.is_none() && !no_node;
     if !node && !no_node {
         eprintln!(
@@ -63,6 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         stop_s,
         seed,
         node,
+        variants,
         ..LapsConfig::default()
     })?;
     write_laps(&out, &report)?;
