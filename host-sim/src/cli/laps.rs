@@ -39,6 +39,10 @@ pub struct Args {
     /// DNN, which does not learn, shows the laps' spread without learning.
     #[arg(long, value_delimiter = ',', default_values_t = ["MM".to_owned(), "BLR-DNN".to_owned()])]
     variants: Vec<String>,
+    /// A fresh controller for every lap (an experiment: what a lap
+    /// inherits from those before it against what its own noise does).
+    #[arg(long)]
+    fresh_each_lap: bool,
 }
 
 /// Drives the laps, writes the files and prints the tables.
@@ -53,6 +57,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed,
         no_node,
         variants,
+        fresh_each_lap,
     } = args;
     let variants = variants
         .iter()
@@ -79,6 +84,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed,
         node,
         variants,
+        fresh_each_lap,
         ..LapsConfig::default()
     })?;
     write_laps(&out, &report)?;

@@ -8,13 +8,15 @@
 //! lap left them.
 //!
 //! A start is the node's start from stop: [`Controller::restart`] (the path
-//! from its beginning, the plan dropped; the online models, the selection
-//! and the command history kept). The next lap starts from where the robot
+//! from its beginning, the plan dropped) and [`Controller::resume`] (the
+//! selection's window and the transition it would learn next dropped; the
+//! online models, the posterior and the command history kept). The next lap starts from where the robot
 //! stands. On a closed course (its last waypoint on its first, as the test
 //! course is) that is the start; on an open one the robot is placed at the
 //! start, at rest, before the start.
 //!
 //! [`Controller::restart`]: infeat::controller::Controller::restart
+//! [`Controller::resume`]: infeat::controller::Controller::resume
 
 use std::path::PathBuf;
 
@@ -78,6 +80,10 @@ pub struct LapsConfig {
     /// Also drive MM lap after lap on the node behind TCP, with the
     /// firmware's model file and its two candidates ([`node_variant`]).
     pub node: bool,
+    /// A fresh controller for every lap (the same plant and its noise
+    /// stream): the experiment that separates what a lap inherits from
+    /// the laps before it from what its own noise does.
+    pub fresh_each_lap: bool,
 }
 
 impl Default for LapsConfig {
@@ -95,6 +101,7 @@ impl Default for LapsConfig {
             course: test_course(),
             variants: LAP_VARIANTS.to_vec(),
             node: false,
+            fresh_each_lap: false,
         }
     }
 }
@@ -348,6 +355,7 @@ pub fn laps_with(
                 stop_samples,
                 smpc: &smpc,
                 closed,
+                fresh: config.fresh_each_lap,
             };
             let (laps, stops) = drive.candidates(candidates.clone(), |lap| {
                 progress.inc(|| {
@@ -401,6 +409,8 @@ pub struct LapDrive<'a> {
     pub smpc: &'a SmpcConfig<f64>,
     /// Whether the course is closed ([`is_closed`]).
     pub closed: bool,
+    /// A fresh controller for every lap ([`LapsConfig::fresh_each_lap`]).
+    pub fresh: bool,
 }
 
 impl LapDrive<'_> {
@@ -443,11 +453,25 @@ impl LapDrive<'_> {
                 if !self.closed {
                     plant.set_state(start);
                 }
-                // The node's start from stop.
-                ctrl.restart();
+                if self.fresh {
+                    ctrl = controller::<f64, M>(candidates, self.limits, cfg)?;
+                } else {
+                    // The node's start from stop.
+                    ctrl.restart();
+                    ctrl.resume();
+                }
             }
             let at = plant.state().pose;
             let records = drive(&mut ctrl, &mut plant, cfg.max_steps);
+            if let Ok(dir) = std::env::var("LAPS_DEBUG_DIR") {
+                let mut text = String::from("t,progress,lat,mx,my,x,y,v,mv,omega,momega,cv,comega,mode,meas,qp,wv0,wv1,wo0,wo1\n");
+                for r in &records {
+                    use std::fmt::Write as _;
+                    let _ = writeln!(text, "{:.1},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:?},{:?},{:?},{:.4},{:.4},{:.4},{:.4}",
+                        r.t, r.report.progress, r.report.lateral_error, r.measured.pose.x, r.measured.pose.y, r.state.pose.x, r.state.pose.y, r.state.twist.v, r.measured.twist.v, r.state.twist.omega, r.measured.twist.omega, r.report.command.v, r.report.command.omega, r.report.mode, r.report.measurement, r.report.smpc.as_ref().map(|s| s.qp_status), r.online[0][0], r.online[0][1], r.online[1][0], r.online[1][1]);
+                }
+                let _ = std::fs::write(format!("{dir}/seed{}_lap{lap}_M{M}.csv", cfg.seed), text);
+            }
             let figures = lap_figures(
                 lap,
                 &records,
