@@ -1,5 +1,6 @@
 //! Lap after lap: `infeat-sim laps`'s experiment and files on a short
-//! closed course — MM and BLR-DNN, one seed, two laps with a held stop
+//! closed course — MM and BLR-DNN in process, and MM on the node behind
+//! TCP with the firmware's model file, one seed, two laps with a held stop
 //! and a start between them — checked for the fields of `laps.json` and
 //! for the stop leaving the online models and the selection untouched.
 
@@ -38,6 +39,7 @@ fn two_laps_with_a_stop_keep_the_online_models() {
         stop_s: 10.0,
         max_steps: 600,
         course,
+        node: true,
         ..LapsConfig::default()
     };
     let report = run_laps(&config).expect("laps");
@@ -58,7 +60,13 @@ fn two_laps_with_a_stop_keep_the_online_models() {
         .iter()
         .map(|v| v["variant"].as_str().expect("name"))
         .collect();
-    assert_eq!(names, ["MM", "BLR-DNN"]);
+    assert_eq!(names, ["MM", "BLR-DNN", "MM"]);
+    let runs_on: Vec<&str> = variants
+        .iter()
+        .map(|v| v["runs_on"].as_str().expect("runs_on"))
+        .collect();
+    assert_eq!(runs_on[..2], ["in process", "in process"]);
+    assert!(runs_on[2].starts_with("TCP node"), "{}", runs_on[2]);
     for v in variants {
         let seeds = v["seeds"].as_array().expect("seeds");
         assert_eq!(seeds.len(), 1);
@@ -90,6 +98,7 @@ fn two_laps_with_a_stop_keep_the_online_models() {
             .iter()
             .all(|l| (l["rms_ratio"].as_f64().expect("ratio") - 1.0).abs() <= LAP_TOLERANCE);
         assert_eq!(seed["met"], verdict);
+        assert_eq!(v["met"], verdict, "one seed: the variant's verdict is the seed's");
         assert!(seed["no_worse"].is_boolean());
         let stops = seed["stops"].as_array().expect("stops");
         assert_eq!(stops.len(), 1);
@@ -100,6 +109,8 @@ fn two_laps_with_a_stop_keep_the_online_models() {
         assert!(stops[0]["final_speed"].as_f64().expect("speed").abs() < 0.05);
     }
     assert!(report.stops_invariant());
-    assert!(md.contains("## MM (BLR, BLR-DNN)") && md.contains("## BLR-DNN (BLR-DNN)"));
+    assert!(md.contains("## MM (BLR, BLR-DNN), in process") && md.contains("## BLR-DNN (BLR-DNN)"));
+    assert!(md.contains("## MM (BLR, BLR-DNN), TCP node"));
+    assert!(md.contains("| variant | runs on | seeds met | verdict |"));
     assert!(md.contains("| plant seed | lap 1 | lap 2 | verdict | no worse |"));
 }
