@@ -463,15 +463,6 @@ impl LapDrive<'_> {
             }
             let at = plant.state().pose;
             let records = drive(&mut ctrl, &mut plant, cfg.max_steps);
-            if let Ok(dir) = std::env::var("LAPS_DEBUG_DIR") {
-                let mut text = String::from("t,progress,lat,mx,my,x,y,v,mv,omega,momega,cv,comega,mode,meas,qp,wv0,wv1,wo0,wo1\n");
-                for r in &records {
-                    use std::fmt::Write as _;
-                    let _ = writeln!(text, "{:.1},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:?},{:?},{:?},{:.4},{:.4},{:.4},{:.4}",
-                        r.t, r.report.progress, r.report.lateral_error, r.measured.pose.x, r.measured.pose.y, r.state.pose.x, r.state.pose.y, r.state.twist.v, r.measured.twist.v, r.state.twist.omega, r.measured.twist.omega, r.report.command.v, r.report.command.omega, r.report.mode, r.report.measurement, r.report.smpc.as_ref().map(|s| s.qp_status), r.online[0][0], r.online[0][1], r.online[1][0], r.online[1][1]);
-                }
-                let _ = std::fs::write(format!("{dir}/seed{}_lap{lap}_M{M}.csv", cfg.seed), text);
-            }
             let figures = lap_figures(
                 lap,
                 &records,
