@@ -32,8 +32,8 @@ use crate::learning::model_set::ModelSet;
 use crate::running::closed_loop::{
     candidates_of, controller, drive, plant, RunConfig, StepRecord, Variant,
 };
-use crate::wire::laps::{node_laps, NodeSnapshot};
 use crate::running::metrics::analyse;
+use crate::wire::laps::{node_laps, NodeSnapshot};
 use crate::world::course::{course_length, course_start, test_course};
 use crate::world::dataset::GenerateConfig;
 use crate::world::plant::{Plant, PlantConfig};

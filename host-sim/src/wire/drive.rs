@@ -136,7 +136,14 @@ pub(super) fn drive(
         held = cmd;
         watchdog += usize::from(cmd.flags & command_flags::WATCHDOG != 0);
         let finished = report_of(&cmd, tele.as_ref()).mode == StepMode::Finished;
-        records.push(record_of(k as f64 * dt, truth, m, &cmd, tele.as_ref(), plant.travelled()));
+        records.push(record_of(
+            k as f64 * dt,
+            truth,
+            m,
+            &cmd,
+            tele.as_ref(),
+            plant.travelled(),
+        ));
         if finished {
             break;
         }
@@ -309,7 +316,11 @@ fn describe_can(c: &mut dyn CanLink, link: &mut HostLink) -> anyhow::Result<Desc
 }
 
 /// Sends `msg` and waits for its ack (or fails on a nack).
-pub(super) fn request(t: &mut dyn Transport, link: &mut HostLink, frame: &[u8]) -> anyhow::Result<()> {
+pub(super) fn request(
+    t: &mut dyn Transport,
+    link: &mut HostLink,
+    frame: &[u8],
+) -> anyhow::Result<()> {
     t.send(frame)?;
     let deadline = Instant::now() + LINK_TIMEOUT;
     while Instant::now() < deadline {

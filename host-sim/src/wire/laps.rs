@@ -133,7 +133,12 @@ impl<'a> LapSession<'a> {
         })
     }
 
-    fn drive(mut self, t: &mut dyn Transport, laps: usize, stop_samples: usize) -> anyhow::Result<NodeLaps> {
+    fn drive(
+        mut self,
+        t: &mut dyn Transport,
+        laps: usize,
+        stop_samples: usize,
+    ) -> anyhow::Result<NodeLaps> {
         let mut can = CanRequests::default();
         set_up(t, &mut self.link, &mut can, self.run, None)?;
         let mut out = NodeLaps {

@@ -11,9 +11,9 @@
 pub(crate) mod drive;
 pub mod fault_port;
 mod firmware;
-pub mod laps;
 pub mod hil;
 pub mod impaired;
+pub mod laps;
 pub mod link;
 pub mod node_server;
 pub mod preset;

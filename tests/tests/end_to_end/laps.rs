@@ -98,7 +98,10 @@ fn two_laps_with_a_stop_keep_the_online_models() {
             .iter()
             .all(|l| (l["rms_ratio"].as_f64().expect("ratio") - 1.0).abs() <= LAP_TOLERANCE);
         assert_eq!(seed["met"], verdict);
-        assert_eq!(v["met"], verdict, "one seed: the variant's verdict is the seed's");
+        assert_eq!(
+            v["met"], verdict,
+            "one seed: the variant's verdict is the seed's"
+        );
         assert!(seed["no_worse"].is_boolean());
         let stops = seed["stops"].as_array().expect("stops");
         assert_eq!(stops.len(), 1);

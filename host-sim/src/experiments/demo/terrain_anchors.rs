@@ -192,7 +192,13 @@ mod tests {
         let sweep = [setting(80.0, 0.05), setting(100.0, 0.01)];
         let runs = [run(85.0, 0.04), run(85.0, 0.04)];
         let dry = TerrainAnchor::of("test", false, &runs, &sweep);
-        assert_eq!(dry.best_pure_pursuit.as_ref().unwrap().time_s, 80.0);
+        assert_eq!(
+            dry.best_pure_pursuit
+                .as_ref()
+                .expect("a pure pursuit as fast")
+                .time_s,
+            80.0
+        );
         assert!((dry.ratio - 0.8).abs() < 1e-12);
         assert!(dry.met);
         let snow = TerrainAnchor::of("snow", true, &runs, &sweep);
