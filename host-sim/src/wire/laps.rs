@@ -1,6 +1,6 @@
 //! Lap after lap on the node behind TCP: the preset node (the firmware's
 //! model file, its two candidates, in `f32`) served on a loopback socket,
-//! driven in lockstep as [`super::drive`] drives one course — then, after
+//! driven in lockstep as the HIL drive drives one course — then, after
 //! each lap, a stop, estimates streamed for the stop's length, and a start,
 //! all over the serial protocol, as a host that runs laps would send them.
 
