@@ -6,7 +6,7 @@
 //! (`firmware`), QEMU (`qemu`), the byte links to a node (`transport`, and
 //! [`serial_device`] for a real serial port) and the lockstep drive over
 //! them (`drive`); the node they are checked against is the host's
-//! [`preset`] node.
+//! [`preset`] node. [`laps`] drives that node lap after lap over TCP.
 
 pub(crate) mod drive;
 pub mod fault_port;
