@@ -296,8 +296,8 @@ impl<
     /// Keeps the candidates' online models as loaded, the selection's
     /// reference.
     fn keep_references(&mut self) {
-        for (i, r) in self.references.iter_mut().enumerate() {
-            r.clone_from(self.candidates.view(i).online);
+        for (r, c) in self.references.iter_mut().zip(self.candidates.refs()) {
+            r.clone_from(c.online);
         }
     }
 
