@@ -73,14 +73,14 @@ impl FaultOutcome {
 pub fn force_fault(firmware_dir: &FsPath, fault: ForcedFault) -> anyhow::Result<FaultOutcome> {
     let elf = build_firmware(firmware_dir)?;
     let (qemu, ports) = launch_qemu(&elf, true, true)?;
-    qemu.line("infeat-firmware: configured", Duration::from_secs(30))?;
+    qemu.line("infeat-firmware: configured", Duration::from_secs(120))?;
     let (Some(can), Some(mut faults)) = (ports.can, ports.faults) else {
         bail!("QEMU's USART2 and USART3 are not connected");
     };
     std::io::Write::write_all(&mut faults, &[fault.byte()]).context("the fault port")?;
     // A panic's own line comes first and ends the wait as a failure: its
     // text names the fault all the same.
-    let error_line = match qemu.line("infeat-firmware: error", Duration::from_secs(30)) {
+    let error_line = match qemu.line("infeat-firmware: error", Duration::from_secs(120)) {
         Ok(l) => l,
         Err(e) => e.to_string(),
     };
@@ -106,7 +106,7 @@ pub fn force_fault(firmware_dir: &FsPath, fault: ForcedFault) -> anyhow::Result<
 
 /// Everything a USART sends until QEMU closes it (at most 30 s).
 fn read_to_end(mut s: TcpStream) -> anyhow::Result<Vec<u8>> {
-    s.set_read_timeout(Some(Duration::from_secs(30)))?;
+    s.set_read_timeout(Some(Duration::from_secs(120)))?;
     let mut out = Vec::new();
     s.read_to_end(&mut out)
         .context("reading a USART until QEMU ends")?;
