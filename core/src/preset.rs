@@ -83,13 +83,11 @@ pub fn selection<T: Scalar, const M: usize>() -> SelectorConfig<T, M> {
 }
 
 /// Strength of the online models' stabilised forgetting
-/// ([`ControllerConfig::anchor_strength`]): forgetting pulls the adapting
-/// weights back towards the offline fit with a tenth of its information,
-/// so that a direction the data hardly excite (the nearly collinear
-/// regressors of the turn-rate model) cannot drift lap after lap, while
-/// the weights still follow a terrain change (the measurements behind 0.1:
-/// docs/DECISIONS.md).
-pub const ANCHOR_STRENGTH: f64 = 0.1;
+/// ([`ControllerConfig::anchor_strength`]): off. No strength measured both
+/// holds the weakly excited weights lap after lap and keeps adaptation
+/// from hurting across a terrain change, so none is imposed
+/// (docs/DECISIONS.md).
+pub const ANCHOR_STRENGTH: f64 = 0.0;
 
 /// The configuration for `M` candidates with these command limits and
 /// measurement noise: the default SMPC, [`selection`], a stop at 1 m/s²

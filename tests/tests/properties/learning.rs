@@ -1,6 +1,7 @@
 //! The online learning against measurement noise: a noisy regressor must
-//! not bias the weights, an outlier must not move them, and a stopped
-//! stretch must leave them as they were.
+//! not bias the weights, an outlier must not move them, a stopped
+//! stretch must leave them as they were, and a direction the data hardly
+//! excite must not drift under the preset's forgetting.
 
 use infeat::blr::{Forgetting, NigPrior, RecursiveBlr};
 use infeat::controller::{CandidateModel, Controller, ControllerConfig};
@@ -259,4 +260,113 @@ fn a_stopped_stretch_leaves_the_models_unchanged() {
         Ctrl::new(learning_config(0.3, 5.0), true_and_adapting(), zigzag()).expect("ctrl");
     drive(&mut reference, 150, 7, None, |_, _| {});
     assert_eq!(*reference.candidates()[0].online, before);
+}
+
+/// The online models' forgetting factor (`infeat-sim`'s
+/// `online_forgetting`): a memory of 200 samples.
+const ONLINE_LAMBDA: f64 = 0.995;
+
+/// The weak direction of regressors `[f, ω]` with `ω ≈ 0.8 f`: moving the
+/// weights along it hardly changes a prediction.
+const WEAK: [f64; 2] = [0.8, -1.0];
+
+/// An offline fit at `m0` that saw the weak direction excited (`ω = 0.8 f`
+/// plus 0.3 of spread), tempered to the online memory (200 samples), and
+/// an online model starting from it with the online forgetting, anchored
+/// with `strength` (`0`: plain exponential forgetting).
+fn offline_fit(m0: [f64; 2], strength: f64) -> RecursiveBlr<f64, 2> {
+    let mut rng = Rng::new(41);
+    let mut information = SMatrix::<f64, 2, 2>::zeros();
+    for _ in 0..200 {
+        let f = rng.range(-1.0, 1.0);
+        let phi = SVector::from([f, 0.8 * f + 0.3 * rng.normal()]);
+        information += phi * phi.transpose();
+    }
+    let prior = NigPrior {
+        mean: SVector::from(m0),
+        covariance: information.try_inverse().expect("excited fit"),
+        a: 20.0,
+        b: 20.0 * VELOCITY_STD * VELOCITY_STD,
+    };
+    let forgetting = Forgetting {
+        weights: ONLINE_LAMBDA,
+        noise: ONLINE_LAMBDA,
+    };
+    let mut blr = RecursiveBlr::new(prior, forgetting).expect("valid prior");
+    blr.anchor_at_posterior(strength).expect("anchored");
+    blr
+}
+
+/// Feeds `n` nearly collinear samples (`ω = 0.8 f` plus 0.02 of spread,
+/// as in the laps' turn-rate channel) whose targets follow `w` with the
+/// reference robot's velocity noise.
+fn feed(blr: &mut RecursiveBlr<f64, 2>, w: [f64; 2], n: usize, seed: u64) {
+    let mut rng = Rng::new(seed);
+    for _ in 0..n {
+        let f = rng.range(-1.0, 1.0);
+        let phi = SVector::from([f, 0.8 * f + 0.02 * rng.normal()]);
+        let y = phi.dot(&SVector::from(w)) + VELOCITY_STD * rng.normal();
+        blr.update(&phi, y).expect("sample");
+    }
+}
+
+/// The strength of stabilised forgetting measured on the laps
+/// (docs/DECISIONS.md; the preset's is [`infeat::preset::ANCHOR_STRENGTH`]).
+const ANCHOR_STRENGTH: f64 = 0.1;
+
+/// The drift the Rapier laps showed, and stabilised forgetting holding
+/// it: data that barely excite the weak direction but lean along it (their
+/// weights 1.2 along it from the offline fit's) pull a plainly forgetting
+/// model there over ten laps' worth of samples, since nothing restores
+/// what the data no longer pin down. Anchored at the offline fit with
+/// [`ANCHOR_STRENGTH`], the model stays near the fit, and still follows a
+/// change the data do show.
+#[test]
+fn stabilised_forgetting_holds_a_weakly_excited_direction() {
+    let m0 = [1.11, -0.72];
+    let leaning = [m0[0] + 1.2 * WEAK[0], m0[1] + 1.2 * WEAK[1]];
+    let drift = |blr: &RecursiveBlr<f64, 2>| {
+        let w = blr.weights();
+        (w[0] - m0[0]).abs().max((w[1] - m0[1]).abs())
+    };
+
+    let mut plain = offline_fit(m0, 0.0);
+    let mut anchored = offline_fit(m0, ANCHOR_STRENGTH);
+    feed(&mut plain, leaning, 8000, 5);
+    feed(&mut anchored, leaning, 8000, 5);
+    // Plain forgetting: the turn-rate weight slides most of the way along.
+    assert!(
+        plain.weights()[1] < m0[1] - 0.8,
+        "plain forgetting drifted only to {:?}",
+        plain.weights()
+    );
+    // Anchored: within 0.15 of the offline fit in every weight.
+    assert!(
+        drift(&anchored) < 0.15,
+        "anchored drifted to {:?}",
+        anchored.weights()
+    );
+    // Both still predict what the data show (their predictions agree along
+    // the excited direction).
+    let typical = SVector::from([1.0, 0.8]);
+    let shown = typical.dot(&SVector::from(leaning));
+    for blr in [&plain, &anchored] {
+        assert!((blr.predict(&typical).mean - shown).abs() < 0.05);
+    }
+
+    // A change the data show (a terrain that gives 0.7 of the drive) is
+    // followed: after 1000 samples the anchored model's prediction has
+    // gone at least 80 % of the way.
+    let mut follows = offline_fit(m0, ANCHOR_STRENGTH);
+    let weaker = [0.7 * m0[0], 0.7 * m0[1]];
+    feed(&mut follows, weaker, 1000, 9);
+    let (old, new) = (
+        typical.dot(&SVector::from(m0)),
+        typical.dot(&SVector::from(weaker)),
+    );
+    let predicted = follows.predict(&typical).mean;
+    assert!(
+        (predicted - new).abs() < 0.2 * (old - new).abs(),
+        "predicts {predicted} for {new} (was {old})"
+    );
 }
