@@ -83,8 +83,10 @@ pub fn selection<T: Scalar, const M: usize>() -> SelectorConfig<T, M> {
 }
 
 /// Strength of the online models' stabilised forgetting
-/// ([`ControllerConfig::anchor_strength`]): off. No strength measured wins
-/// on every terrain, so none is imposed (docs/DECISIONS.md).
+/// ([`ControllerConfig::anchor_strength`]): off. No strength measured both
+/// holds the weakly excited weights lap after lap and keeps adaptation
+/// from hurting across a terrain change, so none is imposed
+/// (docs/DECISIONS.md).
 pub const ANCHOR_STRENGTH: f64 = 0.0;
 
 /// The configuration for `M` candidates with these command limits and
