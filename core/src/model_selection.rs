@@ -22,8 +22,10 @@
 //! [`SelectorConfig::evidence_discount`]), each sample's say capped
 //! ([`SelectorConfig::influence_cap`]); the controller can score each
 //! candidate with its online models as loaded rather than adapting
-//! ([`Evidence`]). The reference robot's preset does
-//! (`preset::selection`). Whatever the scores, a switch never goes to a
+//! ([`Evidence`]). The posterior can weigh its own, shorter stretch of
+//! samples, every sample ([`SelectorConfig::posterior_block`]), while the
+//! scores decide the switches. The reference robot's preset does all of
+//! this (`preset::selection`). Whatever the scores, a switch never goes to a
 //! candidate whose evidence is below the active one's.
 //!
 //! Everything is in log space: the median of log-likelihoods is the log of the
@@ -188,7 +190,21 @@ pub struct SelectorConfig<T, const M: usize> {
     /// beyond the window, while a change still overturns it at the rate of
     /// its own evidence.
     pub evidence_discount: T,
+    /// The posterior's own evidence, apart from the switching's scores:
+    /// with `b > 0`, [`ModelSelector::posterior`] is re-evaluated every
+    /// sample from the summed log-likelihoods (clamped, not capped) of the
+    /// last [`POSTERIOR_BLOCKS`] full blocks of `b` samples and the block
+    /// being filled, a window of `POSTERIOR_BLOCKS·b` to
+    /// `(POSTERIOR_BLOCKS + 1)·b − 1` samples. `0` (the default): the
+    /// posterior is the scores' at each evaluation, as in eq. (17). The
+    /// scores keep deciding the switches; the posterior only reports how
+    /// sure the recent samples make each candidate.
+    pub posterior_block: u16,
 }
+
+/// The full blocks of [`SelectorConfig::posterior_block`] samples the
+/// posterior weighs beside the block being filled.
+pub const POSTERIOR_BLOCKS: usize = 4;
 
 impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
     /// All zero (invalid: period 0; the blank state of an unconfigured
@@ -204,6 +220,7 @@ impl<T: Scalar, const M: usize> SelectorConfig<T, M> {
             evidence: Evidence::Adapting,
             influence_cap: T::ZERO,
             evidence_discount: T::ZERO,
+            posterior_block: 0,
         }
     }
 }
@@ -221,6 +238,7 @@ impl<T: Scalar, const M: usize> Default for SelectorConfig<T, M> {
             evidence: Evidence::Adapting,
             influence_cap: T::ZERO,
             evidence_discount: T::ZERO,
+            posterior_block: 0,
         }
     }
 }
@@ -263,7 +281,8 @@ pub struct Switch<T> {
     pub from: usize,
     /// The candidate active now.
     pub to: usize,
-    /// Posterior probability of `to` at the evaluation that switched.
+    /// Posterior probability of `to` at the evaluation that switched
+    /// ([`ModelSelector::posterior`]).
     pub probability: T,
 }
 
@@ -283,6 +302,15 @@ pub struct ModelSelector<T: Scalar, const M: usize, const W: usize> {
     /// The discounted evidence of every candidate
     /// ([`SelectorConfig::evidence_discount`]).
     discounted: [T; M],
+    /// The posterior's full blocks of summed log-likelihoods, a ring
+    /// ([`SelectorConfig::posterior_block`]).
+    blocks: [[T; POSTERIOR_BLOCKS]; M],
+    /// The block being filled.
+    block: [T; M],
+    /// Samples in `block`.
+    block_fill: u16,
+    /// The ring slot the next full block goes to, `< POSTERIOR_BLOCKS`.
+    block_head: usize,
     active: usize,
     log_posterior: [T; M],
     /// `ln(1 + threshold)`, the dead band in log space.
@@ -303,6 +331,10 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
             log_posterior: [T::ZERO; M],
             log_margin: T::ZERO,
             discounted: [T::ZERO; M],
+            blocks: [[T::ZERO; POSTERIOR_BLOCKS]; M],
+            block: [T::ZERO; M],
+            block_fill: 0,
+            block_head: 0,
         }
     }
 
@@ -324,6 +356,10 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
             log_posterior: normalised(&config.log_prior),
             log_margin: scalar::ln_1p(config.threshold),
             discounted: [T::ZERO; M],
+            blocks: [[T::ZERO; POSTERIOR_BLOCKS]; M],
+            block: [T::ZERO; M],
+            block_fill: 0,
+            block_head: 0,
         })
     }
 
@@ -360,6 +396,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         }
         self.head = if self.head + 1 >= W { 0 } else { self.head + 1 };
         self.filled = (self.filled + 1).min(W);
+        self.update_posterior(&recorded);
         self.samples_seen = self.samples_seen.saturating_add(1);
         self.since_evaluation = self.since_evaluation.saturating_add(1);
         if self.since_evaluation < self.config.period {
@@ -367,6 +404,46 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         }
         self.since_evaluation = 0;
         self.evaluate()
+    }
+
+    /// Adds one sample to the posterior's blocks and re-evaluates it
+    /// ([`SelectorConfig::posterior_block`]; nothing when that is `0`).
+    fn update_posterior(&mut self, recorded: &[T; M]) {
+        let length = self.config.posterior_block;
+        if length == 0 {
+            return;
+        }
+        for (b, &value) in self.block.iter_mut().zip(recorded.iter()) {
+            *b += value;
+        }
+        self.block_fill = self.block_fill.saturating_add(1);
+        if self.block_fill >= length {
+            for (ring, b) in self.blocks.iter_mut().zip(self.block.iter_mut()) {
+                if let Some(slot) = ring.get_mut(self.block_head) {
+                    *slot = *b;
+                }
+                *b = T::ZERO;
+            }
+            self.block_fill = 0;
+            self.block_head = (self.block_head + 1) % POSTERIOR_BLOCKS;
+        }
+        let mut scores = self.config.log_prior;
+        for ((score, ring), &b) in scores
+            .iter_mut()
+            .zip(self.blocks.iter())
+            .zip(self.block.iter())
+        {
+            *score += ring.iter().fold(b, |acc, &v| acc + v);
+        }
+        self.log_posterior = normalised(&scores);
+    }
+
+    /// Empties the posterior's blocks.
+    fn clear_blocks(&mut self) {
+        self.blocks = [[T::ZERO; POSTERIOR_BLOCKS]; M];
+        self.block = [T::ZERO; M];
+        self.block_fill = 0;
+        self.block_head = 0;
     }
 
     /// Eq. (17) on the current window, then the dead-band switching rule.
@@ -387,13 +464,16 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         for (score, &e) in scores.iter_mut().zip(evidence.iter()) {
             *score += e;
         }
-        self.log_posterior = normalised(&scores);
+        let log_scores = normalised(&scores);
+        if self.config.posterior_block == 0 {
+            self.log_posterior = log_scores;
+        }
 
         // Ties go to the active candidate, so equal models never switch.
-        let active_log_p = self.log_posterior.get(self.active).copied()?;
+        let active_log_p = log_scores.get(self.active).copied()?;
         let mut best = self.active;
         let mut best_log_p = active_log_p;
-        for (j, &log_p) in self.log_posterior.iter().enumerate() {
+        for (j, &log_p) in log_scores.iter().enumerate() {
             if log_p > best_log_p {
                 best = j;
                 best_log_p = log_p;
@@ -411,7 +491,10 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         let switch = Switch {
             from: self.active,
             to: best,
-            probability: scalar::exp(best_log_p),
+            probability: self
+                .log_posterior
+                .get(best)
+                .map_or(T::ZERO, |&l| scalar::exp(l)),
         };
         self.active = best;
         Some(switch)
@@ -426,7 +509,8 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
     }
 
     /// Posterior probabilities from the last evaluation (the prior before the
-    /// first); they sum to one.
+    /// first), or with [`SelectorConfig::posterior_block`] from the last
+    /// sample's blocks; they sum to one.
     pub fn posterior(&self) -> [T; M] {
         self.log_posterior.map(scalar::exp)
     }
@@ -469,6 +553,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         self.filled = 0;
         self.since_evaluation = 0;
         self.discounted = [T::ZERO; M];
+        self.clear_blocks();
     }
 
     /// Forgets every sample: empty window, posterior back to the prior, the
@@ -479,6 +564,7 @@ impl<T: Scalar, const M: usize, const W: usize> ModelSelector<T, M, W> {
         self.since_evaluation = 0;
         self.samples_seen = 0;
         self.discounted = [T::ZERO; M];
+        self.clear_blocks();
         self.active = self.config.initial;
         self.log_posterior = normalised(&self.config.log_prior);
     }

@@ -61,13 +61,21 @@ pub const SELECTION_EVIDENCE_DISCOUNT: f64 = 0.98;
 
 /// The most one sample can tell against a candidate in the selection
 /// ([`SelectorConfig::influence_cap`]), nats.
-pub const SELECTION_INFLUENCE_CAP: f64 = 2.0;
+pub const SELECTION_INFLUENCE_CAP: f64 = 1.5;
+
+/// Samples per block of the posterior's own evidence
+/// ([`SelectorConfig::posterior_block`]): the posterior weighs the last 4
+/// to 5 s, the stretch over which a pair that has predicted best over 2 s
+/// windows for 3 s has shown it.
+pub const SELECTION_POSTERIOR_BLOCK: u16 = 10;
 
 /// The selection the reference robot runs: the paper's period, the
 /// summed evidence of each candidate's reference (offline-fitted) online
 /// models ([`Aggregate::Sum`], [`Evidence::Reference`]) discounted by
 /// [`SELECTION_EVIDENCE_DISCOUNT`] per sample, each sample's say capped at
-/// [`SELECTION_INFLUENCE_CAP`], and a dead band of [`SELECTION_MARGIN`]. Adapting candidates come to predict alike, and
+/// [`SELECTION_INFLUENCE_CAP`], and a dead band of [`SELECTION_MARGIN`];
+/// the posterior it reports is that of the last 4–5 s of uncapped
+/// reference densities, every sample ([`SELECTION_POSTERIOR_BLOCK`]). Adapting candidates come to predict alike, and
 /// one sample's density is dominated by the measurement noise, so the
 /// paper's median of the adapting models' densities could not tell the
 /// pairs apart (docs/DECISIONS.md).
@@ -78,6 +86,7 @@ pub fn selection<T: Scalar, const M: usize>() -> SelectorConfig<T, M> {
         evidence: Evidence::Reference,
         influence_cap: T::of(SELECTION_INFLUENCE_CAP),
         evidence_discount: T::of(SELECTION_EVIDENCE_DISCOUNT),
+        posterior_block: SELECTION_POSTERIOR_BLOCK,
         ..SelectorConfig::default()
     }
 }

@@ -484,24 +484,26 @@ fn a_prior_alone_does_not_switch_to_a_worse_predictor() {
 /// the influence cap bounds what one failed sample (NaN) tells.
 #[test]
 fn summed_evidence_and_the_influence_cap() {
+    let cap = infeat::node::preset::SELECTION_INFLUENCE_CAP;
     let mut selector = ModelSelector::<f64, 2, 4>::new(SelectorConfig {
         period: 4,
         evidence_discount: 0.0,
+        posterior_block: 0,
         ..shipped()
     })
     .expect("valid config");
     selector.observe(&[f64::NAN, 0.0]);
     assert_eq!(
         selector.latest(),
-        Some([-2.0, 0.0]),
-        "capped at 2 nats below the best"
+        Some([-cap, 0.0]),
+        "capped below the best"
     );
     for _ in 0..3 {
         selector.observe(&[0.0, 0.0]);
     }
     let p = selector.posterior();
-    assert!((p[1] / p[0] - f64::exp(2.0)).abs() < 1e-9, "{p:?}");
-    assert_eq!(selector.active(), 0, "2 nats are inside the dead band");
+    assert!((p[1] / p[0] - f64::exp(cap)).abs() < 1e-9, "{p:?}");
+    assert_eq!(selector.active(), 0, "one cap is inside the dead band");
 }
 
 /// A small but lasting advantage (0.1 nats per sample) never crosses the
@@ -520,4 +522,55 @@ fn the_discounted_evidence_adds_up_a_lasting_advantage() {
     assert_eq!(run(0.0), None);
     let at = run(infeat::node::preset::SELECTION_EVIDENCE_DISCOUNT).expect("a switch");
     assert!(at <= 100, "{at}");
+}
+
+/// The posterior's own evidence: every sample, the uncapped sum over the
+/// last 4 full blocks and the one being filled (40–49 samples with the
+/// shipped block of 10), so what came before is forgotten; the switches
+/// stay the scores' (the same with and without the blocks).
+#[test]
+fn the_posterior_weighs_the_last_blocks_every_sample() {
+    use infeat::model_selection::POSTERIOR_BLOCKS;
+    let block = usize::from(infeat::node::preset::SELECTION_POSTERIOR_BLOCK);
+    assert_eq!(block * POSTERIOR_BLOCKS, 40);
+    let mut with = ModelSelector::<f64, 2, 20>::new(shipped()).expect("valid config");
+    let mut without = ModelSelector::<f64, 2, 20>::new(SelectorConfig {
+        posterior_block: 0,
+        ..shipped()
+    })
+    .expect("valid config");
+    let mut rng = Rng::new(7);
+    let mut history: Vec<[f64; 2]> = Vec::new();
+    for k in 0..300 {
+        // Candidate 0 better for 100 samples, then 1 by less, then even.
+        let lead = match k {
+            0..100 => 0.3,
+            100..200 => -0.1,
+            _ => 0.0,
+        };
+        let common = 2.0 * rng.normal();
+        let ll = [
+            common + lead + 0.3 * rng.normal(),
+            common + 0.3 * rng.normal(),
+        ];
+        history.push(ll);
+        let (a, b) = (with.observe(&ll), without.observe(&ll));
+        assert_eq!(
+            a.map(|s| (s.from, s.to)),
+            b.map(|s| (s.from, s.to)),
+            "sample {k}"
+        );
+        assert_eq!(with.active(), without.active());
+        // The window: the full blocks and the partial one.
+        let span = POSTERIOR_BLOCKS * block + history.len() % block;
+        let recent = &history[history.len().saturating_sub(span)..];
+        let gap: f64 = recent.iter().map(|l| l[0] - l[1]).sum();
+        let p = with.posterior();
+        let expected = 1.0 / (1.0 + f64::exp(-gap));
+        assert!(
+            (p[0] - expected).abs() < 1e-9,
+            "sample {k}: {p:?} against {expected}"
+        );
+    }
+    assert!(without.posterior() != with.posterior());
 }

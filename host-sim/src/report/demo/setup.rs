@@ -59,7 +59,7 @@ pub fn setup_lines(results: &DemoResults, config: &DemoConfig, total_s: f64) -> 
             run_cfg.max_steps
         ),
         format!(
-            "Controller: horizon {}, {} re-linearisations, the default SMPC weights and limits (lateral ±{} m, v ∈ [{}, {}] m/s, ω ∈ [{}, {}] rad/s, ε = {}), speed reference ≤ {} m/s; MM selects every {} samples, summing the one-step log densities of each candidate's online models as loaded, discounted by {} per sample (each sample's say capped at {} nats), with a dead band of {:.1} nats and a uniform prior; f64.",
+            "Controller: horizon {}, {} re-linearisations, the default SMPC weights and limits (lateral ±{} m, v ∈ [{}, {}] m/s, ω ∈ [{}, {}] rad/s, ε = {}), speed reference ≤ {} m/s; MM selects every {} samples, summing the one-step log densities of each candidate's online models as loaded, discounted by {} per sample (each sample's say capped at {} nats), with a dead band of {:.1} nats and a uniform prior; its posterior weighs the last {} to {} samples' uncapped densities, every sample; f64.",
             crate::running::closed_loop::HORIZON,
             smpc.relinearisations,
             smpc.limits.lateral,
@@ -72,7 +72,9 @@ pub fn setup_lines(results: &DemoResults, config: &DemoConfig, total_s: f64) -> 
             selection.period,
             selection.evidence_discount,
             selection.influence_cap,
-            threshold.ln_1p()
+            threshold.ln_1p(),
+            usize::from(selection.posterior_block) * infeat::model_selection::POSTERIOR_BLOCKS,
+            usize::from(selection.posterior_block) * (infeat::model_selection::POSTERIOR_BLOCKS + 1) - 1
         ),
         format!(
             "Wall time: {total_s:.1} s in all ({train_s:.1} s networks, {loop_s:.1} s closed loop, {beyond_s:.1} s beyond the paper, {anchor_s:.1} s pure pursuit), this host."
