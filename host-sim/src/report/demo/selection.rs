@@ -110,7 +110,9 @@ pub fn selection_section(three: &ThreeTerrains, report: &SelectionReport) -> Str
             f.switches,
             f.switches_allowed,
             f.settled.samples,
-            fig(100.0 * f.settled.share, 0),
+            // One decimal: a single settled sample short of 0.8 among
+            // hundreds must not print as 100 % beside a "not met".
+            fig(100.0 * f.settled.share, 1),
             fig(f.settled.min_posterior, 2),
             fig(100.0 * f.settled.active_not_best_share, 0),
             f.adapting.samples,
