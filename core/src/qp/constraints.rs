@@ -68,7 +68,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             if !s.finite() {
                 return false;
             }
-            self.inv_norm[j] = T::ONE / fmax(s, tiny);
+            self.row_y[j] = T::ONE / fmax(s, tiny);
             // Violations are compared with tol · max(1, |bound|, ‖row‖).
             let mut b = fmax(T::ONE, s);
             if !unbounded(self.bl[j]) {
@@ -190,7 +190,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 Activity::Lower | Activity::Upper => continue,
             };
             if viol > tol * self.scale_row[j] {
-                let measure = viol * self.inv_norm[j];
+                let measure = viol * self.row_y[j];
                 if measure > best_measure {
                     best_measure = measure;
                     best = Some(Entering {

@@ -104,11 +104,13 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     }
 
     /// `geff = glin + Σ_penalised σ ρ a_j`, `v = L⁻¹ geff`, and the members'
-    /// `d_k`. `glin` is `g`, or `g − δ x_prev` in proximal rounds.
+    /// `d_k`. `glin` is `g`, or `g − δ x_prev` in proximal rounds (`x_prev`
+    /// is held in `bound_z` during a solve). `geff` is built in `v`.
     pub(super) fn refresh_linear_term(&mut self) {
         let (n, rows) = self.dims();
+        self.v.fill(T::ZERO);
         for i in 0..n {
-            self.geff[i] = self.g[i] - self.prox * self.x_prev[i];
+            self.v[i] = self.g[i] - self.prox * self.bound_z[i];
         }
         for j in 0..rows {
             let sigma = match self.ws.rows[j] {
@@ -118,10 +120,9 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             };
             let w = sigma * self.soft[j];
             for c in 0..n {
-                self.geff[c] += w * self.a[(j, c)];
+                self.v[c] += w * self.a[(j, c)];
             }
         }
-        self.v.copy_from(&self.geff);
         linalg::forward(self.factors.as_slice(), self.v.as_mut_slice(), n, N, 0);
         for k in 0..self.members() {
             let m = col(self.wm.as_slice(), N, k, n);

@@ -35,7 +35,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             let mut step = T::ZERO;
             let mut size = T::ONE;
             for i in 0..n {
-                step = fmax(step, (self.x[i] - self.x_prev[i]).abs());
+                step = fmax(step, (self.x[i] - self.bound_z[i]).abs());
                 size = fmax(size, self.g[i].abs());
             }
             // The stationarity residual of the original problem is δ·(x − x_prev).
@@ -45,7 +45,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             if info.iterations >= settings.max_iterations {
                 return Stop::Limit;
             }
-            self.x_prev.copy_from(&self.x);
+            self.bound_z.copy_from(&self.x);
             let slow = step > T::of(0.5) * last_step;
             last_step = step;
             let lower = self.prox_relative * T::of(0.1);

@@ -65,7 +65,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             self.clear_warm_start();
             return info;
         }
-        self.x_prev.fill(T::ZERO);
+        self.bound_z.fill(T::ZERO);
         let mut stop = match self.build_working_set(settings) {
             Ok(()) => self.proximal_loop(settings, &mut info),
             Err(stop) => stop,
@@ -87,7 +87,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             self.clear_set_aside();
             self.entry_bounds = [0; N];
             self.entry_rows = [0; M];
-            self.x_prev.fill(T::ZERO);
+            self.bound_z.fill(T::ZERO);
             stop = match self.build_working_set(settings) {
                 Ok(()) => self.proximal_loop(settings, &mut info),
                 Err(stop) => stop,

@@ -44,7 +44,9 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     /// entries `0..k`). `linalg`'s kernels read and write only their own
     /// triangle. (One `N × N` less: 14 kB of the `f32` controller.)
     pub(super) factors: SMatrix<T, N, N>,
-    /// Column k: `m_k = L⁻¹ c_k` of working-set member k.
+    /// Column k: `m_k = L⁻¹ c_k` of working-set member k. Every solve
+    /// rebuilds it from an empty working set, so between solves it is a
+    /// caller's scratch ([`Self::hessian_and_scratch`]).
     pub(super) wm: SMatrix<T, N, N>,
     pub(super) diag: SVector<T, N>,
     pub(super) lam: SVector<T, N>,
@@ -54,12 +56,10 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     pub(super) w_id: [usize; N],
     pub(super) w_side: [Side; N],
     pub(super) wlen: usize,
-    /// `g` shifted by the penalised soft rows (and the proximal term).
-    pub(super) geff: SVector<T, N>,
-    /// `L⁻¹ geff`.
+    /// `L⁻¹ geff`, `geff` being `g` shifted by the penalised soft rows
+    /// (and the proximal term).
     pub(super) v: SVector<T, N>,
     pub(super) x: SVector<T, N>,
-    pub(super) x_prev: SVector<T, N>,
     pub(super) prox: T,
     /// Squared residual of the last row `push` tested, relative to its
     /// squared norm (`0` when it could not be tested).
@@ -75,7 +75,6 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     pub(super) work: SVector<T, N>,
     pub(super) work2: SVector<T, N>,
     pub(super) ax: SVector<T, M>,
-    pub(super) inv_norm: SVector<T, M>,
     /// Per column of `A`, the rows `col_lo..col_hi` outside which it is
     /// zero, measured with the row norms at the start of each solve: the
     /// SMPC's rows are causal (a stage's row touches only the stages before
@@ -84,7 +83,12 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     pub(super) col_lo: [u16; N],
     pub(super) col_hi: [u16; N],
     pub(super) scale_row: SVector<T, M>,
+    /// During a solve, each row's `1 / ‖a_j‖` (set by `measure_rows`);
+    /// after it, the row multipliers (set by `finish`). One vector for
+    /// both, since the solve reads the norms only before it finishes.
     pub(super) row_y: SVector<T, M>,
+    /// During a solve, the proximal centre `x_prev`; after it, the bound
+    /// multipliers (set by `finish`), as [`Self::row_y`] is both.
     pub(super) bound_z: SVector<T, N>,
     pub(super) ws: WorkingSet<N, M>,
     /// Constraints whose only infeasibility proof was below the noise floor.
@@ -151,10 +155,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             w_id: [0; N],
             w_side: [Side::Lower; N],
             wlen: 0,
-            geff: zeros(),
             v: zeros(),
             x: zeros(),
-            x_prev: zeros(),
             prox: T::ZERO,
             dependence_residual: T::ZERO,
             prox_relative: T::ZERO,
@@ -164,7 +166,6 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             work: zeros(),
             work2: zeros(),
             ax: zeros(),
-            inv_norm: zeros(),
             col_lo: [0; N],
             col_hi: [0; N],
             scale_row: zeros(),
@@ -185,6 +186,18 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     #[inline]
     pub(super) fn dims(&self) -> (usize, usize) {
         (self.n.min(N), self.rows.min(M))
+    }
+
+    /// The Hessian, to fill, and room for an `R × R` scratch matrix
+    /// (column-major, `R · R` entries) for the caller building it, in the
+    /// working-set columns: dead between solves, since every solve rebuilds
+    /// them (the SMPC's condensing, an `N/2 × N/2` block at a time: 3.6 kB
+    /// of the `f32` controller).
+    pub(crate) fn hessian_and_scratch<const R: usize>(
+        &mut self,
+    ) -> (&mut SMatrix<T, N, N>, &mut [T]) {
+        const { assert!(R <= N, "the scratch must fit the working-set columns") };
+        (&mut self.h, &mut self.wm.as_mut_slice()[..R * R])
     }
 
     /// Members of the working set, at most `N` (`push` refuses more than

@@ -3,7 +3,7 @@
 //! along the horizon, so the condensing keeps `H` coefficients per map and
 //! applies them by `O(H²)` recursions instead of dense `H × H` products.
 
-use nalgebra::SMatrix;
+use nalgebra::SMatrixViewMut;
 
 use crate::Scalar;
 
@@ -50,13 +50,9 @@ impl<T: Scalar, const H: usize> Causal<T, H> {
 /// `x ← x·G` for the geometric filter `G[k][j] = α^{k−j} β` (`j ≤ k`),
 /// the map from one channel's features to its states: a backward
 /// recursion over columns instead of a matrix product.
-pub(super) fn right_geometric<T: Scalar, const H: usize>(
-    x: &mut SMatrix<T, H, H>,
-    alpha: T,
-    beta: T,
-) {
+pub(super) fn right_geometric<T: Scalar, const H: usize>(x: &mut [T], alpha: T, beta: T) {
     let mut acc = [T::ZERO; H];
-    for col in x.as_mut_slice().chunks_exact_mut(H).rev() {
+    for col in x.chunks_exact_mut(H).rev() {
         for (a, c) in acc.iter_mut().zip(col.iter_mut()) {
             *a = *a * alpha + *c;
             *c = beta * *a;
@@ -66,9 +62,9 @@ pub(super) fn right_geometric<T: Scalar, const H: usize>(
 
 /// `x ← x·L` for the strict running sum `L[k][q] = 1` (`q < k`): column `q`
 /// becomes the sum of the columns after it.
-pub(super) fn right_strict_suffix<T: Scalar, const H: usize>(x: &mut SMatrix<T, H, H>) {
+pub(super) fn right_strict_suffix<T: Scalar, const H: usize>(x: &mut [T]) {
     let mut acc = [T::ZERO; H];
-    for col in x.as_mut_slice().chunks_exact_mut(H).rev() {
+    for col in x.chunks_exact_mut(H).rev() {
         for (a, c) in acc.iter_mut().zip(col.iter_mut()) {
             let old = *c;
             *c = *a;
@@ -79,16 +75,20 @@ pub(super) fn right_strict_suffix<T: Scalar, const H: usize>(x: &mut SMatrix<T, 
 
 /// `x += w·d dᵀ` for a sparse row `d` given as `(index, value)` pairs;
 /// indices outside `x` (the measured state before the horizon) are dropped.
-pub(super) fn add_sparse_outer<T: Scalar, const H: usize>(
-    x: &mut SMatrix<T, H, H>,
-    w: T,
-    d: &[(usize, T)],
-) {
+pub(super) fn add_sparse_outer<T: Scalar, const H: usize>(x: &mut [T], w: T, d: &[(usize, T)]) {
     for &(i, di) in d {
         for &(j, dj) in d {
-            if let Some(e) = x.get_mut((i, j)) {
-                *e += w * di * dj;
+            if i < H && j < H {
+                if let Some(e) = x.get_mut(j * H + i) {
+                    *e += w * di * dj;
+                }
             }
         }
     }
+}
+
+/// An `H × H` block (column-major, as the QP's scratch holds it) as a
+/// matrix, for indexing and the in-place transpose.
+pub(super) fn block<T: Scalar, const H: usize>(x: &mut [T]) -> SMatrixViewMut<'_, T, H, H> {
+    SMatrixViewMut::<T, H, H>::from_slice(x)
 }

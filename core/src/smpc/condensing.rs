@@ -5,9 +5,9 @@
 //! position terms' Hessian and gradient; the lateral, speed and turn-rate
 //! rows with their tightened bounds; the feature bounds.
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::SVector;
 
-use super::causal::{add_sparse_outer, right_geometric, right_strict_suffix};
+use super::causal::{add_sparse_outer, block, right_geometric, right_strict_suffix};
 use super::interface::SmpcInput;
 use super::workspace::Smpc;
 use crate::dynamics::Unicycle;
@@ -62,56 +62,54 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         // recursions in O(H²). No fixed term couples the channels: the
         // blocks go on the QP Hessian's diagonal, where the first pass adds
         // the position terms.
-        self.qp.h.as_mut_slice().fill(T::ZERO);
+        let (h, x) = self.qp.hessian_and_scratch::<H>();
+        h.as_mut_slice().fill(T::ZERO);
         let wts = self.config.weights;
         let term = wts.terminal;
         let weight_at = |w: T, r: usize| if r + 1 == H { w * term } else { w };
         for c in 0..2 {
             let w_track = if c == 0 { wts.speed } else { wts.turn_rate };
-            let x = &mut self.scratch;
-            x.as_mut_slice().fill(T::ZERO);
+            x.fill(T::ZERO);
             for r in 0..H {
-                x[(r, r)] += weight_at(w_track, r);
+                x[r * H + r] += weight_at(w_track, r);
             }
             // acc_r = (ξ_{r+1} − ξ_r)/dt: row r of D is e_r/dt − e_{r−1}/dt
             // (ξ_0 is measured). jerk_r = (acc_r − acc_{r−1})/dt.
             let inv = T::ONE / dt;
             for r in 0..H {
                 let d_row = [(r, inv), (r.wrapping_sub(1), -inv)];
-                add_sparse_outer(x, wts.accel[c], &d_row);
+                add_sparse_outer::<_, H>(x, wts.accel[c], &d_row);
                 let j_row = [
                     (r, inv * inv),
                     (r.wrapping_sub(1), -T::of(2.0) * inv * inv),
                     (r.wrapping_sub(2), inv * inv),
                 ];
-                add_sparse_outer(x, wts.jerk[c], &j_row);
+                add_sparse_outer::<_, H>(x, wts.jerk[c], &j_row);
             }
             // Entries on the measured ξ_0 and acc_{−1} fall outside `x`:
             // constants of the residuals, they only enter the gradient.
             let (alpha, beta) = (self.alpha[c], self.beta[c]);
-            right_geometric(x, alpha, beta);
+            right_geometric::<_, H>(x, alpha, beta);
             // Transposed in place: an `H × H` copy less on the stack.
-            x.transpose_mut();
-            right_geometric(x, alpha, beta);
-            let mut block = self.qp.h.fixed_view_mut::<H, H>(c * H, c * H);
-            block += &*x;
+            block::<_, H>(x).transpose_mut();
+            right_geometric::<_, H>(x, alpha, beta);
+            let mut dst = h.fixed_view_mut::<H, H>(c * H, c * H);
+            dst += &block::<_, H>(x);
         }
         // Heading rows: θ = θ̄ + G_θ δa_ω with G_θ = dt·L·G_ω.
-        let x = &mut self.scratch;
-        x.as_mut_slice().fill(T::ZERO);
+        x.fill(T::ZERO);
         for r in 0..H {
-            x[(r, r)] = weight_at(wts.heading, r);
+            x[r * H + r] = weight_at(wts.heading, r);
         }
         let (aw, bw) = (self.alpha[1], dt * self.beta[1]);
-        right_strict_suffix(x);
-        right_geometric(x, aw, bw);
-        x.transpose_mut();
-        right_strict_suffix(x);
-        right_geometric(x, aw, bw);
-        let mut block = self.qp.h.fixed_view_mut::<H, H>(H, H);
-        block += &*x;
+        right_strict_suffix::<_, H>(x);
+        right_geometric::<_, H>(x, aw, bw);
+        block::<_, H>(x).transpose_mut();
+        right_strict_suffix::<_, H>(x);
+        right_geometric::<_, H>(x, aw, bw);
+        let mut dst = h.fixed_view_mut::<H, H>(H, H);
+        dst += &block::<_, H>(x);
         // Rounding leaves the blocks a hair off symmetric; the QP wants exact.
-        let h = &mut self.qp.h;
         for base in [0, H] {
             // `Z = 2H` (`SIZES_MATCH`); the `min` shows the
             // optimiser that the indices stay inside `h`.
@@ -338,38 +336,37 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         // From u to the features: Gᵀ X G by the filters' recursions.
         let (av, bv_gain) = (self.alpha[0], self.beta[0]);
         let (aw, bw_gain) = (self.alpha[1], self.beta[1]);
-        let to_v = |x: &mut SMatrix<T, H, H>| right_geometric(x, av, bv_gain);
+        let to_v = |x: &mut [T]| right_geometric::<_, H>(x, av, bv_gain);
         // θ_k = θ_0 + dt Σ_{q<k} ω_q: a strict running sum, then ω's filter.
-        let to_w = |x: &mut SMatrix<T, H, H>| {
-            right_strict_suffix(x);
-            right_geometric(x, aw, dt * bw_gain);
+        let to_w = |x: &mut [T]| {
+            right_strict_suffix::<_, H>(x);
+            right_geometric::<_, H>(x, aw, dt * bw_gain);
         };
-        // Hessian in u, one block (vv, vω, ωω) at a time in `scratch`:
+        // Hessian in u, one block (vv, vω, ωω) at a time in the QP's scratch:
         // X_ab[k][k'] = b^a_k · T^b_k' (k ≤ k') or T^a_k · b^b_k'.
         let half = T::of(0.5);
         for (a_is_v, b_is_v) in [(true, true), (true, false), (false, false)] {
             let (ba, ta) = if a_is_v { (&bv, &tv) } else { (&bt, &tt) };
             let (bb, tb) = if b_is_v { (&bv, &tv) } else { (&bt, &tt) };
-            let x = &mut self.scratch;
-            x.as_mut_slice().fill(T::ZERO);
+            let (h, x) = self.qp.hessian_and_scratch::<H>();
+            x.fill(T::ZERO);
             for k in 0..H - 1 {
                 for kk in 0..H - 1 {
-                    x[(k, kk)] = if k <= kk {
+                    x[kk * H + k] = if k <= kk {
                         dot2(&ba[k], &tb[kk])
                     } else {
                         dot2(&ta[k], &bb[kk])
                     };
                 }
             }
-            let h = &mut self.qp.h;
             match (a_is_v, b_is_v) {
                 // vv block: Gvᵀ X Gv.
                 (true, true) => {
                     // Transposed in place, as in `fixed_hessian`.
                     to_v(x);
-                    x.transpose_mut();
+                    block::<_, H>(x).transpose_mut();
                     to_v(x);
-                    let t = &*x;
+                    let t = block::<_, H>(x);
                     for r in 0..H {
                         for c in 0..H {
                             h[(r, c)] += half * (t[(r, c)] + t[(c, r)]);
@@ -379,9 +376,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 // vω block: Gvᵀ X Gθ, i.e. (Gθᵀ Xᵀ Gv)ᵀ: rows ω, columns v.
                 (true, false) => {
                     to_w(x);
-                    x.transpose_mut();
+                    block::<_, H>(x).transpose_mut();
                     to_v(x);
-                    let u = &*x;
+                    let u = block::<_, H>(x);
                     for r in 0..H {
                         for c in 0..H {
                             h[(H + r, c)] += u[(r, c)];
@@ -392,9 +389,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 // ωω block: Gθᵀ X Gθ.
                 _ => {
                     to_w(x);
-                    x.transpose_mut();
+                    block::<_, H>(x).transpose_mut();
                     to_w(x);
-                    let ww = &*x;
+                    let ww = block::<_, H>(x);
                     for r in 0..H {
                         for c in 0..H {
                             h[(H + r, H + c)] += half * (ww[(r, c)] + ww[(c, r)]);

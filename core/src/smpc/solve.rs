@@ -220,10 +220,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let mut accepted = false;
             for _ in 0..4 {
                 let step = self.qp.solution();
+                let mut trial = self.z;
                 for k in 0..Z {
-                    self.trial[k] = self.z[k] + t * step[k];
+                    trial[k] = self.z[k] + t * step[k];
                 }
-                let trial = self.trial;
                 let mut cand = Rollout::default();
                 self.rollout(&model, path, input, &trial, &mut cand);
                 let m = self.merit(&cand, input);

@@ -2,7 +2,7 @@
 //! the maps fixed per sample, the guess and its uncertainty, the plan) and
 //! the predicted rollout it keeps along the guess.
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::SVector;
 
 use super::causal::Causal;
 use super::config::SmpcConfig;
@@ -70,10 +70,7 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     pub(super) gw: Causal<T, H>,
     /// `∂θ_i/∂a_ω`.
     pub(super) gth: Causal<T, H>,
-    /// Scratch for one `H × H` block of a Hessian being built.
-    pub(super) scratch: SMatrix<T, H, H>,
     pub(super) z: SVector<T, Z>,
-    pub(super) trial: SVector<T, Z>,
     pub(super) guess: Rollout<T, H>,
     pub(super) sigma: [[T; H]; 3],
     /// Tightening quantile `q` of this sample.
@@ -117,9 +114,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             gv: Causal::zeroed(),
             gw: Causal::zeroed(),
             gth: Causal::zeroed(),
-            scratch: zeros(),
             z: zeros(),
-            trial: zeros(),
             guess: Rollout::zeroed(),
             sigma: [[T::ZERO; H]; 3],
             quantile: T::ZERO,
