@@ -3,15 +3,13 @@
    CCM at 0x1000_0000, which the firmware leaves to the robot's own code
    (QEMU does not map it).
 
-   Until the statics and the reserved stack fit the chip (120 044 B of
-   statics and 15 024 B of stack, 135 068 B against 131 072 B today; the
-   HIL's `budget` reports it), RAM is QEMU's 192 KiB, so that the
-   firmware links and runs; set LENGTH = 128K to hold the link to the
-   chip. */
+   RAM is the chip's 128 KiB, not QEMU's 192, so the link holds the
+   firmware to the chip: 115 660 B of statics and 15 248 B of reserved
+   stack, 130 908 B of 131 072 (the HIL's `budget` reports it). */
 MEMORY
 {
   FLASH : ORIGIN = 0x08000000, LENGTH = 1024K
-  RAM   : ORIGIN = 0x20000000, LENGTH = 192K
+  RAM   : ORIGIN = 0x20000000, LENGTH = 128K
 }
 
 /* The stack, reserved: the thread's (main's) measured peak and a margin,
@@ -19,11 +17,11 @@ MEMORY
    (PSP) and the handlers on the main stack (MSP) above it, so that a
    thread stack overflow faults into a handler that still has a stack.
    Measured peaks (`hil --target qemu`, serial and CAN, the thread's):
-   boot 2 852 B, control loop 8 880 B (with the course's model, path and
-   configuration uploads). The margin, 4 KiB (over 45 %), is for the
+   boot 2 852 B, control loop 9 104 B (with the course's model, path and
+   configuration uploads). The margin, 4 KiB (about 45 %), is for the
    paths the test course does not take (the fault scenarios) and for a
    build that inlines differently. */
-_stack_peak_measured = 8880;
+_stack_peak_measured = 9104;
 _stack_margin = 4096;
 _handler_stack_bytes = 2K;
 _thread_stack_bytes = ALIGN(_stack_peak_measured + _stack_margin, 8);
