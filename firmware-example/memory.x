@@ -4,8 +4,8 @@
    (QEMU does not map it).
 
    RAM is the chip's 128 KiB, not QEMU's 192, so the link holds the
-   firmware to the chip: 115 660 B of statics and 15 248 B of reserved
-   stack, 130 908 B of 131 072 (the HIL's `budget` reports it). */
+   firmware to the chip: 115 660 B of statics and 15 264 B of reserved
+   stack, 130 924 B of 131 072 (the HIL's `budget` reports it). */
 MEMORY
 {
   FLASH : ORIGIN = 0x08000000, LENGTH = 1024K
@@ -17,11 +17,11 @@ MEMORY
    (PSP) and the handlers on the main stack (MSP) above it, so that a
    thread stack overflow faults into a handler that still has a stack.
    Measured peaks (`hil --target qemu`, serial and CAN, the thread's):
-   boot 2 852 B, control loop 9 104 B (with the course's model, path and
+   boot 2 852 B, control loop 9 120 B (with the course's model, path and
    configuration uploads). The margin, 4 KiB (about 45 %), is for the
    paths the test course does not take (the fault scenarios) and for a
    build that inlines differently. */
-_stack_peak_measured = 9104;
+_stack_peak_measured = 9120;
 _stack_margin = 4096;
 _handler_stack_bytes = 2K;
 _thread_stack_bytes = ALIGN(_stack_peak_measured + _stack_margin, 8);
