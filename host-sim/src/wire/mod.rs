@@ -7,13 +7,15 @@
 //! [`serial_device`] for a real serial port) and the lockstep drive over
 //! them (`drive`); the node they are checked against is the host's
 //! [`preset`] node. A [`session::Booted`] firmware is what the HIL run and
-//! the fault bench on the chip start from.
+//! the fault bench on the chip start from; [`laps`] drives the node lap
+//! after lap over TCP.
 
 pub(crate) mod drive;
 pub mod fault_port;
 pub mod firmware;
 pub mod hil;
 pub mod impaired;
+pub mod laps;
 pub mod link;
 pub mod node_server;
 pub mod preset;

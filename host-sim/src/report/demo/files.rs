@@ -6,7 +6,6 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use infeat::model_selection::SelectorConfig;
 
 use crate::experiments::demo::{run_stages, DemoConfig, DemoResults, VariantRun};
 use crate::report::mcap::write_run_mcap;
@@ -20,7 +19,9 @@ use crate::running::metrics::{RunSummary, Summary};
 use super::beyond::beyond;
 use super::notes::notes;
 use super::sections::{adaptation_section, anchor_section};
+use super::selection::{selection_report, selection_section};
 use super::setup::setup_lines;
+use crate::experiments::demo::selection::mm_against_candidates;
 
 /// What the demo wrote.
 #[derive(Debug, Clone)]
@@ -102,7 +103,7 @@ pub fn write(results: &DemoResults, config: &DemoConfig) -> anyhow::Result<DemoO
         )
         .collect();
     let summaries: Vec<_> = runs.iter().map(|r| r.analysis.summary.clone()).collect();
-    let threshold = SelectorConfig::<f64, 2>::default().threshold;
+    let threshold = infeat::node::preset::selection::<f64, 2>().threshold;
     let mut svgs: Vec<(&str, String, &str)> = vec![
         (
             "trajectories.svg",
@@ -198,10 +199,19 @@ pub fn write(results: &DemoResults, config: &DemoConfig) -> anyhow::Result<DemoO
             adaptation_section(&results.checks),
         ),
     ];
+    let selection = selection_report(
+        &results.terrains.three,
+        mm_against_candidates(&results.variants.per_seed),
+    );
+    sections.push((
+        "Does the selection pick the pair that predicts best?".to_owned(),
+        selection_section(&results.terrains.three, &selection),
+    ));
     sections.extend(beyond.sections);
     for (name, value) in [
         ("anchors.json", serde_json::to_value(&results.anchor)?),
         ("adaptation.json", serde_json::to_value(&results.checks)?),
+        ("selection.json", serde_json::to_value(&selection)?),
     ]
     .into_iter()
     .chain(beyond.json)
@@ -218,6 +228,10 @@ pub fn write(results: &DemoResults, config: &DemoConfig) -> anyhow::Result<DemoO
     file_notes.push((
         "adaptation.json".into(),
         "DNN and BLR-DNN per seed in the three adaptation scenarios".into(),
+    ));
+    file_notes.push((
+        "selection.json".into(),
+        "the selection's verdicts: the three-terrain run's over the seeds (per seed in terrains.json) and MM against its better candidate".into(),
     ));
     file_notes.extend(beyond.json_notes);
     let report = report_markdown(&ReportInput {
