@@ -1,6 +1,8 @@
 //! The posterior predictive distribution (Student-t) and its log density,
 //! the per-sample likelihood the model selection works with.
 
+use nalgebra::{SMatrix, SVector};
+
 use crate::scalar::{self, Scalar};
 
 /// Above this `a` the log-gamma ratio of the Student-t density is evaluated by
@@ -31,6 +33,31 @@ pub struct Predictive<T> {
 }
 
 impl<T: Scalar> Predictive<T> {
+    /// The predictive of the NIG posterior `(m, P, a, b)` at features `phi`:
+    /// the one formula both [`RecursiveBlr::predict`] and
+    /// [`NigPrior::predict`] evaluate (non-finite `phi` gives non-finite
+    /// fields).
+    ///
+    /// [`RecursiveBlr::predict`]: crate::blr::RecursiveBlr::predict
+    /// [`NigPrior::predict`]: crate::blr::NigPrior::predict
+    pub(crate) fn of_posterior<const D: usize>(
+        mean: &SVector<T, D>,
+        covariance: &SMatrix<T, D, D>,
+        a: T,
+        b: T,
+        phi: &SVector<T, D>,
+    ) -> Self {
+        let quadratic = phi.dot(&(covariance * phi));
+        let spread = T::ONE + quadratic;
+        let noise_variance = (b / (a - T::ONE)).min(T::MAX);
+        Predictive {
+            mean: phi.dot(mean),
+            variance: (noise_variance * spread).min(T::MAX),
+            scale2: b / a * spread,
+            dof: a + a,
+        }
+    }
+
     /// Log density of the Student-t at `y`:
     /// `lnΓ((ν+1)/2) − lnΓ(ν/2) − ½ ln(νπ·scale2) − ((ν+1)/2)·ln(1 + (y−mean)²/(ν·scale2))`.
     ///

@@ -5,6 +5,7 @@ use nalgebra::{SMatrix, SVector};
 
 use super::error::BlrError;
 use super::positive_definite::{is_positive_definite, symmetrised};
+use super::predictive::Predictive;
 use crate::Scalar;
 
 /// Normal-Inverse-Gamma distribution of `(w, σ²)`: `w | σ² ~ N(mean, σ²·covariance)`,
@@ -28,6 +29,34 @@ pub struct NigPrior<T: Scalar, const D: usize> {
 }
 
 impl<T: Scalar, const D: usize> NigPrior<T, D> {
+    /// All zero: no distribution at all (a blank slot, replaced before any
+    /// use).
+    pub(crate) const fn zeroed() -> Self {
+        NigPrior {
+            mean: crate::scalar::zeros(),
+            covariance: crate::scalar::zeros(),
+            a: T::ZERO,
+            b: T::ZERO,
+        }
+    }
+
+    /// The posterior predictive distribution of `y` at features `phi`, as
+    /// [`RecursiveBlr::predict`] gives it for a model in this state (the
+    /// same formula, bit for bit).
+    ///
+    /// [`RecursiveBlr::predict`]: crate::blr::RecursiveBlr::predict
+    pub fn predict(&self, phi: &SVector<T, D>) -> Predictive<T> {
+        Predictive::of_posterior(&self.mean, &self.covariance, self.a, self.b, phi)
+    }
+
+    /// Log posterior-predictive density of `y` at `phi`, as
+    /// [`RecursiveBlr::log_predictive`] gives it for a model in this state.
+    ///
+    /// [`RecursiveBlr::log_predictive`]: crate::blr::RecursiveBlr::log_predictive
+    pub fn log_predictive(&self, phi: &SVector<T, D>, y: T) -> T {
+        self.predict(phi).log_density(y)
+    }
+
     /// A prior with covariance factor `variance · I`, validated.
     pub fn isotropic(mean: SVector<T, D>, variance: T, a: T, b: T) -> Result<Self, BlrError> {
         let prior = Self {

@@ -191,14 +191,7 @@ impl<T: Scalar, const D: usize> RecursiveBlr<T, D> {
     /// The posterior predictive distribution of `y` at features `phi`
     /// (non-finite `phi` gives non-finite fields).
     pub fn predict(&self, phi: &SVector<T, D>) -> Predictive<T> {
-        let quadratic = phi.dot(&(self.covariance * phi));
-        let spread = T::ONE + quadratic;
-        Predictive {
-            mean: phi.dot(&self.mean),
-            variance: (self.noise_variance() * spread).min(T::MAX),
-            scale2: self.b / self.a * spread,
-            dof: self.a + self.a,
-        }
+        Predictive::of_posterior(&self.mean, &self.covariance, self.a, self.b, phi)
     }
 
     /// Log posterior-predictive density of `y` at `phi` (Student-t; see

@@ -67,7 +67,7 @@ use self::config::{
 };
 use self::estimate::Estimate;
 use self::learning::{anchor, LearnSettings, Previous};
-use crate::blr::RecursiveBlr;
+use crate::blr::NigPrior;
 use crate::model_file::ModelFile;
 use crate::model_selection::{Evidence, ModelSelector};
 use crate::path::{Path, PathError};
@@ -102,8 +102,9 @@ pub struct Controller<
     /// regressors are evaluated.
     estimates: [Estimate<T>; M],
     /// Each candidate's online models as loaded, which the selection can
-    /// score it with ([`Evidence::Reference`]).
-    references: [[RecursiveBlr<T, 2>; 2]; M],
+    /// score it with ([`Evidence::Reference`]): only their posteriors, all
+    /// that the predictive density reads.
+    references: [[NigPrior<T, 2>; 2]; M],
     /// The last transition's log-likelihood under each candidate's
     /// adapting and reference models.
     last_log_likelihoods: [[T; M]; 2],
@@ -181,7 +182,7 @@ impl<
             path: Path::empty(),
             previous: None,
             estimates: [Estimate::ZERO; M],
-            references: [const { [const { RecursiveBlr::zeroed() }; 2] }; M],
+            references: [const { [const { NigPrior::zeroed() }; 2] }; M],
             last_log_likelihoods: [[T::ZERO; M]; 2],
             commands: CommandLog::new(),
             last_measured: None,
@@ -297,7 +298,9 @@ impl<
     /// reference.
     fn keep_references(&mut self) {
         for (r, c) in self.references.iter_mut().zip(self.candidates.refs()) {
-            r.clone_from(c.online);
+            for (r, online) in r.iter_mut().zip(c.online.iter()) {
+                *r = online.posterior();
+            }
         }
     }
 
