@@ -21,7 +21,7 @@ MEMORY
    configuration uploads). The margin, 4 KiB (about 45 %), is for the
    paths the test course does not take (the fault scenarios) and for a
    build that inlines differently. */
-_stack_peak_measured = 9120;
+_stack_peak_measured = 8984;
 _stack_margin = 4096;
 _handler_stack_bytes = 2K;
 _thread_stack_bytes = ALIGN(_stack_peak_measured + _stack_margin, 8);

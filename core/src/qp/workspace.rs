@@ -200,6 +200,19 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         (&mut self.h, &mut self.wm.as_mut_slice()[..R * R])
     }
 
+    /// The solution, and room for one more `N`-vector in the working-set
+    /// columns, dead between solves as for [`Self::hessian_and_scratch`]
+    /// (the SMPC's line-search trial: 248 B of the `f32` controller's
+    /// stack). [`Self::vector_scratch`] reads it back.
+    pub(crate) fn solution_and_vector_scratch(&mut self) -> (&SVector<T, N>, &mut [T; N]) {
+        (&self.x, &mut self.wm.data.0[0])
+    }
+
+    /// The vector [`Self::solution_and_vector_scratch`] left.
+    pub(crate) fn vector_scratch(&self) -> &[T; N] {
+        &self.wm.data.0[0]
+    }
+
     /// Members of the working set, at most `N` (`push` refuses more than
     /// `n`), for the same reason as [`Self::dims`].
     #[inline]

@@ -74,7 +74,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         model: &Unicycle<T>,
         path: &Path<T, P>,
         input: &SmpcInput<'_, T>,
-        z: &SVector<T, Z>,
+        z: &impl core::ops::Index<usize, Output = T>,
         out: &mut Rollout<T, H>,
     ) {
         let mut s = input.state;

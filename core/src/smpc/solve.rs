@@ -219,16 +219,20 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let mut t = T::ONE;
             let mut accepted = false;
             for _ in 0..4 {
-                let step = self.qp.solution();
-                let mut trial = self.z;
+                // The trial in the QP's dead working-set columns, not on
+                // the stack.
+                let (step, trial) = self.qp.solution_and_vector_scratch();
                 for k in 0..Z {
                     trial[k] = self.z[k] + t * step[k];
                 }
+                let trial = self.qp.vector_scratch();
                 let mut cand = Rollout::default();
-                self.rollout(&model, path, input, &trial, &mut cand);
+                self.rollout(&model, path, input, trial, &mut cand);
                 let m = self.merit(&cand, input);
                 if m <= merit {
-                    self.z = trial;
+                    for (z, &x) in self.z.iter_mut().zip(trial.iter()) {
+                        *z = x;
+                    }
                     self.guess = cand;
                     merit = m;
                     accepted = true;
