@@ -4,8 +4,8 @@
    (QEMU does not map it).
 
    RAM is the chip's 128 KiB, not QEMU's 192, so the link holds the
-   firmware to the chip: 115 660 B of statics and 15 264 B of reserved
-   stack, 130 924 B of 131 072 (the HIL's `budget` reports it). */
+   firmware to the chip: 115 828 B of statics and 15 128 B of reserved
+   stack, 130 956 B of 131 072 (the HIL's `budget` reports it). */
 MEMORY
 {
   FLASH : ORIGIN = 0x08000000, LENGTH = 1024K
@@ -17,7 +17,7 @@ MEMORY
    (PSP) and the handlers on the main stack (MSP) above it, so that a
    thread stack overflow faults into a handler that still has a stack.
    Measured peaks (`hil --target qemu`, serial and CAN, the thread's):
-   boot 2 852 B, control loop 9 120 B (with the course's model, path and
+   boot 2 892 B, control loop 8 984 B (with the course's model, path and
    configuration uploads). The margin, 4 KiB (about 45 %), is for the
    paths the test course does not take (the fault scenarios) and for a
    build that inlines differently. */
