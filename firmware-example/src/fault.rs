@@ -53,5 +53,12 @@ pub fn safe_stop(why: &str) -> ! {
         serial.get(..serial_len).unwrap_or(&[]),
         line.get(..line_len).unwrap_or(&[]),
     );
+    // How deep the handlers' stack went, this path included (`memory.x`
+    // sizes it from this figure).
+    #[cfg(feature = "semihosting")]
+    cortex_m_semihosting::hprintln!(
+        "infeat-firmware: handler_stack_peak_bytes={}",
+        crate::stack::handler_peak_bytes()
+    );
     cortex_m::peripheral::SCB::sys_reset()
 }

@@ -102,6 +102,7 @@ fn main() -> ! {
 
 extern "C" fn app() -> ! {
     stack::paint();
+    stack::paint_handlers();
     let Ok(mut board) = Board::take() else {
         fail("peripherals")
     };

@@ -58,6 +58,9 @@ pub struct FaultOutcome {
     pub last_serial: Option<NodeMessage>,
     /// The last CAN frame on the SLCAN link (USART2).
     pub last_can: Option<CanFrame>,
+    /// How deep the handlers' (main) stack went since boot, the fault
+    /// path included, as the firmware reported it last.
+    pub handler_stack_peak_bytes: Option<usize>,
 }
 
 impl FaultOutcome {
@@ -84,6 +87,17 @@ pub fn force_fault(firmware_dir: &FsPath, fault: ForcedFault) -> anyhow::Result<
         Ok(l) => l,
         Err(e) => e.to_string(),
     };
+    // After a panic the error line itself is still queued (the wait above
+    // ended on the panic's line), and the wait below ends on it once.
+    let handler_stack_peak_bytes = (0..2).find_map(|_| {
+        let l = qemu
+            .line(
+                "infeat-firmware: handler_stack_peak_bytes=",
+                Duration::from_secs(10),
+            )
+            .ok()?;
+        l.rsplit('=').next()?.trim().parse().ok()
+    });
     let serial = read_to_end(ports.serial)?;
     let slcan = read_to_end(can)?;
     let mut frames = FrameDecoder::new();
@@ -101,6 +115,7 @@ pub fn force_fault(firmware_dir: &FsPath, fault: ForcedFault) -> anyhow::Result<
         error_line,
         last_serial,
         last_can,
+        handler_stack_peak_bytes,
     })
 }
 

@@ -251,6 +251,10 @@ fn a_node_with_an_upload_key_takes_only_authenticated_courses() {
     server.join().expect("server thread").expect("server");
 }
 
+/// The handlers' stack peak `memory.x` sizes the handlers' stack from
+/// (`_handler_stack_peak_measured`): a deeper fault path must update it.
+const HANDLER_STACK_PEAK_MAX: usize = 2048;
+
 #[test]
 fn a_fault_on_the_chip_ends_with_the_safe_frame_on_both_links() {
     if !infeat_tests::tool_present(qemu_missing()) {
@@ -270,6 +274,16 @@ fn a_fault_on_the_chip_ends_with_the_safe_frame_on_both_links() {
             _ => "hard fault",
         };
         assert!(out.error_line.contains(named), "{fault:?}: {out:?}");
+        // The handlers' stack (`memory.x`'s `_handler_stack_bytes`) holds
+        // the fault path with its margin.
+        let peak = out
+            .handler_stack_peak_bytes
+            .expect("the handlers' stack peak");
+        println!("{fault:?}: handler stack peak {peak} B");
+        assert!(
+            peak > 0 && peak <= HANDLER_STACK_PEAK_MAX,
+            "{fault:?}: {peak} B"
+        );
     }
 }
 
