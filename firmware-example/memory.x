@@ -4,8 +4,8 @@
    (QEMU does not map it).
 
    RAM is the chip's 128 KiB, not QEMU's 192, so the link holds the
-   firmware to the chip: 115 828 B of statics and 15 128 B of reserved
-   stack, 130 956 B of 131 072 (the HIL's `budget` reports it). */
+   firmware to the chip: 115 828 B of statics and 14 920 B of reserved
+   stack, 130 748 B of 131 072 (the HIL's `budget` reports it). */
 MEMORY
 {
   FLASH : ORIGIN = 0x08000000, LENGTH = 1024K
@@ -23,8 +23,17 @@ MEMORY
    build that inlines differently. */
 _stack_peak_measured = 8984;
 _stack_margin = 4096;
-_handler_stack_bytes = 2K;
+_handler_stack_bytes = ALIGN(_handler_stack_peak_measured + _handler_stack_margin, 8);
 _thread_stack_bytes = ALIGN(_stack_peak_measured + _stack_margin, 8);
+
+/* The handlers' (main) stack, painted at boot like the thread's: its
+   measured peak (the wire test's forced faults, `hil.rs`: a HardFault and
+   a stack overflow 1 324 B, their semihosting report included; a panic
+   runs on the thread's stack) and a margin of 512 B (about 39 %) for a
+   fault taken inside an interrupt handler (its frame and the FPU's
+   context stacked as well), which the test does not force. */
+_handler_stack_peak_measured = 1324;
+_handler_stack_margin = 512;
 
 /* At the bottom of RAM, below the statics: an overflow of the thread
    stack runs below 0x2000_0000, into memory that is not there, and faults

@@ -251,9 +251,10 @@ fn a_node_with_an_upload_key_takes_only_authenticated_courses() {
     server.join().expect("server thread").expect("server");
 }
 
-/// The handlers' stack peak `memory.x` sizes the handlers' stack from
-/// (`_handler_stack_peak_measured`): a deeper fault path must update it.
-const HANDLER_STACK_PEAK_MAX: usize = 2048;
+/// The handlers' stack `memory.x` reserves (`_handler_stack_bytes`: the
+/// measured peak of 1 324 B and a 512 B margin): a fault path that goes
+/// deeper must be measured again there.
+const HANDLER_STACK_PEAK_MAX: usize = 1840;
 
 #[test]
 fn a_fault_on_the_chip_ends_with_the_safe_frame_on_both_links() {
