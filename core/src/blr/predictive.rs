@@ -111,4 +111,26 @@ mod tests {
         let jump = ln_gamma_ratio_half(20.0) - ln_gamma_ratio_half(just_below);
         assert!(jump.abs() < 1e-13);
     }
+
+    #[test]
+    fn a_posterior_predicts_as_its_model_bit_for_bit() {
+        use crate::blr::{Forgetting, NigPrior, RecursiveBlr};
+        let prior = NigPrior::isotropic(SVector::<f32, 2>::from([0.3, -1.2]), 2.0, 3.0, 0.5)
+            .expect("a valid prior");
+        let mut model = RecursiveBlr::new(prior, Forgetting::none()).expect("a model");
+        for k in 0..20u8 {
+            let x = f32::from(k) * 0.1;
+            let _ = model.update(&SVector::<f32, 2>::from([x, 1.0 - x]), 0.7 * x - 0.2);
+        }
+        let snapshot = model.posterior();
+        for k in 0..10u8 {
+            let phi = SVector::<f32, 2>::from([f32::from(k) * 0.3 - 1.0, 0.5]);
+            let y = f32::from(k) * 0.05;
+            assert_eq!(snapshot.predict(&phi), model.predict(&phi));
+            assert_eq!(
+                snapshot.log_predictive(&phi, y).to_bits(),
+                model.log_predictive(&phi, y).to_bits()
+            );
+        }
+    }
 }
