@@ -3,15 +3,13 @@
    CCM at 0x1000_0000, which the firmware leaves to the robot's own code
    (QEMU does not map it).
 
-   Until the statics and the reserved stack fit the chip (120 044 B of
-   statics and 15 024 B of stack, 135 068 B against 131 072 B today; the
-   HIL's `budget` reports it), RAM is QEMU's 192 KiB, so that the
-   firmware links and runs; set LENGTH = 128K to hold the link to the
-   chip. */
+   RAM is the chip's 128 KiB, not QEMU's 192, so the link holds the
+   firmware to the chip: 115 828 B of statics and 14 920 B of reserved
+   stack, 130 748 B of 131 072 (the HIL's `budget` reports it). */
 MEMORY
 {
   FLASH : ORIGIN = 0x08000000, LENGTH = 1024K
-  RAM   : ORIGIN = 0x20000000, LENGTH = 192K
+  RAM   : ORIGIN = 0x20000000, LENGTH = 128K
 }
 
 /* The stack, reserved: the thread's (main's) measured peak and a margin,
@@ -19,14 +17,23 @@ MEMORY
    (PSP) and the handlers on the main stack (MSP) above it, so that a
    thread stack overflow faults into a handler that still has a stack.
    Measured peaks (`hil --target qemu`, serial and CAN, the thread's):
-   boot 2 852 B, control loop 8 880 B (with the course's model, path and
-   configuration uploads). The margin, 4 KiB (over 45 %), is for the
+   boot 2 892 B, control loop 8 984 B (with the course's model, path and
+   configuration uploads). The margin, 4 KiB (about 45 %), is for the
    paths the test course does not take (the fault scenarios) and for a
    build that inlines differently. */
-_stack_peak_measured = 8880;
+_stack_peak_measured = 8984;
 _stack_margin = 4096;
-_handler_stack_bytes = 2K;
+_handler_stack_bytes = ALIGN(_handler_stack_peak_measured + _handler_stack_margin, 8);
 _thread_stack_bytes = ALIGN(_stack_peak_measured + _stack_margin, 8);
+
+/* The handlers' (main) stack, painted at boot like the thread's: its
+   measured peak (the wire test's forced faults, `hil.rs`: a HardFault and
+   a stack overflow 1 324 B, their semihosting report included; a panic
+   runs on the thread's stack) and a margin of 512 B (about 39 %) for a
+   fault taken inside an interrupt handler (its frame and the FPU's
+   context stacked as well), which the test does not force. */
+_handler_stack_peak_measured = 1324;
+_handler_stack_margin = 512;
 
 /* At the bottom of RAM, below the statics: an overflow of the thread
    stack runs below 0x2000_0000, into memory that is not there, and faults

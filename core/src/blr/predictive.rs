@@ -1,6 +1,8 @@
 //! The posterior predictive distribution (Student-t) and its log density,
 //! the per-sample likelihood the model selection works with.
 
+use nalgebra::{SMatrix, SVector};
+
 use crate::scalar::{self, Scalar};
 
 /// Above this `a` the log-gamma ratio of the Student-t density is evaluated by
@@ -31,6 +33,31 @@ pub struct Predictive<T> {
 }
 
 impl<T: Scalar> Predictive<T> {
+    /// The predictive of the NIG posterior `(m, P, a, b)` at features `phi`:
+    /// the one formula both [`RecursiveBlr::predict`] and
+    /// [`NigPrior::predict`] evaluate (non-finite `phi` gives non-finite
+    /// fields).
+    ///
+    /// [`RecursiveBlr::predict`]: crate::blr::RecursiveBlr::predict
+    /// [`NigPrior::predict`]: crate::blr::NigPrior::predict
+    pub(crate) fn of_posterior<const D: usize>(
+        mean: &SVector<T, D>,
+        covariance: &SMatrix<T, D, D>,
+        a: T,
+        b: T,
+        phi: &SVector<T, D>,
+    ) -> Self {
+        let quadratic = phi.dot(&(covariance * phi));
+        let spread = T::ONE + quadratic;
+        let noise_variance = (b / (a - T::ONE)).min(T::MAX);
+        Predictive {
+            mean: phi.dot(mean),
+            variance: (noise_variance * spread).min(T::MAX),
+            scale2: b / a * spread,
+            dof: a + a,
+        }
+    }
+
     /// Log density of the Student-t at `y`:
     /// `lnΓ((ν+1)/2) − lnΓ(ν/2) − ½ ln(νπ·scale2) − ((ν+1)/2)·ln(1 + (y−mean)²/(ν·scale2))`.
     ///
@@ -83,5 +110,27 @@ mod tests {
         let just_below = 20.0 * (1.0 - f64::EPSILON);
         let jump = ln_gamma_ratio_half(20.0) - ln_gamma_ratio_half(just_below);
         assert!(jump.abs() < 1e-13);
+    }
+
+    #[test]
+    fn a_posterior_predicts_as_its_model_bit_for_bit() {
+        use crate::blr::{Forgetting, NigPrior, RecursiveBlr};
+        let prior = NigPrior::isotropic(SVector::<f32, 2>::from([0.3, -1.2]), 2.0, 3.0, 0.5)
+            .expect("a valid prior");
+        let mut model = RecursiveBlr::new(prior, Forgetting::none()).expect("a model");
+        for k in 0..20u8 {
+            let x = f32::from(k) * 0.1;
+            let _ = model.update(&SVector::<f32, 2>::from([x, 1.0 - x]), 0.7 * x - 0.2);
+        }
+        let snapshot = model.posterior();
+        for k in 0..10u8 {
+            let phi = SVector::<f32, 2>::from([f32::from(k) * 0.3 - 1.0, 0.5]);
+            let y = f32::from(k) * 0.05;
+            assert_eq!(snapshot.predict(&phi), model.predict(&phi));
+            assert_eq!(
+                snapshot.log_predictive(&phi, y).to_bits(),
+                model.log_predictive(&phi, y).to_bits()
+            );
+        }
     }
 }
