@@ -9,6 +9,7 @@
 //! named for what it tests.
 
 mod auth;
+mod bench;
 mod can;
 mod conformance;
 mod describe;

@@ -12,6 +12,8 @@ use infeat::protocol::message::{
 };
 use infeat::{Pose, State, Twist};
 use infeat_sim::wire::link::{HostLink, Received};
+
+use super::bench::Bench;
 use infeat_tests::fixtures::{
     can_acks, config, constant_model_file, controller, identity_candidate, line, node, path_bytes,
     plant, upload_line, Ctrl, TestNode, DT, STOP_RATE,
@@ -20,36 +22,7 @@ use infeat_tests::Rng;
 
 const DT_US: u64 = 100_000;
 
-/// A node, the host's end of its link and a clock.
-struct Bench {
-    node: Box<TestNode>,
-    link: HostLink,
-    now: u64,
-}
-
 impl Bench {
-    fn new() -> Self {
-        Bench {
-            node: node(),
-            link: HostLink::new(),
-            now: 0,
-        }
-    }
-
-    /// Sends bytes to the node and returns what it answered.
-    fn send_bytes(&mut self, bytes: &[u8]) -> Vec<Received> {
-        let mut out = Vec::new();
-        let now = self.now;
-        self.node
-            .receive(bytes, &mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
-        self.link.receive(&out)
-    }
-
-    fn send(&mut self, msg: &HostMessage<'_>) -> Vec<Received> {
-        let f = self.link.frame(msg);
-        self.send_bytes(&f)
-    }
-
     fn poll(&mut self) -> Vec<Received> {
         let mut out = Vec::new();
         let now = self.now;

@@ -11,47 +11,21 @@ use infeat::protocol::message::{
 };
 use infeat::protocol::serial::{crc32, encode_frame};
 use infeat::protocol::{path_upload_len, MAX_ENCODED};
-use infeat_sim::wire::link::{HostLink, Received};
-use infeat_tests::fixtures::{constant_model_file, node, path_bytes, TestNode};
+use infeat_sim::wire::link::Received;
+
+use super::bench::Bench;
+use infeat_tests::fixtures::{constant_model_file, path_bytes};
 
 const DT_US: u64 = 100_000;
 
-struct Bench {
-    node: Box<TestNode>,
-    link: HostLink,
-    now: u64,
-}
-
 impl Bench {
-    fn new() -> Self {
-        Bench {
-            node: node(),
-            link: HostLink::new(),
-            now: 0,
-        }
-    }
-
-    fn bytes(&mut self, f: &[u8]) -> Vec<Received> {
-        let mut out = Vec::new();
-        let now = self.now;
-        self.node
-            .receive(f, &mut || now, &mut |b: &[u8]| out.extend_from_slice(b));
-        self.link.receive(&out)
-    }
-
-    fn send(&mut self, msg: &HostMessage<'_>) -> Vec<Received> {
-        let f = self.link.frame(msg);
-        self.bytes(&f)
-    }
-
-    /// A frame of message `id` with this raw payload.
     fn raw(&mut self, id: u8, payload: &[u8]) -> Vec<Received> {
         let mut out = [0u8; MAX_ENCODED];
         let seq = self.link.next_seq();
         let n = encode_frame(id, seq, payload, &mut out).expect("fits");
         // Keep the link's numbering in step.
         let _ = self.link.frame(&HostMessage::Describe);
-        self.bytes(&out[..n])
+        self.send_bytes(&out[..n])
     }
 
     fn start(&mut self) {
@@ -278,7 +252,7 @@ fn too_large_uploads_are_refused_at_the_begin() {
     let data = path_bytes(&points);
     let mut last = Vec::new();
     for f in b.link.upload(UploadKind::Path, &data) {
-        last = b.bytes(&f);
+        last = b.send_bytes(&f);
     }
     assert!(acked(&last), "{last:?}");
 }
@@ -294,11 +268,11 @@ fn an_upload_in_progress_expires() {
     let data = path_bytes(&points);
     let frames = b.link.upload(UploadKind::Path, &data);
     assert!(frames.len() >= 4, "begin, several chunks, commit");
-    b.bytes(&frames[0]);
-    b.bytes(&frames[1]);
+    b.send_bytes(&frames[0]);
+    b.send_bytes(&frames[1]);
     b.now += 5_100_000;
-    assert_eq!(code(&b.bytes(&frames[2])), Some(NackCode::NoUpload));
-    let last = b.bytes(&frames[frames.len() - 1]);
+    assert_eq!(code(&b.send_bytes(&frames[2])), Some(NackCode::NoUpload));
+    let last = b.send_bytes(&frames[frames.len() - 1]);
     assert_eq!(code(&last), Some(NackCode::NoUpload));
     assert_eq!(b.node.controller().path().length(), before);
     // Slow but steady: 4.9 s between parts, 30 s in all.
@@ -306,7 +280,7 @@ fn an_upload_in_progress_expires() {
     let mut last = Vec::new();
     for f in &frames {
         b.now += 4_900_000;
-        last = b.bytes(f);
+        last = b.send_bytes(f);
     }
     assert!(acked(&last), "{last:?}");
     assert_ne!(b.node.controller().path().length(), before);
@@ -403,10 +377,10 @@ fn an_old_hosts_configuration_is_refused_not_misread() {
     );
     let mut out = [0u8; infeat::protocol::MAX_ENCODED];
     let n = infeat::protocol::serial::encode_frame(id::CONFIG, 10, &old, &mut out).expect("fits");
-    assert_eq!(code(&b.bytes(&out[..n])), Some(NackCode::BadPayload));
+    assert_eq!(code(&b.send_bytes(&out[..n])), Some(NackCode::BadPayload));
     let mut last = Vec::new();
     for f in b.link.upload(UploadKind::Config, &old) {
-        last = b.bytes(&f);
+        last = b.send_bytes(&f);
     }
     assert_eq!(code(&last), Some(NackCode::BadContent));
     assert_eq!(*b.node.controller().config(), before);
@@ -426,7 +400,7 @@ fn a_model_file_of_another_version_is_refused() {
     let before = format!("{:?}", b.node.controller().candidates());
     let mut last = Vec::new();
     for f in b.link.upload(UploadKind::Model, &file) {
-        last = b.bytes(&f);
+        last = b.send_bytes(&f);
     }
     assert_eq!(code(&last), Some(NackCode::Version), "{last:?}");
     assert_eq!(format!("{:?}", b.node.controller().candidates()), before);
