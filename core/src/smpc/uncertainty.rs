@@ -94,11 +94,20 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// bracket the t's) was computed with the configuration
     /// ([`StdTightening`](crate::chance::StdTightening)); the same bits as
     /// [`std_tightening`](crate::chance::std_tightening) each time.
-    pub(super) fn quantile_for(&self, input: &SmpcInput<'_, T>) -> T {
+    pub(super) fn quantile_for(&mut self, input: &SmpcInput<'_, T>) -> T {
         let epsilon = self.config.limits.epsilon;
+        let nu = input.channels.map(|channel| channel.a() + channel.a());
+        // The same `ε` and `ν` give the same multiplier: a channel whose
+        // noise forgetting has settled keeps its `ν` to the bit from sample
+        // to sample, and the quantile's software `f64` is then skipped.
+        let key = [epsilon, nu[0], nu[1]];
+        if let Some((memo, k)) = self.quantile_memo {
+            if memo == key {
+                return k;
+            }
+        }
         let mut k = self.gaussian_tightening;
-        for channel in input.channels {
-            let nu = channel.a() + channel.a();
+        for nu in nu {
             // A `RecursiveBlr` keeps a > 1 (ν > 2), so the multiplier always
             // exists; the fallback (the per-scale quantile, an overestimate
             // per standard deviation) is unreachable.
@@ -108,6 +117,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 .unwrap_or_else(|| tightening(epsilon, nu));
             k = fmax(k, kc);
         }
+        self.quantile_memo = Some((key, k));
         k
     }
 }

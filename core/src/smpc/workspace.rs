@@ -79,6 +79,9 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     /// sample, and its Gaussian multiplier `z_{1−ε}`.
     pub(super) tightening: StdTightening,
     pub(super) gaussian_tightening: T,
+    /// The last multiplier [`Smpc::quantile_for`] computed, keyed on the
+    /// `ε` and both channels' `ν` it was computed for.
+    pub(super) quantile_memo: Option<([T; 3], T)>,
     /// Discrete channel gains `ξ⁺ = α ξ + β a` of this sample.
     pub(super) alpha: [T; 2],
     pub(super) beta: [T; 2],
@@ -120,6 +123,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             quantile: T::ZERO,
             tightening: StdTightening::zeroed(),
             gaussian_tightening: T::ZERO,
+            quantile_memo: None,
             alpha: [T::ZERO; 2],
             beta: [T::ZERO; 2],
             variance: [[T::ZERO; H]; 2],
