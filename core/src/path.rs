@@ -642,19 +642,37 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// A non-finite `p` gives the path point at `s_hint` with non-finite
     /// errors.
     pub fn project(&self, p: [T; 2], s_hint: T, window: T) -> Projection<T> {
+        let (mut projection, _) = self.nearest(p, s_hint, window);
+        projection.distance = hypot(p[0] - projection.point.x, p[1] - projection.point.y);
+        projection
+    }
+
+    /// [`Path::project`] without the distance (left zero), with the index
+    /// of the segment holding the projection: what the SMPC's rollout needs
+    /// (with [`SpeedProfile::speed_ref_near`]) at every stage of every
+    /// trial, where a square root and the lookups again are a few percent
+    /// of the microcontroller's step.
+    pub(crate) fn nearest(&self, p: [T; 2], s_hint: T, window: T) -> (Projection<T>, usize) {
         let hint = self.clamp_progress(s_hint);
         let ahead = if window > T::ZERO { window } else { T::ZERO };
         let behind = ahead * T::of(0.25);
         if !(p[0].finite() && p[1].finite()) {
-            return self.projection_at(p, hint, true);
+            return self.nearest_at(p, hint, true);
         }
-        self.project_range(p, hint - behind, hint + ahead)
+        self.nearest_in(p, hint - behind, hint + ahead)
     }
 
     /// The nearest path point to `p` with progress in `[s_lo, s_hi]` (each
     /// clamped to the path; an inverted range is the single point `s_lo`).
     /// With `s_lo = 0`, `s_hi = length` this is the global nearest point.
     pub fn project_range(&self, p: [T; 2], s_lo: T, s_hi: T) -> Projection<T> {
+        let (mut projection, _) = self.nearest_in(p, s_lo, s_hi);
+        projection.distance = hypot(p[0] - projection.point.x, p[1] - projection.point.y);
+        projection
+    }
+
+    /// [`Path::project_range`] as [`Path::nearest`] gives it.
+    fn nearest_in(&self, p: [T; 2], s_lo: T, s_hi: T) -> (Projection<T>, usize) {
         let lo = self.clamp_progress(s_lo);
         let hi = fmax(self.clamp_progress(s_hi), lo);
         let first = self.segment_index(lo);
@@ -686,16 +704,19 @@ impl<T: Scalar, const N: usize> Path<T, N> {
                 best_pinned = pinned;
             }
         }
-        self.projection_at(p, fmin(fmax(best_s, lo), hi), best_pinned)
+        self.nearest_at(p, fmin(fmax(best_s, lo), hi), best_pinned)
     }
 
-    fn projection_at(&self, p: [T; 2], s: T, pinned: bool) -> Projection<T> {
+    /// The projection of `p` at progress `s` (clamped), without the
+    /// distance, and the index of the segment holding it.
+    fn nearest_at(&self, p: [T; 2], s: T, pinned: bool) -> (Projection<T>, usize) {
         // One segment lookup for the point and its errors.
         let s = self.clamp_progress(s);
-        let seg = self.segment(self.segment_index(s));
+        let index = self.segment_index(s);
+        let seg = self.segment(index);
         let point = self.point_on(&seg, s);
         let e = Self::errors_against(p, &point, seg.tangent);
-        Projection {
+        let projection = Projection {
             s: point.s,
             point,
             contouring: e.contouring,
@@ -703,8 +724,9 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             normal: e.d_contouring_dp,
             d_lag_dp: if pinned { e.d_lag_dp } else { [T::ZERO; 2] },
             d_progress_dp: if pinned { [T::ZERO; 2] } else { e.d_lag_dp },
-            distance: hypot(p[0] - point.x, p[1] - point.y),
-        }
+            distance: T::ZERO,
+        };
+        (projection, index)
     }
 
     /// The last vertex of the path.
@@ -824,13 +846,29 @@ impl<T: Scalar> SpeedProfile<T> {
     /// the type docs. Zero at the end of the path.
     pub fn speed_ref<const N: usize>(&self, path: &Path<T, N>, s: T) -> T {
         let s = path.clamp_progress(s);
+        let index = path.segment_index(s);
+        let curvature = path.point_on(&path.segment(index), s).curvature;
+        self.speed_ref_near(path, s, curvature, index)
+    }
+
+    /// [`SpeedProfile::speed_ref`] at a progress `s` already clamped, with
+    /// the curvature there and the index of the segment holding it, as a
+    /// [`Path::nearest`] projection gives them: the same bits without
+    /// looking them up again.
+    pub(crate) fn speed_ref_near<const N: usize>(
+        &self,
+        path: &Path<T, N>,
+        s: T,
+        curvature: T,
+        index: usize,
+    ) -> T {
         let two_decel = self.decel + self.decel;
         let v2_max = self.v_max * self.v_max;
         let mut v2 = self
-            .bend_limit_sq(path.point_at(s).curvature)
+            .bend_limit_sq(curvature)
             .min(two_decel * (path.length() - s));
         let segments = path.segments.as_slice();
-        for (j, seg) in segments.iter().enumerate().skip(path.segment_index(s)) {
+        for (j, seg) in segments.iter().enumerate().skip(index) {
             let s_next = seg.s0 + seg.length;
             let braking = two_decel * (s_next - s);
             if braking >= v2_max {

@@ -9,6 +9,30 @@ use super::types::{Activity, Entering, QpStatus, Side};
 use super::workspace::{unbounded, DenseQp};
 use crate::scalar::{fmax, Scalar};
 
+/// The longest run of exact zeros in `v` (the first of equal ones), as
+/// `start..end` (`0..0` if there is none). A NaN is not zero.
+fn longest_zero_run<T: Scalar>(v: &[T]) -> (usize, usize) {
+    let (mut best, mut run_start) = ((0, 0), None);
+    for (i, &x) in v.iter().enumerate() {
+        match (x == T::ZERO, run_start) {
+            (true, None) => run_start = Some(i),
+            (false, Some(start)) => {
+                if i - start > best.1 - best.0 {
+                    best = (start, i);
+                }
+                run_start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(start) = run_start {
+        if v.len() - start > best.1 - best.0 {
+            best = (start, v.len());
+        }
+    }
+    best
+}
+
 impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Rejects NaN, infinite and inconsistent data before anything is
     /// touched. `H`, `g` and `A` are checked where they are first read
@@ -53,12 +77,19 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 .iter()
                 .rposition(|&v| v != T::ZERO)
                 .map_or(lo, |j| j + 1);
+            let (gap_lo, gap_hi) = longest_zero_run(column.get(lo..hi).unwrap_or_default());
+            let (gap_lo, gap_hi) = (lo + gap_lo, lo + gap_hi);
             // `hi ≤ rows ≤ M ≤ u16::MAX` (`ROWS_FIT`).
             self.col_lo[c] = lo as u16;
             self.col_hi[c] = hi as u16;
-            if let (Some(span), Some(dst)) = (column.get(lo..hi), nrm.get_mut(lo..hi)) {
-                for (s, &v) in dst.iter_mut().zip(span) {
-                    *s += v * v;
+            self.gap_lo[c] = gap_lo as u16;
+            self.gap_hi[c] = gap_hi as u16;
+            // Adding the gap's zero squares would leave the sums as they are.
+            for (from, to) in [(lo, gap_lo), (gap_hi, hi)] {
+                if let (Some(span), Some(dst)) = (column.get(from..to), nrm.get_mut(from..to)) {
+                    for (s, &v) in dst.iter_mut().zip(span) {
+                        *s += v * v;
+                    }
                 }
             }
         }

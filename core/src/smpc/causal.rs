@@ -35,11 +35,14 @@ impl<T: Scalar, const H: usize> Causal<T, H> {
 
     /// `out += alpha · Gᵀ x` (`out` and `x` of length `H`).
     pub(super) fn add_transpose_times(&self, alpha: T, x: &[T], out: &mut [T]) {
+        let x = x.get(..H).unwrap_or(x);
         for (j, o) in out.iter_mut().enumerate().take(H) {
             let mut dot = T::ZERO;
             // Row r = j + t of column j holds c[t]: the same terms in the
-            // same order as indexing c[r - j], without the index.
-            for (&ct, &xr) in self.c.iter().zip(x.iter().take(H).skip(j)) {
+            // same order as indexing c[r - j], without the index (and on
+            // slices: `skip` and `take` adapters cost the microcontroller
+            // a dozen instructions a term).
+            for (&ct, &xr) in self.c.iter().zip(x.get(j..).unwrap_or_default()) {
                 dot += ct * xr;
             }
             *o += alpha * dot;
@@ -53,7 +56,24 @@ impl<T: Scalar, const H: usize> Causal<T, H> {
 pub(super) fn right_geometric<T: Scalar, const H: usize>(x: &mut [T], alpha: T, beta: T) {
     let mut acc = [T::ZERO; H];
     for col in x.chunks_exact_mut(H).rev() {
-        for (a, c) in acc.iter_mut().zip(col.iter_mut()) {
+        // Four entries at a time (each its own recursion, so the values
+        // of a plain loop): a quarter of the loop's overhead, which on the
+        // microcontroller is as much as its arithmetic.
+        let mut ca = acc.chunks_exact_mut(4);
+        let mut cc = col.chunks_exact_mut(4);
+        for (aq, cq) in (&mut ca).zip(&mut cc) {
+            if let ([a0, a1, a2, a3], [c0, c1, c2, c3]) = (aq, cq) {
+                *a0 = *a0 * alpha + *c0;
+                *c0 = beta * *a0;
+                *a1 = *a1 * alpha + *c1;
+                *c1 = beta * *a1;
+                *a2 = *a2 * alpha + *c2;
+                *c2 = beta * *a2;
+                *a3 = *a3 * alpha + *c3;
+                *c3 = beta * *a3;
+            }
+        }
+        for (a, c) in ca.into_remainder().iter_mut().zip(cc.into_remainder()) {
             *a = *a * alpha + *c;
             *c = beta * *a;
         }
@@ -65,7 +85,17 @@ pub(super) fn right_geometric<T: Scalar, const H: usize>(x: &mut [T], alpha: T, 
 pub(super) fn right_strict_suffix<T: Scalar, const H: usize>(x: &mut [T]) {
     let mut acc = [T::ZERO; H];
     for col in x.chunks_exact_mut(H).rev() {
-        for (a, c) in acc.iter_mut().zip(col.iter_mut()) {
+        // Four at a time, as in `right_geometric`.
+        let mut ca = acc.chunks_exact_mut(4);
+        let mut cc = col.chunks_exact_mut(4);
+        for (aq, cq) in (&mut ca).zip(&mut cc) {
+            for (a, c) in aq.iter_mut().zip(cq.iter_mut()) {
+                let old = *c;
+                *c = *a;
+                *a += old;
+            }
+        }
+        for (a, c) in ca.into_remainder().iter_mut().zip(cc.into_remainder()) {
             let old = *c;
             *c = *a;
             *a += old;

@@ -82,7 +82,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         for i in 0..H {
             s = model.step(&s, [z[i], z[H + i]]);
             out.states[i] = s;
-            let p = path.project([s.pose.x, s.pose.y], hint, self.config.progress_window);
+            let (p, segment) =
+                path.nearest([s.pose.x, s.pose.y], hint, self.config.progress_window);
             hint = p.s;
             out.progress[i] = p.s;
             out.contouring[i] = p.contouring;
@@ -92,7 +93,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             out.path_heading[i] = p.point.heading;
             let k = p.point.curvature;
             out.heading_gradient[i] = [k * p.d_progress_dp[0], k * p.d_progress_dp[1]];
-            let v_ref = self.config.speed_profile.speed_ref(path, p.s);
+            let v_ref = self
+                .config
+                .speed_profile
+                .speed_ref_near(path, p.s, k, segment);
             out.speed_ref[i] = v_ref;
             out.turn_ref[i] = v_ref * p.point.curvature;
         }

@@ -22,7 +22,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// `b/(a − 1)·P`; the per-step noise is `b/(a − 1)` alone.
     pub(super) fn propagate_uncertainty(&mut self, model: &Unicycle<T>, input: &SmpcInput<'_, T>) {
         let [cv, cw] = input.channels;
-        self.joint = JointCovariance::new(
+        // On the stack, not in the controller: it lives for this call only.
+        let mut joint = JointCovariance::new(
             input.covariance,
             &cv.weight_covariance(),
             &cw.weight_covariance(),
@@ -39,8 +40,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         let mut prev = input.state;
         for i in 0..H {
             let a = [self.z[i], self.z[H + i]];
-            model.propagate_joint(&prev, a, &mut self.joint, noise);
-            let cov = &self.joint.state;
+            model.propagate_joint(&prev, a, &mut joint, noise);
+            let cov = &joint.state;
             let psi = self.guess.path_heading[i];
             let (nx, ny) = (-sin(psi), cos(psi));
             let lat =

@@ -8,7 +8,6 @@ use super::causal::Causal;
 use super::config::SmpcConfig;
 use super::interface::Plan;
 use crate::chance::StdTightening;
-use crate::dynamics::JointCovariance;
 use crate::qp::DenseQp;
 use crate::scalar::zeros;
 use crate::{Interval, Scalar, State};
@@ -88,8 +87,6 @@ pub struct Smpc<T: Scalar, const H: usize, const Z: usize, const C: usize> {
     pub(super) variance: [[T; H]; 2],
     /// Feature bounds of each stage at the current linearisation point.
     pub(super) bounds: [[Interval<T>; 2]; H],
-    /// Joint covariance of state and weights along the guess.
-    pub(super) joint: JointCovariance<T>,
     pub(super) plan: Plan<T, H>,
     pub(super) has_plan: bool,
     /// Samples since the plan was made (0: made at the last solve).
@@ -128,7 +125,6 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             beta: [T::ZERO; 2],
             variance: [[T::ZERO; H]; 2],
             bounds: [[Interval::ZERO; 2]; H],
-            joint: JointCovariance::zeroed(),
             plan: Plan::zeroed(),
             has_plan: false,
             plan_age: 0,
