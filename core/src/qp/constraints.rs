@@ -10,25 +10,23 @@ use super::workspace::{unbounded, DenseQp};
 use crate::scalar::{fmax, Scalar};
 
 /// The longest run of exact zeros in `v` (the first of equal ones), as
-/// `start..end` (`0..0` if there is none). A NaN is not zero.
+/// `start..end` (`0..0` if there is none). A NaN is not zero. Runs are
+/// found with `position`, whose tight loops cost the microcontroller less
+/// than tracking each entry.
 fn longest_zero_run<T: Scalar>(v: &[T]) -> (usize, usize) {
-    let (mut best, mut run_start) = ((0, 0), None);
-    for (i, &x) in v.iter().enumerate() {
-        match (x == T::ZERO, run_start) {
-            (true, None) => run_start = Some(i),
-            (false, Some(start)) => {
-                if i - start > best.1 - best.0 {
-                    best = (start, i);
-                }
-                run_start = None;
-            }
-            _ => {}
+    let mut best = (0, 0);
+    let mut i = 0;
+    while let Some(z) = v.get(i..).and_then(|rest| rest.iter().position(|&x| x == T::ZERO)) {
+        let start = i + z;
+        let rest = v.get(start..).unwrap_or_default();
+        let end = rest
+            .iter()
+            .position(|&x| x != T::ZERO)
+            .map_or(v.len(), |e| start + e);
+        if end - start > best.1 - best.0 {
+            best = (start, end);
         }
-    }
-    if let Some(start) = run_start {
-        if v.len() - start > best.1 - best.0 {
-            best = (start, v.len());
-        }
+        i = end;
     }
     best
 }
@@ -178,12 +176,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             }
             let xi = self.x[i];
             let (lo, hi) = (self.lb[i], self.ub[i]);
-            let scale_lo = fmax(T::ONE, lo.abs());
-            let scale_hi = fmax(T::ONE, hi.abs());
+            // The scale only of a violated bound: most are met.
             let (viol, side, sc) = if !unbounded(lo) && lo - xi > T::ZERO {
-                (lo - xi, Side::Lower, scale_lo)
+                (lo - xi, Side::Lower, fmax(T::ONE, lo.abs()))
             } else if !unbounded(hi) && xi - hi > T::ZERO {
-                (xi - hi, Side::Upper, scale_hi)
+                (xi - hi, Side::Upper, fmax(T::ONE, hi.abs()))
             } else {
                 continue;
             };
@@ -266,5 +263,20 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             // NaN compares false: such an `x` fails elsewhere.
             excess > tol * self.scale_of(id, side)
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::longest_zero_run;
+
+    #[test]
+    fn longest_zero_run_finds_the_first_longest() {
+        assert_eq!(longest_zero_run::<f64>(&[]), (0, 0));
+        assert_eq!(longest_zero_run(&[1.0, 2.0]), (0, 0));
+        assert_eq!(longest_zero_run(&[0.0, 0.0]), (0, 2));
+        assert_eq!(longest_zero_run(&[1.0, 0.0, 2.0, 0.0, 0.0, 3.0]), (3, 5));
+        assert_eq!(longest_zero_run(&[0.0, 0.0, 1.0, 0.0, 0.0]), (0, 2));
+        assert_eq!(longest_zero_run(&[1.0, -0.0, f64::NAN, 0.0, 0.0, 0.0]), (3, 6));
     }
 }
