@@ -9,28 +9,6 @@ use super::types::{Activity, Entering, QpStatus, Side};
 use super::workspace::{unbounded, DenseQp};
 use crate::scalar::{fmax, Scalar};
 
-/// The longest run of exact zeros in `v` (the first of equal ones), as
-/// `start..end` (`0..0` if there is none). A NaN is not zero. Runs are
-/// found with `position`, whose tight loops cost the microcontroller less
-/// than tracking each entry.
-fn longest_zero_run<T: Scalar>(v: &[T]) -> (usize, usize) {
-    let mut best = (0, 0);
-    let mut i = 0;
-    while let Some(z) = v.get(i..).and_then(|rest| rest.iter().position(|&x| x == T::ZERO)) {
-        let start = i + z;
-        let rest = v.get(start..).unwrap_or_default();
-        let end = rest
-            .iter()
-            .position(|&x| x != T::ZERO)
-            .map_or(v.len(), |e| start + e);
-        if end - start > best.1 - best.0 {
-            best = (start, end);
-        }
-        i = end;
-    }
-    best
-}
-
 impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Rejects NaN, infinite and inconsistent data before anything is
     /// touched. `H`, `g` and `A` are checked where they are first read
@@ -75,19 +53,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 .iter()
                 .rposition(|&v| v != T::ZERO)
                 .map_or(lo, |j| j + 1);
-            let (gap_lo, gap_hi) = longest_zero_run(column.get(lo..hi).unwrap_or_default());
-            let (gap_lo, gap_hi) = (lo + gap_lo, lo + gap_hi);
             // `hi ≤ rows ≤ M ≤ u16::MAX` (`ROWS_FIT`).
             self.col_lo[c] = lo as u16;
             self.col_hi[c] = hi as u16;
-            self.gap_lo[c] = gap_lo as u16;
-            self.gap_hi[c] = gap_hi as u16;
-            // Adding the gap's zero squares would leave the sums as they are.
-            for (from, to) in [(lo, gap_lo), (gap_hi, hi)] {
-                if let (Some(span), Some(dst)) = (column.get(from..to), nrm.get_mut(from..to)) {
-                    for (s, &v) in dst.iter_mut().zip(span) {
-                        *s += v * v;
-                    }
+            if let (Some(span), Some(dst)) = (column.get(lo..hi), nrm.get_mut(lo..hi)) {
+                for (s, &v) in dst.iter_mut().zip(span) {
+                    *s += v * v;
                 }
             }
         }
@@ -263,20 +234,5 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             // NaN compares false: such an `x` fails elsewhere.
             excess > tol * self.scale_of(id, side)
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::longest_zero_run;
-
-    #[test]
-    fn longest_zero_run_finds_the_first_longest() {
-        assert_eq!(longest_zero_run::<f64>(&[]), (0, 0));
-        assert_eq!(longest_zero_run(&[1.0, 2.0]), (0, 0));
-        assert_eq!(longest_zero_run(&[0.0, 0.0]), (0, 2));
-        assert_eq!(longest_zero_run(&[1.0, 0.0, 2.0, 0.0, 0.0, 3.0]), (3, 5));
-        assert_eq!(longest_zero_run(&[0.0, 0.0, 1.0, 0.0, 0.0]), (0, 2));
-        assert_eq!(longest_zero_run(&[1.0, -0.0, f64::NAN, 0.0, 0.0, 0.0]), (3, 6));
     }
 }

@@ -315,18 +315,13 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         ax.fill(T::ZERO);
         for c in 0..n {
             let xc = self.x[c];
+            let (lo, hi) = (usize::from(self.col_lo[c]), usize::from(self.col_hi[c]));
             if xc == T::ZERO {
                 continue;
             }
-            let (lo, hi) = (usize::from(self.col_lo[c]), usize::from(self.col_hi[c]));
-            let (gap_lo, gap_hi) = (usize::from(self.gap_lo[c]), usize::from(self.gap_hi[c]));
             let column = col(self.a.as_slice(), M, c, rows);
-            // The column's zeros (outside its span and in its gap) would add
-            // `±0` to values they leave as they are.
-            for (from, to) in [(lo, gap_lo), (gap_hi, hi)] {
-                if let (Some(x), Some(y)) = (column.get(from..to), ax.get_mut(from..to)) {
-                    linalg::axpy(xc, x, y);
-                }
+            if let (Some(x), Some(y)) = (column.get(lo..hi), ax.get_mut(lo..hi)) {
+                linalg::axpy(xc, x, y);
             }
         }
     }

@@ -141,39 +141,13 @@ pub(crate) fn cholesky<T: Scalar>(
             ) else {
                 return Err(());
             };
-            pair_update(dst, f0, c0, f1, c1);
+            for ((y, &a), &b) in dst.iter_mut().zip(c0).zip(c1) {
+                *y -= f0 * a + f1 * b;
+            }
         }
         k += 2;
     }
     Ok(())
-}
-
-/// `y -= f0 · a + f1 · b` entry by entry over the common length, four at a
-/// time as in [`axpy`] (the values of a plain loop): the Cholesky
-/// factorisation's trailing update.
-#[inline(always)]
-fn pair_update<T: Scalar>(y: &mut [T], f0: T, a: &[T], f1: T, b: &[T]) {
-    let len = y.len().min(a.len()).min(b.len());
-    let (y, a, b) = (&mut y[..len], &a[..len], &b[..len]);
-    let mut cy = y.chunks_exact_mut(4);
-    let mut ca = a.chunks_exact(4);
-    let mut cb = b.chunks_exact(4);
-    for ((yq, aq), bq) in (&mut cy).zip(&mut ca).zip(&mut cb) {
-        if let ([y0, y1, y2, y3], [a0, a1, a2, a3], [b0, b1, b2, b3]) = (yq, aq, bq) {
-            *y0 -= f0 * *a0 + f1 * *b0;
-            *y1 -= f0 * *a1 + f1 * *b1;
-            *y2 -= f0 * *a2 + f1 * *b2;
-            *y3 -= f0 * *a3 + f1 * *b3;
-        }
-    }
-    for ((yi, &ai), &bi) in cy
-        .into_remainder()
-        .iter_mut()
-        .zip(ca.remainder())
-        .zip(cb.remainder())
-    {
-        *yi -= f0 * ai + f1 * bi;
-    }
 }
 
 /// Takes the square root of pivot `k` (already updated by every earlier

@@ -82,12 +82,6 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     /// every stationary point, skips a third of `A`.
     pub(super) col_lo: [u16; N],
     pub(super) col_hi: [u16; N],
-    /// Per column, the longest run of zeros `gap_lo..gap_hi` inside its
-    /// span (empty if none), skipped as well: a stage's speed column is zero
-    /// on the speed rows before the stage, a turn-rate column on all the
-    /// speed rows, which halves `A x` again.
-    pub(super) gap_lo: [u16; N],
-    pub(super) gap_hi: [u16; N],
     pub(super) scale_row: SVector<T, M>,
     /// During a solve, each row's `1 / ‖a_j‖` (set by `measure_rows`);
     /// after it, the row multipliers (set by `finish`). One vector for
@@ -174,8 +168,6 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             ax: zeros(),
             col_lo: [0; N],
             col_hi: [0; N],
-            gap_lo: [0; N],
-            gap_hi: [0; N],
             scale_row: zeros(),
             row_y: zeros(),
             bound_z: zeros(),

@@ -89,10 +89,13 @@ pub(super) fn right_strict_suffix<T: Scalar, const H: usize>(x: &mut [T]) {
         let mut ca = acc.chunks_exact_mut(4);
         let mut cc = col.chunks_exact_mut(4);
         for (aq, cq) in (&mut ca).zip(&mut cc) {
-            for (a, c) in aq.iter_mut().zip(cq.iter_mut()) {
-                let old = *c;
-                *c = *a;
-                *a += old;
+            if let ([a0, a1, a2, a3], [c0, c1, c2, c3]) = (aq, cq) {
+                let old = [*c0, *c1, *c2, *c3];
+                [*c0, *c1, *c2, *c3] = [*a0, *a1, *a2, *a3];
+                *a0 += old[0];
+                *a1 += old[1];
+                *a2 += old[2];
+                *a3 += old[3];
             }
         }
         for (a, c) in ca.into_remainder().iter_mut().zip(cc.into_remainder()) {
