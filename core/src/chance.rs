@@ -75,7 +75,9 @@
 //! 24 of these references (to `1e-12`) and a round trip through a CDF the
 //! test integrates itself. A call costs about 2–5 µs on a desktop CPU; it
 //! is all `f64`, which a Cortex-M4F emulates in software, so it is much
-//! slower there. The SMPC calls it once per channel and sample through a
+//! slower there. The SMPC calls it at most once per channel and sample
+//! (not at all while both channels' `ν` stay the bits they were the sample
+//! before: it keeps the last multiplier) through a
 //! [`StdTightening`], which keeps what depends on `ε` alone (the Gaussian
 //! and Cauchy quantiles bracketing the iteration, the Gaussian multiplier
 //! itself) from its configuration on; within a call the `ln Γ` ratios of
