@@ -410,9 +410,8 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
                 Some(k) => mask_inner.get_mut(k),
             };
             if let Some(mask) = mask {
-                // Post-activation > 0 exactly when pre-activation > 0.
-                for (m, &hi) in mask.iter_mut().zip(h.iter()) {
-                    *m = hi > T::ZERO;
+                for (m, &ai) in mask.iter_mut().zip(h.iter()) {
+                    *m = ai > T::ZERO;
                 }
             }
         });
@@ -441,19 +440,19 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
         (y, grad)
     }
 
-    /// The forward pass; `on_layer(k, h)` sees the post-activation of hidden
-    /// layer `k` (0 = first). Shared by both passes so they compute the same
-    /// value bit for bit.
+    /// The forward pass; `on_layer(k, a)` sees the pre-activation of
+    /// hidden layer `k` (0 = first). Shared by both passes so they compute
+    /// the same value bit for bit.
     #[inline(always)]
     fn pass(&self, x: &[T; IN], mut on_layer: impl FnMut(usize, &[T; WIDTH])) -> T {
         let z = self.scaling.standardise(x);
-        let mut h = dense_relu(&self.w_first, z.as_slice(), &self.b_first);
-        on_layer(0, &h);
+        let mut a = affine(&self.w_first, &z.data.0[0], &self.b_first, false);
+        on_layer(0, &a);
         for (k, (w, b)) in self.w_inner.iter().zip(self.b_inner.iter()).enumerate() {
-            h = dense_relu(w, &h, b);
-            on_layer(k + 1, &h);
+            a = affine(w, &a, b, true);
+            on_layer(k + 1, &a);
         }
-        let y = self.w_out.dot(&SVector::from(h)) + self.b_out;
+        let y = self.w_out.dot(&SVector::from(relu(a))) + self.b_out;
         self.scaling.out_mean + self.scaling.out_std * y
     }
 
@@ -514,56 +513,90 @@ fn visit_layer_mut<T: Scalar, const O: usize, const I: usize>(
     b.iter_mut().for_each(f);
 }
 
-/// `relu(W x + b)`, column by column into accumulators that stay in
-/// registers where the target has enough (the Cortex-M4F's 32
-/// single-precision registers hold a 20-wide layer): nalgebra's `gemv`
-/// loads and stores the output once per column. These layers are where
-/// the SMPC's command-aware bounds spend their time (two forward passes
-/// per stage, channel and re-linearisation). The sums run in `gemv`'s order
-/// (bias, then column 0, 1, …), so the values are the same to the bit.
-/// ReLU is "negative → 0" rather than `max`, so that NaN propagates.
+/// `W x + b`, every output's sum in `gemv`'s order (bias, then column 0,
+/// 1, …) so that the values are those of a plain loop; with `relu_input`
+/// the input is the previous layer's pre-activation and the sums are those
+/// of `W relu(x) + b`, the columns of the units that the ReLU zeroes
+/// skipped: their terms are `w · 0`, which leave every sum unchanged (up
+/// to the sign of a sum that is exactly zero), and in a trained network
+/// about half the units are off. ReLU is "not positive → 0" rather than
+/// `max`, so that NaN propagates: a NaN unit is not skipped.
+/// These layers are where the SMPC's command-aware bounds spend their
+/// time (two forward passes per stage, channel and re-linearisation).
 #[inline(always)]
-fn dense_relu<T: Scalar, const O: usize, const I: usize>(
+fn affine<T: Scalar, const O: usize, const I: usize>(
     w: &SMatrix<T, O, I>,
-    x: &[T],
+    x: &[T; I],
     b: &SVector<T, O>,
+    relu_input: bool,
 ) -> [T; O] {
-    let mut acc = [T::ZERO; O];
-    acc.copy_from_slice(b.as_slice());
-    // Four outputs at a time, held in registers across all the inputs
-    // (column-major weights: their four weights of an input are
-    // contiguous). Each output still sums `b_i + w_i0 x_0 + w_i1 x_1 + …`
-    // in that order, so the values are those of a plain loop.
-    let mut start = 0;
-    let mut blocks = acc.chunks_exact_mut(4);
-    for block in &mut blocks {
-        if let [a0, a1, a2, a3] = block {
-            let (mut s0, mut s1, mut s2, mut s3) = (*a0, *a1, *a2, *a3);
-            for (col, &xj) in w.as_slice().chunks_exact(O).zip(x) {
-                if let Some(&[w0, w1, w2, w3]) = col.get(start..start + 4) {
-                    s0 += w0 * xj;
-                    s1 += w1 * xj;
-                    s2 += w2 * xj;
-                    s3 += w3 * xj;
-                }
+    let mut acc = b.data.0[0];
+    let cols = &w.data.0;
+    if let Ok(wide) = <&mut [T; WIDE]>::try_from(acc.as_mut_slice()) {
+        // The paper's width, with every sum a local that stays in a
+        // register: see [`WIDE`].
+        let [mut a0, mut a1, mut a2, mut a3, mut a4, mut a5, mut a6, mut a7, mut a8, mut a9, mut a10, mut a11, mut a12, mut a13, mut a14, mut a15, mut a16, mut a17, mut a18, mut a19] = *wide;
+        // Indexed rather than zipped: at `opt-level = "s"` the zip's
+        // end test takes five instructions a column, the range's one.
+        for j in 0..I {
+            let (xj, col) = (x[j], &cols[j]);
+            if relu_input && xj <= T::ZERO {
+                continue;
             }
-            (*a0, *a1, *a2, *a3) = (s0, s1, s2, s3);
-        }
-        start += 4;
-    }
-    for (k, a) in blocks.into_remainder().iter_mut().enumerate() {
-        for (col, &xj) in w.as_slice().chunks_exact(O).zip(x) {
-            if let Some(&wij) = col.get(start + k) {
-                *a += wij * xj;
+            if let Ok(&[w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19]) = <&[T; WIDE]>::try_from(col.as_slice()) {
+                    a0 += w0 * xj;
+                    a1 += w1 * xj;
+                    a2 += w2 * xj;
+                    a3 += w3 * xj;
+                    a4 += w4 * xj;
+                    a5 += w5 * xj;
+                    a6 += w6 * xj;
+                    a7 += w7 * xj;
+                    a8 += w8 * xj;
+                    a9 += w9 * xj;
+                    a10 += w10 * xj;
+                    a11 += w11 * xj;
+                    a12 += w12 * xj;
+                    a13 += w13 * xj;
+                    a14 += w14 * xj;
+                    a15 += w15 * xj;
+                    a16 += w16 * xj;
+                    a17 += w17 * xj;
+                    a18 += w18 * xj;
+                    a19 += w19 * xj;
             }
         }
+        *wide = [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16, a17, a18, a19];
+        return acc;
     }
-    for a in &mut acc {
-        if *a < T::ZERO {
-            *a = T::ZERO;
+    for (col, &xj) in cols.iter().zip(x) {
+        if relu_input && xj <= T::ZERO {
+            continue;
+        }
+        for (a, &wij) in acc.iter_mut().zip(col) {
+            *a += wij * xj;
         }
     }
     acc
+}
+
+/// The width whose layers [`affine`] sums with every sum in a register
+/// (the paper's networks): the Cortex-M4F's 32 single-precision registers
+/// hold its 20 sums, the input and the weights in flight, so each weight
+/// is loaded once and each sum stored once. At `opt-level = "s"` the
+/// compiler does not unroll the plain loop that does this for other
+/// widths, and keeps those sums in memory.
+const WIDE: usize = 20;
+
+/// ReLU as "negative → 0" rather than `max`, so that NaN propagates.
+#[inline(always)]
+fn relu<T: Scalar, const N: usize>(mut a: [T; N]) -> [T; N] {
+    for ai in &mut a {
+        if *ai < T::ZERO {
+            *ai = T::ZERO;
+        }
+    }
+    a
 }
 
 #[inline(always)]
