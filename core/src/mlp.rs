@@ -270,7 +270,11 @@ impl<T: Scalar, const IN: usize> Standardisation<T, IN> {
 /// [module docs](self) for the parameter order and the gradient convention.
 ///
 /// Holds only finite parameters and a valid [`Standardisation`].
+// `repr(C)`: the layers in the order a pass reads them, so that the first
+// layer's weights lie within a load's reach (1 KiB on Thumb-2) of the
+// model's address and need no address arithmetic of their own.
 #[derive(Debug, Clone, PartialEq)]
+#[repr(C)]
 pub struct Mlp<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> {
     w_first: SMatrix<T, WIDTH, IN>,
     b_first: SVector<T, WIDTH>,
@@ -452,7 +456,7 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
             a = affine(w, &a, b, true);
             on_layer(k + 1, &a);
         }
-        let y = self.w_out.dot(&SVector::from(relu(a))) + self.b_out;
+        let y = dot_relu(&self.w_out, &a) + self.b_out;
         self.scaling.out_mean + self.scaling.out_std * y
     }
 
@@ -587,6 +591,47 @@ fn affine<T: Scalar, const O: usize, const I: usize>(
 /// compiler does not unroll the plain loop that does this for other
 /// widths, and keeps those sums in memory.
 const WIDE: usize = 20;
+
+/// `w · relu(a)` summed as nalgebra's `dot` sums it (eight partial sums
+/// over the first multiple of eight, combined pairwise, then the rest in
+/// order), so the value is the same to the bit, with the terms of the
+/// units the ReLU zeroes skipped as in [`affine`]. Vectors of two to four
+/// take nalgebra's own special cases.
+#[inline(always)]
+fn dot_relu<T: Scalar, const N: usize>(w: &SVector<T, N>, a: &[T; N]) -> T {
+    if (2..=4).contains(&N) {
+        return w.dot(&SVector::from(relu(*a)));
+    }
+    let term = |s: T, wi: T, ai: T| if ai <= T::ZERO { s } else { s + wi * ai };
+    let w = &w.data.0[0];
+    let mut s = [T::ZERO; 8];
+    let mut ws = w.chunks_exact(8);
+    let mut chunks = ws.by_ref().zip(a.chunks_exact(8));
+    for (wc, ac) in &mut chunks {
+        if let (&[w0, w1, w2, w3, w4, w5, w6, w7], &[a0, a1, a2, a3, a4, a5, a6, a7]) = (wc, ac) {
+            s = [
+                term(s[0], w0, a0),
+                term(s[1], w1, a1),
+                term(s[2], w2, a2),
+                term(s[3], w3, a3),
+                term(s[4], w4, a4),
+                term(s[5], w5, a5),
+                term(s[6], w6, a6),
+                term(s[7], w7, a7),
+            ];
+        }
+    }
+    let mut res = T::ZERO;
+    res += s[0] + s[4];
+    res += s[1] + s[5];
+    res += s[2] + s[6];
+    res += s[3] + s[7];
+    let done = N / 8 * 8;
+    for (&wi, &ai) in ws.remainder().iter().zip(a.iter().skip(done)) {
+        res = term(res, wi, ai);
+    }
+    res
+}
 
 /// ReLU as "negative → 0" rather than `max`, so that NaN propagates.
 #[inline(always)]
