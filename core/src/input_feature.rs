@@ -106,6 +106,14 @@ pub trait InputFeatureModel<T: Scalar> {
     /// `xi` (exact for maps monotone in `u`, a subset otherwise; `[0, 0]`
     /// for invalid input).
     fn reachable(&self, xi: &Twist<T>, limits: &Interval<T>) -> Interval<T>;
+
+    /// Lipschitz constants `[L_v, L_ω]` of the feature in the state: for
+    /// every command `u`, `|f(ξ', u) − f(ξ, u)| ≤ L_v |v' − v| + L_ω |ω' −
+    /// ω|` (and so for both ends of [`Self::reachable`]), up to rounding;
+    /// `None` when the model gives none.
+    fn state_lipschitz(&self) -> Option<[T; 2]> {
+        None
+    }
 }
 
 /// Why an inversion stopped.
@@ -217,6 +225,9 @@ impl<T: Scalar> InputFeatureModel<T> for IdentityFeature {
         } else {
             degenerate()
         }
+    }
+    fn state_lipschitz(&self) -> Option<[T; 2]> {
+        Some([T::ZERO; 2])
     }
 }
 
@@ -572,6 +583,10 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
             hi: fmax(f_lo, f_hi),
         }
     }
+    fn state_lipschitz(&self) -> Option<[T; 2]> {
+        let [l_v, l_omega, _] = self.forward.input_lipschitz();
+        Some([l_v, l_omega])
+    }
 }
 
 /// One candidate input-feature pair: identity or learned. An enum rather
@@ -648,6 +663,12 @@ impl<T: Scalar> InputFeatureModel<T> for FeatureModel<T> {
         match self {
             FeatureModel::Identity(m) => m.reachable(xi, limits),
             FeatureModel::Learned(m) => m.reachable(xi, limits),
+        }
+    }
+    fn state_lipschitz(&self) -> Option<[T; 2]> {
+        match self {
+            FeatureModel::Identity(m) => m.state_lipschitz(),
+            FeatureModel::Learned(m) => m.state_lipschitz(),
         }
     }
 }

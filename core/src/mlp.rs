@@ -395,6 +395,26 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
         }
     }
 
+    /// A Lipschitz constant of the output in each raw input: for inputs
+    /// `x`, `x'` that differ only in input `k`, `|f(x') − f(x)| ≤ L_k ·
+    /// |x'_k − x_k|`, and in general `|f(x') − f(x)| ≤ Σ_k L_k |x'_k − x_k|`.
+    /// The product of the layers' absolute weights (each ReLU passes at most
+    /// its input's change), so it holds everywhere and is loose where few
+    /// units are on. Rounded as computed: a caller that certifies with it
+    /// keeps a margin.
+    pub fn input_lipschitz(&self) -> [T; IN] {
+        let mut r = self.w_out.data.0[0].map(|w| w.abs());
+        for w in self.w_inner.iter().rev() {
+            r = w.data.0.each_ref().map(|col| abs_dot(col, &r));
+        }
+        let out_std = self.scaling.out_std;
+        let mut l = self.w_first.data.0.each_ref().map(|col| abs_dot(col, &r));
+        for (lk, &s) in l.iter_mut().zip(self.scaling.in_std.iter()) {
+            *lk = out_std * *lk / s;
+        }
+        l
+    }
+
     /// The model's output at the raw input `x`.
     #[inline]
     pub fn forward(&self, x: &[T; IN]) -> T {
@@ -539,7 +559,8 @@ fn affine<T: Scalar, const O: usize, const I: usize>(
     if let Ok(wide) = <&mut [T; WIDE]>::try_from(acc.as_mut_slice()) {
         // The paper's width, with every sum a local that stays in a
         // register: see [`WIDE`].
-        let [mut a0, mut a1, mut a2, mut a3, mut a4, mut a5, mut a6, mut a7, mut a8, mut a9, mut a10, mut a11, mut a12, mut a13, mut a14, mut a15, mut a16, mut a17, mut a18, mut a19] = *wide;
+        let [mut a0, mut a1, mut a2, mut a3, mut a4, mut a5, mut a6, mut a7, mut a8, mut a9, mut a10, mut a11, mut a12, mut a13, mut a14, mut a15, mut a16, mut a17, mut a18, mut a19] =
+            *wide;
         // Indexed rather than zipped: at `opt-level = "s"` the zip's
         // end test takes five instructions a column, the range's one.
         for j in 0..I {
@@ -547,30 +568,36 @@ fn affine<T: Scalar, const O: usize, const I: usize>(
             if relu_input && xj <= T::ZERO {
                 continue;
             }
-            if let Ok(&[w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19]) = <&[T; WIDE]>::try_from(col.as_slice()) {
-                    a0 += w0 * xj;
-                    a1 += w1 * xj;
-                    a2 += w2 * xj;
-                    a3 += w3 * xj;
-                    a4 += w4 * xj;
-                    a5 += w5 * xj;
-                    a6 += w6 * xj;
-                    a7 += w7 * xj;
-                    a8 += w8 * xj;
-                    a9 += w9 * xj;
-                    a10 += w10 * xj;
-                    a11 += w11 * xj;
-                    a12 += w12 * xj;
-                    a13 += w13 * xj;
-                    a14 += w14 * xj;
-                    a15 += w15 * xj;
-                    a16 += w16 * xj;
-                    a17 += w17 * xj;
-                    a18 += w18 * xj;
-                    a19 += w19 * xj;
+            if let Ok(
+                &[w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18, w19],
+            ) = <&[T; WIDE]>::try_from(col.as_slice())
+            {
+                a0 += w0 * xj;
+                a1 += w1 * xj;
+                a2 += w2 * xj;
+                a3 += w3 * xj;
+                a4 += w4 * xj;
+                a5 += w5 * xj;
+                a6 += w6 * xj;
+                a7 += w7 * xj;
+                a8 += w8 * xj;
+                a9 += w9 * xj;
+                a10 += w10 * xj;
+                a11 += w11 * xj;
+                a12 += w12 * xj;
+                a13 += w13 * xj;
+                a14 += w14 * xj;
+                a15 += w15 * xj;
+                a16 += w16 * xj;
+                a17 += w17 * xj;
+                a18 += w18 * xj;
+                a19 += w19 * xj;
             }
         }
-        *wide = [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16, a17, a18, a19];
+        *wide = [
+            a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16, a17, a18,
+            a19,
+        ];
         return acc;
     }
     for (col, &xj) in cols.iter().zip(x) {
@@ -631,6 +658,13 @@ fn dot_relu<T: Scalar, const N: usize>(w: &SVector<T, N>, a: &[T; N]) -> T {
         res = term(res, wi, ai);
     }
     res
+}
+
+/// `Σ |a_i| b_i`.
+fn abs_dot<T: Scalar, const N: usize>(a: &[T; N], b: &[T; N]) -> T {
+    a.iter()
+        .zip(b)
+        .fold(T::ZERO, |s, (&ai, &bi)| s + ai.abs() * bi)
 }
 
 /// ReLU as "negative → 0" rather than `max`, so that NaN propagates.

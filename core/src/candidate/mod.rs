@@ -126,6 +126,12 @@ impl<T: Scalar> InputFeatureModel<T> for FeatureRef<'_, T> {
             FeatureRef::Learned(m) => m.reachable(xi, limits),
         }
     }
+    fn state_lipschitz(&self) -> Option<[T; 2]> {
+        match self {
+            FeatureRef::Identity(m) => m.state_lipschitz(),
+            FeatureRef::Learned(m) => m.state_lipschitz(),
+        }
+    }
 }
 
 /// A candidate as a controller holds it: its pairs (borrowed from the

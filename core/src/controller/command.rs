@@ -79,6 +79,15 @@ impl<T: Scalar> StageBounds<T> for CommandWindows<'_, T> {
             self.features[c].reachable(xi, &window)
         })
     }
+
+    // The windows do not depend on the velocity: the bounds move with it
+    // as the features at the windows' ends do.
+    fn state_lipschitz(&self) -> Option<[[T; 2]; 2]> {
+        Some([
+            self.features[0].state_lipschitz()?,
+            self.features[1].state_lipschitz()?,
+        ])
+    }
 }
 
 impl<'a, T: Scalar> CommandWindows<'a, T> {

@@ -59,6 +59,14 @@ impl<T: Scalar> core::fmt::Debug for SmpcInput<'_, T> {
 pub trait StageBounds<T: Scalar> {
     /// `[speed, turn rate]` feature bounds of stage `stage` starting at `xi`.
     fn bounds(&self, stage: usize, xi: &Twist<T>) -> [Interval<T>; 2];
+
+    /// Per channel, Lipschitz constants `[L_v, L_ω]` of both ends of the
+    /// bounds in the starting velocity, at every stage, up to rounding:
+    /// lets the SMPC skip re-evaluating bounds that cannot have moved onto
+    /// the plan. `None` (the default): always evaluate.
+    fn state_lipschitz(&self) -> Option<[[T; 2]; 2]> {
+        None
+    }
 }
 
 /// The optimal plan and the predictions along it.

@@ -4,6 +4,7 @@
 //! The passes after the first keep the first pass's Hessian and refresh it
 //! only when their QP does not settle within [`KEPT_HESSIAN_ITERATIONS`].
 
+use super::bounds::BoundsCall;
 use super::config::{SmpcConfig, SmpcError};
 use super::interface::{input_is_finite, SmpcInput};
 use super::workspace::{Rollout, Smpc};
@@ -139,6 +140,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             max_violation: T::ZERO,
         };
         let mut merit = T::ZERO;
+        // Whether the last evaluation of the bounds moved the guess.
+        let mut clamped = false;
         for pass in 0..self.config.relinearisations {
             // The guess rollout is current: either fresh (pass 0) or the
             // accepted candidate of the previous pass.
@@ -147,7 +150,7 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 let mut r = Rollout::default();
                 self.rollout(&model, path, input, &z, &mut r);
                 self.guess = r;
-                self.update_bounds(&model, path, input);
+                clamped = self.update_bounds(&model, path, input, BoundsCall::First);
                 self.propagate_uncertainty(&model, input);
                 merit = self.merit(&self.guess, input);
                 info.merit_initial = merit;
@@ -244,7 +247,12 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 break;
             }
             info.accepted += 1;
-            self.update_bounds(&model, path, input);
+            let call = if pass + 1 == self.config.relinearisations && !clamped {
+                BoundsCall::Last { t }
+            } else {
+                BoundsCall::Again
+            };
+            clamped = self.update_bounds(&model, path, input, call);
             self.propagate_uncertainty(&model, input);
             // The tightening moved with the plan: the next pass's trials are
             // compared with the accepted plan's cost under the same
