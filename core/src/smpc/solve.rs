@@ -140,8 +140,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             max_violation: T::ZERO,
         };
         let mut merit = T::ZERO;
-        // Whether the last evaluation of the bounds moved the guess.
-        let mut clamped = false;
+        // How far the last evaluation of the bounds moved the guess.
+        let mut clamped = [T::ZERO; 2];
         for pass in 0..self.config.relinearisations {
             // The guess rollout is current: either fresh (pass 0) or the
             // accepted candidate of the previous pass.
@@ -247,8 +247,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 break;
             }
             info.accepted += 1;
-            let call = if pass + 1 == self.config.relinearisations && !clamped {
-                BoundsCall::Last { t }
+            let call = if pass + 1 == self.config.relinearisations {
+                BoundsCall::Last { t, clamped }
             } else {
                 BoundsCall::Again
             };
