@@ -140,8 +140,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             max_violation: T::ZERO,
         };
         let mut merit = T::ZERO;
-        // How far the last evaluation of the bounds moved the guess.
-        let mut clamped = [T::ZERO; 2];
+        // Whether the last evaluation of the bounds moved the guess.
+        let mut clamped = false;
         for pass in 0..self.config.relinearisations {
             // The guess rollout is current: either fresh (pass 0) or the
             // accepted candidate of the previous pass.
@@ -247,8 +247,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 break;
             }
             info.accepted += 1;
-            let call = if pass + 1 == self.config.relinearisations {
-                BoundsCall::Last { t, clamped }
+            let call = if pass + 1 == self.config.relinearisations && !clamped {
+                BoundsCall::Last { t }
             } else {
                 BoundsCall::Again
             };
