@@ -2,7 +2,11 @@
 //! at the velocity it starts from (from the caller's
 //! [`StageBounds`](crate::smpc::StageBounds), or the input's fixed bounds),
 //! evaluated at each pass's linearisation point, and the bounds the warm
-//! start is clamped into.
+//! start is clamped into. The first stage's bounds (at the measured
+//! velocity) are evaluated once a sample; after the last pass, whose bounds
+//! no QP uses, a stage whose features the caller's Lipschitz constants
+//! show to lie inside its bounds wherever the velocity moved them keeps
+//! them unevaluated. Both give the plan that evaluating every stage gives.
 
 use super::interface::SmpcInput;
 use super::workspace::{Rollout, Smpc};
