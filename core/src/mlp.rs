@@ -561,10 +561,12 @@ fn affine<T: Scalar, const O: usize, const I: usize>(
         // register: see [`WIDE`].
         let [mut a0, mut a1, mut a2, mut a3, mut a4, mut a5, mut a6, mut a7, mut a8, mut a9, mut a10, mut a11, mut a12, mut a13, mut a14, mut a15, mut a16, mut a17, mut a18, mut a19] =
             *wide;
-        // Indexed rather than zipped: at `opt-level = "s"` the zip's
-        // end test takes five instructions a column, the range's one.
-        for j in 0..I {
-            let (xj, col) = (x[j], &cols[j]);
+        // Walked as slices: at `opt-level = "s"` a zipped or indexed loop
+        // re-derives its end every column (six instructions).
+        let (mut xs, mut cs): (&[T], &[[T; O]]) = (x, cols);
+        while let ([xj, x_rest @ ..], [col, c_rest @ ..]) = (xs, cs) {
+            (xs, cs) = (x_rest, c_rest);
+            let xj = *xj;
             if relu_input && xj <= T::ZERO {
                 continue;
             }
