@@ -573,8 +573,9 @@ impl<T: Scalar> InputFeatureModel<T> for LearnedFeature<T> {
         if !xi.is_finite() || !is_valid(limits) {
             return degenerate();
         }
-        let f_lo = self.feature(xi, limits.lo);
-        let f_hi = self.feature(xi, limits.hi);
+        let [f_lo, f_hi] = self
+            .forward
+            .forward_pair(&[xi.v, xi.omega, T::ZERO], [limits.lo, limits.hi]);
         if !f_lo.finite() || !f_hi.finite() {
             return degenerate();
         }

@@ -464,16 +464,52 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
         (y, grad)
     }
 
+    /// The outputs at `x` with its last input replaced by each of `last`,
+    /// each bit-identical to [`Self::forward`] there, for about the cost of
+    /// 1.9 passes: the other inputs' standardisation and first-layer terms
+    /// are shared (a feature's values at both ends of a command interval).
+    pub fn forward_pair(&self, x: &[T; IN], last: [T; 2]) -> [T; 2] {
+        let z = self.scaling.standardise(x);
+        let split = (self.w_first.data.0.split_last())
+            .zip(z.as_slice().split_last())
+            .zip(self.scaling.in_mean.last().zip(self.scaling.in_std.last()));
+        let Some((((last_col, cols), (_, zs)), (&m, &s))) = split else {
+            // No inputs: the output does not depend on them.
+            return last.map(|_| self.forward(x));
+        };
+        let shared = affine(self.b_first.data.0[0], cols, zs, false);
+        last.map(|u| {
+            let a = affine(
+                shared,
+                core::slice::from_ref(last_col),
+                &[(u - m) / s],
+                false,
+            );
+            self.finish(a, |_, _| {})
+        })
+    }
+
     /// The forward pass; `on_layer(k, a)` sees the pre-activation of
-    /// hidden layer `k` (0 = first). Shared by both passes so they compute
+    /// hidden layer `k` (0 = first). Shared by all passes so they compute
     /// the same value bit for bit.
     #[inline(always)]
-    fn pass(&self, x: &[T; IN], mut on_layer: impl FnMut(usize, &[T; WIDTH])) -> T {
+    fn pass(&self, x: &[T; IN], on_layer: impl FnMut(usize, &[T; WIDTH])) -> T {
         let z = self.scaling.standardise(x);
-        let mut a = affine(&self.w_first, &z.data.0[0], &self.b_first, false);
+        let a = affine(
+            self.b_first.data.0[0],
+            &self.w_first.data.0,
+            z.as_slice(),
+            false,
+        );
+        self.finish(a, on_layer)
+    }
+
+    /// The pass on from the first layer's pre-activations `a`.
+    #[inline(always)]
+    fn finish(&self, mut a: [T; WIDTH], mut on_layer: impl FnMut(usize, &[T; WIDTH])) -> T {
         on_layer(0, &a);
         for (k, (w, b)) in self.w_inner.iter().zip(self.b_inner.iter()).enumerate() {
-            a = affine(w, &a, b, true);
+            a = affine(b.data.0[0], &w.data.0, &a, true);
             on_layer(k + 1, &a);
         }
         let y = dot_relu(&self.w_out, &a) + self.b_out;
@@ -537,8 +573,9 @@ fn visit_layer_mut<T: Scalar, const O: usize, const I: usize>(
     b.iter_mut().for_each(f);
 }
 
-/// `W x + b`, every output's sum in `gemv`'s order (bias, then column 0,
-/// 1, …) so that the values are those of a plain loop; with `relu_input`
+/// `acc + W x` for the columns `cols` of `W` (`acc` the bias, or the sums
+/// of the columns before): every output's sum in `gemv`'s order (bias,
+/// then column 0, 1, …) so that the values are those of a plain loop; with `relu_input`
 /// the input is the previous layer's pre-activation and the sums are those
 /// of `W relu(x) + b`, the columns of the units that the ReLU zeroes
 /// skipped: their terms are `w · 0`, which leave every sum unchanged (up
@@ -548,14 +585,12 @@ fn visit_layer_mut<T: Scalar, const O: usize, const I: usize>(
 /// These layers are where the SMPC's command-aware bounds spend their
 /// time (two forward passes per stage, channel and re-linearisation).
 #[inline(always)]
-fn affine<T: Scalar, const O: usize, const I: usize>(
-    w: &SMatrix<T, O, I>,
-    x: &[T; I],
-    b: &SVector<T, O>,
+fn affine<T: Scalar, const O: usize>(
+    mut acc: [T; O],
+    cols: &[[T; O]],
+    x: &[T],
     relu_input: bool,
 ) -> [T; O] {
-    let mut acc = b.data.0[0];
-    let cols = &w.data.0;
     if let Ok(wide) = <&mut [T; WIDE]>::try_from(acc.as_mut_slice()) {
         // The paper's width, with every sum a local that stays in a
         // register: see [`WIDE`].
@@ -697,6 +732,84 @@ mod tests {
     fn feature_mlp_has_the_papers_parameter_count() {
         assert_eq!(FeatureMlp::<f64>::PARAMS, 941);
         assert_eq!(Mlp::<f32, 1, 1, 0>::PARAMS, 4);
+    }
+
+    /// The pair shares the first layer's terms of the inputs before the
+    /// last, and gives each output to the bit as a pass of its own does
+    /// (random networks in both scalars, inputs with half the units off).
+    #[test]
+    fn a_pair_is_two_passes_to_the_bit() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..20 {
+            let params: [f64; 941] = core::array::from_fn(|_| next());
+            let scaling =
+                Standardisation::new([0.1, -0.2, 0.3], [1.5, 0.7, 2.0], 0.4, 1.3).expect("valid");
+            let net = FeatureMlp::from_params(&params, scaling).expect("finite");
+            let device = net.cast::<f32>().expect("fits");
+            for _ in 0..20 {
+                let x = [next() * 2.0, next(), next() * 3.0];
+                let last = [next() * 3.0, next() * 3.0];
+                let pair = net.forward_pair(&x, last);
+                for (k, &u) in last.iter().enumerate() {
+                    let one = net.forward(&[x[0], x[1], u]);
+                    assert_eq!(pair[k].to_bits(), one.to_bits());
+                }
+                let xf = x.map(|v| v as f32);
+                let lf = last.map(|v| v as f32);
+                let pair = device.forward_pair(&xf, lf);
+                for (k, &u) in lf.iter().enumerate() {
+                    let one = device.forward(&[xf[0], xf[1], u]);
+                    assert_eq!(pair[k].to_bits(), one.to_bits());
+                }
+            }
+        }
+    }
+
+    /// The pass as nalgebra writes it: `gemv` layers, a ReLU pass, `dot`.
+    fn reference<T: Scalar>(net: &FeatureMlp<T>, x: &[T; 3]) -> T {
+        let relu = |v: SVector<T, 20>| v.map(|a| if a < T::ZERO { T::ZERO } else { a });
+        let z = net.scaling.standardise(x);
+        let mut h = net.b_first;
+        h.gemv(T::ONE, &net.w_first, &z, T::ONE);
+        let mut h = relu(h);
+        for (w, b) in net.w_inner.iter().zip(&net.b_inner) {
+            let mut next = *b;
+            next.gemv(T::ONE, w, &h, T::ONE);
+            h = relu(next);
+        }
+        let y = net.w_out.dot(&h) + net.b_out;
+        net.scaling.out_mean + net.scaling.out_std * y
+    }
+
+    /// Skipping the units the ReLU zeroes and keeping the sums in
+    /// registers change no value (`==`: up to the sign of a zero).
+    #[test]
+    fn a_pass_is_nalgebras_pass() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..20 {
+            let params: [f64; 941] = core::array::from_fn(|_| next());
+            let net =
+                FeatureMlp::from_params(&params, Standardisation::identity()).expect("finite");
+            let device = net.cast::<f32>().expect("fits");
+            for _ in 0..50 {
+                let x = [next() * 2.0, next(), next() * 3.0];
+                assert_eq!(net.forward(&x), reference(&net, &x));
+                let xf = x.map(|v| v as f32);
+                assert_eq!(device.forward(&xf), reference(&device, &xf));
+            }
+        }
     }
 
     #[test]
