@@ -42,6 +42,7 @@ pub const SOURCES: &[&str] = &[
     "host-sim/src/learning/training/",
     "host-sim/src/learning/jobs.rs",
     "core/src/mlp.rs",
+    "core/src/mlp/",
     "tests/src/lib.rs",
     "tests/tests/end_to_end/trainer_reference/common.rs",
     "tests/examples/trainer_reference.rs",
