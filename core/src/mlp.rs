@@ -110,6 +110,9 @@
 //! # Ok::<(), infeat::mlp::MlpError>(())
 //! ```
 
+mod kernels;
+
+use self::kernels::{abs_dot, affine, dot_relu};
 use crate::scalar::zeros;
 use crate::Scalar;
 use core::fmt;
@@ -270,7 +273,11 @@ impl<T: Scalar, const IN: usize> Standardisation<T, IN> {
 /// [module docs](self) for the parameter order and the gradient convention.
 ///
 /// Holds only finite parameters and a valid [`Standardisation`].
+// `repr(C)`: the layers in the order a pass reads them, so that the first
+// layer's weights lie within a load's reach (1 KiB on Thumb-2) of the
+// model's address and need no address arithmetic of their own.
 #[derive(Debug, Clone, PartialEq)]
+#[repr(C)]
 pub struct Mlp<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> {
     w_first: SMatrix<T, WIDTH, IN>,
     b_first: SVector<T, WIDTH>,
@@ -391,6 +398,26 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
         }
     }
 
+    /// A Lipschitz constant of the output in each raw input: for inputs
+    /// `x`, `x'` that differ only in input `k`, `|f(x') − f(x)| ≤ L_k ·
+    /// |x'_k − x_k|`, and in general `|f(x') − f(x)| ≤ Σ_k L_k |x'_k − x_k|`.
+    /// The product of the layers' absolute weights (each ReLU passes at most
+    /// its input's change), so it holds everywhere and is loose where few
+    /// units are on. Rounded as computed: a caller that certifies with it
+    /// keeps a margin.
+    pub fn input_lipschitz(&self) -> [T; IN] {
+        let mut r = self.w_out.data.0[0].map(|w| w.abs());
+        for w in self.w_inner.iter().rev() {
+            r = w.data.0.each_ref().map(|col| abs_dot(col, &r));
+        }
+        let out_std = self.scaling.out_std;
+        let mut l = self.w_first.data.0.each_ref().map(|col| abs_dot(col, &r));
+        for (lk, &s) in l.iter_mut().zip(self.scaling.in_std.iter()) {
+            *lk = out_std * *lk / s;
+        }
+        l
+    }
+
     /// The model's output at the raw input `x`.
     #[inline]
     pub fn forward(&self, x: &[T; IN]) -> T {
@@ -410,9 +437,8 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
                 Some(k) => mask_inner.get_mut(k),
             };
             if let Some(mask) = mask {
-                // Post-activation > 0 exactly when pre-activation > 0.
-                for (m, &hi) in mask.iter_mut().zip(h.iter()) {
-                    *m = hi > T::ZERO;
+                for (m, &ai) in mask.iter_mut().zip(h.iter()) {
+                    *m = ai > T::ZERO;
                 }
             }
         });
@@ -441,19 +467,55 @@ impl<T: Scalar, const IN: usize, const WIDTH: usize, const INNER: usize> Mlp<T, 
         (y, grad)
     }
 
-    /// The forward pass; `on_layer(k, h)` sees the post-activation of hidden
-    /// layer `k` (0 = first). Shared by both passes so they compute the same
-    /// value bit for bit.
-    #[inline(always)]
-    fn pass(&self, x: &[T; IN], mut on_layer: impl FnMut(usize, &[T; WIDTH])) -> T {
+    /// The outputs at `x` with its last input replaced by each of `last`,
+    /// each bit-identical to [`Self::forward`] there, for about the cost of
+    /// 1.9 passes: the other inputs' standardisation and first-layer terms
+    /// are shared (a feature's values at both ends of a command interval).
+    pub fn forward_pair(&self, x: &[T; IN], last: [T; 2]) -> [T; 2] {
         let z = self.scaling.standardise(x);
-        let mut h = dense_relu(&self.w_first, z.as_slice(), &self.b_first);
-        on_layer(0, &h);
+        let split = (self.w_first.data.0.split_last())
+            .zip(z.as_slice().split_last())
+            .zip(self.scaling.in_mean.last().zip(self.scaling.in_std.last()));
+        let Some((((last_col, cols), (_, zs)), (&m, &s))) = split else {
+            // No inputs: the output does not depend on them.
+            return last.map(|_| self.forward(x));
+        };
+        let shared = affine(self.b_first.data.0[0], cols, zs, false);
+        last.map(|u| {
+            let a = affine(
+                shared,
+                core::slice::from_ref(last_col),
+                &[(u - m) / s],
+                false,
+            );
+            self.finish(a, |_, _| {})
+        })
+    }
+
+    /// The forward pass; `on_layer(k, a)` sees the pre-activation of
+    /// hidden layer `k` (0 = first). Shared by all passes so they compute
+    /// the same value bit for bit.
+    #[inline(always)]
+    fn pass(&self, x: &[T; IN], on_layer: impl FnMut(usize, &[T; WIDTH])) -> T {
+        let z = self.scaling.standardise(x);
+        let a = affine(
+            self.b_first.data.0[0],
+            &self.w_first.data.0,
+            z.as_slice(),
+            false,
+        );
+        self.finish(a, on_layer)
+    }
+
+    /// The pass on from the first layer's pre-activations `a`.
+    #[inline(always)]
+    fn finish(&self, mut a: [T; WIDTH], mut on_layer: impl FnMut(usize, &[T; WIDTH])) -> T {
+        on_layer(0, &a);
         for (k, (w, b)) in self.w_inner.iter().zip(self.b_inner.iter()).enumerate() {
-            h = dense_relu(w, &h, b);
-            on_layer(k + 1, &h);
+            a = affine(b.data.0[0], &w.data.0, &a, true);
+            on_layer(k + 1, &a);
         }
-        let y = self.w_out.dot(&SVector::from(h)) + self.b_out;
+        let y = dot_relu(&self.w_out, &a) + self.b_out;
         self.scaling.out_mean + self.scaling.out_std * y
     }
 
@@ -514,58 +576,6 @@ fn visit_layer_mut<T: Scalar, const O: usize, const I: usize>(
     b.iter_mut().for_each(f);
 }
 
-/// `relu(W x + b)`, column by column into accumulators that stay in
-/// registers where the target has enough (the Cortex-M4F's 32
-/// single-precision registers hold a 20-wide layer): nalgebra's `gemv`
-/// loads and stores the output once per column. These layers are where
-/// the SMPC's command-aware bounds spend their time (two forward passes
-/// per stage, channel and re-linearisation). The sums run in `gemv`'s order
-/// (bias, then column 0, 1, …), so the values are the same to the bit.
-/// ReLU is "negative → 0" rather than `max`, so that NaN propagates.
-#[inline(always)]
-fn dense_relu<T: Scalar, const O: usize, const I: usize>(
-    w: &SMatrix<T, O, I>,
-    x: &[T],
-    b: &SVector<T, O>,
-) -> [T; O] {
-    let mut acc = [T::ZERO; O];
-    acc.copy_from_slice(b.as_slice());
-    // Four outputs at a time, held in registers across all the inputs
-    // (column-major weights: their four weights of an input are
-    // contiguous). Each output still sums `b_i + w_i0 x_0 + w_i1 x_1 + …`
-    // in that order, so the values are those of a plain loop.
-    let mut start = 0;
-    let mut blocks = acc.chunks_exact_mut(4);
-    for block in &mut blocks {
-        if let [a0, a1, a2, a3] = block {
-            let (mut s0, mut s1, mut s2, mut s3) = (*a0, *a1, *a2, *a3);
-            for (col, &xj) in w.as_slice().chunks_exact(O).zip(x) {
-                if let Some(&[w0, w1, w2, w3]) = col.get(start..start + 4) {
-                    s0 += w0 * xj;
-                    s1 += w1 * xj;
-                    s2 += w2 * xj;
-                    s3 += w3 * xj;
-                }
-            }
-            (*a0, *a1, *a2, *a3) = (s0, s1, s2, s3);
-        }
-        start += 4;
-    }
-    for (k, a) in blocks.into_remainder().iter_mut().enumerate() {
-        for (col, &xj) in w.as_slice().chunks_exact(O).zip(x) {
-            if let Some(&wij) = col.get(start + k) {
-                *a += wij * xj;
-            }
-        }
-    }
-    for a in &mut acc {
-        if *a < T::ZERO {
-            *a = T::ZERO;
-        }
-    }
-    acc
-}
-
 #[inline(always)]
 fn apply_mask<T: Scalar, const N: usize>(adj: &mut SVector<T, N>, mask: &[bool; N]) {
     for (a, &active) in adj.iter_mut().zip(mask.iter()) {
@@ -583,6 +593,84 @@ mod tests {
     fn feature_mlp_has_the_papers_parameter_count() {
         assert_eq!(FeatureMlp::<f64>::PARAMS, 941);
         assert_eq!(Mlp::<f32, 1, 1, 0>::PARAMS, 4);
+    }
+
+    /// The pair shares the first layer's terms of the inputs before the
+    /// last, and gives each output to the bit as a pass of its own does
+    /// (random networks in both scalars, inputs with half the units off).
+    #[test]
+    fn a_pair_is_two_passes_to_the_bit() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..20 {
+            let params: [f64; 941] = core::array::from_fn(|_| next());
+            let scaling =
+                Standardisation::new([0.1, -0.2, 0.3], [1.5, 0.7, 2.0], 0.4, 1.3).expect("valid");
+            let net = FeatureMlp::from_params(&params, scaling).expect("finite");
+            let device = net.cast::<f32>().expect("fits");
+            for _ in 0..20 {
+                let x = [next() * 2.0, next(), next() * 3.0];
+                let last = [next() * 3.0, next() * 3.0];
+                let pair = net.forward_pair(&x, last);
+                for (k, &u) in last.iter().enumerate() {
+                    let one = net.forward(&[x[0], x[1], u]);
+                    assert_eq!(pair[k].to_bits(), one.to_bits());
+                }
+                let xf = x.map(|v| v as f32);
+                let lf = last.map(|v| v as f32);
+                let pair = device.forward_pair(&xf, lf);
+                for (k, &u) in lf.iter().enumerate() {
+                    let one = device.forward(&[xf[0], xf[1], u]);
+                    assert_eq!(pair[k].to_bits(), one.to_bits());
+                }
+            }
+        }
+    }
+
+    /// The pass as nalgebra writes it: `gemv` layers, a ReLU pass, `dot`.
+    fn reference<T: Scalar>(net: &FeatureMlp<T>, x: &[T; 3]) -> T {
+        let relu = |v: SVector<T, 20>| v.map(|a| if a < T::ZERO { T::ZERO } else { a });
+        let z = net.scaling.standardise(x);
+        let mut h = net.b_first;
+        h.gemv(T::ONE, &net.w_first, &z, T::ONE);
+        let mut h = relu(h);
+        for (w, b) in net.w_inner.iter().zip(&net.b_inner) {
+            let mut next = *b;
+            next.gemv(T::ONE, w, &h, T::ONE);
+            h = relu(next);
+        }
+        let y = net.w_out.dot(&h) + net.b_out;
+        net.scaling.out_mean + net.scaling.out_std * y
+    }
+
+    /// Skipping the units the ReLU zeroes and keeping the sums in
+    /// registers change no value (`==`: up to the sign of a zero).
+    #[test]
+    fn a_pass_is_nalgebras_pass() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..20 {
+            let params: [f64; 941] = core::array::from_fn(|_| next());
+            let net =
+                FeatureMlp::from_params(&params, Standardisation::identity()).expect("finite");
+            let device = net.cast::<f32>().expect("fits");
+            for _ in 0..50 {
+                let x = [next() * 2.0, next(), next() * 3.0];
+                assert_eq!(net.forward(&x), reference(&net, &x));
+                let xf = x.map(|v| v as f32);
+                assert_eq!(device.forward(&xf), reference(&device, &xf));
+            }
+        }
     }
 
     #[test]
