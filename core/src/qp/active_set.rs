@@ -4,6 +4,7 @@
 //! stop when there is none.
 
 use super::degenerate::SwapMemory;
+use super::linalg::{self, col};
 use super::settings::QpSettings;
 use super::types::{Activity, Entering, Side, Stop};
 use super::working_set::{Exit, Push};
@@ -34,13 +35,29 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 return Stop::Limit;
             }
             *iterations += 1;
+            let mut solved = false;
             if let Some(mut enter) = entering.take() {
-                match self.push(enter.id, enter.side, enter.lam, settings.pivot_tolerance) {
+                let dependent = match self.push(enter.id, enter.side, enter.lam, settings.pivot_tolerance) {
                     // Only a swap straight back counts as one; anything else
                     // in between clears the memory.
-                    Push::Added if fresh => last_swap = None,
-                    Push::Added => {}
-                    Push::Dependent => match self.null_step(
+                    Push::Added => {
+                        if fresh {
+                            last_swap = None;
+                        }
+                        solved = true;
+                        match self.entry_contradicted(&enter, settings) {
+                            Contradiction::None => false,
+                            Contradiction::Dependent => true,
+                            Contradiction::SetAside => {
+                                last_swap = None;
+                                continue;
+                            }
+                        }
+                    }
+                    Push::Dependent => true,
+                };
+                if dependent {
+                    match self.null_step(
                         &mut enter,
                         settings.infeasibility_tolerance,
                         settings.dual_tolerance,
@@ -57,12 +74,14 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                             self.primal_from_dual();
                             return stop;
                         }
-                    },
+                    }
                 }
             }
             // λ* of the equality-constrained dual subproblem on W.
             let k = self.members();
-            self.subproblem_multipliers(settings);
+            if !solved {
+                self.subproblem_multipliers(settings);
+            }
             if warm_phase && self.drop_rejected_guesses(dual_tol) {
                 // A step of length zero, as the ratio test below would take
                 // once per member: the multipliers stay zero, hence feasible.
@@ -118,6 +137,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                         return Stop::Failure;
                     }
                     let mut next = self.most_violated(settings.primal_tolerance);
+                    if next.is_none() && self.polish_members(settings.primal_tolerance) {
+                        // The polished `x` moved by rounding only, but that
+                        // may be enough to show a constraint outside `W`.
+                        next = self.most_violated(settings.primal_tolerance);
+                    }
                     if next.is_none() {
                         let stop = self.check_skipped(settings.infeasibility_tolerance);
                         if matches!(stop, Stop::SetAsideViolated) && readmissions < MAX_READMISSIONS
@@ -170,5 +194,130 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             }
         }
         dropped
+    }
+}
+
+/// What the subproblem says of a constraint that just entered.
+enum Contradiction {
+    /// Its multiplier moves the way its violation asks.
+    None,
+    /// The wrong way: it depends on the working set to the rounding of
+    /// the factors; take the dependent step instead.
+    Dependent,
+    /// The wrong way, and it is hard: set aside (checked at the end).
+    SetAside,
+}
+
+/// Polishing steps at most per stationary point (each about one iteration's
+/// cost); one is enough on the SMPC's problems, the second covers a step
+/// that itself lost digits.
+const POLISH_STEPS: u8 = 2;
+
+impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
+    /// `λ*` on the working set with `enter` just appended as its last
+    /// member, and whether it contradicts the entry. In exact arithmetic the
+    /// entering multiplier moves the way the violation asks: the other
+    /// members sit at their optimum, so the subproblem's step in it has the
+    /// sign of minus its gradient. A step the other way means a pivot of the
+    /// appended factor row made of rounding (the row passed the dependence
+    /// test only by its threshold): left as it is, the ratio test removes it
+    /// again at once, with nothing changed, and the next stationary point
+    /// picks it again, forever (seen in `f32` on a soft row entering a
+    /// vertex of 56 bounds, `λ* = -3e7`). Such a row is undone and takes
+    /// the dependent (null-direction) step, which handles nearly dependent
+    /// rows; a hard one is set aside.
+    fn entry_contradicted(&mut self, enter: &Entering<T>, settings: &QpSettings<T>) -> Contradiction {
+        self.subproblem_multipliers(settings);
+        let k = self.members();
+        let Some(last) = k.checked_sub(1) else {
+            return Contradiction::None;
+        };
+        if self.w_id[last] != enter.id || self.w_side[last] == Side::Equal {
+            return Contradiction::None;
+        }
+        let ls = self.lam_star[last];
+        let tol = settings.dual_tolerance;
+        let wrong = if enter.dir > T::ZERO {
+            ls < enter.lam - tol
+        } else {
+            ls > enter.lam + tol
+        };
+        if !wrong {
+            return Contradiction::None;
+        }
+        self.remove(last, Exit::Inactive);
+        if self.price(enter.id) == T::ZERO {
+            self.skip(enter);
+            return Contradiction::SetAside;
+        }
+        // `tmp2 = z` of the dependent step, on the working set without it.
+        let _ = self.factor_row(enter.id, enter.side, T::MAX);
+        // Its residual is rounding: no proof that it is independent.
+        self.dependence_residual = T::ZERO;
+        Contradiction::Dependent
+    }
+
+    /// The members' residuals `r_k = c_kᵀ x − e_k` at the current `x`, in
+    /// `work2`; returns whether one exceeds `tol` times its scale.
+    fn members_residual(&mut self, tol: T) -> bool {
+        let n = self.dims().0;
+        let mut off = false;
+        for k in 0..self.members() {
+            let (id, side) = (self.w_id[k], self.w_side[k]);
+            let value = if id < n {
+                self.x[id]
+            } else {
+                self.ax.get(id - N).copied().unwrap_or(T::ZERO)
+            };
+            let r = side.sign::<T>() * value - self.rhs(id, side);
+            self.work2[k] = r;
+            off |= r.abs() > tol * self.scale_of(id, side);
+        }
+        off
+    }
+
+    /// Where `x = -L⁻ᵀ(v + M_Wᵀλ)` lost digits to cancellation (a large
+    /// `g` against an ill-conditioned `L`, in `f32`), moves `x` back onto
+    /// the working set's constraints: `M_W M_Wᵀ δ = r` for the members'
+    /// true residuals `r`, then `λ += δ` and `x −= L⁻ᵀ M_Wᵀ δ`, a step of
+    /// the size of `r` whose own rounding is that much smaller. Solving for
+    /// `x` afresh from `λ + δ` would repeat the cancellation. `true` if it
+    /// moved `x`.
+    fn polish_members(&mut self, tol: T) -> bool {
+        let (n, rows) = self.dims();
+        let k = self.members();
+        let mut moved = false;
+        for _ in 0..POLISH_STEPS {
+            if k == 0 || !self.members_residual(tol) {
+                break;
+            }
+            moved = true;
+            linalg::unit_forward_t(self.factors.as_slice(), self.work2.as_mut_slice(), k, N);
+            for i in 0..k {
+                self.work2[i] /= self.diag[i];
+            }
+            linalg::unit_backward_t(self.factors.as_slice(), self.work2.as_mut_slice(), k, N);
+            let u = &mut self.tmp.as_mut_slice()[..n];
+            u.fill(T::ZERO);
+            for i in 0..k {
+                linalg::axpy(self.work2[i], col(self.wm.as_slice(), N, i, n), u);
+                self.lam[i] += self.work2[i];
+            }
+            linalg::backward(self.factors.as_slice(), self.tmp.as_mut_slice(), n, N);
+            let ax = &mut self.ax.as_mut_slice()[..rows];
+            for c in 0..n {
+                let dx = self.tmp[c];
+                self.x[c] -= dx;
+                if dx == T::ZERO {
+                    continue;
+                }
+                let (lo, hi) = (usize::from(self.col_lo[c]), usize::from(self.col_hi[c]));
+                let column = col(self.a.as_slice(), M, c, rows);
+                if let (Some(a), Some(y)) = (column.get(lo..hi), ax.get_mut(lo..hi)) {
+                    linalg::axpy(-dx, a, y);
+                }
+            }
+        }
+        moved
     }
 }

@@ -189,7 +189,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
 
     /// Leaves `enter` out for the rest of the solve (`check_skipped` looks at
     /// it again at the end).
-    fn skip(&mut self, enter: &Entering<T>) {
+    pub(super) fn skip(&mut self, enter: &Entering<T>) {
         self.set_aside = true;
         let skipped = if enter.id < N {
             self.skip_bounds.get_mut(enter.id)
