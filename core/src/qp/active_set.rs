@@ -8,6 +8,7 @@ use super::linalg::{self, col};
 use super::settings::QpSettings;
 use super::types::{Activity, Entering, Side, Stop};
 use super::working_set::{Exit, Push};
+use super::workspace::unbounded;
 use super::workspace::DenseQp;
 use crate::scalar::{fmax, Scalar};
 
@@ -28,6 +29,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         // zero the warm start gave it: see the bulk removal below.
         let k0 = self.members();
         let mut warm_phase = k0 > 0 && self.lam.iter().take(k0).all(|&l| l == T::ZERO);
+        // The other violated bounds enter with the next constraint (see
+        // `push_violated_bounds`), and until the first step is taken the
+        // guesses among them that the subproblem rejects leave together.
+        let mut bulk_next = false;
+        let mut bulk_primary: Option<usize> = None;
         loop {
             if *iterations >= settings.max_iterations {
                 // The multipliers are feasible, so x is a meaningful iterate.
@@ -36,10 +42,23 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             }
             *iterations += 1;
             let mut solved = false;
+            let bulk = core::mem::take(&mut bulk_next);
             if let Some(mut enter) = entering.take() {
                 let dependent = match self.push(enter.id, enter.side, enter.lam, settings.pivot_tolerance) {
                     // Only a swap straight back counts as one; anything else
                     // in between clears the memory.
+                    Push::Added if bulk => {
+                        last_swap = None;
+                        if self.push_violated_bounds(settings, enter.id) {
+                            bulk_primary = Some(enter.id);
+                        } else {
+                            solved = true;
+                            if let Contradiction::SetAside = self.entry_contradicted(&enter, settings) {
+                                continue;
+                            }
+                        }
+                        false
+                    }
                     Push::Added => {
                         if fresh {
                             last_swap = None;
@@ -82,7 +101,14 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             if !solved {
                 self.subproblem_multipliers(settings);
             }
-            if warm_phase && self.drop_rejected_guesses(dual_tol) {
+            if let Some(primary) = bulk_primary {
+                if self.drop_rejected(dual_tol, Some(primary)) {
+                    last_swap = None;
+                    continue;
+                }
+                bulk_primary = None;
+            }
+            if warm_phase && self.drop_rejected(dual_tol, None) {
                 // A step of length zero, as the ratio test below would take
                 // once per member: the multipliers stay zero, hence feasible.
                 last_swap = None;
@@ -168,6 +194,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                                 self.refresh_linear_term();
                             }
                             self.count_entry(enter.id);
+                            bulk_next = true;
                             entering = Some(enter);
                             fresh = true;
                             warm_phase = false;
@@ -178,17 +205,24 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
     }
 
-    /// While every multiplier is zero (a warm start before its first
-    /// entering constraint), removes at once every member whose `λ*` is
-    /// below `-dual_tol`: the ratio test would block at `t = 0` on each of
-    /// them and remove them one iteration at a time, each solving the
-    /// subproblem again. A wrong warm start (a sample whose plan changed its
-    /// mind) then costs one iteration instead of one per wrong guess.
-    /// `true` if any was removed.
-    fn drop_rejected_guesses(&mut self, dual_tol: T) -> bool {
+    /// Removes at once every member whose multiplier is still zero and
+    /// whose `λ*` is below `-dual_tol`, but `keep`: the ratio test would
+    /// block at `t = 0` on each of them and remove them one iteration at a
+    /// time, each solving the subproblem again. Used while the multipliers
+    /// are those of a guess: a warm start before its first entering
+    /// constraint (all zero), and the bounds entered together with a
+    /// constraint before the first step. A wrong warm start (a sample whose
+    /// plan changed its mind) then costs one iteration instead of one per
+    /// wrong guess. The multipliers stay as they are, hence feasible, and
+    /// `x` with them. `true` if any was removed.
+    fn drop_rejected(&mut self, dual_tol: T, keep: Option<usize>) -> bool {
         let mut dropped = false;
         for i in (0..self.members()).rev() {
-            if self.w_side[i] != Side::Equal && self.lam_star[i] < -dual_tol {
+            if self.w_side[i] != Side::Equal
+                && self.lam[i] == T::ZERO
+                && self.lam_star[i] < -dual_tol
+                && Some(self.w_id[i]) != keep
+            {
                 self.remove(i, Exit::Inactive);
                 dropped = true;
             }
@@ -255,6 +289,41 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         // Its residual is rounding: no proof that it is independent.
         self.dependence_residual = T::ZERO;
         Contradiction::Dependent
+    }
+
+    /// Appends every simple bound outside the working set that `x`
+    /// violates (beyond the primal tolerance), but `primary`, which has just
+    /// entered. A dual active-set iteration adds one constraint, so a
+    /// stationary point far from the solution (a cold start, or a guess
+    /// whose plan changed its mind: 25–60 bounds to enter on the saturated
+    /// SMPC) costs one iteration per bound; they enter together instead.
+    /// The step towards the subproblem's `λ*` from the current multipliers
+    /// (the new ones zero) still descends the dual, strictly so while one
+    /// violated member is left, and the new members the subproblem rejects
+    /// leave together before it is taken ([`Self::drop_rejected`], keeping
+    /// `primary`, whose entry alone is progress). `true` if any entered.
+    fn push_violated_bounds(&mut self, settings: &QpSettings<T>, primary: usize) -> bool {
+        let n = self.dims().0;
+        let tol = settings.primal_tolerance;
+        let mut any = false;
+        for i in 0..n {
+            if i == primary || self.ws.bounds[i] != Activity::Inactive || self.skip_bounds[i] {
+                continue;
+            }
+            let (xi, lo, hi) = (self.x[i], self.lb[i], self.ub[i]);
+            let side = if !unbounded(lo) && lo - xi > tol * fmax(T::ONE, lo.abs()) {
+                Side::Lower
+            } else if !unbounded(hi) && xi - hi > tol * fmax(T::ONE, hi.abs()) {
+                Side::Upper
+            } else {
+                continue;
+            };
+            if let Push::Added = self.push(i, side, T::ZERO, settings.pivot_tolerance) {
+                self.count_entry(i);
+                any = true;
+            }
+        }
+        any
     }
 
     /// The members' residuals `r_k = c_kᵀ x − e_k` at the current `x`, in
