@@ -49,7 +49,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                     // in between clears the memory.
                     Push::Added if bulk => {
                         last_swap = None;
-                        if self.push_violated_bounds(settings, enter.id) {
+                        if self.push_violated_bounds(settings, enter.id, enter.viol) {
                             bulk_primary = Some(enter.id);
                         } else {
                             solved = true;
@@ -242,6 +242,10 @@ enum Contradiction {
     SetAside,
 }
 
+/// A bound enters together with the constraint a stationary point picks
+/// only if its relative violation is at least this share of that one's.
+const BULK_SHARE: f64 = 0.1;
+
 /// Polishing steps at most per stationary point (each about one iteration's
 /// cost); one is enough on the SMPC's problems, the second covers a step
 /// that itself lost digits.
@@ -302,18 +306,25 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// violated member is left, and the new members the subproblem rejects
     /// leave together before it is taken ([`Self::drop_rejected`], keeping
     /// `primary`, whose entry alone is progress). `true` if any entered.
-    fn push_violated_bounds(&mut self, settings: &QpSettings<T>, primary: usize) -> bool {
+    fn push_violated_bounds(&mut self, settings: &QpSettings<T>, primary: usize, primary_viol: T) -> bool {
         let n = self.dims().0;
         let tol = settings.primal_tolerance;
+        // Barely violated ones mostly turn out satisfied once the larger
+        // violations are met, and each wrong guess costs an appended row
+        // and its removal: on the test course, admitting every violated
+        // bound made the slow steps slower.
+        let least = fmax(tol, T::of(BULK_SHARE) * primary_viol);
         let mut any = false;
         for i in 0..n {
             if i == primary || self.ws.bounds[i] != Activity::Inactive || self.skip_bounds[i] {
                 continue;
             }
             let (xi, lo, hi) = (self.x[i], self.lb[i], self.ub[i]);
-            let side = if !unbounded(lo) && lo - xi > tol * fmax(T::ONE, lo.abs()) {
+            let below = (lo - xi) / fmax(T::ONE, lo.abs());
+            let above = (xi - hi) / fmax(T::ONE, hi.abs());
+            let side = if !unbounded(lo) && below > least {
                 Side::Lower
-            } else if !unbounded(hi) && xi - hi > tol * fmax(T::ONE, hi.abs()) {
+            } else if !unbounded(hi) && above > least {
                 Side::Upper
             } else {
                 continue;
