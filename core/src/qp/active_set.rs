@@ -33,7 +33,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         // `push_violated_bounds`), and until the first step is taken the
         // guesses among them that the subproblem rejects leave together.
         let mut bulk_next = false;
-        let mut bulk_primary: Option<usize> = None;
+        let mut bulk_primary: Option<Entering<T>> = None;
         loop {
             if *iterations >= settings.max_iterations {
                 // The multipliers are feasible, so x is a meaningful iterate.
@@ -50,7 +50,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                     Push::Added if bulk => {
                         last_swap = None;
                         if self.push_violated_bounds(settings, enter.id, enter.viol) {
-                            bulk_primary = Some(enter.id);
+                            bulk_primary = Some(enter);
                         } else {
                             solved = true;
                             if let Contradiction::SetAside = self.entry_contradicted(&enter, settings) {
@@ -101,12 +101,28 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             if !solved {
                 self.subproblem_multipliers(settings);
             }
-            if let Some(primary) = bulk_primary {
-                if self.drop_rejected(dual_tol, Some(primary)) {
+            if let Some(primary) = bulk_primary.take() {
+                if self.drop_rejected(dual_tol, Some(primary.id)) {
+                    bulk_primary = Some(primary);
                     last_swap = None;
                     continue;
                 }
-                bulk_primary = None;
+                // With every bound that came with it rejected, the entering
+                // constraint is alone again, and its multiplier must move
+                // the way its violation asks (see `entry_contradicted`).
+                match self.entry_contradicted(&primary, settings) {
+                    Contradiction::None => {}
+                    Contradiction::Dependent => {
+                        // Enters again, alone: the push finds the same
+                        // contradiction and takes the dependent step.
+                        entering = Some(primary);
+                        continue;
+                    }
+                    Contradiction::SetAside => {
+                        last_swap = None;
+                        continue;
+                    }
+                }
             }
             if warm_phase && self.drop_rejected(dual_tol, None) {
                 // A step of length zero, as the ratio test below would take

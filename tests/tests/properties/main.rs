@@ -23,5 +23,6 @@ mod path;
 // Dense reference algebra indexes several arrays with one loop variable.
 #[allow(clippy::needless_range_loop)]
 mod qp;
+mod qp_captured;
 mod robustness;
 mod smpc;
