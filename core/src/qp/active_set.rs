@@ -53,7 +53,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                             bulk_primary = Some(enter);
                         } else {
                             solved = true;
-                            if let Contradiction::SetAside = self.entry_contradicted(&enter, settings) {
+                            if let Contradiction::SetAside = self.entry_contradicted(&enter, settings, true) {
                                 continue;
                             }
                         }
@@ -64,7 +64,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                             last_swap = None;
                         }
                         solved = true;
-                        match self.entry_contradicted(&enter, settings) {
+                        match self.entry_contradicted(&enter, settings, true) {
                             Contradiction::None => false,
                             Contradiction::Dependent => true,
                             Contradiction::SetAside => {
@@ -110,7 +110,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 // With every bound that came with it rejected, the entering
                 // constraint is alone again, and its multiplier must move
                 // the way its violation asks (see `entry_contradicted`).
-                match self.entry_contradicted(&primary, settings) {
+                match self.entry_contradicted(&primary, settings, false) {
                     Contradiction::None => {}
                     Contradiction::Dependent => {
                         // Enters again, alone: the push finds the same
@@ -269,7 +269,8 @@ const POLISH_STEPS: u8 = 2;
 
 impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// `λ*` on the working set with `enter` just appended as its last
-    /// member, and whether it contradicts the entry. In exact arithmetic the
+    /// member (solved here if `solve`), and whether it contradicts the
+    /// entry. In exact arithmetic the
     /// entering multiplier moves the way the violation asks: the other
     /// members sit at their optimum, so the subproblem's step in it has the
     /// sign of minus its gradient. A step the other way means a pivot of the
@@ -280,8 +281,15 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// vertex of 56 bounds, `λ* = -3e7`). Such a row is undone and takes
     /// the dependent (null-direction) step, which handles nearly dependent
     /// rows; a hard one is set aside.
-    fn entry_contradicted(&mut self, enter: &Entering<T>, settings: &QpSettings<T>) -> Contradiction {
-        self.subproblem_multipliers(settings);
+    fn entry_contradicted(
+        &mut self,
+        enter: &Entering<T>,
+        settings: &QpSettings<T>,
+        solve: bool,
+    ) -> Contradiction {
+        if solve {
+            self.subproblem_multipliers(settings);
+        }
         let k = self.members();
         let Some(last) = k.checked_sub(1) else {
             return Contradiction::None;

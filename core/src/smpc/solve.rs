@@ -50,7 +50,7 @@ pub struct SmpcInfo<T> {
 /// can take up to 180, which the cap turns into one fresh solve: 10 wastes
 /// fewer iterations than 20 on the slow steps and refreshes no more often
 /// than a refresh costs (docs/DECISIONS.md).
-pub const KEPT_HESSIAN_ITERATIONS: u16 = 10;
+pub const KEPT_HESSIAN_ITERATIONS: u16 = 6;
 
 impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
     /// A controller with the given configuration (validated) and no plan.
