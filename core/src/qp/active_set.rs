@@ -1,15 +1,15 @@
 //! The dual active-set loop: on the current working set, step the
 //! multipliers towards the subproblem's `λ*` and drop the member that blocks
-//! the step; at a stationary point, add the most violated constraint, or
-//! stop when there is none.
+//! the step; at a stationary point, add the most violated constraint (and
+//! with it the bounds violated nearly as much), or stop when there is none;
+//! an entry the subproblem contradicts takes the dependent step.
 
 use super::degenerate::SwapMemory;
 use super::linalg::{self, col};
 use super::settings::QpSettings;
 use super::types::{Activity, Entering, Side, Stop};
 use super::working_set::{Exit, Push};
-use super::workspace::unbounded;
-use super::workspace::DenseQp;
+use super::workspace::{unbounded, DenseQp};
 use crate::scalar::{fmax, Scalar};
 
 /// How often the active-set loop lets set-aside constraints compete again
@@ -44,37 +44,40 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             let mut solved = false;
             let bulk = core::mem::take(&mut bulk_next);
             if let Some(mut enter) = entering.take() {
-                let dependent = match self.push(enter.id, enter.side, enter.lam, settings.pivot_tolerance) {
-                    // Only a swap straight back counts as one; anything else
-                    // in between clears the memory.
-                    Push::Added if bulk => {
-                        last_swap = None;
-                        if self.push_violated_bounds(settings, enter.id, enter.viol) {
-                            bulk_primary = Some(enter);
-                        } else {
-                            solved = true;
-                            if let Contradiction::SetAside = self.entry_contradicted(&enter, settings, true) {
-                                continue;
-                            }
-                        }
-                        false
-                    }
-                    Push::Added => {
-                        if fresh {
+                let dependent =
+                    match self.push(enter.id, enter.side, enter.lam, settings.pivot_tolerance) {
+                        // Only a swap straight back counts as one; anything else
+                        // in between clears the memory.
+                        Push::Added if bulk => {
                             last_swap = None;
+                            if self.push_violated_bounds(settings, enter.id, enter.viol) {
+                                bulk_primary = Some(enter);
+                            } else {
+                                solved = true;
+                                if let Contradiction::SetAside =
+                                    self.entry_contradicted(&enter, settings, true)
+                                {
+                                    continue;
+                                }
+                            }
+                            false
                         }
-                        solved = true;
-                        match self.entry_contradicted(&enter, settings, true) {
-                            Contradiction::None => false,
-                            Contradiction::Dependent => true,
-                            Contradiction::SetAside => {
+                        Push::Added => {
+                            if fresh {
                                 last_swap = None;
-                                continue;
+                            }
+                            solved = true;
+                            match self.entry_contradicted(&enter, settings, true) {
+                                Contradiction::None => false,
+                                Contradiction::Dependent => true,
+                                Contradiction::SetAside => {
+                                    last_swap = None;
+                                    continue;
+                                }
                             }
                         }
-                    }
-                    Push::Dependent => true,
-                };
+                        Push::Dependent => true,
+                    };
                 if dependent {
                     match self.null_step(
                         &mut enter,
@@ -320,7 +323,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     }
 
     /// Appends every simple bound outside the working set that `x`
-    /// violates (beyond the primal tolerance), but `primary`, which has just
+    /// violates by at least [`BULK_SHARE`] of `primary_viol` (relative, as
+    /// [`Self::most_violated`] measures), but `primary`, which has just
     /// entered. A dual active-set iteration adds one constraint, so a
     /// stationary point far from the solution (a cold start, or a guess
     /// whose plan changed its mind: 25–60 bounds to enter on the saturated
@@ -330,7 +334,12 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// violated member is left, and the new members the subproblem rejects
     /// leave together before it is taken ([`Self::drop_rejected`], keeping
     /// `primary`, whose entry alone is progress). `true` if any entered.
-    fn push_violated_bounds(&mut self, settings: &QpSettings<T>, primary: usize, primary_viol: T) -> bool {
+    fn push_violated_bounds(
+        &mut self,
+        settings: &QpSettings<T>,
+        primary: usize,
+        primary_viol: T,
+    ) -> bool {
         let n = self.dims().0;
         let tol = settings.primal_tolerance;
         // Barely violated ones mostly turn out satisfied once the larger

@@ -46,6 +46,11 @@
 //!   iterations confirm it; the guesses its first subproblems reject (a
 //!   negative multiplier while every multiplier is still zero) leave
 //!   together, in one iteration;
+//! * far from the solution (a cold start, a guess whose plan changed its
+//!   mind, a saturated plan with most variables at their limits) the
+//!   simple bounds violated at a stationary point enter together with the
+//!   constraint it picks, and those the subproblem rejects leave together
+//!   before the first step: one iteration where one per bound would be;
 //! * it terminates in a finite number of exact steps and is deterministic:
 //!   ties are always broken by the lowest constraint index.
 //!

@@ -47,9 +47,10 @@ pub struct SmpcInfo<T> {
 /// Active-set iterations a later pass's QP gets with the first pass's
 /// Hessian before the pass re-linearises the Hessian as well. Most such
 /// solves need one to three; where the first pass's guess was poor they
-/// can take up to 180, which the cap turns into one fresh solve: 10 wastes
-/// fewer iterations than 20 on the slow steps and refreshes no more often
-/// than a refresh costs (docs/DECISIONS.md).
+/// can take up to 180, which the cap turns into one fresh solve. Since the
+/// violated bounds enter together, an iteration does more and a capped
+/// solve's work is thrown away: 6 (10 before) brought the test course's
+/// slowest step on the chip from 10.8 back to 9.3 M (docs/DECISIONS.md).
 pub const KEPT_HESSIAN_ITERATIONS: u16 = 6;
 
 impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
