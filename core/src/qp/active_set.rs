@@ -33,6 +33,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         // `push_violated_bounds`), and until the first step is taken the
         // guesses among them that the subproblem rejects leave together.
         let mut bulk_next = false;
+        let mut force_dependent = false;
         let mut bulk_primary: Option<Entering<T>> = None;
         loop {
             if *iterations >= settings.max_iterations {
@@ -44,40 +45,51 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             let mut solved = false;
             let bulk = core::mem::take(&mut bulk_next);
             if let Some(mut enter) = entering.take() {
-                let dependent =
-                    match self.push(enter.id, enter.side, enter.lam, settings.pivot_tolerance) {
-                        // Only a swap straight back counts as one; anything else
-                        // in between clears the memory.
-                        Push::Added if bulk => {
+                // A contradicted entry comes back to take the dependent
+                // step: a pivot tolerance of 1 makes every row test
+                // dependent (its residual is at most its norm) and leaves
+                // `z` for the step.
+                let forced = core::mem::take(&mut force_dependent);
+                let tol = if forced {
+                    T::ONE
+                } else {
+                    settings.pivot_tolerance
+                };
+                let dependent = match self.push(enter.id, enter.side, enter.lam, tol) {
+                    Push::Added => {
+                        // Only a swap straight back counts as one; anything
+                        // else in between clears the memory.
+                        if fresh || bulk {
                             last_swap = None;
-                            if self.push_violated_bounds(settings, enter.id, enter.viol) {
-                                bulk_primary = Some(enter);
-                            } else {
-                                solved = true;
-                                if let Contradiction::SetAside =
-                                    self.entry_contradicted(&enter, settings, true)
-                                {
-                                    continue;
-                                }
-                            }
-                            false
                         }
-                        Push::Added => {
-                            if fresh {
-                                last_swap = None;
-                            }
+                        if bulk && self.push_violated_bounds(settings, enter.id, enter.viol) {
+                            bulk_primary = Some(enter);
+                            false
+                        } else {
                             solved = true;
                             match self.entry_contradicted(&enter, settings, true) {
                                 Contradiction::None => false,
-                                Contradiction::Dependent => true,
+                                Contradiction::Dependent => {
+                                    force_dependent = true;
+                                    entering = Some(enter);
+                                    continue;
+                                }
                                 Contradiction::SetAside => {
                                     last_swap = None;
                                     continue;
                                 }
                             }
                         }
-                        Push::Dependent => true,
-                    };
+                    }
+                    Push::Dependent => {
+                        if forced {
+                            // Its residual is rounding: no proof that it is
+                            // independent.
+                            self.dependence_residual = T::ZERO;
+                        }
+                        true
+                    }
+                };
                 if dependent {
                     match self.null_step(
                         &mut enter,
@@ -116,8 +128,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 match self.entry_contradicted(&primary, settings, false) {
                     Contradiction::None => {}
                     Contradiction::Dependent => {
-                        // Enters again, alone: the push finds the same
-                        // contradiction and takes the dependent step.
+                        force_dependent = true;
                         entering = Some(primary);
                         continue;
                     }
@@ -293,14 +304,19 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         if solve {
             self.subproblem_multipliers(settings);
         }
-        let k = self.members();
-        let Some(last) = k.checked_sub(1) else {
+        let Some(last) = self.members().checked_sub(1) else {
             return Contradiction::None;
         };
-        if self.w_id[last] != enter.id || self.w_side[last] == Side::Equal {
+        let (Some(&id), Some(&side), Some(&ls)) = (
+            self.w_id.get(last),
+            self.w_side.get(last),
+            self.lam_star.get(last),
+        ) else {
+            return Contradiction::None;
+        };
+        if id != enter.id || side == Side::Equal {
             return Contradiction::None;
         }
-        let ls = self.lam_star[last];
         let tol = settings.dual_tolerance;
         let wrong = if enter.dir > T::ZERO {
             ls < enter.lam - tol
@@ -315,10 +331,6 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             self.skip(enter);
             return Contradiction::SetAside;
         }
-        // `tmp2 = z` of the dependent step, on the working set without it.
-        let _ = self.factor_row(enter.id, enter.side, T::MAX);
-        // Its residual is rounding: no proof that it is independent.
-        self.dependence_residual = T::ZERO;
         Contradiction::Dependent
     }
 
