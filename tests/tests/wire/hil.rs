@@ -34,7 +34,16 @@ pub(crate) fn assert_agrees(s: &HilSummary) {
         s.in_process.lateral_rms_m
     );
     assert_eq!(s.run.constraint_violations, 0);
-    assert!(s.run.max_command_step_v <= 0.2 + 1e-6);
+    // CAN carries the command rounded to the nearest 0.001 m/s
+    // (docs/infeat.dbc): two commands a full step apart can arrive one
+    // quantum further apart. Serial carries the `f32` itself.
+    let quantum = if s.link == "can" { 0.001 } else { 0.0 };
+    assert!(
+        s.run.max_command_step_v <= 0.2 + quantum + 1e-6,
+        "command step {} on {}",
+        s.run.max_command_step_v,
+        s.link
+    );
 }
 
 #[test]
