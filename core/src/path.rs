@@ -679,6 +679,7 @@ impl<T: Scalar, const N: usize> Path<T, N> {
         let last = self.segment_index(hi);
 
         let mut best_s = lo;
+        let mut best_i = first;
         let mut best_pinned = true;
         let mut best_d2: Option<T> = None;
         let segments = self.segments.as_slice();
@@ -701,10 +702,29 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             if best_d2.is_none_or(|b| d2 < b) {
                 best_d2 = Some(d2);
                 best_s = seg.s0 + u;
+                best_i = i;
                 best_pinned = pinned;
             }
         }
-        self.nearest_at(p, fmin(fmax(best_s, lo), hi), best_pinned)
+        let s = self.clamp_progress(fmin(fmax(best_s, lo), hi));
+        let index = self.segment_index_near(s, best_i);
+        self.nearest_at_index(p, s, index, best_pinned)
+    }
+
+    /// [`Path::segment_index`] found by stepping from segment `near`: the
+    /// same index (the segments' starts increase), a step or none from the
+    /// projection's own segment instead of a binary search.
+    fn segment_index_near(&self, s: T, near: usize) -> usize {
+        let segments = self.segments.as_slice();
+        let last = segments.len().saturating_sub(1);
+        let mut i = near.min(last);
+        while i > 0 && segments.get(i).is_some_and(|seg| seg.s0 > s) {
+            i -= 1;
+        }
+        while i < last && segments.get(i + 1).is_some_and(|seg| seg.s0 <= s) {
+            i += 1;
+        }
+        i
     }
 
     /// The projection of `p` at progress `s` (clamped), without the
@@ -712,7 +732,17 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     fn nearest_at(&self, p: [T; 2], s: T, pinned: bool) -> (Projection<T>, usize) {
         // One segment lookup for the point and its errors.
         let s = self.clamp_progress(s);
-        let index = self.segment_index(s);
+        self.nearest_at_index(p, s, self.segment_index(s), pinned)
+    }
+
+    /// [`Path::nearest_at`] at a clamped `s` in segment `index`.
+    fn nearest_at_index(
+        &self,
+        p: [T; 2],
+        s: T,
+        index: usize,
+        pinned: bool,
+    ) -> (Projection<T>, usize) {
         let seg = self.segment(index);
         let point = self.point_on(&seg, s);
         let e = Self::errors_against(p, &point, seg.tangent);

@@ -36,13 +36,50 @@ impl<T: Scalar, const H: usize> Causal<T, H> {
     /// `out += alpha · Gᵀ x` (`out` and `x` of length `H`).
     pub(super) fn add_transpose_times(&self, alpha: T, x: &[T], out: &mut [T]) {
         let x = x.get(..H).unwrap_or(x);
-        for (j, o) in out.iter_mut().enumerate().take(H) {
+        let n = out.len().min(H);
+        let (out, _) = out.split_at_mut(n);
+        // Row r = j + t of column j holds c[t]: column j's dot is
+        // Σ_t c[t] x[j + t] in ascending t, on slices (`skip` and `take`
+        // adapters cost the microcontroller a dozen instructions a term).
+        // Four columns at a time share each c[t]: each keeps its own sum in
+        // the same order, and the three longer ones add their last terms
+        // after the shared run, so the values are a plain loop's.
+        let mut quads = out.chunks_exact_mut(4);
+        let mut j = 0;
+        for oq in &mut quads {
+            let xs = x.get(j..).unwrap_or_default();
+            let (mut d0, mut d1, mut d2, mut d3) = (T::ZERO, T::ZERO, T::ZERO, T::ZERO);
+            // The run all four columns share: t < H - j - 3.
+            let run = xs.len().saturating_sub(3);
+            let cs = self.c.get(..run).unwrap_or_default();
+            for (&ct, w) in cs.iter().zip(xs.windows(4)) {
+                if let [x0, x1, x2, x3] = *w {
+                    d0 += ct * x0;
+                    d1 += ct * x1;
+                    d2 += ct * x2;
+                    d3 += ct * x3;
+                }
+            }
+            // Column j + q has 3 − q terms past the run: t = run.. with x[j + q + t].
+            let tail_c = self.c.get(run..).unwrap_or_default();
+            let fin = |d: T, q: usize| {
+                let mut d = d;
+                for (&ct, &xr) in tail_c.iter().zip(xs.get(run + q..).unwrap_or_default()) {
+                    d += ct * xr;
+                }
+                d
+            };
+            if let [o0, o1, o2, o3] = oq {
+                *o0 += alpha * fin(d0, 0);
+                *o1 += alpha * fin(d1, 1);
+                *o2 += alpha * fin(d2, 2);
+                *o3 += alpha * fin(d3, 3);
+            }
+            j += 4;
+        }
+        for (k, o) in quads.into_remainder().iter_mut().enumerate() {
             let mut dot = T::ZERO;
-            // Row r = j + t of column j holds c[t]: the same terms in the
-            // same order as indexing c[r - j], without the index (and on
-            // slices: `skip` and `take` adapters cost the microcontroller
-            // a dozen instructions a term).
-            for (&ct, &xr) in self.c.iter().zip(x.get(j..).unwrap_or_default()) {
+            for (&ct, &xr) in self.c.iter().zip(x.get(j + k..).unwrap_or_default()) {
                 dot += ct * xr;
             }
             *o += alpha * dot;

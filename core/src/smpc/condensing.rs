@@ -149,6 +149,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         // `build_fixed` wrote.
         let mut px = SVector::<T, Z>::zeros();
         let mut py = SVector::<T, Z>::zeros();
+        // B_l's columns (see `add_position_terms`), which the position
+        // terms take too: one sine and cosine a state.
+        let zero2 = [T::ZERO; 2];
+        let mut bv = [zero2; H];
+        let mut bt = [zero2; H];
         for r in 0..H {
             let [nx, ny] = self.guess.normal[r];
             for c in 0..2 {
@@ -162,17 +167,21 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let st = self.guess.states[r];
             let (c, s) = (cos(st.pose.theta), sin(st.pose.theta));
             let v = st.twist.v;
+            // `−dt·v·s·dth` subtracted is `(−dt·v·s)·dth` added, to the bit.
+            let (b_v, b_t) = ([dt * c, dt * s], [-dt * v * s, dt * v * c]);
+            bv[r] = b_v;
+            bt[r] = b_t;
             for j in 0..=r {
                 let dv = self.gv.c[r - j];
                 let dth = self.gth.c[r - j];
-                px[j] += dt * c * dv;
-                py[j] += dt * s * dv;
-                px[H + j] -= dt * v * s * dth;
-                py[H + j] += dt * v * c * dth;
+                px[j] += b_v[0] * dv;
+                py[j] += b_v[1] * dv;
+                px[H + j] += b_t[0] * dth;
+                py[H + j] += b_t[1] * dth;
             }
         }
         self.qp.g.fill(T::ZERO);
-        self.add_position_terms(hessian);
+        self.add_position_terms(hessian, &bv, &bt);
         let g = &mut self.qp.g;
         for c in 0..2 {
             let ch = model.channels[c];
@@ -277,19 +286,11 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// sum of one (`∂θ/∂a_ω`), applied by recursions in `O(H²)`. Forming
     /// `JᵀJ` from the position rows instead costs `O(H³)` and was a third of
     /// the controller's time.
-    fn add_position_terms(&mut self, hessian: bool) {
+    /// `bv`, `bt`: B_l's columns for states l = 1..H−1 at index l−1.
+    fn add_position_terms(&mut self, hessian: bool, bv: &[[T; 2]; H], bt: &[[T; 2]; H]) {
         let dt = self.config.dt;
         let w = self.config.weights;
         let zero2 = [T::ZERO; 2];
-        // B_l's columns for states l = 1..H−1 at index l−1.
-        let mut bv = [zero2; H];
-        let mut bt = [zero2; H];
-        for k in 0..H - 1 {
-            let st = self.guess.states[k];
-            let (c, s, v) = (cos(st.pose.theta), sin(st.pose.theta), st.twist.v);
-            bv[k] = [dt * c, dt * s];
-            bt[k] = [-dt * v * s, dt * v * c];
-        }
         // Suffix sums of Q (symmetric 2×2 as [xx, xy, yy]) and of the
         // position gradients q_s = w_c ē_c n + w_l ē_l g − w_θ ē_θ h, by
         // state index − 1.
@@ -346,8 +347,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         // X_ab[k][k'] = b^a_k · T^b_k' (k ≤ k') or T^a_k · b^b_k'.
         let half = T::of(0.5);
         for (a_is_v, b_is_v) in [(true, true), (true, false), (false, false)] {
-            let (ba, ta) = if a_is_v { (&bv, &tv) } else { (&bt, &tt) };
-            let (bb, tb) = if b_is_v { (&bv, &tv) } else { (&bt, &tt) };
+            let (ba, ta) = if a_is_v { (bv, &tv) } else { (bt, &tt) };
+            let (bb, tb) = if b_is_v { (bv, &tv) } else { (bt, &tt) };
             let (h, x) = self.qp.hessian_and_scratch::<H>();
             x.fill(T::ZERO);
             for k in 0..H - 1 {
