@@ -216,6 +216,18 @@ impl<T: Scalar> Unicycle<T> {
         // `A` is the identity but for seven entries (see `state_jacobian`),
         // so `A Σ Aᵀ` is written out: a sixth of the flops of two dense
         // 5×5 products, and this runs 3·H times per sample.
+        self.propagate_covariance_along(&self.sparse_jacobian(s), cov, noise);
+    }
+
+    /// [`Unicycle::propagate_covariance`] with the Jacobian at the state
+    /// already taken (its sine and cosine are a third of a stage's
+    /// propagation on the microcontroller).
+    fn propagate_covariance_along(
+        &self,
+        jac: &SparseJacobian<T>,
+        cov: &mut StateCovariance<T>,
+        noise: [T; 2],
+    ) {
         let dt = self.dt;
         let SparseJacobian {
             a02,
@@ -224,17 +236,16 @@ impl<T: Scalar> Unicycle<T> {
             a13,
             av,
             aw,
-        } = self.sparse_jacobian(s);
-        // B = A Σ, row by row.
-        let mut b = [[T::ZERO; STATE_DIM]; STATE_DIM];
-        for j in 0..STATE_DIM {
-            let col = |i: usize| cov[(i, j)];
-            b[0][j] = col(0) + a02 * col(2) + a03 * col(3);
-            b[1][j] = col(1) + a12 * col(2) + a13 * col(3);
-            b[2][j] = col(2) + dt * col(4);
-            b[3][j] = av * col(3);
-            b[4][j] = aw * col(4);
-        }
+        } = *jac;
+        // B = A Σ, row by row; built whole, not zeroed and then written.
+        let col = |i: usize, j: usize| cov[(i, j)];
+        let b: [[T; STATE_DIM]; STATE_DIM] = [
+            core::array::from_fn(|j| col(0, j) + a02 * col(2, j) + a03 * col(3, j)),
+            core::array::from_fn(|j| col(1, j) + a12 * col(2, j) + a13 * col(3, j)),
+            core::array::from_fn(|j| col(2, j) + dt * col(4, j)),
+            core::array::from_fn(|j| av * col(3, j)),
+            core::array::from_fn(|j| aw * col(4, j)),
+        ];
         // Σ' = B Aᵀ, column by column.
         for (i, row) in b.iter().enumerate() {
             cov[(i, 0)] = row[0] + a02 * row[2] + a03 * row[3];
@@ -294,6 +305,7 @@ impl<T: Scalar> Unicycle<T> {
         noise: [T; 2],
     ) {
         let dt = self.dt;
+        let jac = self.sparse_jacobian(s);
         let SparseJacobian {
             a02,
             a03,
@@ -301,7 +313,7 @@ impl<T: Scalar> Unicycle<T> {
             a13,
             av,
             aw,
-        } = self.sparse_jacobian(s);
+        } = jac;
         // A Σ_sw with the old cross block (A is the identity but for seven entries).
         let x = &mut cov.state_weights;
         for j in 0..WEIGHT_DIM {
@@ -312,7 +324,7 @@ impl<T: Scalar> Unicycle<T> {
             x[(3, j)] = av * c3;
             x[(4, j)] = aw * c4;
         }
-        self.propagate_covariance(s, &mut cov.state, noise);
+        self.propagate_covariance_along(&jac, &mut cov.state, noise);
         // B's two non-zero rows, one channel's 2-block each.
         let bv = [dt * a[0], dt * s.twist.v];
         let bw = [dt * a[1], dt * s.twist.omega];

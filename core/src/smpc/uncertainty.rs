@@ -59,6 +59,8 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     /// margin is the standard deviation `σ` times the multiplier of
     /// [`quantile_for`](Self::quantile_for), which is per standard deviation
     /// (not the Student-t quantile itself, which is per scale).
+    // Inlined: the line search prices 90 bounds a trial through it.
+    #[inline(always)]
     pub(super) fn tightened(&self, k: usize, i: usize) -> (T, T) {
         let l = &self.config.limits;
         // `k < 3` and `i < H` at both callers; a stray index reads σ = 0.
