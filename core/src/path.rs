@@ -642,7 +642,7 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// A non-finite `p` gives the path point at `s_hint` with non-finite
     /// errors.
     pub fn project(&self, p: [T; 2], s_hint: T, window: T) -> Projection<T> {
-        let (mut projection, _) = self.nearest(p, s_hint, window);
+        let (mut projection, _) = self.nearest(p, s_hint, window, None);
         projection.distance = hypot(p[0] - projection.point.x, p[1] - projection.point.y);
         projection
     }
@@ -652,31 +652,51 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// (with [`SpeedProfile::speed_ref_near`]) at every stage of every
     /// trial, where a square root and the lookups again are a few percent
     /// of the microcontroller's step.
-    pub(crate) fn nearest(&self, p: [T; 2], s_hint: T, window: T) -> (Projection<T>, usize) {
+    ///
+    /// `near`, if given, is a segment near the search range's start (the
+    /// previous stage's projection): the range's segments are then stepped
+    /// to from it, the same indices as the binary search finds.
+    pub(crate) fn nearest(
+        &self,
+        p: [T; 2],
+        s_hint: T,
+        window: T,
+        near: Option<usize>,
+    ) -> (Projection<T>, usize) {
         let hint = self.clamp_progress(s_hint);
         let ahead = if window > T::ZERO { window } else { T::ZERO };
         let behind = ahead * T::of(0.25);
         if !(p[0].finite() && p[1].finite()) {
             return self.nearest_at(p, hint, true);
         }
-        self.nearest_in(p, hint - behind, hint + ahead)
+        self.nearest_near(p, hint - behind, hint + ahead, near)
     }
 
     /// The nearest path point to `p` with progress in `[s_lo, s_hi]` (each
     /// clamped to the path; an inverted range is the single point `s_lo`).
     /// With `s_lo = 0`, `s_hi = length` this is the global nearest point.
     pub fn project_range(&self, p: [T; 2], s_lo: T, s_hi: T) -> Projection<T> {
-        let (mut projection, _) = self.nearest_in(p, s_lo, s_hi);
+        let (mut projection, _) = self.nearest_near(p, s_lo, s_hi, None);
         projection.distance = hypot(p[0] - projection.point.x, p[1] - projection.point.y);
         projection
     }
 
     /// [`Path::project_range`] as [`Path::nearest`] gives it.
-    fn nearest_in(&self, p: [T; 2], s_lo: T, s_hi: T) -> (Projection<T>, usize) {
+    /// `near`: see [`Path::nearest`].
+    fn nearest_near(
+        &self,
+        p: [T; 2],
+        s_lo: T,
+        s_hi: T,
+        near: Option<usize>,
+    ) -> (Projection<T>, usize) {
         let lo = self.clamp_progress(s_lo);
         let hi = fmax(self.clamp_progress(s_hi), lo);
-        let first = self.segment_index(lo);
-        let last = self.segment_index(hi);
+        let first = match near {
+            Some(i) => self.segment_index_near(lo, i),
+            None => self.segment_index(lo),
+        };
+        let last = self.segment_index_near(hi, first);
 
         let mut best_s = lo;
         let mut best_i = first;

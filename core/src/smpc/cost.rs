@@ -79,12 +79,18 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
     ) {
         let mut s = input.state;
         let mut hint = input.progress;
+        let mut near = None;
         for i in 0..H {
             s = model.step(&s, [z[i], z[H + i]]);
             out.states[i] = s;
-            let (p, segment) =
-                path.nearest([s.pose.x, s.pose.y], hint, self.config.progress_window);
+            let (p, segment) = path.nearest(
+                [s.pose.x, s.pose.y],
+                hint,
+                self.config.progress_window,
+                near,
+            );
             hint = p.s;
+            near = Some(segment);
             out.progress[i] = p.s;
             out.contouring[i] = p.contouring;
             out.normal[i] = p.normal;
