@@ -91,28 +91,52 @@ impl<T: Scalar, const H: usize> Causal<T, H> {
 /// the map from one channel's features to its states: a backward
 /// recursion over columns instead of a matrix product.
 pub(super) fn right_geometric<T: Scalar, const H: usize>(x: &mut [T], alpha: T, beta: T) {
-    let mut acc = [T::ZERO; H];
-    for col in x.chunks_exact_mut(H).rev() {
-        // Four entries at a time (each its own recursion, so the values
-        // of a plain loop): a quarter of the loop's overhead, which on the
-        // microcontroller is as much as its arithmetic.
-        let mut ca = acc.chunks_exact_mut(4);
-        let mut cc = col.chunks_exact_mut(4);
-        for (aq, cq) in (&mut ca).zip(&mut cc) {
-            if let ([a0, a1, a2, a3], [c0, c1, c2, c3]) = (aq, cq) {
-                *a0 = *a0 * alpha + *c0;
-                *c0 = beta * *a0;
-                *a1 = *a1 * alpha + *c1;
-                *c1 = beta * *a1;
-                *a2 = *a2 * alpha + *c2;
-                *c2 = beta * *a2;
-                *a3 = *a3 * alpha + *c3;
-                *c3 = beta * *a3;
+    // Rows in blocks of ten, each block's ten running sums in registers
+    // over all the columns (at `opt-level = "s"` a loop over an array of
+    // sums keeps them in memory: two loads and stores an entry more); each
+    // entry is its own recursion, so the values are a plain loop's.
+    let mut r0 = 0;
+    while r0 + 10 <= H {
+        let z = T::ZERO;
+        let [mut a0, mut a1, mut a2, mut a3, mut a4, mut a5, mut a6, mut a7, mut a8, mut a9] =
+            [z; 10];
+        for col in x.chunks_exact_mut(H).rev() {
+            let block = col
+                .get_mut(r0..r0 + 10)
+                .and_then(|b| <&mut [T; 10]>::try_from(b).ok());
+            if let Some([c0, c1, c2, c3, c4, c5, c6, c7, c8, c9]) = block {
+                a0 = a0 * alpha + *c0;
+                *c0 = beta * a0;
+                a1 = a1 * alpha + *c1;
+                *c1 = beta * a1;
+                a2 = a2 * alpha + *c2;
+                *c2 = beta * a2;
+                a3 = a3 * alpha + *c3;
+                *c3 = beta * a3;
+                a4 = a4 * alpha + *c4;
+                *c4 = beta * a4;
+                a5 = a5 * alpha + *c5;
+                *c5 = beta * a5;
+                a6 = a6 * alpha + *c6;
+                *c6 = beta * a6;
+                a7 = a7 * alpha + *c7;
+                *c7 = beta * a7;
+                a8 = a8 * alpha + *c8;
+                *c8 = beta * a8;
+                a9 = a9 * alpha + *c9;
+                *c9 = beta * a9;
             }
         }
-        for (a, c) in ca.into_remainder().iter_mut().zip(cc.into_remainder()) {
-            *a = *a * alpha + *c;
-            *c = beta * *a;
+        r0 += 10;
+    }
+    // The rows left over, one at a time.
+    for r in r0..H {
+        let mut a = T::ZERO;
+        for col in x.chunks_exact_mut(H).rev() {
+            if let Some(c) = col.get_mut(r) {
+                a = a * alpha + *c;
+                *c = beta * a;
+            }
         }
     }
 }
@@ -120,25 +144,43 @@ pub(super) fn right_geometric<T: Scalar, const H: usize>(x: &mut [T], alpha: T, 
 /// `x ← x·L` for the strict running sum `L[k][q] = 1` (`q < k`): column `q`
 /// becomes the sum of the columns after it.
 pub(super) fn right_strict_suffix<T: Scalar, const H: usize>(x: &mut [T]) {
-    let mut acc = [T::ZERO; H];
-    for col in x.chunks_exact_mut(H).rev() {
-        // Four at a time, as in `right_geometric`.
-        let mut ca = acc.chunks_exact_mut(4);
-        let mut cc = col.chunks_exact_mut(4);
-        for (aq, cq) in (&mut ca).zip(&mut cc) {
-            if let ([a0, a1, a2, a3], [c0, c1, c2, c3]) = (aq, cq) {
-                let old = [*c0, *c1, *c2, *c3];
-                [*c0, *c1, *c2, *c3] = [*a0, *a1, *a2, *a3];
-                *a0 += old[0];
-                *a1 += old[1];
-                *a2 += old[2];
-                *a3 += old[3];
+    // Blocks of ten rows with their sums in registers, as in
+    // `right_geometric`.
+    let mut r0 = 0;
+    while r0 + 10 <= H {
+        let z = T::ZERO;
+        let [mut a0, mut a1, mut a2, mut a3, mut a4, mut a5, mut a6, mut a7, mut a8, mut a9] =
+            [z; 10];
+        for col in x.chunks_exact_mut(H).rev() {
+            let block = col
+                .get_mut(r0..r0 + 10)
+                .and_then(|b| <&mut [T; 10]>::try_from(b).ok());
+            if let Some([c0, c1, c2, c3, c4, c5, c6, c7, c8, c9]) = block {
+                let old = [*c0, *c1, *c2, *c3, *c4, *c5, *c6, *c7, *c8, *c9];
+                [*c0, *c1, *c2, *c3, *c4, *c5, *c6, *c7, *c8, *c9] =
+                    [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9];
+                a0 += old[0];
+                a1 += old[1];
+                a2 += old[2];
+                a3 += old[3];
+                a4 += old[4];
+                a5 += old[5];
+                a6 += old[6];
+                a7 += old[7];
+                a8 += old[8];
+                a9 += old[9];
             }
         }
-        for (a, c) in ca.into_remainder().iter_mut().zip(cc.into_remainder()) {
-            let old = *c;
-            *c = *a;
-            *a += old;
+        r0 += 10;
+    }
+    for r in r0..H {
+        let mut a = T::ZERO;
+        for col in x.chunks_exact_mut(H).rev() {
+            if let Some(c) = col.get_mut(r) {
+                let old = *c;
+                *c = a;
+                a += old;
+            }
         }
     }
 }
