@@ -266,7 +266,20 @@ fn structured_position_terms_equal_the_dense_gram() {
     core::mem::swap(&mut g_struct, &mut smpc.qp.g);
     smpc.qp.g.fill(0.0);
     let h_keep = smpc.qp.h;
-    smpc.add_position_terms(true);
+    // B_l's columns, as `build_qp` hands them over.
+    let dt = smpc.config.dt;
+    let (mut bv, mut bt) = ([[0.0; 2]; 30], [[0.0; 2]; 30]);
+    for k in 0..29 {
+        let st = smpc.guess.states[k];
+        let (c, s, v) = (
+            crate::scalar::cos(st.pose.theta),
+            crate::scalar::sin(st.pose.theta),
+            st.twist.v,
+        );
+        bv[k] = [dt * c, dt * s];
+        bt[k] = [-dt * v * s, dt * v * c];
+    }
+    smpc.add_position_terms(true, &bv, &bt);
     let dg = (smpc.qp.g - g).amax();
     assert!(dg <= 1e-12 * g.amax().max(1.0), "gradient differs by {dg}");
     assert!(g_struct.iter().all(|x| x.is_finite()) && h_keep.iter().all(|x| x.is_finite()));
