@@ -642,7 +642,7 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// A non-finite `p` gives the path point at `s_hint` with non-finite
     /// errors.
     pub fn project(&self, p: [T; 2], s_hint: T, window: T) -> Projection<T> {
-        let (mut projection, _) = self.nearest(p, s_hint, window);
+        let (mut projection, _) = self.nearest(p, s_hint, window, None);
         projection.distance = hypot(p[0] - projection.point.x, p[1] - projection.point.y);
         projection
     }
@@ -652,33 +652,54 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     /// (with [`SpeedProfile::speed_ref_near`]) at every stage of every
     /// trial, where a square root and the lookups again are a few percent
     /// of the microcontroller's step.
-    pub(crate) fn nearest(&self, p: [T; 2], s_hint: T, window: T) -> (Projection<T>, usize) {
+    ///
+    /// `near`, if given, is a segment near the search range's start (the
+    /// previous stage's projection): the range's segments are then stepped
+    /// to from it, the same indices as the binary search finds.
+    pub(crate) fn nearest(
+        &self,
+        p: [T; 2],
+        s_hint: T,
+        window: T,
+        near: Option<usize>,
+    ) -> (Projection<T>, usize) {
         let hint = self.clamp_progress(s_hint);
         let ahead = if window > T::ZERO { window } else { T::ZERO };
         let behind = ahead * T::of(0.25);
         if !(p[0].finite() && p[1].finite()) {
             return self.nearest_at(p, hint, true);
         }
-        self.nearest_in(p, hint - behind, hint + ahead)
+        self.nearest_near(p, hint - behind, hint + ahead, near)
     }
 
     /// The nearest path point to `p` with progress in `[s_lo, s_hi]` (each
     /// clamped to the path; an inverted range is the single point `s_lo`).
     /// With `s_lo = 0`, `s_hi = length` this is the global nearest point.
     pub fn project_range(&self, p: [T; 2], s_lo: T, s_hi: T) -> Projection<T> {
-        let (mut projection, _) = self.nearest_in(p, s_lo, s_hi);
+        let (mut projection, _) = self.nearest_near(p, s_lo, s_hi, None);
         projection.distance = hypot(p[0] - projection.point.x, p[1] - projection.point.y);
         projection
     }
 
     /// [`Path::project_range`] as [`Path::nearest`] gives it.
-    fn nearest_in(&self, p: [T; 2], s_lo: T, s_hi: T) -> (Projection<T>, usize) {
+    /// `near`: see [`Path::nearest`].
+    fn nearest_near(
+        &self,
+        p: [T; 2],
+        s_lo: T,
+        s_hi: T,
+        near: Option<usize>,
+    ) -> (Projection<T>, usize) {
         let lo = self.clamp_progress(s_lo);
         let hi = fmax(self.clamp_progress(s_hi), lo);
-        let first = self.segment_index(lo);
-        let last = self.segment_index(hi);
+        let first = match near {
+            Some(i) => self.segment_index_near(lo, i),
+            None => self.segment_index(lo),
+        };
+        let last = self.segment_index_near(hi, first);
 
         let mut best_s = lo;
+        let mut best_i = first;
         let mut best_pinned = true;
         let mut best_d2: Option<T> = None;
         let segments = self.segments.as_slice();
@@ -701,10 +722,29 @@ impl<T: Scalar, const N: usize> Path<T, N> {
             if best_d2.is_none_or(|b| d2 < b) {
                 best_d2 = Some(d2);
                 best_s = seg.s0 + u;
+                best_i = i;
                 best_pinned = pinned;
             }
         }
-        self.nearest_at(p, fmin(fmax(best_s, lo), hi), best_pinned)
+        let s = self.clamp_progress(fmin(fmax(best_s, lo), hi));
+        let index = self.segment_index_near(s, best_i);
+        self.nearest_at_index(p, s, index, best_pinned)
+    }
+
+    /// [`Path::segment_index`] found by stepping from segment `near`: the
+    /// same index (the segments' starts increase), a step or none from the
+    /// projection's own segment instead of a binary search.
+    fn segment_index_near(&self, s: T, near: usize) -> usize {
+        let segments = self.segments.as_slice();
+        let last = segments.len().saturating_sub(1);
+        let mut i = near.min(last);
+        while i > 0 && segments.get(i).is_some_and(|seg| seg.s0 > s) {
+            i -= 1;
+        }
+        while i < last && segments.get(i + 1).is_some_and(|seg| seg.s0 <= s) {
+            i += 1;
+        }
+        i
     }
 
     /// The projection of `p` at progress `s` (clamped), without the
@@ -712,7 +752,17 @@ impl<T: Scalar, const N: usize> Path<T, N> {
     fn nearest_at(&self, p: [T; 2], s: T, pinned: bool) -> (Projection<T>, usize) {
         // One segment lookup for the point and its errors.
         let s = self.clamp_progress(s);
-        let index = self.segment_index(s);
+        self.nearest_at_index(p, s, self.segment_index(s), pinned)
+    }
+
+    /// [`Path::nearest_at`] at a clamped `s` in segment `index`.
+    fn nearest_at_index(
+        &self,
+        p: [T; 2],
+        s: T,
+        index: usize,
+        pinned: bool,
+    ) -> (Projection<T>, usize) {
         let seg = self.segment(index);
         let point = self.point_on(&seg, s);
         let e = Self::errors_against(p, &point, seg.tangent);
