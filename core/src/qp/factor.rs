@@ -124,10 +124,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             }
         }
         linalg::forward(self.factors.as_slice(), self.v.as_mut_slice(), n, N, 0);
-        for k in 0..self.members() {
-            let m = col(self.wm.as_slice(), N, k, n);
-            self.dw[k] =
-                self.rhs(self.w_id[k], self.w_side[k]) + linalg::dot(m, &self.v.as_slice()[..n]);
+        let k = self.members();
+        let v = &self.v.as_slice()[..n];
+        linalg::dot_columns(self.wm.as_slice(), N, k, n, v, self.dw.as_mut_slice());
+        for i in 0..k {
+            self.dw[i] = self.rhs(self.w_id[i], self.w_side[i]) + self.dw[i];
         }
     }
 
@@ -163,9 +164,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         let m = &self.tmp.as_slice()[..n];
         let kjj = linalg::dot(m, m);
         // tmp2 = M_W m, then the forward solve gives l' = D l.
-        for i in 0..k {
-            self.tmp2[i] = linalg::dot(col(self.wm.as_slice(), N, i, n), m);
-        }
+        linalg::dot_columns(self.wm.as_slice(), N, k, n, m, self.tmp2.as_mut_slice());
         linalg::unit_forward_t(self.factors.as_slice(), self.tmp2.as_mut_slice(), k, N);
         let mut d_new = kjj;
         for i in 0..k {
@@ -281,12 +280,11 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         let (n, k) = (self.dims().0, self.members());
         let u = &mut self.work.as_mut_slice()[..n];
         u.fill(T::ZERO);
+        linalg::axpy_columns(self.lam_star.as_slice(), self.wm.as_slice(), N, k, n, u);
+        let u = &self.work.as_slice()[..n];
+        linalg::dot_columns(self.wm.as_slice(), N, k, n, u, self.work2.as_mut_slice());
         for i in 0..k {
-            linalg::axpy(self.lam_star[i], col(self.wm.as_slice(), N, i, n), u);
-        }
-        for i in 0..k {
-            let m = col(self.wm.as_slice(), N, i, n);
-            self.work2[i] = -self.dw[i] - linalg::dot(m, &self.work.as_slice()[..n]);
+            self.work2[i] = -self.dw[i] - self.work2[i];
         }
         linalg::unit_forward_t(self.factors.as_slice(), self.work2.as_mut_slice(), k, N);
         for i in 0..k {
@@ -304,9 +302,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         let members = self.members();
         let t = &mut self.tmp.as_mut_slice()[..n];
         t.copy_from_slice(&self.v.as_slice()[..n]);
-        for k in 0..members {
-            linalg::axpy(self.lam[k], col(self.wm.as_slice(), N, k, n), t);
-        }
+        linalg::axpy_columns(self.lam.as_slice(), self.wm.as_slice(), N, members, n, t);
         linalg::backward(self.factors.as_slice(), self.tmp.as_mut_slice(), n, N);
         for i in 0..n {
             self.x[i] = -self.tmp[i];

@@ -60,6 +60,74 @@ pub(crate) fn dot<T: Scalar>(a: &[T], b: &[T]) -> T {
     (s[0] + s[1]) + (s[2] + s[3]) + tail
 }
 
+/// [`dot`]`(a0, b)` and [`dot`]`(a1, b)` in one pass over `b`, each with
+/// its own four partial sums in `dot`'s order, so both are `dot`'s to the
+/// bit.
+#[inline]
+pub(crate) fn dot2<T: Scalar>(a0: &[T], a1: &[T], b: &[T]) -> (T, T) {
+    if a0.len() != a1.len() {
+        return (dot(a0, b), dot(a1, b));
+    }
+    let len = a0.len().min(b.len());
+    let (a0, a1, b) = (&a0[..len], &a1[..len], &b[..len]);
+    let mut s = [T::ZERO; 4];
+    let mut t = [T::ZERO; 4];
+    let mut c0 = a0.chunks_exact(4);
+    let mut c1 = a1.chunks_exact(4);
+    let mut cb = b.chunks_exact(4);
+    for ((x, w), y) in (&mut c0).zip(&mut c1).zip(&mut cb) {
+        if let ([x0, x1, x2, x3], [w0, w1, w2, w3], [y0, y1, y2, y3]) = (x, w, y) {
+            s[0] += *x0 * *y0;
+            t[0] += *w0 * *y0;
+            s[1] += *x1 * *y1;
+            t[1] += *w1 * *y1;
+            s[2] += *x2 * *y2;
+            t[2] += *w2 * *y2;
+            s[3] += *x3 * *y3;
+            t[3] += *w3 * *y3;
+        }
+    }
+    let (mut tail0, mut tail1) = (T::ZERO, T::ZERO);
+    for ((x, w), y) in c0
+        .remainder()
+        .iter()
+        .zip(c1.remainder())
+        .zip(cb.remainder())
+    {
+        tail0 += *x * *y;
+        tail1 += *w * *y;
+    }
+    (
+        (s[0] + s[1]) + (s[2] + s[3]) + tail0,
+        (t[0] + t[1]) + (t[2] + t[3]) + tail1,
+    )
+}
+
+/// `out_i = dot(col_i, b)` for the first `k` columns of column-major
+/// storage with leading dimension `ld` (their leading `n` entries), two
+/// columns a pass over `b` ([`dot2`]), each [`dot`]'s to the bit.
+pub(crate) fn dot_columns<T: Scalar>(
+    cols: &[T],
+    ld: usize,
+    k: usize,
+    n: usize,
+    b: &[T],
+    out: &mut [T],
+) {
+    let out = out.get_mut(..k).unwrap_or_default();
+    let mut pairs = out.chunks_exact_mut(2);
+    let mut c = 0;
+    for p in &mut pairs {
+        if let [o0, o1] = p {
+            (*o0, *o1) = dot2(col(cols, ld, c, n), col(cols, ld, c + 1, n), b);
+        }
+        c += 2;
+    }
+    if let [o] = pairs.into_remainder() {
+        *o = dot(col(cols, ld, c, n), b);
+    }
+}
+
 /// `y += alpha · x` over the common length.
 #[inline]
 pub(crate) fn axpy<T: Scalar>(alpha: T, x: &[T], y: &mut [T]) {
@@ -80,6 +148,60 @@ pub(crate) fn axpy<T: Scalar>(alpha: T, x: &[T], y: &mut [T]) {
     }
     for (yi, xi) in cy.into_remainder().iter_mut().zip(cx.remainder()) {
         *yi += alpha * *xi;
+    }
+}
+
+/// `y = (y + alpha · x) + beta · z` over the common length: two
+/// [`axpy`]s in one pass over `y`, each entry summed in the order the two
+/// would sum it, so the result is theirs to the bit.
+#[inline]
+pub(crate) fn axpy2<T: Scalar>(alpha: T, x: &[T], beta: T, z: &[T], y: &mut [T]) {
+    let len = x.len().min(y.len()).min(z.len());
+    let (x, z, y) = (&x[..len], &z[..len], &mut y[..len]);
+    let mut cy = y.chunks_exact_mut(4);
+    let mut cx = x.chunks_exact(4);
+    let mut cz = z.chunks_exact(4);
+    for ((yq, xq), zq) in (&mut cy).zip(&mut cx).zip(&mut cz) {
+        if let ([y0, y1, y2, y3], [x0, x1, x2, x3], [z0, z1, z2, z3]) = (yq, xq, zq) {
+            *y0 = (*y0 + alpha * *x0) + beta * *z0;
+            *y1 = (*y1 + alpha * *x1) + beta * *z1;
+            *y2 = (*y2 + alpha * *x2) + beta * *z2;
+            *y3 = (*y3 + alpha * *x3) + beta * *z3;
+        }
+    }
+    for ((yi, xi), zi) in cy
+        .into_remainder()
+        .iter_mut()
+        .zip(cx.remainder())
+        .zip(cz.remainder())
+    {
+        *yi = (*yi + alpha * *xi) + beta * *zi;
+    }
+}
+
+/// `y += Σ_k w_k · col_k` for the first `k` columns of column-major
+/// storage with leading dimension `ld` (their leading `n` entries), in the
+/// order of `k`: the [`axpy`] of each column in turn, to the bit, two
+/// columns a pass.
+pub(crate) fn axpy_columns<T: Scalar>(
+    w: &[T],
+    cols: &[T],
+    ld: usize,
+    k: usize,
+    n: usize,
+    y: &mut [T],
+) {
+    let w = w.get(..k).unwrap_or_default();
+    let mut pairs = w.chunks_exact(2);
+    let mut c = 0;
+    for p in &mut pairs {
+        if let [a, b] = p {
+            axpy2(*a, col(cols, ld, c, n), *b, col(cols, ld, c + 1, n), y);
+        }
+        c += 2;
+    }
+    if let [a] = pairs.remainder() {
+        axpy(*a, col(cols, ld, c, n), y);
     }
 }
 
@@ -181,8 +303,15 @@ fn pivot_column<T: Scalar>(
 /// Solves `L y = b` in place (`y` holds `b` on entry) for the lower factor of
 /// [`cholesky`]; entries of `b` before `start` must be zero and are skipped.
 /// (Slices shorter than the contract end the solve early.)
+///
+/// Two columns at a time: the entries below both take the two updates in
+/// one pass ([`axpy2`]), in the order one column at a time gives them, so
+/// the result is that of the plain column loop to the bit with half its
+/// traffic on `y`. A column whose `y_j` is zero is skipped, as the plain
+/// loop does.
 pub(crate) fn forward<T: Scalar>(l: &[T], y: &mut [T], n: usize, ld: usize, start: usize) {
-    for j in start..n {
+    let mut j = start;
+    while j < n {
         let cj = j * ld;
         let (Some(&d), Some(col), Some((yj, rest))) = (
             l.get(cj + j),
@@ -192,9 +321,29 @@ pub(crate) fn forward<T: Scalar>(l: &[T], y: &mut [T], n: usize, ld: usize, star
             return;
         };
         *yj /= d;
-        if *yj != T::ZERO {
-            axpy(-*yj, col, rest);
+        let a = *yj;
+        // Column j + 1: its own entry takes column j's update first.
+        let c1 = (j + 1) * ld;
+        let (Some((&below, col_rest)), Some((y1, rest1)), Some(&d1), Some(col1)) = (
+            col.split_first(),
+            rest.split_first_mut(),
+            l.get(c1 + j + 1),
+            l.get(c1 + j + 2..c1 + n),
+        ) else {
+            return;
+        };
+        if a != T::ZERO {
+            *y1 += -a * below;
         }
+        *y1 /= d1;
+        let b = *y1;
+        match (a != T::ZERO, b != T::ZERO) {
+            (true, true) => axpy2(-a, col_rest, -b, col1, rest1),
+            (true, false) => axpy(-a, col_rest, rest1),
+            (false, true) => axpy(-b, col1, rest1),
+            (false, false) => {}
+        }
+        j += 2;
     }
 }
 

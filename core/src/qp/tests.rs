@@ -177,3 +177,83 @@ fn soft_row_pays_its_price() {
     assert!((info.objective - (0.125 + 0.25)).abs() < 1e-6);
     assert_eq!(qp.working_set().rows[0], Activity::PenalisedLower);
 }
+
+/// Deterministic pseudo-random values in `[-1, 1)`, a fifth of them exact
+/// zeros (of either sign), so the kernels' zero skips are exercised.
+fn values(seed: u64, len: usize) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    (0..len)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            match s % 10 {
+                0 => 0.0,
+                1 => -0.0,
+                _ => (s >> 40) as f32 / (1u64 << 23) as f32 - 1.0,
+            }
+        })
+        .collect()
+}
+
+/// The forward solve one column at a time, as the paired kernel must
+/// reproduce it.
+fn forward_by_columns(l: &[f32], y: &mut [f32], n: usize, ld: usize, start: usize) {
+    for j in start..n {
+        y[j] /= l[j * ld + j];
+        if y[j] != 0.0 {
+            let a = -y[j];
+            for i in j + 1..n {
+                y[i] += a * l[j * ld + i];
+            }
+        }
+    }
+}
+
+#[test]
+fn paired_kernels_are_the_column_loops_to_the_bit() {
+    const LD: usize = 13;
+    for n in 0..=LD {
+        for start in 0..=n {
+            let seed = (n * 31 + start) as u64;
+            let mut l = values(seed, LD * LD);
+            for j in 0..n {
+                // Pivots away from zero, as a Cholesky factor has them.
+                l[j * LD + j] = 0.5 + l[j * LD + j].abs();
+            }
+            let mut y = values(seed + 1000, LD);
+            y[..start].fill(0.0);
+            let mut want = y.clone();
+            forward_by_columns(&l, &mut want, n, LD, start);
+            linalg::forward(&l, &mut y, n, LD, start);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&y[..n]),
+                bits(&want[..n]),
+                "forward n = {n}, start = {start}"
+            );
+        }
+        for k in 0..=LD {
+            let cols = values(n as u64 + 77, LD * LD);
+            let w = values(k as u64 + 99, LD);
+            let mut want = values(5, LD);
+            let mut got = want.clone();
+            for c in 0..k {
+                linalg::axpy(w[c], &cols[c * LD..c * LD + n], &mut want[..n]);
+            }
+            linalg::axpy_columns(&w, &cols, LD, k, n, &mut got[..n]);
+            let b = &want[..n];
+            let mut dots = vec![0.0; k];
+            linalg::dot_columns(&cols, LD, k, n, b, &mut dots);
+            for (c, d) in dots.iter().enumerate() {
+                let one = linalg::dot(&cols[c * LD..c * LD + n], b);
+                assert_eq!(d.to_bits(), one.to_bits(), "dot_columns n = {n}, k = {k}");
+            }
+            assert_eq!(
+                got.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                want.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                "axpy_columns n = {n}, k = {k}"
+            );
+        }
+    }
+}
