@@ -257,3 +257,27 @@ fn paired_kernels_are_the_column_loops_to_the_bit() {
         }
     }
 }
+
+#[test]
+fn dropping_the_last_entries_leaves_the_warm_start_members() {
+    let mut qp = small_problem();
+    assert_eq!(qp.solve(&QpSettings::default()).status, QpStatus::Optimal);
+    let before = *qp.working_set();
+    assert_eq!(before.rows[0], Activity::Upper, "x₀ + x₁ ≤ 1 is active");
+    assert_eq!(before.bounds[0], Activity::Inactive);
+    // A tighter bound on x₀ enters on the warm solve; the row stays.
+    qp.ub[0] = 0.2;
+    assert_eq!(qp.solve(&QpSettings::default()).status, QpStatus::Optimal);
+    let after = *qp.working_set();
+    assert_eq!(after.bounds[0], Activity::Upper);
+    assert_eq!(after.rows[0], Activity::Upper);
+    qp.drop_last_entries();
+    let dropped = *qp.working_set();
+    assert_eq!(
+        dropped.bounds[0],
+        Activity::Inactive,
+        "it entered in the last solve"
+    );
+    assert_eq!(dropped.rows[0], Activity::Upper, "it was warm started with");
+    assert_eq!(dropped.bounds[1..], after.bounds[1..]);
+}

@@ -4,7 +4,7 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use super::types::{QpError, Side, WorkingSet};
+use super::types::{Activity, QpError, Side, WorkingSet};
 use crate::scalar::{filled, zeros, Scalar};
 
 /// A dense convex QP of at most `N` variables and `M` general rows, with its
@@ -264,6 +264,23 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// The working set, for a caller that shifts it along the horizon.
     pub fn working_set_mut(&mut self) -> &mut WorkingSet<N, M> {
         &mut self.ws
+    }
+
+    /// Takes every constraint that entered the working set during the last
+    /// solve out of the next warm start, leaving the members that solve was
+    /// warm started with and kept: for a solve on new data after one that
+    /// was capped, whose own entries answered the old data.
+    pub fn drop_last_entries(&mut self) {
+        for (a, &e) in self.ws.bounds.iter_mut().zip(self.entry_bounds.iter()) {
+            if e > 0 {
+                *a = Activity::Inactive;
+            }
+        }
+        for (a, &e) in self.ws.rows.iter_mut().zip(self.entry_rows.iter()) {
+            if e > 0 {
+                *a = Activity::Inactive;
+            }
+        }
     }
 
     /// Replaces the warm-start guess. Entries that make no sense for the data

@@ -71,8 +71,9 @@
 //! pass's guess was poor its curvature can be far from a later pass's, so a
 //! later pass gets [`KEPT_HESSIAN_ITERATIONS`] on the kept Hessian, then
 //! re-linearises the Hessian too and solves afresh
-//! ([`SmpcInfo::hessian_refreshes`]), warm started from the capped solve's
-//! bounds alone; the passes after a refreshed one take a fresh Hessian at
+//! ([`SmpcInfo::hessian_refreshes`]), warm started from the bounds and
+//! the speed and turn-rate rows the capped solve was itself warm started
+//! with and kept; the passes after a refreshed one take a fresh Hessian at
 //! once. A sample's first QP starts from the last sample's working set
 //! shifted by one stage, less the lateral rows, which the new guess
 //! re-linearises (docs/DECISIONS.md has the measurements).

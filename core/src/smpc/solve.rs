@@ -48,11 +48,11 @@ pub struct SmpcInfo<T> {
 /// Active-set iterations a later pass's QP gets with the first pass's
 /// Hessian before the pass re-linearises the Hessian as well. Most such
 /// solves need one to three; where the first pass's guess was poor they
-/// can take up to 180, which the cap turns into one fresh solve. Since the
-/// violated bounds enter together, an iteration does more and a capped
-/// solve's work is thrown away: 6 (10 before) brought the test course's
-/// slowest step on the chip from 10.8 back to 9.3 M (docs/DECISIONS.md).
-pub const KEPT_HESSIAN_ITERATIONS: u16 = 6;
+/// can take up to 180, which the cap turns into one fresh solve. That solve
+/// is warm started from what the capped one was warm started with, so the
+/// capped solve's own work is thrown away and a short cap wastes least
+/// (docs/DECISIONS.md has the measurements).
+pub const KEPT_HESSIAN_ITERATIONS: u16 = 4;
 
 impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C> {
     /// A controller with the given configuration (validated) and no plan.
@@ -186,9 +186,18 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                     info.hessian_refreshes += 1;
                     self.fixed_hessian();
                     self.build_qp(&model, input, true);
-                    // The capped solve's rows are no guess for the fresh
-                    // Hessian's solution; its bounds are a good one.
-                    self.qp.working_set_mut().rows.fill(Activity::Inactive);
+                    // What the capped solve added answered the kept
+                    // Hessian, and its lateral rows are re-linearised now:
+                    // neither is a guess for the fresh Hessian's solution.
+                    // The bounds and the speed and turn-rate rows (exact in
+                    // the features) it was warm started with and kept are.
+                    self.qp.drop_last_entries();
+                    self.qp
+                        .working_set_mut()
+                        .rows
+                        .iter_mut()
+                        .take(H)
+                        .for_each(|a| *a = Activity::Inactive);
                     on_qp(&self.qp);
                     self.qp.solve(&settings)
                 } else {
