@@ -103,6 +103,8 @@ pub mod qp;
 pub mod scalar;
 pub mod smpc;
 pub mod state;
+#[cfg(test)]
+mod test_rng;
 
 pub use scalar::Scalar;
 pub use state::{Channel, Interval, Pose, State, Twist};

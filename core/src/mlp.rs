@@ -588,6 +588,7 @@ fn apply_mask<T: Scalar, const N: usize>(adj: &mut SVector<T, N>, mask: &[bool; 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_rng::XorShift;
 
     #[test]
     fn feature_mlp_has_the_papers_parameter_count() {
@@ -600,13 +601,8 @@ mod tests {
     /// (random networks in both scalars, inputs with half the units off).
     #[test]
     fn a_pair_is_two_passes_to_the_bit() {
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = XorShift::new(0x2545_f491_4f6c_dd1du64);
+        let mut next = move || rng.signed_unit();
         for _ in 0..20 {
             let params: [f64; 941] = core::array::from_fn(|_| next());
             let scaling =
@@ -652,13 +648,8 @@ mod tests {
     /// registers change no value (`==`: up to the sign of a zero).
     #[test]
     fn a_pass_is_nalgebras_pass() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = XorShift::new(0x9e37_79b9_7f4a_7c15u64);
+        let mut next = move || rng.signed_unit();
         for _ in 0..20 {
             let params: [f64; 941] = core::array::from_fn(|_| next());
             let net =

@@ -3,6 +3,7 @@
 
 use super::linalg;
 use super::*;
+use crate::test_rng::XorShift;
 
 /// `LDLᵀ` of a symmetric positive definite `k × k` matrix (row-major `a`)
 /// in the transposed storage of the working-set factor.
@@ -181,12 +182,10 @@ fn soft_row_pays_its_price() {
 /// Deterministic pseudo-random values in `[-1, 1)`, a fifth of them exact
 /// zeros (of either sign), so the kernels' zero skips are exercised.
 fn values(seed: u64, len: usize) -> Vec<f32> {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut rng = XorShift::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
     (0..len)
         .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
+            let s = rng.next_u64();
             match s % 10 {
                 0 => 0.0,
                 1 => -0.0,
