@@ -98,8 +98,17 @@ pub fn selection<T: Scalar, const M: usize>() -> SelectorConfig<T, M> {
 /// (docs/DECISIONS.md).
 pub const ANCHOR_STRENGTH: f64 = 0.0;
 
+/// The QP work one sample may spend ([`SmpcConfig::work_budget`]), in
+/// units of about one instruction of the reference chip's Cortex-M4F. The
+/// rest of a step has taken at most 2.0 M instructions (the test course
+/// and the fault scenarios), and a solve passes its cap by at most one
+/// iteration, so a step stays within 8 M instructions: 60 ms of the
+/// 100 ms period at 168 MHz. On the test course no sample reaches it
+/// (the measurements: docs/DECISIONS.md).
+pub const QP_WORK_BUDGET: u32 = 5_500_000;
+
 /// The configuration for `M` candidates with these command limits and
-/// measurement noise: the default SMPC, [`selection`], a stop at 1 m/s²
+/// measurement noise: the default SMPC with [`QP_WORK_BUDGET`], [`selection`], a stop at 1 m/s²
 /// and 2 rad/s², steps of at most 0.2 m/s and 0.4 rad/s per sample, a
 /// frozen sensor noticed after 3 repeats, [`COMMAND_LATENCY`],
 /// [`INNOVATION_CLIP`], [`ESTIMATE_GAIN`], [`OUTLIER_GATE`] and
@@ -110,7 +119,10 @@ pub fn config<T: Scalar, const M: usize>(
 ) -> ControllerConfig<T, M> {
     let f = T::of;
     ControllerConfig {
-        smpc: SmpcConfig::default(),
+        smpc: SmpcConfig {
+            work_budget: QP_WORK_BUDGET,
+            ..SmpcConfig::default()
+        },
         command_limits,
         selection: selection(),
         measurement_std,

@@ -9,7 +9,7 @@ use super::linalg::{self, col};
 use super::settings::QpSettings;
 use super::types::{Activity, Entering, Side, Stop};
 use super::working_set::{Exit, Push};
-use super::workspace::{unbounded, DenseQp};
+use super::workspace::{cost, unbounded, DenseQp};
 use crate::scalar::{fmax, Scalar};
 
 /// How often the active-set loop lets set-aside constraints compete again
@@ -36,12 +36,13 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         let mut force_dependent = false;
         let mut bulk_primary: Option<Entering<T>> = None;
         loop {
-            if *iterations >= settings.max_iterations {
+            if *iterations >= settings.max_iterations || self.spent >= settings.max_work {
                 // The multipliers are feasible, so x is a meaningful iterate.
                 self.primal_from_dual();
                 return Stop::Limit;
             }
             *iterations += 1;
+            self.charge(cost::ITERATION, 1);
             let mut solved = false;
             let bulk = core::mem::take(&mut bulk_next);
             if let Some(mut enter) = entering.take() {
@@ -361,6 +362,10 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         let least = fmax(tol, T::of(BULK_SHARE) * primary_viol);
         let mut any = false;
         for i in 0..n {
+            // Each entry is a row's append: the work cap stops them too.
+            if self.spent >= settings.max_work {
+                break;
+            }
             if i == primary || self.ws.bounds[i] != Activity::Inactive || self.skip_bounds[i] {
                 continue;
             }

@@ -6,7 +6,7 @@ use nalgebra::SVector;
 
 use super::linalg::{col, is_nan};
 use super::types::{Activity, Entering, QpStatus, Side};
-use super::workspace::{unbounded, DenseQp};
+use super::workspace::{cost, unbounded, DenseQp};
 use crate::scalar::{fmax, Scalar};
 
 impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
@@ -62,6 +62,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 }
             }
         }
+        self.charge(cost::FACTOR, n * rows);
         let tiny = T::EPSILON * T::EPSILON;
         for j in 0..rows {
             let s = crate::scalar::sqrt(self.scale_row[j]);

@@ -6,7 +6,7 @@
 use super::linalg::{self, col};
 use super::settings::QpSettings;
 use super::types::{Activity, Side};
-use super::workspace::DenseQp;
+use super::workspace::{cost, DenseQp};
 use crate::scalar::{fmax, fmin, sqrt, Scalar};
 
 /// Refinement steps on each working-set solve in proximal rounds, whose
@@ -56,6 +56,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             max_diag = fmax(max_diag, d.abs());
         }
         let scale = fmax(max_diag, T::ONE);
+        self.charge(cost::FACTOR, n * n * n / 6);
         // An `H` this close to singular still factors, but its condition
         // (beyond 1e8 in f64) leaves too few digits for the working-set
         // solves: a sweep's rank-3 `H` of size 4 factored with a last pivot
@@ -125,6 +126,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
         linalg::forward(self.factors.as_slice(), self.v.as_mut_slice(), n, N, 0);
         let k = self.members();
+        self.charge(cost::PRIMAL, n * (n / 2 + k));
         let v = &self.v.as_slice()[..n];
         linalg::dot_columns(self.wm.as_slice(), N, k, n, v, self.dw.as_mut_slice());
         for i in 0..k {
@@ -151,6 +153,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             0
         };
         linalg::forward(self.factors.as_slice(), t, n, N, start);
+        let rest = n.saturating_sub(start);
+        self.charge(cost::APPEND, rest * rest / 2);
     }
 
     /// The row constraint (id, side) would add to the working set's
@@ -161,6 +165,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     pub(super) fn factor_row(&mut self, id: usize, side: Side, pivot_tol: T) -> Option<T> {
         let (n, k) = (self.dims().0, self.members());
         self.constraint_row(id, side);
+        self.charge(cost::APPEND, n + k * (n + k / 2));
         let m = &self.tmp.as_slice()[..n];
         let kjj = linalg::dot(m, m);
         // tmp2 = M_W m, then the forward solve gives l' = D l.
@@ -181,6 +186,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             d_new / kjj
         };
         if dependent {
+            self.charge(cost::APPEND, k * k / 2);
             linalg::unit_backward_t(self.factors.as_slice(), self.tmp2.as_mut_slice(), k, N);
             return None;
         }
@@ -205,6 +211,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// Deletes member `p` of the `k` from the working set's `L D Lᵀ` and
     /// moves the columns of `wm` after it down one.
     pub(super) fn delete_factor_row(&mut self, p: usize, k: usize) {
+        self.charge(cost::DELETE, k.saturating_sub(p) * k);
         linalg::ldl_delete(
             self.factors.as_mut_slice(),
             self.diag.as_mut_slice(),
@@ -226,6 +233,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// `M_W M_Wᵀ λ* = -d`, and the refinement steps its conditioning needs.
     pub(super) fn subproblem_multipliers(&mut self, settings: &QpSettings<T>) {
         let k = self.members();
+        self.charge(cost::SOLVE, k * k);
         for i in 0..k {
             self.lam_star[i] = -self.dw[i];
         }
@@ -278,6 +286,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// also the violation of the working-set constraints at the resulting `x`.
     fn refine_lam_star(&mut self) {
         let (n, k) = (self.dims().0, self.members());
+        self.charge(cost::SOLVE, k * (2 * n + k));
         let u = &mut self.work.as_mut_slice()[..n];
         u.fill(T::ZERO);
         linalg::axpy_columns(self.lam_star.as_slice(), self.wm.as_slice(), N, k, n, u);
@@ -298,8 +307,9 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
 
     /// `x = -L⁻ᵀ (v + M_Wᵀ λ)` and `A x`.
     pub(super) fn primal_from_dual(&mut self) {
-        let (n, rows) = self.dims();
+        let n = self.dims().0;
         let members = self.members();
+        self.charge(cost::PRIMAL, n * (n / 2 + members));
         let t = &mut self.tmp.as_mut_slice()[..n];
         t.copy_from_slice(&self.v.as_slice()[..n]);
         linalg::axpy_columns(self.lam.as_slice(), self.wm.as_slice(), N, members, n, t);
@@ -307,18 +317,27 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         for i in 0..n {
             self.x[i] = -self.tmp[i];
         }
+        self.product_ax();
+    }
+
+    /// `A x`, over each column's nonzero span.
+    pub(super) fn product_ax(&mut self) {
+        let (n, rows) = self.dims();
         let ax = &mut self.ax.as_mut_slice()[..rows];
         ax.fill(T::ZERO);
+        let mut profile = 0;
         for c in 0..n {
             let xc = self.x[c];
             let (lo, hi) = (usize::from(self.col_lo[c]), usize::from(self.col_hi[c]));
             if xc == T::ZERO {
                 continue;
             }
+            profile += hi.saturating_sub(lo);
             let column = col(self.a.as_slice(), M, c, rows);
             if let (Some(x), Some(y)) = (column.get(lo..hi), ax.get_mut(lo..hi)) {
                 linalg::axpy(xc, x, y);
             }
         }
+        self.charge(cost::PRIMAL, profile);
     }
 }

@@ -42,7 +42,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             if self.prox * step <= settings.primal_tolerance * size {
                 return stop;
             }
-            if info.iterations >= settings.max_iterations {
+            if info.iterations >= settings.max_iterations || self.spent >= settings.max_work {
                 return Stop::Limit;
             }
             self.bound_z.copy_from(&self.x);

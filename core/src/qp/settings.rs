@@ -1,4 +1,4 @@
-//! [`QpSettings`]: the solver's iteration cap, tolerances and switches,
+//! [`QpSettings`]: the solver's iteration and work caps, tolerances and switches,
 //! with defaults that scale with the scalar's machine epsilon.
 
 use crate::scalar::{powf, Scalar};
@@ -9,6 +9,16 @@ use crate::scalar::{powf, Scalar};
 pub struct QpSettings<T> {
     /// Cap on active-set iterations (each adds or removes one constraint).
     pub max_iterations: u16,
+    /// Cap on the solve's work, in units of its kernels' multiply–adds,
+    /// counted from their sizes as they run and weighted so that a unit is
+    /// about one instruction of the firmware's Cortex-M4F (not timed: a
+    /// solve stops at the same iterate on every machine; read it back with
+    /// [`DenseQp::work`](crate::qp::DenseQp::work)). Checked before each
+    /// active-set iteration, so a solve may pass it by one iteration's
+    /// work. Reached, the solve stops as at `max_iterations`:
+    /// [`QpStatus::IterationLimit`](crate::qp::QpStatus::IterationLimit).
+    /// Default `u32::MAX`: no cap.
+    pub max_work: u32,
     /// Largest accepted constraint violation, relative to
     /// `max(1, |bound|, ‖row‖)`. Default `ε^(2/3)` (f64 ≈ 4e-11, f32 ≈ 2e-5).
     pub primal_tolerance: T,
@@ -51,6 +61,7 @@ impl<T: Scalar> QpSettings<T> {
     pub(crate) const fn zeroed() -> Self {
         QpSettings {
             max_iterations: 0,
+            max_work: 0,
             primal_tolerance: T::ZERO,
             dual_tolerance: T::ZERO,
             pivot_tolerance: T::ZERO,
@@ -66,6 +77,7 @@ impl<T: Scalar> Default for QpSettings<T> {
     fn default() -> Self {
         QpSettings {
             max_iterations: 1000,
+            max_work: u32::MAX,
             primal_tolerance: powf(T::EPSILON, T::of(2.0 / 3.0)),
             dual_tolerance: powf(T::EPSILON, T::of(0.75)),
             pivot_tolerance: powf(T::EPSILON, T::of(0.75)),

@@ -44,6 +44,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             self.clear_warm_start();
         }
         self.wlen = 0;
+        self.spent = 0;
+        self.setup_spent = 0;
         self.clear_set_aside();
         self.entry_bounds = [0; N];
         self.entry_rows = [0; M];
@@ -66,7 +68,9 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             return info;
         }
         self.bound_z.fill(T::ZERO);
-        let mut stop = match self.build_working_set(settings) {
+        let built = self.build_working_set(settings);
+        self.setup_spent = self.spent;
+        let mut stop = match built {
             Ok(()) => self.proximal_loop(settings, &mut info),
             Err(stop) => stop,
         };
@@ -192,6 +196,33 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
     /// `A x` at the last solution (entries past `rows` are zero).
     pub fn row_values(&self) -> &SVector<T, M> {
         &self.ax
+    }
+
+    /// Moves the last solution into the simple bounds, and `A x` with it.
+    /// A solve stopped at a cap leaves the dual iterate, which may lie
+    /// outside them; clamped, it meets every bound, and a caller whose
+    /// rows are all soft can use it as a step (the SMPC does, behind its
+    /// line search, when a sample's work budget runs out).
+    pub fn clamp_to_bounds(&mut self) {
+        let n = self.dims().0;
+        for i in 0..n {
+            self.x[i] = fmax(self.lb[i], self.x[i].min(self.ub[i]));
+        }
+        self.product_ax();
+    }
+
+    /// The work the last solve did, in the units [`QpSettings::max_work`]
+    /// counts.
+    pub fn work(&self) -> u32 {
+        self.spent
+    }
+
+    /// What of [`Self::work`] came before the first active-set iteration
+    /// (the factorisation, or the rows' norms where the factor was kept,
+    /// and the warm start's rebuild): the least a solve of a problem like
+    /// the last one costs before it can stop at a cap.
+    pub fn setup_work(&self) -> u32 {
+        self.setup_spent
     }
 
     /// The largest violation of a hard constraint (simple bound, or row with

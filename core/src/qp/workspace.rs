@@ -99,12 +99,42 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     /// Times each constraint was picked to enter in this solve.
     pub(super) entry_bounds: [u8; N],
     pub(super) entry_rows: [u8; M],
+    /// The work this solve has done so far, in the units of
+    /// [`QpSettings::max_work`](crate::qp::QpSettings::max_work).
+    pub(super) spent: u32,
+    /// What of it came before the first iteration: the factorisation
+    /// and the warm start's rebuild.
+    pub(super) setup_spent: u32,
 }
 
 impl<T: Scalar, const N: usize, const M: usize> Default for DenseQp<T, N, M> {
     fn default() -> Self {
         Self::new()
     }
+}
+
+/// The work model of [`QpSettings::max_work`](crate::qp::QpSettings::max_work):
+/// each kernel's multiply–adds, counted from its sizes, times a weight,
+/// and a fixed charge per active-set iteration, so that a unit is about
+/// one instruction of the Cortex-M4F the firmware runs on (the weights are
+/// a least-squares fit of the chip's instructions per step on the test
+/// course and two fault scenarios: docs/DECISIONS.md). The counts are
+/// the same on every machine; the weights make them a deadline on that
+/// one.
+pub(super) mod cost {
+    /// The Cholesky factorisation and the rows' norms and spans.
+    pub(in crate::qp) const FACTOR: usize = 12;
+    /// A constraint's row of `M` and its products with the working set.
+    pub(in crate::qp) const APPEND: usize = 6;
+    /// A member's deletion from the working set's factor.
+    pub(in crate::qp) const DELETE: usize = 10;
+    /// The working set's triangular solves and their refinement.
+    pub(in crate::qp) const SOLVE: usize = 4;
+    /// `x` from the multipliers, `A x` and the linear term.
+    pub(in crate::qp) const PRIMAL: usize = 4;
+    /// The rest of an iteration: its ratio test, the search for the most
+    /// violated constraint, the polishing of a stationary point.
+    pub(in crate::qp) const ITERATION: usize = 39_000;
 }
 
 /// `true` when `b` stands for "no bound" on that side.
@@ -161,6 +191,8 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             dependence_residual: T::ZERO,
             prox_relative: T::ZERO,
             hessian_factored: false,
+            spent: 0,
+            setup_spent: 0,
             tmp: zeros(),
             tmp2: zeros(),
             work: zeros(),
@@ -178,6 +210,14 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             entry_bounds: [0; N],
             entry_rows: [0; M],
         }
+    }
+
+    /// Adds a kernel's `count` of multiply–adds, at `weight` units each,
+    /// to the solve's work.
+    #[inline]
+    pub(super) fn charge(&mut self, weight: usize, count: usize) {
+        let units = u32::try_from(weight.saturating_mul(count)).unwrap_or(u32::MAX);
+        self.spent = self.spent.saturating_add(units);
     }
 
     /// `(n, rows)`, which [`Self::set_dims`] keeps within `(N, M)`: the

@@ -113,6 +113,15 @@ pub struct SmpcConfig<T> {
     pub progress_window: T,
     /// Settings of the QP solver.
     pub qp: QpSettings<T>,
+    /// The QP work one sample may spend over all its passes, in the units
+    /// of [`QpSettings::max_work`] (about an instruction of the firmware's
+    /// Cortex-M4F each): a deadline counted, not timed, so a chip and its
+    /// host twin stop at the same iterate. Where it runs out, the pass then solving
+    /// stops at its dual iterate, clamped into the feature bounds and
+    /// taken only if the line search accepts it, and the sample ends
+    /// there ([`SmpcInfo::budget_spent`](crate::smpc::SmpcInfo::budget_spent)).
+    /// Default `u32::MAX`: none. Must be `> 0`.
+    pub work_budget: u32,
 }
 
 impl<T: Scalar> SmpcConfig<T> {
@@ -142,6 +151,7 @@ impl<T: Scalar> SmpcConfig<T> {
             speed_profile: SpeedProfile::zeroed(),
             progress_window: T::ZERO,
             qp: QpSettings::zeroed(),
+            work_budget: 0,
         }
     }
 }
@@ -183,6 +193,7 @@ impl<T: Scalar> Default for SmpcConfig<T> {
             speed_profile: SpeedProfile::default(),
             progress_window: f(1.0),
             qp: QpSettings::default(),
+            work_budget: u32::MAX,
         }
     }
 }
@@ -200,6 +211,9 @@ impl<T: Scalar> SmpcConfig<T> {
         }
         if self.relinearisations == 0 {
             return Err(SmpcError::InvalidConfig("relinearisations must be >= 1"));
+        }
+        if self.work_budget == 0 {
+            return Err(SmpcError::InvalidConfig("work budget must be > 0"));
         }
         let l = &self.limits;
         if !(l.lateral.finite() && l.lateral > T::ZERO) {

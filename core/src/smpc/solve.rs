@@ -34,6 +34,13 @@ pub struct SmpcInfo<T> {
     /// [`KEPT_HESSIAN_ITERATIONS`] on the sample's kept Hessian and was
     /// solved again on a fresh one.
     pub hessian_refreshes: u8,
+    /// The work of the sample's QPs, in the units
+    /// [`SmpcConfig::work_budget`] counts.
+    pub qp_work: u32,
+    /// The sample's work budget ran out: the QP then solving stopped at
+    /// its dual iterate, clamped into the feature bounds, and no pass
+    /// followed it.
+    pub budget_spent: bool,
     /// True cost (merit) of the warm start.
     pub merit_initial: T,
     /// True cost (merit) of the returned plan, under the uncertainty
@@ -136,11 +143,17 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             accepted: 0,
             warm_start_held: 0,
             hessian_refreshes: 0,
+            qp_work: 0,
+            budget_spent: false,
             merit_initial: T::ZERO,
             merit_final: T::ZERO,
             max_violation: T::ZERO,
         };
         let mut merit = T::ZERO;
+        let mut budget = Budget {
+            left: self.config.work_budget,
+            setup: 0,
+        };
         // Whether the last evaluation of the bounds moved the guess.
         let mut clamped = false;
         for pass in 0..self.config.relinearisations {
@@ -156,6 +169,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 merit = self.merit(&self.guess, input);
                 info.merit_initial = merit;
             }
+            if pass > 0 && !budget.affords_another() {
+                info.budget_spent = true;
+                break;
+            }
             // The Hessian is the first pass's, kept (with its factor) by
             // the passes after it: see the module docs.
             let first = pass == 0;
@@ -169,17 +186,25 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             self.build_qp(&model, input, fresh);
             on_qp(&self.qp);
             let qi = if fresh {
-                self.qp.solve(&self.config.qp)
+                let qi = self.qp.solve(&budget.settings(&self.config.qp));
+                budget.spend(&mut info, &self.qp);
+                qi
             } else {
                 let settings = self.config.qp;
                 let capped = QpSettings {
                     max_iterations: settings.max_iterations.min(KEPT_HESSIAN_ITERATIONS),
-                    ..settings
+                    ..budget.settings(&settings)
                 };
                 let kept = self.qp.solve_same_hessian(&capped);
-                if kept.status == QpStatus::IterationLimit
-                    && settings.max_iterations > capped.max_iterations
-                {
+                budget.spend(&mut info, &self.qp);
+                let capped_out = kept.status == QpStatus::IterationLimit
+                    && settings.max_iterations > capped.max_iterations;
+                if capped_out && !budget.affords_another() {
+                    // No fresh solve fits: the capped one's iterate, judged
+                    // as a spent budget's is.
+                    info.budget_spent = true;
+                    kept
+                } else if capped_out {
                     // The first pass's curvature is too far from this
                     // one's: re-linearise the Hessian too.
                     info.qp_iterations += u32::from(kept.iterations);
@@ -199,11 +224,14 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                         .take(H)
                         .for_each(|a| *a = Activity::Inactive);
                     on_qp(&self.qp);
-                    self.qp.solve(&settings)
+                    let qi = self.qp.solve(&budget.settings(&settings));
+                    budget.spend(&mut info, &self.qp);
+                    qi
                 } else {
                     kept
                 }
             };
+            info.budget_spent |= budget.left == 0;
             info.qp_status = qi.status;
             info.qp_iterations += u32::from(qi.iterations);
             if qi.status == QpStatus::Optimal && qi.iterations == qi.proximal_rounds && pass < 8 {
@@ -213,6 +241,12 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 QpStatus::Optimal => self.qp.solution().iter().all(|x| x.finite()),
                 // The dual iterate is primal feasible only by chance.
                 QpStatus::IterationLimit => {
+                    if info.budget_spent {
+                        // Stopped by the budget, not by the iteration cap:
+                        // the line search judges the iterate, inside the
+                        // bounds.
+                        self.qp.clamp_to_bounds();
+                    }
                     self.qp.hard_violation() <= self.config.qp.primal_tolerance
                 }
                 QpStatus::Infeasible | QpStatus::NumericalFailure => false,
@@ -257,7 +291,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 break;
             }
             info.accepted += 1;
-            let call = if pass + 1 == self.config.relinearisations && !clamped {
+            // A spent budget makes this pass the sample's last.
+            let last = pass + 1 == self.config.relinearisations || info.budget_spent;
+            let call = if last && !clamped {
                 BoundsCall::Last { t }
             } else {
                 BoundsCall::Again
@@ -268,10 +304,53 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             // compared with the accepted plan's cost under the same
             // uncertainty, not the one it was accepted under.
             merit = self.merit(&self.guess, input);
+            if info.budget_spent {
+                break;
+            }
         }
         info.merit_final = merit;
         info.max_violation = self.max_violation(&self.guess);
         self.store_plan();
         Ok(info)
+    }
+}
+
+/// What a sample's work budget leaves, and the costliest setup of a QP
+/// it has paid for: another QP starts only where what is left would pay
+/// for such a setup twice, once for itself and once for iterations. A
+/// QP's factorisation and warm-start rebuild come before its first check
+/// of the cap (a saturated plan's rebuild of 58 members is about 1.4 M
+/// units), so one started on the budget's last units would pass it by all
+/// of that and bring nothing back.
+struct Budget {
+    left: u32,
+    setup: u32,
+}
+
+impl Budget {
+    /// The QP settings with the work cap lowered to what is left.
+    fn settings<T: Scalar>(&self, settings: &QpSettings<T>) -> QpSettings<T> {
+        QpSettings {
+            max_work: settings.max_work.min(self.left),
+            ..*settings
+        }
+    }
+
+    /// Books the work of the QP just solved.
+    fn spend<T, const N: usize, const M: usize>(
+        &mut self,
+        info: &mut SmpcInfo<T>,
+        qp: &DenseQp<T, N, M>,
+    ) where
+        T: Scalar,
+    {
+        info.qp_work = info.qp_work.saturating_add(qp.work());
+        self.left = self.left.saturating_sub(qp.work());
+        self.setup = self.setup.max(qp.setup_work());
+    }
+
+    /// Whether what is left pays for another QP's setup and as much again.
+    fn affords_another(&self) -> bool {
+        self.left > 0 && self.left / 2 >= self.setup
     }
 }

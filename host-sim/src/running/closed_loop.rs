@@ -498,6 +498,8 @@ fn report_f64<T: Scalar>(r: &StepReport<T>) -> StepReport<f64> {
             accepted: i.accepted,
             warm_start_held: i.warm_start_held,
             hessian_refreshes: i.hessian_refreshes,
+            qp_work: i.qp_work,
+            budget_spent: i.budget_spent,
             merit_initial: f(i.merit_initial),
             merit_final: f(i.merit_final),
             max_violation: f(i.max_violation),

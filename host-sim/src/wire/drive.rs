@@ -561,6 +561,9 @@ pub(crate) fn report_of(c: &CommandMsg, t: Option<&Telemetry>) -> StepReport<f64
         accepted: 0,
         warm_start_held: 0,
         hessian_refreshes: 0,
+        // Neither is on the wire.
+        qp_work: 0,
+        budget_spent: false,
         merit_initial: f64::NAN,
         merit_final: f64::NAN,
         max_violation: f64::NAN,

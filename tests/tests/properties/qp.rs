@@ -1309,6 +1309,68 @@ fn iteration_cap_is_reported() {
     assert_eq!(capped.iterations, 3);
 }
 
+/// The work cap stops a solve only when its count is reached: capped at
+/// exactly the work an uncapped solve did, a solve repeats it to the bit;
+/// capped at a share of it, the solve stops at `IterationLimit` with fewer
+/// iterations and no more work than the uncapped one, having reached the
+/// cap, and `clamp_to_bounds` moves that iterate into the simple bounds
+/// with `A x` recomputed (checked against the product formed here).
+#[test]
+fn the_work_cap_stops_at_its_count_and_the_clamp_meets_the_bounds() {
+    let mut stopped = 0;
+    let mut moved = 0;
+    for seed in 0..30u64 {
+        let p = random_problem(seed, 20, 60, Shape { soft: 0.3, ..MIXED });
+        let mut qp: Box<DenseQp<f64, 20, 60>> = Box::default();
+        load(&p, &mut qp);
+        let full = qp.solve(&cold());
+        let full_out = outcome(&qp, full);
+        let work = qp.work();
+        assert!(work > 0, "seed {seed}");
+        let exact = qp.solve(&QpSettings {
+            max_work: work,
+            ..cold()
+        });
+        assert_eq!(exact.status, full.status, "seed {seed}");
+        assert_eq!(exact.iterations, full.iterations, "seed {seed}");
+        assert_eq!(qp.work(), work, "seed {seed}");
+        assert_eq!(outcome(&qp, exact).x, full_out.x, "seed {seed}");
+        if full.status != QpStatus::Optimal || full.iterations < 4 {
+            continue;
+        }
+        let cap = work / 2;
+        let capped = qp.solve(&QpSettings {
+            max_work: cap,
+            ..cold()
+        });
+        assert_eq!(capped.status, QpStatus::IterationLimit, "seed {seed}");
+        assert!(capped.iterations < full.iterations, "seed {seed}");
+        assert!(qp.work() >= cap && qp.work() <= work, "seed {seed}");
+        stopped += 1;
+        let before: Vec<f64> = (0..p.n).map(|i| qp.solution()[i]).collect();
+        qp.clamp_to_bounds();
+        for i in 0..p.n {
+            let x = qp.solution()[i];
+            assert!(p.lb[i] <= x && x <= p.ub[i], "seed {seed}: x{i} = {x}");
+            assert_eq!(x, before[i].clamp(p.lb[i], p.ub[i]), "seed {seed}");
+            moved += usize::from(x != before[i]);
+        }
+        for j in 0..p.m {
+            let ax: f64 = (0..p.n).map(|c| p.a[j * p.n + c] * qp.solution()[c]).sum();
+            assert!(
+                (qp.row_values()[j] - ax).abs() <= 1e-12 * ax.abs().max(1.0),
+                "seed {seed}: row {j}"
+            );
+        }
+    }
+    // The check has teeth: solves were cut off, and their iterates lay
+    // outside the bounds.
+    assert!(
+        stopped > 10 && moved > 10,
+        "{stopped} cut off, {moved} moved"
+    );
+}
+
 /// `hard_violation` is the largest violation of a hard bound or row,
 /// relative to `max(1, |bound|)`: checked against the same measure computed
 /// here from the data and `x`, on solves cut off by the iteration cap (whose

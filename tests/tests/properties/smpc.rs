@@ -9,7 +9,7 @@ use infeat::controller::{CandidateModel, Controller, StepMode};
 use infeat::dynamics::{ChannelLinear, Unicycle};
 use infeat::path::Path;
 use infeat::smpc::{Smpc30, SmpcConfig, SmpcInput};
-use infeat::{Pose, Scalar, State, Twist};
+use infeat::{Interval, Pose, Scalar, State, Twist};
 use infeat_tests::fixtures::{config, identity_pair, plant, straight_input, TRUE_V, TRUE_W};
 use infeat_tests::Rng;
 use nalgebra::{SMatrix, SVector};
@@ -906,4 +906,64 @@ fn a_carried_plan_keeps_its_motion_under_the_new_model() {
     let dead = [ChannelLinear::new(0.0, -1.0), ChannelLinear::new(5.0, -2.5)];
     assert!(!smpc.carry_plan(to, dead));
     assert!(smpc.plan().is_none());
+}
+
+/// A sample's work budget acts only where it runs out. With room to spare
+/// (twice what an unbudgeted sample's QPs did, so that what is left always
+/// pays for another QP as costly as any of them) the plan is the
+/// unbudgeted one to the bit. With a third of that, the sample stops where
+/// the budget runs out (or what is left would not pay for another QP),
+/// does less work, reports so, and its plan still meets the feature
+/// bounds: a capped QP's iterate is clamped into them before the line
+/// search judges it. Bounds of ±1.5, starting off the path, hold the plan
+/// at its bounds at the start.
+#[test]
+fn a_spent_work_budget_ends_the_sample_inside_the_feature_bounds() {
+    let blr_v = known_model::<f64>(TRUE_V, 0.05);
+    let blr_w = known_model::<f64>(TRUE_W, 0.05);
+    let path = sine_path();
+    let limit = 1.5;
+    let mut cut_short = 0;
+    for (k, y0) in [0.5, 1.1, -0.9, -1.3].into_iter().enumerate() {
+        let mut input = straight_input([&blr_v, &blr_w], 0.6 + 0.1 * k as f64, y0);
+        input.state.pose.theta = 0.3 * y0;
+        input.feature_bounds = [Interval {
+            lo: -limit,
+            hi: limit,
+        }; 2];
+        let solve = |budget: u32| {
+            let config = SmpcConfig {
+                work_budget: budget,
+                ..SmpcConfig::default()
+            };
+            let mut smpc = Smpc30::<f64>::new(config).expect("config");
+            let info = smpc.solve(&path, &input).expect("solved");
+            (info, *smpc.plan().expect("a plan"))
+        };
+        let (free, free_plan) = solve(u32::MAX);
+        assert!(!free.budget_spent && free.qp_work > 0, "y0 {y0}");
+        let at_limit = (0..2)
+            .flat_map(|c| free_plan.features[c])
+            .filter(|f| f.abs() > limit - 1e-6)
+            .count();
+        assert!(at_limit > 0, "y0 {y0}: no feature at its bound");
+        let (roomy, roomy_plan) = solve(2 * free.qp_work);
+        assert_eq!(roomy, free, "y0 {y0}");
+        assert_eq!(roomy_plan.features, free_plan.features, "y0 {y0}");
+        let budget = free.qp_work / 3;
+        let (tight, tight_plan) = solve(budget);
+        assert!(tight.budget_spent, "y0 {y0}");
+        assert!(tight.qp_work < free.qp_work, "y0 {y0}");
+        assert!(tight.merit_final.is_finite(), "y0 {y0}");
+        for c in 0..2 {
+            for (i, f) in tight_plan.features[c].iter().enumerate() {
+                assert!(
+                    f.abs() <= limit + 1e-9,
+                    "y0 {y0}: channel {c} stage {i}: {f}"
+                );
+            }
+        }
+        cut_short += usize::from(tight.passes < free.passes);
+    }
+    assert!(cut_short >= 2, "only {cut_short} samples lost a pass");
 }

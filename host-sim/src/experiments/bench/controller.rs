@@ -120,6 +120,8 @@ fn measure<T: Scalar>(
     // the passes after it (warm from the pass before).
     let (mut first_pass, mut later_passes) = ([0u64; 2], [0u64; 2]);
     let mut refreshes = 0u64;
+    // Samples whose QP work budget ran out, and the largest QP work.
+    let (mut budget_spent, mut qp_work_max) = (0usize, 0u32);
     let load_before = load_average();
     while step_us.len() < MIN_STEPS {
         let lap_cfg = RunConfig {
@@ -137,6 +139,8 @@ fn measure<T: Scalar>(
             qp_iterations += r.report.smpc.map_or(0, |i| u64::from(i.qp_iterations));
             if let Some(i) = r.report.smpc {
                 refreshes += u64::from(i.hessian_refreshes);
+                budget_spent += usize::from(i.budget_spent);
+                qp_work_max = qp_work_max.max(i.qp_work);
                 for pass in 0..i.passes.min(8) {
                     let held = u64::from(i.warm_start_held >> pass & 1);
                     let tally = if pass == 0 {
@@ -169,6 +173,8 @@ fn measure<T: Scalar>(
         "optimal_steps": optimal,
         "model_switches": switches,
         "qp_iterations_mean": qp_iterations as f64 / n as f64,
+        "qp_work_max": qp_work_max,
+        "budget_spent_steps": budget_spent,
         "step_us_p50": nearest_rank(&mut step_us, 0.50),
         "step_us_p99": nearest_rank(&mut step_us, 0.99),
         "step_us_max": nearest_rank(&mut step_us, 1.0),
