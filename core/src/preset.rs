@@ -98,17 +98,18 @@ pub fn selection<T: Scalar, const M: usize>() -> SelectorConfig<T, M> {
 /// (docs/DECISIONS.md).
 pub const ANCHOR_STRENGTH: f64 = 0.0;
 
-/// The QP work one sample may spend ([`SmpcConfig::work_budget`]), in
-/// units of about one instruction of the reference chip's Cortex-M4F. The
-/// rest of a step has taken at most 2.0 M instructions (the test course
-/// and the fault scenarios), and a solve passes its cap by at most one
-/// iteration, so a step stays within 8 M instructions: 60 ms of the
-/// 100 ms period at 168 MHz. On the test course no sample reaches it
-/// (the measurements: docs/DECISIONS.md).
+/// The QP work one sample may spend on the firmware
+/// ([`SmpcConfig::work_budget`], [`firmware_config`]), in units of about
+/// one instruction of the reference chip's Cortex-M4F. The rest of a step
+/// has taken at most 2.0 M instructions (the test course and the fault
+/// scenarios), and the QPs pass the budget by about one iteration, so a
+/// step stays within 8 M instructions: 60 ms of the 100 ms period at
+/// 168 MHz. On the test course no sample reaches it; where it binds, a
+/// sample has fewer passes (the measurements: docs/DECISIONS.md).
 pub const QP_WORK_BUDGET: u32 = 5_500_000;
 
 /// The configuration for `M` candidates with these command limits and
-/// measurement noise: the default SMPC with [`QP_WORK_BUDGET`], [`selection`], a stop at 1 m/s²
+/// measurement noise: the default SMPC (no work budget), [`selection`], a stop at 1 m/s²
 /// and 2 rad/s², steps of at most 0.2 m/s and 0.4 rad/s per sample, a
 /// frozen sensor noticed after 3 repeats, [`COMMAND_LATENCY`],
 /// [`INNOVATION_CLIP`], [`ESTIMATE_GAIN`], [`OUTLIER_GATE`] and
@@ -119,10 +120,7 @@ pub fn config<T: Scalar, const M: usize>(
 ) -> ControllerConfig<T, M> {
     let f = T::of;
     ControllerConfig {
-        smpc: SmpcConfig {
-            work_budget: QP_WORK_BUDGET,
-            ..SmpcConfig::default()
-        },
+        smpc: SmpcConfig::default(),
         command_limits,
         selection: selection(),
         measurement_std,
@@ -139,8 +137,20 @@ pub fn config<T: Scalar, const M: usize>(
     }
 }
 
-/// [`config`] with a model file's command limits and [`MEASUREMENT_STD`]:
-/// what the firmware runs.
+/// [`config`] with the chip's deadline, [`QP_WORK_BUDGET`]: what the
+/// firmware and its host twins run. A host run without a deadline (the
+/// simulator's closed loop) takes [`config`].
+pub fn firmware_config<T: Scalar, const M: usize>(
+    command_limits: [Interval<T>; 2],
+    measurement_std: [T; 5],
+) -> ControllerConfig<T, M> {
+    let mut c = config(command_limits, measurement_std);
+    c.smpc.work_budget = QP_WORK_BUDGET;
+    c
+}
+
+/// [`firmware_config`] with a model file's command limits and
+/// [`MEASUREMENT_STD`]: what the firmware runs.
 pub fn config_for<T: Scalar, const M: usize>(file: &ModelFile<T>) -> ControllerConfig<T, M> {
-    config(file.command_limits(), MEASUREMENT_STD.map(T::of))
+    firmware_config(file.command_limits(), MEASUREMENT_STD.map(T::of))
 }

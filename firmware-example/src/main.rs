@@ -9,7 +9,8 @@
 //! (BLR) and the learned pair (BLR-DNN), both adapting online — from the
 //! reference robot's model file baked in at build time
 //! ([`infeat::preset::MODEL_FILE`]), with its configuration
-//! ([`infeat::preset::config_for`]). It refuses to start until the host
+//! ([`infeat::preset::firmware_config`], the chip's work budget
+//! included). It refuses to start until the host
 //! uploads a path (the straight line it is configured with is a
 //! placeholder).
 //!
@@ -199,7 +200,7 @@ fn send_can(port: &mut board::Port<stm32f4xx_hal::pac::USART2>, frame: &CanFrame
 #[inline(never)]
 fn configure(node: &mut Node) {
     let config = |limits| {
-        preset::config(
+        preset::firmware_config(
             limits,
             preset::MEASUREMENT_STD.map(<f32 as infeat::Scalar>::of),
         )

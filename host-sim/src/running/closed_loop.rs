@@ -73,9 +73,10 @@ impl Variant {
 }
 
 /// The controller configuration the simulator uses for `M` candidates
-/// ([`infeat::node::preset::config`], which the firmware shares), told the
-/// sensing's noise and the drive's command latency, as a user who has
-/// calibrated both would tell it.
+/// ([`infeat::node::preset::config`], which the firmware shares less its
+/// chip's work budget: a host run has no deadline), told the sensing's
+/// noise and the drive's command latency, as a user who has calibrated
+/// both would tell it.
 pub fn controller_config<T: Scalar, const M: usize>(
     limits: [Interval<T>; 2],
     noise: &MeasurementNoise,
