@@ -109,9 +109,9 @@ pub const ANCHOR_STRENGTH: f64 = 0.0;
 pub const QP_WORK_BUDGET: u32 = 5_500_000;
 
 /// The configuration for `M` candidates with these command limits and
-/// measurement noise: the default SMPC (no work budget), [`selection`], a stop at 1 m/s²
-/// and 2 rad/s², steps of at most 0.2 m/s and 0.4 rad/s per sample, a
-/// frozen sensor noticed after 3 repeats, [`COMMAND_LATENCY`],
+/// measurement noise: the default SMPC (no work budget), [`selection`],
+/// a stop at 1 m/s² and 2 rad/s², steps of at most 0.2 m/s and 0.4 rad/s
+/// per sample, a frozen sensor noticed after 3 repeats, [`COMMAND_LATENCY`],
 /// [`INNOVATION_CLIP`], [`ESTIMATE_GAIN`], [`OUTLIER_GATE`] and
 /// [`ANCHOR_STRENGTH`].
 pub fn config<T: Scalar, const M: usize>(

@@ -122,7 +122,9 @@ impl<T: Scalar, const N: usize, const M: usize> Default for DenseQp<T, N, M> {
 /// the same on every machine; the weights make them a deadline on that
 /// one.
 pub(super) mod cost {
-    /// The Cholesky factorisation and the rows' norms and spans.
+    /// The Cholesky factorisation and the rows' norms and spans (in the
+    /// fit, also the rest of a fresh solve's setup, which comes with
+    /// every factorisation).
     pub(in crate::qp) const FACTOR: usize = 12;
     /// A constraint's row of `M` and its products with the working set.
     pub(in crate::qp) const APPEND: usize = 6;

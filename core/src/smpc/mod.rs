@@ -78,6 +78,20 @@
 //! shifted by one stage, less the lateral rows, which the new guess
 //! re-linearises (docs/DECISIONS.md has the measurements).
 //!
+//!
+//! ## The work budget
+//!
+//! A sample's QPs may be given a budget of work
+//! ([`SmpcConfig::work_budget`], in units of about one instruction of the
+//! firmware's Cortex-M4F, counted from the kernels' sizes): a chip's
+//! deadline that is the same count on every machine. Each QP gets what is
+//! left; another starts only where that pays twice the costliest setup
+//! (factorisation and warm-start rebuild) seen in the sample. Where the
+//! budget runs out, the QP's dual iterate is clamped into the feature
+//! bounds, the line search judges it like any step, and the sample ends
+//! ([`SmpcInfo::budget_spent`]). The plan stays within the bounds and no
+//! worse than the guess; it has had fewer passes.
+//!
 //! [`DenseQp`]: crate::qp::DenseQp
 //! [`DenseQp::solve_same_hessian`]: crate::qp::DenseQp::solve_same_hessian
 

@@ -3,6 +3,8 @@
 //! guess, solves it and backtracks on the true cost before moving the guess.
 //! The passes after the first keep the first pass's Hessian and refresh it
 //! only when their QP does not settle within [`KEPT_HESSIAN_ITERATIONS`].
+//! A work budget, where the configuration gives one, can end the sample
+//! early (the module docs of [`crate::smpc`]).
 
 use super::bounds::BoundsCall;
 use super::config::{SmpcConfig, SmpcError};
