@@ -171,10 +171,6 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 merit = self.merit(&self.guess, input);
                 info.merit_initial = merit;
             }
-            if pass > 0 && !budget.affords_another() {
-                info.budget_spent = true;
-                break;
-            }
             // The Hessian is the first pass's, kept (with its factor) by
             // the passes after it: see the module docs.
             let first = pass == 0;
@@ -293,7 +289,12 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
                 break;
             }
             info.accepted += 1;
-            // A spent budget makes this pass the sample's last.
+            // A spent budget makes this pass the sample's last, and so does
+            // one that would not pay for another QP: the bounds are then
+            // evaluated as for the last pass, which no QP follows.
+            if pass + 1 < self.config.relinearisations && !budget.affords_another() {
+                info.budget_spent = true;
+            }
             let last = pass + 1 == self.config.relinearisations || info.budget_spent;
             let call = if last && !clamped {
                 BoundsCall::Last { t }
