@@ -228,46 +228,104 @@ pub(crate) fn cholesky<T: Scalar>(
             *d += shift;
         }
     }
-    // Right-looking, two columns at a time: the trailing update then reads
-    // and writes each target column once per pair instead of once per
-    // column, which is what bounds this loop (memory traffic, not flops).
+    // Right-looking, in pairs of columns: a pair's trailing update is
+    // `y -= f0·a + f1·b`, one pass over each target column for two source
+    // columns, since memory traffic, not flops, bounds this loop. Where two
+    // pairs fit, the second is factored first (it needs only the first's
+    // update) and the columns after both take the two pairs' updates in
+    // one pass, in the order the pairs would give them, so the factor is
+    // the pairwise one to the bit with half the passes.
     let mut k = 0;
     while k < n {
-        pivot_column(l, k, n, ld, pivot_min)?;
-        if k + 1 == n {
+        if !pivot_pair(l, k, n, ld, pivot_min)? {
             break;
         }
-        // Column k+1 first takes column k's update alone, then pivots.
-        let (ck, ck1) = (k * ld, (k + 1) * ld);
-        {
-            let (left, right) = l.split_at_mut_checked(ck1).ok_or(())?;
-            let (Some(&f), Some(src), Some(dst)) = (
-                left.get(ck + k + 1),
-                left.get(ck + k + 1..ck + n),
-                right.get_mut(k + 1..n),
-            ) else {
-                return Err(());
-            };
-            axpy(-f, src, dst);
-        }
-        pivot_column(l, k + 1, n, ld, pivot_min)?;
-        for j in k + 2..n {
-            let cj = j * ld;
-            let (left, right) = l.split_at_mut_checked(cj).ok_or(())?;
-            let (Some(&f0), Some(&f1), Some(c0), Some(c1), Some(dst)) = (
-                left.get(ck + j),
-                left.get(ck1 + j),
-                left.get(ck + j..ck + n),
-                left.get(ck1 + j..ck1 + n),
-                right.get_mut(j..n),
-            ) else {
-                return Err(());
-            };
-            for ((y, &a), &b) in dst.iter_mut().zip(c0).zip(c1) {
-                *y -= f0 * a + f1 * b;
+        if k + 3 < n {
+            pair_update(l, k, k + 2, n, ld)?;
+            pair_update(l, k, k + 3, n, ld)?;
+            pivot_pair(l, k + 2, n, ld, pivot_min)?;
+            for j in k + 4..n {
+                quad_update(l, k, j, n, ld)?;
             }
+            k += 4;
+        } else {
+            for j in k + 2..n {
+                pair_update(l, k, j, n, ld)?;
+            }
+            k += 2;
         }
-        k += 2;
+    }
+    Ok(())
+}
+
+/// Pivots column `k` and, where there is one, column `k + 1` after it has
+/// taken column `k`'s update. `false` when column `k` was the last.
+#[inline(always)]
+fn pivot_pair<T: Scalar>(
+    l: &mut [T],
+    k: usize,
+    n: usize,
+    ld: usize,
+    pivot_min: T,
+) -> Result<bool, ()> {
+    pivot_column(l, k, n, ld, pivot_min)?;
+    if k + 1 == n {
+        return Ok(false);
+    }
+    let (ck, ck1) = (k * ld, (k + 1) * ld);
+    let (left, right) = l.split_at_mut_checked(ck1).ok_or(())?;
+    let (Some(&f), Some(src), Some(dst)) = (
+        left.get(ck + k + 1),
+        left.get(ck + k + 1..ck + n),
+        right.get_mut(k + 1..n),
+    ) else {
+        return Err(());
+    };
+    axpy(-f, src, dst);
+    pivot_column(l, k + 1, n, ld, pivot_min)?;
+    Ok(true)
+}
+
+/// Column `j` (rows `j..n`) takes the update of the factored pair `k`,
+/// `k + 1`: `y -= f0·a + f1·b`.
+#[inline(always)]
+fn pair_update<T: Scalar>(l: &mut [T], k: usize, j: usize, n: usize, ld: usize) -> Result<(), ()> {
+    let (ck, ck1, cj) = (k * ld, (k + 1) * ld, j * ld);
+    let (left, right) = l.split_at_mut_checked(cj).ok_or(())?;
+    let (Some(&f0), Some(&f1), Some(c0), Some(c1), Some(dst)) = (
+        left.get(ck + j),
+        left.get(ck1 + j),
+        left.get(ck + j..ck + n),
+        left.get(ck1 + j..ck1 + n),
+        right.get_mut(j..n),
+    ) else {
+        return Err(());
+    };
+    for ((y, &a), &b) in dst.iter_mut().zip(c0).zip(c1) {
+        *y -= f0 * a + f1 * b;
+    }
+    Ok(())
+}
+
+/// Column `j` (rows `j..n`) takes the updates of the factored pairs `k`,
+/// `k + 1` and `k + 2`, `k + 3`, in that order, in one pass.
+#[inline(always)]
+fn quad_update<T: Scalar>(l: &mut [T], k: usize, j: usize, n: usize, ld: usize) -> Result<(), ()> {
+    let c = [k * ld, (k + 1) * ld, (k + 2) * ld, (k + 3) * ld];
+    let cj = j * ld;
+    let (left, right) = l.split_at_mut_checked(cj).ok_or(())?;
+    let f = |i: usize| left.get(c[i] + j).copied();
+    let s = |i: usize| left.get(c[i] + j..c[i] + n);
+    let (Some(f0), Some(f1), Some(f2), Some(f3)) = (f(0), f(1), f(2), f(3)) else {
+        return Err(());
+    };
+    let (Some(s0), Some(s1), Some(s2), Some(s3), Some(dst)) =
+        (s(0), s(1), s(2), s(3), right.get_mut(j..n))
+    else {
+        return Err(());
+    };
+    for ((((y, &a), &b), &c), &d) in dst.iter_mut().zip(s0).zip(s1).zip(s2).zip(s3) {
+        *y = (*y - (f0 * a + f1 * b)) - (f2 * c + f3 * d);
     }
     Ok(())
 }

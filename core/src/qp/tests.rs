@@ -209,6 +209,75 @@ fn forward_by_columns(l: &[f32], y: &mut [f32], n: usize, ld: usize, start: usiz
     }
 }
 
+/// The right-looking Cholesky factor one pair of columns at a time (each
+/// pair pivoted, then `y -= f0·a + f1·b` on every column after it), as the
+/// blocked kernel must reproduce it.
+fn cholesky_by_pairs(h: &[f32], l: &mut [f32], n: usize, ld: usize, shift: f32) {
+    for j in 0..n {
+        for i in j..n {
+            l[j * ld + i] = h[j * ld + i];
+        }
+        l[j * ld + j] += shift;
+    }
+    let pivot = |l: &mut [f32], k: usize| {
+        let s = libm::sqrtf(l[k * ld + k]);
+        l[k * ld + k] = s;
+        let inv = 1.0 / s;
+        for i in k + 1..n {
+            l[k * ld + i] *= inv;
+        }
+    };
+    let mut k = 0;
+    while k < n {
+        pivot(l, k);
+        if k + 1 == n {
+            break;
+        }
+        let f = l[k * ld + k + 1];
+        for i in k + 1..n {
+            l[(k + 1) * ld + i] += -f * l[k * ld + i];
+        }
+        pivot(l, k + 1);
+        for j in k + 2..n {
+            let (f0, f1) = (l[k * ld + j], l[(k + 1) * ld + j]);
+            for i in j..n {
+                l[j * ld + i] -= f0 * l[k * ld + i] + f1 * l[(k + 1) * ld + i];
+            }
+        }
+        k += 2;
+    }
+}
+
+#[test]
+fn the_blocked_cholesky_is_the_pairwise_one_to_the_bit() {
+    const LD: usize = 14;
+    for n in 0..=LD {
+        // H = B Bᵀ + n I: positive definite, its pivots well away from 0.
+        let b = values(n as u64 + 500, LD * LD);
+        let mut h = vec![0.0f32; LD * LD];
+        for j in 0..n {
+            for i in 0..n {
+                h[j * LD + i] = (0..n).map(|m| b[m * LD + i] * b[m * LD + j]).sum::<f32>();
+            }
+            h[j * LD + j] += n as f32;
+        }
+        let shift = 0.25;
+        let mut want = vec![0.0f32; LD * LD];
+        cholesky_by_pairs(&h, &mut want, n, LD, shift);
+        let mut got = vec![0.0f32; LD * LD];
+        linalg::cholesky(&h, &mut got, n, LD, shift, 1e-12).expect("positive definite");
+        for j in 0..n {
+            for i in j..n {
+                assert_eq!(
+                    got[j * LD + i].to_bits(),
+                    want[j * LD + i].to_bits(),
+                    "n = {n}, L[{i}][{j}]"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn paired_kernels_are_the_column_loops_to_the_bit() {
     const LD: usize = 13;
