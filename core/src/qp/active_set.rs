@@ -384,6 +384,31 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
                 any = true;
             }
         }
+        // The rows the caller lets enter with the bounds, by the same rule
+        // (relative as `most_violated` measures them).
+        let (first, end) = (usize::from(self.bulk_rows.start), usize::from(self.bulk_rows.end));
+        for j in first..end.min(self.dims().1) {
+            if self.spent >= settings.max_work {
+                break;
+            }
+            let id = N + j;
+            if id == primary || self.ws.rows[j] != Activity::Inactive || self.skip_rows[j] {
+                continue;
+            }
+            let (r, lo, hi) = (self.ax[j], self.bl[j], self.bu[j]);
+            let sc = self.scale_row[j];
+            let side = if !unbounded(lo) && (lo - r) / sc > least {
+                Side::Lower
+            } else if !unbounded(hi) && (r - hi) / sc > least {
+                Side::Upper
+            } else {
+                continue;
+            };
+            if let Push::Added = self.push(id, side, T::ZERO, settings.pivot_tolerance) {
+                self.count_entry(id);
+                any = true;
+            }
+        }
         any
     }
 

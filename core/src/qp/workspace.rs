@@ -44,6 +44,8 @@ pub struct DenseQp<T: Scalar, const N: usize, const M: usize> {
     /// entries `0..k`). `linalg`'s kernels read and write only their own
     /// triangle. (One `N × N` less: 14 kB of the `f32` controller.)
     pub(super) factors: SMatrix<T, N, N>,
+    /// The rows that enter with the bounds ([`DenseQp::set_bulk_rows`]).
+    pub(super) bulk_rows: core::ops::Range<u16>,
     /// Column k: `m_k = L⁻¹ c_k` of working-set member k. Every solve
     /// rebuilds it from an empty working set, so between solves it is a
     /// caller's scratch ([`Self::hessian_and_scratch`]).
@@ -179,6 +181,7 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
             n,
             rows,
             factors: zeros(),
+            bulk_rows: 0..0,
             wm: zeros(),
             diag: zeros(),
             lam: zeros(),
@@ -281,6 +284,20 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         self.n = n;
         self.rows = rows;
         Ok(())
+    }
+
+    /// Lets the general rows `rows` enter the working set together with
+    /// the bounds: where a stationary point adds its most violated
+    /// constraint, every bound and every one of these rows violated by at
+    /// least a tenth as much (relatively) enters with it, and those the
+    /// subproblem rejects leave together before the step. Each entry
+    /// otherwise takes an iteration of its own. For rows seldom rejected,
+    /// as the SMPC's speed and turn-rate rows are (exact in the features,
+    /// and violated along a stretch of stages at once). Default: none.
+    /// Rows beyond the ones in use are ignored.
+    pub fn set_bulk_rows(&mut self, rows: core::ops::Range<usize>) {
+        let clip = |r: usize| u16::try_from(r.min(M)).unwrap_or(u16::MAX);
+        self.bulk_rows = clip(rows.start)..clip(rows.end);
     }
 
     /// Number of variables in use.
