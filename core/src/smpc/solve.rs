@@ -2,7 +2,9 @@
 //! A sample runs the re-linearisation passes: each condenses a QP about the
 //! guess, solves it and backtracks on the true cost before moving the guess.
 //! The passes after the first keep the first pass's Hessian and refresh it
-//! only when their QP does not settle within [`KEPT_HESSIAN_ITERATIONS`].
+//! only when their QP does not settle within [`KEPT_HESSIAN_ITERATIONS`],
+//! or within the work of the first pass's setup, past which a fresh
+//! solve would have cost no more.
 //! A work budget, where the configuration gives one, can end the sample
 //! early (the module docs of [`crate::smpc`]).
 
@@ -158,6 +160,9 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         };
         // Whether the last evaluation of the bounds moved the guess.
         let mut clamped = false;
+        // The work of pass 0's QP before its first iteration (its
+        // factorisation and rebuild): what a kept-Hessian solve may spend.
+        let mut first_setup = u32::MAX;
         for pass in 0..self.config.relinearisations {
             // The guess rollout is current: either fresh (pass 0) or the
             // accepted candidate of the previous pass.
@@ -186,12 +191,19 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
             let qi = if fresh {
                 let qi = self.qp.solve(&budget.settings(&self.config.qp));
                 budget.spend(&mut info, &self.qp);
+                if first {
+                    first_setup = self.qp.setup_work();
+                }
                 qi
             } else {
                 let settings = self.config.qp;
+                let within = budget.settings(&settings);
                 let capped = QpSettings {
                     max_iterations: settings.max_iterations.min(KEPT_HESSIAN_ITERATIONS),
-                    ..budget.settings(&settings)
+                    // Past the first pass's setup, a fresh solve would have
+                    // cost no more.
+                    max_work: within.max_work.min(first_setup),
+                    ..within
                 };
                 let kept = self.qp.solve_same_hessian(&capped);
                 budget.spend(&mut info, &self.qp);
