@@ -362,47 +362,118 @@ fn pivot_column<T: Scalar>(
 /// [`cholesky`]; entries of `b` before `start` must be zero and are skipped.
 /// (Slices shorter than the contract end the solve early.)
 ///
-/// Two columns at a time: the entries below both take the two updates in
-/// one pass ([`axpy2`]), in the order one column at a time gives them, so
-/// the result is that of the plain column loop to the bit with half its
-/// traffic on `y`. A column whose `y_j` is zero is skipped, as the plain
-/// loop does.
+/// Four columns at a time where four remain ([`forward_quad`]), else two
+/// ([`forward_pair`]): the entries below a block take its columns'
+/// updates in one pass, in the order one column at a time gives them, so
+/// the result is that of the plain column loop to the bit with a quarter
+/// of its traffic on `y`. A column whose `y_j` is zero is skipped, as the
+/// plain loop does.
 pub(crate) fn forward<T: Scalar>(l: &[T], y: &mut [T], n: usize, ld: usize, start: usize) {
     let mut j = start;
     while j < n {
-        let cj = j * ld;
-        let (Some(&d), Some(col), Some((yj, rest))) = (
-            l.get(cj + j),
-            l.get(cj + j + 1..cj + n),
-            y.get_mut(j..n).and_then(|t| t.split_first_mut()),
-        ) else {
-            return;
+        let done = if j + 4 <= n {
+            forward_quad(l, y, j, n, ld)
+        } else {
+            forward_pair(l, y, j, n, ld)
         };
-        *yj /= d;
-        let a = *yj;
-        // Column j + 1: its own entry takes column j's update first.
-        let c1 = (j + 1) * ld;
-        let (Some((&below, col_rest)), Some((y1, rest1)), Some(&d1), Some(col1)) = (
-            col.split_first(),
-            rest.split_first_mut(),
-            l.get(c1 + j + 1),
-            l.get(c1 + j + 2..c1 + n),
-        ) else {
-            return;
-        };
-        if a != T::ZERO {
-            *y1 += -a * below;
+        match done {
+            Some(k) => j += k,
+            None => return,
         }
-        *y1 /= d1;
-        let b = *y1;
-        match (a != T::ZERO, b != T::ZERO) {
-            (true, true) => axpy2(-a, col_rest, -b, col1, rest1),
-            (true, false) => axpy(-a, col_rest, rest1),
-            (false, true) => axpy(-b, col1, rest1),
-            (false, false) => {}
-        }
-        j += 2;
     }
+}
+
+/// `y += (−a)·x`, then `+= (−b)·z`, each term skipped where its factor is
+/// zero: what the plain column loop does for two columns, to the bit.
+#[inline(always)]
+fn pair_terms<T: Scalar>(a: T, x: &[T], b: T, z: &[T], y: &mut [T]) {
+    match (a != T::ZERO, b != T::ZERO) {
+        (true, true) => axpy2(-a, x, -b, z, y),
+        (true, false) => axpy(-a, x, y),
+        (false, true) => axpy(-b, z, y),
+        (false, false) => {}
+    }
+}
+
+/// [`forward`]'s columns `j` and `j + 1`: the two unknowns, then the rows
+/// below take both updates in one pass. Returns the columns done (`None`:
+/// a slice too short, or `j` the last column, which needs no update).
+#[inline(always)]
+fn forward_pair<T: Scalar>(l: &[T], y: &mut [T], j: usize, n: usize, ld: usize) -> Option<usize> {
+    let cj = j * ld;
+    let (d, col, (yj, rest)) = (
+        *l.get(cj + j)?,
+        l.get(cj + j + 1..cj + n)?,
+        y.get_mut(j..n)?.split_first_mut()?,
+    );
+    *yj /= d;
+    let a = *yj;
+    // Column j + 1: its own entry takes column j's update first.
+    let c1 = (j + 1) * ld;
+    let ((&below, col_rest), (y1, rest1), d1, col1) = (
+        col.split_first()?,
+        rest.split_first_mut()?,
+        *l.get(c1 + j + 1)?,
+        l.get(c1 + j + 2..c1 + n)?,
+    );
+    if a != T::ZERO {
+        *y1 += -a * below;
+    }
+    *y1 /= d1;
+    pair_terms(a, col_rest, *y1, col1, rest1);
+    Some(2)
+}
+
+/// [`forward`]'s columns `j..j + 4` (`j + 4 ≤ n`): the four unknowns, each
+/// after the updates of the ones before it, then the rows below take the
+/// four updates in one pass. Each entry takes them in column order, so
+/// the values are [`forward_pair`]'s twice over; where a factor is zero
+/// the block falls back to its two pairs' passes, which skip it.
+#[inline(always)]
+fn forward_quad<T: Scalar>(l: &[T], y: &mut [T], j: usize, n: usize, ld: usize) -> Option<usize> {
+    let at = |c: usize, r: usize| l.get(c * ld + r).copied();
+    let below = |c: usize| l.get(c * ld + j + 4..c * ld + n);
+    let (head, tail) = y.get_mut(j..n)?.split_at_mut_checked(4)?;
+    let [y0, y1, y2, y3] = head else {
+        return None;
+    };
+    *y0 /= at(j, j)?;
+    let a = *y0;
+    if a != T::ZERO {
+        *y1 += -a * at(j, j + 1)?;
+    }
+    *y1 /= at(j + 1, j + 1)?;
+    let b = *y1;
+    // The first pair's updates of the second pair's entries, as
+    // `forward_pair`'s pass gives them.
+    let mut second = [*y2, *y3];
+    pair_terms(
+        a,
+        &[at(j, j + 2)?, at(j, j + 3)?],
+        b,
+        &[at(j + 1, j + 2)?, at(j + 1, j + 3)?],
+        &mut second,
+    );
+    let [mut u2, mut u3] = second;
+    u2 /= at(j + 2, j + 2)?;
+    let c = u2;
+    if c != T::ZERO {
+        u3 += -c * at(j + 2, j + 3)?;
+    }
+    u3 /= at(j + 3, j + 3)?;
+    let e = u3;
+    (*y2, *y3) = (u2, u3);
+    let (s0, s1, s2, s3) = (below(j)?, below(j + 1)?, below(j + 2)?, below(j + 3)?);
+    if a != T::ZERO && b != T::ZERO && c != T::ZERO && e != T::ZERO {
+        let (na, nb, nc, ne) = (-a, -b, -c, -e);
+        for ((((yr, &p), &q), &r), &s) in tail.iter_mut().zip(s0).zip(s1).zip(s2).zip(s3) {
+            *yr = (((*yr + na * p) + nb * q) + nc * r) + ne * s;
+        }
+    } else {
+        pair_terms(a, s0, b, s1, tail);
+        pair_terms(c, s2, e, s3, tail);
+    }
+    Some(4)
 }
 
 /// Solves `Lᵀ x = b` in place (`x` holds `b` on entry). (Slices shorter

@@ -289,17 +289,22 @@ fn paired_kernels_are_the_column_loops_to_the_bit() {
                 // Pivots away from zero, as a Cholesky factor has them.
                 l[j * LD + j] = 0.5 + l[j * LD + j].abs();
             }
-            let mut y = values(seed + 1000, LD);
-            y[..start].fill(0.0);
-            let mut want = y.clone();
-            forward_by_columns(&l, &mut want, n, LD, start);
-            linalg::forward(&l, &mut y, n, LD, start);
-            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(
-                bits(&y[..n]),
-                bits(&want[..n]),
-                "forward n = {n}, start = {start}"
-            );
+            // Zeros past `start` too (`extra` of them), so that the first
+            // unknowns of a block of four are zero and the block falls back
+            // to its pairs, which skip them.
+            for extra in 0..4 {
+                let mut y = values(seed + 1000, LD);
+                y[..(start + extra).min(n)].fill(0.0);
+                let mut want = y.clone();
+                forward_by_columns(&l, &mut want, n, LD, start);
+                linalg::forward(&l, &mut y, n, LD, start);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&y[..n]),
+                    bits(&want[..n]),
+                    "forward n = {n}, start = {start}, zeros after it {extra}"
+                );
+            }
         }
         for k in 0..=LD {
             let cols = values(n as u64 + 77, LD * LD);
