@@ -23,6 +23,9 @@ struct Problem {
     lb: Vec<f64>,
     ub: Vec<f64>,
     soft: Vec<f64>,
+    /// The rows that enter with the bounds: every property holds with and
+    /// without.
+    bulk: core::ops::Range<usize>,
 }
 
 const INF: f64 = f64::INFINITY;
@@ -198,6 +201,7 @@ fn random_problem(seed: u64, n: usize, m: usize, shape: Shape) -> Problem {
             }
         }
     }
+    let bulk = if (seed / 3) % 2 == 1 { m / 3..m } else { 0..0 };
     Problem {
         n,
         m,
@@ -209,12 +213,14 @@ fn random_problem(seed: u64, n: usize, m: usize, shape: Shape) -> Problem {
         lb,
         ub,
         soft,
+        bulk,
     }
 }
 
 /// Copies `p` into a solver of capacity `N × M` in the scalar `T`.
 fn load<T: Scalar, const N: usize, const M: usize>(p: &Problem, qp: &mut DenseQp<T, N, M>) {
     qp.set_dims(p.n, p.m).expect("within capacity");
+    qp.set_bulk_rows(p.bulk.clone());
     for i in 0..p.n {
         for j in 0..p.n {
             qp.h[(i, j)] = T::of(p.h[i * p.n + j]);
@@ -756,6 +762,32 @@ proptest! {
 }
 
 /// The body of `warm_start_reaches_the_same_solution_in_no_more_iterations`.
+/// Rows let in with the bounds reach the same solution in fewer
+/// iterations where many are violated at the unconstrained minimiser.
+#[test]
+fn bulk_rows_reach_the_solution_in_fewer_iterations() {
+    let n = 30;
+    let mut p = random_problem(0xB01C, n, 60, MIXED);
+    p.lb.fill(-INF);
+    p.ub.fill(INF);
+    let mut runs = Vec::new();
+    for bulk in [0..0, 0..60] {
+        p.bulk = bulk.clone();
+        let o = solve_with::<f64, 30, 60>(&p);
+        assert_eq!(o.status, QpStatus::Optimal, "{bulk:?}");
+        runs.push(o);
+    }
+    for (a, b) in runs[1].x.iter().zip(&runs[0].x) {
+        assert!((a - b).abs() <= 1e-6 * b.abs().max(1.0), "x {a} against {b}");
+    }
+    assert!(
+        runs[1].iterations < runs[0].iterations,
+        "with bulk rows {} iterations, without {}",
+        runs[1].iterations,
+        runs[0].iterations
+    );
+}
+
 fn warm_start_matches_cold(seed: u64, n: usize, m: usize) -> Result<(), TestCaseError> {
     let p = random_problem(seed, n, m, MIXED);
     let mut qp: Box<DenseQp<f64, 40, 100>> = Box::default();
