@@ -69,8 +69,9 @@
 //! search, and a fixed point of the passes is a KKT point of the same
 //! problem, since only the step's curvature is older. Where the first
 //! pass's guess was poor its curvature can be far from a later pass's, so a
-//! later pass gets [`KEPT_HESSIAN_ITERATIONS`] on the kept Hessian, then
-//! re-linearises the Hessian too and solves afresh
+//! later pass gets [`KEPT_HESSIAN_ITERATIONS`] on the kept Hessian, and no
+//! more work than the first pass's setup (past which a fresh solve costs
+//! no more), then re-linearises the Hessian too and solves afresh
 //! ([`SmpcInfo::hessian_refreshes`]), warm started from the bounds and
 //! the speed and turn-rate rows the capped solve was itself warm started
 //! with and kept; the passes after a refreshed one take a fresh Hessian at
