@@ -386,7 +386,10 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
         }
         // The rows the caller lets enter with the bounds, by the same rule
         // (relative as `most_violated` measures them).
-        let (first, end) = (usize::from(self.bulk_rows.start), usize::from(self.bulk_rows.end));
+        let (first, end) = (
+            usize::from(self.bulk_rows.start),
+            usize::from(self.bulk_rows.end),
+        );
         for j in first..end.min(self.dims().1) {
             if self.spent >= settings.max_work {
                 break;

@@ -778,7 +778,10 @@ fn bulk_rows_reach_the_solution_in_fewer_iterations() {
         runs.push(o);
     }
     for (a, b) in runs[1].x.iter().zip(&runs[0].x) {
-        assert!((a - b).abs() <= 1e-6 * b.abs().max(1.0), "x {a} against {b}");
+        assert!(
+            (a - b).abs() <= 1e-6 * b.abs().max(1.0),
+            "x {a} against {b}"
+        );
     }
     assert!(
         runs[1].iterations < runs[0].iterations,
