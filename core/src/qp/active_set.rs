@@ -337,11 +337,13 @@ impl<T: Scalar, const N: usize, const M: usize> DenseQp<T, N, M> {
 
     /// Appends every simple bound outside the working set that `x`
     /// violates by at least [`BULK_SHARE`] of `primary_viol` (relative, as
-    /// [`Self::most_violated`] measures), but `primary`, which has just
-    /// entered. A dual active-set iteration adds one constraint, so a
-    /// stationary point far from the solution (a cold start, or a guess
-    /// whose plan changed its mind: 25–60 bounds to enter on the saturated
-    /// SMPC) costs one iteration per bound; they enter together instead.
+    /// [`Self::most_violated`] measures), and every such row of those the
+    /// caller lets in with them ([`DenseQp::set_bulk_rows`]), but
+    /// `primary`, which has just entered. A dual active-set iteration adds
+    /// one constraint, so a stationary point far from the solution (a cold
+    /// start, or a guess whose plan changed its mind: 25–60 bounds to enter
+    /// on the saturated SMPC) costs one iteration per bound; they enter
+    /// together instead.
     /// The step towards the subproblem's `λ*` from the current multipliers
     /// (the new ones zero) still descends the dual, strictly so while one
     /// violated member is left, and the new members the subproblem rejects

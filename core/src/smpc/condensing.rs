@@ -264,10 +264,6 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         }
         // The sizes are the const capacities, which cannot fail.
         let _ = self.qp.set_dims(Z, C);
-        // The speed and turn-rate rows, exact in the features: where the
-        // guess's speed runs below its floor along a stretch of stages
-        // (the stop at a course's end), they enter together.
-        self.qp.set_bulk_rows(H..3 * H);
     }
 
     /// Adds the contouring and lag terms to the QP's Hessian and gradient.

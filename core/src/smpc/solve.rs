@@ -85,6 +85,10 @@ impl<T: Scalar, const H: usize, const Z: usize, const C: usize> Smpc<T, H, Z, C>
         self.config = config;
         self.tightening = StdTightening::new(config.limits.epsilon);
         self.gaussian_tightening = self.tightening.at(T::MAX).unwrap_or(T::ZERO);
+        // The speed and turn-rate rows, exact in the features: where the
+        // guess's speed runs below its floor along a stretch of stages
+        // (the stop at a course's end), they enter together.
+        self.qp.set_bulk_rows(H..3 * H);
         self.reset();
         // No uncertainty from the old configuration's last solve (what
         // `Smpc::true_cost` tightens with before the next one).
